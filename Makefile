@@ -1,0 +1,34 @@
+# uamkit: two commands do everything on a fresh machine.
+#   make demo   set up .venv if missing, then run the headline task end to end
+#   make test   set up .venv if missing, then run the test suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.uamkit-installed
+DEMO_OUT ?= results/demo
+
+.PHONY: setup demo test lint typecheck clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml requirements.lock
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade "pip==26.3"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev]"
+	@touch $(STAMP)
+
+demo: setup
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/uamkit demo --out $(DEMO_OUT)
+
+test: setup
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+
+typecheck: setup
+	$(BIN)/mypy
+
+clean:
+	rm -rf $(VENV) results build *.egg-info src/*.egg-info

@@ -1,0 +1,1 @@
+"""The ``uamkit`` command line: a thin shell over library functions."""

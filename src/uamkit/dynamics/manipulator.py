@@ -1,0 +1,66 @@
+"""Eq. (3): manipulator dynamics M_M(q) q'' + C_M(q, q') + G_M(q) = tau_M + J_ext F_ext.
+
+Computed by Pinocchio on the arm with the body frame as its fixed base (gimbals locked at
+zero): q_M are the arm joints and the gripper. Gravity is expressed in F_B, so G_M depends on
+the attitude R_WB of the flying vehicle (identity: level flight).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.models.platform import TCP_FRAME, PlatformModel, default_platform
+
+
+class ManipulatorDynamics:
+    """M_M, C_M, G_M and J_ext of the arm, through Pinocchio."""
+
+    def __init__(self, platform: PlatformModel | None = None):
+        self.platform = platform or default_platform()
+        full = self.platform.model
+        arm = set(self.platform.arm_joint_names)
+        lock = [jid for jid in range(1, full.njoints) if full.names[jid] not in arm and full.nqs[jid] > 0]
+        self.model = pin.buildReducedModel(full, lock, pin.neutral(full))
+        self.data = self.model.createData()
+        self.tcp_frame_id = self.model.getFrameId(TCP_FRAME)
+        self.gravity_m_s2 = self.platform.params.gravity_m_s2
+        names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
+        if tuple(n for n in names if n in arm) != self.platform.arm_joint_names:
+            raise AssertionError(f"unexpected arm joint order {names}")
+
+    def _set_gravity(self, R_WB: np.ndarray | None) -> None:
+        g_W = np.array([0.0, 0.0, -self.gravity_m_s2])
+        self.model.gravity.linear = g_W if R_WB is None else np.asarray(R_WB).T @ g_W
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M_M(q), symmetric positive definite (n x n)."""
+        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def gravity(self, q: np.ndarray, R_WB: np.ndarray | None = None) -> np.ndarray:
+        """G_M(q): joint torques (N m / N) that hold the arm against gravity."""
+        self._set_gravity(R_WB)
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)))
+
+    def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C_M(q, v): Coriolis and centrifugal torques."""
+        self.model.gravity.linear = np.zeros(3)
+        return np.array(pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(v, float)))
+
+    def external_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J_ext (n x 6): joint torques from a wrench [force; torque] at the TCP, in F_B axes."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, np.asarray(q, float), self.tcp_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        return np.array(J).T
+
+    def forward(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, R_WB: np.ndarray | None = None,
+        f_ext: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """q'' from eq. (3) for torques ``tau`` and an optional TCP wrench ``f_ext``."""
+        rhs = np.asarray(tau, float) - self.coriolis(q, v) - self.gravity(q, R_WB)
+        if f_ext is not None:
+            rhs = rhs + self.external_jacobian(q) @ f_ext
+        return np.linalg.solve(self.mass_matrix(q), rhs)

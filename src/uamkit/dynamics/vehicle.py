@@ -1,0 +1,77 @@
+"""Eq. (1): the simplified flying-vehicle dynamics with arm-dependent inertia and CoM shift.
+
+    m  dv_W/dt     = R_WB u_f - m g z_W
+    J(q_M) dw_B/dt = u_tau + tau_g(q_M, R_WB) - w_B x J(q_M) w_B
+
+J is the inertia of the whole platform about the body-frame origin, expressed in F_B, with
+the gimbals at their nominal (zero) angles; tau_g = c_B x (R_WB^T (-m g z_W)) is the gravity
+torque of the CoM c_B displaced from the geometric centre by the arm. The paper writes the
+gravity terms of eq. (1) in swapped rows and tau_g as a function of q_M alone; the form
+above is the dimensionally consistent one (tau_g also depends on the attitude).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.models.platform import PlatformModel, default_platform
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Whole-platform mass (kg), CoM in F_B (m) and inertia about the F_B origin (kg m^2)."""
+
+    mass_kg: float
+    com_B_m: np.ndarray
+    inertia_B_kgm2: np.ndarray
+
+    @property
+    def inertia_com_kgm2(self) -> np.ndarray:
+        """Inertia about the CoM, in F_B."""
+        c = self.com_B_m
+        return self.inertia_B_kgm2 - self.mass_kg * (float(c @ c) * np.eye(3) - np.outer(c, c))
+
+
+class VehicleDynamics:
+    """m, J(q_M), tau_g(q_M, R_WB) and the eq. (1) accelerations for one platform."""
+
+    def __init__(self, platform: PlatformModel | None = None):
+        self.platform = platform or default_platform()
+        self._model = self.platform.model
+        self._data = self._model.createData()
+        self.gravity_m_s2 = self.platform.params.gravity_m_s2
+        self.mass_kg = self.platform.params.total_mass_kg
+
+    def mass_properties(self, q_M: np.ndarray) -> MassProperties:
+        """Composite mass properties at arm configuration ``q_M`` (gimbals at zero)."""
+        m = self._model
+        pin.forwardKinematics(m, self._data, self.platform.configuration(q_M))
+        total = pin.Inertia(m.inertias[0])
+        for i in range(1, m.njoints):
+            total += self._data.oMi[i].act(m.inertias[i])
+        S = total.matrix()
+        return MassProperties(float(total.mass), np.array(total.lever), np.array(S[3:, 3:]))
+
+    def inertia(self, q_M: np.ndarray) -> np.ndarray:
+        """J(q_M): 3x3 inertia about the body origin in F_B (kg m^2)."""
+        return self.mass_properties(q_M).inertia_B_kgm2
+
+    def gravity_torque(self, q_M: np.ndarray, R_WB: np.ndarray, props: MassProperties | None = None) -> np.ndarray:
+        """tau_g (N m, F_B): torque of gravity about the body origin."""
+        p = props or self.mass_properties(q_M)
+        f_B = np.asarray(R_WB).T @ np.array([0.0, 0.0, -p.mass_kg * self.gravity_m_s2])
+        return np.cross(p.com_B_m, f_B)
+
+    def accelerations(
+        self, q_M: np.ndarray, R_WB: np.ndarray, omega_B: np.ndarray, u: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(dv_W/dt, dw_B/dt) of eq. (1) for body wrench ``u`` = [force; torque] in F_B."""
+        p = self.mass_properties(q_M)
+        J = p.inertia_B_kgm2
+        w = np.asarray(omega_B, dtype=float)
+        a_W = (np.asarray(R_WB) @ u[:3]) / p.mass_kg - np.array([0.0, 0.0, self.gravity_m_s2])
+        tau = u[3:] + self.gravity_torque(q_M, R_WB, p) - np.cross(w, J @ w)
+        return a_W, np.linalg.solve(J, tau)

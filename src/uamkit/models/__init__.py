@@ -1,0 +1,1 @@
+"""Platform parameters, kinematic trees, and the URDF / MuJoCo models generated from them."""

@@ -1,0 +1,119 @@
+"""Build frozen dataclasses from TOML tables, with errors that name the field path.
+
+Used for the platform parameter file and, later, scenario files: unknown keys, missing keys
+and wrong types are refused with the dotted path of the field and the accepted keys.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, TypeVar, get_args, get_origin, get_type_hints
+
+from uamkit.errors import ParameterError
+
+T = TypeVar("T")
+
+
+def _describe(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0])}"
+        return f"a list of {len(args)} {_describe(args[0])}s"
+    if dataclasses.is_dataclass(tp):
+        return f"a table ({tp.__name__})"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in get_args(tp))
+    return {float: "number", int: "integer", str: "string", bool: "boolean"}.get(
+        tp, getattr(tp, "__name__", str(tp))
+    )
+
+
+def _convert(tp: Any, value: Any, path: str, source: str | None) -> Any:
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, path, source)
+            except ParameterError as exc:
+                errors.append(exc)
+        raise ParameterError(path, value, _describe(tp), source)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ParameterError(path, value, _describe(tp), source)
+        return from_table(tp, value, path=path, source=source)  # type: ignore[arg-type]
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ParameterError(path, value, _describe(tp), source)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(
+                _convert(args[0], v, f"{path}[{i}]", source) for i, v in enumerate(value)
+            )
+        if len(value) != len(args):
+            raise ParameterError(path, value, _describe(tp), source)
+        return tuple(_convert(a, v, f"{path}[{i}]", source) for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(path, value, "a number", source)
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(path, value, "an integer", source)
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(path, value, "true or false", source)
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ParameterError(path, value, "a string", source)
+        return value
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ParameterError(path, value, "a table", source)
+        _, vt = get_args(tp)
+        return {str(k): _convert(vt, v, f"{path}.{k}", source) for k, v in value.items()}
+    return value
+
+
+def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str | None = None) -> T:
+    """Instantiate dataclass ``cls`` from a TOML table; errors name ``path.field`` and ``source``."""
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(fields))
+    prefix = f"{path}." if path else ""
+    if unknown:
+        raise ParameterError(
+            f"{prefix}{unknown[0]}", table[unknown[0]], f"one of the keys {sorted(fields)}", source
+        )
+    kwargs = {}
+    for name, f in fields.items():
+        if name in table:
+            kwargs[name] = _convert(hints[name], table[name], prefix + name, source)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ParameterError(prefix + name, None, f"a value ({_describe(hints[name])})", source)
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:  # raised by the dataclass's own __post_init__ checks
+        raise ParameterError(prefix + exc.field, exc.value, exc.expected, source) from None
+
+
+def to_table(obj: Any) -> Any:
+    """Inverse of :func:`from_table`: a dataclass as nested dicts/lists (TOML/JSON-ready)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_table(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [to_table(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_table(v) for k, v in obj.items()}
+    return obj

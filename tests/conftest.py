@@ -1,0 +1,27 @@
+"""Shared fixtures: the default platform built once, seeded generators."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamkit.models.platform import PlatformModel, default_platform
+
+
+@pytest.fixture(scope="session")
+def platform() -> PlatformModel:
+    """The paper's UAM, generated from the shipped parameters."""
+    return default_platform()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A seeded generator: every random test is reproducible."""
+    return np.random.default_rng(20231001)
+
+
+def random_arm(platform: PlatformModel, rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random q_M inside the joint limits."""
+    m = platform.model
+    idx = platform.arm_q_indices()
+    return rng.uniform(m.lowerPositionLimit[idx], m.upperPositionLimit[idx])

@@ -1,0 +1,51 @@
+"""``uamkit model`` and ``uamkit demo`` run headless and report the paper's numbers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import pinocchio as pin
+import pytest
+
+from uamkit.cli.main import main
+
+
+def test_model_json_reports_the_done_criteria(capsys):
+    """--json gives 1.21 kg, 41.6 N, 16 motors, 8 gimbal joints and the arm joint names."""
+    assert main(["model", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["total_mass_kg"] == pytest.approx(1.21, abs=0.005)
+    assert s["max_total_thrust_n"] == pytest.approx(41.6)
+    assert s["motor_count"] == 16
+    assert s["gimbal_joint_count"] == 8
+    assert s["arm_joints"] == ["arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper"]
+    assert s["hover_thrust_per_generator_n"] == pytest.approx(1.21 * 9.81 / 4)
+
+
+def test_model_exports_load_in_both_engines(tmp_path, capsys):
+    """--export-urdf and --export-mjcf write files that Pinocchio and MuJoCo load."""
+    urdf, mjcf = tmp_path / "uam.urdf", tmp_path / "sub" / "uam.xml"
+    assert main(["model", "--export-urdf", str(urdf), "--export-mjcf", str(mjcf)]) == 0
+    assert "thrust-to-weight" in capsys.readouterr().out
+    model = pin.buildModelFromUrdf(str(urdf))
+    assert model.nq == 13  # 8 gimbals + 3 arm + 2 fingers (mimic not collapsed here)
+    mj = mujoco.MjModel.from_xml_path(str(mjcf))
+    assert mj.nu == 16 + 3 + 1
+
+
+def test_bad_arm_configuration_exits_non_zero(capsys):
+    """A q_M of the wrong size or outside the limits names the problem and exits 2."""
+    assert main(["model", "--arm", "0,0,0"]) == 2
+    assert "4 values" in capsys.readouterr().err
+    assert main(["model", "--arm", "0,3.0,0,0.01"]) == 2
+    assert "arm[1] (arm_joint_2)" in capsys.readouterr().err
+
+
+def test_console_script_runs():
+    """The installed ``uamkit`` entry point works as a subprocess."""
+    out = subprocess.run([sys.executable, "-m", "uamkit.cli.main", "model", "--json"],
+                         capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout)["motor_count"] == 16
