@@ -46,6 +46,10 @@ def test_bad_arm_configuration_exits_non_zero(capsys):
 
 def test_console_script_runs():
     """The installed ``uamkit`` entry point works as a subprocess."""
-    out = subprocess.run([sys.executable, "-m", "uamkit.cli.main", "model", "--json"],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "uamkit.cli.main", "model", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert json.loads(out.stdout)["motor_count"] == 16

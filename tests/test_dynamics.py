@@ -104,8 +104,12 @@ def test_generator_force_matches_its_kinematic_tree(platform, rng):
         i = int(rng.integers(4))
         a, b = rng.uniform(-np.pi, np.pi, 2)
         poses = platform.tree.link_poses({f"generator_{i}_tilt": a, f"generator_{i}_twist": b})
-        np.testing.assert_allclose(poses[f"generator_{i}"].rotation, generator_rotation(psi[i], a, b), atol=1e-12)
-        np.testing.assert_allclose(poses[f"generator_{i}"].translation, platform.params.generator_positions_m()[i])
+        np.testing.assert_allclose(
+            poses[f"generator_{i}"].rotation, generator_rotation(psi[i], a, b), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            poses[f"generator_{i}"].translation, platform.params.generator_positions_m()[i]
+        )
 
 
 def test_generator_angles_invert_the_force(rng):
@@ -128,13 +132,17 @@ def test_manipulator_matrices(platform, rng):
         M = md.mass_matrix(q)
         np.testing.assert_allclose(M, M.T)
         assert np.all(np.linalg.eigvalsh(M) > 0)
+
         # G = dV/dq with V = -sum m_i g . c_i, by central differences
         def potential(qq):
             md._set_gravity(None)
             pin.centerOfMass(m, data, qq)
             return -pin.computeTotalMass(m) * (m.gravity.linear @ data.com[0])
+
         h = 1e-6
-        grad = np.array([(potential(q + h * e) - potential(q - h * e)) / (2 * h) for e in np.eye(4)])
+        grad = np.array(
+            [(potential(q + h * e) - potential(q - h * e)) / (2 * h) for e in np.eye(4)]
+        )
         np.testing.assert_allclose(md.gravity(q), grad, atol=1e-7)
         # tau = M a + C + G (full inverse dynamics)
         a = rng.normal(size=4)
@@ -165,4 +173,6 @@ def test_gravity_follows_the_attitude(platform):
     """Upside down, the arm's gravity torques flip sign (Task 1 flies inverted)."""
     md = ManipulatorDynamics(platform)
     q = np.array([0.4, -0.3, 0.0, 0.01])
-    np.testing.assert_allclose(md.gravity(q, rpy_to_matrix([np.pi, 0, 0])), -md.gravity(q), atol=1e-12)
+    np.testing.assert_allclose(
+        md.gravity(q, rpy_to_matrix([np.pi, 0, 0])), -md.gravity(q), atol=1e-12
+    )

@@ -60,7 +60,9 @@ def test_sixteen_rotors_eight_passive_gimbals(mj):
     for a in rotors:
         np.testing.assert_allclose(a.ctrlrange, [0.0, 2.6])
         assert a.dyntype[0] == mujoco.mjtDyn.mjDYN_FILTEREXACT
-    driven = {model.actuator(i).trnid[0] for i in range(model.nu) if model.actuator(i).trntype[0] == 0}
+    driven = {
+        model.actuator(i).trnid[0] for i in range(model.nu) if model.actuator(i).trntype[0] == 0
+    }
     gimbals = [model.joint(f"generator_{i}_{ax}").id for i in range(4) for ax in ("tilt", "twist")]
     assert not driven & set(gimbals)
 

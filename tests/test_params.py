@@ -25,9 +25,15 @@ def test_table_one_totals():
 def test_every_number_has_provenance():
     """Each top-level numeric group of the parameter file says where it came from."""
     p = default_params()
-    for key in ("frame.body.mass_kg", "generator.arm_length_m", "generator.rotor_thrust_max_n",
-                "arm.mount_m", "remainder.mass_kg", "arm.gripper.opening_min_m"):
-        assert key in p.provenance and p.provenance[key]
+    for key in (
+        "frame.body.mass_kg",
+        "generator.arm_length_m",
+        "generator.rotor_thrust_max_n",
+        "arm.mount_m",
+        "remainder.mass_kg",
+        "arm.gripper.opening_min_m",
+    ):
+        assert p.provenance.get(key)
 
 
 @pytest.mark.parametrize(

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 Vec3 = tuple[float, float, float]
+VecLike = Sequence[float] | np.ndarray
 
 
 def skew(v: Sequence[float]) -> np.ndarray:
@@ -40,7 +41,7 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def rpy_to_matrix(rpy: Sequence[float]) -> np.ndarray:
+def rpy_to_matrix(rpy: VecLike) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll)."""
     return np.asarray(pin.rpy.rpyToMatrix(float(rpy[0]), float(rpy[1]), float(rpy[2])))
 
@@ -50,7 +51,7 @@ def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
     return np.asarray(pin.rpy.matrixToRpy(np.asarray(R, dtype=float)))
 
 
-def se3(xyz: Sequence[float] = (0.0, 0.0, 0.0), rpy: Sequence[float] = (0.0, 0.0, 0.0)) -> pin.SE3:
+def se3(xyz: VecLike = (0.0, 0.0, 0.0), rpy: VecLike = (0.0, 0.0, 0.0)) -> pin.SE3:
     """Pose from a translation (m) and roll-pitch-yaw angles (rad)."""
     return pin.SE3(rpy_to_matrix(rpy), np.asarray(xyz, dtype=float))
 

@@ -24,7 +24,7 @@ def _describe(tp: Any) -> str:
             return f"a list of {_describe(args[0])}"
         return f"a list of {len(args)} {_describe(args[0])}s"
     if dataclasses.is_dataclass(tp):
-        return f"a table ({tp.__name__})"
+        return f"a table ({getattr(tp, '__name__', tp)})"
     if origin in (typing.Union, types.UnionType):
         return " or ".join(_describe(a) for a in get_args(tp))
     return {float: "number", int: "integer", str: "string", bool: "boolean"}.get(
@@ -56,12 +56,13 @@ def _convert(tp: Any, value: Any, path: str, source: str | None) -> Any:
         if not isinstance(value, list | tuple):
             raise ParameterError(path, value, _describe(tp), source)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(
-                _convert(args[0], v, f"{path}[{i}]", source) for i, v in enumerate(value)
-            )
+            return tuple(_convert(args[0], v, f"{path}[{i}]", source) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ParameterError(path, value, _describe(tp), source)
-        return tuple(_convert(a, v, f"{path}[{i}]", source) for i, (a, v) in enumerate(zip(args, value, strict=True)))
+        return tuple(
+            _convert(a, v, f"{path}[{i}]", source)
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ParameterError(path, value, "a number", source)

@@ -18,18 +18,28 @@ def _arm(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of numbers") from None
+        raise argparse.ArgumentTypeError(
+            f"'{text}' is not a comma-separated list of numbers"
+        ) from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("model", help="summarise the platform model; export URDF / MJCF")
-    p.add_argument("--params", type=Path, help="platform parameter file (TOML); default: the paper's UAM")
-    p.add_argument("--arm", type=_arm, metavar="Q1,Q2,Q3,G",
-                   help="arm configuration q_M (rad, rad, rad, m half-opening) for CoM and inertia")
+    p.add_argument(
+        "--params", type=Path, help="platform parameter file (TOML); default: the paper's UAM"
+    )
+    p.add_argument(
+        "--arm",
+        type=_arm,
+        metavar="Q1,Q2,Q3,G",
+        help="arm configuration q_M (rad, rad, rad, m half-opening) for CoM and inertia",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--export-urdf", type=Path, metavar="PATH", help="write the generated URDF")
-    p.add_argument("--export-mjcf", type=Path, metavar="PATH", help="write the generated MuJoCo MJCF")
+    p.add_argument(
+        "--export-mjcf", type=Path, metavar="PATH", help="write the generated MuJoCo MJCF"
+    )
     p.set_defaults(func=run)
 
 

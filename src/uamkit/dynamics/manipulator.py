@@ -20,7 +20,11 @@ class ManipulatorDynamics:
         self.platform = platform or default_platform()
         full = self.platform.model
         arm = set(self.platform.arm_joint_names)
-        lock = [jid for jid in range(1, full.njoints) if full.names[jid] not in arm and full.nqs[jid] > 0]
+        lock = [
+            jid
+            for jid in range(1, full.njoints)
+            if full.names[jid] not in arm and full.nqs[jid] > 0
+        ]
         self.model = pin.buildReducedModel(full, lock, pin.neutral(full))
         self.data = self.model.createData()
         self.tcp_frame_id = self.model.getFrameId(TCP_FRAME)
@@ -41,12 +45,16 @@ class ManipulatorDynamics:
     def gravity(self, q: np.ndarray, R_WB: np.ndarray | None = None) -> np.ndarray:
         """G_M(q): joint torques (N m / N) that hold the arm against gravity."""
         self._set_gravity(R_WB)
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)))
+        return np.array(
+            pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
+        )
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C_M(q, v): Coriolis and centrifugal torques."""
         self.model.gravity.linear = np.zeros(3)
-        return np.array(pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(v, float)))
+        return np.array(
+            pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(v, float))
+        )
 
     def external_jacobian(self, q: np.ndarray) -> np.ndarray:
         """J_ext (n x 6): joint torques from a wrench [force; torque] at the TCP, in F_B axes."""
@@ -56,7 +64,11 @@ class ManipulatorDynamics:
         return np.array(J).T
 
     def forward(
-        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, R_WB: np.ndarray | None = None,
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        R_WB: np.ndarray | None = None,
         f_ext: np.ndarray | None = None,
     ) -> np.ndarray:
         """q'' from eq. (3) for torques ``tau`` and an optional TCP wrench ``f_ext``."""

@@ -59,7 +59,9 @@ class VehicleDynamics:
         """J(q_M): 3x3 inertia about the body origin in F_B (kg m^2)."""
         return self.mass_properties(q_M).inertia_B_kgm2
 
-    def gravity_torque(self, q_M: np.ndarray, R_WB: np.ndarray, props: MassProperties | None = None) -> np.ndarray:
+    def gravity_torque(
+        self, q_M: np.ndarray, R_WB: np.ndarray, props: MassProperties | None = None
+    ) -> np.ndarray:
         """tau_g (N m, F_B): torque of gravity about the body origin."""
         p = props or self.mass_properties(q_M)
         f_B = np.asarray(R_WB).T @ np.array([0.0, 0.0, -p.mass_kg * self.gravity_m_s2])

@@ -33,12 +33,12 @@ def _is_bare(link: Link) -> bool:
     return link.inertial is None and not link.collisions and not link.visuals
 
 
-def _set_pose(el, X: pin.SE3) -> None:  # type: ignore[no-untyped-def]
+def _set_pose(el, X: pin.SE3) -> None:
     el.pos = np.asarray(X.translation, dtype=float)
     el.quat = quat_wxyz(X.rotation)
 
 
-def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: bool) -> None:  # type: ignore[no-untyped-def]
+def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: bool) -> None:
     geom = body.add_geom(name=name)
     if g.kind == "box":
         geom.type = mujoco.mjtGeom.mjGEOM_BOX
@@ -50,7 +50,9 @@ def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: boo
         geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
         geom.size = [g.size[0], 0.5 * g.size[1], 0.0]
     else:
-        raise ModelError(f"geometry '{name}': meshes are not supported in MuJoCo models yet; use primitives")
+        raise ModelError(
+            f"geometry '{name}': meshes are not supported in MuJoCo models yet; use primitives"
+        )
     _set_pose(geom, X_body_link * g.origin)
     geom.rgba = np.asarray(g.rgba, dtype=float)
     geom.mass = 0.0
@@ -63,7 +65,7 @@ def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: boo
         geom.conaffinity = 0
 
 
-def _set_inertial(body, link: Link, X_body_link: pin.SE3) -> None:  # type: ignore[no-untyped-def]
+def _set_inertial(body, link: Link, X_body_link: pin.SE3) -> None:
     body.explicitinertial = True
     if link.inertial is None or link.inertial.mass <= 0.0:
         body.mass = _TINY_MASS_KG
@@ -80,7 +82,7 @@ def _set_inertial(body, link: Link, X_body_link: pin.SE3) -> None:  # type: igno
     body.inertia = np.maximum(evals, 1e-12)
 
 
-def _add_joint(body, j: Joint, prefix: str) -> None:  # type: ignore[no-untyped-def]
+def _add_joint(body, j: Joint, prefix: str) -> None:
     mj = body.add_joint(name=prefix + j.name)
     mj.type = mujoco.mjtJoint.mjJNT_SLIDE if j.type == "prismatic" else mujoco.mjtJoint.mjJNT_HINGE
     mj.axis = np.asarray(j.axis, dtype=float)
@@ -93,7 +95,9 @@ def _add_joint(body, j: Joint, prefix: str) -> None:  # type: ignore[no-untyped-
         mj.limited = mujoco.mjtLimited.mjLIMITED_FALSE
 
 
-def _fill_body(spec, body, tree: KinematicTree, link: Link, X_body_link: pin.SE3, prefix: str) -> None:  # type: ignore[no-untyped-def]
+def _fill_body(
+    spec, body, tree: KinematicTree, link: Link, X_body_link: pin.SE3, prefix: str
+) -> None:
     """Put ``link`` (at X_body_link in ``body``) and its subtree into ``body``."""
     for k, g in enumerate(link.collisions):
         _add_geom(body, g, X_body_link, f"{prefix}{link.name}_collision_{k}", True)
@@ -109,8 +113,12 @@ def _fill_body(spec, body, tree: KinematicTree, link: Link, X_body_link: pin.SE3
         joints = [j] if j.is_moving else []
         target = child
         grand = tree.child_joints(child.name)
-        if j.is_moving and _is_bare(child) and len(grand) == 1 and grand[0].is_moving and (
-            grand[0].origin.isIdentity()
+        if (
+            j.is_moving
+            and _is_bare(child)
+            and len(grand) == 1
+            and grand[0].is_moving
+            and (grand[0].origin.isIdentity())
         ):
             joints.append(grand[0])
             target = tree.link(grand[0].child)
@@ -129,7 +137,7 @@ def add_tree(
     *,
     prefix: str = "",
     free: bool = False,
-):  # type: ignore[no-untyped-def]
+):
     """Add ``tree`` to ``spec``'s world at ``X_W_root``; ``free`` gives its root a free joint."""
     root = tree.link(tree.root)
     body = spec.worldbody.add_body(name=prefix + root.name)
@@ -154,7 +162,9 @@ def rotor_actuator_name(i: int, k: int) -> str:
     return f"{generator_link(i)}_rotor_{k}"
 
 
-def add_platform(spec: mujoco.MjSpec, params: PlatformParams, X_W_B: pin.SE3 | None = None, prefix: str = ""):  # type: ignore[no-untyped-def]
+def add_platform(
+    spec: mujoco.MjSpec, params: PlatformParams, X_W_B: pin.SE3 | None = None, prefix: str = ""
+):
     """Add the UAM with its actuators: 16 rotors (first-order lag, 0..t_max, yaw drag torque),
     arm joint torque motors, and a position-servoed gripper."""
     tree = build_tree(params)
@@ -214,4 +224,11 @@ def platform_mjcf(params: PlatformParams | None = None) -> str:
     return spec.to_xml()
 
 
-__all__ = ["BASE_LINK", "add_platform", "add_tree", "platform_mjcf", "platform_spec", "rotor_actuator_name"]
+__all__ = [
+    "BASE_LINK",
+    "add_platform",
+    "add_tree",
+    "platform_mjcf",
+    "platform_spec",
+    "rotor_actuator_name",
+]

@@ -60,8 +60,9 @@ class RigidBody:
         a, b, c = self.inertia_diag_kgm2
         if not (min(a, b, c) > 0.0 and all(math.isfinite(v) for v in (a, b, c))):
             raise ParameterError(
-                "inertia_diag_kgm2", list(self.inertia_diag_kgm2), "a positive-definite inertia"
-                " (all three principal moments > 0)"
+                "inertia_diag_kgm2",
+                list(self.inertia_diag_kgm2),
+                "a positive-definite inertia (all three principal moments > 0)",
             )
         tol = 1e-12
         if a + b < c - tol or a + c < b - tol or b + c < a - tol:
@@ -125,7 +126,8 @@ class GeneratorParams:
         _non_negative("rotor_thrust_min_n", self.rotor_thrust_min_n)
         if self.rotor_thrust_min_n >= self.rotor_thrust_max_n:
             raise ParameterError(
-                "rotor_thrust_min_n", self.rotor_thrust_min_n,
+                "rotor_thrust_min_n",
+                self.rotor_thrust_min_n,
                 f"less than rotor_thrust_max_n = {self.rotor_thrust_max_n}",
             )
         _positive("rotor_time_constant_s", self.rotor_time_constant_s)
@@ -163,9 +165,13 @@ class ArmJointParams:
         _finite_vec("offset_m", self.offset_m)
         _unit_axis("axis", self.axis)
         if not (self.lower_rad < self.upper_rad):
-            raise ParameterError("upper_rad", self.upper_rad, f"greater than lower_rad = {self.lower_rad}")
+            raise ParameterError(
+                "upper_rad", self.upper_rad, f"greater than lower_rad = {self.lower_rad}"
+            )
         if self.lower_rad < -math.pi - 1e-9 or self.upper_rad > math.pi + 1e-9:
-            raise ParameterError("lower_rad/upper_rad", (self.lower_rad, self.upper_rad), "within [-pi, pi]")
+            raise ParameterError(
+                "lower_rad/upper_rad", (self.lower_rad, self.upper_rad), "within [-pi, pi]"
+            )
         _positive("velocity_max_rad_s", self.velocity_max_rad_s)
         _positive("effort_max_nm", self.effort_max_nm)
         for v in self.collision_box_m:
@@ -192,7 +198,9 @@ class GripperParams:
         _positive("opening_min_m", self.opening_min_m)
         if not (self.opening_max_m > self.opening_min_m):
             raise ParameterError(
-                "opening_max_m", self.opening_max_m, f"greater than opening_min_m = {self.opening_min_m}"
+                "opening_max_m",
+                self.opening_max_m,
+                f"greater than opening_min_m = {self.opening_min_m}",
             )
         _finite_vec("tcp_offset_m", self.tcp_offset_m)
         _positive("velocity_max_m_s", self.velocity_max_m_s)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -63,8 +64,14 @@ def _frame_links(p: PlatformParams) -> tuple[list[Link], list[Joint]]:
     for psi in p.generator.yaw_offsets_rad:
         L = p.generator.arm_length_m
         tubes.append(
-            Geometry("cylinder", (0.006, L), se3((0.5 * L * math.cos(psi), 0.5 * L * math.sin(psi), 0.0),
-                                                 (0.0, math.pi / 2, psi)), _FRAME_RGBA)
+            Geometry(
+                "cylinder",
+                (0.006, L),
+                se3(
+                    (0.5 * L * math.cos(psi), 0.5 * L * math.sin(psi), 0.0), (0.0, math.pi / 2, psi)
+                ),
+                _FRAME_RGBA,
+            )
         )
     box = Geometry("box", p.frame.collision_box_m, rgba=_FRAME_RGBA)
     base = Link(BASE_LINK, _inertial(p.frame.body), (box,), (box, *tubes))
@@ -83,18 +90,41 @@ def _generator_links(p: PlatformParams) -> tuple[list[Link], list[Joint]]:
         name = generator_link(i)
         links.append(Link(f"{name}_gimbal"))
         visuals = [Geometry("box", (0.09, 0.09, 0.02), rgba=_GEN_RGBA)]
-        visuals += [Geometry("cylinder", (0.038, 0.004), se3(r), (0.7, 0.7, 0.7, 0.6)) for r in rotors]
+        visuals += [
+            Geometry("cylinder", (0.038, 0.004), se3(r), (0.7, 0.7, 0.7, 0.6)) for r in rotors
+        ]
         links.append(
-            Link(name, _inertial(g.body), (Geometry("sphere", (g.collision_radius_m,)),), tuple(visuals))
+            Link(
+                name,
+                _inertial(g.body),
+                (Geometry("sphere", (g.collision_radius_m,)),),
+                tuple(visuals),
+            )
         )
-        lim = {"lower": -g.gimbal_range_rad, "upper": g.gimbal_range_rad,
-               "velocity": g.gimbal_rate_max_rad_s, "effort": 0.0, "damping": g.gimbal_damping_nms}
-        joints.append(Joint(tilt, "revolute", BASE_LINK, f"{name}_gimbal", se3(d[i], (0, 0, psi)),
-                            (1.0, 0.0, 0.0), **lim))
+        lim: dict[str, Any] = {
+            "lower": -g.gimbal_range_rad,
+            "upper": g.gimbal_range_rad,
+            "velocity": g.gimbal_rate_max_rad_s,
+            "effort": 0.0,
+            "damping": g.gimbal_damping_nms,
+        }
+        joints.append(
+            Joint(
+                tilt,
+                "revolute",
+                BASE_LINK,
+                f"{name}_gimbal",
+                se3(d[i], (0, 0, psi)),
+                (1.0, 0.0, 0.0),
+                **lim,
+            )
+        )
         joints.append(Joint(twist, "revolute", f"{name}_gimbal", name, axis=(0.0, 1.0, 0.0), **lim))
         for k, r in enumerate(rotors):
             links.append(Link(f"{name}_rotor_{k}"))
-            joints.append(Joint(f"{name}_rotor_{k}_mount", "fixed", name, f"{name}_rotor_{k}", se3(r)))
+            joints.append(
+                Joint(f"{name}_rotor_{k}_mount", "fixed", name, f"{name}_rotor_{k}", se3(r))
+            )
     return links, joints
 
 
@@ -107,25 +137,69 @@ def _arm_links(p: PlatformParams) -> tuple[list[Link], list[Joint]]:
         name = f"arm_link_{k + 1}"
         box = Geometry("box", j.collision_box_m, se3(j.collision_offset_m), _ARM_RGBA)
         links.append(Link(name, _inertial(j.link), (box,), (box,)))
-        joints.append(Joint(j.name, "revolute", parent, name, se3(offset + np.asarray(j.offset_m)), j.axis,
-                            j.lower_rad, j.upper_rad, j.velocity_max_rad_s, j.effort_max_nm, damping=1e-3))
+        joints.append(
+            Joint(
+                j.name,
+                "revolute",
+                parent,
+                name,
+                se3(offset + np.asarray(j.offset_m)),
+                j.axis,
+                j.lower_rad,
+                j.upper_rad,
+                j.velocity_max_rad_s,
+                j.effort_max_nm,
+                damping=1e-3,
+            )
+        )
         parent, offset = name, np.zeros(3)
     gr = p.arm.gripper
     t = gr.finger_size_m[1]
-    finger_box = Geometry("box", gr.finger_size_m, se3((0.0, 0.5 * t, -0.5 * gr.finger_size_m[2])), _GRIP_RGBA)
+    finger_box = Geometry(
+        "box", gr.finger_size_m, se3((0.0, 0.5 * t, -0.5 * gr.finger_size_m[2])), _GRIP_RGBA
+    )
     palm = np.asarray(gr.palm_offset_m)
-    lim = {"lower": 0.5 * gr.opening_min_m, "upper": 0.5 * gr.opening_max_m,
-           "velocity": gr.velocity_max_m_s, "effort": gr.effort_max_n}
+    lim: dict[str, Any] = {
+        "lower": 0.5 * gr.opening_min_m,
+        "upper": 0.5 * gr.opening_max_m,
+        "velocity": gr.velocity_max_m_s,
+        "effort": gr.effort_max_n,
+    }
     for side, sign in (("left", 1.0), ("right", -1.0)):
         name = f"gripper_finger_{side}"
-        box = finger_box if sign > 0 else Geometry(
-            "box", gr.finger_size_m, se3((0.0, -0.5 * t, -0.5 * gr.finger_size_m[2])), _GRIP_RGBA)
+        box = (
+            finger_box
+            if sign > 0
+            else Geometry(
+                "box",
+                gr.finger_size_m,
+                se3((0.0, -0.5 * t, -0.5 * gr.finger_size_m[2])),
+                _GRIP_RGBA,
+            )
+        )
         links.append(Link(name, _inertial(gr.finger), (box,), (box,)))
-        joints.append(Joint(GRIPPER_JOINT if sign > 0 else f"{GRIPPER_JOINT}_right", "prismatic", parent, name,
-                            se3(palm), (0.0, sign, 0.0), mimic=None if sign > 0 else (GRIPPER_JOINT, 1.0, 0.0),
-                            **lim))
+        joints.append(
+            Joint(
+                GRIPPER_JOINT if sign > 0 else f"{GRIPPER_JOINT}_right",
+                "prismatic",
+                parent,
+                name,
+                se3(palm),
+                (0.0, sign, 0.0),
+                mimic=None if sign > 0 else (GRIPPER_JOINT, 1.0, 0.0),
+                **lim,
+            )
+        )
     links.append(Link(TCP_FRAME))
-    joints.append(Joint(f"{TCP_FRAME}_mount", "fixed", parent, TCP_FRAME, se3(gr.tcp_offset_m, (0.0, math.pi, 0.0))))
+    joints.append(
+        Joint(
+            f"{TCP_FRAME}_mount",
+            "fixed",
+            parent,
+            TCP_FRAME,
+            se3(gr.tcp_offset_m, (0.0, math.pi, 0.0)),
+        )
+    )
     return links, joints
 
 

@@ -16,13 +16,17 @@ def check_arm_configuration(platform: PlatformModel, q_M: np.ndarray) -> np.ndar
     names = platform.arm_joint_names
     q = np.asarray(q_M, dtype=float).ravel()
     if q.shape != (len(names),):
-        raise ParameterError("arm", [float(v) for v in q], f"{len(names)} values for {', '.join(names)}")
+        raise ParameterError(
+            "arm", [float(v) for v in q], f"{len(names)} values for {', '.join(names)}"
+        )
     m = platform.model
     for k, name in enumerate(names):
         jid = m.getJointId(name)
         lo, hi = m.lowerPositionLimit[m.idx_qs[jid]], m.upperPositionLimit[m.idx_qs[jid]]
         if not lo - 1e-9 <= q[k] <= hi + 1e-9:
-            raise ParameterError(f"arm[{k}] ({name})", float(q[k]), f"a value in [{lo:.4g}, {hi:.4g}]")
+            raise ParameterError(
+                f"arm[{k}] ({name})", float(q[k]), f"a value in [{lo:.4g}, {hi:.4g}]"
+            )
     return q
 
 
@@ -90,5 +94,7 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     for j in s["joints"]:
         extra = f"  mimics {j['mimic']}" if j["mimic"] else ""
-        lines.append(f"    {j['name']:<20} {j['type']:<10} [{j['lower']:+.4g}, {j['upper']:+.4g}]{extra}")
+        lines.append(
+            f"    {j['name']:<20} {j['type']:<10} [{j['lower']:+.4g}, {j['upper']:+.4g}]{extra}"
+        )
     return "\n".join(lines)

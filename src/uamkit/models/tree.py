@@ -41,7 +41,9 @@ class Geometry:
 
     def __post_init__(self) -> None:
         if self.kind not in GEOMETRY_KINDS:
-            raise ModelError(f"unknown geometry kind '{self.kind}'; valid: {', '.join(GEOMETRY_KINDS)}")
+            raise ModelError(
+                f"unknown geometry kind '{self.kind}'; valid: {', '.join(GEOMETRY_KINDS)}"
+            )
         expected = {"box": 3, "sphere": 1, "cylinder": 2, "mesh": 3}[self.kind]
         if len(self.size) != expected or min(self.size) <= 0.0:
             raise ModelError(f"{self.kind} needs {expected} positive size values, got {self.size}")
@@ -166,7 +168,9 @@ class KinematicTree:
                 seen.add(j.child)
                 stack.append(j.child)
         if seen != known:
-            raise ModelError(f"tree '{self.name}' has links not reachable from the root: {sorted(known - seen)}")
+            raise ModelError(
+                f"tree '{self.name}' has links not reachable from the root: {sorted(known - seen)}"
+            )
 
     # --- look-ups -------------------------------------------------------------------------
     @property
@@ -265,12 +269,16 @@ class KinematicTree:
         )
         return KinematicTree(self.name, links, joints)
 
-    def attached(self, other: KinematicTree, joint: Joint, name: str | None = None) -> KinematicTree:
+    def attached(
+        self, other: KinematicTree, joint: Joint, name: str | None = None
+    ) -> KinematicTree:
         """This tree with ``other`` hung below ``joint.parent`` (``joint.child`` = other's root)."""
         if joint.child != other.root:
-            raise ModelError(f"joint '{joint.name}' must have '{other.root}' (the root of '{other.name}') as child")
+            raise ModelError(
+                f"joint '{joint.name}' must have '{other.root}' (the root of '{other.name}') as child"
+            )
         return KinematicTree(
-            name or self.name, self.links + other.links, self.joints + (joint,) + other.joints
+            name or self.name, self.links + other.links, (*self.joints, joint, *other.joints)
         )
 
     def total_mass(self) -> float:

@@ -19,7 +19,7 @@ from uamkit.models.tree import JOINT_TYPES, Geometry, Inertial, Joint, Kinematic
 from uamkit.spatial import matrix_to_rpy, rpy_to_matrix
 
 
-def _fmt(values) -> str:  # type: ignore[no-untyped-def]
+def _fmt(values) -> str:
     return " ".join(f"{float(v):.10g}" for v in values)
 
 
@@ -58,9 +58,14 @@ def to_urdf(tree: KinematicTree) -> str:
             ET.SubElement(ine, "mass", value=_fmt([link.inertial.mass]))
             I = link.inertial.inertia
             ET.SubElement(
-                ine, "inertia",
-                ixx=_fmt([I[0, 0]]), ixy=_fmt([I[0, 1]]), ixz=_fmt([I[0, 2]]),
-                iyy=_fmt([I[1, 1]]), iyz=_fmt([I[1, 2]]), izz=_fmt([I[2, 2]]),
+                ine,
+                "inertia",
+                ixx=_fmt([I[0, 0]]),
+                ixy=_fmt([I[0, 1]]),
+                ixz=_fmt([I[0, 2]]),
+                iyy=_fmt([I[1, 1]]),
+                iyz=_fmt([I[1, 2]]),
+                izz=_fmt([I[2, 2]]),
             )
         for k, g in enumerate(link.visuals):
             _geometry_el(el, "visual", g, f"{link.name}_visual_{k}")
@@ -73,15 +78,21 @@ def to_urdf(tree: KinematicTree) -> str:
         ET.SubElement(el, "child", link=j.child)
         if j.is_moving:
             ET.SubElement(el, "axis", xyz=_fmt(j.axis))
-            limit = {"effort": _fmt([j.effort]), "velocity": _fmt([j.velocity])}
+            limit: dict[str, str] = {"effort": _fmt([j.effort]), "velocity": _fmt([j.velocity])}
             if j.type != "continuous":
                 limit |= {"lower": _fmt([j.lower]), "upper": _fmt([j.upper])}
-            ET.SubElement(el, "limit", **limit)
+            ET.SubElement(el, "limit", attrib=limit)
             if j.damping or j.friction:
-                ET.SubElement(el, "dynamics", damping=_fmt([j.damping]), friction=_fmt([j.friction]))
+                ET.SubElement(
+                    el, "dynamics", damping=_fmt([j.damping]), friction=_fmt([j.friction])
+                )
             if j.mimic is not None:
                 ET.SubElement(
-                    el, "mimic", joint=j.mimic[0], multiplier=_fmt([j.mimic[1]]), offset=_fmt([j.mimic[2]])
+                    el,
+                    "mimic",
+                    joint=j.mimic[0],
+                    multiplier=_fmt([j.mimic[1]]),
+                    offset=_fmt([j.mimic[2]]),
                 )
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
@@ -90,7 +101,9 @@ def to_urdf(tree: KinematicTree) -> str:
 # --- parsing ------------------------------------------------------------------------------
 
 
-def _floats(el: ET.Element, attr: str, n: int, where: str, default: str | None = None) -> tuple[float, ...]:
+def _floats(
+    el: ET.Element, attr: str, n: int, where: str, default: str | None = None
+) -> tuple[float, ...]:
     raw = el.get(attr, default)
     if raw is None:
         raise ModelError(f"{where}: <{el.tag}> needs attribute '{attr}' ({n} numbers)")
@@ -115,7 +128,9 @@ def _origin(el: ET.Element, where: str) -> pin.SE3:
 def _geometry(el: ET.Element, where: str, base_dir: Path | None) -> Geometry:
     geo = el.find("geometry")
     if geo is None or len(geo) == 0:
-        raise ModelError(f"{where}: <{el.tag}> needs a <geometry> with box, sphere, cylinder or mesh")
+        raise ModelError(
+            f"{where}: <{el.tag}> needs a <geometry> with box, sphere, cylinder or mesh"
+        )
     shape = geo[0]
     origin = _origin(el, where)
     rgba = (0.6, 0.6, 0.65, 1.0)
@@ -165,9 +180,16 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
             (mass,) = _floats(m_el, "value", 1, where)
             if mass < 0:
                 raise ModelError(f"{where}: negative mass {mass}")
-            v = {k: _floats(i_el, k, 1, where, "0")[0] for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+            v = {
+                k: _floats(i_el, k, 1, where, "0")[0]
+                for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+            }
             inertia = np.array(
-                [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+                [
+                    [v["ixx"], v["ixy"], v["ixz"]],
+                    [v["ixy"], v["iyy"], v["iyz"]],
+                    [v["ixz"], v["iyz"], v["izz"]],
+                ]
             )
             inertial = Inertial(mass, _origin(ine, where), inertia)
         collisions = tuple(_geometry(c, where, base_dir) for c in el.findall("collision"))
@@ -179,7 +201,9 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
         where = f"{source}, joint '{jname}'"
         jtype = el.get("type", "")
         if jtype not in JOINT_TYPES:
-            raise ModelError(f"{where}: unsupported type '{jtype}'; valid: {', '.join(JOINT_TYPES)}")
+            raise ModelError(
+                f"{where}: unsupported type '{jtype}'; valid: {', '.join(JOINT_TYPES)}"
+            )
         parent, child = el.find("parent"), el.find("child")
         if parent is None or child is None or not parent.get("link") or not child.get("link"):
             raise ModelError(f"{where}: needs <parent link=...> and <child link=...>")
@@ -209,7 +233,14 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
                 _floats(mim, "offset", 1, where, "0")[0],
             )
         joints.append(
-            Joint(jname, jtype, parent.get("link", ""), child.get("link", ""), _origin(el, where), **kw)
+            Joint(
+                jname,
+                jtype,
+                parent.get("link", ""),
+                child.get("link", ""),
+                _origin(el, where),
+                **kw,
+            )
         )
     try:
         return KinematicTree(name, tuple(links), tuple(joints))
