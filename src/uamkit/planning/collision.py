@@ -1,0 +1,150 @@
+"""Signed distances between chain links and obstacles (eqs. 9-10) with analytic gradients.
+
+Distances come from coal through Pinocchio's geometry model. A cheap bounding-sphere test
+skips pairs that are surely farther than the cut-off. For a pair at signed distance d with
+witness points p1, p2 and normal n (p2 = p1 + d n), the gradient is
+
+    dd/dq = n^T (J_p2(q) - J_p1(q)),
+
+J_p being the translational Jacobian of the witness point fixed on its body.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
+
+
+def bounding_radius(geom: pin.GeometryObject) -> float:
+    """Radius of a sphere about the geometry's origin that contains it."""
+    g = geom.geometry
+    g.computeLocalAABB()
+    aabb = g.aabb_local
+    corners = np.array([[x, y, z] for x in (aabb.min_[0], aabb.max_[0]) for y in (aabb.min_[1], aabb.max_[1])
+                        for z in (aabb.min_[2], aabb.max_[2])])
+    return float(np.max(np.linalg.norm(corners, axis=1)))
+
+
+@dataclass(frozen=True)
+class PairDistance:
+    """Signed distance of one collision pair at one configuration."""
+
+    pair: int
+    distance: float
+    p1: np.ndarray
+    p2: np.ndarray
+    normal: np.ndarray
+
+
+class CollisionModel:
+    """Collision pairs of a chain, their links and safety distances, and distance queries."""
+
+    def __init__(self, vkc: VirtualKinematicChain, safety_distance: float,
+                 pair_safety: dict[frozenset[str], float] | None = None):
+        self.vkc = vkc
+        self.model = vkc.model
+        self.geom_model = vkc.collision
+        self.geom_data = pin.GeometryData(self.geom_model)
+        gm = self.geom_model
+        self.links = [geometry_link(self.model, g) for g in gm.geometryObjects]
+        self.geom_joint = np.array([g.parentJoint for g in gm.geometryObjects])
+        self.radius = np.array([bounding_radius(g) for g in gm.geometryObjects])
+        pairs = [(p.first, p.second) for p in gm.collisionPairs]
+        self.pair_a = np.array([a for a, _ in pairs], dtype=int)
+        self.pair_b = np.array([b for _, b in pairs], dtype=int)
+        overrides = pair_safety or {}
+        self.safety = np.array([
+            overrides.get(frozenset((self.links[a], self.links[b])), safety_distance) for a, b in pairs
+        ])
+        self.pair_links = [(self.links[a], self.links[b]) for a, b in pairs]
+        for req in self.geom_data.distanceRequests:
+            req.enable_signed_distance = True
+            req.enable_nearest_points = True
+        # broad phase: every geometry has an oriented box (its local AABB) and a bounding sphere;
+        # a pair's lower bound is the distance from the smaller one's sphere to the larger one's box
+        self.moving_idx = [int(k) for k in np.flatnonzero(self.geom_joint != 0)]
+        self._centre_local = np.zeros((gm.ngeoms, 3))
+        self._centre = np.zeros((gm.ngeoms, 3))
+        self._obb_R = np.tile(np.eye(3), (gm.ngeoms, 1, 1))
+        self._obb_h = np.zeros((gm.ngeoms, 3))
+        gd0 = pin.GeometryData(gm)
+        pin.updateGeometryPlacements(self.model, self.model.createData(), gm, gd0, pin.neutral(self.model))
+        for k, g in enumerate(gm.geometryObjects):
+            g.geometry.computeLocalAABB()
+            box = g.geometry.aabb_local
+            self._centre_local[k] = 0.5 * (np.array(box.min_) + np.array(box.max_))
+            self._obb_h[k] = 0.5 * (np.array(box.max_) - np.array(box.min_))
+            M = gd0.oMg[k]
+            self._centre[k] = M.translation + M.rotation @ self._centre_local[k]
+            self._obb_R[k] = M.rotation
+        big_a = self.radius[self.pair_a] >= self.radius[self.pair_b]
+        self._big = np.where(big_a, self.pair_a, self.pair_b)
+        self._small = np.where(big_a, self.pair_b, self.pair_a)
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of checked pairs."""
+        return len(self.pair_a)
+
+    def update(self, data: pin.Data) -> None:
+        """Place the geometries for the kinematics already in ``data``."""
+        pin.updateGeometryPlacements(self.model, data, self.geom_model, self.geom_data)
+
+    def candidates(self, cutoff: np.ndarray | float) -> np.ndarray:
+        """Pairs whose bounding spheres come closer than ``cutoff`` (after :meth:`update`)."""
+        centres, R = self._centre, self._obb_R
+        oMg = self.geom_data.oMg
+        for k in self.moving_idx:
+            M = oMg[k]
+            R[k] = M.rotation
+            centres[k] = M.translation + R[k] @ self._centre_local[k]
+        big, small = self._big, self._small
+        local = np.einsum("kji,kj->ki", R[big], centres[small] - centres[big])
+        outside = np.maximum(np.abs(local) - self._obb_h[big], 0.0)
+        gap = np.sqrt(np.einsum("ki,ki->k", outside, outside)) - self.radius[small]
+        return np.flatnonzero(gap < cutoff)
+
+    def distance(self, pair: int) -> PairDistance:
+        """Exact signed distance of ``pair`` (after :meth:`update`)."""
+        res = pin.computeDistance(self.geom_model, self.geom_data, int(pair))
+        p1 = res.getNearestPoint1()
+        p2 = res.getNearestPoint2()
+        n = res.normal
+        nn = math.sqrt(n @ n)
+        if nn > 1e-12:
+            n = n / nn
+        return PairDistance(int(pair), float(res.min_distance), p1, p2, n)
+
+    def near(self, margin: float) -> list[PairDistance]:
+        """Exact distances of every pair closer than its safety distance + ``margin``."""
+        out = []
+        for k in self.candidates(self.safety + margin):
+            pd = self.distance(k)
+            if pd.distance < self.safety[k] + margin:
+                out.append(pd)
+        return out
+
+    def all_distances(self) -> np.ndarray:
+        """Exact distance of every pair (no culling), for verification."""
+        pin.computeDistances(self.geom_model, self.geom_data)
+        return np.array([r.min_distance for r in self.geom_data.distanceResults])
+
+    def gradient(self, data: pin.Data, pd: PairDistance) -> np.ndarray:
+        """dd/dq (needs joint Jacobians in ``data``: :func:`pinocchio.computeJointJacobians`)."""
+        g = np.zeros(self.model.nv)
+        for geom, point, sign in ((self.pair_a[pd.pair], pd.p1, -1.0), (self.pair_b[pd.pair], pd.p2, 1.0)):
+            jid = int(self.geom_joint[geom])
+            if jid == 0:
+                continue
+            J = pin.getJointJacobian(self.model, data, jid, pin.LOCAL_WORLD_ALIGNED)
+            r = point - data.oMi[jid].translation
+            # v_p = v_o + w x r, so n . v_p = n . J_v + (r x n) . J_w
+            n = pd.normal
+            rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
+            g += sign * (n @ J[:3] + rxn @ J[3:])
+        return g

@@ -1,0 +1,92 @@
+"""Damped least-squares inverse kinematics on a VKC: goals, chain constraint, limits and a
+collision push-out term. Used to seed the trajectory optimizer (and restarts)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uamkit.planning.evaluate import ChainEvaluator
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """An IK solution and how well it meets the goals and the chain."""
+
+    q: np.ndarray
+    goal_error: float  # max |r_i| / tol_i over goal components
+    chain_error: float  # max |h|
+    min_distance_margin: float  # min (d - bound) over near pairs (>= 0: clear)
+    iterations: int
+
+    @property
+    def converged(self) -> bool:
+        """Goals within tolerance and the chain closed."""
+        return self.goal_error <= 1.0 and self.chain_error <= 1e-3
+
+
+def solve_ik(
+    ev: ChainEvaluator,
+    q0: np.ndarray,
+    *,
+    q_rest: np.ndarray | None = None,
+    include_goals: bool = True,
+    max_iterations: int = 150,
+    damping: float = 1e-3,
+    rest_gain: float = 0.05,
+    collision: bool = True,
+) -> IKResult:
+    """Levenberg-Marquardt on [chain; goals / tol; collision hinges], clamped to the limits."""
+    vkc = ev.vkc
+    lo, hi = ev.problem.bounds()
+    lo, hi = lo[: vkc.nq], hi[: vkc.nq]
+    q = np.clip(np.array(q0, dtype=float), lo, hi)
+    rest = q.copy() if q_rest is None else np.asarray(q_rest, dtype=float)
+    tol = ev.problem.goal_tolerance()
+    it = 0
+    for it in range(1, max_iterations + 1):
+        ev.at(q, jacobians=True)
+        h, Jh = ev.chain(True)
+        blocks_r, blocks_J = [h], [Jh]
+        if include_goals and ev.problem.goals:
+            r, Jr = ev.goals(q, True)
+            blocks_r.append(r)
+            blocks_J.append(Jr)
+        if collision:
+            for row in ev.collisions(True, margin=0.01):
+                gap = row.bound + 0.01 - row.distance
+                if gap > 0:
+                    blocks_r.append(np.array([gap]))
+                    blocks_J.append(-row.gradient[None, :])  # type: ignore[index]
+        res = np.concatenate(blocks_r)
+        J = np.vstack(blocks_J)
+        if res.size and np.max(np.abs(res)) < 1e-6:
+            break
+        # free joints only
+        free = hi > lo
+        Jf = J[:, free]
+        A = Jf @ Jf.T + damping * np.eye(len(res))
+        dq = np.zeros(vkc.nq)
+        step = -Jf.T @ np.linalg.solve(A, res) if res.size else np.zeros(int(free.sum()))
+        # null-space pull toward the rest pose
+        pull = rest_gain * (rest - q)[free]
+        if res.size:
+            N = np.eye(int(free.sum())) - Jf.T @ np.linalg.solve(A, Jf)
+            pull = N @ pull
+        dq[free] = step + pull
+        norm = np.max(np.abs(dq))
+        if norm > 0.2:
+            dq *= 0.2 / norm
+        q = np.clip(q + dq, lo, hi)
+        if norm < 1e-7:
+            break
+    ev.at(q, jacobians=False)
+    h, _ = ev.chain(False)
+    goal_err = 0.0
+    if ev.problem.goals:
+        r, _ = ev.goals(q, False)
+        goal_err = float(np.max(np.abs(r) / tol))
+    rows = ev.collisions(False, margin=0.0)
+    margin = min((row.distance - row.bound for row in rows), default=np.inf)
+    return IKResult(q, goal_err, float(np.max(np.abs(h))) if h.size else 0.0, float(margin), it)

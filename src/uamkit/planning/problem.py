@@ -1,0 +1,182 @@
+"""The trajectory-optimization problem on a VKC (Sec. IV-B) as an inspectable object.
+
+Decision variables are the waypoints x_1..x_{T-1} (x_0 is the start state). Terms:
+
+* objective, eq. (4): sum ||W_v (x_{t+1} - x_t)||^2 + sum ||W_a (x_{t+1} - 2 x_t + x_{t-1})||^2,
+  a constant banded quadratic (:meth:`TrajOptProblem.cost_matrices`);
+* chain equality, eq. (5): the chain's constrained frames stay at their world poses;
+* goal, eq. (6): each goal's residual within its tolerance at x_{T-1};
+* joint limits, eq. (7), as bounds; step and second-difference limits, eq. (8), as linear rows;
+* collision, eqs. (9)-(10): signed distance of every checked pair at least the safety
+  distance, at the waypoints and at the midpoints between them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from uamkit.errors import PlanningError
+from uamkit.planning.goals import Goal
+from uamkit.vkc.chain import VirtualKinematicChain
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Settings of the VKC planner (defaults follow the authors' UAM set-up where known)."""
+
+    n_waypoints: int = 30
+    weight_velocity: float = 5.0  # W_v on every joint
+    weight_acceleration: float = 5.0  # W_a on every joint
+    safety_distance_m: float = 0.02  # dist_safe of eqs. (9)-(10), checked densely by the verifier
+    planning_buffer_m: float = 0.005  # extra clearance the optimizer keeps at its samples
+    active_distance_m: float = 0.04  # pairs farther than safety + this are not linearized
+    max_step_m: float = 0.15  # eq. (8): largest change of a prismatic joint between waypoints
+    max_step_rad: float = 0.3  # eq. (8): same for revolute joints
+    max_second_difference_ratio: float = 0.5  # eq. (8): |x_{t+1} - 2x_t + x_{t-1}| <= ratio * max step
+    chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
+    max_iterations: int = 60  # sequential convex iterations per attempt
+    penalty_initial: float = 20.0
+    penalty_factor: float = 10.0
+    penalty_max: float = 1e5
+    trust_initial: float = 0.3
+    trust_min: float = 1e-4
+    trust_max: float = 1.0
+    restarts: int = 3  # further attempts from perturbed IK seeds when one fails verification
+    verify_substeps: int = 8  # verifier samples per waypoint interval
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_waypoints < 3:
+            raise PlanningError(f"n_waypoints must be at least 3, got {self.n_waypoints}")
+        if self.safety_distance_m < 0:
+            raise PlanningError(f"safety_distance_m must be >= 0, got {self.safety_distance_m}")
+
+
+@dataclass(frozen=True, eq=False)
+class TrajOptProblem:
+    """One action's planning problem: chain, start state, goals and options."""
+
+    vkc: VirtualKinematicChain
+    start: np.ndarray
+    goals: tuple[Goal, ...]
+    options: PlannerOptions = field(default_factory=PlannerOptions)
+    fixed_joints: tuple[str, ...] = ()  # held at their start values (e.g. the gripper)
+    pair_safety: dict[frozenset[str], float] = field(default_factory=dict)
+    name: str = "action"
+
+    def __post_init__(self) -> None:
+        start = np.asarray(self.start, dtype=float)
+        if start.shape != (self.vkc.nq,):
+            raise PlanningError(f"start state has shape {start.shape}, the chain has {self.vkc.nq} DoF")
+        lo, hi = self.vkc.lower, self.vkc.upper
+        bad = np.flatnonzero((start < lo - 1e-6) | (start > hi + 1e-6))
+        if bad.size:
+            k = int(bad[0])
+            raise PlanningError(
+                f"start state outside the joint limits: {self.vkc.joint_names[k]} = {start[k]:.4g}, "
+                f"limits [{lo[k]:.4g}, {hi[k]:.4g}]", problem=self)
+        for j in self.fixed_joints:
+            self.vkc.index(j)
+        object.__setattr__(self, "start", np.clip(start, lo, hi))
+
+    @property
+    def T(self) -> int:
+        """Number of waypoints including the start."""
+        return self.options.n_waypoints
+
+    @property
+    def n(self) -> int:
+        """DoF of the chain."""
+        return self.vkc.nq
+
+    @property
+    def n_variables(self) -> int:
+        """Number of decision variables ((T - 1) n)."""
+        return (self.T - 1) * self.n
+
+    def max_step(self) -> np.ndarray:
+        """Per-joint bound on |x_{t+1} - x_t| (eq. 8)."""
+        types = [self.vkc.tree.joint(j).type for j in self.vkc.joint_names]
+        o = self.options
+        return np.array([o.max_step_m if t == "prismatic" else o.max_step_rad for t in types])
+
+    def _difference(self, order: int) -> sp.csr_matrix:
+        """Finite differences over the full trajectory [x_0; ...; x_{T-1}] (rows: per joint)."""
+        T = self.T
+        if order == 1:
+            D = sp.diags([-np.ones(T - 1), np.ones(T - 1)], [0, 1], shape=(T - 1, T))
+        else:
+            D = sp.diags([np.ones(T - 2), -2 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T))
+        return sp.kron(D, sp.identity(self.n), format="csr")
+
+    def cost_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, float]:
+        """(P, q, c) with f(X) = 0.5 X^T P X + q^T X + c for eq. (4); X excludes x_0."""
+        wv = np.full(self.n, self.options.weight_velocity)
+        wa = np.full(self.n, self.options.weight_acceleration)
+        Dv = sp.diags(np.tile(wv, self.T - 1)) @ self._difference(1)
+        Da = sp.diags(np.tile(wa, self.T - 2)) @ self._difference(2)
+        D = sp.vstack([Dv, Da]).tocsc()
+        D0, D1 = D[:, : self.n], D[:, self.n :]
+        r0 = D0 @ self.start
+        P = (2.0 * (D1.T @ D1)).tocsc()
+        q = 2.0 * (D1.T @ r0)
+        return P, np.asarray(q).ravel(), float(r0 @ r0)
+
+    def cost(self, X_full: np.ndarray) -> float:
+        """Eq. (4) for a full trajectory (T x n)."""
+        w = self.options
+        dv = np.diff(X_full, axis=0)
+        da = X_full[2:] - 2 * X_full[1:-1] + X_full[:-2]
+        return float(w.weight_velocity**2 * np.sum(dv**2) + w.weight_acceleration**2 * np.sum(da**2))
+
+    def linear_constraints(self) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+        """(A, l, u) of eq. (8) on X (x_0 moved into the bounds)."""
+        step = self.max_step()
+        acc = step * self.options.max_second_difference_ratio
+        rows, lows, ups = [], [], []
+        for order, bound in ((1, step), (2, acc)):
+            D = self._difference(order)
+            D0, D1 = D[:, : self.n], D[:, self.n :]
+            c = D0 @ self.start
+            b = np.tile(bound, D.shape[0] // self.n)
+            rows.append(D1)
+            lows.append(-b - c)
+            ups.append(b - c)
+        return sp.vstack(rows).tocsr(), np.concatenate(lows), np.concatenate(ups)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. (7) per variable, with fixed joints pinned to their start values."""
+        lo, hi = self.vkc.lower.copy(), self.vkc.upper.copy()
+        for j in self.fixed_joints:
+            k = self.vkc.index(j)
+            lo[k] = hi[k] = self.start[k]
+        return np.tile(lo, self.T - 1), np.tile(hi, self.T - 1)
+
+    def goal_tolerance(self) -> np.ndarray:
+        """All goals' component tolerances, stacked."""
+        if not self.goals:
+            return np.zeros(0)
+        return np.concatenate([g.tolerance() for g in self.goals])
+
+    def xi_goal(self) -> float:
+        """xi_goal of eq. (6) implied by the component tolerances."""
+        return float(np.sum(self.goal_tolerance() ** 2))
+
+    def describe(self) -> dict[str, object]:
+        """Sizes of the problem's parts (for logs and tests)."""
+        A, _, _ = self.linear_constraints()
+        return {
+            "dof": self.n,
+            "waypoints": self.T,
+            "variables": self.n_variables,
+            "linear_rows": A.shape[0],
+            "chain_constraints": len(self.vkc.chain_constraints),
+            "goals": [g.name for g in self.goals],
+            "collision_pairs": len(self.vkc.collision.collisionPairs),
+            "safety_distance_m": self.options.safety_distance_m,
+            "xi_goal": self.xi_goal() if self.goals else math.nan,
+        }

@@ -1,0 +1,75 @@
+"""Results of planning and verification."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed check: what, where (waypoint index; fractions lie between waypoints), how much."""
+
+    kind: str  # "collision" | "limit" | "chain" | "goal" | "step"
+    waypoint: float
+    where: str  # link pair, joint or goal name
+    value: float
+    bound: float
+
+    def describe(self) -> str:
+        """One line for error messages."""
+        return (f"{self.kind} at waypoint {self.waypoint:.3g} ({self.where}): "
+                f"{self.value:.4g} vs bound {self.bound:.4g}")
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """The independent verifier's verdict on a trajectory."""
+
+    ok: bool
+    min_clearance_m: float
+    min_clearance_pair: str
+    max_chain_error: float
+    max_goal_ratio: float  # max |r_i| / tol_i at the final waypoint
+    samples: int
+    violations: tuple[Violation, ...] = ()
+
+    def summary(self) -> str:
+        """The first violations, or a success line."""
+        if self.ok:
+            return f"verified: min clearance {self.min_clearance_m * 1000:.1f} mm over {self.samples} samples"
+        return "; ".join(v.describe() for v in self.violations[:3])
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A solved (and verified) action: waypoints, statistics and the verifier's report."""
+
+    name: str
+    success: bool
+    status: str
+    joint_names: tuple[str, ...]
+    trajectory: np.ndarray  # (T, n)
+    iterations: int
+    cost: float
+    max_violation: float
+    min_clearance_m: float
+    solve_time_s: float
+    attempts: int
+    verification: VerificationReport
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready statistics (without the waypoints)."""
+        return {
+            "name": self.name,
+            "success": self.success,
+            "status": self.status,
+            "iterations": self.iterations,
+            "cost": self.cost,
+            "max_constraint_violation": self.max_violation,
+            "min_clearance_m": self.min_clearance_m,
+            "planning_time_s": self.solve_time_s,
+            "attempts": self.attempts,
+        }

@@ -1,0 +1,319 @@
+"""A TrajOpt-style sequential convex solver for :class:`TrajOptProblem` (Schulman et al.).
+
+Each iteration linearizes the chain (eq. 5), goal (eq. 6) and collision (eqs. 9-10) terms at
+the current trajectory and solves a sparse QP with PIQP (a sparse proximal interior-point solver):
+
+    min  f(X) + mu * sum(s)            f: eq. (4), exact (quadratic)
+    s.t. |h_lin(X)| <= tol + s          chain and goal rows, l1 penalties
+         d_lin(X) + s >= d_safe + buf   collision rows at waypoints and midpoints
+         eq. (8) rows, eq. (7) bounds intersected with a box trust region, s >= 0.
+
+A step is accepted when the true merit f + mu * violation improves by a fair share of the
+model's prediction; the trust region grows or shrinks accordingly, and mu grows while
+constraints stay violated. Seeds: linear interpolation to an IK solution of the goals,
+projected on the chain manifold; restarts perturb the IK start with a seeded generator.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import piqp
+import scipy.sparse as sp
+
+from uamkit.errors import PlanningError
+from uamkit.planning.evaluate import ChainEvaluator
+from uamkit.planning.ik import solve_ik
+from uamkit.planning.problem import TrajOptProblem
+from uamkit.planning.result import PlanResult, VerificationReport
+from uamkit.planning.verify import verify_trajectory
+
+
+@dataclass
+class _Linearization:
+    rows: list[np.ndarray]  # sparse row blocks over [X, s] are assembled from these
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+    n_slack: int
+
+
+class SequentialConvexSolver:
+    """Solve one problem; see the module docstring."""
+
+    def __init__(self, problem: TrajOptProblem):
+        self.p = problem
+        self.ev = ChainEvaluator(problem)
+        self.P, self.q, self.c = problem.cost_matrices()
+        self.A_lin, self.l_lin, self.u_lin = problem.linear_constraints()
+        self.lo, self.hi = problem.bounds()
+        self.n = problem.n
+        self.T = problem.T
+        self.nx = problem.n_variables
+        self.goal_tol = problem.goal_tolerance()
+        self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
+
+    # --- helpers ------------------------------------------------------------------------
+    def full(self, X: np.ndarray) -> np.ndarray:
+        """[x_0; X] as a (T, n) array."""
+        return np.vstack([self.p.start, X.reshape(self.T - 1, self.n)])
+
+    def violation(self, Xf: np.ndarray) -> float:
+        """Total violation of the nonlinear constraints (waypoints and midpoints)."""
+        ev = self.ev
+        v = 0.0
+        for t in range(1, self.T):
+            v += ev.violation(Xf[t], final=t == self.T - 1)
+            v += ev.collision_violation(0.5 * (Xf[t - 1] + Xf[t]))
+        return v
+
+    def merit(self, Xf: np.ndarray, mu: float) -> tuple[float, float]:
+        """(f + mu * violation, violation)."""
+        t0 = time.perf_counter()
+        viol = self.violation(Xf)
+        self.stats["merit_s"] += time.perf_counter() - t0
+        return self.p.cost(Xf) + mu * viol, viol
+
+    def _col(self, t: int) -> slice:
+        return slice((t - 1) * self.n, t * self.n)
+
+    def linearize(self, Xf: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray, int]:
+        """Rows of the nonlinear terms over [X, s]: (A, l, u, number of slacks)."""
+        t0 = time.perf_counter()
+        ev, n, nx = self.ev, self.n, self.nx
+        ri, ci, vals = [], [], []
+        lows, ups = [], []
+        n_rows = 0
+        n_slack = 0
+        tol_chain = self.p.options.chain_tolerance
+
+        def add_row(t_cols: list[tuple[int, np.ndarray]], lo: float, hi: float, slack_sign: float) -> None:
+            nonlocal n_rows
+            for t, g in t_cols:
+                if t == 0:
+                    continue
+                nz = np.flatnonzero(g)
+                ri.extend([n_rows] * len(nz))
+                ci.extend((t - 1) * n + nz)
+                vals.extend(g[nz])
+            ri.append(n_rows)
+            ci.append(nx + n_slack)
+            vals.append(slack_sign)
+            lows.append(lo)
+            ups.append(hi)
+            n_rows += 1
+
+        def shift(t_cols: list[tuple[int, np.ndarray]]) -> float:
+            return float(sum(g @ Xf[t] for t, g in t_cols if t > 0))
+
+        def equality(value: float, grad_cols: list[tuple[int, np.ndarray]], tol: float) -> None:
+            nonlocal n_slack
+            # value + g (x - x0) in [-tol - s, tol + s]
+            c = value - shift(grad_cols)
+            add_row(grad_cols, -tol - c, np.inf, +1.0)
+            add_row(grad_cols, -np.inf, tol - c, -1.0)
+            n_slack += 1
+
+        def inequality(value: float, bound: float, grad_cols: list[tuple[int, np.ndarray]]) -> None:
+            nonlocal n_slack
+            c = value - shift(grad_cols)
+            add_row(grad_cols, bound - c, np.inf, +1.0)
+            n_slack += 1
+
+        for t in range(1, self.T):
+            ev.at(Xf[t], jacobians=True)
+            h, Jh = ev.chain(True)
+            for i in range(len(h)):
+                equality(float(h[i]), [(t, Jh[i])], tol_chain)  # type: ignore[index]
+            if t == self.T - 1 and self.p.goals:
+                r, Jr = ev.goals(Xf[t], True)
+                for i in range(len(r)):
+                    equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))  # type: ignore[index]
+            for row in ev.collisions(True):
+                inequality(row.distance, row.bound, [(t, row.gradient)])  # type: ignore[list-item]
+            # midpoint between t-1 and t
+            xm = 0.5 * (Xf[t - 1] + Xf[t])
+            ev.at(xm, jacobians=True)
+            for row in ev.collisions(True):
+                g = 0.5 * row.gradient  # type: ignore[operator]
+                inequality(row.distance, row.bound, [(t - 1, g), (t, g)])
+        A = sp.csc_matrix((vals, (ri, ci)), shape=(n_rows, nx + n_slack))
+        self.stats["linearize_s"] += time.perf_counter() - t0
+        return A, np.array(lows), np.array(ups), n_slack
+
+    def qp(self, Xf: np.ndarray, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], mu: float,
+           trust: float) -> np.ndarray | None:
+        """Solve the convex sub-problem; the new X (flat) or None if OSQP failed."""
+        t0 = time.perf_counter()
+        A_nl, l_nl, u_nl, ns = lin
+        nx = self.nx
+        X0 = Xf[1:].ravel()
+        P = sp.block_diag([self.P, sp.csc_matrix((ns, ns))], format="csc")
+        c = np.concatenate([self.q, np.full(ns, mu)])
+        lo = np.maximum(self.lo, X0 - trust)
+        hi = np.minimum(self.hi, X0 + trust)
+        lo = np.minimum(lo, hi)
+        G = sp.vstack([sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl], format="csc")
+        g_lo = np.concatenate([self.l_lin, l_nl])
+        g_hi = np.concatenate([self.u_lin, u_nl])
+        x_lo = np.concatenate([lo, np.zeros(ns)])
+        x_hi = np.concatenate([hi, np.full(ns, np.inf)])
+        solver = piqp.SparseSolver()
+        solver.settings.verbose = False
+        solver.settings.eps_abs = 1e-7
+        solver.settings.eps_rel = 1e-7
+        solver.settings.max_iter = 200
+        solver.setup(P, c, None, None, G, g_lo, g_hi, x_lo, x_hi)
+        status = solver.solve()
+        self.stats["qp_s"] += time.perf_counter() - t0
+        self.stats["qp_calls"] = self.stats.get("qp_calls", 0) + 1
+        if status not in (piqp.PIQP_SOLVED, piqp.PIQP_MAX_ITER_REACHED):
+            return None
+        return np.asarray(solver.result.x[:nx])
+
+    # --- the loop -----------------------------------------------------------------------
+    def optimize(self, seed: np.ndarray) -> tuple[np.ndarray, int, float]:
+        """Run the SCP from ``seed`` (T, n); returns (trajectory, iterations, violation)."""
+        o = self.p.options
+        Xf = np.array(seed, dtype=float)
+        Xf[0] = self.p.start
+        mu, trust = o.penalty_initial, o.trust_initial
+        merit, viol = self.merit(Xf, mu)
+        it = 0
+        while it < o.max_iterations:
+            lin = self.linearize(Xf)
+            improved = False
+            while trust >= o.trust_min and it < o.max_iterations:
+                it += 1
+                Xn = self.qp(Xf, lin, mu, trust)
+                if Xn is None:
+                    trust *= 0.5
+                    continue
+                Xn_full = self.full(Xn)
+                # model merit: exact cost + mu * linearized violation ~ estimate by slack-free eval
+                new_merit, new_viol = self.merit(Xn_full, mu)
+                model_cost = self.p.cost(Xn_full)
+                predicted = merit - (model_cost + mu * self._model_violation(lin, Xn, mu))
+                actual = merit - new_merit
+                if predicted <= 1e-9 * max(1.0, abs(merit)):
+                    break  # no predicted progress: converged at this penalty
+                if actual / predicted > 0.1:
+                    Xf, merit, viol = Xn_full, new_merit, new_viol
+                    trust = min(trust * 1.5, o.trust_max)
+                    improved = True
+                    break
+                trust *= 0.5
+            if viol <= 1e-6:
+                if not improved or trust < o.trust_min:
+                    break
+                continue
+            if not improved or trust < o.trust_min:
+                if mu >= o.penalty_max:
+                    break
+                mu *= o.penalty_factor
+                trust = max(trust, 10 * o.trust_min, o.trust_initial * 0.5)
+                merit, viol = self.merit(Xf, mu)
+        return Xf, it, viol
+
+    def _model_violation(self, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], Xn: np.ndarray, mu: float) -> float:
+        A, l, u, ns = lin
+        if A.shape[0] == 0:
+            return 0.0
+        Ax = A[:, : self.nx] @ Xn
+        # slack needed per row, then per slack the max over its rows
+        S = A[:, self.nx :].tocoo()
+        need = np.zeros(ns)
+        sign = np.zeros(A.shape[0])
+        sidx = np.zeros(A.shape[0], dtype=int)
+        sign[S.row] = S.data
+        sidx[S.row] = S.col
+        lower_gap = np.where(np.isfinite(l), l - Ax, -np.inf)  # s * sign >= l - Ax  (sign +1 rows)
+        upper_gap = np.where(np.isfinite(u), Ax - u, -np.inf)  # -s <= u - Ax (sign -1 rows)
+        gap = np.where(sign > 0, lower_gap, upper_gap)
+        np.maximum.at(need, sidx, np.maximum(gap, 0.0))
+        return float(need.sum())
+
+
+def _interpolate(start: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, T)[:, None]
+    return (1 - s) * start + s * goal
+
+
+def _project_on_chain(solver: SequentialConvexSolver, X: np.ndarray) -> np.ndarray:
+    """Close the chain at every waypoint with a few minimum-norm Gauss-Newton steps."""
+    ev = solver.ev
+    if not ev.n_chain:
+        return X
+    lo, hi = solver.lo[: solver.n], solver.hi[: solver.n]
+    out = X.copy()
+    for t in range(1, len(X)):
+        q = out[t].copy()
+        for _ in range(10):
+            ev.at(q, jacobians=True)
+            h, J = ev.chain(True)
+            if np.max(np.abs(h)) < 1e-6:
+                break
+            q = np.clip(q - np.linalg.pinv(J) @ h, lo, hi)  # type: ignore[arg-type]
+        out[t] = q
+    return out
+
+
+def plan(problem: TrajOptProblem) -> PlanResult:
+    """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies."""
+    t_start = time.perf_counter()
+    o = problem.options
+    solver = SequentialConvexSolver(problem)
+    rng = np.random.default_rng(o.seed)
+    lo, hi = solver.lo[: problem.n], solver.hi[: problem.n]
+    best: tuple[float, np.ndarray, int, float, VerificationReport] | None = None
+    total_it = 0
+    attempts = 0
+    for attempt in range(1 + o.restarts):
+        attempts += 1
+        t0 = time.perf_counter()
+        q0 = problem.start.copy()
+        if attempt > 0:
+            span = np.minimum(hi - lo, 1.0)
+            q0 = np.clip(q0 + rng.uniform(-0.5, 0.5, problem.n) * span * min(1.0, 0.3 * attempt), lo, hi)
+        ik = solve_ik(solver.ev, q0, q_rest=problem.start) if problem.goals else None
+        solver.stats["ik_s"] += time.perf_counter() - t0
+        q_goal = ik.q if ik is not None else problem.start
+        seed = _project_on_chain(solver, _interpolate(problem.start, q_goal, problem.T))
+        X, it, viol = solver.optimize(seed)
+        total_it += it
+        report = verify_trajectory(problem.vkc, X, problem.goals, o.safety_distance_m,
+                                   pair_safety=problem.pair_safety, substeps=o.verify_substeps,
+                                   max_step=problem.max_step())
+        score = len(report.violations) + viol
+        if best is None or score < best[0]:
+            best = (score, X, it, viol, report)
+        if report.ok:
+            break
+    assert best is not None
+    _, X, it, viol, report = best
+    elapsed = time.perf_counter() - t_start
+    result = PlanResult(
+        name=problem.name,
+        success=report.ok,
+        status="success" if report.ok else "failed",
+        joint_names=problem.vkc.joint_names,
+        trajectory=X,
+        iterations=total_it,
+        cost=problem.cost(X),
+        max_violation=float(viol),
+        min_clearance_m=report.min_clearance_m,
+        solve_time_s=elapsed,
+        attempts=attempts,
+        verification=report,
+        timings=dict(solver.stats),
+    )
+    if not report.ok:
+        raise PlanningError(
+            f"planning '{problem.name}' failed after {attempts} attempt(s), {total_it} iterations: "
+            + report.summary(),
+            problem=problem,
+            result=result,
+        )
+    return result

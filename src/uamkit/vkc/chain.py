@@ -1,0 +1,392 @@
+"""Virtual kinematic chains (Sec. IV-A): virtual base + robot + virtual joint + inverted object.
+
+A :class:`VirtualKinematicChain` is one serial chain from the world through the six virtual
+base joints (x, y, z prismatic; roll, pitch, yaw revolute, so R_WB = R_x R_y R_z), the platform
+(gimbals locked: the planning model of the paper has 6 + 4 DoF), the gripper, a fixed virtual
+joint at the grasp frame, and, while an articulated object is held, that object's tree inverted
+at its grasp link so that its original root ends at the tip. A free object being carried hangs
+from the gripper instead. Static obstacles and the fixed parts of objects are fixed links of
+the world. The chain is written as URDF + SRDF (``to_urdf``/``to_srdf``) so that other planners
+load exactly the same problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.errors import ModelError, unknown_name
+from uamkit.models.platform import BASE_LINK, NEVER_COLLIDE, TCP_FRAME, PlatformModel
+from uamkit.models.tree import Geometry, Joint, KinematicTree, Link
+from uamkit.models.urdf import to_urdf
+from uamkit.vkc.invert import invert_tree
+
+WORLD = "world"
+VIRTUAL_BASE_JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw")
+GRIPPER_GROUP = ("arm_link_3", "gripper_finger_left", "gripper_finger_right")
+VIRTUAL_JOINT = "virtual_joint"
+SEP = "__"
+
+
+def object_link(obj: str, link: str) -> str:
+    """Name of an object's link inside a chain (``<object>__<link>``)."""
+    return f"{obj}{SEP}{link}"
+
+
+@dataclass(frozen=True)
+class VirtualBaseLimits:
+    """Limits of the virtual base joints (m and rad), in the order x, y, z, roll, pitch, yaw."""
+
+    lower: tuple[float, ...] = (-10.0, -10.0, -10.0, -math.pi, -math.pi, -math.pi)
+    upper: tuple[float, ...] = (10.0, 10.0, 10.0, math.pi, math.pi, math.pi)
+    velocity: tuple[float, ...] = (2.0, 2.0, 2.0, 3.0, 3.0, 3.0)
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in zip(VIRTUAL_BASE_JOINTS, self.lower, self.upper, strict=True):
+            if not lo < hi:
+                raise ModelError(f"virtual base joint '{name}': lower {lo} must be below upper {hi}")
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A static shape in the world."""
+
+    name: str
+    geometry: Geometry
+    X_W: pin.SE3 = field(default_factory=pin.SE3.Identity)
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """An object model placed in the world with its joint values (rad / m)."""
+
+    name: str
+    tree: KinematicTree
+    X_W_root: pin.SE3
+    q: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        known = {j.name for j in self.tree.moving_joints}
+        for k in self.q:
+            if k not in known:
+                raise ModelError(unknown_name("joint", k, self.name, sorted(known)))
+
+    def link_poses(self) -> dict[str, pin.SE3]:
+        """World pose of every link at the current joint values."""
+        return self.tree.link_poses(self.q, self.X_W_root)
+
+    def static_obstacles(self, skip: Sequence[str] = ()) -> list[Obstacle]:
+        """Every collision shape of the object, as world-fixed obstacles (links in ``skip`` left out)."""
+        poses = self.link_poses()
+        out = []
+        for link in self.tree.links:
+            if link.name in skip:
+                continue
+            for k, g in enumerate(link.collisions):
+                out.append(Obstacle(f"{object_link(self.name, link.name)}_{k}", g, poses[link.name]))
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """An articulated object held at ``link`` (its grasp frame) through the virtual joint."""
+
+    obj: SceneObject
+    link: str
+    X_tcp_link: pin.SE3 = field(default_factory=pin.SE3.Identity)
+
+
+@dataclass(frozen=True, eq=False)
+class Held:
+    """A free object carried by the gripper: rigid, at X_tcp_root."""
+
+    obj: SceneObject
+    X_tcp_root: pin.SE3
+
+
+def lock_joints(tree: KinematicTree, values: dict[str, float], names: Sequence[str] | None = None) -> KinematicTree:
+    """Turn joints (default: all moving ones) into fixed joints at their current values."""
+    targets = set(names) if names is not None else {j.name for j in tree.joints if j.is_moving}
+    joints = tuple(
+        dataclasses.replace(j, type="fixed", origin=j.transform(values.get(j.name, 0.0)), mimic=None)
+        if j.name in targets
+        else j
+        for j in tree.joints
+    )
+    return KinematicTree(tree.name, tree.links, joints)
+
+
+def _virtual_base(limits: VirtualBaseLimits) -> tuple[list[Link], list[Joint]]:
+    axes = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    links = [Link(WORLD)] + [Link(f"virtual_{n}") for n in VIRTUAL_BASE_JOINTS[:-1]]
+    joints = []
+    for k, name in enumerate(VIRTUAL_BASE_JOINTS):
+        parent = links[k].name
+        child = links[k + 1].name if k + 1 < len(links) else BASE_LINK
+        jtype = "prismatic" if k < 3 else "revolute"
+        joints.append(
+            Joint(name, jtype, parent, child, axis=axes[k], lower=limits.lower[k], upper=limits.upper[k],  # type: ignore[arg-type]
+                  velocity=limits.velocity[k], effort=100.0)
+        )
+    return links, joints
+
+
+@dataclass(frozen=True, eq=False)
+class VirtualKinematicChain:
+    """One VKC: its tree, Pinocchio model and collision model, and what the planner needs."""
+
+    name: str
+    tree: KinematicTree
+    model: pin.Model
+    collision: pin.GeometryModel
+    joint_names: tuple[str, ...]
+    tip_link: str
+    chain_constraints: tuple[tuple[int, pin.SE3], ...]  # (frame id, X_W target): eq. (5)
+    object_frames: dict[str, int]  # "<object>__<link>" -> frame id of its true (original) frame
+    disabled_pairs: frozenset[frozenset[str]]  # link pairs never checked for collision
+    grasp: Grasp | None = None
+    held: Held | None = None
+    static_objects: tuple[str, ...] = ()
+
+    @property
+    def nq(self) -> int:
+        """Number of state entries (DoF) of the chain."""
+        return self.model.nq
+
+    def index(self, joint: str) -> int:
+        """Position of ``joint`` in the state vector."""
+        if joint not in self.joint_names:
+            raise ModelError(unknown_name("joint", joint, self.name, self.joint_names))
+        return self.joint_names.index(joint)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits (eq. 7)."""
+        return np.array(self.model.lowerPositionLimit)
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits (eq. 7)."""
+        return np.array(self.model.upperPositionLimit)
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Joint speed limits (m/s, rad/s) from the models."""
+        return np.array(self.model.velocityLimit)
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame id of a link or object frame."""
+        if name in self.object_frames:
+            return self.object_frames[name]
+        if not self.model.existFrame(name):
+            names = sorted({f.name for f in self.model.frames})
+            raise ModelError(unknown_name("frame", name, self.name, names))
+        return self.model.getFrameId(name)
+
+    def state(self, values: dict[str, float], default: np.ndarray | None = None) -> np.ndarray:
+        """A state vector from named values (others from ``default`` or 0)."""
+        q = np.zeros(self.nq) if default is None else np.array(default, dtype=float)
+        for k, v in values.items():
+            q[self.index(k)] = v
+        return q
+
+    def frame_pose(self, q: np.ndarray, name: str, data: pin.Data | None = None) -> pin.SE3:
+        """World pose of frame ``name`` at state ``q``."""
+        d = data or self.model.createData()
+        fid = self.frame_id(name)
+        pin.forwardKinematics(self.model, d, q)
+        return pin.updateFramePlacement(self.model, d, fid)
+
+    # --- export ----------------------------------------------------------------------
+    def to_urdf(self) -> str:
+        """The chain, with its obstacles as fixed links of the world, as URDF."""
+        return to_urdf(self.tree)
+
+    def to_srdf(self) -> str:
+        """SRDF: the planning group (world -> tip), virtual base and arm groups, disabled pairs."""
+        robot = ET.Element("robot", name=self.tree.name)
+        g = ET.SubElement(robot, "group", name="vkc")
+        ET.SubElement(g, "chain", base_link=WORLD, tip_link=self.tip_link)
+        g = ET.SubElement(robot, "group", name="virtual_base")
+        for n in VIRTUAL_BASE_JOINTS:
+            ET.SubElement(g, "joint", name=n)
+        g = ET.SubElement(robot, "group", name="manipulator")
+        ET.SubElement(g, "chain", base_link=BASE_LINK, tip_link=TCP_FRAME)
+        for pair in sorted(tuple(sorted(p)) for p in self.disabled_pairs):
+            ET.SubElement(robot, "disable_collisions", link1=pair[0], link2=pair[1], reason="Never")
+        ET.indent(robot)
+        return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+def _rigid_bodies(tree: KinematicTree) -> dict[str, str]:
+    """Each link's rigid-body representative: the nearest ancestor reached through moving joints."""
+    rep: dict[str, str] = {}
+    for link in tree.link_names:
+        cur = link
+        j = tree.parent_joint(cur)
+        while j is not None and not j.is_moving:
+            cur = j.parent
+            j = tree.parent_joint(cur)
+        rep[link] = cur
+    return rep
+
+
+def _disabled_pairs(tree: KinematicTree, static: set[str], groups: dict[str, str],
+                    extra: Sequence[tuple[str, str]]) -> frozenset[frozenset[str]]:
+    """Link pairs never checked: same rigid body, adjacent through a joint, both static, same object."""
+    rep = _rigid_bodies(tree)
+    colliding = [l.name for l in tree.links if l.collisions]
+    adjacent = {frozenset((rep[j.parent], rep[j.child])) for j in tree.joints if j.is_moving}
+    out: set[frozenset[str]] = {frozenset(p) for p in extra}
+    for i, a in enumerate(colliding):
+        for b in colliding[i + 1 :]:
+            if (
+                rep[a] == rep[b]
+                or frozenset((rep[a], rep[b])) in adjacent
+                or (a in static and b in static)
+                or (groups.get(a) is not None and groups.get(a) == groups.get(b))
+            ):
+                out.add(frozenset((a, b)))
+    return frozenset(out)
+
+
+def build_vkc(
+    platform: PlatformModel,
+    *,
+    grasp: Grasp | None = None,
+    held: Held | None = None,
+    objects: Sequence[SceneObject] = (),
+    obstacles: Sequence[Obstacle] = (),
+    base_limits: VirtualBaseLimits | None = None,
+    touch: Sequence[tuple[str, str]] = (),
+    name: str = "vkc",
+) -> VirtualKinematicChain:
+    """Build the VKC for one action: ``grasp`` (articulated, inverted) or ``held`` (free object)
+    or neither; other ``objects`` and ``obstacles`` are static. ``touch`` lists (object, link)
+    whose rigid body the gripper may touch (the handle or object about to be grasped)."""
+    if grasp is not None and held is not None:
+        raise ModelError("a chain can hold one thing: an articulated object (grasp) or a free object (held)")
+    limits = base_limits or VirtualBaseLimits()
+    gimbals = [j.name for j in platform.tree.joints if j.name.endswith(("_tilt", "_twist"))]
+    robot = lock_joints(platform.tree, {}, gimbals)
+    links, joints = _virtual_base(limits)
+    tree = KinematicTree(name, tuple(links) + robot.links, tuple(joints) + robot.joints)
+    groups: dict[str, str] = {}
+    static: set[str] = set()
+    extra_disabled: list[tuple[str, str]] = list(NEVER_COLLIDE)
+    chain_targets: list[tuple[str, pin.SE3]] = []
+    object_offsets: dict[str, tuple[str, pin.SE3]] = {}
+    tip = TCP_FRAME
+    static_objects = list(objects)
+
+    skip_grasped: list[str] = []
+    if grasp is not None:
+        obj = grasp.obj
+        ptree = obj.tree.prefixed(obj.name + SEP)
+        glink = object_link(obj.name, grasp.link)
+        ptree.link(glink)
+        path = ptree.path_from_root(glink)
+        moving_path = [j for j in path if j.is_moving]
+        if not moving_path:
+            raise ModelError(
+                f"cannot articulate '{obj.name}' at '{grasp.link}': no moving joint between its root "
+                f"'{obj.tree.root}' and that link"
+            )
+        prefixed_q = {object_link(obj.name, k): v for k, v in obj.q.items()}
+        on_path = {j.name for j in moving_path}
+        off_path = [j.name for j in ptree.joints if j.is_moving and j.name not in on_path]
+        ptree = lock_joints(ptree, prefixed_q, off_path)
+        inv = invert_tree(ptree, glink)
+        # the part that moves: below the first moving joint; its parent link B ends the chain
+        base_side = moving_path[0].parent
+        moving = set(ptree.subtree_links(moving_path[0].child))
+        keep = moving | {base_side}
+        sub = KinematicTree(
+            inv.tree.name,
+            tuple(Link(l.name) if l.name == base_side else l for l in inv.tree.links if l.name in keep),
+            tuple(j for j in inv.tree.joints if j.parent in keep and j.child in keep),
+        )
+        tree = tree.attached(sub, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, glink, grasp.X_tcp_link))
+        rigid = _rigid_bodies(sub)
+        for l in sub.link_names:
+            groups[l] = obj.name
+            object_offsets[l] = (l, inv.original_frame(l))
+            if rigid[l] == rigid[glink]:  # the grasped body may touch the gripper
+                extra_disabled += [(g, l) for g in GRIPPER_GROUP]
+        chain_targets.append((base_side, ptree.link_poses(prefixed_q, obj.X_W_root)[base_side]))
+        tip = base_side
+        static_objects.append(obj)
+        skip_grasped = [l.removeprefix(obj.name + SEP) for l in moving]
+    if held is not None:
+        hobj = held.obj
+        htree = lock_joints(hobj.tree.prefixed(hobj.name + SEP), {object_link(hobj.name, k): v for k, v in hobj.q.items()})
+        tree = tree.attached(htree, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, htree.root, held.X_tcp_root))
+        for l in htree.link_names:
+            groups[l] = hobj.name
+            object_offsets[l] = (l, pin.SE3.Identity())
+            extra_disabled += [(g, l) for g in GRIPPER_GROUP]
+        tip = htree.root
+
+    # static world: other objects (the grasped one without its moving part) and obstacles
+    world_obstacles = list(obstacles)
+    for o in static_objects:
+        skip = skip_grasped if grasp is not None and o is grasp.obj else []
+        for ob in o.static_obstacles(skip):
+            world_obstacles.append(ob)
+            groups[ob.name] = o.name
+    for obj_name, link in touch:
+        matches = [o for o in static_objects if o.name == obj_name]
+        if not matches:
+            raise ModelError(unknown_name("object", obj_name, name, [o.name for o in static_objects]))
+        otree = matches[0].tree
+        otree.link(link)
+        rigid = _rigid_bodies(otree)
+        for l in otree.links:
+            if rigid[l.name] == rigid[link]:
+                for k in range(len(l.collisions)):
+                    extra_disabled += [(g, f"{object_link(obj_name, l.name)}_{k}") for g in GRIPPER_GROUP]
+    extra_links, extra_joints = [], []
+    for ob in world_obstacles:
+        if ob.name in tree.link_names:
+            raise ModelError(f"obstacle name '{ob.name}' clashes with a link of the chain")
+        extra_links.append(Link(ob.name, collisions=(ob.geometry,), visuals=(ob.geometry,)))
+        extra_joints.append(Joint(f"{ob.name}_fixed", "fixed", WORLD, ob.name, ob.X_W))
+        static.add(ob.name)
+    tree = KinematicTree(name, tree.links + tuple(extra_links), tree.joints + tuple(extra_joints))
+
+    urdf = to_urdf(tree)
+    model = pin.buildModelFromXML(urdf, mimic=True)
+    collision = pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION)
+    object_frames: dict[str, int] = {}
+    for l, (link, X_off) in object_offsets.items():
+        parent = model.getFrameId(link)
+        f = model.frames[parent]
+        fid = model.addFrame(pin.Frame(l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME))
+        object_frames[l] = fid
+    chain = tuple((object_frames[l], X) for l, X in chain_targets)
+    disabled = _disabled_pairs(tree, static, groups, extra_disabled)
+    _add_collision_pairs(model, collision, disabled)
+    joint_names = tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0)
+    return VirtualKinematicChain(
+        name, tree, model, collision, joint_names, tip, chain, object_frames, disabled, grasp, held,
+        tuple(o.name for o in static_objects),
+    )
+
+
+def geometry_link(model: pin.Model, geom: pin.GeometryObject) -> str:
+    """The link (URDF name) a geometry object belongs to."""
+    return model.frames[geom.parentFrame].name
+
+
+def _add_collision_pairs(model: pin.Model, collision: pin.GeometryModel, disabled: frozenset[frozenset[str]]) -> None:
+    links = [geometry_link(model, g) for g in collision.geometryObjects]
+    for a in range(collision.ngeoms):
+        for b in range(a + 1, collision.ngeoms):
+            if links[a] != links[b] and frozenset((links[a], links[b])) not in disabled:
+                collision.addCollisionPair(pin.CollisionPair(a, b))
