@@ -77,3 +77,15 @@ def inertia_about_origin(mass: float, com: np.ndarray, inertia_com: np.ndarray) 
     """Parallel-axis theorem: inertia about the frame origin of a body with CoM ``com``."""
     c = np.asarray(com, dtype=float)
     return np.asarray(inertia_com) + mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+
+
+def matrix_to_xyz_intrinsic(R: np.ndarray) -> np.ndarray:
+    """Angles (a, b, c) with R = R_x(a) R_y(b) R_z(c): the virtual base's roll-pitch-yaw joints."""
+    b = float(np.arcsin(np.clip(R[0, 2], -1.0, 1.0)))
+    if abs(R[0, 2]) < 1.0 - 1e-9:
+        a = float(np.arctan2(-R[1, 2], R[2, 2]))
+        c = float(np.arctan2(-R[0, 1], R[0, 0]))
+    else:  # gimbal lock: put everything into a
+        a = float(np.arctan2(R[2, 1], R[1, 1]))
+        c = 0.0
+    return np.array([a, b, c])

@@ -31,8 +31,13 @@ from uamkit.spatial import se3
 BASE_LINK = "base_link"
 TCP_FRAME = "gripper_tcp"
 ROTOR_SPIN = (1.0, -1.0, 1.0, -1.0)
-# Link pairs that cannot touch by construction (the fingers are coupled and never close fully).
-NEVER_COLLIDE = (("gripper_finger_left", "gripper_finger_right"),)  # +1: counter-clockwise seen from above (reaction torque -z)
+# Link pairs that cannot touch by construction: the coupled fingers never close fully, and the
+# wrist roll turns the fingers about the axis of arm link 2, keeping their distance.
+NEVER_COLLIDE = (
+    ("gripper_finger_left", "gripper_finger_right"),
+    ("arm_link_2", "gripper_finger_left"),
+    ("arm_link_2", "gripper_finger_right"),
+)  # +1: counter-clockwise seen from above (reaction torque -z)
 
 _FRAME_RGBA = (0.25, 0.25, 0.28, 1.0)
 _GEN_RGBA = (0.15, 0.45, 0.85, 1.0)

@@ -45,7 +45,9 @@ def solve_ik(
     rest = q.copy() if q_rest is None else np.asarray(q_rest, dtype=float)
     tol = ev.problem.goal_tolerance()
     it = 0
-    for it in range(1, max_iterations + 1):
+    polish = 30  # final iterations without the rest-pose pull, so it cannot bias the goal
+    for it in range(1, max_iterations + polish + 1):
+        gain = rest_gain if it <= max_iterations else 0.0
         ev.at(q, jacobians=True)
         h, Jh = ev.chain(True)
         blocks_r, blocks_J = [h], [Jh]
@@ -61,7 +63,9 @@ def solve_ik(
                     blocks_J.append(-row.gradient[None, :])  # type: ignore[index]
         res = np.concatenate(blocks_r)
         J = np.vstack(blocks_J)
-        if res.size and np.max(np.abs(res)) < 1e-6:
+        if res.size and np.max(np.abs(res)) < 1e-7:
+            break
+        if it == max_iterations and res.size and np.max(np.abs(res)) < 1e-5:
             break
         # free joints only
         free = hi > lo
@@ -70,7 +74,7 @@ def solve_ik(
         dq = np.zeros(vkc.nq)
         step = -Jf.T @ np.linalg.solve(A, res) if res.size else np.zeros(int(free.sum()))
         # null-space pull toward the rest pose
-        pull = rest_gain * (rest - q)[free]
+        pull = gain * (rest - q)[free]
         if res.size:
             N = np.eye(int(free.sum())) - Jf.T @ np.linalg.solve(A, Jf)
             pull = N @ pull
@@ -79,7 +83,7 @@ def solve_ik(
         if norm > 0.2:
             dq *= 0.2 / norm
         q = np.clip(q + dq, lo, hi)
-        if norm < 1e-7:
+        if norm < 1e-9:
             break
     ev.at(q, jacobians=False)
     h, _ = ev.chain(False)

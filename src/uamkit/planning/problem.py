@@ -38,7 +38,7 @@ class PlannerOptions:
     max_step_rad: float = 0.3  # eq. (8): same for revolute joints
     max_second_difference_ratio: float = 0.5  # eq. (8): |x_{t+1} - 2x_t + x_{t-1}| <= ratio * max step
     chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
-    max_iterations: int = 60  # sequential convex iterations per attempt
+    max_iterations: int = 40  # sequential convex iterations per attempt
     penalty_initial: float = 20.0
     penalty_factor: float = 10.0
     penalty_max: float = 1e5

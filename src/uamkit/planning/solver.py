@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import piqp
+import pinocchio as pin
 import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
@@ -29,6 +30,8 @@ from uamkit.planning.ik import solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.verify import verify_trajectory
+from uamkit.spatial import matrix_to_xyz_intrinsic
+from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
 
 @dataclass
@@ -54,6 +57,8 @@ class SequentialConvexSolver:
         self.nx = problem.n_variables
         self.goal_tol = problem.goal_tolerance()
         self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
+        # collision samples inside each interval (t-1, t): the midpoint, plus refinements
+        self.fractions: list[list[float]] = [[0.5] for _ in range(self.T)]
 
     # --- helpers ------------------------------------------------------------------------
     def full(self, X: np.ndarray) -> np.ndarray:
@@ -66,7 +71,8 @@ class SequentialConvexSolver:
         v = 0.0
         for t in range(1, self.T):
             v += ev.violation(Xf[t], final=t == self.T - 1)
-            v += ev.collision_violation(0.5 * (Xf[t - 1] + Xf[t]))
+            for s in self.fractions[t]:
+                v += ev.collision_violation((1 - s) * Xf[t - 1] + s * Xf[t])
         return v
 
     def merit(self, Xf: np.ndarray, mu: float) -> tuple[float, float]:
@@ -133,12 +139,12 @@ class SequentialConvexSolver:
                     equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))  # type: ignore[index]
             for row in ev.collisions(True):
                 inequality(row.distance, row.bound, [(t, row.gradient)])  # type: ignore[list-item]
-            # midpoint between t-1 and t
-            xm = 0.5 * (Xf[t - 1] + Xf[t])
-            ev.at(xm, jacobians=True)
-            for row in ev.collisions(True):
-                g = 0.5 * row.gradient  # type: ignore[operator]
-                inequality(row.distance, row.bound, [(t - 1, g), (t, g)])
+            # samples between t-1 and t
+            for s in self.fractions[t]:
+                ev.at((1 - s) * Xf[t - 1] + s * Xf[t], jacobians=True)
+                for row in ev.collisions(True):
+                    g = row.gradient
+                    inequality(row.distance, row.bound, [(t - 1, (1 - s) * g), (t, s * g)])  # type: ignore[operator]
         A = sp.csc_matrix((vals, (ri, ci)), shape=(n_rows, nx + n_slack))
         self.stats["linearize_s"] += time.perf_counter() - t0
         return A, np.array(lows), np.array(ups), n_slack
@@ -260,32 +266,133 @@ def _project_on_chain(solver: SequentialConvexSolver, X: np.ndarray) -> np.ndarr
     return out
 
 
+def _via(start: np.ndarray, via: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
+    half = T // 2
+    return np.vstack([_interpolate(start, via, half + 1)[:-1], _interpolate(via, goal, T - half)])
+
+
+DETOURS_M = ((0.0, 0.0, 1.0), (0.0, 0.0, 2.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0))
+
+
+def _seeds(solver: SequentialConvexSolver, q_goals: list[np.ndarray]) -> list[tuple[str, np.ndarray]]:
+    """Candidate initial trajectories: straight lines to each IK goal, and detours through a
+    via point whose base position is shifted (up, sideways, back) by the ``DETOURS_M``."""
+    p = solver.p
+    lo, hi = solver.lo[: p.n], solver.hi[: p.n]
+    seeds = []
+    for k, qg in enumerate(q_goals):
+        seeds.append((f"line{k}", _interpolate(p.start, qg, p.T)))
+    qg = q_goals[0]
+    if not solver.ev.n_chain:  # a free flight: detours for the virtual base position
+        for d in DETOURS_M:
+            via = 0.5 * (p.start + qg)
+            via[:3] += d
+            seeds.append((f"via{d}", _via(p.start, np.clip(via, lo, hi), qg, p.T)))
+    return [(name, _project_on_chain(solver, X)) for name, X in seeds]
+
+
+def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
+    """The start state with the virtual base moved so that the first pose goal's frame lands on
+    its goal with the arm unchanged, turned only halfway from the start attitude."""
+    from uamkit.planning.goals import PoseGoal  # noqa: PLC0415
+
+    goal = next((g for g in problem.goals if isinstance(g, PoseGoal)), None)
+    vkc = problem.vkc
+    if goal is None or vkc.chain_constraints or vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS:
+        return None
+    X_WB = vkc.frame_pose(problem.start, "base_link")
+    X_BF = X_WB.actInv(vkc.frame_pose(problem.start, goal.frame))
+    X_WB_goal = goal.X_W_goal * X_BF.inverse()
+    R_half = X_WB.rotation @ pin.exp3(0.5 * pin.log3(X_WB.rotation.T @ X_WB_goal.rotation))
+    q = problem.start.copy()
+    q[:3] = X_WB_goal.translation
+    q[3:6] = matrix_to_xyz_intrinsic(R_half)
+    return q
+
+
+def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[np.ndarray]:
+    """IK solutions of the goals: from the start, then (if that fails) from the rigid guess and
+    from perturbed starts; converged ones first."""
+    p = solver.p
+    if not p.goals:
+        return [p.start.copy()]
+    lo, hi = solver.lo[: p.n], solver.hi[: p.n]
+    t0 = time.perf_counter()
+    starts = [p.start]
+    guess = _rigid_guess(p)
+    if guess is not None:
+        starts.append(np.clip(guess, lo, hi))
+    span = np.minimum(hi - lo, 1.0)
+    for k in range(2):
+        starts.append(np.clip(p.start + rng.uniform(-0.5, 0.5, p.n) * span * 0.3 * (k + 1), lo, hi))
+    found = []
+    for q0 in starts:
+        ik = solve_ik(solver.ev, q0, q_rest=p.start)
+        found.append(ik)
+        if ik.converged and ik.min_distance_margin >= 0:
+            break
+    solver.stats["ik_s"] += time.perf_counter() - t0
+    found.sort(key=lambda ik: (not (ik.converged and ik.min_distance_margin >= 0), ik.goal_error))
+    return [ik.q for ik in found]
+
+
+MAX_REFINEMENTS = 3
+
+
+def _verify(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport:
+    o = problem.options
+    return verify_trajectory(problem.vkc, X, problem.goals, o.safety_distance_m,
+                             pair_safety=problem.pair_safety, substeps=o.verify_substeps,
+                             max_step=problem.max_step())
+
+
+def _refine(solver: SequentialConvexSolver, report: VerificationReport) -> bool:
+    """Add the verifier's colliding in-between samples to the optimizer's; False if none is new."""
+    added = False
+    for v in report.violations:
+        if v.kind != "collision":
+            return False
+        t = int(np.floor(v.waypoint)) + 1
+        s = round(float(v.waypoint) - (t - 1), 6)
+        if 0.0 < s < 1.0 and t < solver.T and s not in solver.fractions[t]:
+            solver.fractions[t].append(s)
+            added = True
+    return added
+
+
 def plan(problem: TrajOptProblem) -> PlanResult:
-    """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies."""
+    """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies.
+
+    The goal state comes from IK (see :func:`_goal_states`); the straight-line seed is tried
+    first unless it is badly in collision, in which case the seeds are tried in order of their
+    initial violation (detours first), up to ``1 + options.restarts`` attempts.
+    """
     t_start = time.perf_counter()
     o = problem.options
     solver = SequentialConvexSolver(problem)
     rng = np.random.default_rng(o.seed)
-    lo, hi = solver.lo[: problem.n], solver.hi[: problem.n]
+    t0 = time.perf_counter()
+    seeds = _seeds(solver, _goal_states(solver, rng))
+    first_violation = solver.violation(seeds[0][1])
+    if first_violation > 0.05 * problem.T and len(seeds) > 1:
+        seeds = sorted(seeds, key=lambda s: solver.violation(s[1]))
+    scored = seeds
+    solver.stats["seed_s"] = time.perf_counter() - t0
     best: tuple[float, np.ndarray, int, float, VerificationReport] | None = None
     total_it = 0
     attempts = 0
-    for attempt in range(1 + o.restarts):
+    for _name, seed in scored[: 1 + o.restarts]:
         attempts += 1
-        t0 = time.perf_counter()
-        q0 = problem.start.copy()
-        if attempt > 0:
-            span = np.minimum(hi - lo, 1.0)
-            q0 = np.clip(q0 + rng.uniform(-0.5, 0.5, problem.n) * span * min(1.0, 0.3 * attempt), lo, hi)
-        ik = solve_ik(solver.ev, q0, q_rest=problem.start) if problem.goals else None
-        solver.stats["ik_s"] += time.perf_counter() - t0
-        q_goal = ik.q if ik is not None else problem.start
-        seed = _project_on_chain(solver, _interpolate(problem.start, q_goal, problem.T))
+        solver.fractions = [[0.5] for _ in range(problem.T)]
         X, it, viol = solver.optimize(seed)
         total_it += it
-        report = verify_trajectory(problem.vkc, X, problem.goals, o.safety_distance_m,
-                                   pair_safety=problem.pair_safety, substeps=o.verify_substeps,
-                                   max_step=problem.max_step())
+        report = _verify(problem, X)
+        for _ in range(MAX_REFINEMENTS):
+            if report.ok or viol > 1e-6 or not _refine(solver, report):
+                break
+            X, it, viol = solver.optimize(X)  # warm start with the new samples
+            total_it += it
+            report = _verify(problem, X)
         score = len(report.violations) + viol
         if best is None or score < best[0]:
             best = (score, X, it, viol, report)
