@@ -28,11 +28,42 @@ def multi_link_object() -> KinematicTree:
         _link("lid", (0.2, 0.2, 0.01)),
     )
     joints = (
-        Joint("hinge", "revolute", "root", "arm", se3((0.1, 0.05, 0.1), (0.1, -0.2, 0.3)), (0.0, 0.0, 1.0), -2.0, 2.0),
-        Joint("slide", "prismatic", "arm", "slider", se3((0.2, 0.0, 0.02), (0.0, 0.3, 0.0)), (0.6, 0.8, 0.0), 0.0, 0.25),
+        Joint(
+            "hinge",
+            "revolute",
+            "root",
+            "arm",
+            se3((0.1, 0.05, 0.1), (0.1, -0.2, 0.3)),
+            (0.0, 0.0, 1.0),
+            -2.0,
+            2.0,
+        ),
+        Joint(
+            "slide",
+            "prismatic",
+            "arm",
+            "slider",
+            se3((0.2, 0.0, 0.02), (0.0, 0.3, 0.0)),
+            (0.6, 0.8, 0.0),
+            0.0,
+            0.25,
+        ),
         Joint("handle_mount", "fixed", "slider", "handle", se3((0.1, 0.0, 0.0), (0.2, 0.0, -0.4))),
-        Joint("grasp_mount", "fixed", "handle", "grasp", se3((0.0, 0.0, 0.01), (np.pi / 2, 0.0, 0.0))),
-        Joint("flap_hinge", "revolute", "arm", "flap", se3((0.05, 0.02, 0.0)), (1.0, 0.0, 0.0), -1.0, 1.0),
-        Joint("lid_hinge", "revolute", "root", "lid", se3((0.0, 0.0, 0.2)), (0.0, 1.0, 0.0), -1.0, 1.0),
+        Joint(
+            "grasp_mount", "fixed", "handle", "grasp", se3((0.0, 0.0, 0.01), (np.pi / 2, 0.0, 0.0))
+        ),
+        Joint(
+            "flap_hinge",
+            "revolute",
+            "arm",
+            "flap",
+            se3((0.05, 0.02, 0.0)),
+            (1.0, 0.0, 0.0),
+            -1.0,
+            1.0,
+        ),
+        Joint(
+            "lid_hinge", "revolute", "root", "lid", se3((0.0, 0.0, 0.2)), (0.0, 1.0, 0.0), -1.0, 1.0
+        ),
     )
     return KinematicTree("multi", links, joints)

@@ -9,10 +9,19 @@ import pytest
 from objects import multi_link_object
 from uamkit.assets import asset_path
 from uamkit.errors import ModelError
+from uamkit.models.tree import Geometry
 from uamkit.models.urdf import from_urdf, load_urdf
 from uamkit.spatial import rpy_to_matrix
-from uamkit.vkc import VIRTUAL_BASE_JOINTS, Grasp, Held, Obstacle, SceneObject, build_vkc, invert_tree, object_link
-from uamkit.models.tree import Geometry
+from uamkit.vkc import (
+    VIRTUAL_BASE_JOINTS,
+    Grasp,
+    Held,
+    Obstacle,
+    SceneObject,
+    build_vkc,
+    invert_tree,
+    object_link,
+)
 
 
 def _drawer():
@@ -31,7 +40,10 @@ def _random_pose(rng):
     return pin.SE3(rpy_to_matrix(rng.uniform(-np.pi, np.pi, 3)), rng.uniform(-1, 1, 3))
 
 
-@pytest.mark.parametrize(("make", "grasp"), [(_drawer, "handle_grasp"), (_door, "handle_grasp"), (multi_link_object, "grasp")])
+@pytest.mark.parametrize(
+    ("make", "grasp"),
+    [(_drawer, "handle_grasp"), (_door, "handle_grasp"), (multi_link_object, "grasp")],
+)
 def test_inverted_tree_reproduces_every_link_pose(make, grasp, rng):
     """Re-rooted at the grasp link, every link's original frame lands where the original tree puts it."""
     tree = make()
@@ -67,30 +79,46 @@ def test_inverted_geometry_stays_in_place(rng):
     new = inv.tree.link_poses(q, orig["grasp"])
     for link in tree.links:
         for g0, g1 in zip(link.collisions, inv.tree.link(link.name).collisions, strict=True):
-            np.testing.assert_allclose((new[link.name] * g1.origin).homogeneous, (orig[link.name] * g0.origin).homogeneous, atol=1e-12)
+            np.testing.assert_allclose(
+                (new[link.name] * g1.origin).homogeneous,
+                (orig[link.name] * g0.origin).homogeneous,
+                atol=1e-12,
+            )
         if link.inertial is not None:
             i1 = inv.tree.link(link.name).inertial
-            np.testing.assert_allclose((new[link.name] * i1.origin).translation, (orig[link.name] * link.inertial.origin).translation, atol=1e-12)
+            np.testing.assert_allclose(
+                (new[link.name] * i1.origin).translation,
+                (orig[link.name] * link.inertial.origin).translation,
+                atol=1e-12,
+            )
 
 
 def test_unknown_grasp_link_lists_the_links():
     """Inverting at a link that does not exist names the valid links."""
-    with pytest.raises(ModelError, match="unknown link 'handel'.*handle_grasp"):
+    with pytest.raises(ModelError, match=r"unknown link 'handel'.*handle_grasp"):
         invert_tree(_drawer(), "handel")
 
 
-@pytest.mark.parametrize(("make", "grasp"), [(_drawer, "handle_grasp"), (_door, "handle_grasp"), (multi_link_object, "grasp")])
+@pytest.mark.parametrize(
+    ("make", "grasp"),
+    [(_drawer, "handle_grasp"), (_door, "handle_grasp"), (multi_link_object, "grasp")],
+)
 def test_vkc_object_frames_match_the_original_tree(platform, make, grasp, rng):
     """In the Pinocchio VKC, object frames follow the original tree for any chain state."""
     tree = make()
     obj = SceneObject("obj", tree, pin.SE3.Identity(), {})
-    vkc = build_vkc(platform, grasp=Grasp(obj, grasp, pin.SE3(rpy_to_matrix([0.1, 0.2, 0.3]), np.array([0.01, 0, 0.02]))))
+    vkc = build_vkc(
+        platform,
+        grasp=Grasp(obj, grasp, pin.SE3(rpy_to_matrix([0.1, 0.2, 0.3]), np.array([0.01, 0, 0.02]))),
+    )
     moving = [j.name for j in tree.path_from_root(grasp) if j.is_moving]
     assert vkc.joint_names[:6] == VIRTUAL_BASE_JOINTS
     assert vkc.joint_names[6:10] == platform.arm_joint_names
     assert [n.removeprefix("obj__") for n in vkc.joint_names[10:]] == moving[::-1]
     data = vkc.model.createData()
-    base_side = tree.path_from_root(grasp)[[j.is_moving for j in tree.path_from_root(grasp)].index(True)].parent
+    base_side = tree.path_from_root(grasp)[
+        [j.is_moving for j in tree.path_from_root(grasp)].index(True)
+    ].parent
     for _ in range(10):
         q = rng.uniform(np.maximum(vkc.lower, -2), np.minimum(vkc.upper, 2))
         pin.framesForwardKinematics(vkc.model, data, q)
@@ -101,10 +129,17 @@ def test_vkc_object_frames_match_the_original_tree(platform, make, grasp, rng):
         original = tree.link_poses(values, X_W_base * X_root_base.inverse())
         for link in vkc.object_frames:
             name = link.removeprefix("obj__")
-            np.testing.assert_allclose(data.oMf[vkc.object_frames[link]].homogeneous, original[name].homogeneous, atol=1e-10, err_msg=name)
+            np.testing.assert_allclose(
+                data.oMf[vkc.object_frames[link]].homogeneous,
+                original[name].homogeneous,
+                atol=1e-10,
+                err_msg=name,
+            )
         # the grasp frame sits on the TCP through the virtual joint
         X_tcp = data.oMf[vkc.model.getFrameId("gripper_tcp")]
-        np.testing.assert_allclose((X_tcp * vkc.grasp.X_tcp_link).homogeneous, original[grasp].homogeneous, atol=1e-10)
+        np.testing.assert_allclose(
+            (X_tcp * vkc.grasp.X_tcp_link).homogeneous, original[grasp].homogeneous, atol=1e-10
+        )
 
 
 def test_virtual_base_places_the_body_frame(platform, rng):
@@ -116,21 +151,29 @@ def test_virtual_base_places_the_body_frame(platform, rng):
         q = rng.uniform(vkc.lower, vkc.upper)
         X = vkc.frame_pose(q, "base_link", data)
         x, y, z, r, p, yw = q[:6]
-        R = pin.exp3(np.array([r, 0, 0])) @ pin.exp3(np.array([0, p, 0])) @ pin.exp3(np.array([0, 0, yw]))
+        R = (
+            pin.exp3(np.array([r, 0, 0]))
+            @ pin.exp3(np.array([0, p, 0]))
+            @ pin.exp3(np.array([0, 0, yw]))
+        )
         np.testing.assert_allclose(X.translation, [x, y, z], atol=1e-12)
         np.testing.assert_allclose(X.rotation, R, atol=1e-12)
 
 
 def test_held_object_moves_with_the_gripper(platform, rng):
     """A carried object joins the chain rigidly at its grasp transform, with its geometry."""
-    box = from_urdf('<robot name="toy"><link name="body"><collision><geometry><box size="0.05 0.05 0.05"/></geometry></collision></link></robot>')
+    box = from_urdf(
+        '<robot name="toy"><link name="body"><collision><geometry><box size="0.05 0.05 0.05"/></geometry></collision></link></robot>'
+    )
     obj = SceneObject("toy", box, pin.SE3.Identity())
     X_tcp_obj = pin.SE3(np.eye(3), np.array([0, 0, 0.02]))
     vkc = build_vkc(platform, held=Held(obj, X_tcp_obj))
     assert vkc.nq == 10
     q = rng.uniform(vkc.lower, vkc.upper)
     X_tcp = vkc.frame_pose(q, "gripper_tcp")
-    np.testing.assert_allclose(vkc.frame_pose(q, "toy__body").homogeneous, (X_tcp * X_tcp_obj).homogeneous, atol=1e-12)
+    np.testing.assert_allclose(
+        vkc.frame_pose(q, "toy__body").homogeneous, (X_tcp * X_tcp_obj).homogeneous, atol=1e-12
+    )
     geoms = [vkc.model.frames[g.parentFrame].name for g in vkc.collision.geometryObjects]
     assert "toy__body" in geoms
     # checked against obstacles, never against the gripper holding it
@@ -162,7 +205,10 @@ def test_exported_urdf_and_srdf_describe_the_same_chain(platform, tmp_path):
     vkc = build_vkc(platform, grasp=Grasp(obj, "handle_grasp"))
     urdf = vkc.to_urdf()
     model = pin.buildModelFromXML(urdf, mimic=True)
-    assert tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0) == vkc.joint_names
+    assert (
+        tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0)
+        == vkc.joint_names
+    )
     srdf = vkc.to_srdf()
     assert f'tip_link="{vkc.tip_link}"' in srdf and 'base_link="world"' in srdf
     assert srdf.count("<disable_collisions") == len(vkc.disabled_pairs)

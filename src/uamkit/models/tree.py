@@ -36,7 +36,7 @@ class Geometry:
     kind: str
     size: tuple[float, ...]
     origin: pin.SE3 = field(default_factory=_identity)
-    rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 1.0)
+    rgba: tuple[float, ...] = (0.6, 0.6, 0.65, 1.0)
     mesh_path: str | None = None
 
     def __post_init__(self) -> None:

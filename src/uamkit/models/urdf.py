@@ -133,10 +133,10 @@ def _geometry(el: ET.Element, where: str, base_dir: Path | None) -> Geometry:
         )
     shape = geo[0]
     origin = _origin(el, where)
-    rgba = (0.6, 0.6, 0.65, 1.0)
+    rgba: tuple[float, ...] = (0.6, 0.6, 0.65, 1.0)
     color = el.find("material/color")
     if color is not None:
-        rgba = _floats(color, "rgba", 4, where)  # type: ignore[assignment]
+        rgba = _floats(color, "rgba", 4, where)
     if shape.tag == "box":
         return Geometry("box", _floats(shape, "size", 3, where), origin, rgba)
     if shape.tag == "sphere":

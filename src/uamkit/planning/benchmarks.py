@@ -34,13 +34,16 @@ from uamkit.vkc.chain import Grasp, Obstacle, SceneObject, build_vkc, object_lin
 GRIPPER_HALF_OPEN = 0.00975
 
 
-def object_model(name: str):  # type: ignore[no-untyped-def]
+def object_model(name: str):
     """A shipped object model (``assets/objects/<name>/model.urdf``)."""
     return load_urdf(asset_path("objects", name, "model.urdf"))
 
 
 def grasp_state(
-    platform: PlatformModel, obj: SceneObject, link: str, guess: dict[str, float],
+    platform: PlatformModel,
+    obj: SceneObject,
+    link: str,
+    guess: dict[str, float],
     obstacles: tuple[Obstacle, ...] = (),
 ) -> tuple[np.ndarray, Grasp]:
     """A collision-free state of the free-flying chain with the TCP on ``link``'s frame, and
@@ -48,17 +51,28 @@ def grasp_state(
     free = build_vkc(platform, objects=[obj], obstacles=obstacles, touch=[(obj.name, link)])
     X_goal = obj.link_poses()[link]
     start = free.state(guess)
-    problem = TrajOptProblem(free, start, (PoseGoal(TCP_FRAME, X_goal, 1e-3, 1e-3),), fixed_joints=("gripper",))
+    problem = TrajOptProblem(
+        free, start, (PoseGoal(TCP_FRAME, X_goal, 1e-3, 1e-3),), fixed_joints=("gripper",)
+    )
     ik = solve_ik(ChainEvaluator(problem), start, max_iterations=400)
     if not ik.converged or ik.min_distance_margin < 0:
-        raise PlanningError(f"no collision-free grasp of '{obj.name}/{link}' from {guess} (goal error "
-                            f"{ik.goal_error:.3g} x tolerance, clearance margin {ik.min_distance_margin:.3g} m)")
+        raise PlanningError(
+            f"no collision-free grasp of '{obj.name}/{link}' from {guess} (goal error "
+            f"{ik.goal_error:.3g} x tolerance, clearance margin {ik.min_distance_margin:.3g} m)"
+        )
     X_tcp = free.frame_pose(ik.q, TCP_FRAME)
     return ik.q, Grasp(obj, link, X_tcp.actInv(X_goal))
 
 
-def _articulation(obj: SceneObject, guess: dict[str, float], joint: str, target: float,
-                  options: PlannerOptions, platform: PlatformModel, name: str) -> TrajOptProblem:
+def _articulation(
+    obj: SceneObject,
+    guess: dict[str, float],
+    joint: str,
+    target: float,
+    options: PlannerOptions,
+    platform: PlatformModel,
+    name: str,
+) -> TrajOptProblem:
     q_free, grasp = _cached_grasp(obj.name, tuple(sorted(guess.items())))
     vkc = build_vkc(platform, grasp=grasp, name=name)
     start = vkc.state({n: q_free[k] for k, n in enumerate(vkc.joint_names[:10])})
@@ -68,11 +82,18 @@ def _articulation(obj: SceneObject, guess: dict[str, float], joint: str, target:
 
 
 def _drawer_object() -> SceneObject:
-    return SceneObject("drawer_cabinet", object_model("drawer_cabinet"), se3((1.0, 0.0, 0.8)), {"drawer_joint": 0.0})
+    return SceneObject(
+        "drawer_cabinet",
+        object_model("drawer_cabinet"),
+        se3((1.0, 0.0, 0.8)),
+        {"drawer_joint": 0.0},
+    )
 
 
 def _door_object() -> SceneObject:
-    return SceneObject("door_cabinet", object_model("door_cabinet"), se3((1.0, 0.0, 0.6)), {"door_joint": 0.0})
+    return SceneObject(
+        "door_cabinet", object_model("door_cabinet"), se3((1.0, 0.0, 0.6)), {"door_joint": 0.0}
+    )
 
 
 _GUESS = {"base_x": 1.6, "base_z": 1.2, "gripper": GRIPPER_HALF_OPEN}
@@ -86,28 +107,52 @@ def _cached_grasp(obj_name: str, guess: tuple[tuple[str, float], ...]) -> tuple[
 
 def drawer_problem(options: PlannerOptions | None = None) -> TrajOptProblem:
     """(a) Pull the drawer 0.3 m open while holding its handle."""
-    return _articulation(_drawer_object(), _GUESS, "drawer_joint", 0.3, options or PlannerOptions(),
-                         default_platform(), "drawer")
+    return _articulation(
+        _drawer_object(),
+        _GUESS,
+        "drawer_joint",
+        0.3,
+        options or PlannerOptions(),
+        default_platform(),
+        "drawer",
+    )
 
 
 def door_problem(options: PlannerOptions | None = None) -> TrajOptProblem:
     """(b) Swing the cabinet door 90 degrees open while holding its handle."""
-    return _articulation(_door_object(), {**_GUESS, "base_z": 0.9}, "door_joint", -1.57,
-                         options or PlannerOptions(), default_platform(), "door")
+    return _articulation(
+        _door_object(),
+        {**_GUESS, "base_z": 0.9},
+        "door_joint",
+        -1.57,
+        options or PlannerOptions(),
+        default_platform(),
+        "door",
+    )
 
 
 def reach_problem(options: PlannerOptions | None = None) -> TrajOptProblem:
     """(c) Fly over a wall and reach into an open cabinet, TCP pointing in."""
     platform = default_platform()
-    cabinet = SceneObject("door_cabinet", object_model("door_cabinet"), se3((1.6, 0.0, 0.3)), {"door_joint": -1.57})
-    wall = Obstacle("wall", Geometry("box", (0.1, 2.0, 1.2), rgba=(0.6, 0.6, 0.6, 1.0)), se3((0.5, 0.0, 0.6)))
+    cabinet = SceneObject(
+        "door_cabinet", object_model("door_cabinet"), se3((1.6, 0.0, 0.3)), {"door_joint": -1.57}
+    )
+    wall = Obstacle(
+        "wall", Geometry("box", (0.1, 2.0, 1.2), rgba=(0.6, 0.6, 0.6, 1.0)), se3((0.5, 0.0, 0.6))
+    )
     vkc = build_vkc(platform, objects=[cabinet], obstacles=[wall], name="reach_over_wall")
     start = vkc.state({"base_x": -0.4, "base_z": 0.9, "gripper": GRIPPER_HALF_OPEN})
     # upper compartment: between the shelf (z 0.26) and the top (z 0.48) of the carcass
     X_goal = pin.SE3(pin.rpy.rpyToMatrix(0.0, -np.pi / 2, 0.0), np.array([1.75, 0.0, 0.3 + 0.37]))
     goal = PoseGoal(TCP_FRAME, X_goal, 0.005, 0.03, name="tcp in cabinet")
-    return TrajOptProblem(vkc, start, (goal,), options or PlannerOptions(), fixed_joints=("gripper",),
-                          name="reach_over_wall")
+    return TrajOptProblem(
+        vkc,
+        start,
+        (goal,),
+        options or PlannerOptions(),
+        fixed_joints=("gripper",),
+        name="reach_over_wall",
+    )
 
 
 PROBLEMS: dict[str, Callable[[PlannerOptions | None], TrajOptProblem]] = {

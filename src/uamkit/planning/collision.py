@@ -19,14 +19,22 @@ import pinocchio as pin
 
 from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
 
+GJK_TOLERANCE = 1e-9  # m; coal's default (1e-6) makes distances too noisy for gradients
+
 
 def bounding_radius(geom: pin.GeometryObject) -> float:
     """Radius of a sphere about the geometry's origin that contains it."""
     g = geom.geometry
     g.computeLocalAABB()
     aabb = g.aabb_local
-    corners = np.array([[x, y, z] for x in (aabb.min_[0], aabb.max_[0]) for y in (aabb.min_[1], aabb.max_[1])
-                        for z in (aabb.min_[2], aabb.max_[2])])
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in (aabb.min_[0], aabb.max_[0])
+            for y in (aabb.min_[1], aabb.max_[1])
+            for z in (aabb.min_[2], aabb.max_[2])
+        ]
+    )
     return float(np.max(np.linalg.norm(corners, axis=1)))
 
 
@@ -44,8 +52,12 @@ class PairDistance:
 class CollisionModel:
     """Collision pairs of a chain, their links and safety distances, and distance queries."""
 
-    def __init__(self, vkc: VirtualKinematicChain, safety_distance: float,
-                 pair_safety: dict[frozenset[str], float] | None = None):
+    def __init__(
+        self,
+        vkc: VirtualKinematicChain,
+        safety_distance: float,
+        pair_safety: dict[frozenset[str], float] | None = None,
+    ):
         self.vkc = vkc
         self.model = vkc.model
         self.geom_model = vkc.collision
@@ -58,13 +70,16 @@ class CollisionModel:
         self.pair_a = np.array([a for a, _ in pairs], dtype=int)
         self.pair_b = np.array([b for _, b in pairs], dtype=int)
         overrides = pair_safety or {}
-        self.safety = np.array([
-            overrides.get(frozenset((self.links[a], self.links[b])), safety_distance) for a, b in pairs
-        ])
+        self.safety = np.array(
+            [
+                overrides.get(frozenset((self.links[a], self.links[b])), safety_distance)
+                for a, b in pairs
+            ]
+        )
         self.pair_links = [(self.links[a], self.links[b]) for a, b in pairs]
         for req in self.geom_data.distanceRequests:
             req.enable_signed_distance = True
-            req.enable_nearest_points = True
+            req.gjk_tolerance = GJK_TOLERANCE
         # broad phase: every geometry has an oriented box (its local AABB) and a bounding sphere;
         # a pair's lower bound is the distance from the smaller one's sphere to the larger one's box
         self.moving_idx = [int(k) for k in np.flatnonzero(self.geom_joint != 0)]
@@ -73,7 +88,9 @@ class CollisionModel:
         self._obb_R = np.tile(np.eye(3), (gm.ngeoms, 1, 1))
         self._obb_h = np.zeros((gm.ngeoms, 3))
         gd0 = pin.GeometryData(gm)
-        pin.updateGeometryPlacements(self.model, self.model.createData(), gm, gd0, pin.neutral(self.model))
+        pin.updateGeometryPlacements(
+            self.model, self.model.createData(), gm, gd0, pin.neutral(self.model)
+        )
         for k, g in enumerate(gm.geometryObjects):
             g.geometry.computeLocalAABB()
             box = g.geometry.aabb_local
@@ -112,9 +129,10 @@ class CollisionModel:
     def distance(self, pair: int) -> PairDistance:
         """Exact signed distance of ``pair`` (after :meth:`update`)."""
         res = pin.computeDistance(self.geom_model, self.geom_data, int(pair))
-        p1 = res.getNearestPoint1()
-        p2 = res.getNearestPoint2()
-        n = res.normal
+        # copies: coal's results are views that the next query overwrites
+        p1 = np.array(res.getNearestPoint1())
+        p2 = np.array(res.getNearestPoint2())
+        n = np.array(res.normal)
         nn = math.sqrt(n @ n)
         if nn > 1e-12:
             n = n / nn
@@ -137,7 +155,10 @@ class CollisionModel:
     def gradient(self, data: pin.Data, pd: PairDistance) -> np.ndarray:
         """dd/dq (needs joint Jacobians in ``data``: :func:`pinocchio.computeJointJacobians`)."""
         g = np.zeros(self.model.nv)
-        for geom, point, sign in ((self.pair_a[pd.pair], pd.p1, -1.0), (self.pair_b[pd.pair], pd.p2, 1.0)):
+        for geom, point, sign in (
+            (self.pair_a[pd.pair], pd.p1, -1.0),
+            (self.pair_b[pd.pair], pd.p2, 1.0),
+        ):
             jid = int(self.geom_joint[geom])
             if jid == 0:
                 continue
@@ -145,6 +166,8 @@ class CollisionModel:
             r = point - data.oMi[jid].translation
             # v_p = v_o + w x r, so n . v_p = n . J_v + (r x n) . J_w
             n = pd.normal
-            rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
+            rxn = np.array(
+                [r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]]
+            )
             g += sign * (n @ J[:3] + rxn @ J[3:])
         return g

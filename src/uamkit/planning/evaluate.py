@@ -19,7 +19,10 @@ class CollisionRow:
     pair: int
     distance: float
     bound: float
-    gradient: np.ndarray | None
+    gradient: np.ndarray  # empty when not asked for
+
+
+_EMPTY = np.zeros(0)
 
 
 class ChainEvaluator:
@@ -45,25 +48,34 @@ class ChainEvaluator:
         pin.updateFramePlacements(self.model, self.data)
         self.collision.update(self.data)
 
-    def chain(self, jacobians: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """Stacked chain residuals (6 per constrained frame) and their Jacobian."""
+    def chain(self) -> np.ndarray:
+        """Stacked chain residuals (6 per constrained frame)."""
         if not self.n_chain:
-            return np.zeros(0), (np.zeros((0, self.model.nv)) if jacobians else None)
-        h = np.concatenate([pose_residual(self.data.oMf[f], X) for f, X in self.vkc.chain_constraints])
-        if not jacobians:
-            return h, None
-        J = np.vstack([pose_residual_jacobian(self.model, self.data, f, X) for f, X in self.vkc.chain_constraints])
-        return h, J
+            return np.zeros(0)
+        return np.concatenate(
+            [pose_residual(self.data.oMf[f], X) for f, X in self.vkc.chain_constraints]
+        )
 
-    def goals(self, q: np.ndarray, jacobians: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """Stacked goal residuals and their Jacobian."""
+    def chain_jacobian(self) -> np.ndarray:
+        """Jacobian of :meth:`chain` (needs ``at(q, jacobians=True)``)."""
+        if not self.n_chain:
+            return np.zeros((0, self.model.nv))
+        cons = self.vkc.chain_constraints
+        return np.vstack([pose_residual_jacobian(self.model, self.data, f, X) for f, X in cons])
+
+    def goals(self, q: np.ndarray) -> np.ndarray:
+        """Stacked goal residuals."""
         gs = self.problem.goals
         if not gs:
-            return np.zeros(0), (np.zeros((0, self.model.nv)) if jacobians else None)
-        r = np.concatenate([g.residual(self.vkc, self.data, q) for g in gs])
-        if not jacobians:
-            return r, None
-        return r, np.vstack([g.jacobian(self.vkc, self.data, q) for g in gs])
+            return np.zeros(0)
+        return np.concatenate([g.residual(self.vkc, self.data, q) for g in gs])
+
+    def goals_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Jacobian of :meth:`goals` (needs ``at(q, jacobians=True)``)."""
+        gs = self.problem.goals
+        if not gs:
+            return np.zeros((0, self.model.nv))
+        return np.vstack([g.jacobian(self.vkc, self.data, q) for g in gs])
 
     def collisions(self, jacobians: bool, margin: float | None = None) -> list[CollisionRow]:
         """Pairs within safety + buffer + active distance, with gradients if asked."""
@@ -73,7 +85,7 @@ class ChainEvaluator:
         for k in col.candidates(self.bound + m):
             pd = col.distance(k)
             if pd.distance < self.bound[k] + m:
-                grad = col.gradient(self.data, pd) if jacobians else None
+                grad = col.gradient(self.data, pd) if jacobians else _EMPTY
                 rows.append(CollisionRow(int(k), pd.distance, float(self.bound[k]), grad))
         return rows
 
@@ -81,10 +93,10 @@ class ChainEvaluator:
         """Sum of constraint violations at one waypoint (for the merit function)."""
         self.at(q, jacobians=False)
         tol = self.problem.options.chain_tolerance
-        h, _ = self.chain(False)
+        h = self.chain()
         v = float(np.sum(np.maximum(np.abs(h) - tol, 0.0)))
         if final:
-            r, _ = self.goals(q, False)
+            r = self.goals(q)
             v += float(np.sum(np.maximum(np.abs(r) - 0.9 * self.problem.goal_tolerance(), 0.0)))
         v += sum(max(row.bound - row.distance, 0.0) for row in self.collisions(False, margin=0.0))
         return v

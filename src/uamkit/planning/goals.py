@@ -20,7 +20,10 @@ from uamkit.vkc.chain import VirtualKinematicChain
 class Goal(Protocol):
     """What the planner needs of a goal."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Label used in results and error messages."""
+        ...
 
     def tolerance(self) -> np.ndarray:
         """Per-component bound on |r|."""
@@ -40,7 +43,9 @@ def pose_residual(X: pin.SE3, X_goal: pin.SE3) -> np.ndarray:
     return np.array(pin.log6(X_goal.actInv(X)).vector)
 
 
-def pose_residual_jacobian(model: pin.Model, data: pin.Data, fid: int, X_goal: pin.SE3) -> np.ndarray:
+def pose_residual_jacobian(
+    model: pin.Model, data: pin.Data, fid: int, X_goal: pin.SE3
+) -> np.ndarray:
     """d log6(X_goal^-1 X(q)) / dq from the frame's LOCAL Jacobian."""
     err = X_goal.actInv(data.oMf[fid])
     J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
@@ -58,12 +63,13 @@ class PoseGoal:
     name: str = "pose"
 
     def tolerance(self) -> np.ndarray:
+        """Per-component bound on |r|."""
         return np.array([self.position_tolerance_m] * 3 + [self.rotation_tolerance_rad] * 3)
 
-    def residual(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def residual(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         return pose_residual(data.oMf[vkc.frame_id(self.frame)], self.X_W_goal)
 
-    def jacobian(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def jacobian(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         return pose_residual_jacobian(vkc.model, data, vkc.frame_id(self.frame), self.X_W_goal)
 
 
@@ -77,12 +83,13 @@ class PositionGoal:
     name: str = "position"
 
     def tolerance(self) -> np.ndarray:
+        """Per-component bound on |r|."""
         return np.full(3, self.tolerance_m)
 
-    def residual(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def residual(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         return np.array(data.oMf[vkc.frame_id(self.frame)].translation) - np.asarray(self.p_W_goal)
 
-    def jacobian(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def jacobian(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         J = pin.getFrameJacobian(vkc.model, data, vkc.frame_id(self.frame), pin.LOCAL_WORLD_ALIGNED)
         return np.array(J[:3])
 
@@ -96,12 +103,13 @@ class JointGoal:
     name: str = "joint"
 
     def tolerance(self) -> np.ndarray:
+        """Per-component bound on |r|."""
         return np.full(len(self.values), self.tolerance_value)
 
-    def residual(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def residual(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         return np.array([q[vkc.index(k)] - v for k, v in self.values.items()])
 
-    def jacobian(self, vkc, data, q):  # type: ignore[no-untyped-def]
+    def jacobian(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         J = np.zeros((len(self.values), vkc.nq))
         for r, k in enumerate(self.values):
             J[r, vkc.index(k)] = 1.0

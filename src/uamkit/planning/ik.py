@@ -49,18 +49,16 @@ def solve_ik(
     for it in range(1, max_iterations + polish + 1):
         gain = rest_gain if it <= max_iterations else 0.0
         ev.at(q, jacobians=True)
-        h, Jh = ev.chain(True)
-        blocks_r, blocks_J = [h], [Jh]
+        blocks_r, blocks_J = [ev.chain()], [ev.chain_jacobian()]
         if include_goals and ev.problem.goals:
-            r, Jr = ev.goals(q, True)
-            blocks_r.append(r)
-            blocks_J.append(Jr)
+            blocks_r.append(ev.goals(q))
+            blocks_J.append(ev.goals_jacobian(q))
         if collision:
             for row in ev.collisions(True, margin=0.01):
                 gap = row.bound + 0.01 - row.distance
                 if gap > 0:
                     blocks_r.append(np.array([gap]))
-                    blocks_J.append(-row.gradient[None, :])  # type: ignore[index]
+                    blocks_J.append(-row.gradient[None, :])
         res = np.concatenate(blocks_r)
         J = np.vstack(blocks_J)
         if res.size and np.max(np.abs(res)) < 1e-7:
@@ -86,10 +84,10 @@ def solve_ik(
         if norm < 1e-9:
             break
     ev.at(q, jacobians=False)
-    h, _ = ev.chain(False)
+    h = ev.chain()
     goal_err = 0.0
     if ev.problem.goals:
-        r, _ = ev.goals(q, False)
+        r = ev.goals(q)
         goal_err = float(np.max(np.abs(r) / tol))
     rows = ev.collisions(False, margin=0.0)
     margin = min((row.distance - row.bound for row in rows), default=np.inf)

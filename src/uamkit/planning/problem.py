@@ -36,7 +36,9 @@ class PlannerOptions:
     active_distance_m: float = 0.04  # pairs farther than safety + this are not linearized
     max_step_m: float = 0.15  # eq. (8): largest change of a prismatic joint between waypoints
     max_step_rad: float = 0.3  # eq. (8): same for revolute joints
-    max_second_difference_ratio: float = 0.5  # eq. (8): |x_{t+1} - 2x_t + x_{t-1}| <= ratio * max step
+    max_second_difference_ratio: float = (
+        0.5  # eq. (8): |x_{t+1} - 2x_t + x_{t-1}| <= ratio * max step
+    )
     chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
     max_iterations: int = 40  # sequential convex iterations per attempt
     penalty_initial: float = 20.0
@@ -71,14 +73,18 @@ class TrajOptProblem:
     def __post_init__(self) -> None:
         start = np.asarray(self.start, dtype=float)
         if start.shape != (self.vkc.nq,):
-            raise PlanningError(f"start state has shape {start.shape}, the chain has {self.vkc.nq} DoF")
+            raise PlanningError(
+                f"start state has shape {start.shape}, the chain has {self.vkc.nq} DoF"
+            )
         lo, hi = self.vkc.lower, self.vkc.upper
         bad = np.flatnonzero((start < lo - 1e-6) | (start > hi + 1e-6))
         if bad.size:
             k = int(bad[0])
             raise PlanningError(
                 f"start state outside the joint limits: {self.vkc.joint_names[k]} = {start[k]:.4g}, "
-                f"limits [{lo[k]:.4g}, {hi[k]:.4g}]", problem=self)
+                f"limits [{lo[k]:.4g}, {hi[k]:.4g}]",
+                problem=self,
+            )
         for j in self.fixed_joints:
             self.vkc.index(j)
         object.__setattr__(self, "start", np.clip(start, lo, hi))
@@ -110,7 +116,9 @@ class TrajOptProblem:
         if order == 1:
             D = sp.diags([-np.ones(T - 1), np.ones(T - 1)], [0, 1], shape=(T - 1, T))
         else:
-            D = sp.diags([np.ones(T - 2), -2 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T))
+            D = sp.diags(
+                [np.ones(T - 2), -2 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T)
+            )
         return sp.kron(D, sp.identity(self.n), format="csr")
 
     def cost_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, float]:
@@ -131,7 +139,9 @@ class TrajOptProblem:
         w = self.options
         dv = np.diff(X_full, axis=0)
         da = X_full[2:] - 2 * X_full[1:-1] + X_full[:-2]
-        return float(w.weight_velocity**2 * np.sum(dv**2) + w.weight_acceleration**2 * np.sum(da**2))
+        return float(
+            w.weight_velocity**2 * np.sum(dv**2) + w.weight_acceleration**2 * np.sum(da**2)
+        )
 
     def linear_constraints(self) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
         """(A, l, u) of eq. (8) on X (x_0 moved into the bounds)."""

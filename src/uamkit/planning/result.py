@@ -19,8 +19,10 @@ class Violation:
 
     def describe(self) -> str:
         """One line for error messages."""
-        return (f"{self.kind} at waypoint {self.waypoint:.3g} ({self.where}): "
-                f"{self.value:.4g} vs bound {self.bound:.4g}")
+        return (
+            f"{self.kind} at waypoint {self.waypoint:.3g} ({self.where}): "
+            f"{self.value:.4g} vs bound {self.bound:.4g}"
+        )
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,14 @@ class VerificationReport:
         """The first violations, or a success line."""
         if self.ok:
             return f"verified: min clearance {self.min_clearance_m * 1000:.1f} mm over {self.samples} samples"
-        return "; ".join(v.describe() for v in self.violations[:3])
+        order = {"goal": 0, "collision": 1, "chain": 2, "limit": 3, "step": 4}
+        first = sorted(
+            self.violations, key=lambda v: (order.get(v.kind, 9), -abs(v.bound - v.value))
+        )
+        kinds = sorted({v.kind for v in self.violations}, key=lambda k: order.get(k, 9))
+        return f"{len(self.violations)} violation(s) ({', '.join(kinds)}); worst: " + "; ".join(
+            v.describe() for v in first[:3]
+        )
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import piqp
 import pinocchio as pin
+import piqp
 import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
 from uamkit.planning.evaluate import ChainEvaluator
-from uamkit.planning.ik import solve_ik
+from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.verify import verify_trajectory
@@ -89,13 +89,18 @@ class SequentialConvexSolver:
         """Rows of the nonlinear terms over [X, s]: (A, l, u, number of slacks)."""
         t0 = time.perf_counter()
         ev, n, nx = self.ev, self.n, self.nx
-        ri, ci, vals = [], [], []
-        lows, ups = [], []
+        ri: list[int] = []
+        ci: list[int] = []
+        vals: list[float] = []
+        lows: list[float] = []
+        ups: list[float] = []
         n_rows = 0
         n_slack = 0
         tol_chain = self.p.options.chain_tolerance
 
-        def add_row(t_cols: list[tuple[int, np.ndarray]], lo: float, hi: float, slack_sign: float) -> None:
+        def add_row(
+            t_cols: list[tuple[int, np.ndarray]], lo: float, hi: float, slack_sign: float
+        ) -> None:
             nonlocal n_rows
             for t, g in t_cols:
                 if t == 0:
@@ -130,27 +135,32 @@ class SequentialConvexSolver:
 
         for t in range(1, self.T):
             ev.at(Xf[t], jacobians=True)
-            h, Jh = ev.chain(True)
+            h, Jh = ev.chain(), ev.chain_jacobian()
             for i in range(len(h)):
-                equality(float(h[i]), [(t, Jh[i])], tol_chain)  # type: ignore[index]
+                equality(float(h[i]), [(t, Jh[i])], tol_chain)
             if t == self.T - 1 and self.p.goals:
-                r, Jr = ev.goals(Xf[t], True)
+                r, Jr = ev.goals(Xf[t]), ev.goals_jacobian(Xf[t])
                 for i in range(len(r)):
-                    equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))  # type: ignore[index]
+                    equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))
             for row in ev.collisions(True):
-                inequality(row.distance, row.bound, [(t, row.gradient)])  # type: ignore[list-item]
+                inequality(row.distance, row.bound, [(t, row.gradient)])
             # samples between t-1 and t
             for s in self.fractions[t]:
                 ev.at((1 - s) * Xf[t - 1] + s * Xf[t], jacobians=True)
                 for row in ev.collisions(True):
-                    g = row.gradient
-                    inequality(row.distance, row.bound, [(t - 1, (1 - s) * g), (t, s * g)])  # type: ignore[operator]
+                    g: np.ndarray = row.gradient
+                    inequality(row.distance, row.bound, [(t - 1, (1 - s) * g), (t, s * g)])
         A = sp.csc_matrix((vals, (ri, ci)), shape=(n_rows, nx + n_slack))
         self.stats["linearize_s"] += time.perf_counter() - t0
         return A, np.array(lows), np.array(ups), n_slack
 
-    def qp(self, Xf: np.ndarray, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], mu: float,
-           trust: float) -> np.ndarray | None:
+    def qp(
+        self,
+        Xf: np.ndarray,
+        lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int],
+        mu: float,
+        trust: float,
+    ) -> np.ndarray | None:
         """Solve the convex sub-problem; the new X (flat) or None if OSQP failed."""
         t0 = time.perf_counter()
         A_nl, l_nl, u_nl, ns = lin
@@ -161,7 +171,9 @@ class SequentialConvexSolver:
         lo = np.maximum(self.lo, X0 - trust)
         hi = np.minimum(self.hi, X0 + trust)
         lo = np.minimum(lo, hi)
-        G = sp.vstack([sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl], format="csc")
+        G = sp.vstack(
+            [sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl], format="csc"
+        )
         g_lo = np.concatenate([self.l_lin, l_nl])
         g_hi = np.concatenate([self.u_lin, u_nl])
         x_lo = np.concatenate([lo, np.zeros(ns)])
@@ -223,7 +235,9 @@ class SequentialConvexSolver:
                 merit, viol = self.merit(Xf, mu)
         return Xf, it, viol
 
-    def _model_violation(self, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], Xn: np.ndarray, mu: float) -> float:
+    def _model_violation(
+        self, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], Xn: np.ndarray, mu: float
+    ) -> float:
         A, l, u, ns = lin
         if A.shape[0] == 0:
             return 0.0
@@ -247,6 +261,17 @@ def _interpolate(start: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
     return (1 - s) * start + s * goal
 
 
+def _within_steps(
+    problem: TrajOptProblem, start: np.ndarray, goal: np.ndarray, steps: int
+) -> np.ndarray:
+    """``goal``, pulled toward ``start`` so that ``steps`` equal steps respect eq. (8)."""
+    delta = goal - start
+    reach = steps * problem.max_step()
+    with np.errstate(divide="ignore"):
+        f = np.min(np.where(np.abs(delta) > 1e-12, reach / np.abs(delta), np.inf))
+    return start + min(1.0, 0.999 * float(f)) * delta
+
+
 def _project_on_chain(solver: SequentialConvexSolver, X: np.ndarray) -> np.ndarray:
     """Close the chain at every waypoint with a few minimum-norm Gauss-Newton steps."""
     ev = solver.ev
@@ -258,10 +283,10 @@ def _project_on_chain(solver: SequentialConvexSolver, X: np.ndarray) -> np.ndarr
         q = out[t].copy()
         for _ in range(10):
             ev.at(q, jacobians=True)
-            h, J = ev.chain(True)
+            h, J = ev.chain(), ev.chain_jacobian()
             if np.max(np.abs(h)) < 1e-6:
                 break
-            q = np.clip(q - np.linalg.pinv(J) @ h, lo, hi)  # type: ignore[arg-type]
+            q = np.clip(q - np.linalg.pinv(J) @ h, lo, hi)
         out[t] = q
     return out
 
@@ -271,30 +296,44 @@ def _via(start: np.ndarray, via: np.ndarray, goal: np.ndarray, T: int) -> np.nda
     return np.vstack([_interpolate(start, via, half + 1)[:-1], _interpolate(via, goal, T - half)])
 
 
-DETOURS_M = ((0.0, 0.0, 1.0), (0.0, 0.0, 2.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0))
+DETOURS_M = (
+    (0.0, 0.0, 1.0),
+    (0.0, 0.0, 2.0),
+    (0.0, 1.0, 0.0),
+    (0.0, -1.0, 0.0),
+    (1.0, 0.0, 0.0),
+    (-1.0, 0.0, 0.0),
+)
 
 
-def _seeds(solver: SequentialConvexSolver, q_goals: list[np.ndarray]) -> list[tuple[str, np.ndarray]]:
+def _seeds(
+    solver: SequentialConvexSolver, q_goals: list[np.ndarray]
+) -> list[tuple[str, np.ndarray]]:
     """Candidate initial trajectories: straight lines to each IK goal, and detours through a
     via point whose base position is shifted (up, sideways, back) by the ``DETOURS_M``."""
     p = solver.p
     lo, hi = solver.lo[: p.n], solver.hi[: p.n]
     seeds = []
     for k, qg in enumerate(q_goals):
-        seeds.append((f"line{k}", _interpolate(p.start, qg, p.T)))
+        seeds.append(
+            (f"line{k}", _interpolate(p.start, _within_steps(p, p.start, qg, p.T - 1), p.T))
+        )
     qg = q_goals[0]
     if not solver.ev.n_chain:  # a free flight: detours for the virtual base position
+        half = p.T // 2
         for d in DETOURS_M:
             via = 0.5 * (p.start + qg)
             via[:3] += d
-            seeds.append((f"via{d}", _via(p.start, np.clip(via, lo, hi), qg, p.T)))
+            via = _within_steps(p, p.start, np.clip(via, lo, hi), half)
+            end = _within_steps(p, via, qg, p.T - 1 - half)
+            seeds.append((f"via{d}", _via(p.start, via, end, p.T)))
     return [(name, _project_on_chain(solver, X)) for name, X in seeds]
 
 
 def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
     """The start state with the virtual base moved so that the first pose goal's frame lands on
     its goal with the arm unchanged, turned only halfway from the start attitude."""
-    from uamkit.planning.goals import PoseGoal  # noqa: PLC0415
+    from uamkit.planning.goals import PoseGoal
 
     goal = next((g for g in problem.goals if isinstance(g, PoseGoal)), None)
     vkc = problem.vkc
@@ -310,12 +349,12 @@ def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
     return q
 
 
-def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[np.ndarray]:
+def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[IKResult]:
     """IK solutions of the goals: from the start, then (if that fails) from the rigid guess and
     from perturbed starts; converged ones first."""
     p = solver.p
     if not p.goals:
-        return [p.start.copy()]
+        return [IKResult(p.start.copy(), 0.0, 0.0, np.inf, 0)]
     lo, hi = solver.lo[: p.n], solver.hi[: p.n]
     t0 = time.perf_counter()
     starts = [p.start]
@@ -333,7 +372,7 @@ def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> li
             break
     solver.stats["ik_s"] += time.perf_counter() - t0
     found.sort(key=lambda ik: (not (ik.converged and ik.min_distance_margin >= 0), ik.goal_error))
-    return [ik.q for ik in found]
+    return found
 
 
 MAX_REFINEMENTS = 3
@@ -341,9 +380,15 @@ MAX_REFINEMENTS = 3
 
 def _verify(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport:
     o = problem.options
-    return verify_trajectory(problem.vkc, X, problem.goals, o.safety_distance_m,
-                             pair_safety=problem.pair_safety, substeps=o.verify_substeps,
-                             max_step=problem.max_step())
+    return verify_trajectory(
+        problem.vkc,
+        X,
+        problem.goals,
+        o.safety_distance_m,
+        pair_safety=problem.pair_safety,
+        substeps=o.verify_substeps,
+        max_step=problem.max_step(),
+    )
 
 
 def _refine(solver: SequentialConvexSolver, report: VerificationReport) -> bool:
@@ -372,7 +417,8 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     solver = SequentialConvexSolver(problem)
     rng = np.random.default_rng(o.seed)
     t0 = time.perf_counter()
-    seeds = _seeds(solver, _goal_states(solver, rng))
+    goal_states = _goal_states(solver, rng)
+    seeds = _seeds(solver, [ik.q for ik in goal_states])
     first_violation = solver.violation(seeds[0][1])
     if first_violation > 0.05 * problem.T and len(seeds) > 1:
         seeds = sorted(seeds, key=lambda s: solver.violation(s[1]))
@@ -417,9 +463,20 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         timings=dict(solver.stats),
     )
     if not report.ok:
+        hint = ""
+        ik = goal_states[0]
+        if problem.goals and not ik.converged:
+            names = ", ".join(g.name for g in problem.goals)
+            hint = (
+                f" No configuration within the joint limits meets the goal ({names}): the closest is "
+                f"{ik.goal_error:.3g} x its tolerance away."
+            )
+        elif problem.goals and ik.min_distance_margin < 0:
+            hint = " Every configuration found for the goal is in collision (is the goal inside an obstacle?)."
         raise PlanningError(
             f"planning '{problem.name}' failed after {attempts} attempt(s), {total_it} iterations: "
-            + report.summary(),
+            + report.summary()
+            + hint,
             problem=problem,
             result=result,
         )

@@ -51,20 +51,36 @@ def verify_trajectory(
         req.enable_signed_distance = True
     names = _pair_names(vkc)
     overrides = pair_safety or {}
-    links = [(geometry_link(model, gm.geometryObjects[p.first]), geometry_link(model, gm.geometryObjects[p.second]))
-             for p in gm.collisionPairs]
+    links = [
+        (
+            geometry_link(model, gm.geometryObjects[p.first]),
+            geometry_link(model, gm.geometryObjects[p.second]),
+        )
+        for p in gm.collisionPairs
+    ]
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
 
     for t, x in enumerate(X):
         for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
-            violations.append(Violation("limit", t, vkc.joint_names[k], float(x[k]),
-                                        float(lo[k] if x[k] < lo[k] else hi[k])))
+            violations.append(
+                Violation(
+                    "limit",
+                    t,
+                    vkc.joint_names[k],
+                    float(x[k]),
+                    float(lo[k] if x[k] < lo[k] else hi[k]),
+                )
+            )
     if max_step is not None:
         steps = np.abs(np.diff(X, axis=0))
         for t, k in zip(*np.nonzero(steps > max_step + 1e-6), strict=True):
-            violations.append(Violation("step", t + 0.5, vkc.joint_names[k], float(steps[t, k]), float(max_step[k])))
+            violations.append(
+                Violation(
+                    "step", t + 0.5, vkc.joint_names[k], float(steps[t, k]), float(max_step[k])
+                )
+            )
 
     min_clear, min_pair, max_chain = np.inf, "", 0.0
     samples = 0
@@ -84,16 +100,20 @@ def verify_trajectory(
                 e_r = float(np.linalg.norm(pin.log3(err.rotation)))
                 max_chain = max(max_chain, e_p)
                 if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
-                    violations.append(Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M))
+                    violations.append(
+                        Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
+                    )
             if gm.collisionPairs:
                 pin.updateGeometryPlacements(model, data, gm, gd)
                 pin.computeDistances(gm, gd)
                 d = np.array([r.min_distance for r in gd.distanceResults])
-                k = int(np.argmin(d - required))
-                if d[k] < min_clear:
-                    min_clear, min_pair = float(d[k]), names[k]
+                worst = int(np.argmin(d - required))
+                if d[worst] < min_clear:
+                    min_clear, min_pair = float(d[worst]), names[worst]
                 for k in np.flatnonzero(d < required - 1e-6):
-                    violations.append(Violation("collision", where, names[k], float(d[k]), float(required[k])))
+                    violations.append(
+                        Violation("collision", where, names[k], float(d[k]), float(required[k]))
+                    )
 
     goal_ratio = 0.0
     if goals:
@@ -104,7 +124,15 @@ def verify_trajectory(
             ratio = float(np.max(np.abs(r) / g.tolerance()))
             goal_ratio = max(goal_ratio, ratio)
             if ratio > 1.0 + 1e-9:
-                violations.append(Violation("goal", T - 1, g.name, float(np.max(np.abs(r))), float(np.min(g.tolerance()))))
+                violations.append(
+                    Violation(
+                        "goal",
+                        T - 1,
+                        g.name,
+                        float(np.max(np.abs(r))),
+                        float(np.min(g.tolerance())),
+                    )
+                )
     return VerificationReport(
         ok=not violations,
         min_clearance_m=float(min_clear),

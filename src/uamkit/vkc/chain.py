@@ -50,7 +50,9 @@ class VirtualBaseLimits:
     def __post_init__(self) -> None:
         for name, lo, hi in zip(VIRTUAL_BASE_JOINTS, self.lower, self.upper, strict=True):
             if not lo < hi:
-                raise ModelError(f"virtual base joint '{name}': lower {lo} must be below upper {hi}")
+                raise ModelError(
+                    f"virtual base joint '{name}': lower {lo} must be below upper {hi}"
+                )
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +91,9 @@ class SceneObject:
             if link.name in skip:
                 continue
             for k, g in enumerate(link.collisions):
-                out.append(Obstacle(f"{object_link(self.name, link.name)}_{k}", g, poses[link.name]))
+                out.append(
+                    Obstacle(f"{object_link(self.name, link.name)}_{k}", g, poses[link.name])
+                )
         return out
 
 
@@ -110,11 +114,15 @@ class Held:
     X_tcp_root: pin.SE3
 
 
-def lock_joints(tree: KinematicTree, values: dict[str, float], names: Sequence[str] | None = None) -> KinematicTree:
+def lock_joints(
+    tree: KinematicTree, values: dict[str, float], names: Sequence[str] | None = None
+) -> KinematicTree:
     """Turn joints (default: all moving ones) into fixed joints at their current values."""
     targets = set(names) if names is not None else {j.name for j in tree.joints if j.is_moving}
     joints = tuple(
-        dataclasses.replace(j, type="fixed", origin=j.transform(values.get(j.name, 0.0)), mimic=None)
+        dataclasses.replace(
+            j, type="fixed", origin=j.transform(values.get(j.name, 0.0)), mimic=None
+        )
         if j.name in targets
         else j
         for j in tree.joints
@@ -131,8 +139,17 @@ def _virtual_base(limits: VirtualBaseLimits) -> tuple[list[Link], list[Joint]]:
         child = links[k + 1].name if k + 1 < len(links) else BASE_LINK
         jtype = "prismatic" if k < 3 else "revolute"
         joints.append(
-            Joint(name, jtype, parent, child, axis=axes[k], lower=limits.lower[k], upper=limits.upper[k],  # type: ignore[arg-type]
-                  velocity=limits.velocity[k], effort=100.0)
+            Joint(
+                name,
+                jtype,
+                parent,
+                child,
+                axis=axes[k],
+                lower=limits.lower[k],
+                upper=limits.upper[k],
+                velocity=limits.velocity[k],
+                effort=100.0,
+            )
         )
     return links, joints
 
@@ -237,8 +254,9 @@ def _rigid_bodies(tree: KinematicTree) -> dict[str, str]:
     return rep
 
 
-def _disabled_pairs(tree: KinematicTree, static: set[str], groups: dict[str, str],
-                    extra: Sequence[tuple[str, str]]) -> frozenset[frozenset[str]]:
+def _disabled_pairs(
+    tree: KinematicTree, static: set[str], groups: dict[str, str], extra: Sequence[tuple[str, str]]
+) -> frozenset[frozenset[str]]:
     """Link pairs never checked: same rigid body, adjacent through a joint, both static, same object."""
     rep = _rigid_bodies(tree)
     colliding = [l.name for l in tree.links if l.collisions]
@@ -271,7 +289,9 @@ def build_vkc(
     or neither; other ``objects`` and ``obstacles`` are static. ``touch`` lists (object, link)
     whose rigid body the gripper may touch (the handle or object about to be grasped)."""
     if grasp is not None and held is not None:
-        raise ModelError("a chain can hold one thing: an articulated object (grasp) or a free object (held)")
+        raise ModelError(
+            "a chain can hold one thing: an articulated object (grasp) or a free object (held)"
+        )
     limits = base_limits or VirtualBaseLimits()
     gimbals = [j.name for j in platform.tree.joints if j.name.endswith(("_tilt", "_twist"))]
     robot = lock_joints(platform.tree, {}, gimbals)
@@ -309,7 +329,9 @@ def build_vkc(
         keep = moving | {base_side}
         sub = KinematicTree(
             inv.tree.name,
-            tuple(Link(l.name) if l.name == base_side else l for l in inv.tree.links if l.name in keep),
+            tuple(
+                Link(l.name) if l.name == base_side else l for l in inv.tree.links if l.name in keep
+            ),
             tuple(j for j in inv.tree.joints if j.parent in keep and j.child in keep),
         )
         tree = tree.attached(sub, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, glink, grasp.X_tcp_link))
@@ -325,8 +347,13 @@ def build_vkc(
         skip_grasped = [l.removeprefix(obj.name + SEP) for l in moving]
     if held is not None:
         hobj = held.obj
-        htree = lock_joints(hobj.tree.prefixed(hobj.name + SEP), {object_link(hobj.name, k): v for k, v in hobj.q.items()})
-        tree = tree.attached(htree, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, htree.root, held.X_tcp_root))
+        htree = lock_joints(
+            hobj.tree.prefixed(hobj.name + SEP),
+            {object_link(hobj.name, k): v for k, v in hobj.q.items()},
+        )
+        tree = tree.attached(
+            htree, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, htree.root, held.X_tcp_root)
+        )
         for l in htree.link_names:
             groups[l] = hobj.name
             object_offsets[l] = (l, pin.SE3.Identity())
@@ -343,14 +370,18 @@ def build_vkc(
     for obj_name, link in touch:
         matches = [o for o in static_objects if o.name == obj_name]
         if not matches:
-            raise ModelError(unknown_name("object", obj_name, name, [o.name for o in static_objects]))
+            raise ModelError(
+                unknown_name("object", obj_name, name, [o.name for o in static_objects])
+            )
         otree = matches[0].tree
         otree.link(link)
         rigid = _rigid_bodies(otree)
-        for l in otree.links:
-            if rigid[l.name] == rigid[link]:
-                for k in range(len(l.collisions)):
-                    extra_disabled += [(g, f"{object_link(obj_name, l.name)}_{k}") for g in GRIPPER_GROUP]
+        for olink in otree.links:
+            if rigid[olink.name] == rigid[link]:
+                for k in range(len(olink.collisions)):
+                    extra_disabled += [
+                        (g, f"{object_link(obj_name, olink.name)}_{k}") for g in GRIPPER_GROUP
+                    ]
     extra_links, extra_joints = [], []
     for ob in world_obstacles:
         if ob.name in tree.link_names:
@@ -367,14 +398,28 @@ def build_vkc(
     for l, (link, X_off) in object_offsets.items():
         parent = model.getFrameId(link)
         f = model.frames[parent]
-        fid = model.addFrame(pin.Frame(l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME))
+        fid = model.addFrame(
+            pin.Frame(
+                l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME
+            )
+        )
         object_frames[l] = fid
     chain = tuple((object_frames[l], X) for l, X in chain_targets)
     disabled = _disabled_pairs(tree, static, groups, extra_disabled)
     _add_collision_pairs(model, collision, disabled)
     joint_names = tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0)
     return VirtualKinematicChain(
-        name, tree, model, collision, joint_names, tip, chain, object_frames, disabled, grasp, held,
+        name,
+        tree,
+        model,
+        collision,
+        joint_names,
+        tip,
+        chain,
+        object_frames,
+        disabled,
+        grasp,
+        held,
         tuple(o.name for o in static_objects),
     )
 
@@ -384,7 +429,9 @@ def geometry_link(model: pin.Model, geom: pin.GeometryObject) -> str:
     return model.frames[geom.parentFrame].name
 
 
-def _add_collision_pairs(model: pin.Model, collision: pin.GeometryModel, disabled: frozenset[frozenset[str]]) -> None:
+def _add_collision_pairs(
+    model: pin.Model, collision: pin.GeometryModel, disabled: frozenset[frozenset[str]]
+) -> None:
     links = [geometry_link(model, g) for g in collision.geometryObjects]
     for a in range(collision.ngeoms):
         for b in range(a + 1, collision.ngeoms):

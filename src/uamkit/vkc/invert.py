@@ -39,7 +39,9 @@ def _moved_link(link: Link, X: pin.SE3) -> Link:
     inertial = None
     if link.inertial is not None:
         inertial = Inertial(link.inertial.mass, X * link.inertial.origin, link.inertial.inertia)
-    return Link(link.name, inertial, tuple(map(move, link.collisions)), tuple(map(move, link.visuals)))
+    return Link(
+        link.name, inertial, tuple(map(move, link.collisions)), tuple(map(move, link.visuals))
+    )
 
 
 def invert_tree(tree: KinematicTree, new_root: str) -> InvertedTree:
@@ -48,7 +50,9 @@ def invert_tree(tree: KinematicTree, new_root: str) -> InvertedTree:
     path = tree.path_from_root(new_root)  # joints R -> ... -> new_root
     for j in path:
         if j.mimic is not None:
-            raise ModelError(f"cannot invert '{tree.name}' at '{new_root}': joint '{j.name}' on the path is a mimic joint")
+            raise ModelError(
+                f"cannot invert '{tree.name}' at '{new_root}': joint '{j.name}' on the path is a mimic joint"
+            )
     offsets: dict[str, pin.SE3] = {}
     for j in path:  # the parent of each path joint gets the inverse of that joint's origin
         offsets[j.parent] = j.origin.inverse()
@@ -57,9 +61,11 @@ def invert_tree(tree: KinematicTree, new_root: str) -> InvertedTree:
     for j in tree.joints:
         if j.name in path_names:
             X_new_parent = offsets.get(j.child, pin.SE3.Identity())
-            axis = tuple(-a for a in j.axis)
+            axis = (-j.axis[0], -j.axis[1], -j.axis[2])
             joints.append(
-                dataclasses.replace(j, parent=j.child, child=j.parent, origin=X_new_parent, axis=axis)  # type: ignore[arg-type]
+                dataclasses.replace(
+                    j, parent=j.child, child=j.parent, origin=X_new_parent, axis=axis
+                )
             )
         elif j.parent in offsets:
             joints.append(dataclasses.replace(j, origin=offsets[j.parent] * j.origin))

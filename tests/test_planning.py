@@ -1,0 +1,236 @@
+"""Trajectory optimization on VKCs: problem structure, Jacobians, planner, verifier, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from uamkit.errors import PlanningError
+from uamkit.models.tree import Geometry
+from uamkit.planning.benchmarks import door_problem, drawer_problem, reach_problem
+from uamkit.planning.collision import CollisionModel
+from uamkit.planning.evaluate import ChainEvaluator
+from uamkit.planning.goals import JointGoal, PoseGoal, PositionGoal
+from uamkit.planning.problem import PlannerOptions, TrajOptProblem
+from uamkit.planning.solver import plan
+from uamkit.planning.verify import verify_trajectory
+from uamkit.spatial import se3
+from uamkit.vkc import Obstacle, build_vkc
+
+
+@pytest.fixture(scope="module")
+def drawer():
+    return drawer_problem()
+
+
+def _random_states(problem, rng, n):
+    lo, hi = problem.vkc.lower, problem.vkc.upper
+    lo, hi = np.maximum(lo, problem.start - 0.3), np.minimum(hi, problem.start + 0.3)
+    return [rng.uniform(lo, hi) for _ in range(n)]
+
+
+def test_cost_matrices_are_eq4(drawer, rng):
+    """0.5 X'PX + q'X + c equals the weighted velocity and acceleration sums of eq. (4)."""
+    P, q, c = drawer.cost_matrices()
+    for _ in range(5):
+        X = drawer.start + rng.normal(scale=0.1, size=(drawer.T - 1, drawer.n))
+        full = np.vstack([drawer.start, X])
+        dv, da = np.diff(full, axis=0), full[2:] - 2 * full[1:-1] + full[:-2]
+        expected = 25 * (np.sum(dv**2) + np.sum(da**2))
+        x = X.ravel()
+        assert 0.5 * x @ (P @ x) + q @ x + c == pytest.approx(expected, rel=1e-10)
+        assert drawer.cost(full) == pytest.approx(expected, rel=1e-12)
+
+
+def test_linear_rows_are_eq8(drawer, rng):
+    """The step and second-difference rows hold exactly when eq. (8) holds."""
+    A, l, u = drawer.linear_constraints()
+    step = drawer.max_step()
+    X = (
+        np.cumsum(rng.uniform(-0.5, 0.5, size=(drawer.T - 1, drawer.n)) * step * 0.4, axis=0)
+        + drawer.start
+    )
+    full = np.vstack([drawer.start, X])
+    inside = np.all(np.abs(np.diff(full, axis=0)) <= step) and np.all(
+        np.abs(full[2:] - 2 * full[1:-1] + full[:-2]) <= 0.5 * step
+    )
+    Ax = A @ X.ravel()
+    assert bool(np.all((Ax >= l - 1e-12) & (Ax <= u + 1e-12))) == bool(inside)
+    X[3] += 2 * step  # a jump breaks eq. (8)
+    Ax = A @ X.ravel()
+    assert not np.all((Ax >= l) & (Ax <= u))
+
+
+def test_problem_structure_without_solving(drawer):
+    """The problem object tells its sizes and terms before any solve."""
+    d = drawer.describe()
+    assert d["dof"] == 11 and d["waypoints"] == 30 and d["variables"] == 29 * 11
+    assert d["chain_constraints"] == 1
+    assert d["collision_pairs"] > 50
+    lo, hi = drawer.bounds()
+    k = drawer.vkc.index("gripper")
+    assert lo[k] == hi[k] == drawer.start[k]  # the gripper is held during the action
+
+
+def _fd(f, q, h=1e-6):
+    return np.array([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in np.eye(len(q))]).T
+
+
+@pytest.mark.parametrize("make", [drawer_problem, door_problem])
+def test_chain_jacobian_matches_finite_differences(make, rng):
+    """d h_chain / dq (eq. 5) from Jlog6 and frame Jacobians equals central differences."""
+    problem = make()
+    ev = ChainEvaluator(problem)
+    for q in _random_states(problem, rng, 5):
+        ev.at(q, jacobians=True)
+        J = ev.chain_jacobian()
+
+        def h(x):
+            ev.at(x, jacobians=False)
+            return ev.chain()
+
+        np.testing.assert_allclose(J, _fd(h, q), atol=1e-6)
+
+
+def test_goal_jacobians_match_finite_differences(drawer, rng):
+    """Pose, position and joint goals: analytic Jacobians equal central differences."""
+    vkc = drawer.vkc
+    X_goal = se3((1.2, 0.1, 1.0), (0.3, -0.2, 0.5))
+    goals = (
+        PoseGoal("gripper_tcp", X_goal),
+        PositionGoal("arm_link_2", np.array([1.0, 0.0, 1.0])),
+        JointGoal({"drawer_cabinet__drawer_joint": 0.2, "arm_joint_1": 0.1}),
+    )
+    problem = dataclasses.replace(drawer, goals=goals)
+    ev = ChainEvaluator(problem)
+    for q in _random_states(problem, rng, 5):
+        ev.at(q, jacobians=True)
+        J = ev.goals_jacobian(q)
+
+        def r(x):
+            ev.at(x, jacobians=False)
+            return ev.goals(x)
+
+        np.testing.assert_allclose(J, _fd(r, q), atol=1e-6)
+        assert vkc.nq == J.shape[1]
+
+
+def test_collision_gradients_match_finite_differences(rng):
+    """dd/dq from witness points and normals equals central differences of coal's distance."""
+    problem = reach_problem()
+    col = CollisionModel(problem.vkc, 0.02)
+    model, data = problem.vkc.model, problem.vkc.model.createData()
+    checked = 0
+    for q in _random_states(problem, rng, 40):
+        q[:3] = rng.uniform([0.0, -0.5, 0.5], [1.6, 0.5, 1.5])
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        col.update(data)
+        for pd in col.near(0.3):
+            if pd.distance < 0.01:  # skip near-contact, where distance is not smooth
+                continue
+            g = col.gradient(data, pd)
+
+            def d(x, k=pd.pair):
+                pin.forwardKinematics(model, data, x)
+                col.update(data)
+                return col.distance(k).distance
+
+            fd = _fd(d, q, 1e-5)
+            pin.computeJointJacobians(model, data, q)
+            col.update(data)
+            np.testing.assert_allclose(g, fd, atol=1e-5, err_msg=str(col.pair_links[pd.pair]))
+            checked += 1
+    assert checked > 20
+
+
+def _check(problem, result):
+    report = verify_trajectory(
+        problem.vkc,
+        result.trajectory,
+        problem.goals,
+        problem.options.safety_distance_m,
+        substeps=16,
+        max_step=problem.max_step(),
+    )
+    assert report.ok, report.summary()
+    np.testing.assert_allclose(result.trajectory[0], problem.start)
+    return report
+
+
+@pytest.mark.parametrize("make", [drawer_problem, door_problem, reach_problem])
+def test_planner_results_pass_an_independent_dense_check(make):
+    """Each benchmark problem plans, and a denser re-check (16 samples per step) agrees."""
+    problem = make()
+    result = plan(problem)
+    assert result.success and result.verification.ok
+    report = _check(problem, result)
+    assert report.min_clearance_m >= problem.options.safety_distance_m - 1e-6
+    assert result.min_clearance_m >= problem.options.safety_distance_m - 1e-6
+
+
+def test_drawer_opens_along_its_slide(drawer):
+    """Holding the handle, the drawer ends 0.3 m open and the carcass never moves."""
+    result = plan(drawer)
+    k = drawer.vkc.index("drawer_cabinet__drawer_joint")
+    assert result.trajectory[-1, k] == pytest.approx(0.3, abs=0.01)
+    assert result.verification.max_chain_error < 3e-3
+
+
+def test_same_seed_same_plan(drawer):
+    """Planning twice with the same seed gives identical waypoints."""
+    a, b = plan(drawer), plan(drawer)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+
+
+def _free_problem(goals, obstacles=(), options=None):
+    from uamkit.models.platform import default_platform
+
+    vkc = build_vkc(default_platform(), obstacles=obstacles)
+    start = vkc.state({"base_z": 1.0, "gripper": 0.00975})
+    return TrajOptProblem(
+        vkc, start, goals, options or PlannerOptions(restarts=1), fixed_joints=("gripper",)
+    )
+
+
+def test_verifier_catches_a_cut_between_waypoints():
+    """Two waypoints clear of a thin wall on either side: only the dense check sees the cut."""
+    wall = Obstacle("wall", Geometry("box", (0.02, 3.0, 3.0)), se3((0.0, 0.0, 1.0)))
+    problem = _free_problem((), (wall,))
+    a = problem.vkc.state({"base_x": -0.6, "base_z": 1.0, "gripper": 0.00975})
+    b = problem.vkc.state({"base_x": 0.6, "base_z": 1.0, "gripper": 0.00975})
+    ends = verify_trajectory(problem.vkc, np.vstack([a, b]), (), 0.02, substeps=1)
+    assert ends.ok  # both waypoints are clear...
+    report = verify_trajectory(problem.vkc, np.vstack([a, b]), (), 0.02, substeps=8)
+    assert not report.ok  # ...the motion between them is not
+    assert any(
+        v.kind == "collision" and 0 < v.waypoint < 1 and "wall" in v.where
+        for v in report.violations
+    )
+
+
+def test_unreachable_goal_is_a_planning_error():
+    """A TCP goal beyond the virtual base limits fails with a message naming the goal."""
+    problem = _free_problem(
+        (PositionGoal("gripper_tcp", np.array([25.0, 0.0, 1.0]), name="far away"),)
+    )
+    with pytest.raises(PlanningError, match="far away") as info:
+        plan(problem)
+    assert info.value.result is not None and not info.value.result.success
+    assert info.value.problem is problem
+
+
+def test_goal_inside_an_obstacle_never_succeeds():
+    """A TCP goal inside a solid block fails; no colliding trajectory is returned as success."""
+    block = Obstacle("block", Geometry("box", (0.4, 0.4, 0.4)), se3((1.0, 0.0, 1.0)))
+    problem = _free_problem(
+        (PositionGoal("gripper_tcp", np.array([1.0, 0.0, 1.0]), name="inside block"),), (block,)
+    )
+    with pytest.raises(PlanningError) as info:
+        plan(problem)
+    message = str(info.value)
+    assert "block" in message or "inside block" in message
+    assert not info.value.result.success
