@@ -102,6 +102,13 @@ class CollisionModel:
         big_a = self.radius[self.pair_a] >= self.radius[self.pair_b]
         self._big = np.where(big_a, self.pair_a, self.pair_b)
         self._small = np.where(big_a, self.pair_b, self.pair_a)
+        # batched broad phase over many configurations: moving geometries from joint placements
+        self.moving_joints = sorted({int(self.geom_joint[k]) for k in self.moving_idx})
+        col = {j: c for c, j in enumerate(self.moving_joints)}
+        self._geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
+        self._M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
+        self._static_R = self._obb_R.copy()
+        self._static_c = self._centre.copy()
 
     @property
     def n_pairs(self) -> int:
@@ -125,6 +132,29 @@ class CollisionModel:
         outside = np.maximum(np.abs(local) - self._obb_h[big], 0.0)
         gap = np.sqrt(np.einsum("ki,ki->k", outside, outside)) - self.radius[small]
         return np.flatnonzero(gap < cutoff)
+
+    def joint_placements(self, data: pin.Data) -> np.ndarray:
+        """(J, 4, 4) world placements of the joints carrying moving geometries (after FK)."""
+        return np.array([data.oMi[j].homogeneous for j in self.moving_joints])
+
+    def candidates_batch(self, H: np.ndarray, cutoff: np.ndarray) -> np.ndarray:
+        """(S, P) mask of pairs that may be closer than ``cutoff``, for S configurations given by
+        their joint placements ``H`` (S, J, 4, 4) from :meth:`joint_placements`."""
+        S = H.shape[0]
+        G = len(self._geom_col)
+        R = np.broadcast_to(self._static_R, (S, G, 3, 3)).copy()
+        c = np.broadcast_to(self._static_c, (S, G, 3)).copy()
+        mov = np.array(self.moving_idx, dtype=int)
+        if mov.size:
+            Hg = np.einsum("sgij,gjk->sgik", H[:, self._geom_col[mov]], self._M_jg[mov])
+            R[:, mov] = Hg[..., :3, :3]
+            c[:, mov] = Hg[..., :3, 3] + np.einsum("sgij,gj->sgi", Hg[..., :3, :3], self._centre_local[mov])
+        big, small = self._big, self._small
+        d = c[:, small] - c[:, big]
+        local = np.einsum("spji,spj->spi", R[:, big], d)
+        outside = np.maximum(np.abs(local) - self._obb_h[big], 0.0)
+        gap = np.sqrt(np.einsum("spi,spi->sp", outside, outside)) - self.radius[small]
+        return gap < cutoff
 
     def distance(self, pair: int) -> PairDistance:
         """Exact signed distance of ``pair`` (after :meth:`update`)."""

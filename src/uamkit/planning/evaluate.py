@@ -89,6 +89,34 @@ class ChainEvaluator:
                 rows.append(CollisionRow(int(k), pd.distance, float(self.bound[k]), grad))
         return rows
 
+    def collisions_batch(
+        self, qs: list[np.ndarray], jacobians: bool, margin: float | None = None
+    ) -> list[list[CollisionRow]]:
+        """:meth:`collisions` for many configurations, with one batched broad phase.
+
+        Leaves ``data`` at the last configuration that had candidates (or at none)."""
+        col = self.collision
+        m = self.margin if margin is None else margin
+        cutoff = self.bound + m
+        H = np.empty((len(qs), len(col.moving_joints), 4, 4))
+        for s, q in enumerate(qs):
+            pin.forwardKinematics(self.model, self.data, q)
+            H[s] = col.joint_placements(self.data)
+        mask = col.candidates_batch(H, cutoff)
+        out: list[list[CollisionRow]] = []
+        for s, q in enumerate(qs):
+            idx = np.flatnonzero(mask[s])
+            rows: list[CollisionRow] = []
+            if idx.size:
+                self.at(q, jacobians)
+                for k in idx:
+                    pd = col.distance(int(k))
+                    if pd.distance < cutoff[k]:
+                        grad = col.gradient(self.data, pd) if jacobians else _EMPTY
+                        rows.append(CollisionRow(int(k), pd.distance, float(self.bound[k]), grad))
+            out.append(rows)
+        return out
+
     def violation(self, q: np.ndarray, final: bool) -> float:
         """Sum of constraint violations at one waypoint (for the merit function)."""
         self.at(q, jacobians=False)

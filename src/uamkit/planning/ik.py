@@ -49,22 +49,25 @@ def solve_ik(
     for it in range(1, max_iterations + polish + 1):
         gain = rest_gain if it <= max_iterations else 0.0
         ev.at(q, jacobians=True)
-        blocks_r, blocks_J = [ev.chain()], [ev.chain_jacobian()]
+        h = ev.chain()
+        blocks_r, blocks_J = [h], [ev.chain_jacobian()]
+        done = h.size == 0 or float(np.max(np.abs(h))) < 1e-6
         if include_goals and ev.problem.goals:
-            blocks_r.append(ev.goals(q))
+            r = ev.goals(q)
+            blocks_r.append(r)
             blocks_J.append(ev.goals_jacobian(q))
+            done = done and bool(np.all(np.abs(r) <= 0.1 * tol))
         if collision:
             for row in ev.collisions(True, margin=0.01):
                 gap = row.bound + 0.01 - row.distance
                 if gap > 0:
                     blocks_r.append(np.array([gap]))
                     blocks_J.append(-row.gradient[None, :])
+                    done = done and gap <= 0.01  # clear of the bound itself
+        if done:
+            break
         res = np.concatenate(blocks_r)
         J = np.vstack(blocks_J)
-        if res.size and np.max(np.abs(res)) < 1e-7:
-            break
-        if it == max_iterations and res.size and np.max(np.abs(res)) < 1e-5:
-            break
         # free joints only
         free = hi > lo
         Jf = J[:, free]

@@ -41,7 +41,7 @@ class PlannerOptions:
     )
     chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
     max_iterations: int = 40  # sequential convex iterations per attempt
-    penalty_initial: float = 20.0
+    penalty_initial: float = 100.0
     penalty_factor: float = 10.0
     penalty_max: float = 1e5
     trust_initial: float = 0.3

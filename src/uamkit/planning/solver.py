@@ -17,7 +17,6 @@ projected on the chain manifold; restarts perturb the IK start with a seeded gen
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -34,13 +33,12 @@ from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
 
-@dataclass
-class _Linearization:
-    rows: list[np.ndarray]  # sparse row blocks over [X, s] are assembled from these
-    A: sp.csc_matrix
-    l: np.ndarray
-    u: np.ndarray
-    n_slack: int
+TRUST_SHRINK = 0.3
+TRUST_EXPAND = 1.5
+ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
+MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
+MIN_IMPROVEMENT_FRACTION = 1e-5
+FEASIBLE_VIOLATION = 1e-5  # summed violation (m, rad) under which the nonlinear terms hold
 
 
 class SequentialConvexSolver:
@@ -65,14 +63,29 @@ class SequentialConvexSolver:
         """[x_0; X] as a (T, n) array."""
         return np.vstack([self.p.start, X.reshape(self.T - 1, self.n)])
 
+    def samples(self, Xf: np.ndarray) -> list[tuple[int, float, np.ndarray]]:
+        """Collision samples (t, s, q): each waypoint (s = 1) and the in-between fractions of (t-1, t)."""
+        out = []
+        for t in range(1, self.T):
+            out.append((t, 1.0, Xf[t]))
+            for s in self.fractions[t]:
+                out.append((t, s, (1 - s) * Xf[t - 1] + s * Xf[t]))
+        return out
+
     def violation(self, Xf: np.ndarray) -> float:
-        """Total violation of the nonlinear constraints (waypoints and midpoints)."""
+        """Total violation of the nonlinear constraints (waypoints and in-between samples)."""
         ev = self.ev
+        tol = self.p.options.chain_tolerance
         v = 0.0
         for t in range(1, self.T):
-            v += ev.violation(Xf[t], final=t == self.T - 1)
-            for s in self.fractions[t]:
-                v += ev.collision_violation((1 - s) * Xf[t - 1] + s * Xf[t])
+            final = t == self.T - 1
+            if ev.n_chain or (final and self.p.goals):
+                ev.at(Xf[t], jacobians=False)
+                v += float(np.sum(np.maximum(np.abs(ev.chain()) - tol, 0.0)))
+                if final and self.p.goals:
+                    v += float(np.sum(np.maximum(np.abs(ev.goals(Xf[t])) - 0.9 * self.goal_tol, 0.0)))
+        rows = ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=False, margin=0.0)
+        v += sum(max(r.bound - r.distance, 0.0) for sample in rows for r in sample)
         return v
 
     def merit(self, Xf: np.ndarray, mu: float) -> tuple[float, float]:
@@ -134,22 +147,23 @@ class SequentialConvexSolver:
             n_slack += 1
 
         for t in range(1, self.T):
+            final = t == self.T - 1
+            if not (ev.n_chain or (final and self.p.goals)):
+                continue
             ev.at(Xf[t], jacobians=True)
             h, Jh = ev.chain(), ev.chain_jacobian()
             for i in range(len(h)):
                 equality(float(h[i]), [(t, Jh[i])], tol_chain)
-            if t == self.T - 1 and self.p.goals:
+            if final and self.p.goals:
                 r, Jr = ev.goals(Xf[t]), ev.goals_jacobian(Xf[t])
                 for i in range(len(r)):
                     equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))
-            for row in ev.collisions(True):
-                inequality(row.distance, row.bound, [(t, row.gradient)])
-            # samples between t-1 and t
-            for s in self.fractions[t]:
-                ev.at((1 - s) * Xf[t - 1] + s * Xf[t], jacobians=True)
-                for row in ev.collisions(True):
-                    g: np.ndarray = row.gradient
-                    inequality(row.distance, row.bound, [(t - 1, (1 - s) * g), (t, s * g)])
+        samples = self.samples(Xf)
+        for (t, s, _), rows in zip(samples, ev.collisions_batch([q for _, _, q in samples], True), strict=True):
+            for row in rows:
+                g: np.ndarray = row.gradient
+                cols = [(t, g)] if s == 1.0 else [(t - 1, (1 - s) * g), (t, s * g)]
+                inequality(row.distance, row.bound, cols)
         A = sp.csc_matrix((vals, (ri, ci)), shape=(n_rows, nx + n_slack))
         self.stats["linearize_s"] += time.perf_counter() - t0
         return A, np.array(lows), np.array(ups), n_slack
@@ -192,48 +206,55 @@ class SequentialConvexSolver:
         return np.asarray(solver.result.x[:nx])
 
     # --- the loop -----------------------------------------------------------------------
-    def optimize(self, seed: np.ndarray) -> tuple[np.ndarray, int, float]:
-        """Run the SCP from ``seed`` (T, n); returns (trajectory, iterations, violation)."""
+    def optimize(
+        self, seed: np.ndarray, state: tuple[float, float] | None = None
+    ) -> tuple[np.ndarray, int, float, tuple[float, float]]:
+        """Run the SCP from ``seed`` (T, n), optionally continuing from a (penalty, trust) state.
+
+        Returns (trajectory, iterations, violation, (penalty, trust)).
+        """
         o = self.p.options
         Xf = np.array(seed, dtype=float)
         Xf[0] = self.p.start
-        mu, trust = o.penalty_initial, o.trust_initial
+        mu, trust = state or (o.penalty_initial, o.trust_initial)
         merit, viol = self.merit(Xf, mu)
         it = 0
         while it < o.max_iterations:
             lin = self.linearize(Xf)
-            improved = False
-            while trust >= o.trust_min and it < o.max_iterations:
+            converged = False  # at this penalty
+            while it < o.max_iterations:
                 it += 1
                 Xn = self.qp(Xf, lin, mu, trust)
                 if Xn is None:
-                    trust *= 0.5
+                    trust *= TRUST_SHRINK
+                    if trust < o.trust_min:
+                        converged = True
+                        break
                     continue
                 Xn_full = self.full(Xn)
-                # model merit: exact cost + mu * linearized violation ~ estimate by slack-free eval
+                predicted = merit - (self.p.cost(Xn_full) + mu * self._model_violation(lin, Xn, mu))
+                if predicted < max(MIN_IMPROVEMENT, MIN_IMPROVEMENT_FRACTION * abs(merit)):
+                    converged = True  # the model sees no worthwhile progress
+                    break
                 new_merit, new_viol = self.merit(Xn_full, mu)
-                model_cost = self.p.cost(Xn_full)
-                predicted = merit - (model_cost + mu * self._model_violation(lin, Xn, mu))
                 actual = merit - new_merit
-                if predicted <= 1e-9 * max(1.0, abs(merit)):
-                    break  # no predicted progress: converged at this penalty
-                if actual / predicted > 0.1:
+                if actual / predicted > ACCEPT_RATIO:
+                    converged = actual < max(MIN_IMPROVEMENT, MIN_IMPROVEMENT_FRACTION * abs(merit))
                     Xf, merit, viol = Xn_full, new_merit, new_viol
-                    trust = min(trust * 1.5, o.trust_max)
-                    improved = True
+                    trust = min(trust * TRUST_EXPAND, o.trust_max)
                     break
-                trust *= 0.5
-            if viol <= 1e-6:
-                if not improved or trust < o.trust_min:
+                trust *= TRUST_SHRINK
+                if trust < o.trust_min:
+                    converged = True
                     break
+            if not converged:
                 continue
-            if not improved or trust < o.trust_min:
-                if mu >= o.penalty_max:
-                    break
-                mu *= o.penalty_factor
-                trust = max(trust, 10 * o.trust_min, o.trust_initial * 0.5)
-                merit, viol = self.merit(Xf, mu)
-        return Xf, it, viol
+            if viol <= FEASIBLE_VIOLATION or mu >= o.penalty_max:
+                break
+            mu *= o.penalty_factor
+            trust = max(trust, 0.5 * o.trust_initial)
+            merit = self.p.cost(Xf) + mu * viol
+        return Xf, it, viol, (mu, trust)
 
     def _model_violation(
         self, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], Xn: np.ndarray, mu: float
@@ -430,13 +451,13 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     for _name, seed in scored[: 1 + o.restarts]:
         attempts += 1
         solver.fractions = [[0.5] for _ in range(problem.T)]
-        X, it, viol = solver.optimize(seed)
+        X, it, viol, state = solver.optimize(seed)
         total_it += it
         report = _verify(problem, X)
         for _ in range(MAX_REFINEMENTS):
-            if report.ok or viol > 1e-6 or not _refine(solver, report):
+            if report.ok or viol > 1e-4 or not _refine(solver, report):
                 break
-            X, it, viol = solver.optimize(X)  # warm start with the new samples
+            X, it, viol, state = solver.optimize(X, state)  # warm start with the new samples
             total_it += it
             report = _verify(problem, X)
         score = len(report.violations) + viol

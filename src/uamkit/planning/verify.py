@@ -61,6 +61,8 @@ def verify_trajectory(
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
+    required_max = float(required.max()) if required.size else 0.0
+    uniform = bool(required.size) and float(required.min()) == required_max
 
     for t, x in enumerate(X):
         for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
@@ -105,7 +107,12 @@ def verify_trajectory(
                     )
             if gm.collisionPairs:
                 pin.updateGeometryPlacements(model, data, gm, gd)
-                pin.computeDistances(gm, gd)
+                closest = int(pin.computeDistances(gm, gd))  # every pair, no culling
+                d_min = float(gd.distanceResults[closest].min_distance)
+                if uniform and d_min >= required_max - 1e-6:
+                    if d_min < min_clear:
+                        min_clear, min_pair = d_min, names[closest]
+                    continue
                 d = np.array([r.min_distance for r in gd.distanceResults])
                 worst = int(np.argmin(d - required))
                 if d[worst] < min_clear:

@@ -1,0 +1,2 @@
+"""Benchmarks shipped with uamkit (``uamkit bench ...``): speed targets are checked here, never
+by timed unit tests."""
