@@ -17,6 +17,7 @@ projected on the chain manifold; restarts perturb the IK start with a seeded gen
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -39,6 +40,65 @@ ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of th
 MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
 MIN_IMPROVEMENT_FRACTION = 1e-5
 FEASIBLE_VIOLATION = 1e-5  # summed violation (m, rad) under which the nonlinear terms hold
+
+
+@dataclass(frozen=True, eq=False)
+class Linearization:
+    """Linearized nonlinear rows: ``c + M X``, equalities |.| <= bound, inequalities >= bound.
+
+    Row r is v_r + g_r . (w_a (x_ta - x0_ta) + w_b (x_tb - x0_tb)); x_0 is fixed.
+    """
+
+    M: sp.csr_matrix  # (R, (T - 1) n)
+    c: np.ndarray
+    bound: np.ndarray
+    is_eq: np.ndarray
+
+    @staticmethod
+    def build(G: np.ndarray, v: np.ndarray, bound: np.ndarray, is_eq: np.ndarray, ta: np.ndarray,
+              wa: np.ndarray, tb: np.ndarray, wb: np.ndarray, Xf: np.ndarray, n: int) -> Linearization:
+        R = len(v)
+        rows, cols, vals = [], [], []
+        c = v.astype(float).copy()
+        for t, w in ((ta, wa), (tb, wb)):
+            use = (t > 0) & (w != 0.0)  # x_0 is fixed: its term is constant
+            r = np.flatnonzero(use)
+            c[r] -= w[r] * np.einsum("rj,rj->r", G[r], Xf[t[r]])
+            rows.append(np.repeat(r, n))
+            cols.append(((t[r] - 1) * n)[:, None].repeat(n, 1).ravel() + np.tile(np.arange(n), len(r)))
+            vals.append((w[r, None] * G[r]).ravel())
+        nx = (len(Xf) - 1) * n
+        M = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(R, nx))
+        return Linearization(M, c, bound, is_eq)
+
+    @property
+    def n_rows(self) -> int:
+        """Number of nonlinear rows (each gets one slack)."""
+        return len(self.c)
+
+    def violation(self, X: np.ndarray) -> float:
+        """The model's l1 violation at flat X: what the slacks would have to absorb."""
+        if not self.n_rows:
+            return 0.0
+        y = self.M @ X + self.c
+        need = np.where(self.is_eq, np.abs(y) - self.bound, self.bound - y)
+        return float(np.sum(np.maximum(need, 0.0)))
+
+    def qp_rows(self) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
+        """(A, l, u) over [X, s]: equality rows twice (+s and -s), inequality rows once."""
+        R = self.n_rows
+        eq = np.flatnonzero(self.is_eq)
+        ineq = np.flatnonzero(~self.is_eq)
+        S = sp.identity(R, format="csr")
+        A = sp.vstack([
+            sp.hstack([self.M[eq], S[eq]]),
+            sp.hstack([self.M[eq], -S[eq]]),
+            sp.hstack([self.M[ineq], S[ineq]]),
+        ], format="csc")
+        inf = np.full(len(eq), np.inf)
+        l = np.concatenate([-self.bound[eq] - self.c[eq], -inf, self.bound[ineq] - self.c[ineq]])
+        u = np.concatenate([inf, self.bound[eq] - self.c[eq], np.full(len(ineq), np.inf)])
+        return A, l, u
 
 
 class SequentialConvexSolver:
@@ -98,86 +158,66 @@ class SequentialConvexSolver:
     def _col(self, t: int) -> slice:
         return slice((t - 1) * self.n, t * self.n)
 
-    def linearize(self, Xf: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray, int]:
-        """Rows of the nonlinear terms over [X, s]: (A, l, u, number of slacks)."""
+    def linearize(self, Xf: np.ndarray) -> Linearization:
+        """Linearize the chain, goal and collision terms at ``Xf``."""
         t0 = time.perf_counter()
-        ev, n, nx = self.ev, self.n, self.nx
-        ri: list[int] = []
-        ci: list[int] = []
-        vals: list[float] = []
-        lows: list[float] = []
-        ups: list[float] = []
-        n_rows = 0
-        n_slack = 0
+        ev = self.ev
+        grads: list[np.ndarray] = []
+        value: list[float] = []
+        bound: list[float] = []
+        is_eq: list[bool] = []
+        ta: list[int] = []
+        wa: list[float] = []
+        tb: list[int] = []
+        wb: list[float] = []
         tol_chain = self.p.options.chain_tolerance
-
-        def add_row(
-            t_cols: list[tuple[int, np.ndarray]], lo: float, hi: float, slack_sign: float
-        ) -> None:
-            nonlocal n_rows
-            for t, g in t_cols:
-                if t == 0:
-                    continue
-                nz = np.flatnonzero(g)
-                ri.extend([n_rows] * len(nz))
-                ci.extend((t - 1) * n + nz)
-                vals.extend(g[nz])
-            ri.append(n_rows)
-            ci.append(nx + n_slack)
-            vals.append(slack_sign)
-            lows.append(lo)
-            ups.append(hi)
-            n_rows += 1
-
-        def shift(t_cols: list[tuple[int, np.ndarray]]) -> float:
-            return float(sum(g @ Xf[t] for t, g in t_cols if t > 0))
-
-        def equality(value: float, grad_cols: list[tuple[int, np.ndarray]], tol: float) -> None:
-            nonlocal n_slack
-            # value + g (x - x0) in [-tol - s, tol + s]
-            c = value - shift(grad_cols)
-            add_row(grad_cols, -tol - c, np.inf, +1.0)
-            add_row(grad_cols, -np.inf, tol - c, -1.0)
-            n_slack += 1
-
-        def inequality(value: float, bound: float, grad_cols: list[tuple[int, np.ndarray]]) -> None:
-            nonlocal n_slack
-            c = value - shift(grad_cols)
-            add_row(grad_cols, bound - c, np.inf, +1.0)
-            n_slack += 1
-
         for t in range(1, self.T):
             final = t == self.T - 1
             if not (ev.n_chain or (final and self.p.goals)):
                 continue
             ev.at(Xf[t], jacobians=True)
             h, Jh = ev.chain(), ev.chain_jacobian()
-            for i in range(len(h)):
-                equality(float(h[i]), [(t, Jh[i])], tol_chain)
+            tols = np.full(len(h), tol_chain)
             if final and self.p.goals:
-                r, Jr = ev.goals(Xf[t]), ev.goals_jacobian(Xf[t])
-                for i in range(len(r)):
-                    equality(float(r[i]), [(t, Jr[i])], 0.9 * float(self.goal_tol[i]))
+                h = np.concatenate([h, ev.goals(Xf[t])])
+                Jh = np.vstack([Jh, ev.goals_jacobian(Xf[t])])
+                tols = np.concatenate([tols, 0.9 * self.goal_tol])
+            grads.extend(Jh)
+            value.extend(h)
+            bound.extend(tols)
+            is_eq.extend([True] * len(h))
+            ta.extend([t] * len(h))
+            wa.extend([1.0] * len(h))
+            tb.extend([t] * len(h))
+            wb.extend([0.0] * len(h))
         samples = self.samples(Xf)
         for (t, s, _), rows in zip(samples, ev.collisions_batch([q for _, _, q in samples], True), strict=True):
             for row in rows:
-                g: np.ndarray = row.gradient
-                cols = [(t, g)] if s == 1.0 else [(t - 1, (1 - s) * g), (t, s * g)]
-                inequality(row.distance, row.bound, cols)
-        A = sp.csc_matrix((vals, (ri, ci)), shape=(n_rows, nx + n_slack))
+                grads.append(row.gradient)
+                value.append(row.distance)
+                bound.append(row.bound)
+                is_eq.append(False)
+                ta.append(t - 1)
+                wa.append(1.0 - s)
+                tb.append(t)
+                wb.append(s)
+        lin = Linearization.build(np.array(grads).reshape(-1, self.n), np.array(value), np.array(bound),
+                                  np.array(is_eq, dtype=bool), np.array(ta, dtype=int), np.array(wa),
+                                  np.array(tb, dtype=int), np.array(wb), Xf, self.n)
         self.stats["linearize_s"] += time.perf_counter() - t0
-        return A, np.array(lows), np.array(ups), n_slack
+        return lin
 
     def qp(
         self,
         Xf: np.ndarray,
-        lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int],
+        lin: Linearization,
         mu: float,
         trust: float,
     ) -> np.ndarray | None:
-        """Solve the convex sub-problem; the new X (flat) or None if OSQP failed."""
+        """Solve the convex sub-problem; the new X (flat), or None if PIQP failed."""
         t0 = time.perf_counter()
-        A_nl, l_nl, u_nl, ns = lin
+        A_nl, l_nl, u_nl = lin.qp_rows()
+        ns = lin.n_rows
         nx = self.nx
         X0 = Xf[1:].ravel()
         P = sp.block_diag([self.P, sp.csc_matrix((ns, ns))], format="csc")
@@ -232,7 +272,7 @@ class SequentialConvexSolver:
                         break
                     continue
                 Xn_full = self.full(Xn)
-                predicted = merit - (self.p.cost(Xn_full) + mu * self._model_violation(lin, Xn, mu))
+                predicted = merit - (self.p.cost(Xn_full) + mu * lin.violation(Xn))
                 if predicted < max(MIN_IMPROVEMENT, MIN_IMPROVEMENT_FRACTION * abs(merit)):
                     converged = True  # the model sees no worthwhile progress
                     break
@@ -255,27 +295,6 @@ class SequentialConvexSolver:
             trust = max(trust, 0.5 * o.trust_initial)
             merit = self.p.cost(Xf) + mu * viol
         return Xf, it, viol, (mu, trust)
-
-    def _model_violation(
-        self, lin: tuple[sp.csc_matrix, np.ndarray, np.ndarray, int], Xn: np.ndarray, mu: float
-    ) -> float:
-        A, l, u, ns = lin
-        if A.shape[0] == 0:
-            return 0.0
-        Ax = A[:, : self.nx] @ Xn
-        # slack needed per row, then per slack the max over its rows
-        S = A[:, self.nx :].tocoo()
-        need = np.zeros(ns)
-        sign = np.zeros(A.shape[0])
-        sidx = np.zeros(A.shape[0], dtype=int)
-        sign[S.row] = S.data
-        sidx[S.row] = S.col
-        lower_gap = np.where(np.isfinite(l), l - Ax, -np.inf)  # s * sign >= l - Ax  (sign +1 rows)
-        upper_gap = np.where(np.isfinite(u), Ax - u, -np.inf)  # -s <= u - Ax (sign -1 rows)
-        gap = np.where(sign > 0, lower_gap, upper_gap)
-        np.maximum.at(need, sidx, np.maximum(gap, 0.0))
-        return float(need.sum())
-
 
 def _interpolate(start: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
     s = np.linspace(0.0, 1.0, T)[:, None]
