@@ -22,7 +22,9 @@ from uamkit.planning.solver import plan
 Progress = Callable[[str], None]
 
 
-def _run(make: Callable[[PlannerOptions | None], Any], options: PlannerOptions, repeats: int) -> dict[str, Any]:
+def _run(
+    make: Callable[[PlannerOptions | None], Any], options: PlannerOptions, repeats: int
+) -> dict[str, Any]:
     problem = make(options)
     times, runs = [], []
     for _ in range(repeats):
@@ -75,7 +77,11 @@ def run_planning_benchmark(
             scaling_rows.append(_run(PROBLEMS[name], with_waypoints(base, n), scaling_repeats))
     return {
         "benchmark": "planning",
-        "machine": {"cpus": os.cpu_count(), "python": host.python_version(), "platform": host.platform()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": host.python_version(),
+            "platform": host.platform(),
+        },
         "problems": results,
         "scaling": scaling_rows,
     }
@@ -89,8 +95,10 @@ def format_planning_benchmark(report: dict[str, Any]) -> str:
     def row(r: dict[str, Any]) -> str:
         clear = "-" if r["min_clearance_m"] is None else f"{1000 * r['min_clearance_m']:.1f}"
         viol = "-" if r["max_violation"] is None else f"{r['max_violation']:.1e}"
-        return (f"{r['problem']:<18}{r['dof']:>4}{r['waypoints']:>4}{'yes' if r['success'] else 'NO':>4}"
-                f"{r['median_s']:>10.3f}{r['min_s']:>8.3f}{r['max_s']:>8.3f}{r['iterations'] or 0:>6}{clear:>10}{viol:>9}")
+        return (
+            f"{r['problem']:<18}{r['dof']:>4}{r['waypoints']:>4}{'yes' if r['success'] else 'NO':>4}"
+            f"{r['median_s']:>10.3f}{r['min_s']:>8.3f}{r['max_s']:>8.3f}{r['iterations'] or 0:>6}{clear:>10}{viol:>9}"
+        )
 
     lines += [row(r) for r in report["problems"]]
     lines += ["", "scaling (median of the runs)", head]

@@ -19,12 +19,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("bench", help="run a shipped benchmark")
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
-    pp = which.add_parser("planning", help="VKC planner on the fixed drawer, door and reach problems")
+    pp = which.add_parser(
+        "planning", help="VKC planner on the fixed drawer, door and reach problems"
+    )
     pp.add_argument("--json", action="store_true", help="print the results as JSON")
     pp.add_argument("--repeats", type=int, default=5, help="runs per problem (default 5)")
     pp.add_argument("--waypoints", type=int, default=30, help="waypoints per problem (default 30)")
-    pp.add_argument("--scaling", default="15,30,60", help="waypoint counts of the scaling run ('' for none)")
-    pp.add_argument("--problems", default=",".join(PROBLEMS), help=f"comma-separated subset of {', '.join(PROBLEMS)}")
+    pp.add_argument(
+        "--scaling", default="15,30,60", help="waypoint counts of the scaling run ('' for none)"
+    )
+    pp.add_argument(
+        "--problems",
+        default=",".join(PROBLEMS),
+        help=f"comma-separated subset of {', '.join(PROBLEMS)}",
+    )
     pp.set_defaults(func=run_planning)
 
 
@@ -41,9 +49,15 @@ def run_planning(args: argparse.Namespace) -> int:
     try:
         scaling = tuple(int(v) for v in args.scaling.split(",") if v)
     except ValueError:
-        raise ParameterError("--scaling", args.scaling, "comma-separated waypoint counts, e.g. 15,30,60") from None
+        raise ParameterError(
+            "--scaling", args.scaling, "comma-separated waypoint counts, e.g. 15,30,60"
+        ) from None
     if any(n < 3 for n in scaling) or args.waypoints < 3:
-        raise ParameterError("--waypoints/--scaling", args.waypoints, "waypoint counts of at least 3")
-    report = run_planning_benchmark(args.repeats, args.waypoints, scaling, max(1, min(3, args.repeats)), names, _progress)
+        raise ParameterError(
+            "--waypoints/--scaling", args.waypoints, "waypoint counts of at least 3"
+        )
+    report = run_planning_benchmark(
+        args.repeats, args.waypoints, scaling, max(1, min(3, args.repeats)), names, _progress
+    )
     print(json.dumps(report, indent=2) if args.json else format_planning_benchmark(report))
     return 0 if all(r["success"] for r in report["problems"] + report["scaling"]) else 1

@@ -107,6 +107,7 @@ class CollisionModel:
         col = {j: c for c, j in enumerate(self.moving_joints)}
         self._geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
         self._M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
+        self._jacobians: dict[int, np.ndarray] = {}
         self._static_R = self._obb_R.copy()
         self._static_c = self._centre.copy()
 
@@ -117,6 +118,7 @@ class CollisionModel:
 
     def update(self, data: pin.Data) -> None:
         """Place the geometries for the kinematics already in ``data``."""
+        self._jacobians.clear()
         pin.updateGeometryPlacements(self.model, data, self.geom_model, self.geom_data)
 
     def candidates(self, cutoff: np.ndarray | float) -> np.ndarray:
@@ -148,7 +150,9 @@ class CollisionModel:
         if mov.size:
             Hg = np.einsum("sgij,gjk->sgik", H[:, self._geom_col[mov]], self._M_jg[mov])
             R[:, mov] = Hg[..., :3, :3]
-            c[:, mov] = Hg[..., :3, 3] + np.einsum("sgij,gj->sgi", Hg[..., :3, :3], self._centre_local[mov])
+            c[:, mov] = Hg[..., :3, 3] + np.einsum(
+                "sgij,gj->sgi", Hg[..., :3, :3], self._centre_local[mov]
+            )
         big, small = self._big, self._small
         d = c[:, small] - c[:, big]
         local = np.einsum("spji,spj->spi", R[:, big], d)
@@ -183,21 +187,26 @@ class CollisionModel:
         return np.array([r.min_distance for r in self.geom_data.distanceResults])
 
     def gradient(self, data: pin.Data, pd: PairDistance) -> np.ndarray:
-        """dd/dq (needs joint Jacobians in ``data``: :func:`pinocchio.computeJointJacobians`)."""
+        """dd/dq (needs joint Jacobians in ``data``: :func:`pinocchio.computeJointJacobians`).
+
+        With the WORLD-frame Jacobian (spatial velocity at the world origin, v_0 and w), a point
+        p moves at v_0 + w x p, so n . v_p = n . v_0 + (p x n) . w, restricted to the joints that
+        carry p (Pinocchio's joint Jacobian, mimic joints folded in).
+        """
         g = np.zeros(self.model.nv)
-        for geom, point, sign in (
+        n = pd.normal
+        for geom, p, sign in (
             (self.pair_a[pd.pair], pd.p1, -1.0),
             (self.pair_b[pd.pair], pd.p2, 1.0),
         ):
             jid = int(self.geom_joint[geom])
             if jid == 0:
                 continue
-            J = pin.getJointJacobian(self.model, data, jid, pin.LOCAL_WORLD_ALIGNED)
-            r = point - data.oMi[jid].translation
-            # v_p = v_o + w x r, so n . v_p = n . J_v + (r x n) . J_w
-            n = pd.normal
-            rxn = np.array(
-                [r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]]
+            pxn = np.array(
+                [p[1] * n[2] - p[2] * n[1], p[2] * n[0] - p[0] * n[2], p[0] * n[1] - p[1] * n[0]]
             )
-            g += sign * (n @ J[:3] + rxn @ J[3:])
+            J = self._jacobians.get(jid)
+            if J is None:  # shared by every pair on that body at this configuration
+                J = self._jacobians[jid] = pin.getJointJacobian(self.model, data, jid, pin.WORLD)
+            g += sign * (n @ J[:3] + pxn @ J[3:])
         return g

@@ -33,7 +33,7 @@ class PlannerOptions:
     weight_acceleration: float = 5.0  # W_a on every joint
     safety_distance_m: float = 0.02  # dist_safe of eqs. (9)-(10), checked densely by the verifier
     planning_buffer_m: float = 0.005  # extra clearance the optimizer keeps at its samples
-    active_distance_m: float = 0.04  # pairs farther than safety + this are not linearized
+    active_distance_m: float = 0.025  # pairs farther than safety + this are not linearized
     max_step_m: float = 0.15  # eq. (8): largest change of a prismatic joint between waypoints
     max_step_rad: float = 0.3  # eq. (8): same for revolute joints
     max_second_difference_ratio: float = (

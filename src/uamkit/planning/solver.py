@@ -25,7 +25,7 @@ import piqp
 import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
-from uamkit.planning.evaluate import ChainEvaluator
+from uamkit.planning.evaluate import ChainEvaluator, CollisionRow
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
@@ -55,8 +55,18 @@ class Linearization:
     is_eq: np.ndarray
 
     @staticmethod
-    def build(G: np.ndarray, v: np.ndarray, bound: np.ndarray, is_eq: np.ndarray, ta: np.ndarray,
-              wa: np.ndarray, tb: np.ndarray, wb: np.ndarray, Xf: np.ndarray, n: int) -> Linearization:
+    def build(
+        G: np.ndarray,
+        v: np.ndarray,
+        bound: np.ndarray,
+        is_eq: np.ndarray,
+        ta: np.ndarray,
+        wa: np.ndarray,
+        tb: np.ndarray,
+        wb: np.ndarray,
+        Xf: np.ndarray,
+        n: int,
+    ) -> Linearization:
         R = len(v)
         rows, cols, vals = [], [], []
         c = v.astype(float).copy()
@@ -65,10 +75,14 @@ class Linearization:
             r = np.flatnonzero(use)
             c[r] -= w[r] * np.einsum("rj,rj->r", G[r], Xf[t[r]])
             rows.append(np.repeat(r, n))
-            cols.append(((t[r] - 1) * n)[:, None].repeat(n, 1).ravel() + np.tile(np.arange(n), len(r)))
+            cols.append(
+                ((t[r] - 1) * n)[:, None].repeat(n, 1).ravel() + np.tile(np.arange(n), len(r))
+            )
             vals.append((w[r, None] * G[r]).ravel())
         nx = (len(Xf) - 1) * n
-        M = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(R, nx))
+        M = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(R, nx)
+        )
         return Linearization(M, c, bound, is_eq)
 
     @property
@@ -90,11 +104,14 @@ class Linearization:
         eq = np.flatnonzero(self.is_eq)
         ineq = np.flatnonzero(~self.is_eq)
         S = sp.identity(R, format="csr")
-        A = sp.vstack([
-            sp.hstack([self.M[eq], S[eq]]),
-            sp.hstack([self.M[eq], -S[eq]]),
-            sp.hstack([self.M[ineq], S[ineq]]),
-        ], format="csc")
+        A = sp.vstack(
+            [
+                sp.hstack([self.M[eq], S[eq]]),
+                sp.hstack([self.M[eq], -S[eq]]),
+                sp.hstack([self.M[ineq], S[ineq]]),
+            ],
+            format="csc",
+        )
         inf = np.full(len(eq), np.inf)
         l = np.concatenate([-self.bound[eq] - self.c[eq], -inf, self.bound[ineq] - self.c[ineq]])
         u = np.concatenate([inf, self.bound[eq] - self.c[eq], np.full(len(ineq), np.inf)])
@@ -117,6 +134,10 @@ class SequentialConvexSolver:
         self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
         # collision samples inside each interval (t-1, t): the midpoint, plus refinements
         self.fractions: list[list[float]] = [[0.5] for _ in range(self.T)]
+        self._qp: tuple[Linearization, piqp.SparseSolver] | None = None
+        self._rows_cache: (
+            tuple[tuple[bytes, tuple[tuple[float, ...], ...]], list[list[CollisionRow]]] | None
+        ) = None
 
     # --- helpers ------------------------------------------------------------------------
     def full(self, X: np.ndarray) -> np.ndarray:
@@ -143,10 +164,22 @@ class SequentialConvexSolver:
                 ev.at(Xf[t], jacobians=False)
                 v += float(np.sum(np.maximum(np.abs(ev.chain()) - tol, 0.0)))
                 if final and self.p.goals:
-                    v += float(np.sum(np.maximum(np.abs(ev.goals(Xf[t])) - 0.9 * self.goal_tol, 0.0)))
-        rows = ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=False, margin=0.0)
+                    v += float(
+                        np.sum(np.maximum(np.abs(ev.goals(Xf[t])) - 0.9 * self.goal_tol, 0.0))
+                    )
+        rows = self.collision_rows(Xf)
         v += sum(max(r.bound - r.distance, 0.0) for sample in rows for r in sample)
         return v
+
+    def collision_rows(self, Xf: np.ndarray) -> list[list[CollisionRow]]:
+        """Linearized distances at every sample of ``Xf``; the last result is kept, since an
+        accepted step is linearized at the trajectory its merit was just evaluated at."""
+        key = (Xf.tobytes(), tuple(tuple(f) for f in self.fractions))
+        if self._rows_cache is not None and self._rows_cache[0] == key:
+            return self._rows_cache[1]
+        rows = self.ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=True)
+        self._rows_cache = (key, rows)
+        return rows
 
     def merit(self, Xf: np.ndarray, mu: float) -> tuple[float, float]:
         """(f + mu * violation, violation)."""
@@ -191,7 +224,7 @@ class SequentialConvexSolver:
             tb.extend([t] * len(h))
             wb.extend([0.0] * len(h))
         samples = self.samples(Xf)
-        for (t, s, _), rows in zip(samples, ev.collisions_batch([q for _, _, q in samples], True), strict=True):
+        for (t, s, _), rows in zip(samples, self.collision_rows(Xf), strict=True):
             for row in rows:
                 grads.append(row.gradient)
                 value.append(row.distance)
@@ -201,43 +234,62 @@ class SequentialConvexSolver:
                 wa.append(1.0 - s)
                 tb.append(t)
                 wb.append(s)
-        lin = Linearization.build(np.array(grads).reshape(-1, self.n), np.array(value), np.array(bound),
-                                  np.array(is_eq, dtype=bool), np.array(ta, dtype=int), np.array(wa),
-                                  np.array(tb, dtype=int), np.array(wb), Xf, self.n)
+        lin = Linearization.build(
+            np.array(grads).reshape(-1, self.n),
+            np.array(value),
+            np.array(bound),
+            np.array(is_eq, dtype=bool),
+            np.array(ta, dtype=int),
+            np.array(wa),
+            np.array(tb, dtype=int),
+            np.array(wb),
+            Xf,
+            self.n,
+        )
         self.stats["linearize_s"] += time.perf_counter() - t0
         return lin
 
-    def qp(
-        self,
-        Xf: np.ndarray,
-        lin: Linearization,
-        mu: float,
-        trust: float,
-    ) -> np.ndarray | None:
-        """Solve the convex sub-problem; the new X (flat), or None if PIQP failed."""
+    def qp(self, Xf: np.ndarray, lin: Linearization, mu: float, trust: float) -> np.ndarray | None:
+        """Solve the convex sub-problem; the new X (flat), or None if PIQP failed.
+
+        The matrices are assembled and factorized once per linearization; later calls (other
+        trust regions or penalties) only update the bounds and the slack cost."""
         t0 = time.perf_counter()
-        A_nl, l_nl, u_nl = lin.qp_rows()
-        ns = lin.n_rows
-        nx = self.nx
+        nx, ns = self.nx, lin.n_rows
         X0 = Xf[1:].ravel()
-        P = sp.block_diag([self.P, sp.csc_matrix((ns, ns))], format="csc")
-        c = np.concatenate([self.q, np.full(ns, mu)])
         lo = np.maximum(self.lo, X0 - trust)
         hi = np.minimum(self.hi, X0 + trust)
         lo = np.minimum(lo, hi)
-        G = sp.vstack(
-            [sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl], format="csc"
-        )
-        g_lo = np.concatenate([self.l_lin, l_nl])
-        g_hi = np.concatenate([self.u_lin, u_nl])
         x_lo = np.concatenate([lo, np.zeros(ns)])
         x_hi = np.concatenate([hi, np.full(ns, np.inf)])
-        solver = piqp.SparseSolver()
-        solver.settings.verbose = False
-        solver.settings.eps_abs = 1e-7
-        solver.settings.eps_rel = 1e-7
-        solver.settings.max_iter = 200
-        solver.setup(P, c, None, None, G, g_lo, g_hi, x_lo, x_hi)
+        c = np.concatenate([self.q, np.full(ns, mu)])
+        if self._qp is not None and self._qp[0] is lin:
+            solver = self._qp[1]
+            solver.update(c=c, x_l=x_lo, x_u=x_hi)
+        else:
+            A_nl, l_nl, u_nl = lin.qp_rows()
+            P = sp.block_diag([self.P, sp.csc_matrix((ns, ns))], format="csc")
+            G = sp.vstack(
+                [sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl],
+                format="csc",
+            )
+            solver = piqp.SparseSolver()
+            solver.settings.verbose = False
+            solver.settings.eps_abs = 1e-7
+            solver.settings.eps_rel = 1e-7
+            solver.settings.max_iter = 200
+            solver.setup(
+                P,
+                c,
+                None,
+                None,
+                G,
+                np.concatenate([self.l_lin, l_nl]),
+                np.concatenate([self.u_lin, u_nl]),
+                x_lo,
+                x_hi,
+            )
+            self._qp = (lin, solver)
         status = solver.solve()
         self.stats["qp_s"] += time.perf_counter() - t0
         self.stats["qp_calls"] = self.stats.get("qp_calls", 0) + 1
@@ -295,6 +347,7 @@ class SequentialConvexSolver:
             trust = max(trust, 0.5 * o.trust_initial)
             merit = self.p.cost(Xf) + mu * viol
         return Xf, it, viol, (mu, trust)
+
 
 def _interpolate(start: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
     s = np.linspace(0.0, 1.0, T)[:, None]
