@@ -33,7 +33,6 @@ from uamkit.planning.verify import verify_trajectory
 from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
-
 TRUST_SHRINK = 0.3
 TRUST_EXPAND = 1.5
 ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
