@@ -49,6 +49,7 @@ class Linearization:
     """
 
     M: sp.csr_matrix  # (R, (T - 1) n)
+    coo: tuple[np.ndarray, np.ndarray, np.ndarray]  # the same, as (rows, cols, values)
     c: np.ndarray
     bound: np.ndarray
     is_eq: np.ndarray
@@ -79,10 +80,9 @@ class Linearization:
             )
             vals.append((w[r, None] * G[r]).ravel())
         nx = (len(Xf) - 1) * n
-        M = sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(R, nx)
-        )
-        return Linearization(M, c, bound, is_eq)
+        coo = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
+        M = sp.csr_matrix((coo[2], (coo[0], coo[1])), shape=(R, nx))
+        return Linearization(M, coo, c, bound, is_eq)
 
     @property
     def n_rows(self) -> int:
@@ -97,24 +97,34 @@ class Linearization:
         need = np.where(self.is_eq, np.abs(y) - self.bound, self.bound - y)
         return float(np.sum(np.maximum(need, 0.0)))
 
-    def qp_rows(self) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
-        """(A, l, u) over [X, s]: equality rows twice (+s and -s), inequality rows once."""
+    def qp_rows(
+        self, nx: int, row_offset: int = 0
+    ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+        """COO entries over [X, s] (rows from ``row_offset``), with their bounds l and u:
+        equality rows twice (with +s and -s), inequality rows once; slack r belongs to row r."""
         R = self.n_rows
-        eq = np.flatnonzero(self.is_eq)
-        ineq = np.flatnonzero(~self.is_eq)
-        S = sp.identity(R, format="csr")
-        A = sp.vstack(
-            [
-                sp.hstack([self.M[eq], S[eq]]),
-                sp.hstack([self.M[eq], -S[eq]]),
-                sp.hstack([self.M[ineq], S[ineq]]),
-            ],
-            format="csc",
-        )
-        inf = np.full(len(eq), np.inf)
-        l = np.concatenate([-self.bound[eq] - self.c[eq], -inf, self.bound[ineq] - self.c[ineq]])
-        u = np.concatenate([inf, self.bound[eq] - self.c[eq], np.full(len(ineq), np.inf)])
-        return A, l, u
+        eq = self.is_eq
+        n_eq = int(eq.sum())
+        first = np.empty(R, dtype=int)
+        first[eq] = np.arange(n_eq)
+        first[~eq] = 2 * n_eq + np.arange(R - n_eq)
+        second = np.full(R, -1)
+        second[eq] = n_eq + np.arange(n_eq)
+        mr, mc, mv = self.coo
+        r_all = np.arange(R)
+        in_eq = eq[mr]
+        rows = [first[mr], second[mr[in_eq]], first, second[eq]]
+        cols = [mc, mc[in_eq], nx + r_all, nx + r_all[eq]]
+        vals = [mv, mv[in_eq], np.ones(R), -np.ones(n_eq)]
+        l = np.empty(R + n_eq)
+        u = np.empty(R + n_eq)
+        l[first[eq]] = -self.bound[eq] - self.c[eq]
+        u[first[eq]] = np.inf
+        l[second[eq]] = -np.inf
+        u[second[eq]] = self.bound[eq] - self.c[eq]
+        l[first[~eq]] = self.bound[~eq] - self.c[~eq]
+        u[first[~eq]] = np.inf
+        return (np.concatenate(rows) + row_offset, np.concatenate(cols), np.concatenate(vals)), l, u
 
 
 class SequentialConvexSolver:
@@ -125,6 +135,9 @@ class SequentialConvexSolver:
         self.ev = ChainEvaluator(problem)
         self.P, self.q, self.c = problem.cost_matrices()
         self.A_lin, self.l_lin, self.u_lin = problem.linear_constraints()
+        a, p = self.A_lin.tocoo(), sp.triu(self.P).tocoo()
+        self.A_lin_coo = (a.row, a.col, a.data)
+        self.P_coo = (p.row, p.col, p.data)  # PIQP reads the upper triangle
         self.lo, self.hi = problem.bounds()
         self.n = problem.n
         self.T = problem.T
@@ -266,12 +279,14 @@ class SequentialConvexSolver:
             solver = self._qp[1]
             solver.update(c=c, x_l=x_lo, x_u=x_hi)
         else:
-            A_nl, l_nl, u_nl = lin.qp_rows()
-            P = sp.block_diag([self.P, sp.csc_matrix((ns, ns))], format="csc")
-            G = sp.vstack(
-                [sp.hstack([self.A_lin, sp.csc_matrix((self.A_lin.shape[0], ns))]), A_nl],
-                format="csc",
+            (r2, c2, v2), l_nl, u_nl = lin.qp_rows(nx, self.A_lin.shape[0])
+            r1, c1, v1 = self.A_lin_coo
+            G = sp.csc_matrix(
+                (np.concatenate([v1, v2]), (np.concatenate([r1, r2]), np.concatenate([c1, c2]))),
+                shape=(self.A_lin.shape[0] + len(l_nl), nx + ns),
             )
+            pr, pc, pv = self.P_coo
+            P = sp.csc_matrix((pv, (pr, pc)), shape=(nx + ns, nx + ns))
             solver = piqp.SparseSolver()
             solver.settings.verbose = False
             solver.settings.eps_abs = 1e-7
@@ -511,10 +526,12 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     t0 = time.perf_counter()
     goal_states = _goal_states(solver, rng)
     seeds = _seeds(solver, [ik.q for ik in goal_states])
-    first_violation = solver.violation(seeds[0][1])
-    if first_violation > 0.05 * problem.T and len(seeds) > 1:
-        seeds = sorted(seeds, key=lambda s: solver.violation(s[1]))
     scored = seeds
+    if len(seeds) > 1:
+        solver.fractions = [[] for _ in range(problem.T)]  # score on the waypoints alone
+        first_violation = solver.violation(seeds[0][1])
+        if first_violation > 0.05 * problem.T:
+            scored = sorted(seeds, key=lambda s: solver.violation(s[1]))
     solver.stats["seed_s"] = time.perf_counter() - t0
     best: tuple[float, np.ndarray, int, float, VerificationReport] | None = None
     total_it = 0
