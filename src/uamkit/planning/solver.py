@@ -584,7 +584,8 @@ def plan(problem: TrajOptProblem) -> PlanResult:
             hint = " Every configuration found for the goal is in collision (is the goal inside an obstacle?)."
         raise PlanningError(
             f"planning '{problem.name}' failed after {attempts} attempt(s), {total_it} iterations: "
-            + report.summary()
+            + report.summary().rstrip(".")
+            + "."
             + hint,
             problem=problem,
             result=result,
