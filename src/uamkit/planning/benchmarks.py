@@ -166,5 +166,9 @@ def with_waypoints(options: PlannerOptions, n: int, reference: int = 30) -> Plan
     """The same problem resolved at ``n`` waypoints: eq. (8)'s per-step limits scale so that
     the whole action may cover the same distance as with ``reference`` waypoints."""
     k = (reference - 1) / (n - 1)
-    return dataclasses.replace(options, n_waypoints=n, max_step_m=options.max_step_m * k,
-                               max_step_rad=options.max_step_rad * k)
+    return dataclasses.replace(
+        options,
+        n_waypoints=n,
+        max_step_m=options.max_step_m * k,
+        max_step_rad=options.max_step_rad * k,
+    )

@@ -35,7 +35,12 @@ class ChainEvaluator:
         self.data = self.model.createData()
         o = problem.options
         self.collision = CollisionModel(self.vkc, o.safety_distance_m, problem.pair_safety)
-        self.bound = self.collision.safety + o.planning_buffer_m
+        # the optimizer keeps a small buffer beyond the safety distance, except on pairs whose
+        # required distance was lowered (near contact at the start, placing, inserting)
+        relaxed = self.collision.safety < o.safety_distance_m
+        self.bound = np.where(
+            relaxed, self.collision.safety, self.collision.safety + o.planning_buffer_m
+        )
         self.margin = o.planning_buffer_m + o.active_distance_m
         self.n_chain = 6 * len(self.vkc.chain_constraints)
 

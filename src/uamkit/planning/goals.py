@@ -114,3 +114,31 @@ class JointGoal:
         for r, k in enumerate(self.values):
             J[r, vkc.index(k)] = 1.0
         return J
+
+
+@dataclass(frozen=True, eq=False)
+class AxisGoal:
+    """An axis of a frame pointing along a world direction (e.g. an object kept upright while
+    its yaw is free): r = R_WF a_F - d_W."""
+
+    frame: str
+    axis_local: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    direction_world: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    tolerance_value: float = 0.03
+    name: str = "axis"
+
+    def tolerance(self) -> np.ndarray:
+        """Per-component bound on |r|."""
+        return np.full(3, self.tolerance_value)
+
+    def residual(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        R = data.oMf[vkc.frame_id(self.frame)].rotation
+        return R @ np.asarray(self.axis_local) - np.asarray(self.direction_world)
+
+    def jacobian(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        fid = vkc.frame_id(self.frame)
+        a = data.oMf[fid].rotation @ np.asarray(self.axis_local)
+        J = pin.getFrameJacobian(vkc.model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        # d(R a)/dt = w x (R a) = -[R a]x w
+        ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        return -ax @ J[3:]

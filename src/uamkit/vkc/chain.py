@@ -107,6 +107,15 @@ class Grasp:
 
 
 @dataclass(frozen=True, eq=False)
+class Rider:
+    """An object resting on ``link`` of another object, at X_link_root."""
+
+    obj: SceneObject
+    link: str
+    X_link_root: pin.SE3
+
+
+@dataclass(frozen=True, eq=False)
 class Held:
     """A free object carried by the gripper: rigid, at X_tcp_root."""
 
@@ -283,11 +292,14 @@ def build_vkc(
     obstacles: Sequence[Obstacle] = (),
     base_limits: VirtualBaseLimits | None = None,
     touch: Sequence[tuple[str, str]] = (),
+    riders: Sequence[Rider] = (),
     name: str = "vkc",
 ) -> VirtualKinematicChain:
     """Build the VKC for one action: ``grasp`` (articulated, inverted) or ``held`` (free object)
     or neither; other ``objects`` and ``obstacles`` are static. ``touch`` lists (object, link)
-    whose rigid body the gripper may touch (the handle or object about to be grasped)."""
+    whose rigid body the gripper may touch (the handle or object about to be grasped).
+    ``riders`` are objects resting on a moving link of the grasped object (a toy in a drawer):
+    they join the chain on that link."""
     if grasp is not None and held is not None:
         raise ModelError(
             "a chain can hold one thing: an articulated object (grasp) or a free object (held)"
@@ -345,6 +357,24 @@ def build_vkc(
         tip = base_side
         static_objects.append(obj)
         skip_grasped = [l.removeprefix(obj.name + SEP) for l in moving]
+        for rider in riders:
+            support = object_link(obj.name, rider.link)
+            if support not in moving:
+                continue  # rests on a fixed part: it stays a static object
+            rtree = lock_joints(
+                rider.obj.tree.prefixed(rider.obj.name + SEP),
+                {object_link(rider.obj.name, k): v for k, v in rider.obj.q.items()},
+            )
+            X = inv.original_frame(support) * rider.X_link_root
+            tree = tree.attached(
+                rtree, Joint(f"{rider.obj.name}_rests_on", "fixed", support, rtree.root, X)
+            )
+            rigid_support = _rigid_bodies(tree)[support]
+            rigid_all = _rigid_bodies(tree)
+            for l in rtree.link_names:
+                groups[l] = rider.obj.name
+                object_offsets[l] = (l, pin.SE3.Identity())
+                extra_disabled += [(l, m) for m in sub.link_names if rigid_all[m] == rigid_support]
     if held is not None:
         hobj = held.obj
         htree = lock_joints(

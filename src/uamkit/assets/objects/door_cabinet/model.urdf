@@ -20,8 +20,8 @@
   </link>
   <link name="door">
     <inertial><mass value="0.5"/><origin xyz="0.01 -0.25 0"/><inertia ixx="0.02" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <collision name="panel"><origin xyz="0.01 -0.25 0"/><geometry><box size="0.02 0.50 0.50"/></geometry></collision>
-    <visual><origin xyz="0.01 -0.25 0"/><geometry><box size="0.02 0.50 0.50"/></geometry><material name="door"><color rgba="0.80 0.70 0.55 1"/></material></visual>
+    <collision name="panel"><origin xyz="0.01 -0.25 0"/><geometry><box size="0.02 0.49 0.48"/></geometry></collision>
+    <visual><origin xyz="0.01 -0.25 0"/><geometry><box size="0.02 0.49 0.48"/></geometry><material name="door"><color rgba="0.80 0.70 0.55 1"/></material></visual>
   </link>
   <link name="handle">
     <inertial><mass value="0.05"/><inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" iyz="0"/></inertial>

@@ -1,0 +1,55 @@
+"""``uamkit plan SCENARIO --out DIR``: plan every step of a scenario, write the plan."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from uamkit.tasks.plan_io import write_plan
+from uamkit.tasks.runner import plan_task
+from uamkit.tasks.scenario import load_scenario
+
+EXIT_FAILED = 1
+
+
+def progress(msg: str) -> None:
+    """Progress lines on a terminal; quiet otherwise."""
+    if sys.stderr.isatty():
+        print(msg, file=sys.stderr, flush=True)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the sub-command to the CLI."""
+    p = sub.add_parser("plan", help="plan a scenario (TOML) step by step")
+    p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/drawer.toml")
+    p.add_argument(
+        "--out", type=Path, required=True, help="output folder (plan.json, summary.json)"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan; exit 0 only if every step was planned and verified."""
+    scenario = load_scenario(args.scenario)
+    plan = plan_task(scenario, progress)
+    summary = write_plan(plan, args.out)
+    for s in plan.steps:
+        mark = "ok " if s.success else "FAILED"
+        clear = f"{s.min_clearance_m * 1000:6.1f} mm" if s.segments else "      -"
+        print(
+            f"{mark:>6} step {s.index + 1}: {s.name:<48} {s.planning_time_s:6.2f} s  clearance {clear}"
+        )
+    if plan.success:
+        print(
+            f"planned '{scenario.name}' in {plan.planning_time_s:.2f} s: {args.out / 'plan.json'}, {summary}"
+        )
+        return 0
+    failed = plan.failed_step
+    print(
+        f"planning '{scenario.name}' failed at step {failed.index + 1 if failed else '?'}"
+        f" ({failed.name if failed else ''}): {failed.error if failed else ''}",
+        file=sys.stderr,
+    )
+    print(f"summary (success: false): {summary}", file=sys.stderr)
+    return EXIT_FAILED

@@ -1,0 +1,34 @@
+"""articulate: drive a joint of the grasped object (open or close a drawer or door)."""
+
+from __future__ import annotations
+
+from uamkit.errors import ScenarioError
+from uamkit.planning.goals import JointGoal
+from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
+from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.scene import Scene
+from uamkit.vkc.chain import object_link
+
+JOINT_TOLERANCE = 0.01  # m or rad
+
+
+def articulate(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+    """Move the grasped object's joint to ``step.value`` on the inverted VKC."""
+    assert step.object is not None and step.joint is not None and step.value is not None
+    if scene.grasp is None or scene.grasp.obj.name != step.object:
+        raise ScenarioError(
+            f"step '{step.name}': articulating '{step.object}' needs it grasped first (a grasp step)"
+        )
+    path = {j.name for j in scene.grasp.obj.tree.path_from_root(scene.grasp.link) if j.is_moving}
+    if step.joint not in path:
+        raise ScenarioError(
+            f"step '{step.name}': joint '{step.joint}' does not move the grasped link '{scene.grasp.link}'; "
+            f"joints that do: {', '.join(sorted(path))}"
+        )
+    goal = JointGoal(
+        {object_link(step.object, step.joint): step.value},
+        JOINT_TOLERANCE,
+        name=f"{step.object}/{step.joint} = {step.value:g}",
+    )
+    segment, scene = plan_segment(ctx, scene, [goal], name=step.name)
+    return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))

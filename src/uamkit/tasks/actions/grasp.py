@@ -1,0 +1,60 @@
+"""grasp: fly to a grasp frame and close the gripper on it.
+
+On a free object (``movable``) the gripper then carries it; on an articulated object (a drawer
+or door handle) the next steps plan on the VKC with the object inverted at that link. If the
+gripper holds something, it first releases it and backs off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from uamkit.errors import ScenarioError
+from uamkit.models.platform import TCP_FRAME
+from uamkit.planning.goals import PoseGoal
+from uamkit.tasks.actions.base import ActionContext, Segment, StepOutcome, plan_segment, tcp_pose
+from uamkit.tasks.actions.release import release_segment
+from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.scene import Scene
+from uamkit.vkc.chain import Grasp, Held
+
+GRASP_POSITION_TOLERANCE_M = 0.003
+GRASP_ROTATION_TOLERANCE_RAD = 0.03
+
+
+def grasp(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+    """Approach ``step.link`` of ``step.object`` with the TCP and close the gripper."""
+    assert step.object is not None and step.link is not None
+    segments: list[Segment] = []
+    events: list[str] = []
+    if scene.holding is not None:
+        seg, scene, event = release_segment(ctx, scene, 0.06, step.name)
+        events.append(event)
+        if seg is not None:
+            segments.append(seg)
+    obj = scene.objects[step.object]
+    X_goal = obj.link_poses()[step.link]
+    goal = PoseGoal(
+        TCP_FRAME,
+        X_goal,
+        GRASP_POSITION_TOLERANCE_M,
+        GRASP_ROTATION_TOLERANCE_RAD,
+        name=f"TCP on {obj.name}/{step.link}",
+    )
+    segment, scene = plan_segment(
+        ctx, scene, [goal], name=f"{step.name}: approach", touch=[(obj.name, step.link)]
+    )
+    segments.append(segment)
+    X_tcp = tcp_pose(ctx, scene)
+    if obj.name in scene.movable:
+        scene = dataclasses.replace(scene, held=Held(obj, X_tcp.actInv(obj.X_W_root)))
+    else:
+        path = obj.tree.path_from_root(step.link)
+        if not any(j.is_moving for j in path):
+            raise ScenarioError(
+                f"step '{step.name}': '{obj.name}/{step.link}' is fixed to the world (no joint between "
+                f"it and the object's root) and the object is not movable; set movable = true to carry it"
+            )
+        scene = dataclasses.replace(scene, grasp=Grasp(obj, step.link, X_tcp.actInv(X_goal)))
+    events.append(f"gripper closed on {obj.name}/{step.link}")
+    return StepOutcome(tuple(segments), scene, tuple(events))

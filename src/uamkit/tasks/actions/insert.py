@@ -1,0 +1,52 @@
+"""insert: feed the carried object's frame (a bulb's base tip) along a receptacle's axis, let go
+and back off. The object may touch the receptacle (0 mm clearance), never enter its walls."""
+
+from __future__ import annotations
+
+import pinocchio as pin
+
+from uamkit.errors import ScenarioError
+from uamkit.planning.goals import PoseGoal
+from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
+from uamkit.tasks.actions.release import release_segment
+from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.scene import Scene
+from uamkit.vkc.chain import object_link
+
+
+def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+    """Move ``step.link`` of the carried object to ``depth`` past the receptacle's opening."""
+    assert step.object is not None and step.into is not None and step.into_link is not None
+    if scene.held is None or scene.held.obj.name != step.object:
+        raise ScenarioError(
+            f"step '{step.name}': inserting '{step.object}' needs it picked up first"
+        )
+    obj, into = scene.held.obj, scene.objects[step.into]
+    X_open = into.link_poses()[step.into_link]
+    X_goal = X_open * pin.SE3(
+        pin.SE3.Identity().rotation, pin.utils.zero(3) + [0.0, 0.0, step.depth]
+    )
+    pair_safety = {}
+    for hl in obj.tree.links:
+        if not hl.collisions:
+            continue
+        for l in into.tree.links:
+            for k in range(len(l.collisions)):
+                pair_safety[
+                    frozenset(
+                        (object_link(obj.name, hl.name), f"{object_link(into.name, l.name)}_{k}")
+                    )
+                ] = 0.0
+    goal = PoseGoal(
+        held_frame(scene, step.link or ""),
+        X_goal,
+        0.002,
+        0.03,
+        name=f"{obj.name}/{step.link} {step.depth * 1000:.0f} mm into {into.name}",
+    )
+    segment, scene = plan_segment(
+        ctx, scene, [goal], name=f"{step.name}: insert", pair_safety=pair_safety
+    )
+    back, scene, event = release_segment(ctx, scene, 0.06, step.name, (step.into, step.into_link))
+    segments = (segment,) if back is None else (segment, back)
+    return StepOutcome(segments, scene, (f"{obj.name} inserted into {into.name}", event))
