@@ -17,7 +17,7 @@ from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions import ACTIONS, ActionContext, Segment
 from uamkit.tasks.scenario import Scenario
 from uamkit.tasks.scene import Scene, initial_scene
-from uamkit.vkc.chain import build_vkc
+from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS, build_vkc
 
 Progress = Callable[[str], None]
 
@@ -97,13 +97,14 @@ def check_scenario(scenario: Scenario, platform: PlatformModel) -> Scene:
     """Everything that can be checked before planning: the start state (names, limits, no
     collision) and the sequence (what is held when). Returns the initial scene."""
     src = str(scenario.path) if scenario.path else scenario.name
+    robot_joints = (*VIRTUAL_BASE_JOINTS, *platform.arm_joint_names)
+    for key in scenario.start:
+        if key not in robot_joints:
+            raise ScenarioError(
+                f"{src}: robot.start.{key}: unknown joint; robot joints are: {', '.join(robot_joints)}"
+            )
     scene = initial_scene(scenario, platform)
     vkc = build_vkc(platform, objects=scene.static_objects(), obstacles=scene.obstacles)
-    for k in scenario.start:
-        if k not in scene.joint_names:
-            raise ScenarioError(
-                f"{src}: robot.start.{k}: unknown joint; robot joints are: {', '.join(scene.joint_names)}"
-            )
     q = vkc.state(dict(zip(scene.joint_names, scene.q, strict=True)))
     for k, name in enumerate(vkc.joint_names):
         if not vkc.lower[k] - 1e-9 <= q[k] <= vkc.upper[k] + 1e-9:

@@ -156,8 +156,12 @@ class _Ctx:
         return value
 
     def keys(
-        self, table: dict[str, Any], where: str, allowed: set[str], required: set[str] = frozenset()
-    ) -> None:  # type: ignore[assignment]
+        self,
+        table: dict[str, Any],
+        where: str,
+        allowed: set[str],
+        required: frozenset[str] | set[str] = frozenset(),
+    ) -> None:
         unknown = sorted(set(table) - allowed)
         if unknown:
             raise self.fail(

@@ -3,6 +3,7 @@ and back off. The object may touch the receptacle (0 mm clearance), never enter 
 
 from __future__ import annotations
 
+import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ScenarioError
@@ -23,9 +24,7 @@ def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
         )
     obj, into = scene.held.obj, scene.objects[step.into]
     X_open = into.link_poses()[step.into_link]
-    X_goal = X_open * pin.SE3(
-        pin.SE3.Identity().rotation, pin.utils.zero(3) + [0.0, 0.0, step.depth]
-    )
+    X_goal = X_open * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, step.depth]))
     pair_safety = {}
     for hl in obj.tree.links:
         if not hl.collisions:

@@ -40,7 +40,6 @@ def place(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
                         PLACE_CLEARANCE_M
                     )
     frame = held_frame(scene, obj.tree.root)
-    goal: Goal
     goals: list[Goal]
     if step.target.rpy is None:  # upright, any yaw
         p = step.target.position if X_ref is None else X_ref.act(step.target.position)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ScenarioError
@@ -30,9 +31,7 @@ def release_segment(
     event = f"gripper opened, released {holding}"
     if retreat_m <= 0.0:
         return None, scene, event
-    X_back = X_tcp * pin.SE3(
-        pin.SE3.Identity().rotation, pin.utils.zero(3) + [0.0, 0.0, -retreat_m]
-    )
+    X_back = X_tcp * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, -retreat_m]))
     goal = PoseGoal(TCP_FRAME, X_back, 0.005, 0.05, name=f"back off {retreat_m * 100:.0f} cm")
     segment, scene = plan_segment(ctx, scene, [goal], name=f"{name}: retreat", touch=touch)
     return segment, scene, event
