@@ -1,5 +1,7 @@
 """insert: feed the carried object's frame (a bulb's base tip) along a receptacle's axis, let go
-and back off. The object may touch the receptacle (0 mm clearance), never enter its walls."""
+and back off. The object may touch the receptacle (0 mm clearance) and the fingers come within
+3 mm of it, never into its walls. Start from below the receptacle (a goto step with the carried
+object's frame relative to the receptacle) so that the last motion is along its axis."""
 
 from __future__ import annotations
 
@@ -12,7 +14,9 @@ from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, pl
 from uamkit.tasks.actions.release import release_segment
 from uamkit.tasks.scenario import StepSpec
 from uamkit.tasks.scene import Scene
-from uamkit.vkc.chain import object_link
+from uamkit.vkc.chain import GRIPPER_GROUP, object_link
+
+FINGER_CLEARANCE_M = 0.003  # the gripper may come this close to the receptacle while inserting
 
 
 def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
@@ -36,6 +40,11 @@ def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
                         (object_link(obj.name, hl.name), f"{object_link(into.name, l.name)}_{k}")
                     )
                 ] = 0.0
+    # the fingers around the object come close to the receptacle too
+    for l in into.tree.links:
+        for k in range(len(l.collisions)):
+            for g in GRIPPER_GROUP:
+                pair_safety[frozenset((g, f"{object_link(into.name, l.name)}_{k}"))] = FINGER_CLEARANCE_M
     goal = PoseGoal(
         held_frame(scene, step.link or ""),
         X_goal,
