@@ -9,6 +9,9 @@ import numpy as np
 
 from uamkit.planning.evaluate import ChainEvaluator
 
+STALL_WINDOW = 10  # iterations
+STALL_IMPROVEMENT = 0.01  # stop when the residual fell by less than this fraction over the window
+
 
 @dataclass(frozen=True)
 class IKResult:
@@ -45,13 +48,14 @@ def solve_ik(
     rest = q.copy() if q_rest is None else np.asarray(q_rest, dtype=float)
     tol = ev.problem.goal_tolerance()
     it = 0
+    history: list[float] = []
     polish = 30  # final iterations without the rest-pose pull, so it cannot bias the goal
     for it in range(1, max_iterations + polish + 1):
         gain = rest_gain if it <= max_iterations else 0.0
         ev.at(q, jacobians=True)
         h = ev.chain()
         blocks_r, blocks_J = [h], [ev.chain_jacobian()]
-        done = h.size == 0 or float(np.max(np.abs(h))) < 1e-6
+        done = h.size == 0 or float(np.max(np.abs(h))) < 1e-5
         if include_goals and ev.problem.goals:
             r = ev.goals(q)
             blocks_r.append(r)
@@ -68,6 +72,10 @@ def solve_ik(
             break
         res = np.concatenate(blocks_r)
         J = np.vstack(blocks_J)
+        norm_res = float(np.linalg.norm(res))
+        history.append(norm_res)
+        if len(history) > STALL_WINDOW and norm_res > (1.0 - STALL_IMPROVEMENT) * history[-1 - STALL_WINDOW]:
+            break  # no longer improving: a limit or a collision holds it
         # free joints only
         free = hi > lo
         Jf = J[:, free]

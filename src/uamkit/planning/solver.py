@@ -37,7 +37,6 @@ TRUST_SHRINK = 0.3
 TRUST_EXPAND = 1.5
 ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
 MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
-MIN_IMPROVEMENT_FRACTION = 1e-5
 FEASIBLE_VIOLATION = 1e-5  # summed violation (m, rad) under which the nonlinear terms hold
 
 
@@ -179,7 +178,7 @@ class SequentialConvexSolver:
                     v += float(
                         np.sum(np.maximum(np.abs(ev.goals(Xf[t])) - 0.9 * self.goal_tol, 0.0))
                     )
-        rows = self.collision_rows(Xf)
+        rows = self.ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=False, margin=0.0)
         v += sum(max(r.bound - r.distance, 0.0) for sample in rows for r in sample)
         return v
 
@@ -339,13 +338,16 @@ class SequentialConvexSolver:
                     continue
                 Xn_full = self.full(Xn)
                 predicted = merit - (self.p.cost(Xn_full) + mu * lin.violation(Xn))
-                if predicted < max(MIN_IMPROVEMENT, MIN_IMPROVEMENT_FRACTION * abs(merit)):
+                # a feasible trajectory stops at the optimality tolerance; an infeasible one keeps going
+                rel = o.optimality_tolerance if viol <= FEASIBLE_VIOLATION else 1e-5
+                if predicted < max(MIN_IMPROVEMENT, rel * abs(merit)):
                     converged = True  # the model sees no worthwhile progress
                     break
                 new_merit, new_viol = self.merit(Xn_full, mu)
                 actual = merit - new_merit
                 if actual / predicted > ACCEPT_RATIO:
-                    converged = actual < max(MIN_IMPROVEMENT, MIN_IMPROVEMENT_FRACTION * abs(merit))
+                    rel = o.optimality_tolerance if new_viol <= FEASIBLE_VIOLATION else 1e-5
+                    converged = actual < max(MIN_IMPROVEMENT, rel * abs(merit))
                     Xf, merit, viol = Xn_full, new_merit, new_viol
                     trust = min(trust * TRUST_EXPAND, o.trust_max)
                     break

@@ -61,8 +61,11 @@ def verify_trajectory(
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
-    required_max = float(required.max()) if required.size else 0.0
-    uniform = bool(required.size) and float(required.min()) == required_max
+    # pairs with a lowered requirement are checked one by one; all others in one sweep
+    special = [k for k in range(len(required)) if required[k] != safety_distance_m]
+    for k in special:
+        gd.deactivateCollisionPair(k)
+    sweep = len(special) < len(required)
 
     for t, x in enumerate(X):
         for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
@@ -107,20 +110,22 @@ def verify_trajectory(
                     )
             if gm.collisionPairs:
                 pin.updateGeometryPlacements(model, data, gm, gd)
-                closest = int(pin.computeDistances(gm, gd))  # every pair, no culling
-                d_min = float(gd.distanceResults[closest].min_distance)
-                if uniform and d_min >= required_max - 1e-6:
-                    if d_min < min_clear:
-                        min_clear, min_pair = d_min, names[closest]
-                    continue
-                d = np.array([r.min_distance for r in gd.distanceResults])
-                worst = int(np.argmin(d - required))
-                if d[worst] < min_clear:
-                    min_clear, min_pair = float(d[worst]), names[worst]
-                for k in np.flatnonzero(d < required - 1e-6):
-                    violations.append(
-                        Violation("collision", where, names[k], float(d[k]), float(required[k]))
-                    )
+                checked: list[tuple[int, float]] = []
+                if sweep:
+                    closest = int(pin.computeDistances(gm, gd))  # every active pair, no culling
+                    d_min = float(gd.distanceResults[closest].min_distance)
+                    if d_min < safety_distance_m - 1e-6:  # rare: list every offender
+                        checked += [(k, float(gd.distanceResults[k].min_distance))
+                                    for k in range(len(required)) if k not in special]
+                    else:
+                        checked.append((closest, d_min))
+                for k in special:
+                    checked.append((k, float(pin.computeDistance(gm, gd, k).min_distance)))
+                for k, d in checked:
+                    if d < min_clear:
+                        min_clear, min_pair = d, names[k]
+                    if d < required[k] - 1e-6:
+                        violations.append(Violation("collision", where, names[k], d, float(required[k])))
 
     goal_ratio = 0.0
     if goals:

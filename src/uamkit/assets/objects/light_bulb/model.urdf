@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- A small light bulb standing on its base: 16 mm metal base (r 8 mm), glass bulb (r 16 mm),
      30 g. Frame: origin at the base tip (the contact end), z along the bulb away from the base,
-     i.e. up when it stands. Frame "grasp": at the glass equator, z pointing down toward the base
+     i.e. up when it stands. Frame "grasp": 10 mm above the glass equator, z pointing down toward the base
      (approach from above). Frame "base_tip": the base tip, z pointing out of the base. -->
 <robot name="light_bulb">
   <link name="body">
@@ -13,6 +13,6 @@
   </link>
   <link name="grasp"/>
   <link name="base_tip"/>
-  <joint name="grasp_mount" type="fixed"><parent link="body"/><child link="grasp"/><origin xyz="0 0 0.032" rpy="3.141592653589793 0 0"/></joint>
+  <joint name="grasp_mount" type="fixed"><parent link="body"/><child link="grasp"/><origin xyz="0 0 0.042" rpy="3.141592653589793 0 0"/></joint>
   <joint name="base_tip_mount" type="fixed"><parent link="body"/><child link="base_tip"/><origin rpy="3.141592653589793 0 0"/></joint>
 </robot>
