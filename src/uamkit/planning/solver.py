@@ -37,7 +37,7 @@ TRUST_SHRINK = 0.3
 TRUST_EXPAND = 1.5
 ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
 MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
-FEASIBLE_VIOLATION = 1e-5  # summed violation (m, rad) under which the nonlinear terms hold
+NEARLY_FEASIBLE = 1e-3  # below this the optimality tolerance applies (the verifier has the last word)
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,14 +339,14 @@ class SequentialConvexSolver:
                 Xn_full = self.full(Xn)
                 predicted = merit - (self.p.cost(Xn_full) + mu * lin.violation(Xn))
                 # a feasible trajectory stops at the optimality tolerance; an infeasible one keeps going
-                rel = o.optimality_tolerance if viol <= FEASIBLE_VIOLATION else 1e-5
+                rel = o.optimality_tolerance if viol <= NEARLY_FEASIBLE else 1e-5
                 if predicted < max(MIN_IMPROVEMENT, rel * abs(merit)):
                     converged = True  # the model sees no worthwhile progress
                     break
                 new_merit, new_viol = self.merit(Xn_full, mu)
                 actual = merit - new_merit
                 if actual / predicted > ACCEPT_RATIO:
-                    rel = o.optimality_tolerance if new_viol <= FEASIBLE_VIOLATION else 1e-5
+                    rel = o.optimality_tolerance if new_viol <= NEARLY_FEASIBLE else 1e-5
                     converged = actual < max(MIN_IMPROVEMENT, rel * abs(merit))
                     Xf, merit, viol = Xn_full, new_merit, new_viol
                     trust = min(trust * TRUST_EXPAND, o.trust_max)
@@ -357,7 +357,7 @@ class SequentialConvexSolver:
                     break
             if not converged:
                 continue
-            if viol <= FEASIBLE_VIOLATION or mu >= o.penalty_max:
+            if viol <= NEARLY_FEASIBLE or mu >= o.penalty_max:
                 break
             mu *= o.penalty_factor
             trust = max(trust, 0.5 * o.trust_initial)
