@@ -24,10 +24,9 @@ def _fmt(values) -> str:
 
 
 def _origin_el(parent: ET.Element, X: pin.SE3) -> None:
-    rpy = matrix_to_rpy(X.rotation)
-    if np.allclose(X.translation, 0.0) and np.allclose(rpy, 0.0):
+    if X.isIdentity(1e-12):
         return
-    ET.SubElement(parent, "origin", xyz=_fmt(X.translation), rpy=_fmt(rpy))
+    ET.SubElement(parent, "origin", xyz=_fmt(X.translation), rpy=_fmt(matrix_to_rpy(X.rotation)))
 
 
 def _geometry_el(parent: ET.Element, tag: str, g: Geometry, name: str) -> None:

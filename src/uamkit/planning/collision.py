@@ -160,6 +160,10 @@ class CollisionModel:
         gap = np.sqrt(np.einsum("spi,spi->sp", outside, outside)) - self.radius[small]
         return gap < cutoff
 
+    def distance_value(self, pair: int) -> float:
+        """Exact signed distance of ``pair`` only (after :meth:`update`)."""
+        return float(pin.computeDistance(self.geom_model, self.geom_data, pair).min_distance)
+
     def distance(self, pair: int) -> PairDistance:
         """Exact signed distance of ``pair`` (after :meth:`update`)."""
         res = pin.computeDistance(self.geom_model, self.geom_data, int(pair))

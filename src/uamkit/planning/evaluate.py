@@ -23,6 +23,9 @@ class CollisionRow:
 
 
 _EMPTY = np.zeros(0)
+RELAXED_BUFFER_M = (
+    5e-4  # less than the 1 mm that near-contact pairs keep below their start distance
+)
 
 
 class ChainEvaluator:
@@ -35,12 +38,12 @@ class ChainEvaluator:
         self.data = self.model.createData()
         o = problem.options
         self.collision = CollisionModel(self.vkc, o.safety_distance_m, problem.pair_safety)
-        # the optimizer keeps a small buffer beyond the safety distance, except on pairs whose
-        # required distance was lowered (near contact at the start, placing, inserting)
-        relaxed = self.collision.safety < o.safety_distance_m
-        self.bound = np.where(
-            relaxed, self.collision.safety, self.collision.safety + o.planning_buffer_m
-        )
+        # the optimizer keeps a buffer beyond each pair's required distance, so that the dense
+        # check between its samples passes; pairs whose requirement was lowered (near contact at
+        # the start, placing, inserting) get a smaller one that their start state still meets
+        req = self.collision.safety
+        buffer = np.minimum(o.planning_buffer_m, 0.5 * req + RELAXED_BUFFER_M)
+        self.bound = req + np.where(req < o.safety_distance_m, buffer, o.planning_buffer_m)
         self.margin = o.planning_buffer_m + o.active_distance_m
         self.n_chain = 6 * len(self.vkc.chain_constraints)
 
@@ -115,10 +118,21 @@ class ChainEvaluator:
             if idx.size:
                 self.at(q, jacobians)
                 for k in idx:
+                    if not jacobians:  # distances only: no witness points needed
+                        d = col.distance_value(int(k))
+                        if d < cutoff[k]:
+                            rows.append(CollisionRow(int(k), d, float(self.bound[k]), _EMPTY))
+                        continue
                     pd = col.distance(int(k))
                     if pd.distance < cutoff[k]:
-                        grad = col.gradient(self.data, pd) if jacobians else _EMPTY
-                        rows.append(CollisionRow(int(k), pd.distance, float(self.bound[k]), grad))
+                        rows.append(
+                            CollisionRow(
+                                int(k),
+                                pd.distance,
+                                float(self.bound[k]),
+                                col.gradient(self.data, pd),
+                            )
+                        )
             out.append(rows)
         return out
 

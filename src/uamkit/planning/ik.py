@@ -74,7 +74,10 @@ def solve_ik(
         J = np.vstack(blocks_J)
         norm_res = float(np.linalg.norm(res))
         history.append(norm_res)
-        if len(history) > STALL_WINDOW and norm_res > (1.0 - STALL_IMPROVEMENT) * history[-1 - STALL_WINDOW]:
+        if (
+            len(history) > STALL_WINDOW
+            and norm_res > (1.0 - STALL_IMPROVEMENT) * history[-1 - STALL_WINDOW]
+        ):
             break  # no longer improving: a limit or a collision holds it
         # free joints only
         free = hi > lo

@@ -37,7 +37,9 @@ TRUST_SHRINK = 0.3
 TRUST_EXPAND = 1.5
 ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
 MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
-NEARLY_FEASIBLE = 1e-3  # below this the optimality tolerance applies (the verifier has the last word)
+NEARLY_FEASIBLE = (
+    1e-3  # below this the optimality tolerance applies (the verifier has the last word)
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +180,9 @@ class SequentialConvexSolver:
                     v += float(
                         np.sum(np.maximum(np.abs(ev.goals(Xf[t])) - 0.9 * self.goal_tol, 0.0))
                     )
-        rows = self.ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=False, margin=0.0)
+        rows = self.ev.collisions_batch(
+            [q for _, _, q in self.samples(Xf)], jacobians=False, margin=0.0
+        )
         v += sum(max(r.bound - r.distance, 0.0) for sample in rows for r in sample)
         return v
 

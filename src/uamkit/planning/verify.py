@@ -61,12 +61,14 @@ def verify_trajectory(
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
-    # pairs with a lowered requirement are checked one by one; all others in one sweep
-    special = [k for k in range(len(required)) if required[k] != safety_distance_m]
-    for k in special:
-        gd.deactivateCollisionPair(k)
-    sweep = len(special) < len(required)
-
+    # one sweep for the closest pair, one collision sweep with each pair's required distance as
+    # its security margin (coal reports a collision below it); pairs are read one by one only
+    # where that sweep finds an offender
+    gd_req = pin.GeometryData(gm)
+    for pair, req in enumerate(gd_req.collisionRequests):
+        req.security_margin = float(required[pair]) - 1e-6
+        req.gjk_tolerance = 1e-9
+        req.enable_contact = False
     for t, x in enumerate(X):
         for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
             violations.append(
@@ -110,22 +112,18 @@ def verify_trajectory(
                     )
             if gm.collisionPairs:
                 pin.updateGeometryPlacements(model, data, gm, gd)
-                checked: list[tuple[int, float]] = []
-                if sweep:
-                    closest = int(pin.computeDistances(gm, gd))  # every active pair, no culling
-                    d_min = float(gd.distanceResults[closest].min_distance)
-                    if d_min < safety_distance_m - 1e-6:  # rare: list every offender
-                        checked += [(k, float(gd.distanceResults[k].min_distance))
-                                    for k in range(len(required)) if k not in special]
-                    else:
-                        checked.append((closest, d_min))
-                for k in special:
-                    checked.append((k, float(pin.computeDistance(gm, gd, k).min_distance)))
-                for k, d in checked:
-                    if d < min_clear:
-                        min_clear, min_pair = d, names[k]
-                    if d < required[k] - 1e-6:
-                        violations.append(Violation("collision", where, names[k], d, float(required[k])))
+                closest = int(pin.computeDistances(gm, gd))  # every pair, no culling
+                d_min = float(gd.distanceResults[closest].min_distance)
+                if d_min < min_clear:
+                    min_clear, min_pair = d_min, names[closest]
+                pin.updateGeometryPlacements(model, data, gm, gd_req)
+                if pin.computeCollisions(gm, gd_req, False):
+                    for k, res in enumerate(gd_req.collisionResults):
+                        if res.isCollision():
+                            d = float(gd.distanceResults[k].min_distance)
+                            violations.append(
+                                Violation("collision", where, names[k], d, float(required[k]))
+                            )
 
     goal_ratio = 0.0
     if goals:

@@ -4,6 +4,7 @@ segment, and the results."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -43,6 +44,7 @@ class Segment:
     waypoints: np.ndarray  # (T, n)
     result: PlanResult
     attachment: dict[str, object] = field(default_factory=dict)
+    problem: TrajOptProblem | None = None  # the chain and per-pair safety, for re-checks
 
     @property
     def robot_waypoints(self) -> np.ndarray:
@@ -154,12 +156,17 @@ def plan_segment(
             "object": scene.held.obj.name,
             "X_tcp_root": scene.held.X_tcp_root.homogeneous.tolist(),
         }
-    return Segment(name, vkc.joint_names, X, result, attachment), after
+    return Segment(name, vkc.joint_names, X, result, attachment, problem), after
+
+
+@functools.lru_cache(maxsize=8)
+def _bare_chain(platform: PlatformModel) -> VirtualKinematicChain:
+    return build_vkc(platform)
 
 
 def tcp_pose(ctx: ActionContext, scene: Scene) -> pin.SE3:
     """World pose of the TCP in the scene."""
-    vkc = build_vkc(ctx.platform)
+    vkc = _bare_chain(ctx.platform)
     return vkc.frame_pose(vkc.state(dict(zip(scene.joint_names, scene.q, strict=True))), TCP_FRAME)
 
 

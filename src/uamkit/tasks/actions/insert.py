@@ -44,7 +44,9 @@ def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
     for l in into.tree.links:
         for k in range(len(l.collisions)):
             for g in GRIPPER_GROUP:
-                pair_safety[frozenset((g, f"{object_link(into.name, l.name)}_{k}"))] = FINGER_CLEARANCE_M
+                pair_safety[frozenset((g, f"{object_link(into.name, l.name)}_{k}"))] = (
+                    FINGER_CLEARANCE_M
+                )
     goal = PoseGoal(
         held_frame(scene, step.link or ""),
         X_goal,

@@ -1,0 +1,286 @@
+"""Sequential tasks: the shipped scenarios plan end to end, the scene carries over, a user's
+own URDF works, and bad scenario files are refused with a clear message."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uamkit.cli.main import main
+from uamkit.planning.verify import verify_trajectory
+from uamkit.tasks.runner import plan_task
+from uamkit.tasks.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = {
+    name: ROOT / "scenarios" / f"{name}.toml" for name in ("drawer", "cabinet", "lightbulb")
+}
+
+
+@pytest.fixture(scope="module")
+def plans():
+    return {name: plan_task(load_scenario(path)) for name, path in SCENARIOS.items()}
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_shipped_scenarios_plan_and_verify_densely(plans, name):
+    """Every step plans; each segment passes a denser independent check and starts where the last ended."""
+    plan = plans[name]
+    assert plan.success, plan.failed_step.error if plan.failed_step else ""
+    assert len(plan.steps) == {"drawer": 6, "cabinet": 6, "lightbulb": 4}[name]
+    previous = plan.scenes[0].q
+    for step in plan.steps:
+        for seg in step.segments:
+            p = seg.problem
+            report = verify_trajectory(
+                p.vkc,
+                seg.waypoints,
+                p.goals,
+                p.options.safety_distance_m,
+                pair_safety=p.pair_safety,
+                substeps=16,
+                max_step=p.max_step(),
+            )
+            assert report.ok, f"{seg.name}: {report.summary()}"
+            np.testing.assert_allclose(seg.robot_waypoints[0], previous, atol=1e-9)
+            previous = seg.robot_waypoints[-1]
+
+
+def test_drawer_task_leaves_the_toy_in_the_closed_drawer(plans):
+    """After the drawer task the drawer is shut and the toy rests inside it."""
+    final = plans["drawer"].scenes[-1]
+    cab = final.objects["cabinet"]
+    assert cab.q["drawer_joint"] == pytest.approx(0.0, abs=0.011)
+    X_drawer = cab.link_poses()["drawer"]
+    p = X_drawer.actInv(final.objects["toy"].X_W_root).translation
+    assert -0.33 < p[0] < 0.0 and abs(p[1]) < 0.2 and p[2] == pytest.approx(-0.065, abs=0.01)
+    assert final.supports["toy"][:2] == ("cabinet", "drawer")
+
+
+def test_cabinet_task_leaves_the_toy_on_the_shelf_behind_the_door(plans):
+    """The toy stands on the shelf inside the carcass, the door is closed."""
+    final = plans["cabinet"].scenes[-1]
+    cab = final.objects["cabinet"]
+    assert cab.q["door_joint"] == pytest.approx(0.0, abs=0.011)
+    p = cab.X_W_root.actInv(final.objects["toy"].X_W_root).translation
+    assert 0.0 < p[0] < 0.19 and p[2] == pytest.approx(0.265, abs=0.01)
+    R = final.objects["toy"].X_W_root.rotation
+    assert R[2, 2] > 0.99  # upright
+
+
+def test_bulb_ends_in_its_socket(plans):
+    """The bulb's base tip sits 10 mm up the receptacle, pointing into it, and the gripper let go."""
+    final = plans["lightbulb"].scenes[-1]
+    tip = final.objects["bulb"].link_poses()["base_tip"]
+    rec = final.objects["socket"].link_poses()["receptacle"]
+    e = rec.actInv(tip)
+    np.testing.assert_allclose(e.translation, [0, 0, 0.01], atol=0.003)
+    assert e.rotation[2, 2] > 0.99
+    assert final.holding is None
+    # the platform flew inverted enough to point the arm up
+    roll = [seg.robot_waypoints[:, 3] for seg in plans["lightbulb"].steps[2].segments]
+    assert np.max(np.abs(np.concatenate(roll))) > np.pi / 2
+
+
+def test_plan_cli_writes_summary_and_plan(tmp_path, capsys):
+    """`uamkit plan` exits 0 and writes summary.json with the documented keys and plan.json."""
+    out = tmp_path / "out"
+    assert main(["plan", str(SCENARIOS["lightbulb"]), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "lightbulb" and summary["success"] is True
+    assert summary["plan"]["success"] is True and summary["plan"]["planning_time_s"] > 0
+    for step in summary["plan"]["steps"]:
+        assert {
+            "name",
+            "action",
+            "success",
+            "planning_time_s",
+            "iterations",
+            "min_clearance_m",
+            "max_constraint_violation",
+        } <= set(step)
+        assert step["success"] is True
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["format"] == "uamkit-plan/1" and len(plan["steps"]) == 4
+    seg = plan["steps"][2]["segments"][0]
+    assert len(seg["waypoints"]) == 30 and len(seg["time_s"]) == 30
+    assert seg["attachment"]["kind"] == "carried" and seg["attachment"]["object"] == "bulb"
+    assert np.all(np.diff(seg["time_s"]) > 0)
+
+
+def test_same_seed_same_plan(tmp_path):
+    """Planning a scenario twice gives identical waypoints."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["plan", str(SCENARIOS["lightbulb"]), "--out", str(a)]) == 0
+    assert main(["plan", str(SCENARIOS["lightbulb"]), "--out", str(b)]) == 0
+    pa, pb = (json.loads((d / "plan.json").read_text()) for d in (a, b))
+    assert pa["steps"] == pb["steps"]
+
+
+USER_CABINET = """<?xml version="1.0"?>
+<robot name="user_chest">
+  <link name="frame">
+    <collision><origin xyz="0 0 0.01"/><geometry><box size="0.5 0.7 0.02"/></geometry></collision>
+    <collision><origin xyz="0 0 0.25"/><geometry><box size="0.5 0.7 0.02"/></geometry></collision>
+    <collision><origin xyz="0 0.34 0.13"/><geometry><box size="0.5 0.02 0.26"/></geometry></collision>
+    <collision><origin xyz="0 -0.34 0.13"/><geometry><box size="0.5 0.02 0.26"/></geometry></collision>
+    <collision><origin xyz="-0.24 0 0.13"/><geometry><box size="0.02 0.7 0.26"/></geometry></collision>
+  </link>
+  <link name="tray">
+    <inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><origin xyz="0.01 0 0"/><geometry><box size="0.02 0.64 0.2"/></geometry></collision>
+    <collision><origin xyz="-0.22 0 -0.09"/><geometry><box size="0.44 0.6 0.01"/></geometry></collision>
+  </link>
+  <link name="knob"><collision><geometry><sphere radius="0.012"/></geometry></collision></link>
+  <link name="knob_grasp"/>
+  <joint name="slide" type="prismatic"><parent link="frame"/><child link="tray"/>
+    <origin xyz="0.25 0 0.13"/><axis xyz="1 0 0"/><limit lower="0" upper="0.4" effort="10" velocity="0.5"/></joint>
+  <joint name="knob_mount" type="fixed"><parent link="tray"/><child link="knob"/><origin xyz="0.06 0 0"/></joint>
+  <joint name="knob_grasp_mount" type="fixed"><parent link="knob"/><child link="knob_grasp"/>
+    <origin rpy="1.5707963267948966 0 -1.5707963267948966"/></joint>
+</robot>
+"""
+
+
+def _scenario(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(body)
+    return path
+
+
+def test_user_urdf_object_works_without_code_changes(tmp_path, capsys):
+    """A differently sized chest from the user's own URDF, rotated and placed elsewhere, opens."""
+    (tmp_path / "chest.urdf").write_text(USER_CABINET)
+    path = _scenario(
+        tmp_path,
+        """
+name = "user_chest"
+[robot]
+start = { base_x = -0.4, base_y = 1.6, base_z = 1.1 }
+[[objects]]
+name = "chest"
+urdf = "chest.urdf"
+position = [-0.3, 0.6, 0.5]
+rpy = [0.0, 0.0, 1.5707963267948966]
+[[steps]]
+action = "grasp"
+object = "chest"
+link = "knob_grasp"
+[[steps]]
+action = "articulate"
+object = "chest"
+joint = "slide"
+value = 0.2
+""",
+    )
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["objects_final"]["chest"]["joints"]["slide"] == pytest.approx(0.2, abs=0.011)
+
+
+BASE = """
+name = "bad"
+[[objects]]
+name = "cabinet"
+model = "drawer_cabinet"
+position = [1.0, 0.0, 0.6]
+"""
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("name = \"bad\"\n[[steps]\naction = 'grasp'", "not valid TOML"),
+        (BASE + "[[steps]]\naction = 'fly'", "unknown action 'fly'; actions are: goto, grasp"),
+        (
+            BASE + "[[steps]]\naction = 'grasp'\nobject = 'cabnet'\nlink = 'handle_grasp'",
+            "steps[0].object: unknown object 'cabnet'; objects are: cabinet",
+        ),
+        (
+            BASE + "[[steps]]\naction = 'grasp'\nobject = 'cabinet'\nlink = 'handel'",
+            "unknown link 'handel'; links of 'cabinet' are: carcass, drawer, handle, handle_grasp",
+        ),
+        (
+            BASE
+            + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer'\nvalue = 0.1",
+            "unknown joint 'drawer'; joints of 'cabinet' are: drawer_joint",
+        ),
+        (
+            BASE
+            + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 2.0",
+            "2.0 is outside the limits of 'drawer_joint'",
+        ),
+        (
+            BASE
+            + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 'far'",
+            "steps[0].value: expected a number, got 'far'",
+        ),
+        (
+            BASE.replace('"drawer_cabinet"', '"wardrobe"') + "[[steps]]\naction = 'release'",
+            "unknown model 'wardrobe'; built-in models are: ceiling_socket, door_cabinet, drawer_cabinet",
+        ),
+        (
+            BASE.replace('model = "drawer_cabinet"', 'urdf = "missing.urdf"')
+            + "[[steps]]\naction = 'release'",
+            "objects[0].urdf: file not found",
+        ),
+        (
+            BASE + "colour = 'red'\n[[steps]]\naction = 'release'",
+            "objects[0].colour: unknown key; valid keys are",
+        ),
+        (BASE + "[[steps]]\naction = 'release'", "release, but the gripper holds nothing"),
+        (
+            BASE
+            + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 0.1",
+            "needs a grasp of its handle first",
+        ),
+        (
+            BASE + "[robot]\nstart = { base_q = 1.0 }\n[[steps]]\naction = 'release'",
+            "robot.start.base_q: unknown joint; robot joints are: base_x",
+        ),
+        (
+            BASE
+            + "[robot]\nstart = { base_x = 1.1, base_z = 0.7 }\n[[steps]]\naction = 'goto'\nbase = { position = [0, 0, 1] }",
+            "the robot starts in collision",
+        ),
+    ],
+)
+def test_malformed_scenarios_are_refused_clearly(tmp_path, capsys, body, message):
+    """Each kind of bad input names the file and field, says what is valid, and exits 2."""
+    path = _scenario(tmp_path, body)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert str(path) in err
+    assert not (out / "summary.json").exists()  # nothing written before validation passes
+
+
+def test_unreachable_target_fails_the_step_and_says_so(tmp_path, capsys):
+    """A goto far beyond the virtual base limits fails: exit 1, summary success false, no plan.json."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "plan.json").write_text("{}")  # a stale plan from an earlier run
+    path = _scenario(
+        tmp_path,
+        BASE
+        + """
+[robot]
+start = { base_x = 0.0, base_z = 1.0 }
+[[steps]]
+name = "fly too far"
+action = "goto"
+tcp = { position = [30.0, 0.0, 1.0] }
+""",
+    )
+    assert main(["plan", str(path), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] is False and summary["plan"]["success"] is False
+    assert summary["plan"]["failed_step"]["name"] == "fly too far"
+    assert "goal" in summary["plan"]["failed_step"]["error"]
+    assert not (out / "plan.json").exists()
+    assert "failed at step 1" in capsys.readouterr().err
