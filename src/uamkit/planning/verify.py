@@ -118,11 +118,11 @@ def verify_trajectory(
                     min_clear, min_pair = d_min, names[closest]
                 pin.updateGeometryPlacements(model, data, gm, gd_req)
                 if pin.computeCollisions(gm, gd_req, False):
-                    for k, res in enumerate(gd_req.collisionResults):
+                    for pair, res in enumerate(gd_req.collisionResults):
                         if res.isCollision():
-                            d = float(gd.distanceResults[k].min_distance)
+                            d = float(gd.distanceResults[pair].min_distance)
                             violations.append(
-                                Violation("collision", where, names[k], d, float(required[k]))
+                                Violation("collision", where, names[pair], d, float(required[pair]))
                             )
 
     goal_ratio = 0.0
