@@ -53,3 +53,14 @@ def test_console_script_runs():
         check=True,
     )
     assert json.loads(out.stdout)["motor_count"] == 16
+
+
+def test_demo_plans_the_drawer_task_and_says_where(tmp_path, capsys):
+    """`uamkit demo` writes the models and the drawer plan and prints the folder."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert str(out.resolve()) in text and "planned all 6 steps" in text
+    for name in ("plan.json", "summary.json", "model/uam.urdf", "model/uam.xml"):
+        assert (out / name).is_file()
+    assert json.loads((out / "summary.json").read_text())["success"] is True

@@ -234,3 +234,32 @@ def test_goal_inside_an_obstacle_never_succeeds():
     message = str(info.value)
     assert "block" in message or "inside block" in message
     assert not info.value.result.success
+
+
+def test_verifier_verdict_matches_every_pair_distance(rng):
+    """The verifier's collision sweep (per-pair security margins) flags exactly the configurations
+    where some pair is closer than its required distance, overrides included."""
+    problem = reach_problem()
+    vkc = problem.vkc
+    gm = vkc.collision
+    gd = pin.GeometryData(gm)
+    data = vkc.model.createData()
+    names = [(vkc.model.frames[gm.geometryObjects[p.first].parentFrame].name,
+              vkc.model.frames[gm.geometryObjects[p.second].parentFrame].name) for p in gm.collisionPairs]
+    overrides = {frozenset(names[k]): 0.0 for k in range(0, len(names), 7)}
+    required = np.array([overrides.get(frozenset(n), 0.02) for n in names])
+    flagged = 0
+    for _ in range(60):
+        q = problem.start.copy()
+        q[:3] = rng.uniform([0.2, -0.4, 0.3], [1.8, 0.4, 1.4])
+        q[3:9] = rng.uniform(-1.0, 1.0, 6)
+        pin.forwardKinematics(vkc.model, data, q)
+        pin.updateGeometryPlacements(vkc.model, data, gm, gd)
+        pin.computeDistances(gm, gd)
+        d = np.array([r.min_distance for r in gd.distanceResults])
+        expected = bool(np.all(d >= required - 1e-6))
+        report = verify_trajectory(vkc, q[None, :], (), 0.02, pair_safety=overrides, substeps=1)
+        assert report.ok == expected
+        assert report.min_clearance_m == pytest.approx(d.min(), abs=1e-9)
+        flagged += not expected
+    assert 5 < flagged < 55  # both verdicts occur

@@ -6,7 +6,10 @@ import argparse
 import json
 import sys
 
+from pathlib import Path
+
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
+from uamkit.bench.task import SHIPPED, format_task_benchmark, run_task_benchmark, shipped_scenario
 from uamkit.planning.benchmarks import PROBLEMS
 
 
@@ -34,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"comma-separated subset of {', '.join(PROBLEMS)}",
     )
     pp.set_defaults(func=run_planning)
+    pt = which.add_parser("task", help="whole-task planning time of scenarios (default: the shipped ones)")
+    pt.add_argument("scenarios", nargs="*", type=Path, help="scenario files (default: drawer, cabinet, lightbulb)")
+    pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
+    pt.add_argument("--json", action="store_true", help="print the results as JSON")
+    pt.set_defaults(func=run_task)
 
 
 def run_planning(args: argparse.Namespace) -> int:
@@ -61,3 +69,15 @@ def run_planning(args: argparse.Namespace) -> int:
     )
     print(json.dumps(report, indent=2) if args.json else format_planning_benchmark(report))
     return 0 if all(r["success"] for r in report["problems"] + report["scaling"]) else 1
+
+
+def run_task(args: argparse.Namespace) -> int:
+    """Run the task benchmark; exit 1 if any scenario failed to plan."""
+    from uamkit.errors import ParameterError
+
+    if args.repeats < 1:
+        raise ParameterError("--repeats", args.repeats, "at least 1")
+    paths = args.scenarios or [shipped_scenario(n) for n in SHIPPED]
+    report = run_task_benchmark(paths, args.repeats, _progress)
+    print(json.dumps(report, indent=2) if args.json else format_task_benchmark(report))
+    return 0 if all(r["success"] for r in report["scenarios"]) else 1

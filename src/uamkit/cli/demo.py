@@ -1,34 +1,59 @@
 """``uamkit demo``: the headline run of ``make demo``.
 
-At this stage: the platform model summary and the generated model files.
+Writes the generated platform models, then plans the paper's drawer task (Sec. VII) end to end
+and says where the results are.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from uamkit.bench.task import shipped_scenario
+from uamkit.cli.plan import progress
 from uamkit.io import write_json_atomic, write_text_atomic
 from uamkit.models.mjcf import platform_mjcf
 from uamkit.models.platform import default_platform
-from uamkit.models.summary import format_summary, model_summary
+from uamkit.models.summary import model_summary
+from uamkit.tasks.plan_io import write_plan
+from uamkit.tasks.runner import plan_task
+from uamkit.tasks.scenario import load_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
-    p = sub.add_parser("demo", help="run the headline demo and say where the results are")
+    p = sub.add_parser("demo", help="run the headline demo (the drawer task) and say where the results are")
     p.add_argument("--out", type=Path, default=Path("results/demo"), help="output folder")
+    p.add_argument("--scenario", type=Path, default=None, help="scenario to run (default: scenarios/drawer.toml)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Write the model files and summary into ``args.out``."""
+    """Write the model files, plan the scenario, print where everything is."""
     out: Path = args.out
     platform = default_platform()
     summary = model_summary(platform)
-    print(format_summary(summary))
-    write_text_atomic(out / "uam.urdf", platform.urdf)
-    write_text_atomic(out / "uam.xml", platform_mjcf(platform.params))
-    write_json_atomic(out / "model.json", summary)
-    print(f"\nresults in {out.resolve()}: uam.urdf (Pinocchio), uam.xml (MuJoCo), model.json")
+    print(f"platform '{summary['name']}': {summary['total_mass_kg']:.2f} kg, {summary['motor_count']} motors, "
+          f"thrust-to-weight {summary['thrust_to_weight']:.2f}")
+    write_text_atomic(out / "model" / "uam.urdf", platform.urdf)
+    write_text_atomic(out / "model" / "uam.xml", platform_mjcf(platform.params))
+    write_json_atomic(out / "model" / "model.json", summary)
+    scenario = load_scenario(args.scenario or shipped_scenario("drawer"))
+    print(f"planning '{scenario.name}': {scenario.description}")
+    plan = plan_task(scenario, progress)
+    write_plan(plan, out)
+    for s in plan.steps:
+        status = "ok" if s.success else "FAILED"
+        print(f"  {status:>6}  {s.index + 1}. {s.name:<48} {s.planning_time_s:5.2f} s, "
+              f"clearance {1000 * max(s.min_clearance_m, 0.0):5.1f} mm")
+    where = out.resolve()
+    if not plan.success:
+        print(f"the plan failed; see {where / 'summary.json'}", file=sys.stderr)
+        return 1
+    print(f"\nplanned all {len(plan.steps)} steps in {plan.planning_time_s:.2f} s")
+    print(f"results in {where}:")
+    print("  plan.json      every step's waypoints, timing and attachments")
+    print("  summary.json   per-step planning time, iterations, clearance, violations")
+    print("  model/         the generated URDF (Pinocchio) and MJCF (MuJoCo) of the platform")
     return 0

@@ -1,0 +1,57 @@
+"""``uamkit bench task``: whole-task planning time of the shipped scenarios (median of runs)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from uamkit.tasks.runner import plan_task
+from uamkit.tasks.scenario import load_scenario
+
+SHIPPED = ("drawer", "cabinet", "lightbulb")
+
+
+def shipped_scenario(name: str) -> Path:
+    """Path of a scenario shipped in the repository's ``scenarios/`` folder."""
+    return Path(__file__).resolve().parents[3] / "scenarios" / f"{name}.toml"
+
+
+def run_task_benchmark(paths: Sequence[Path], repeats: int = 3,
+                       progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Plan each scenario ``repeats`` times; per scenario the median, min and max wall time."""
+    say = progress or (lambda _m: None)
+    rows = []
+    for path in paths:
+        scenario = load_scenario(path)
+        times, ok, steps = [], True, 0
+        for k in range(repeats):
+            say(f"{scenario.name}: run {k + 1}/{repeats}")
+            t0 = time.perf_counter()
+            plan = plan_task(scenario)
+            times.append(time.perf_counter() - t0)
+            ok = ok and plan.success
+            steps = len(plan.steps)
+        rows.append({
+            "scenario": scenario.name,
+            "file": str(path),
+            "steps": steps,
+            "success": ok,
+            "runs": repeats,
+            "median_s": statistics.median(times),
+            "min_s": min(times),
+            "max_s": max(times),
+        })
+    return {"benchmark": "task", "scenarios": rows}
+
+
+def format_task_benchmark(report: dict[str, Any]) -> str:
+    """Plain-text table of :func:`run_task_benchmark`."""
+    lines = ["whole-task planning benchmark",
+             f"{'scenario':<14}{'steps':>6}{'ok':>5}{'median s':>10}{'min s':>8}{'max s':>8}"]
+    for r in report["scenarios"]:
+        lines.append(f"{r['scenario']:<14}{r['steps']:>6}{'yes' if r['success'] else 'NO':>5}"
+                     f"{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}")
+    return "\n".join(lines)
