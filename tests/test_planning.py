@@ -244,8 +244,13 @@ def test_verifier_verdict_matches_every_pair_distance(rng):
     gm = vkc.collision
     gd = pin.GeometryData(gm)
     data = vkc.model.createData()
-    names = [(vkc.model.frames[gm.geometryObjects[p.first].parentFrame].name,
-              vkc.model.frames[gm.geometryObjects[p.second].parentFrame].name) for p in gm.collisionPairs]
+    names = [
+        (
+            vkc.model.frames[gm.geometryObjects[p.first].parentFrame].name,
+            vkc.model.frames[gm.geometryObjects[p.second].parentFrame].name,
+        )
+        for p in gm.collisionPairs
+    ]
     overrides = {frozenset(names[k]): 0.0 for k in range(0, len(names), 7)}
     required = np.array([overrides.get(frozenset(n), 0.02) for n in names])
     flagged = 0

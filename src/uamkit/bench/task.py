@@ -19,8 +19,9 @@ def shipped_scenario(name: str) -> Path:
     return Path(__file__).resolve().parents[3] / "scenarios" / f"{name}.toml"
 
 
-def run_task_benchmark(paths: Sequence[Path], repeats: int = 3,
-                       progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_task_benchmark(
+    paths: Sequence[Path], repeats: int = 3, progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Plan each scenario ``repeats`` times; per scenario the median, min and max wall time."""
     say = progress or (lambda _m: None)
     rows = []
@@ -34,24 +35,30 @@ def run_task_benchmark(paths: Sequence[Path], repeats: int = 3,
             times.append(time.perf_counter() - t0)
             ok = ok and plan.success
             steps = len(plan.steps)
-        rows.append({
-            "scenario": scenario.name,
-            "file": str(path),
-            "steps": steps,
-            "success": ok,
-            "runs": repeats,
-            "median_s": statistics.median(times),
-            "min_s": min(times),
-            "max_s": max(times),
-        })
+        rows.append(
+            {
+                "scenario": scenario.name,
+                "file": str(path),
+                "steps": steps,
+                "success": ok,
+                "runs": repeats,
+                "median_s": statistics.median(times),
+                "min_s": min(times),
+                "max_s": max(times),
+            }
+        )
     return {"benchmark": "task", "scenarios": rows}
 
 
 def format_task_benchmark(report: dict[str, Any]) -> str:
     """Plain-text table of :func:`run_task_benchmark`."""
-    lines = ["whole-task planning benchmark",
-             f"{'scenario':<14}{'steps':>6}{'ok':>5}{'median s':>10}{'min s':>8}{'max s':>8}"]
+    lines = [
+        "whole-task planning benchmark",
+        f"{'scenario':<14}{'steps':>6}{'ok':>5}{'median s':>10}{'min s':>8}{'max s':>8}",
+    ]
     for r in report["scenarios"]:
-        lines.append(f"{r['scenario']:<14}{r['steps']:>6}{'yes' if r['success'] else 'NO':>5}"
-                     f"{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}")
+        lines.append(
+            f"{r['scenario']:<14}{r['steps']:>6}{'yes' if r['success'] else 'NO':>5}"
+            f"{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
+        )
     return "\n".join(lines)

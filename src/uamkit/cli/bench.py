@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-
 from pathlib import Path
 
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
@@ -37,8 +36,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"comma-separated subset of {', '.join(PROBLEMS)}",
     )
     pp.set_defaults(func=run_planning)
-    pt = which.add_parser("task", help="whole-task planning time of scenarios (default: the shipped ones)")
-    pt.add_argument("scenarios", nargs="*", type=Path, help="scenario files (default: drawer, cabinet, lightbulb)")
+    pt = which.add_parser(
+        "task", help="whole-task planning time of scenarios (default: the shipped ones)"
+    )
+    pt.add_argument(
+        "scenarios",
+        nargs="*",
+        type=Path,
+        help="scenario files (default: drawer, cabinet, lightbulb)",
+    )
     pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
     pt.add_argument("--json", action="store_true", help="print the results as JSON")
     pt.set_defaults(func=run_task)

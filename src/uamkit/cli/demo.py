@@ -23,9 +23,16 @@ from uamkit.tasks.scenario import load_scenario
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
-    p = sub.add_parser("demo", help="run the headline demo (the drawer task) and say where the results are")
+    p = sub.add_parser(
+        "demo", help="run the headline demo (the drawer task) and say where the results are"
+    )
     p.add_argument("--out", type=Path, default=Path("results/demo"), help="output folder")
-    p.add_argument("--scenario", type=Path, default=None, help="scenario to run (default: scenarios/drawer.toml)")
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help="scenario to run (default: scenarios/drawer.toml)",
+    )
     p.set_defaults(func=run)
 
 
@@ -34,8 +41,10 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     platform = default_platform()
     summary = model_summary(platform)
-    print(f"platform '{summary['name']}': {summary['total_mass_kg']:.2f} kg, {summary['motor_count']} motors, "
-          f"thrust-to-weight {summary['thrust_to_weight']:.2f}")
+    print(
+        f"platform '{summary['name']}': {summary['total_mass_kg']:.2f} kg, {summary['motor_count']} motors, "
+        f"thrust-to-weight {summary['thrust_to_weight']:.2f}"
+    )
     write_text_atomic(out / "model" / "uam.urdf", platform.urdf)
     write_text_atomic(out / "model" / "uam.xml", platform_mjcf(platform.params))
     write_json_atomic(out / "model" / "model.json", summary)
@@ -45,8 +54,10 @@ def run(args: argparse.Namespace) -> int:
     write_plan(plan, out)
     for s in plan.steps:
         status = "ok" if s.success else "FAILED"
-        print(f"  {status:>6}  {s.index + 1}. {s.name:<48} {s.planning_time_s:5.2f} s, "
-              f"clearance {1000 * max(s.min_clearance_m, 0.0):5.1f} mm")
+        print(
+            f"  {status:>6}  {s.index + 1}. {s.name:<48} {s.planning_time_s:5.2f} s, "
+            f"clearance {1000 * max(s.min_clearance_m, 0.0):5.1f} mm"
+        )
     where = out.resolve()
     if not plan.success:
         print(f"the plan failed; see {where / 'summary.json'}", file=sys.stderr)

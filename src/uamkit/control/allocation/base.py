@@ -1,0 +1,130 @@
+"""What every allocator shares: limits, the command type, and the force <-> actuator maps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from uamkit.dynamics.wrench import wrench_matrix
+from uamkit.models.params import PlatformParams
+
+
+@dataclass(frozen=True)
+class AllocationLimits:
+    """Actuator limits the allocation respects (SI units)."""
+
+    thrust_min_n: float
+    thrust_max_n: float  # per generator, less a margin for the quadcopter's own attitude control
+    gimbal_range_rad: float
+    gimbal_rate_rad_s: float
+
+    @staticmethod
+    def from_params(p: PlatformParams, attitude_margin: float = 0.15) -> AllocationLimits:
+        """Limits of the platform; ``attitude_margin`` of each generator's thrust is kept for
+        its own tilting torques (REFERENCE: part of the margin is needed for attitude)."""
+        g = p.generator
+        return AllocationLimits(
+            g.rotor_count * g.rotor_thrust_min_n,
+            (1.0 - attitude_margin) * g.max_thrust_n,
+            g.gimbal_range_rad,
+            g.gimbal_rate_max_rad_s,
+        )
+
+
+@dataclass(frozen=True)
+class GeneratorCommand:
+    """Desired thrust (N), tilting alpha and twisting beta (rad) of every generator."""
+
+    thrust: np.ndarray  # (n,)
+    alpha: np.ndarray
+    beta: np.ndarray
+
+    def as_vector(self) -> np.ndarray:
+        """[T_1, a_1, b_1, ..., T_n, a_n, b_n]."""
+        return np.column_stack([self.thrust, self.alpha, self.beta]).ravel()
+
+
+@dataclass(frozen=True)
+class AllocationResult:
+    """A command, the wrench it produces, and how far that is from the request."""
+
+    command: GeneratorCommand
+    forces: np.ndarray  # (n, 3) generator forces in F_B
+    wrench: np.ndarray  # (6,) W F
+    residual: float  # |W F - u|
+    saturated: bool
+
+
+class Allocator(Protocol):
+    """Maps a desired body wrench to generator commands."""
+
+    name: str
+
+    def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
+        """Command for wrench ``u`` (force N, torque N m, F_B); ``dt`` since the last call (s)."""
+        ...
+
+    def reset(self, command: GeneratorCommand | None = None) -> None:
+        """Forget the previous command (or start from ``command``)."""
+        ...
+
+
+class AllocatorBase:
+    """Geometry shared by the allocators: positions d_i, yaw offsets, W and its pseudo-inverse."""
+
+    name = "base"
+
+    def __init__(self, params: PlatformParams, limits: AllocationLimits | None = None):
+        self.params = params
+        self.limits = limits or AllocationLimits.from_params(params)
+        self.d = params.generator_positions_m()
+        self.psi = np.array(params.generator.yaw_offsets_rad)
+        self.n = len(self.psi)
+        self.Rz = np.array(
+            [
+                [[np.cos(p), -np.sin(p), 0.0], [np.sin(p), np.cos(p), 0.0], [0.0, 0.0, 1.0]]
+                for p in self.psi
+            ]
+        )
+        self.W = wrench_matrix(self.d)
+        self.W_pinv = np.linalg.pinv(self.W)
+        _, _, Vt = np.linalg.svd(self.W)
+        self.N = Vt[6:].T  # (3n, 3n - 6) nullspace basis of W
+        hover = params.total_mass_kg * params.gravity_m_s2 / self.n
+        self.previous = GeneratorCommand(np.full(self.n, hover), np.zeros(self.n), np.zeros(self.n))
+
+    def reset(self, command: GeneratorCommand | None = None) -> None:
+        """Start from ``command`` (default: hover, gimbals at zero)."""
+        hover = self.params.total_mass_kg * self.params.gravity_m_s2 / self.n
+        self.previous = command or GeneratorCommand(
+            np.full(self.n, hover), np.zeros(self.n), np.zeros(self.n)
+        )
+
+    def forces_of(self, cmd: GeneratorCommand) -> np.ndarray:
+        """(n, 3) body-frame forces of a command (eq. 2, all generators at once)."""
+        sa, ca, sb, cb = np.sin(cmd.alpha), np.cos(cmd.alpha), np.sin(cmd.beta), np.cos(cmd.beta)
+        local = np.column_stack([sb, -sa * cb, ca * cb]) * cmd.thrust[:, None]
+        return np.einsum("nij,nj->ni", self.Rz, local)
+
+    def command_of(self, forces: np.ndarray) -> GeneratorCommand:
+        """The exact (T, alpha, beta) of each force (inverse of eq. 2), alpha unwrapped next to
+        the previous command; a zero force keeps the previous gimbal angles."""
+        local = np.einsum("nji,nj->ni", self.Rz, forces)
+        T = np.linalg.norm(local, axis=1)
+        safe = np.maximum(T, 1e-12)
+        b = np.arcsin(np.clip(local[:, 0] / safe, -1.0, 1.0))
+        a = np.arctan2(-local[:, 1], local[:, 2])
+        none = T < 1e-9
+        a = np.where(none, self.previous.alpha, a)
+        b = np.where(none, self.previous.beta, b)
+        a = self.previous.alpha + np.remainder(a - self.previous.alpha + np.pi, 2 * np.pi) - np.pi
+        return GeneratorCommand(T, a, b)
+
+    def result(self, cmd: GeneratorCommand, u: np.ndarray, saturated: bool) -> AllocationResult:
+        """Package a command with the wrench it makes, and remember it."""
+        F = self.forces_of(cmd)
+        w = self.W @ F.ravel()
+        self.previous = cmd
+        return AllocationResult(cmd, F, w, float(np.linalg.norm(w - u)), saturated)

@@ -1,0 +1,160 @@
+"""Nullspace-based allocation (after Su et al., RA-L 2021): the exact wrench under limits.
+
+Every solution of W F = u is F = W^+ u + N z. Rather than search z directly, each call
+linearizes F(T, alpha, beta) at the previous command, F ~ F0 + J d, and solves a small QP for
+the actuator step d (and a heavily penalized wrench slack s):
+
+    min  d' H d + lam_T |T0 + dT|^2 + rho |s|^2 (+ rho_c |c|^2 with cone slacks c)
+    s.t. W (F0 + J d) - s = u
+         T_min <= T0 + dT <= T_max, |d_alpha|, |d_beta| <= rate * dt, angles within range
+         (optional linear cone rows, see :mod:`.downwash`)
+
+then evaluates F at the new actuator values and projects it back onto W F = u
+(F <- F + W^+ (u - W F)), so the linearization error vanishes. The thrust term keeps the
+solution efficient; the step term keeps commands smooth. A request outside the feasible set is
+met as closely as the limits allow (the slack takes the rest) and reported as saturated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import piqp
+
+from uamkit.control.allocation.base import (
+    AllocationLimits,
+    AllocationResult,
+    AllocatorBase,
+    GeneratorCommand,
+)
+from uamkit.models.params import PlatformParams
+
+
+class NullspaceAllocator(AllocatorBase):
+    """Exact wrench within thrust and gimbal range and rate limits."""
+
+    name = "nullspace"
+    step_weight = np.array([1.0, 0.5, 0.5])  # per generator: dT (1/N^2), d_alpha, d_beta (1/rad^2)
+    thrust_weight = 0.05  # on |T|^2: prefers aligned, efficient forces
+    slack_weight = 1e6  # on the wrench slack
+    cone_slack_weight = 1e4
+
+    def __init__(self, params: PlatformParams, limits: AllocationLimits | None = None):
+        super().__init__(params, limits)
+        self._solver: piqp.DenseSolver | None = None
+        self._solver_nc = -1
+        self._P: dict[int, np.ndarray] = {}
+        idx = np.arange(3 * self.n).reshape(self.n, 3)
+        self._rows = np.repeat(idx, 3, axis=1).ravel()  # block (i): rows 3i..3i+2, each 3 times
+        self._cols = np.tile(idx, (1, 3)).ravel()
+
+    # --- cones (none here; see DownwashAwareAllocator) ----------------------------------
+    def cone_rows(
+        self, F0: np.ndarray, J: np.ndarray, cmd: GeneratorCommand
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Linear rows G d <= h (over the 3n actuator steps); none for the plain method."""
+        return np.zeros((0, 3 * self.n)), np.zeros(0)
+
+    def _hessian(self, nc: int) -> np.ndarray:
+        """The QP's constant Hessian for ``nc`` cone slacks (cached)."""
+        if nc not in self._P:
+            n3 = 3 * self.n
+            nz = n3 + 6 + nc
+            P = np.zeros((nz, nz))
+            P[:n3, :n3] = np.diag(2 * np.tile(self.step_weight, self.n))
+            T_idx = np.arange(0, n3, 3)
+            P[T_idx, T_idx] += 2 * self.thrust_weight
+            P[n3 : n3 + 6, n3 : n3 + 6] = 2 * self.slack_weight * np.eye(6)
+            P[n3 + 6 :, n3 + 6 :] = 2 * self.cone_slack_weight * np.eye(nc)
+            self._P[nc] = P
+        return self._P[nc]
+
+    def force_jacobian(self, cmd: GeneratorCommand) -> np.ndarray:
+        """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
+        T, a, b = cmd.thrust, cmd.alpha, cmd.beta
+        sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
+        z = np.zeros(self.n)
+        # columns d/dT, d/dalpha, d/dbeta of the local force [sb, -sa cb, ca cb] T
+        local = np.stack(
+            [
+                np.stack([sb, -sa * cb, ca * cb], axis=1),
+                np.stack([z, -T * ca * cb, -T * sa * cb], axis=1),
+                np.stack([T * cb, T * sa * sb, -T * ca * sb], axis=1),
+            ],
+            axis=2,
+        )  # (n, 3 rows, 3 cols)
+        blocks = np.einsum("nij,njk->nik", self.Rz, local)
+        J = np.zeros((3 * self.n, 3 * self.n))
+        J[self._rows, self._cols] = blocks.reshape(self.n, 9).ravel()
+        return J
+
+    def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
+        """Allocate ``u`` from the previous command, ``dt`` seconds later."""
+        u = np.asarray(u, dtype=float)
+        n3 = 3 * self.n
+        cmd0 = self.previous
+        x0 = cmd0.as_vector()
+        F0 = self.forces_of(cmd0).ravel()
+        J = self.force_jacobian(cmd0)
+        G_c, h_c = self.cone_rows(F0, J, cmd0)
+        nc = len(h_c)
+        # variables z = [d (3n), s (6), c (nc)]
+        nz = n3 + 6 + nc
+        P = self._hessian(nc)
+        q = np.zeros(nz)
+        T_idx = np.arange(0, n3, 3)
+        q[T_idx] = 2 * self.thrust_weight * x0[T_idx]
+        A = np.zeros((6, nz))
+        A[:, :n3] = self.W @ J
+        A[:, n3 : n3 + 6] = -np.eye(6)
+        b = u - self.W @ F0
+        lim = self.limits
+        step = lim.gimbal_rate_rad_s * max(dt, 1e-4)
+        r = lim.gimbal_range_rad
+        T0, a0, b0 = x0[0::3], x0[1::3], x0[2::3]
+        lo = np.full(nz, -np.inf)
+        hi = np.full(nz, np.inf)
+        lo[0:n3:3], hi[0:n3:3] = lim.thrust_min_n - T0, lim.thrust_max_n - T0
+        lo[1:n3:3], hi[1:n3:3] = np.maximum(-step, -r - a0), np.minimum(step, r - a0)
+        lo[2:n3:3], hi[2:n3:3] = np.maximum(-step, -r - b0), np.minimum(step, r - b0)
+        lo[n3 + 6 :] = 0.0
+        lo = np.minimum(lo, hi)
+        G = h = None
+        if nc:
+            G = np.zeros((nc, nz))
+            G[:, :n3] = G_c
+            G[:, n3 + 6 :] = -np.eye(nc)
+            h = h_c
+        if self._solver is None or self._solver_nc != nc:
+            solver = piqp.DenseSolver()
+            solver.settings.verbose = False
+            solver.setup(P, q, A, b, G, None, h, lo, hi)
+            self._solver, self._solver_nc = solver, nc
+        else:
+            solver = self._solver
+            solver.update(c=q, A=A, b=b, G=G, h_u=h, x_l=lo, x_u=hi)
+        status = solver.solve()
+        if status not in (piqp.PIQP_SOLVED, piqp.PIQP_MAX_ITER_REACHED):
+            d = np.zeros(n3)  # keep the previous command
+            slack = np.full(6, np.inf)
+        else:
+            d = solver.result.x[:n3]
+            slack = solver.result.x[n3 : n3 + 6]
+        x = x0 + d
+        cmd = GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy())
+        feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, np.linalg.norm(u)))
+        if feasible:  # project onto W F = u: the linearization error vanishes
+            F = self.forces_of(cmd).ravel()
+            F = F + self.W_pinv @ (u - self.W @ F)
+            self.previous = cmd  # unwrap the new angles next to this step's
+            exact = self.command_of(F.reshape(self.n, 3))
+            # the projection must not undo the limits; where it would, the request was not
+            # reachable in this step and the limited command is reported as saturated
+            clipped = GeneratorCommand(
+                np.clip(exact.thrust, lim.thrust_min_n, lim.thrust_max_n),
+                np.clip(exact.alpha, cmd0.alpha - step, cmd0.alpha + step).clip(-r, r),
+                np.clip(exact.beta, cmd0.beta - step, cmd0.beta + step).clip(-r, r),
+            )
+            limited = not np.allclose(clipped.as_vector(), exact.as_vector(), atol=1e-12)
+            cmd = clipped
+            feasible = feasible and not limited
+        return self.result(cmd, u, saturated=not feasible)

@@ -1,0 +1,111 @@
+"""Control allocation: exact wrench inside the feasible set, sensible saturation outside, limits
+respected, jets kept out of the downwash cones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamkit.control.allocation import (
+    ALLOCATORS,
+    DownwashAwareAllocator,
+    NullspaceAllocator,
+    PseudoInverseAllocator,
+)
+from uamkit.models.params import default_params
+from uamkit.spatial import rpy_to_matrix
+
+P = default_params()
+WEIGHT = P.total_mass_kg * P.gravity_m_s2
+DT = 0.01
+
+
+def _hover_wrench(R_WB: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+    u = np.concatenate([R_WB.T @ np.array([0.0, 0.0, WEIGHT]), np.zeros(3)])
+    return u if extra is None else u + extra
+
+
+def _settle(alloc, u, calls=200):
+    r = None
+    for _ in range(calls):
+        r = alloc.allocate(u, DT)
+    return r
+
+
+@pytest.mark.parametrize("name", list(ALLOCATORS))
+def test_round_trip_inside_the_feasible_set(name, rng):
+    """W F(T, alpha, beta) = u for wrenches the platform can make, at many attitudes."""
+    alloc = ALLOCATORS[name](P)
+    for _ in range(8):
+        R = rpy_to_matrix(rng.uniform(-0.6, 0.6, 3))
+        u = _hover_wrench(R, np.concatenate([rng.normal(0, 1.0, 3), rng.normal(0, 0.05, 3)]))
+        r = _settle(alloc, u)
+        assert not r.saturated
+        np.testing.assert_allclose(r.wrench, u, atol=1e-6)
+        np.testing.assert_allclose(alloc.W @ r.forces.ravel(), u, atol=1e-6)
+        np.testing.assert_allclose(alloc.forces_of(r.command), r.forces, atol=1e-12)
+
+
+def test_upside_down_is_allocated_too():
+    """Flipped (Task 1), each quadcopter turns its thrust back up through its gimbal."""
+    alloc = NullspaceAllocator(P)
+    R = rpy_to_matrix([np.pi - 0.1, 0.0, 0.0])
+    u = _hover_wrench(R)
+    for k in range(1, 400):  # rotate the request gradually, as a flip does
+        Rk = rpy_to_matrix([(np.pi - 0.1) * min(1.0, k / 300), 0.0, 0.0])
+        r = alloc.allocate(_hover_wrench(Rk), DT)
+    np.testing.assert_allclose(r.wrench, u, atol=1e-6)
+    world = R @ r.forces.T
+    assert np.all(world[2] > 0.5 * WEIGHT / 4)  # every generator pushes up in the world
+
+
+@pytest.mark.parametrize(
+    "cls", [PseudoInverseAllocator, NullspaceAllocator, DownwashAwareAllocator]
+)
+def test_saturation_outside_the_feasible_set(cls):
+    """A request beyond the maximum thrust is capped at the limits, flagged, and pushes the same way."""
+    alloc = cls(P)
+    u = np.array([0.0, 0.0, 80.0, 0.0, 0.0, 0.0])
+    r = _settle(alloc, u, 50)
+    assert r.saturated
+    assert np.all(r.command.thrust <= alloc.limits.thrust_max_n + 1e-9)
+    assert r.wrench[2] == pytest.approx(4 * alloc.limits.thrust_max_n, rel=0.02)
+    assert abs(r.wrench[0]) < 1e-2 and abs(r.wrench[1]) < 1e-2  # N, of about 35 N up
+
+
+def test_nullspace_respects_thrust_range_and_rate_limits(rng):
+    """Thrust stays within its range and every gimbal moves at most rate * dt per call."""
+    alloc = NullspaceAllocator(P)
+    lim = alloc.limits
+    prev = alloc.previous
+    for k in range(300):
+        R = rpy_to_matrix([0.8 * np.sin(k / 40), 0.5 * np.cos(k / 55), 0.0])
+        u = _hover_wrench(R, np.concatenate([rng.normal(0, 2.0, 3), rng.normal(0, 0.2, 3)]))
+        r = alloc.allocate(u, DT)
+        c = r.command
+        assert np.all(c.thrust >= lim.thrust_min_n - 1e-9) and np.all(
+            c.thrust <= lim.thrust_max_n + 1e-9
+        )
+        # the projection onto W F = u may add a hair to the linearized step
+        assert np.all(np.abs(c.alpha - prev.alpha) <= lim.gimbal_rate_rad_s * DT * 1.05 + 1e-6)
+        assert np.all(np.abs(c.beta - prev.beta) <= lim.gimbal_rate_rad_s * DT * 1.05 + 1e-6)
+        prev = c
+
+
+def test_downwash_aware_jets_stay_outside_the_cones(rng):
+    """Where the plain pseudo-inverse would blow a jet at a neighbour, the downwash-aware
+    allocation keeps every jet outside its exclusion cones and still makes the wrench."""
+    alloc = DownwashAwareAllocator(P)
+    plain = PseudoInverseAllocator(P)
+    # strongly tilted body: the jets must point well into the body plane
+    inside_plain = 0
+    for k in range(1, 500):
+        R = rpy_to_matrix([1.2 * min(1.0, k / 200), 0.4 * min(1.0, k / 200), 0.0])
+        u = _hover_wrench(R, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        r = alloc.allocate(u, DT)
+    margins = alloc.jet_margins(r.forces)
+    assert np.all(margins >= -1e-3)
+    np.testing.assert_allclose(r.wrench, u, atol=1e-5)
+    rp = _settle(plain, u, 5)
+    inside_plain = int(np.sum(alloc.jet_margins(rp.forces) < 0))
+    assert inside_plain > 0  # the baseline would have hit the cones here
