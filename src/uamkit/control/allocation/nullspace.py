@@ -141,7 +141,7 @@ class NullspaceAllocator(AllocatorBase):
             slack = solver.result.x[n3 : n3 + 6]
         x = x0 + d
         cmd = GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy())
-        feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, np.linalg.norm(u)))
+        feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, float(np.linalg.norm(u))))
         if feasible:  # project onto W F = u: the linearization error vanishes
             F = self.forces_of(cmd).ravel()
             F = F + self.W_pinv @ (u - self.W @ F)
