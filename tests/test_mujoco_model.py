@@ -92,3 +92,11 @@ def test_hover_holds_and_free_fall_is_g(mj):
     drop = z0 - data.body("base_link").xpos[2]
     assert drop == pytest.approx(0.5 * 9.81 * t**2, rel=0.01)
     assert data.qvel[2] == pytest.approx(-9.81 * t, rel=0.01)
+
+
+def test_joint_limits_are_in_radians(mj, platform):
+    """MuJoCo gets the same joint ranges as the URDF (its compiler defaults to degrees)."""
+    model, _ = mj
+    for name in ("arm_joint_1", "arm_joint_3", "generator_0_tilt", "generator_2_twist"):
+        j = platform.tree.joint(name)
+        np.testing.assert_allclose(model.joint(name).range, [j.lower, j.upper])

@@ -157,6 +157,13 @@ def add_tree(
     return body
 
 
+def new_spec() -> mujoco.MjSpec:
+    """An empty spec with angles in radians (MuJoCo's compiler defaults to degrees)."""
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    return spec
+
+
 def rotor_actuator_name(i: int, k: int) -> str:
     """Actuator name of rotor ``k`` of generator ``i``."""
     return f"{generator_link(i)}_rotor_{k}"
@@ -208,7 +215,7 @@ def platform_spec(
 ) -> mujoco.MjSpec:
     """A MuJoCo spec with just the platform (and a floor), gravity from ``params``."""
     p = params or default_params()
-    spec = mujoco.MjSpec()
+    spec = new_spec()
     spec.modelname = p.name
     spec.option.timestep = timestep_s
     spec.option.gravity = [0.0, 0.0, -p.gravity_m_s2]

@@ -1,0 +1,49 @@
+"""Manipulator control (Sec. V-B, eqs. 15-16): computed torque on the arm's own dynamics.
+
+    tau_M = M_M(q) qdd_d + C_M(q, qd) + G_M(q),
+    qdd_d = qdd_r + K_M1 e + K_M2 de + K_M3 int e,   e = q_r - q.
+
+Only the revolute joints are torque-driven; the gripper follows its position servo.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uamkit.dynamics.manipulator import ManipulatorDynamics
+from uamkit.models.platform import PlatformModel
+
+
+@dataclass(frozen=True)
+class ArmGains:
+    """K_M1 (1/s^2), K_M2 (1/s), K_M3 (1/s^3) of eq. (16), the same on every joint."""
+
+    k_m1: float = 400.0
+    k_m2: float = 40.0
+    k_m3: float = 200.0
+    integral_limit: float = 0.2
+
+
+class ArmController:
+    """Eqs. (15)-(16) for the arm's revolute joints (the gripper keeps its reference)."""
+
+    def __init__(self, platform: PlatformModel, gains: ArmGains | None = None):
+        self.gains = gains or ArmGains()
+        self.dynamics = ManipulatorDynamics(platform)
+        self.n = self.dynamics.model.nv
+        self.integral = np.zeros(self.n)
+        self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
+
+    def update(self, q_r: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray, q: np.ndarray, qd: np.ndarray,
+               R_WB: np.ndarray, dt: float) -> np.ndarray:
+        """Torques of the revolute joints (N m), saturated at the motors' limits."""
+        k = self.gains
+        e = q_r - q
+        de = qd_r - qd
+        self.integral = np.clip(self.integral + e * dt, -k.integral_limit, k.integral_limit)
+        qdd = qdd_r + k.k_m1 * e + k.k_m2 * de + k.k_m3 * self.integral
+        tau = (self.dynamics.mass_matrix(q) @ qdd + self.dynamics.coriolis(q, qd) + self.dynamics.gravity(q, R_WB))
+        m = len(self.effort)
+        return np.clip(tau[:m], -self.effort, self.effort)

@@ -1,0 +1,71 @@
+"""Simulation settings (Table I defaults). Rates are integers in Hz; each control rate must
+divide the physics rate and the delay must be a whole number of physics ticks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from uamkit.errors import ParameterError
+
+ALLOCATOR_NAMES = ("nullspace", "downwash", "pseudoinverse")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rates (Hz), delay (s), noise (standard deviations, SI units), seed and allocator."""
+
+    physics_hz: int = 1000
+    remote_hz: int = 100  # Table I: remote PC control rate
+    onboard_hz: int = 500  # Table I: quadcopter control rate
+    arm_hz: int = 500  # Table I: manipulator control rate
+    mocap_hz: int = 100  # Sec. VII: motion capture at 100 Hz
+    delay_s: float = 0.02  # Table I: communication delay
+    mocap_position_noise_m: float = 0.0005
+    mocap_attitude_noise_rad: float = 0.002
+    mocap_velocity_noise_m_s: float = 0.01
+    mocap_rate_noise_rad_s: float = 0.02
+    imu_angle_noise_rad: float = 0.003  # onboard estimate of the gimbal angles
+    imu_rate_noise_rad_s: float = 0.02
+    command_noise_n: float = 0.01  # communication noise on the thrust commands
+    command_angle_noise_rad: float = 0.001
+    joint_noise_rad: float = 0.0005  # arm encoders
+    allocator: str = "nullspace"
+    hold_s: float = 0.6  # pause at the end of each segment (gripper closing or opening)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v <= 0:
+                raise ParameterError(name, v, "a positive integer rate in Hz")
+        for name in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz"):
+            v = getattr(self, name)
+            if self.physics_hz % v:
+                raise ParameterError(
+                    name, v, f"a rate that divides physics_hz = {self.physics_hz} "
+                    f"({self.physics_hz} / {v} is not a whole number of ticks)")
+        ticks = self.delay_s * self.physics_hz
+        if self.delay_s < 0 or abs(ticks - round(ticks)) > 1e-9:
+            raise ParameterError(
+                "delay_s", self.delay_s, f"a whole number of physics ticks (1 / {self.physics_hz} s); "
+                f"{self.delay_s} s is {ticks:g} ticks")
+        if self.allocator not in ALLOCATOR_NAMES:
+            raise ParameterError("allocator", self.allocator, f"one of {', '.join(ALLOCATOR_NAMES)}")
+        for name in ("mocap_position_noise_m", "mocap_attitude_noise_rad", "imu_angle_noise_rad",
+                     "command_noise_n", "joint_noise_rad", "hold_s"):
+            if getattr(self, name) < 0:
+                raise ParameterError(name, getattr(self, name), "a non-negative value")
+
+    def ticks(self, hz: int) -> int:
+        """Physics ticks per period of a loop running at ``hz``."""
+        return self.physics_hz // hz
+
+    @property
+    def delay_ticks(self) -> int:
+        """The communication delay in physics ticks."""
+        return round(self.delay_s * self.physics_hz)
+
+    @property
+    def dt(self) -> float:
+        """Physics time step (s)."""
+        return 1.0 / self.physics_hz

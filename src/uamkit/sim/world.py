@@ -1,0 +1,155 @@
+"""The simulated world: the platform (from the same parameters as the planning model), the
+scene's objects with their joints, free objects with contacts, static obstacles, and weld
+constraints that engage when the gripper closes on something (and a socket that holds a bulb).
+
+The robot's collision shapes make no contacts here: the planner keeps them clear, and contact
+between the fingers and what they hold is replaced by the weld, which is what lets pulling the
+handle move the drawer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from uamkit.models.mjcf import COLLISION_GROUP, add_platform, add_tree, new_spec
+from uamkit.models.params import PlatformParams
+from uamkit.models.tree import Geometry
+from uamkit.spatial import quat_wxyz
+from uamkit.tasks.scenario import Scenario
+from uamkit.vkc.chain import SEP, object_link
+
+GRIP_BODY = "arm_link_3"
+
+
+@dataclass
+class World:
+    """A compiled MuJoCo model with the names the simulator needs."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    spec: mujoco.MjSpec
+    welds: dict[tuple[str, str], int] = field(default_factory=dict)  # (object, link) -> equality id
+    socket_welds: dict[str, int] = field(default_factory=dict)  # object -> equality id
+
+    def body(self, name: str) -> int:
+        """Body id (raises with the list of bodies if unknown)."""
+        i = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if i < 0:
+            raise KeyError(f"no body '{name}' in the simulated world")
+        return i
+
+
+def _obstacle(spec: mujoco.MjSpec, name: str, g: Geometry, X: pin.SE3) -> None:
+    geom = spec.worldbody.add_geom(name=name)
+    geom.type = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+                 "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}[g.kind]
+    size = {"box": 0.5 * np.asarray(g.size), "sphere": [g.size[0], 0, 0],
+            "cylinder": [g.size[0], 0.5 * g.size[1], 0]}[g.kind]
+    geom.size = np.asarray(size, dtype=float)
+    geom.pos = np.asarray(X.translation)
+    geom.quat = quat_wxyz(X.rotation)
+    geom.rgba = np.asarray(g.rgba, dtype=float)
+
+
+def _body_of_link(tree, link: str) -> str:  # type: ignore[no-untyped-def]
+    """The link carrying ``link``'s MuJoCo body (bare fixed links become sites of their parent)."""
+    cur = link
+    while True:
+        l = tree.link(cur)
+        j = tree.parent_joint(cur)
+        if j is None or j.is_moving or l.inertial is not None or l.collisions or l.visuals:
+            return cur
+        cur = j.parent
+
+
+def build_world(params: PlatformParams, scenario: Scenario, plan: dict[str, Any], physics_hz: int) -> World:
+    """The MuJoCo world of a scenario, objects at their planned initial states."""
+    spec = new_spec()
+    spec.modelname = scenario.name
+    spec.option.timestep = 1.0 / physics_hz
+    spec.option.gravity = [0.0, 0.0, -params.gravity_m_s2]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    light = spec.worldbody.add_light(name="sun")
+    light.pos = [0.0, 0.0, 4.0]
+    light.dir = [0.0, 0.0, -1.0]
+    body = add_platform(spec, params, pin.SE3.Identity())
+    del body
+    initial = plan["objects_initial"]
+    for obj in scenario.objects:
+        state = initial[obj.name]
+        X = pin.SE3(pin.Quaternion(*state["quat_wxyz"]).toRotationMatrix(), np.asarray(state["position"]))
+        add_tree(spec, obj.tree, X, prefix=obj.name + SEP, free=obj.movable)
+    for ob in scenario.obstacles:
+        _obstacle(spec, ob.name, ob.geometry, ob.X_W)
+    # robot shapes make no contacts; objects do
+    for g in spec.geoms:
+        if g.group == COLLISION_GROUP and not (g.name or "").startswith(tuple(o.name + SEP for o in scenario.objects)):
+            g.contype = 0
+            g.conaffinity = 0
+        if g.group == COLLISION_GROUP:
+            g.friction = [1.0, 0.01, 0.001]
+            g.condim = 3
+    welds: dict[tuple[str, str], int] = {}
+    names: dict[tuple[str, str], str] = {}
+    for step in scenario.steps:
+        if step.action == "grasp" and step.object and step.link:
+            obj = scenario.object(step.object)
+            link_body = object_link(obj.name, _body_of_link(obj.tree, step.link))
+            key = (obj.name, step.link)
+            if key not in names:
+                eq = spec.add_equality(name=f"grip_{obj.name}_{step.link}")
+                eq.type = mujoco.mjtEq.mjEQ_WELD
+                eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+                eq.name1 = GRIP_BODY
+                eq.name2 = link_body
+                eq.active = False
+                eq.solref = [0.01, 1.0]
+                names[key] = eq.name
+    sockets: dict[str, str] = {}
+    for step in scenario.steps:
+        if step.action == "insert" and step.object and step.into:
+            obj, into = scenario.object(step.object), scenario.object(step.into)
+            eq = spec.add_equality(name=f"socket_{obj.name}")
+            eq.type = mujoco.mjtEq.mjEQ_WELD
+            eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+            eq.name1 = object_link(into.name, into.tree.root)
+            eq.name2 = object_link(obj.name, obj.tree.root)
+            eq.active = False
+            sockets[obj.name] = eq.name
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    for key, n in names.items():
+        welds[key] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n)
+    socket_ids = {o: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n) for o, n in sockets.items()}
+    for obj in scenario.objects:
+        for jn, v in initial[obj.name]["joints"].items():
+            data.joint(object_link(obj.name, jn)).qpos = v
+    return World(model, data, spec, welds, socket_ids)
+
+
+def engage_weld(world: World, eq_id: int) -> None:
+    """Activate a weld at the bodies' current relative pose (the gripper closes on it)."""
+    m, d = world.model, world.data
+    b1, b2 = m.eq_obj1id[eq_id], m.eq_obj2id[eq_id]
+    # relative pose of body2 in body1's frame
+    R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
+    R2, p2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
+    R12 = R1.T @ R2
+    p12 = R1.T @ (p2 - p1)
+    data = m.eq_data[eq_id]
+    data[0:3] = 0.0  # anchor at body2's origin, in body2's frame
+    data[3:6] = p12
+    data[6:10] = quat_wxyz(R12)
+    data[10] = 1.0
+    d.eq_active[eq_id] = 1
+
+
+def release_weld(world: World, eq_id: int) -> None:
+    """Deactivate a weld (the gripper opens)."""
+    world.data.eq_active[eq_id] = 0
