@@ -4,14 +4,14 @@ Every solution of W F = u is F = W^+ u + N z. Rather than search z directly, eac
 linearizes F(T, alpha, beta) at the previous command, F ~ F0 + J d, and solves a small QP for
 the actuator step d (and a heavily penalized wrench slack s):
 
-    min  d' H d + lam_T |T0 + dT|^2 + rho |s|^2 (+ rho_c |c|^2 with cone slacks c)
+    min  d' H d + lam |F0 + J d - W^+ u|^2 + rho |s|^2 (+ rho_c |c|^2 with cone slacks c)
     s.t. W (F0 + J d) - s = u
          T_min <= T0 + dT <= T_max, |d_alpha|, |d_beta| <= rate * dt, angles within range
          (optional linear cone rows, see :mod:`.downwash`)
 
 then evaluates F at the new actuator values and projects it back onto W F = u
-(F <- F + W^+ (u - W F)), so the linearization error vanishes. The thrust term keeps the
-solution efficient; the step term keeps commands smooth. A request outside the feasible set is
+(F <- F + W^+ (u - W F)), so the linearization error vanishes. The pull toward the
+least-norm forces keeps the solution efficient; the step term keeps commands smooth. A request outside the feasible set is
 met as closely as the limits allow (the slack takes the rest) and reported as saturated.
 """
 
@@ -33,8 +33,8 @@ class NullspaceAllocator(AllocatorBase):
     """Exact wrench within thrust and gimbal range and rate limits."""
 
     name = "nullspace"
-    step_weight = np.array([1.0, 0.5, 0.5])  # per generator: dT (1/N^2), d_alpha, d_beta (1/rad^2)
-    thrust_weight = 0.05  # on |T|^2: prefers aligned, efficient forces
+    step_weight = np.array([0.01, 0.01, 0.01])  # per generator: dT (1/N^2), d_alpha, d_beta (1/rad^2)
+    force_weight = 1.0  # on |F - W^+ u|^2 (1/N^2)
     slack_weight = 1e6  # on the wrench slack
     cone_slack_weight = 1e4
 
@@ -61,8 +61,6 @@ class NullspaceAllocator(AllocatorBase):
             nz = n3 + 6 + nc
             P = np.zeros((nz, nz))
             P[:n3, :n3] = np.diag(2 * np.tile(self.step_weight, self.n))
-            T_idx = np.arange(0, n3, 3)
-            P[T_idx, T_idx] += 2 * self.thrust_weight
             P[n3 : n3 + 6, n3 : n3 + 6] = 2 * self.slack_weight * np.eye(6)
             P[n3 + 6 :, n3 + 6 :] = 2 * self.cone_slack_weight * np.eye(nc)
             self._P[nc] = P
@@ -99,10 +97,13 @@ class NullspaceAllocator(AllocatorBase):
         nc = len(h_c)
         # variables z = [d (3n), s (6), c (nc)]
         nz = n3 + 6 + nc
-        P = self._hessian(nc)
+        # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
+        # nullspace is then spent only where the limits (or the cones) require it
+        F_star = self.W_pinv @ u
+        P = self._hessian(nc).copy()
+        P[:n3, :n3] += 2 * self.force_weight * (J.T @ J)
         q = np.zeros(nz)
-        T_idx = np.arange(0, n3, 3)
-        q[T_idx] = 2 * self.thrust_weight * x0[T_idx]
+        q[:n3] = 2 * self.force_weight * (J.T @ (F0 - F_star))
         A = np.zeros((6, nz))
         A[:, :n3] = self.W @ J
         A[:, n3 : n3 + 6] = -np.eye(6)
@@ -131,7 +132,7 @@ class NullspaceAllocator(AllocatorBase):
             self._solver, self._solver_nc = solver, nc
         else:
             solver = self._solver
-            solver.update(c=q, A=A, b=b, G=G, h_u=h, x_l=lo, x_u=hi)
+            solver.update(P=P, c=q, A=A, b=b, G=G, h_u=h, x_l=lo, x_u=hi)
         status = solver.solve()
         if status not in (piqp.PIQP_SOLVED, piqp.PIQP_MAX_ITER_REACHED):
             d = np.zeros(n3)  # keep the previous command
