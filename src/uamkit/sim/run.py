@@ -1,0 +1,63 @@
+"""Simulate a plan and write its results: ``timeseries.npz`` and the ``sim`` part of
+``summary.json``.
+
+``timeseries.npz`` holds, at the remote-PC rate (100 Hz by default): ``t`` (s); ``reference``
+and ``state`` (K x 10: base x, y, z in m, base roll, pitch, yaw in rad (R = Rx Ry Rz), arm joints
+1-3 in rad, gripper half-opening in m); ``position_error`` (m) and ``attitude_error`` (rad);
+per generator ``thrust_cmd`` (N), ``alpha_cmd``, ``beta_cmd``, ``alpha``, ``beta`` (rad);
+``rotor_thrust`` (K x 16, N, after the motor lag) and ``rotor_saturated`` (bool);
+``segment`` (index into ``segment_names``); ``joint_names``.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamkit.models.platform import PlatformModel
+from uamkit.sim.config import SimConfig
+from uamkit.sim.loop import Progress, SimResult, Simulator
+from uamkit.sim.metrics import task_checks, tracking_metrics
+from uamkit.tasks.scenario import Scenario
+
+JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw",
+          "arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper")
+
+
+def simulate_plan(platform: PlatformModel, scenario: Scenario, plan: dict[str, Any], config: SimConfig,
+                  progress: Progress | None = None) -> tuple[SimResult, dict[str, Any]]:
+    """Fly ``plan``; the result and the ``sim`` entry of ``summary.json``."""
+    t0 = time.perf_counter()
+    result = Simulator(platform, scenario, plan, config).run(progress)
+    checks = task_checks(result, scenario, plan) if result.stable else []
+    metrics = tracking_metrics(result)
+    success = result.stable and bool(checks) and all(c.passed for c in checks)
+    summary = {
+        "success": success,
+        "duration_s": result.duration_s,
+        "wall_time_s": time.perf_counter() - t0,
+        "real_time_factor": result.real_time_factor,
+        **metrics,
+        "task_checks": [c.as_dict() for c in checks],
+        "stable": result.stable,
+        "allocator": config.allocator,
+        "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
+    }
+    return result, summary
+
+
+def write_timeseries(result: SimResult, path: Path) -> Path:
+    """Save the log as ``timeseries.npz`` (atomically)."""
+    L = result.log
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k: getattr(L, k) for k in L.__dataclass_fields__},
+                        joint_names=np.array(JOINTS), segment_names=np.array(result.segments))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    tmp.write_bytes(buf.getvalue())
+    tmp.replace(path)
+    return path
