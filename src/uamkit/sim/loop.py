@@ -167,6 +167,7 @@ class Simulator:
         rotor_cmd = np.full((4, 4), hover_rotor)
         clipped = np.zeros((4, 4), dtype=bool)
         cmd = hover_cmd
+        carried: str | None = None
         stable = True
         t_wall = time.perf_counter()
         next_report = 0.0
@@ -179,10 +180,16 @@ class Simulator:
                     eq = w.welds.get((step.object, step.link))
                     if eq is not None:
                         engage_weld(w, eq)
+                    if self.scenario.object(step.object).movable:
+                        w.set_contacts(step.object, False)
+                        carried = step.object
                 else:
                     for eq in w.welds.values():
                         release_weld(w, eq)
                     gripper_target = q0[9]
+                    if carried is not None:
+                        w.set_contacts(carried, True)
+                        carried = None
                     if step.action == "insert" and step.object in w.socket_welds:
                         engage_weld(w, w.socket_welds[step.object])
             if tick % remote == 0:

@@ -35,6 +35,13 @@ class World:
     spec: mujoco.MjSpec
     welds: dict[tuple[str, str], int] = field(default_factory=dict)  # (object, link) -> equality id
     socket_welds: dict[str, int] = field(default_factory=dict)  # object -> equality id
+    object_geoms: dict[str, list[int]] = field(default_factory=dict)  # object -> contact geom ids
+
+    def set_contacts(self, obj: str, enabled: bool) -> None:
+        """Switch an object's contacts (off while the gripper carries it: the weld holds it)."""
+        for g in self.object_geoms.get(obj, []):
+            self.model.geom_contype[g] = 1 if enabled else 0
+            self.model.geom_conaffinity[g] = 1 if enabled else 0
 
     def body(self, name: str) -> int:
         """Body id (raises with the list of bodies if unknown)."""
@@ -127,10 +134,15 @@ def build_world(params: PlatformParams, scenario: Scenario, plan: dict[str, Any]
     for key, n in names.items():
         welds[key] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n)
     socket_ids = {o: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n) for o, n in sockets.items()}
+    object_geoms = {
+        o.name: [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(o.name + SEP)
+                 and model.geom_contype[g]]
+        for o in scenario.objects
+    }
     for obj in scenario.objects:
         for jn, v in initial[obj.name]["joints"].items():
             data.joint(object_link(obj.name, jn)).qpos = v
-    return World(model, data, spec, welds, socket_ids)
+    return World(model, data, spec, welds, socket_ids, object_geoms)
 
 
 def engage_weld(world: World, eq_id: int) -> None:
