@@ -1,0 +1,126 @@
+"""Control and closed-loop simulation: rates and delays validated, hover equilibrium, loop step
+responses, the gimbal mixer, and determinism under a seed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamkit.control.onboard import Mixer
+from uamkit.control.vehicle import FlightController, FlightReference
+from uamkit.errors import ParameterError
+from uamkit.models.params import default_params
+from uamkit.sim.config import SimConfig
+from uamkit.sim.loop import Simulator
+from uamkit.tasks.scenario import parse_scenario
+
+JOINTS = ["base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw",
+          "arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper"]
+QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
+
+
+def test_rates_that_do_not_divide_the_physics_rate_are_refused():
+    """A control rate that is not a whole number of physics ticks names both numbers."""
+    with pytest.raises(ParameterError, match=r"onboard_hz.*300.*physics_hz = 1000"):
+        SimConfig(onboard_hz=300)
+    with pytest.raises(ParameterError, match=r"remote_hz.*physics_hz = 1000"):
+        SimConfig(remote_hz=333)
+
+
+def test_delay_must_be_whole_ticks():
+    """A delay that is not a whole number of ticks names the delay and the tick."""
+    with pytest.raises(ParameterError, match=r"delay_s.*0.0205.*1 / 1000 s.*20.5 ticks"):
+        SimConfig(delay_s=0.0205)
+    assert SimConfig(delay_s=0.02).delay_ticks == 20
+    assert SimConfig(physics_hz=2000, delay_s=0.0205).delay_ticks == 41
+
+
+def test_unknown_allocator_is_refused():
+    """The allocator must be one of the implemented ones."""
+    with pytest.raises(ParameterError, match="nullspace, downwash, pseudoinverse"):
+        SimConfig(allocator="magic")
+
+
+def test_mixer_reproduces_thrust_and_torques():
+    """Rotor thrusts sum to the thrust and give the commanded tilting torques."""
+    p = default_params()
+    mixer = Mixer(p)
+    w = np.array([[3.0, 0.01, -0.02, 0.0], [2.0, 0.0, 0.0, 0.0]])
+    t, clipped = mixer.mix(w)
+    assert not clipped.any()
+    np.testing.assert_allclose(t @ mixer.M.T, w, atol=1e-12)
+    t, clipped = mixer.mix(np.array([[12.0, 0.0, 0.0, 0.0]]))  # more than 4 x 2.6 N
+    assert clipped.all() and np.allclose(t, 2.6)
+
+
+def test_feedback_linearization_holds_hover():
+    """At the reference, level and still, u_d is the weight straight up and no torque."""
+    from uamkit.models.platform import default_platform
+
+    platform = default_platform()
+    fc = FlightController(platform)
+    ref = FlightReference(np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    q_M = platform.neutral_arm()
+    u = fc.update(ref, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), q_M, 0.01)
+    np.testing.assert_allclose(u, [0, 0, 1.21 * 9.81, 0, 0, 0], atol=1e-9)
+
+
+def _plan(column: int | None = None, value: float = 0.0, n: int = 20):
+    q = np.zeros(10)
+    q[2], q[9] = 1.0, 0.00975
+    X = np.tile(q, (n, 1))
+    if column is not None:
+        X[:, column] = np.linspace(0.0, value, n)
+    seg = {"name": "move", "joint_names": JOINTS, "waypoints": X, "time_s": np.arange(n) * 0.1, "attachment": {}}
+    return {"steps": [{"name": "move", "action": "goto", "events": [], "segments": [seg]}], "objects_initial": {}}
+
+
+SCENE = parse_scenario({"name": "empty", "steps": [{"action": "goto", "base": {"position": [0, 0, 1.0]}}]})
+
+
+def _fly(plan, **kw):
+    from uamkit.models.platform import default_platform
+
+    return Simulator(default_platform(), SCENE, plan, SimConfig(**kw)).run()
+
+
+def test_hover_equilibrium_in_closed_loop():
+    """With every loop running, delay and noise included, the platform holds its hover point."""
+    r = _fly(_plan(), hold_s=2.0)
+    assert r.stable
+    assert np.max(r.log.position_error) < 0.01
+    assert np.degrees(np.max(r.log.attitude_error)) < 1.0
+
+
+@pytest.mark.parametrize(("column", "value", "pos_tol", "att_tol"), [
+    (0, 0.5, 0.03, 2.0),  # a 0.5 m move along x
+    (2, 0.3, 0.03, 2.0),  # climb
+    (3, 0.6, 0.03, 3.0),  # roll: the gimbals turn the thrust back
+    (5, 1.0, 0.03, 3.0),  # yaw
+    (6, 0.8, 0.03, 3.0),  # arm joint I swings: the CoM shifts
+])
+def test_each_loop_settles_after_a_step(column, value, pos_tol, att_tol):
+    """A move of one degree of freedom is tracked and settles at the end (noise and delay on)."""
+    r = _fly(_plan(column, value), hold_s=2.0)
+    assert r.stable
+    L = r.log
+    assert np.max(L.position_error) < pos_tol
+    assert np.degrees(np.max(L.attitude_error)) < att_tol
+    end = L.t > L.t[-1] - 0.5
+    np.testing.assert_allclose(L.state[end][:, column], value, atol=0.02 if column < 3 else 0.03)
+
+
+def test_same_seed_same_flight():
+    """Two runs with the same seed give identical logs; another seed differs."""
+    a = _fly(_plan(0, 0.3), seed=3, hold_s=0.5)
+    b = _fly(_plan(0, 0.3), seed=3, hold_s=0.5)
+    c = _fly(_plan(0, 0.3), seed=4, hold_s=0.5)
+    np.testing.assert_array_equal(a.log.state, b.log.state)
+    assert not np.array_equal(a.log.state, c.log.state)
+
+
+def test_noise_free_flight_is_tighter():
+    """Turning the noise off reduces the tracking error (the noise is really applied)."""
+    noisy = _fly(_plan(0, 0.3), hold_s=0.5)
+    quiet = _fly(_plan(0, 0.3), hold_s=0.5, **QUIET)
+    assert np.mean(quiet.log.attitude_error) < np.mean(noisy.log.attitude_error)
