@@ -119,8 +119,14 @@ class AllocatorBase:
         none = T < 1e-9
         a = np.where(none, self.previous.alpha, a)
         b = np.where(none, self.previous.beta, b)
-        a = self.previous.alpha + np.remainder(a - self.previous.alpha + np.pi, 2 * np.pi) - np.pi
-        return GeneratorCommand(T, a, b)
+        # (alpha, beta) and (alpha + pi, pi - beta) point the thrust the same way: take the one
+        # nearer the previous command, so that the gimbals never swing half a turn
+        a0, b0 = self.previous.alpha, self.previous.beta
+        a1 = a0 + np.remainder(a - a0 + np.pi, 2 * np.pi) - np.pi
+        a2 = a0 + np.remainder(a + np.pi - a0 + np.pi, 2 * np.pi) - np.pi
+        b2 = b0 + np.remainder(np.pi - b - b0 + np.pi, 2 * np.pi) - np.pi
+        first = np.abs(a1 - a0) + np.abs(b - b0) <= np.abs(a2 - a0) + np.abs(b2 - b0)
+        return GeneratorCommand(T, np.where(first, a1, a2), np.where(first, b, b2))
 
     def result(self, cmd: GeneratorCommand, u: np.ndarray, saturated: bool) -> AllocationResult:
         """Package a command with the wrench it makes, and remember it."""
