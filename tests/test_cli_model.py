@@ -55,12 +55,30 @@ def test_console_script_runs():
     assert json.loads(out.stdout)["motor_count"] == 16
 
 
-def test_demo_plans_the_drawer_task_and_says_where(tmp_path, capsys):
-    """`uamkit demo` writes the models and the drawer plan and prints the folder."""
+def test_demo_runs_the_drawer_task_end_to_end(tmp_path, capsys):
+    """`uamkit demo` plans and flies the drawer task; the task checks pass in the simulator."""
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert str(out.resolve()) in text and "planned all 6 steps" in text
-    for name in ("plan.json", "summary.json", "model/uam.urdf", "model/uam.xml"):
+    for name in ("plan.json", "summary.json", "timeseries.npz", "model/uam.urdf", "model/uam.xml"):
         assert (out / name).is_file()
-    assert json.loads((out / "summary.json").read_text())["success"] is True
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] is True and summary["plan"]["success"] is True
+    sim = summary["sim"]
+    assert (
+        sim["success"] is True
+        and sim["task_checks"]
+        and all(c["passed"] for c in sim["task_checks"])
+    )
+    assert {
+        "duration_s",
+        "wall_time_s",
+        "real_time_factor",
+        "position_rmse_m",
+        "attitude_rmse_deg",
+        "arm_rmse_rad",
+        "max_position_error_m",
+        "saturation_fraction",
+    } <= set(sim)
+    assert sim["position_rmse_m"] < 0.03 and sim["attitude_rmse_deg"] < 3.0

@@ -14,8 +14,18 @@ from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Simulator
 from uamkit.tasks.scenario import parse_scenario
 
-JOINTS = ["base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw",
-          "arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper"]
+JOINTS = [
+    "base_x",
+    "base_y",
+    "base_z",
+    "base_roll",
+    "base_pitch",
+    "base_yaw",
+    "arm_joint_1",
+    "arm_joint_2",
+    "arm_joint_3",
+    "gripper",
+]
 QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
 
 
@@ -59,7 +69,9 @@ def test_feedback_linearization_holds_hover():
 
     platform = default_platform()
     fc = FlightController(platform)
-    ref = FlightReference(np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    ref = FlightReference(
+        np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3)
+    )
     q_M = platform.neutral_arm()
     u = fc.update(ref, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), q_M, 0.01)
     np.testing.assert_allclose(u, [0, 0, 1.21 * 9.81, 0, 0, 0], atol=1e-9)
@@ -71,11 +83,22 @@ def _plan(column: int | None = None, value: float = 0.0, n: int = 20):
     X = np.tile(q, (n, 1))
     if column is not None:
         X[:, column] = np.linspace(0.0, value, n)
-    seg = {"name": "move", "joint_names": JOINTS, "waypoints": X, "time_s": np.arange(n) * 0.1, "attachment": {}}
-    return {"steps": [{"name": "move", "action": "goto", "events": [], "segments": [seg]}], "objects_initial": {}}
+    seg = {
+        "name": "move",
+        "joint_names": JOINTS,
+        "waypoints": X,
+        "time_s": np.arange(n) * 0.1,
+        "attachment": {},
+    }
+    return {
+        "steps": [{"name": "move", "action": "goto", "events": [], "segments": [seg]}],
+        "objects_initial": {},
+    }
 
 
-SCENE = parse_scenario({"name": "empty", "steps": [{"action": "goto", "base": {"position": [0, 0, 1.0]}}]})
+SCENE = parse_scenario(
+    {"name": "empty", "steps": [{"action": "goto", "base": {"position": [0, 0, 1.0]}}]}
+)
 
 
 def _fly(plan, **kw):
@@ -92,13 +115,16 @@ def test_hover_equilibrium_in_closed_loop():
     assert np.degrees(np.max(r.log.attitude_error)) < 1.0
 
 
-@pytest.mark.parametrize(("column", "value", "pos_tol", "att_tol"), [
-    (0, 0.5, 0.03, 2.0),  # a 0.5 m move along x
-    (2, 0.3, 0.03, 2.0),  # climb
-    (3, 0.6, 0.03, 3.0),  # roll: the gimbals turn the thrust back
-    (5, 1.0, 0.03, 3.0),  # yaw
-    (6, 0.8, 0.03, 3.0),  # arm joint I swings: the CoM shifts
-])
+@pytest.mark.parametrize(
+    ("column", "value", "pos_tol", "att_tol"),
+    [
+        (0, 0.5, 0.03, 2.0),  # a 0.5 m move along x
+        (2, 0.3, 0.03, 2.0),  # climb
+        (3, 0.6, 0.03, 3.0),  # roll: the gimbals turn the thrust back
+        (5, 1.0, 0.03, 3.0),  # yaw
+        (6, 0.8, 0.03, 3.0),  # arm joint I swings: the CoM shifts
+    ],
+)
 def test_each_loop_settles_after_a_step(column, value, pos_tol, att_tol):
     """A move of one degree of freedom is tracked and settles at the end (noise and delay on)."""
     r = _fly(_plan(column, value), hold_s=2.0)
@@ -124,3 +150,20 @@ def test_noise_free_flight_is_tighter():
     noisy = _fly(_plan(0, 0.3), hold_s=0.5)
     quiet = _fly(_plan(0, 0.3), hold_s=0.5, **QUIET)
     assert np.mean(quiet.log.attitude_error) < np.mean(noisy.log.attitude_error)
+
+
+def test_simulate_without_a_plan_says_how_to_make_one(tmp_path, capsys):
+    """`uamkit simulate` on a folder with no plan exits 2 and names the command that makes one."""
+    from uamkit.cli.main import main
+
+    assert main(["simulate", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "uamkit plan SCENARIO --out DIR" in capsys.readouterr().err
+
+
+def test_bad_allocator_on_the_command_line_is_refused(tmp_path, capsys):
+    """An unknown allocator is refused by the argument parser before any work."""
+    from uamkit.cli.main import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", str(tmp_path), "--out", str(tmp_path), "--allocator", "magic"])
+    assert info.value.code == 2

@@ -16,7 +16,13 @@ from scipy.interpolate import CubicSpline
 
 # nominal limits of the reference (m/s, m/s^2 or rad/s, rad/s^2), by joint kind
 SPEED = {"base_translation": 0.4, "base_rotation": 1.0, "arm": 1.0, "gripper": 0.02, "other": 0.3}
-ACCELERATION = {"base_translation": 0.6, "base_rotation": 2.0, "arm": 3.0, "gripper": 0.1, "other": 0.5}
+ACCELERATION = {
+    "base_translation": 0.6,
+    "base_rotation": 2.0,
+    "arm": 3.0,
+    "gripper": 0.1,
+    "other": 0.5,
+}
 MIN_DURATION_S = 0.5
 
 
@@ -34,8 +40,11 @@ def joint_kind(name: str) -> str:
 
 
 def _sigma(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return (10 * tau**3 - 15 * tau**4 + 6 * tau**5, 30 * tau**2 - 60 * tau**3 + 30 * tau**4,
-            60 * tau - 180 * tau**2 + 120 * tau**3)
+    return (
+        10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+        30 * tau**2 - 60 * tau**3 + 30 * tau**4,
+        60 * tau - 180 * tau**2 + 120 * tau**3,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,8 +73,9 @@ class TimedPath:
         return q, q1 * du, q2 * du**2 + q1 * ddu
 
 
-def time_path(waypoints: np.ndarray, joint_names: list[str] | tuple[str, ...],
-              speed_scale: float = 1.0) -> TimedPath:
+def time_path(
+    waypoints: np.ndarray, joint_names: list[str] | tuple[str, ...], speed_scale: float = 1.0
+) -> TimedPath:
     """The fastest minimum-jerk timing of ``waypoints`` (T, n) within the nominal limits."""
     X = np.asarray(waypoints, dtype=float)
     vmax = np.array([SPEED[joint_kind(j)] for j in joint_names]) * speed_scale

@@ -48,6 +48,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
     pt.add_argument("--json", action="store_true", help="print the results as JSON")
     pt.set_defaults(func=run_task)
+    ps = which.add_parser(
+        "sim", help="real-time factor of the drawer run and the allocator cost per call"
+    )
+    ps.add_argument(
+        "scenario", nargs="?", type=Path, default=None, help="scenario (default: the drawer task)"
+    )
+    ps.add_argument("--allocator", default="nullspace", help="allocation method of the run")
+    ps.add_argument("--json", action="store_true", help="print the results as JSON")
+    ps.set_defaults(func=run_sim)
 
 
 def run_planning(args: argparse.Namespace) -> int:
@@ -87,3 +96,14 @@ def run_task(args: argparse.Namespace) -> int:
     report = run_task_benchmark(paths, args.repeats, _progress)
     print(json.dumps(report, indent=2) if args.json else format_task_benchmark(report))
     return 0 if all(r["success"] for r in report["scenarios"]) else 1
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    """Run the simulation benchmark; exit 1 if the task failed."""
+    from uamkit.bench.sim import format_sim_benchmark, run_sim_benchmark
+    from uamkit.sim.config import SimConfig
+
+    SimConfig(allocator=args.allocator)  # validate
+    report = run_sim_benchmark(args.scenario or shipped_scenario("drawer"), args.allocator)
+    print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
+    return 0 if report["success"] else 1

@@ -1,22 +1,25 @@
 """``uamkit demo``: the headline run of ``make demo``.
 
-Writes the generated platform models, then plans the paper's drawer task (Sec. VII) end to end
-and says where the results are.
+Writes the generated platform models, plans the paper's drawer task (Sec. VII), flies it in the
+closed-loop simulator, and says where the results are.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 from uamkit.bench.task import shipped_scenario
 from uamkit.cli.plan import progress
+from uamkit.cli.simulate import fly
 from uamkit.io import write_json_atomic, write_text_atomic
 from uamkit.models.mjcf import platform_mjcf
 from uamkit.models.platform import default_platform
 from uamkit.models.summary import model_summary
-from uamkit.tasks.plan_io import write_plan
+from uamkit.sim.config import SimConfig
+from uamkit.tasks.plan_io import plan_document, write_plan
 from uamkit.tasks.runner import plan_task
 from uamkit.tasks.scenario import load_scenario
 
@@ -62,9 +65,20 @@ def run(args: argparse.Namespace) -> int:
     if not plan.success:
         print(f"the plan failed; see {where / 'summary.json'}", file=sys.stderr)
         return 1
-    print(f"\nplanned all {len(plan.steps)} steps in {plan.planning_time_s:.2f} s")
-    print(f"results in {where}:")
-    print("  plan.json      every step's waypoints, timing and attachments")
-    print("  summary.json   per-step planning time, iterations, clearance, violations")
-    print("  model/         the generated URDF (Pinocchio) and MJCF (MuJoCo) of the platform")
-    return 0
+    print(
+        f"\nplanned all {len(plan.steps)} steps in {plan.planning_time_s:.2f} s; flying it in the simulator"
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    code = fly(
+        out,
+        scenario,
+        json.loads(json.dumps(plan_document(plan))),
+        summary,
+        SimConfig(seed=scenario.seed),
+    )
+    print(f"\nresults in {where}:")
+    print("  plan.json        every step's waypoints, timing and attachments")
+    print("  summary.json     planning (per step) and simulation metrics, task checks")
+    print("  timeseries.npz   reference, state, generator commands and rotor thrusts over time")
+    print("  model/           the generated URDF (Pinocchio) and MJCF (MuJoCo) of the platform")
+    return code

@@ -14,15 +14,21 @@ from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
 from uamkit.sim.run import simulate_plan, write_timeseries
 from uamkit.tasks.plan_io import load_plan, plan_document, write_plan
 from uamkit.tasks.runner import plan_task, robot_platform
-from uamkit.tasks.scenario import load_scenario
+from uamkit.tasks.scenario import Scenario, load_scenario
 
 
 def _sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--allocator", choices=ALLOCATOR_NAMES, default="nullspace", help="control allocation")
+    p.add_argument(
+        "--allocator", choices=ALLOCATOR_NAMES, default="nullspace", help="control allocation"
+    )
     p.add_argument("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
-    p.add_argument("--no-noise", action="store_true", help="no measurement, IMU or communication noise")
-    p.add_argument("--delay", type=float, default=0.02, help="communication delay (s, default 0.02)")
+    p.add_argument(
+        "--no-noise", action="store_true", help="no measurement, IMU or communication noise"
+    )
+    p.add_argument(
+        "--delay", type=float, default=0.02, help="communication delay (s, default 0.02)"
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,29 +44,47 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace, seed: int) -> SimConfig:
-    kw: dict[str, object] = {"allocator": args.allocator, "delay_s": args.delay,
-                             "seed": seed if args.seed is None else args.seed}
+    kw: dict[str, object] = {
+        "allocator": args.allocator,
+        "delay_s": args.delay,
+        "seed": seed if args.seed is None else args.seed,
+    }
     if args.no_noise:
         kw |= {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
     return SimConfig(**kw)  # type: ignore[arg-type]
 
 
-def _fly(args: argparse.Namespace, scenario, plan_doc: dict, summary: dict) -> int:  # type: ignore[no-untyped-def]
-    config = _config(args, scenario.seed)
+def _fly(args: argparse.Namespace, scenario: Scenario, plan_doc: dict, summary: dict) -> int:
+    return fly(args.out, scenario, plan_doc, summary, _config(args, scenario.seed))
+
+
+def fly(out: Path, scenario: Scenario, plan_doc: dict, summary: dict, config: SimConfig) -> int:
+    """Simulate ``plan_doc``, write ``timeseries.npz`` and the ``sim`` part of ``summary.json``
+    into ``out``, print the metrics; 0 if the task succeeded physically."""
     platform = robot_platform(scenario)
     result, sim = simulate_plan(platform, scenario, plan_doc, config, progress)
-    write_timeseries(result, args.out / "timeseries.npz")
-    summary = {**summary, "success": bool(summary.get("success", True)) and sim["success"], "sim": sim}
-    write_json_atomic(args.out / "summary.json", summary)
-    print(f"simulated {sim['duration_s']:.1f} s in {sim['wall_time_s']:.1f} s ({sim['real_time_factor']:.1f}x real time)")
-    print(f"  position RMSE {1000 * sim['position_rmse_m']:.1f} mm (max {1000 * sim['max_position_error_m']:.1f}),"
-          f" attitude RMSE {sim['attitude_rmse_deg']:.2f} deg, arm RMSE {sim['arm_rmse_rad']:.3f} rad,"
-          f" rotors saturated {100 * sim['saturation_fraction']:.1f} %")
+    write_timeseries(result, out / "timeseries.npz")
+    summary = {
+        **summary,
+        "success": bool(summary.get("success", True)) and sim["success"],
+        "sim": sim,
+    }
+    write_json_atomic(out / "summary.json", summary)
+    print(
+        f"simulated {sim['duration_s']:.1f} s in {sim['wall_time_s']:.1f} s ({sim['real_time_factor']:.1f}x real time)"
+    )
+    print(
+        f"  position RMSE {1000 * sim['position_rmse_m']:.1f} mm (max {1000 * sim['max_position_error_m']:.1f}),"
+        f" attitude RMSE {sim['attitude_rmse_deg']:.2f} deg, arm RMSE {sim['arm_rmse_rad']:.3f} rad,"
+        f" rotors saturated {100 * sim['saturation_fraction']:.1f} %"
+    )
     for c in sim["task_checks"]:
-        print(f"  {'ok ' if c['passed'] else 'FAILED'} {c['name']}: {c['value']:.4f} (tolerance {c['tolerance']:g})")
+        print(
+            f"  {'ok ' if c['passed'] else 'FAILED'} {c['name']}: {c['value']:.4f} (tolerance {c['tolerance']:g})"
+        )
     if not sim["stable"]:
         print("  the flight became unstable (position error above 0.5 m); stopped", file=sys.stderr)
-    print(f"results: {args.out / 'summary.json'}, {args.out / 'timeseries.npz'}")
+    print(f"results: {out / 'summary.json'}, {out / 'timeseries.npz'}")
     return 0 if summary["success"] else 1
 
 
@@ -73,8 +97,10 @@ def run(args: argparse.Namespace) -> int:
     summary = json.loads(summary_path.read_text())
     if not plan.success:
         failed = plan.failed_step
-        print(f"planning failed at step {failed.index + 1 if failed else '?'}: {failed.error if failed else ''}",
-              file=sys.stderr)
+        print(
+            f"planning failed at step {failed.index + 1 if failed else '?'}: {failed.error if failed else ''}",
+            file=sys.stderr,
+        )
         return 1
     print(f"planned {len(plan.steps)} steps in {plan.planning_time_s:.2f} s")
     return _fly(args, scenario, json.loads(json.dumps(plan_document(plan))), summary)
@@ -88,5 +114,9 @@ def simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(doc["scenario_file"])
     folder = args.plan if args.plan.is_dir() else args.plan.parent
     summary_file = folder / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {"scenario": scenario.name}
+    summary = (
+        json.loads(summary_file.read_text())
+        if summary_file.is_file()
+        else {"scenario": scenario.name}
+    )
     return _fly(args, scenario, doc, summary)

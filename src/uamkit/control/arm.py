@@ -36,14 +36,26 @@ class ArmController:
         self.integral = np.zeros(self.n)
         self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
 
-    def update(self, q_r: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray, q: np.ndarray, qd: np.ndarray,
-               R_WB: np.ndarray, dt: float) -> np.ndarray:
+    def update(
+        self,
+        q_r: np.ndarray,
+        qd_r: np.ndarray,
+        qdd_r: np.ndarray,
+        q: np.ndarray,
+        qd: np.ndarray,
+        R_WB: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
         """Torques of the revolute joints (N m), saturated at the motors' limits."""
         k = self.gains
         e = q_r - q
         de = qd_r - qd
         self.integral = np.clip(self.integral + e * dt, -k.integral_limit, k.integral_limit)
         qdd = qdd_r + k.k_m1 * e + k.k_m2 * de + k.k_m3 * self.integral
-        tau = (self.dynamics.mass_matrix(q) @ qdd + self.dynamics.coriolis(q, qd) + self.dynamics.gravity(q, R_WB))
+        tau = (
+            self.dynamics.mass_matrix(q) @ qdd
+            + self.dynamics.coriolis(q, qd)
+            + self.dynamics.gravity(q, R_WB)
+        )
         m = len(self.effort)
         return np.clip(tau[:m], -self.effort, self.effort)

@@ -37,7 +37,9 @@ class Mixer:
         r = rotor_positions_m(params)
         spin = np.array(ROTOR_SPIN[: g.rotor_count])
         # rows: total thrust, torque about x (y_k t_k), about y (-x_k t_k), drag about z
-        self.M = np.vstack([np.ones(g.rotor_count), r[:, 1], -r[:, 0], -spin * g.rotor_torque_coefficient_m])
+        self.M = np.vstack(
+            [np.ones(g.rotor_count), r[:, 1], -r[:, 0], -spin * g.rotor_torque_coefficient_m]
+        )
         self.M_inv = np.linalg.inv(self.M)
         self.t_min, self.t_max = g.rotor_thrust_min_n, g.rotor_thrust_max_n
 
@@ -61,8 +63,14 @@ class GimbalControllers:
         self.integral = np.zeros((self.n, 2))
         self.mixer = Mixer(params)
 
-    def update(self, thrust: np.ndarray, cmd_angles: np.ndarray, angles: np.ndarray, rates: np.ndarray,
-               dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def update(
+        self,
+        thrust: np.ndarray,
+        cmd_angles: np.ndarray,
+        angles: np.ndarray,
+        rates: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Rotor thrusts (n, 4) and clipped flags for commanded thrust (n,) and angles (n, 2),
         from measured angles and rates (n, 2)."""
         e = cmd_angles - angles

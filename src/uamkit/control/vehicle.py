@@ -65,8 +65,16 @@ class FlightController:
         self.int_p[:] = 0.0
         self.int_th[:] = 0.0
 
-    def update(self, ref: FlightReference, p: np.ndarray, v: np.ndarray, R: np.ndarray, w: np.ndarray,
-               q_M: np.ndarray, dt: float) -> np.ndarray:
+    def update(
+        self,
+        ref: FlightReference,
+        p: np.ndarray,
+        v: np.ndarray,
+        R: np.ndarray,
+        w: np.ndarray,
+        q_M: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
         """Desired body wrench u_d = [force (N); torque (N m)] in F_B."""
         k = self.gains
         e_p = ref.p - p

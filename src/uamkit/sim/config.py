@@ -42,17 +42,31 @@ class SimConfig:
             v = getattr(self, name)
             if self.physics_hz % v:
                 raise ParameterError(
-                    name, v, f"a rate that divides physics_hz = {self.physics_hz} "
-                    f"({self.physics_hz} / {v} is not a whole number of ticks)")
+                    name,
+                    v,
+                    f"a rate that divides physics_hz = {self.physics_hz} "
+                    f"({self.physics_hz} / {v} is not a whole number of ticks)",
+                )
         ticks = self.delay_s * self.physics_hz
         if self.delay_s < 0 or abs(ticks - round(ticks)) > 1e-9:
             raise ParameterError(
-                "delay_s", self.delay_s, f"a whole number of physics ticks (1 / {self.physics_hz} s); "
-                f"{self.delay_s} s is {ticks:g} ticks")
+                "delay_s",
+                self.delay_s,
+                f"a whole number of physics ticks (1 / {self.physics_hz} s); "
+                f"{self.delay_s} s is {ticks:g} ticks",
+            )
         if self.allocator not in ALLOCATOR_NAMES:
-            raise ParameterError("allocator", self.allocator, f"one of {', '.join(ALLOCATOR_NAMES)}")
-        for name in ("mocap_position_noise_m", "mocap_attitude_noise_rad", "imu_angle_noise_rad",
-                     "command_noise_n", "joint_noise_rad", "hold_s"):
+            raise ParameterError(
+                "allocator", self.allocator, f"one of {', '.join(ALLOCATOR_NAMES)}"
+            )
+        for name in (
+            "mocap_position_noise_m",
+            "mocap_attitude_noise_rad",
+            "imu_angle_noise_rad",
+            "command_noise_n",
+            "joint_noise_rad",
+            "hold_s",
+        ):
             if getattr(self, name) < 0:
                 raise ParameterError(name, getattr(self, name), "a non-negative value")
 

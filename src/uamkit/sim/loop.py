@@ -108,8 +108,13 @@ def _set_robot_state(world: World, platform: PlatformModel, q: np.ndarray) -> No
 class Simulator:
     """One closed-loop run of a plan in its scenario's world."""
 
-    def __init__(self, platform: PlatformModel, scenario: Scenario, plan: dict[str, Any],
-                 config: SimConfig | None = None):
+    def __init__(
+        self,
+        platform: PlatformModel,
+        scenario: Scenario,
+        plan: dict[str, Any],
+        config: SimConfig | None = None,
+    ):
         self.platform = platform
         self.scenario = scenario
         self.plan = plan
@@ -119,9 +124,15 @@ class Simulator:
         self.reference = Reference(plan, self.config.hold_s)
         m = self.world.model
         self.base = self.world.body("base_link")
-        self.rotor_ids = np.array([[m.actuator(rotor_actuator_name(i, k)).id for k in range(4)] for i in range(4)])
-        self.gimbal_qpos = np.array([[m.joint(n).qposadr[0] for n in gimbal_joint_names(i)] for i in range(4)])
-        self.gimbal_qvel = np.array([[m.joint(n).dofadr[0] for n in gimbal_joint_names(i)] for i in range(4)])
+        self.rotor_ids = np.array(
+            [[m.actuator(rotor_actuator_name(i, k)).id for k in range(4)] for i in range(4)]
+        )
+        self.gimbal_qpos = np.array(
+            [[m.joint(n).qposadr[0] for n in gimbal_joint_names(i)] for i in range(4)]
+        )
+        self.gimbal_qvel = np.array(
+            [[m.joint(n).dofadr[0] for n in gimbal_joint_names(i)] for i in range(4)]
+        )
         self.arm_names = platform.arm_joint_names[:3]
         self.arm_qpos = np.array([m.joint(n).qposadr[0] for n in self.arm_names])
         self.arm_qvel = np.array([m.joint(n).dofadr[0] for n in self.arm_names])
@@ -156,10 +167,21 @@ class Simulator:
         gimbals = GimbalControllers(params)
         arm = ArmController(self.platform)
         hover_cmd = allocator.previous
-        downlink = _Delay(cfg.delay_ticks, (hover_cmd.thrust.copy(), np.zeros((4, 2)), q0[6:], np.zeros(4), np.zeros(4)))
+        downlink = _Delay(
+            cfg.delay_ticks,
+            (hover_cmd.thrust.copy(), np.zeros((4, 2)), q0[6:], np.zeros(4), np.zeros(4)),
+        )
         n_ticks = int(np.ceil(self.reference.duration * cfg.physics_hz)) + 1
-        remote, onboard, arm_every = cfg.ticks(cfg.remote_hz), cfg.ticks(cfg.onboard_hz), cfg.ticks(cfg.arm_hz)
-        dt_remote, dt_onboard, dt_arm = remote / cfg.physics_hz, onboard / cfg.physics_hz, arm_every / cfg.physics_hz
+        remote, onboard, arm_every = (
+            cfg.ticks(cfg.remote_hz),
+            cfg.ticks(cfg.onboard_hz),
+            cfg.ticks(cfg.arm_hz),
+        )
+        dt_remote, dt_onboard, dt_arm = (
+            remote / cfg.physics_hz,
+            onboard / cfg.physics_hz,
+            arm_every / cfg.physics_hz,
+        )
         events = self._events()
         grip_closed = 0.5 * params.arm.gripper.opening_min_m
         gripper_target = q0[9]
@@ -198,25 +220,39 @@ class Simulator:
                 R_true = d.xmat[self.base].reshape(3, 3)
                 dR = _small_rotation(rng.normal(0, cfg.mocap_attitude_noise_rad, 3))
                 R = R_true @ dR
-                v = d.qvel[self.free_qvel : self.free_qvel + 3] + rng.normal(0, cfg.mocap_velocity_noise_m_s, 3)
-                om = d.qvel[self.free_qvel + 3 : self.free_qvel + 6] + rng.normal(0, cfg.mocap_rate_noise_rad_s, 3)
+                v = d.qvel[self.free_qvel : self.free_qvel + 3] + rng.normal(
+                    0, cfg.mocap_velocity_noise_m_s, 3
+                )
+                om = d.qvel[self.free_qvel + 3 : self.free_qvel + 6] + rng.normal(
+                    0, cfg.mocap_rate_noise_rad_s, 3
+                )
                 q_M = np.concatenate([d.qpos[self.arm_qpos], [gripper_target]])
                 u = flight.update(ref, p, v, R, om, q_M, dt_remote)
                 res = allocator.allocate(u, dt_remote)
                 cmd = res.command
                 thrust = cmd.thrust + rng.normal(0, cfg.command_noise_n, 4)
-                angles = np.column_stack([cmd.alpha, cmd.beta]) + rng.normal(0, cfg.command_angle_noise_rad, (4, 2))
+                angles = np.column_stack([cmd.alpha, cmd.beta]) + rng.normal(
+                    0, cfg.command_angle_noise_rad, (4, 2)
+                )
                 downlink.send(tick, (thrust, angles, q_r, qd_r, qdd_r))
                 # log the true state
-                q_true = np.concatenate([d.xpos[self.base], matrix_to_xyz_intrinsic(R_true), d.qpos[self.arm_qpos],
-                                         [d.joint("gripper").qpos[0]]])
+                q_true = np.concatenate(
+                    [
+                        d.xpos[self.base],
+                        matrix_to_xyz_intrinsic(R_true),
+                        d.qpos[self.arm_qpos],
+                        [d.joint("gripper").qpos[0]],
+                    ]
+                )
                 ref_q, _, _ = self.reference.joints(t)
                 rows["t"].append(t)
                 rows["reference"].append(ref_q)
                 rows["state"].append(q_true)
                 rows["position_error"].append(float(np.linalg.norm(ref.p - d.xpos[self.base])))
                 E = ref.R.T @ R_true
-                rows["attitude_error"].append(float(np.arccos(np.clip((np.trace(E) - 1) / 2, -1.0, 1.0))))
+                rows["attitude_error"].append(
+                    float(np.arccos(np.clip((np.trace(E) - 1) / 2, -1.0, 1.0)))
+                )
                 rows["thrust_cmd"].append(cmd.thrust.copy())
                 rows["alpha_cmd"].append(cmd.alpha.copy())
                 rows["beta_cmd"].append(cmd.beta.copy())
@@ -235,7 +271,9 @@ class Simulator:
             if tick % onboard == 0:
                 angles = d.qpos[self.gimbal_qpos] + rng.normal(0, cfg.imu_angle_noise_rad, (4, 2))
                 rates = d.qvel[self.gimbal_qvel] + rng.normal(0, cfg.imu_rate_noise_rad_s, (4, 2))
-                rotor_cmd, clipped = gimbals.update(thrust_cmd, angle_cmd, angles, rates, dt_onboard)
+                rotor_cmd, clipped = gimbals.update(
+                    thrust_cmd, angle_cmd, angles, rates, dt_onboard
+                )
                 d.ctrl[self.rotor_ids.ravel()] = rotor_cmd.ravel()
                 rows["_clip"].append(clipped.mean())
             if tick % arm_every == 0:
@@ -243,8 +281,15 @@ class Simulator:
                 qda = d.qvel[self.arm_qvel]
                 R_est = d.xmat[self.base].reshape(3, 3)
                 grip = d.joint("gripper")
-                tau = arm.update(q_r, qd_r, qdd_r, np.concatenate([qa, grip.qpos]),
-                                 np.concatenate([qda, grip.qvel]), R_est, dt_arm)
+                tau = arm.update(
+                    q_r,
+                    qd_r,
+                    qdd_r,
+                    np.concatenate([qa, grip.qpos]),
+                    np.concatenate([qda, grip.qvel]),
+                    R_est,
+                    dt_arm,
+                )
                 d.ctrl[self.arm_act] = tau
                 d.ctrl[self.grip_act] = gripper_target
             mujoco.mj_step(m, d)
@@ -252,8 +297,16 @@ class Simulator:
         sat = float(np.mean(rows.pop("_clip"))) if rows.get("_clip") else 0.0
         log = SimLog(**{k: np.asarray(v) for k, v in rows.items()})
         duration = float(log.t[-1]) if len(log.t) else 0.0
-        return SimResult(log, duration, wall, tuple(s.name for s in self.reference.segments), d.qpos.copy(),
-                         w, stable, sat)
+        return SimResult(
+            log,
+            duration,
+            wall,
+            tuple(s.name for s in self.reference.segments),
+            d.qpos.copy(),
+            w,
+            stable,
+            sat,
+        )
 
 
 def _small_rotation(v: np.ndarray) -> np.ndarray:

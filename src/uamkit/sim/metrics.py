@@ -27,15 +27,25 @@ class TaskCheck:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return {"name": self.name, "passed": self.passed, "value": self.value, "tolerance": self.tolerance}
+        return {
+            "name": self.name,
+            "passed": self.passed,
+            "value": self.value,
+            "tolerance": self.tolerance,
+        }
 
 
 def tracking_metrics(result: SimResult) -> dict[str, float]:
     """RMSE of position (m), attitude (deg) and arm joints (rad), max position error, saturation."""
     L = result.log
     if not len(L.t):
-        return {"position_rmse_m": float("nan"), "attitude_rmse_deg": float("nan"), "arm_rmse_rad": float("nan"),
-                "max_position_error_m": float("nan"), "saturation_fraction": float("nan")}
+        return {
+            "position_rmse_m": float("nan"),
+            "attitude_rmse_deg": float("nan"),
+            "arm_rmse_rad": float("nan"),
+            "max_position_error_m": float("nan"),
+            "saturation_fraction": float("nan"),
+        }
     arm_err = L.reference[:, 6:9] - L.state[:, 6:9]
     return {
         "position_rmse_m": float(np.sqrt(np.mean(L.position_error**2))),
@@ -60,13 +70,21 @@ def task_checks(result: SimResult, scenario: Scenario, plan: dict[str, Any]) -> 
             ):
                 continue
             q = float(d.joint(object_link(obj.name, jn)).qpos[0])
-            checks.append(TaskCheck(f"{obj.name}/{jn} at {v:.3g}", abs(q - v) <= JOINT_TOLERANCE, abs(q - v),
-                                    JOINT_TOLERANCE))
+            checks.append(
+                TaskCheck(
+                    f"{obj.name}/{jn} at {v:.3g}",
+                    abs(q - v) <= JOINT_TOLERANCE,
+                    abs(q - v),
+                    JOINT_TOLERANCE,
+                )
+            )
         if obj.movable:
             p, _ = object_pose(result.world, scenario, obj.name)
             err = float(np.linalg.norm(p - np.asarray(target["position"])))
             where = "in place"
-            checks.append(TaskCheck(f"{obj.name} {where}", err <= OBJECT_TOLERANCE_M, err, OBJECT_TOLERANCE_M))
+            checks.append(
+                TaskCheck(f"{obj.name} {where}", err <= OBJECT_TOLERANCE_M, err, OBJECT_TOLERANCE_M)
+            )
     for step in scenario.steps:
         if step.action == "insert" and step.object and step.into and step.into_link and step.link:
             bulb, socket = scenario.object(step.object), scenario.object(step.into)
@@ -74,20 +92,31 @@ def task_checks(result: SimResult, scenario: Scenario, plan: dict[str, Any]) -> 
             seat = _link_world(result, scenario, socket.name, step.into_link)
             goal = seat[0] + seat[1] @ np.array([0.0, 0.0, step.depth])
             err = float(np.linalg.norm(tip[0] - goal))
-            checks.append(TaskCheck(f"{bulb.name} seated in {socket.name}", err <= SOCKET_TOLERANCE_M, err,
-                                    SOCKET_TOLERANCE_M))
+            checks.append(
+                TaskCheck(
+                    f"{bulb.name} seated in {socket.name}",
+                    err <= SOCKET_TOLERANCE_M,
+                    err,
+                    SOCKET_TOLERANCE_M,
+                )
+            )
     return checks
 
 
-def _link_world(result: SimResult, scenario: Scenario, obj_name: str, link: str) -> tuple[np.ndarray, np.ndarray]:
+def _link_world(
+    result: SimResult, scenario: Scenario, obj_name: str, link: str
+) -> tuple[np.ndarray, np.ndarray]:
     """World pose of an object's link in the simulation (from its body and the tree)."""
     obj = scenario.object(obj_name)
     p_root, R_root = object_pose(result.world, scenario, obj_name)
-    import pinocchio as pin  # noqa: PLC0415
+    import pinocchio as pin
 
     X_root = pin.SE3(R_root, p_root)
     X = X_root * obj.tree.link_poses({})[link] if not obj.tree.moving_joints else None
     if X is None:
-        q = {j.name: float(result.world.data.joint(object_link(obj_name, j.name)).qpos[0]) for j in obj.tree.moving_joints}
+        q = {
+            j.name: float(result.world.data.joint(object_link(obj_name, j.name)).qpos[0])
+            for j in obj.tree.moving_joints
+        }
         X = X_root * obj.tree.link_poses(q)[link]
     return np.array(X.translation), np.array(X.rotation)

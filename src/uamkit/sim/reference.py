@@ -21,9 +21,13 @@ def base_rotation(angles: np.ndarray) -> np.ndarray:
 
 def base_rates(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
     """Body angular velocity of R_x(a) R_y(b) R_z(c) for angle rates (a', b', c')."""
-    a, b, c = angles
+    _, b, c = angles
     Rz, Ry = rot_z(c), rot_y(b)
-    return Rz.T @ Ry.T @ np.array([rates[0], 0, 0]) + Rz.T @ np.array([0, rates[1], 0]) + np.array([0, 0, rates[2]])
+    return (
+        Rz.T @ Ry.T @ np.array([rates[0], 0, 0])
+        + Rz.T @ np.array([0, rates[1], 0])
+        + np.array([0, 0, rates[2]])
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,8 +59,18 @@ class Reference:
             for seg in step["segments"]:
                 X = np.asarray(seg["waypoints"])[:, :10]
                 path = time_path(X, seg["joint_names"][:10])
-                self.segments.append(SegmentReference(seg["name"], t, path.duration, hold_s, path,
-                                                      seg.get("attachment", {}), k, tuple(step.get("events", ()))))
+                self.segments.append(
+                    SegmentReference(
+                        seg["name"],
+                        t,
+                        path.duration,
+                        hold_s,
+                        path,
+                        seg.get("attachment", {}),
+                        k,
+                        tuple(step.get("events", ())),
+                    )
+                )
                 t += path.duration + hold_s
         self.duration = t
 

@@ -24,12 +24,27 @@ from uamkit.sim.loop import Progress, SimResult, Simulator
 from uamkit.sim.metrics import task_checks, tracking_metrics
 from uamkit.tasks.scenario import Scenario
 
-JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw",
-          "arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper")
+JOINTS = (
+    "base_x",
+    "base_y",
+    "base_z",
+    "base_roll",
+    "base_pitch",
+    "base_yaw",
+    "arm_joint_1",
+    "arm_joint_2",
+    "arm_joint_3",
+    "gripper",
+)
 
 
-def simulate_plan(platform: PlatformModel, scenario: Scenario, plan: dict[str, Any], config: SimConfig,
-                  progress: Progress | None = None) -> tuple[SimResult, dict[str, Any]]:
+def simulate_plan(
+    platform: PlatformModel,
+    scenario: Scenario,
+    plan: dict[str, Any],
+    config: SimConfig,
+    progress: Progress | None = None,
+) -> tuple[SimResult, dict[str, Any]]:
     """Fly ``plan``; the result and the ``sim`` entry of ``summary.json``."""
     t0 = time.perf_counter()
     result = Simulator(platform, scenario, plan, config).run(progress)
@@ -54,8 +69,12 @@ def write_timeseries(result: SimResult, path: Path) -> Path:
     """Save the log as ``timeseries.npz`` (atomically)."""
     L = result.log
     buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: getattr(L, k) for k in L.__dataclass_fields__},
-                        joint_names=np.array(JOINTS), segment_names=np.array(result.segments))
+    np.savez_compressed(
+        buf,
+        **{k: getattr(L, k) for k in L.__dataclass_fields__},
+        joint_names=np.array(JOINTS),
+        segment_names=np.array(result.segments),
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
     tmp.write_bytes(buf.getvalue())

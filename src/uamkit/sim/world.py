@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from uamkit.models.mjcf import COLLISION_GROUP, add_platform, add_tree, new_spec
 from uamkit.models.params import PlatformParams
-from uamkit.models.tree import Geometry
+from uamkit.models.tree import Geometry, KinematicTree
 from uamkit.spatial import quat_wxyz
 from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import SEP, object_link
@@ -53,17 +53,23 @@ class World:
 
 def _obstacle(spec: mujoco.MjSpec, name: str, g: Geometry, X: pin.SE3) -> None:
     geom = spec.worldbody.add_geom(name=name)
-    geom.type = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
-                 "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}[g.kind]
-    size = {"box": 0.5 * np.asarray(g.size), "sphere": [g.size[0], 0, 0],
-            "cylinder": [g.size[0], 0.5 * g.size[1], 0]}[g.kind]
+    geom.type = {
+        "box": mujoco.mjtGeom.mjGEOM_BOX,
+        "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+        "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+    }[g.kind]
+    size = {
+        "box": 0.5 * np.asarray(g.size),
+        "sphere": [g.size[0], 0, 0],
+        "cylinder": [g.size[0], 0.5 * g.size[1], 0],
+    }[g.kind]
     geom.size = np.asarray(size, dtype=float)
     geom.pos = np.asarray(X.translation)
     geom.quat = quat_wxyz(X.rotation)
     geom.rgba = np.asarray(g.rgba, dtype=float)
 
 
-def _body_of_link(tree, link: str) -> str:  # type: ignore[no-untyped-def]
+def _body_of_link(tree: KinematicTree, link: str) -> str:
     """The link carrying ``link``'s MuJoCo body (bare fixed links become sites of their parent)."""
     cur = link
     while True:
@@ -74,7 +80,9 @@ def _body_of_link(tree, link: str) -> str:  # type: ignore[no-untyped-def]
         cur = j.parent
 
 
-def build_world(params: PlatformParams, scenario: Scenario, plan: dict[str, Any], physics_hz: int) -> World:
+def build_world(
+    params: PlatformParams, scenario: Scenario, plan: dict[str, Any], physics_hz: int
+) -> World:
     """The MuJoCo world of a scenario, objects at their planned initial states."""
     spec = new_spec()
     spec.modelname = scenario.name
@@ -90,13 +98,17 @@ def build_world(params: PlatformParams, scenario: Scenario, plan: dict[str, Any]
     initial = plan["objects_initial"]
     for obj in scenario.objects:
         state = initial[obj.name]
-        X = pin.SE3(pin.Quaternion(*state["quat_wxyz"]).toRotationMatrix(), np.asarray(state["position"]))
+        X = pin.SE3(
+            pin.Quaternion(*state["quat_wxyz"]).toRotationMatrix(), np.asarray(state["position"])
+        )
         add_tree(spec, obj.tree, X, prefix=obj.name + SEP, free=obj.movable)
     for ob in scenario.obstacles:
         _obstacle(spec, ob.name, ob.geometry, ob.X_W)
     # robot shapes make no contacts; objects do
     for g in spec.geoms:
-        if g.group == COLLISION_GROUP and not (g.name or "").startswith(tuple(o.name + SEP for o in scenario.objects)):
+        if g.group == COLLISION_GROUP and not (g.name or "").startswith(
+            tuple(o.name + SEP for o in scenario.objects)
+        ):
             g.contype = 0
             g.conaffinity = 0
         if g.group == COLLISION_GROUP:
@@ -133,10 +145,15 @@ def build_world(params: PlatformParams, scenario: Scenario, plan: dict[str, Any]
     data = mujoco.MjData(model)
     for key, n in names.items():
         welds[key] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n)
-    socket_ids = {o: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n) for o, n in sockets.items()}
+    socket_ids = {
+        o: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n) for o, n in sockets.items()
+    }
     object_geoms = {
-        o.name: [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(o.name + SEP)
-                 and model.geom_contype[g]]
+        o.name: [
+            g
+            for g in range(model.ngeom)
+            if (model.geom(g).name or "").startswith(o.name + SEP) and model.geom_contype[g]
+        ]
         for o in scenario.objects
     }
     for obj in scenario.objects:

@@ -95,6 +95,10 @@ class AllocatorBase:
         hover = params.total_mass_kg * params.gravity_m_s2 / self.n
         self.previous = GeneratorCommand(np.full(self.n, hover), np.zeros(self.n), np.zeros(self.n))
 
+    def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
+        """Command for wrench ``u``; each method implements it."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement allocate")
+
     def reset(self, command: GeneratorCommand | None = None) -> None:
         """Start from ``command`` (default: hover, gimbals at zero)."""
         hover = self.params.total_mass_kg * self.params.gravity_m_s2 / self.n

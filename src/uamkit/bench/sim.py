@@ -1,0 +1,79 @@
+"""``uamkit bench sim``: real-time factor of a closed-loop run, and the cost of one allocator call."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamkit.control.allocation import ALLOCATORS
+from uamkit.models.params import default_params
+from uamkit.sim.config import SimConfig
+from uamkit.sim.run import simulate_plan
+from uamkit.tasks.plan_io import plan_document
+from uamkit.tasks.runner import plan_task, robot_platform
+from uamkit.tasks.scenario import load_scenario
+
+
+def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
+    """Median microseconds per call of every allocator on a slowly varying wrench sequence."""
+    p = default_params()
+    rng = np.random.default_rng(seed)
+    weight = p.total_mass_kg * p.gravity_m_s2
+    out = {}
+    for name, cls in ALLOCATORS.items():
+        alloc = cls(p)
+        times = []
+        for k in range(calls):
+            u = np.array([0.5 * np.sin(k / 50), 0.3 * np.cos(k / 70), weight, 0.02, -0.01, 0.0])
+            u += rng.normal(0, 0.05, 6)
+            t0 = time.perf_counter()
+            alloc.allocate(u, 0.01)
+            times.append(time.perf_counter() - t0)
+        out[name] = float(np.median(times) * 1e6)
+    return out
+
+
+def run_sim_benchmark(scenario_path: Path, allocator: str = "nullspace") -> dict[str, Any]:
+    """Plan the scenario, fly it once, and time the allocators."""
+    scenario = load_scenario(scenario_path)
+    plan = plan_task(scenario)
+    if not plan.success:
+        return {
+            "benchmark": "sim",
+            "scenario": scenario.name,
+            "success": False,
+            "error": "planning failed",
+        }
+    _, sim = simulate_plan(
+        robot_platform(scenario), scenario, plan_document(plan), SimConfig(allocator=allocator)
+    )
+    return {
+        "benchmark": "sim",
+        "scenario": scenario.name,
+        "success": sim["success"],
+        "duration_s": sim["duration_s"],
+        "wall_time_s": sim["wall_time_s"],
+        "real_time_factor": sim["real_time_factor"],
+        "position_rmse_m": sim["position_rmse_m"],
+        "attitude_rmse_deg": sim["attitude_rmse_deg"],
+        "allocator": allocator,
+        "allocator_us_per_call": allocator_cost(),
+    }
+
+
+def format_sim_benchmark(r: dict[str, Any]) -> str:
+    """Plain text of :func:`run_sim_benchmark`."""
+    if "real_time_factor" not in r:
+        return f"sim benchmark: {r['scenario']}: {r.get('error')}"
+    lines = [
+        f"closed-loop simulation of '{r['scenario']}' ({r['allocator']} allocation)",
+        f"  simulated {r['duration_s']:.1f} s in {r['wall_time_s']:.1f} s: {r['real_time_factor']:.1f}x real time",
+        f"  tracking: position RMSE {1000 * r['position_rmse_m']:.1f} mm, attitude RMSE {r['attitude_rmse_deg']:.2f} deg;"
+        f" task {'succeeded' if r['success'] else 'FAILED'}",
+        "  allocator cost (median per call):",
+    ]
+    lines += [f"    {k:<14} {v:7.0f} us" for k, v in r["allocator_us_per_call"].items()]
+    return "\n".join(lines)
