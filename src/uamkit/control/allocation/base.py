@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -71,7 +72,7 @@ class Allocator(Protocol):
         ...
 
 
-class AllocatorBase:
+class AllocatorBase(abc.ABC):
     """Geometry shared by the allocators: positions d_i, yaw offsets, W and its pseudo-inverse."""
 
     name = "base"
@@ -95,9 +96,9 @@ class AllocatorBase:
         hover = params.total_mass_kg * params.gravity_m_s2 / self.n
         self.previous = GeneratorCommand(np.full(self.n, hover), np.zeros(self.n), np.zeros(self.n))
 
+    @abc.abstractmethod
     def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
         """Command for wrench ``u``; each method implements it."""
-        raise NotImplementedError(f"{type(self).__name__} does not implement allocate")
 
     def reset(self, command: GeneratorCommand | None = None) -> None:
         """Start from ``command`` (default: hover, gimbals at zero)."""
