@@ -118,7 +118,8 @@ class NullspaceAllocator(AllocatorBase):
         hi = np.full(nz, np.inf)
         lo[0:n3:3], hi[0:n3:3] = lim.thrust_min_n - T0, lim.thrust_max_n - T0
         lo[1:n3:3], hi[1:n3:3] = np.maximum(-step, -r - a0), np.minimum(step, r - a0)
-        lo[2:n3:3], hi[2:n3:3] = np.maximum(-step, -r - b0), np.minimum(step, r - b0)
+        rb = min(r, lim.twist_limit_rad)
+        lo[2:n3:3], hi[2:n3:3] = np.maximum(-step, -rb - b0), np.minimum(step, rb - b0)
         lo[n3 + 6 :] = 0.0
         lo = np.minimum(lo, hi)
         G = h = None
@@ -155,7 +156,7 @@ class NullspaceAllocator(AllocatorBase):
             clipped = GeneratorCommand(
                 np.clip(exact.thrust, lim.thrust_min_n, lim.thrust_max_n),
                 np.clip(exact.alpha, cmd0.alpha - step, cmd0.alpha + step).clip(-r, r),
-                np.clip(exact.beta, cmd0.beta - step, cmd0.beta + step).clip(-r, r),
+                np.clip(exact.beta, cmd0.beta - step, cmd0.beta + step).clip(-rb, rb),
             )
             limited = not np.allclose(clipped.as_vector(), exact.as_vector(), atol=1e-12)
             cmd = clipped

@@ -19,6 +19,7 @@ class PseudoInverseAllocator(AllocatorBase):
         lim = self.limits
         T = np.clip(cmd.thrust, lim.thrust_min_n, lim.thrust_max_n)
         r = lim.gimbal_range_rad
-        a, b = np.clip(cmd.alpha, -r, r), np.clip(cmd.beta, -r, r)
+        rb = min(r, lim.twist_limit_rad)
+        a, b = np.clip(cmd.alpha, -r, r), np.clip(cmd.beta, -rb, rb)
         saturated = bool(np.any(cmd.thrust != T) or np.any(a != cmd.alpha) or np.any(b != cmd.beta))
         return self.result(GeneratorCommand(T, a, b), u, saturated)
