@@ -12,20 +12,10 @@ from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Simulator
+from uamkit.sim.run import JOINTS as SIM_JOINTS
 from uamkit.tasks.scenario import parse_scenario
 
-JOINTS = [
-    "base_x",
-    "base_y",
-    "base_z",
-    "base_roll",
-    "base_pitch",
-    "base_yaw",
-    "arm_joint_1",
-    "arm_joint_2",
-    "arm_joint_3",
-    "gripper",
-]
+JOINTS = list(SIM_JOINTS)
 QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
 
 
@@ -167,3 +157,37 @@ def test_bad_allocator_on_the_command_line_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["simulate", str(tmp_path), "--out", str(tmp_path), "--allocator", "magic"])
     assert info.value.code == 2
+
+
+def test_reference_timing_respects_limits_and_passes_the_waypoints(rng):
+    """The minimum-jerk reference starts and ends at rest, stays within the nominal limits, and
+    goes through every waypoint at the times plan.json reports."""
+    from uamkit.trajectory import ACCELERATION, SPEED, joint_kind, time_path
+
+    X = np.cumsum(rng.normal(0, 0.05, (30, 10)), axis=0)
+    path = time_path(X, JOINTS)
+    t = np.linspace(0, path.duration, 400)
+    _, qd, qdd = path(t)
+    vmax = np.array([SPEED[joint_kind(j)] for j in JOINTS])
+    amax = np.array([ACCELERATION[joint_kind(j)] for j in JOINTS])
+    assert np.all(np.abs(qd) <= vmax * 1.02) and np.all(np.abs(qdd) <= amax * 1.05)
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-9)
+    times = path.waypoint_times(len(X))
+    assert (
+        np.all(np.diff(times) >= 0)
+        and times[0] == 0.0
+        and times[-1] == pytest.approx(path.duration)
+    )
+    np.testing.assert_allclose(path(times)[0], X, atol=1e-6)
+
+
+def test_body_rates_of_the_virtual_base_angles(rng):
+    """omega_B from the angle rates matches R^T dR/dt by finite differences."""
+    from uamkit.sim.reference import base_rates, base_rotation
+
+    for _ in range(10):
+        ang, rate = rng.uniform(-1, 1, 3), rng.normal(0, 1, 3)
+        h = 1e-6
+        dR = (base_rotation(ang + h * rate) - base_rotation(ang - h * rate)) / (2 * h)
+        W = base_rotation(ang).T @ dR
+        np.testing.assert_allclose(base_rates(ang, rate), [W[2, 1], W[0, 2], W[1, 0]], atol=1e-6)

@@ -9,7 +9,7 @@ shortest that keeps every joint within its speed and acceleration limits.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -55,6 +55,23 @@ class TimedPath:
     spline: CubicSpline | None
     length: float
     start: np.ndarray
+    knots: np.ndarray = field(
+        default_factory=lambda: np.zeros(1)
+    )  # path parameter of each waypoint
+
+    def waypoint_times(self, n: int) -> np.ndarray:
+        """When the reference passes each of the ``n`` waypoints (s)."""
+        if self.spline is None or self.length <= 0.0:
+            return np.linspace(0.0, self.duration, n)
+        grid = np.linspace(0.0, 1.0, 2001)
+        target = np.clip(self.knots / self.length, 0.0, 1.0)
+        tau = np.interp(target, _sigma(grid)[0], grid)
+        for _ in range(4):  # Newton on sigma(tau) = target (sigma' > 0 inside)
+            s, ds, _ = _sigma(tau)
+            tau = np.clip(
+                tau - np.where(ds > 1e-9, (s - target) / np.maximum(ds, 1e-9), 0.0), 0.0, 1.0
+            )
+        return tau * self.duration
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at time(s) ``t`` (clamped to [0, duration])."""
@@ -81,15 +98,16 @@ def time_path(
     vmax = np.array([SPEED[joint_kind(j)] for j in joint_names]) * speed_scale
     amax = np.array([ACCELERATION[joint_kind(j)] for j in joint_names]) * speed_scale
     steps = np.max(np.abs(np.diff(X, axis=0)) / vmax, axis=1)  # limit-normalized chord lengths
+    knots = np.concatenate([[0.0], np.cumsum(steps)])
     keep = np.concatenate([[True], steps > 1e-9])
     X = X[keep]
     if len(X) < 2:
-        return TimedPath(MIN_DURATION_S, None, 0.0, X[0])
-    u = np.concatenate([[0.0], np.cumsum(steps[steps > 1e-9])])
+        return TimedPath(MIN_DURATION_S, None, 0.0, X[0], knots)
+    u = knots[keep]
     spline = CubicSpline(u, X, axis=0, bc_type="natural")
-    probe = TimedPath(1.0, spline, float(u[-1]), X[0])
+    probe = TimedPath(1.0, spline, float(u[-1]), X[0], knots)
     _, v, a = probe(np.linspace(0.0, 1.0, 200))
     ratio_v = float(np.max(np.abs(v) / vmax))
     ratio_a = float(np.max(np.abs(a) / amax))
     duration = max(ratio_v, np.sqrt(ratio_a), MIN_DURATION_S)
-    return TimedPath(duration, spline, float(u[-1]), X[0])
+    return TimedPath(duration, spline, float(u[-1]), X[0], knots)

@@ -26,8 +26,9 @@ import numpy as np
 from uamkit.errors import ScenarioError
 from uamkit.io import write_json_atomic
 from uamkit.spatial import quat_wxyz
-from uamkit.tasks.runner import TaskPlan, step_times
+from uamkit.tasks.runner import TaskPlan
 from uamkit.tasks.scene import Scene
+from uamkit.trajectory import time_path
 
 PLAN_FORMAT = "uamkit-plan/1"
 
@@ -43,9 +44,13 @@ def _objects(scene: Scene) -> dict[str, Any]:
     }
 
 
+def _times(X: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """When the minimum-jerk reference that the simulator flies passes each waypoint (s)."""
+    return time_path(X[:, :10], names[:10]).waypoint_times(len(X))
+
+
 def plan_document(plan: TaskPlan) -> dict[str, Any]:
     """``plan.json`` contents."""
-    fixed_dt = plan.scenario.planner.time_per_waypoint_s
     steps = []
     for s in plan.steps:
         segs = []
@@ -55,7 +60,7 @@ def plan_document(plan: TaskPlan) -> dict[str, Any]:
                     "name": seg.name,
                     "joint_names": list(seg.joint_names),
                     "waypoints": seg.waypoints.tolist(),
-                    "time_s": step_times(seg, plan.platform, fixed_dt=fixed_dt).tolist(),
+                    "time_s": _times(seg.waypoints, seg.joint_names).tolist(),
                     "attachment": seg.attachment,
                 }
             )

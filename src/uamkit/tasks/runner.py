@@ -6,10 +6,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import PlanningError, ScenarioError, UamkitError
+from uamkit.errors import ScenarioError, UamkitError
 from uamkit.models.params import load_params
 from uamkit.models.platform import PlatformModel, build_platform, default_platform
 from uamkit.planning.collision import CollisionModel
@@ -177,24 +176,11 @@ def plan_task(scenario: Scenario, progress: Progress | None = None) -> TaskPlan:
             restarts=scenario.planner.restarts,
             seed=scenario.seed + step.index,
         )
-        ctx = ActionContext(platform, options, scenario.planner.time_per_waypoint_s)
+        ctx = ActionContext(platform, options)
         t0 = time.perf_counter()
         try:
             outcome = ACTIONS[step.action](ctx, scene, step)
-        except PlanningError as exc:
-            results.append(
-                StepResult(
-                    step.index,
-                    step.name,
-                    step.action,
-                    False,
-                    planning_time_s=time.perf_counter() - t0,
-                    error=str(exc),
-                )
-            )
-            say(f"  step {step.index + 1} failed: {exc}")
-            break
-        except UamkitError as exc:
+        except UamkitError as exc:  # a planning failure, or a step that cannot apply here
             results.append(
                 StepResult(
                     step.index,
@@ -222,39 +208,4 @@ def plan_task(scenario: Scenario, progress: Progress | None = None) -> TaskPlan:
     )
 
 
-def step_times(
-    segment: Segment, platform: PlatformModel, dt_min: float = 0.05, fixed_dt: float = 0.0
-) -> np.ndarray:
-    """Nominal time of every waypoint (s): each interval as long as its slowest joint needs at
-    the nominal speeds (``NOMINAL_SPEED``), at least ``dt_min``; or ``fixed_dt`` if given."""
-    X = segment.waypoints
-    if fixed_dt > 0:
-        return np.arange(len(X)) * fixed_dt
-    speed = np.array([nominal_speed(j) for j in segment.joint_names])
-    steps = np.max(np.abs(np.diff(X, axis=0)) / speed, axis=1)
-    return np.concatenate([[0.0], np.cumsum(np.maximum(steps, dt_min))])
-
-
-NOMINAL_SPEED = {
-    "prismatic_base": 0.3,
-    "revolute_base": 0.8,
-    "arm": 1.0,
-    "gripper": 0.02,
-    "object": 0.25,
-}
-
-
-def nominal_speed(joint: str) -> float:
-    """Reference speed of a joint for the nominal timing (m/s or rad/s)."""
-    if joint in ("base_x", "base_y", "base_z"):
-        return NOMINAL_SPEED["prismatic_base"]
-    if joint in ("base_roll", "base_pitch", "base_yaw"):
-        return NOMINAL_SPEED["revolute_base"]
-    if joint.startswith("arm_joint"):
-        return NOMINAL_SPEED["arm"]
-    if joint == "gripper":
-        return NOMINAL_SPEED["gripper"]
-    return NOMINAL_SPEED["object"]
-
-
-__all__ = ["StepResult", "TaskPlan", "check_scenario", "plan_task", "step_times"]
+__all__ = ["StepResult", "TaskPlan", "check_scenario", "plan_task"]

@@ -112,7 +112,6 @@ class PlannerSpec:
     waypoints: int = 30
     safety_distance_m: float = 0.02
     restarts: int = 3
-    time_per_waypoint_s: float = 0.0  # 0: from the joint speed limits
 
 
 @dataclass(frozen=True, eq=False)
@@ -470,16 +469,13 @@ def parse_scenario(
             raise ctx.fail("robot.params", f"file not found: {params}")
     start = ctx.values(robot.get("start", {}), "robot.start")
     pl = ctx.table(raw.get("planner", {}), "planner")
-    ctx.keys(pl, "planner", {"waypoints", "safety_distance_m", "restarts", "time_per_waypoint_s"})
+    ctx.keys(pl, "planner", {"waypoints", "safety_distance_m", "restarts"})
     planner = PlannerSpec(
         waypoints=ctx.integer(pl.get("waypoints", 30), "planner.waypoints", 3),
         safety_distance_m=ctx.number(
             pl.get("safety_distance_m", 0.02), "planner.safety_distance_m"
         ),
         restarts=ctx.integer(pl.get("restarts", 3), "planner.restarts", 0),
-        time_per_waypoint_s=ctx.number(
-            pl.get("time_per_waypoint_s", 0.0), "planner.time_per_waypoint_s"
-        ),
     )
     if planner.safety_distance_m < 0:
         raise ctx.fail(

@@ -5,17 +5,21 @@ nullspace-based method (exact wrench under thrust and gimbal range and rate limi
 downwash-aware variant that keeps every jet away from the other generators and the frame.
 """
 
+from collections.abc import Callable
+
 from uamkit.control.allocation.base import (
     AllocationLimits,
     AllocationResult,
     Allocator,
+    AllocatorBase,
     GeneratorCommand,
 )
 from uamkit.control.allocation.downwash import DownwashAwareAllocator
 from uamkit.control.allocation.nullspace import NullspaceAllocator
 from uamkit.control.allocation.pseudoinverse import PseudoInverseAllocator
+from uamkit.models.params import PlatformParams
 
-ALLOCATORS = {
+ALLOCATORS: dict[str, Callable[[PlatformParams], AllocatorBase]] = {
     "pseudoinverse": PseudoInverseAllocator,
     "nullspace": NullspaceAllocator,
     "downwash": DownwashAwareAllocator,

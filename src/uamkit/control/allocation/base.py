@@ -20,7 +20,9 @@ class AllocationLimits:
     thrust_max_n: float  # per generator, less a margin for the quadcopter's own attitude control
     gimbal_range_rad: float
     gimbal_rate_rad_s: float
-    twist_limit_rad: float = 1.25  # |beta| below this keeps clear of the gimbal's singularity at pi/2
+    twist_limit_rad: float = (
+        1.25  # |beta| below this keeps clear of the gimbal's singularity at pi/2
+    )
 
     @staticmethod
     def from_params(p: PlatformParams, attitude_margin: float = 0.15) -> AllocationLimits:

@@ -32,7 +32,6 @@ class ActionContext:
 
     platform: PlatformModel
     options: PlannerOptions
-    time_per_waypoint_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
