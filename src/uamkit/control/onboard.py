@@ -2,9 +2,9 @@
 gimbal's tilting and twisting angles to their commands with tilting torques, combined with the
 thrust command into the four rotor thrusts (mixing), saturated at the motors' limits.
 
-With the gimbal passive, a quadcopter turns itself about the tilt axis (its x axis after the
-twist, a_t = R_y(beta)^T e_x) and the twist axis (its y axis) by differential thrust; a torque
-tau_x about its x axis projects as tau_x cos(beta) on the tilt axis.
+With the gimbal passive, a quadcopter turns itself about the tilt axis (a_t = R_y(beta)^T e_x
+in its own frame) and the twist axis (its y axis) by differential thrust, and, as the tilt axis
+leans toward its thrust axis, by the rotors' differential drag torque.
 """
 
 from __future__ import annotations
@@ -78,6 +78,9 @@ class GimbalControllers:
         lim = self.gains.integral_limit_rad_s
         self.integral = np.clip(self.integral + e * dt, -lim, lim)
         tau = self.kp * e - self.kd * rates + self.kp * self.gains.k_i * self.integral
-        cb = np.maximum(np.cos(angles[:, 1]), 0.2)
-        wrench = np.column_stack([thrust, tau[:, 0] / cb, tau[:, 1], np.zeros(self.n)])
+        # torque along the tilt axis a_t = (cos b, 0, sin b) and the twist axis e_y, in the
+        # quadcopter's frame; near |b| = pi/2 the tilt axis turns into the thrust axis and only
+        # the rotors' drag torque (the mixer's z row) can turn it
+        b = angles[:, 1]
+        wrench = np.column_stack([thrust, tau[:, 0] * np.cos(b), tau[:, 1], tau[:, 0] * np.sin(b)])
         return self.mixer.mix(wrench)
