@@ -82,3 +82,33 @@ def test_demo_runs_the_drawer_task_end_to_end(tmp_path, capsys):
         "saturation_fraction",
     } <= set(sim)
     assert sim["position_rmse_m"] < 0.03 and sim["attitude_rmse_deg"] < 3.0
+    _check_pictures(out, n_segments=8)
+
+
+def _check_pictures(out, n_segments):
+    """Plots decode and are not blank, SVGs and the report parse, the GIF has every frame."""
+    import html.parser
+    import xml.etree.ElementTree as ET
+
+    import numpy as np
+    from PIL import Image
+
+    for name in ("dof", "errors", "generators", "rotors"):
+        with Image.open(out / f"{name}.png") as im:
+            img = np.asarray(im.convert("L"), dtype=float)
+        assert img.shape[0] > 200 and img.std() > 5.0  # not a blank page
+        ET.parse(out / f"{name}.svg")
+    keyframes = sorted(out.glob("keyframe_*.png"))
+    assert len(keyframes) == n_segments
+    with Image.open(keyframes[1]) as im:
+        frame = np.asarray(im.convert("RGB"), dtype=float)
+    assert frame.shape == (480, 640, 3) and frame.std() > 5.0
+    with Image.open(out / "run.gif") as gif, np.load(out / "timeseries.npz") as ts:
+        expected = len(np.arange(0, ts["t"][-1] + 1e-9, 0.1)[::2])
+        assert abs(gif.n_frames - expected) <= 1
+    report = (out / "report.html").read_text()
+    parser = html.parser.HTMLParser()
+    parser.feed(report)
+    for link in ("dof.png", "keyframe_01.png", "run.gif", "summary.json"):
+        assert link in report
+    assert "Task checks" in report and "toy in place" in report

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on the CPU; before mujoco loads
+
 import argparse
 import sys
 from collections.abc import Sequence

@@ -11,6 +11,7 @@ from uamkit.cli.plan import progress
 from uamkit.errors import ScenarioError
 from uamkit.io import write_json_atomic
 from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
+from uamkit.sim.loop import SimResult
 from uamkit.sim.run import simulate_plan, write_timeseries
 from uamkit.tasks.plan_io import load_plan, plan_document, write_plan
 from uamkit.tasks.runner import plan_task, robot_platform
@@ -84,8 +85,31 @@ def fly(out: Path, scenario: Scenario, plan_doc: dict, summary: dict, config: Si
         )
     if not sim["stable"]:
         print("  the flight became unstable (position error above 0.5 m); stopped", file=sys.stderr)
+    report = write_visuals(out, scenario, summary, result)
     print(f"results: {out / 'summary.json'}, {out / 'timeseries.npz'}")
+    print(f"report: {report}")
     return 0 if summary["success"] else 1
+
+
+def write_visuals(out: Path, scenario: Scenario, summary: dict, result: SimResult) -> Path:
+    """Plots, keyframes, the animation and ``report.html``; returns the report's path."""
+    from uamkit.viz.plots import load_timeseries, plot_run
+    from uamkit.viz.render import render_animation, render_keyframes
+    from uamkit.viz.report import write_report
+
+    figures = plot_run(load_timeseries(out / "timeseries.npz"), out, scenario.name)
+    try:
+        keyframes = render_keyframes(result, out)
+        animation = render_animation(result, out / "run.gif", every=2) if result.frames else None
+    except Exception as exc:
+        print(
+            f"  no pictures: offscreen rendering failed ({exc}); set MUJOCO_GL=egl or osmesa",
+            file=sys.stderr,
+        )
+        keyframes, animation = [], None
+    return write_report(
+        out, summary, scenario.description, figures, keyframes, animation, list(result.segments)
+    )
 
 
 def run(args: argparse.Namespace) -> int:

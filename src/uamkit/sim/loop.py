@@ -34,6 +34,7 @@ from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import object_link
 
 Progress = Callable[[str], None]
+FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +68,8 @@ class SimResult:
     world: World
     stable: bool
     saturation_fraction: float = 0.0  # share of rotor commands clipped at 0 or t_max
+    frames: tuple[tuple[float, np.ndarray], ...] = ()  # (t, qpos) at FRAME_HZ, for pictures
+    segment_ends: tuple[float, ...] = ()  # when each segment's motion ended (s)
 
     @property
     def real_time_factor(self) -> float:
@@ -190,6 +193,7 @@ class Simulator:
         clipped = np.zeros((4, 4), dtype=bool)
         cmd = hover_cmd
         carried: str | None = None
+        frames: list[tuple[float, np.ndarray]] = []
         stable = True
         t_wall = time.perf_counter()
         next_report = 0.0
@@ -264,6 +268,8 @@ class Simulator:
                 if rows["position_error"][-1] > 0.5 or not np.all(np.isfinite(d.qpos)):
                     stable = False
                     break
+                if tick % (cfg.physics_hz // FRAME_HZ) == 0:
+                    frames.append((t, d.qpos.copy()))
                 if progress is not None and t >= next_report:
                     progress(f"simulating: {t:5.1f} / {self.reference.duration:.1f} s")
                     next_report += 5.0
@@ -297,6 +303,7 @@ class Simulator:
         sat = float(np.mean(rows.pop("_clip"))) if rows.get("_clip") else 0.0
         log = SimLog(**{k: np.asarray(v) for k, v in rows.items()})
         duration = float(log.t[-1]) if len(log.t) else 0.0
+        ends = tuple(s.t0 + s.duration + s.hold for s in self.reference.segments)
         return SimResult(
             log,
             duration,
@@ -306,6 +313,8 @@ class Simulator:
             w,
             stable,
             sat,
+            tuple(frames),
+            ends,
         )
 
 

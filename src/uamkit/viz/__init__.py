@@ -1,0 +1,1 @@
+"""Pictures of a run (plots, keyframes, animation, report). Reads results only."""

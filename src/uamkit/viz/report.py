@@ -1,0 +1,104 @@
+"""``report.html``: one self-contained page per run (plots and pictures linked beside it)."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+from typing import Any
+
+from uamkit.io import write_text_atomic
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; } td, th { border: 1px solid #ccc; padding: 4px 8px; }
+th { background: #f3f3f3; } .ok { color: #197a1f; font-weight: bold; } .bad { color: #b00020; font-weight: bold; }
+img { max-width: 100%; border: 1px solid #ddd; margin: 4px 0; } .frames img { width: 32%; }
+"""
+
+
+def _cls(ok: bool) -> str:
+    return "ok" if ok else "bad"
+
+
+def write_report(
+    out: Path,
+    summary: dict[str, Any],
+    scenario_description: str,
+    figures: list[Path],
+    keyframes: list[Path],
+    animation: Path | None,
+    step_names: list[str],
+) -> Path:
+    """Write ``out/report.html`` from the summary and the files beside it."""
+    e = html.escape
+    plan = summary.get("plan", {})
+    sim = summary.get("sim")
+    rows = []
+    for s in plan.get("steps", []):
+        clear = s.get("min_clearance_m")
+        rows.append(
+            f"<tr><td>{e(s['name'])}</td><td>{e(s['action'])}</td>"
+            f"<td class='{_cls(s['success'])}'>{'ok' if s['success'] else 'failed'}</td>"
+            f"<td>{s['planning_time_s']:.2f}</td><td>{s['iterations']}</td>"
+            f"<td>{'-' if clear is None else f'{1000 * max(clear, 0.0):.1f}'}</td></tr>"
+        )
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>uamkit report: {e(summary.get('scenario', ''))}</title><style>{_STYLE}</style></head><body>",
+        f"<h1>{e(summary.get('scenario', ''))}</h1><p>{e(scenario_description)}</p>",
+        f"<p>Overall: <span class='{_cls(bool(summary.get('success')))}'>"
+        f"{'success' if summary.get('success') else 'failure'}</span></p>",
+        "<h2>Plan</h2>",
+        f"<p>planned in {plan.get('planning_time_s', 0.0):.2f} s</p>",
+        "<table><tr><th>step</th><th>action</th><th>status</th><th>planning time (s)</th>"
+        "<th>iterations</th><th>min clearance (mm)</th></tr>" + "".join(rows) + "</table>",
+    ]
+    if "failed_step" in plan:
+        parts.append(
+            f"<p class='bad'>failed at step {plan['failed_step']['index'] + 1}: "
+            f"{e(str(plan['failed_step']['error']))}</p>"
+        )
+    if sim is not None:
+        parts += [
+            "<h2>Closed-loop simulation</h2>",
+            "<table><tr><th>simulated (s)</th><th>real-time factor</th><th>position RMSE (mm)</th>"
+            "<th>max position error (mm)</th><th>attitude RMSE (deg)</th><th>arm RMSE (rad)</th>"
+            "<th>rotors saturated (%)</th></tr>",
+            f"<tr><td>{sim['duration_s']:.1f}</td><td>{sim['real_time_factor']:.1f}</td>"
+            f"<td>{1000 * sim['position_rmse_m']:.1f}</td><td>{1000 * sim['max_position_error_m']:.1f}</td>"
+            f"<td>{sim['attitude_rmse_deg']:.2f}</td><td>{sim['arm_rmse_rad']:.3f}</td>"
+            f"<td>{100 * sim['saturation_fraction']:.1f}</td></tr></table>",
+            "<h3>Task checks (measured in the simulator)</h3><table><tr><th>check</th><th>passed</th>"
+            "<th>value</th><th>tolerance</th></tr>",
+        ]
+        for c in sim["task_checks"]:
+            parts.append(
+                f"<tr><td>{e(c['name'])}</td><td class='{_cls(c['passed'])}'>"
+                f"{'yes' if c['passed'] else 'no'}</td><td>{c['value']:.4f}</td><td>{c['tolerance']:g}</td></tr>"
+            )
+        parts.append("</table>")
+        if not sim.get("stable", True):
+            parts.append("<p class='bad'>The flight became unstable and was stopped.</p>")
+    if keyframes:
+        parts.append("<h2>Keyframes (end of each step)</h2><div class='frames'>")
+        for k, p in enumerate(keyframes):
+            name = step_names[k] if k < len(step_names) else p.stem
+            parts.append(
+                f"<figure style='display:inline-block;width:32%;margin:0'><img src='{e(p.name)}' alt='{e(name)}'>"
+                f"<figcaption>{k + 1}. {e(name)}</figcaption></figure>"
+            )
+        parts.append("</div>")
+    if animation is not None:
+        parts.append(f"<h2>Animation</h2><img src='{e(animation.name)}' alt='the whole run'>")
+    pngs = [p for p in figures if p.suffix == ".png"]
+    if pngs:
+        parts.append("<h2>Plots</h2>")
+        for p in pngs:
+            parts.append(
+                f"<p><a href='{e(p.with_suffix('.svg').name)}'><img src='{e(p.name)}' alt='{e(p.stem)}'></a></p>"
+            )
+    parts.append(
+        "<p>Data: <a href='summary.json'>summary.json</a>, <a href='plan.json'>plan.json</a>, "
+        "timeseries.npz</p></body></html>"
+    )
+    return write_text_atomic(out / "report.html", "\n".join(parts))
