@@ -109,6 +109,7 @@ def _check_pictures(out, n_segments):
     report = (out / "report.html").read_text()
     parser = html.parser.HTMLParser()
     parser.feed(report)
-    for link in ("dof.png", "keyframe_01.png", "run.gif", "summary.json"):
+    assert (out / "replay.html").stat().st_size > 50_000
+    for link in ("dof.png", "keyframe_01.png", "run.gif", "summary.json", "replay.html"):
         assert link in report
     assert "Task checks" in report and "toy in place" in report

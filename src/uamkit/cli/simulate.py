@@ -95,9 +95,12 @@ def write_visuals(out: Path, scenario: Scenario, summary: dict, result: SimResul
     """Plots, keyframes, the animation and ``report.html``; returns the report's path."""
     from uamkit.viz.plots import load_timeseries, plot_run
     from uamkit.viz.render import render_animation, render_keyframes
+    from uamkit.viz.replay import write_replay
     from uamkit.viz.report import write_report
 
-    figures = plot_run(load_timeseries(out / "timeseries.npz"), out, scenario.name)
+    ts = load_timeseries(out / "timeseries.npz")
+    figures = plot_run(ts, out, scenario.name)
+    replay = write_replay(result, ts["reference"][:, :3], out / "replay.html")
     try:
         keyframes = render_keyframes(result, out)
         animation = render_animation(result, out / "run.gif", every=2) if result.frames else None
@@ -108,7 +111,14 @@ def write_visuals(out: Path, scenario: Scenario, summary: dict, result: SimResul
         )
         keyframes, animation = [], None
     return write_report(
-        out, summary, scenario.description, figures, keyframes, animation, list(result.segments)
+        out,
+        summary,
+        scenario.description,
+        figures,
+        keyframes,
+        animation,
+        list(result.segments),
+        replay,
     )
 
 

@@ -28,6 +28,7 @@ def write_report(
     keyframes: list[Path],
     animation: Path | None,
     step_names: list[str],
+    replay: Path | None = None,
 ) -> Path:
     """Write ``out/report.html`` from the summary and the files beside it."""
     e = html.escape
@@ -79,6 +80,11 @@ def write_report(
         parts.append("</table>")
         if not sim.get("stable", True):
             parts.append("<p class='bad'>The flight became unstable and was stopped.</p>")
+    if replay is not None:
+        parts.append(
+            f"<h2>3D replay</h2><p><a href='{e(replay.name)}'>Open the interactive 3D replay</a> "
+            "(plays offline: the platform, arm and objects as simulated, the planned path in blue).</p>"
+        )
     if keyframes:
         parts.append("<h2>Keyframes (end of each step)</h2><div class='frames'>")
         for k, p in enumerate(keyframes):
