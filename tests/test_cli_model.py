@@ -82,10 +82,10 @@ def test_demo_runs_the_drawer_task_end_to_end(tmp_path, capsys):
         "saturation_fraction",
     } <= set(sim)
     assert sim["position_rmse_m"] < 0.03 and sim["attitude_rmse_deg"] < 3.0
-    _check_pictures(out, n_segments=8)
+    _check_pictures(out, n_steps=6)
 
 
-def _check_pictures(out, n_segments):
+def _check_pictures(out, n_steps):
     """Plots decode and are not blank, SVGs and the report parse, the GIF has every frame."""
     import html.parser
     import xml.etree.ElementTree as ET
@@ -99,7 +99,7 @@ def _check_pictures(out, n_segments):
         assert img.shape[0] > 200 and img.std() > 5.0  # not a blank page
         ET.parse(out / f"{name}.svg")
     keyframes = sorted(out.glob("keyframe_*.png"))
-    assert len(keyframes) == n_segments
+    assert len(keyframes) == n_steps
     with Image.open(keyframes[1]) as im:
         frame = np.asarray(im.convert("RGB"), dtype=float)
     assert frame.shape == (480, 640, 3) and frame.std() > 5.0

@@ -69,7 +69,8 @@ class SimResult:
     stable: bool
     saturation_fraction: float = 0.0  # share of rotor commands clipped at 0 or t_max
     frames: tuple[tuple[float, np.ndarray], ...] = ()  # (t, qpos) at FRAME_HZ, for pictures
-    segment_ends: tuple[float, ...] = ()  # when each segment's motion ended (s)
+    segment_ends: tuple[float, ...] = ()  # when each segment's motion and hold ended (s)
+    segment_steps: tuple[int, ...] = ()  # the plan step each segment belongs to
 
     @property
     def real_time_factor(self) -> float:
@@ -304,6 +305,7 @@ class Simulator:
         log = SimLog(**{k: np.asarray(v) for k, v in rows.items()})
         duration = float(log.t[-1]) if len(log.t) else 0.0
         ends = tuple(s.t0 + s.duration + s.hold for s in self.reference.segments)
+        steps = tuple(s.step for s in self.reference.segments)
         return SimResult(
             log,
             duration,
@@ -315,6 +317,7 @@ class Simulator:
             sat,
             tuple(frames),
             ends,
+            steps,
         )
 
 

@@ -59,7 +59,10 @@ def render_keyframes(
     times = np.array([t for t, _ in result.frames])
     renderer = _renderer(result, width, height)
     paths = []
-    for k, t_end in enumerate(result.segment_ends):
+    last = {}  # step -> end of its last segment
+    for step, t_end in zip(result.segment_steps, result.segment_ends, strict=True):
+        last[step] = t_end
+    for k, t_end in enumerate(last[s] for s in sorted(last)):
         i = int(np.clip(np.searchsorted(times, t_end) - 1, 0, len(times) - 1))
         img = _frame(renderer, result, result.frames[i][1], cam)
         p = out / f"keyframe_{k + 1:02d}.png"
