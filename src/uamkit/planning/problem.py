@@ -41,9 +41,8 @@ class PlannerOptions:
     )
     chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
     max_iterations: int = 40  # sequential convex iterations per attempt
-    optimality_tolerance: float = (
-        0.01  # stop when a step improves the merit by less than this share
-    )
+    # once feasible, stop when a step improves the merit by less than this share
+    optimality_tolerance: float = 0.01
     penalty_initial: float = 100.0
     penalty_factor: float = 10.0
     penalty_max: float = 1e5
