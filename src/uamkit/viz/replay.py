@@ -3,6 +3,8 @@ objects moving as simulated, the planned path drawn, a play bar; it opens offlin
 
 from __future__ import annotations
 
+import contextlib
+import io
 import socket
 from pathlib import Path
 from typing import Any
@@ -67,7 +69,9 @@ def write_replay(result: SimResult, reference_path: np.ndarray, path: Path, fps:
     if result.frames:
         d.qpos[:] = result.frames[0][1]
     mujoco.mj_forward(m, d)
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    quiet = io.StringIO()
+    with contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):  # viser's banner
+        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         scene = server.scene
         scene.set_up_direction("+z")
@@ -123,5 +127,6 @@ def write_replay(result: SimResult, reference_path: np.ndarray, path: Path, fps:
             serializer.insert_sleep(step / 10)
         page = serializer.as_html()
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+            server.stop()
     return write_text_atomic(path, page)
