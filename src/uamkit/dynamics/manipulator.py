@@ -29,6 +29,7 @@ class ManipulatorDynamics:
         self.data = self.model.createData()
         self.tcp_frame_id = self.model.getFrameId(TCP_FRAME)
         self.gravity_m_s2 = self.platform.params.gravity_m_s2
+        self._lower = np.tril_indices(self.model.nv, -1)
         names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
         if tuple(n for n in names if n in arm) != self.platform.arm_joint_names:
             raise AssertionError(f"unexpected arm joint order {names}")
@@ -39,8 +40,9 @@ class ManipulatorDynamics:
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M_M(q), symmetric positive definite (n x n)."""
-        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(self.model, self.data, np.asarray(q, dtype=float)))
+        M[self._lower] = M.T[self._lower]  # CRBA fills the upper triangle
+        return M
 
     def gravity(self, q: np.ndarray, R_WB: np.ndarray | None = None) -> np.ndarray:
         """G_M(q): joint torques (N m / N) that hold the arm against gravity."""

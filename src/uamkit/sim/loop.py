@@ -220,7 +220,7 @@ class Simulator:
                     if step.action == "insert" and step.object in w.socket_welds:
                         engage_weld(w, w.socket_welds[step.object])
             if tick % remote == 0:
-                ref, q_r, qd_r, qdd_r = self.reference.flight(t)
+                ref, q_r, qd_r, qdd_r, ref_q = self.reference.flight(t)
                 p = d.xpos[self.base] + rng.normal(0, cfg.mocap_position_noise_m, 3)
                 R_true = d.xmat[self.base].reshape(3, 3)
                 dR = _small_rotation(rng.normal(0, cfg.mocap_attitude_noise_rad, 3))
@@ -249,7 +249,6 @@ class Simulator:
                         [d.joint("gripper").qpos[0]],
                     ]
                 )
-                ref_q, _, _ = self.reference.joints(t)
                 rows["t"].append(t)
                 rows["reference"].append(ref_q)
                 rows["state"].append(q_true)

@@ -87,12 +87,14 @@ class Reference:
         q, qd, qdd = s.path(t - s.t0)
         return q, qd, qdd
 
-    def flight(self, t: float) -> tuple[FlightReference, np.ndarray, np.ndarray, np.ndarray]:
-        """The body-frame reference and the arm's (q, q', q'') at ``t``."""
+    def flight(
+        self, t: float
+    ) -> tuple[FlightReference, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The body-frame reference, the arm's (q, q', q''), and all 10 planning joints at ``t``."""
         q, qd, qdd = self.joints(t)
         h = 1e-3
         w = base_rates(q[3:6], qd[3:6])
         q2, qd2, _ = self.joints(t + h)
         dw = (base_rates(q2[3:6], qd2[3:6]) - w) / h
         ref = FlightReference(q[:3], qd[:3], qdd[:3], base_rotation(q[3:6]), w, dw)
-        return ref, q[6:], qd[6:], qdd[6:]
+        return ref, q[6:], qd[6:], qdd[6:], q
