@@ -25,7 +25,7 @@ import piqp
 import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
-from uamkit.planning.evaluate import ChainEvaluator, CollisionRow
+from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
@@ -148,9 +148,6 @@ class SequentialConvexSolver:
         # collision samples inside each interval (t-1, t): the midpoint, plus refinements
         self.fractions: list[list[float]] = [[0.5] for _ in range(self.T)]
         self._qp: tuple[Linearization, piqp.SparseSolver] | None = None
-        self._rows_cache: (
-            tuple[tuple[bytes, tuple[tuple[float, ...], ...]], list[list[CollisionRow]]] | None
-        ) = None
 
     # --- helpers ------------------------------------------------------------------------
     def full(self, X: np.ndarray) -> np.ndarray:
@@ -186,25 +183,12 @@ class SequentialConvexSolver:
         v += sum(max(r.bound - r.distance, 0.0) for sample in rows for r in sample)
         return v
 
-    def collision_rows(self, Xf: np.ndarray) -> list[list[CollisionRow]]:
-        """Linearized distances at every sample of ``Xf``; the last result is kept, since an
-        accepted step is linearized at the trajectory its merit was just evaluated at."""
-        key = (Xf.tobytes(), tuple(tuple(f) for f in self.fractions))
-        if self._rows_cache is not None and self._rows_cache[0] == key:
-            return self._rows_cache[1]
-        rows = self.ev.collisions_batch([q for _, _, q in self.samples(Xf)], jacobians=True)
-        self._rows_cache = (key, rows)
-        return rows
-
     def merit(self, Xf: np.ndarray, mu: float) -> tuple[float, float]:
         """(f + mu * violation, violation)."""
         t0 = time.perf_counter()
         viol = self.violation(Xf)
         self.stats["merit_s"] += time.perf_counter() - t0
         return self.p.cost(Xf) + mu * viol, viol
-
-    def _col(self, t: int) -> slice:
-        return slice((t - 1) * self.n, t * self.n)
 
     def linearize(self, Xf: np.ndarray) -> Linearization:
         """Linearize the chain, goal and collision terms at ``Xf``."""
@@ -239,7 +223,8 @@ class SequentialConvexSolver:
             tb.extend([t] * len(h))
             wb.extend([0.0] * len(h))
         samples = self.samples(Xf)
-        for (t, s, _), rows in zip(samples, self.collision_rows(Xf), strict=True):
+        rows_all = ev.collisions_batch([q for _, _, q in samples], jacobians=True)
+        for (t, s, _), rows in zip(samples, rows_all, strict=True):
             for row in rows:
                 grads.append(row.gradient)
                 value.append(row.distance)
