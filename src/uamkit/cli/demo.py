@@ -80,5 +80,7 @@ def run(args: argparse.Namespace) -> int:
     print("  plan.json        every step's waypoints, timing and attachments")
     print("  summary.json     planning (per step) and simulation metrics, task checks")
     print("  timeseries.npz   reference, state, generator commands and rotor thrusts over time")
+    print("  *.png, *.svg     plots; keyframe_NN.png, run.gif: pictures; replay.html: 3D replay")
     print("  model/           the generated URDF (Pinocchio) and MJCF (MuJoCo) of the platform")
+    print(f"\nreport: {where / 'report.html'}")
     return code
