@@ -29,6 +29,9 @@ from uamkit.control.allocation.base import (
 from uamkit.models.params import PlatformParams
 
 
+TILT_RATE_FLOOR = 0.2  # share of the gimbal rate limit left to the tilt at the twist limit
+
+
 class NullspaceAllocator(AllocatorBase):
     """Exact wrench within thrust and gimbal range and rate limits."""
 
@@ -117,7 +120,10 @@ class NullspaceAllocator(AllocatorBase):
         lo = np.full(nz, -np.inf)
         hi = np.full(nz, np.inf)
         lo[0:n3:3], hi[0:n3:3] = lim.thrust_min_n - T0, lim.thrust_max_n - T0
-        lo[1:n3:3], hi[1:n3:3] = np.maximum(-step, -r - a0), np.minimum(step, r - a0)
+        # a quadcopter turns about its tilt axis through differential thrust only as far as that
+        # axis lies in its rotor plane (cos beta); near the twist singularity it is slow
+        step_a = step * np.maximum(np.cos(b0), TILT_RATE_FLOOR)
+        lo[1:n3:3], hi[1:n3:3] = np.maximum(-step_a, -r - a0), np.minimum(step_a, r - a0)
         rb = min(r, lim.twist_limit_rad)
         lo[2:n3:3], hi[2:n3:3] = np.maximum(-step, -rb - b0), np.minimum(step, rb - b0)
         lo[n3 + 6 :] = 0.0
@@ -155,7 +161,7 @@ class NullspaceAllocator(AllocatorBase):
             # reachable in this step and the limited command is reported as saturated
             clipped = GeneratorCommand(
                 np.clip(exact.thrust, lim.thrust_min_n, lim.thrust_max_n),
-                np.clip(exact.alpha, cmd0.alpha - step, cmd0.alpha + step).clip(-r, r),
+                np.clip(exact.alpha, cmd0.alpha - step_a, cmd0.alpha + step_a).clip(-r, r),
                 np.clip(exact.beta, cmd0.beta - step, cmd0.beta + step).clip(-rb, rb),
             )
             limited = not np.allclose(clipped.as_vector(), exact.as_vector(), atol=1e-12)
