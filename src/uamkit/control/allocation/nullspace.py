@@ -28,7 +28,6 @@ from uamkit.control.allocation.base import (
 )
 from uamkit.models.params import PlatformParams
 
-
 TILT_RATE_FLOOR = 0.2  # share of the gimbal rate limit left to the tilt at the twist limit
 
 
