@@ -107,14 +107,3 @@ def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str 
         return cls(**kwargs)
     except ParameterError as exc:  # raised by the dataclass's own __post_init__ checks
         raise ParameterError(prefix + exc.field, exc.value, exc.expected, source) from None
-
-
-def to_table(obj: Any) -> Any:
-    """Inverse of :func:`from_table`: a dataclass as nested dicts/lists (TOML/JSON-ready)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_table(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple | list):
-        return [to_table(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: to_table(v) for k, v in obj.items()}
-    return obj

@@ -9,7 +9,7 @@ immutable; every edit returns a new tree. Poses are :class:`pinocchio.SE3` (``X_
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -249,11 +249,6 @@ class KinematicTree:
         return poses
 
     # --- edits ----------------------------------------------------------------------------
-    def with_links(self, links: Iterable[Link]) -> KinematicTree:
-        """Same joints, links replaced by name."""
-        by_name = {link.name: link for link in links}
-        return dataclasses.replace(self, links=tuple(by_name.get(l.name, l) for l in self.links))
-
     def prefixed(self, prefix: str) -> KinematicTree:
         """Every link and joint name prefixed (to merge several trees into one model)."""
         links = tuple(dataclasses.replace(l, name=prefix + l.name) for l in self.links)
@@ -280,7 +275,3 @@ class KinematicTree:
         return KinematicTree(
             name or self.name, self.links + other.links, (*self.joints, joint, *other.joints)
         )
-
-    def total_mass(self) -> float:
-        """Sum of link masses (kg)."""
-        return sum(l.inertial.mass for l in self.links if l.inertial is not None)

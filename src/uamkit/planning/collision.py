@@ -185,11 +185,6 @@ class CollisionModel:
                 out.append(pd)
         return out
 
-    def all_distances(self) -> np.ndarray:
-        """Exact distance of every pair (no culling), for verification."""
-        pin.computeDistances(self.geom_model, self.geom_data)
-        return np.array([r.min_distance for r in self.geom_data.distanceResults])
-
     def gradient(self, data: pin.Data, pd: PairDistance) -> np.ndarray:
         """dd/dq (needs joint Jacobians in ``data``: :func:`pinocchio.computeJointJacobians`).
 

@@ -135,20 +135,3 @@ class ChainEvaluator:
                         )
             out.append(rows)
         return out
-
-    def violation(self, q: np.ndarray, final: bool) -> float:
-        """Sum of constraint violations at one waypoint (for the merit function)."""
-        self.at(q, jacobians=False)
-        tol = self.problem.options.chain_tolerance
-        h = self.chain()
-        v = float(np.sum(np.maximum(np.abs(h) - tol, 0.0)))
-        if final:
-            r = self.goals(q)
-            v += float(np.sum(np.maximum(np.abs(r) - 0.9 * self.problem.goal_tolerance(), 0.0)))
-        v += sum(max(row.bound - row.distance, 0.0) for row in self.collisions(False, margin=0.0))
-        return v
-
-    def collision_violation(self, q: np.ndarray) -> float:
-        """Sum of collision violations at one (intermediate) configuration."""
-        self.at(q, jacobians=False)
-        return sum(max(row.bound - row.distance, 0.0) for row in self.collisions(False, margin=0.0))

@@ -16,8 +16,6 @@ from uamkit.models.platform import PlatformModel
 from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS, Grasp, Held, Obstacle, Rider, SceneObject
 
-ROBOT_JOINTS_SUFFIX = ("arm_joint_1", "arm_joint_2", "arm_joint_3", "gripper")
-
 
 @dataclass(frozen=True, eq=False)
 class Scene:
