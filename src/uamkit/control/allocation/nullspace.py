@@ -149,7 +149,16 @@ class NullspaceAllocator(AllocatorBase):
             d = solver.result.x[:n3]
             slack = solver.result.x[n3 : n3 + 6]
         x = x0 + d
-        cmd = GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy())
+
+        def limit(c: GeneratorCommand) -> GeneratorCommand:
+            """The hard limits, exactly (the QP meets them only to its tolerance)."""
+            return GeneratorCommand(
+                np.clip(c.thrust, lim.thrust_min_n, lim.thrust_max_n),
+                np.clip(c.alpha, cmd0.alpha - step_a, cmd0.alpha + step_a).clip(-r, r),
+                np.clip(c.beta, cmd0.beta - step, cmd0.beta + step).clip(-rb, rb),
+            )
+
+        cmd = limit(GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy()))
         feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, float(np.linalg.norm(u))))
         if feasible:  # project onto W F = u: the linearization error vanishes
             F = self.forces_of(cmd).ravel()
@@ -158,11 +167,7 @@ class NullspaceAllocator(AllocatorBase):
             exact = self.command_of(F.reshape(self.n, 3))
             # the projection must not undo the limits; where it would, the request was not
             # reachable in this step and the limited command is reported as saturated
-            clipped = GeneratorCommand(
-                np.clip(exact.thrust, lim.thrust_min_n, lim.thrust_max_n),
-                np.clip(exact.alpha, cmd0.alpha - step_a, cmd0.alpha + step_a).clip(-r, r),
-                np.clip(exact.beta, cmd0.beta - step, cmd0.beta + step).clip(-rb, rb),
-            )
+            clipped = limit(exact)
             limited = not np.allclose(clipped.as_vector(), exact.as_vector(), atol=1e-12)
             cmd = clipped
             feasible = feasible and not limited
