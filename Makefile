@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.uamkit-installed
 DEMO_OUT ?= results/demo
 
-.PHONY: setup demo test lint typecheck clean
+.PHONY: setup peer demo test lint typecheck clean
 
 setup: $(STAMP)
 
@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade "pip==26.3"
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev]"
 	@touch $(STAMP)
+
+# optional: C++ TrajOpt for `uamkit bench planning --peer trajopt`
+peer: setup
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev,peer]"
 
 demo: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/uamkit demo --out $(DEMO_OUT)

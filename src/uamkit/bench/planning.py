@@ -55,6 +55,11 @@ def _run(
     }
 
 
+def machine() -> dict[str, Any]:
+    """The host a benchmark ran on."""
+    return {"cpus": os.cpu_count(), "python": host.python_version(), "platform": host.platform()}
+
+
 def run_planning_benchmark(
     repeats: int = 5,
     waypoints: int = 30,
@@ -77,11 +82,7 @@ def run_planning_benchmark(
             scaling_rows.append(_run(PROBLEMS[name], with_waypoints(base, n), scaling_repeats))
     return {
         "benchmark": "planning",
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": host.python_version(),
-            "platform": host.platform(),
-        },
+        "machine": machine(),
         "problems": results,
         "scaling": scaling_rows,
     }

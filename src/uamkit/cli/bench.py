@@ -9,6 +9,7 @@ from pathlib import Path
 
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
 from uamkit.bench.task import SHIPPED, format_task_benchmark, run_task_benchmark, shipped_scenario
+from uamkit.peer.trajopt import COLLISION_EVALUATORS
 from uamkit.planning.benchmarks import PROBLEMS
 
 
@@ -34,6 +35,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--problems",
         default=",".join(PROBLEMS),
         help=f"comma-separated subset of {', '.join(PROBLEMS)}",
+    )
+    pp.add_argument(
+        "--peer",
+        choices=("trajopt",),
+        default=None,
+        help="also run C++ TrajOpt on the same problems, alternating (needs the [peer] extra)",
+    )
+    pp.add_argument(
+        "--safety-distance",
+        type=float,
+        default=None,
+        metavar="M",
+        help="safety distance of every problem in metres (default 0.02)",
+    )
+    pp.add_argument(
+        "--collision-evaluator",
+        choices=COLLISION_EVALUATORS,
+        default="discrete_continuous",
+        help="TrajOpt's collision term between waypoints (with --peer; default discrete_continuous)",
     )
     pp.set_defaults(func=run_planning)
     pt = which.add_parser(
@@ -79,11 +99,44 @@ def run_planning(args: argparse.Namespace) -> int:
         raise ParameterError(
             "--waypoints/--scaling", args.waypoints, "waypoint counts of at least 3"
         )
+    if args.safety_distance is not None and not 0.0 <= args.safety_distance <= 0.2:
+        raise ParameterError("--safety-distance", args.safety_distance, "metres in [0, 0.2]")
+    scaling_repeats = max(1, min(3, args.repeats))
+    if args.peer == "trajopt":
+        return _run_peer(args, names, scaling, scaling_repeats)
+    if args.safety_distance is not None:
+        raise ParameterError("--safety-distance", args.safety_distance, "used with --peer only")
     report = run_planning_benchmark(
-        args.repeats, args.waypoints, scaling, max(1, min(3, args.repeats)), names, _progress
+        args.repeats, args.waypoints, scaling, scaling_repeats, names, _progress
     )
     print(json.dumps(report, indent=2) if args.json else format_planning_benchmark(report))
     return 0 if all(r["success"] for r in report["problems"] + report["scaling"]) else 1
+
+
+def _run_peer(
+    args: argparse.Namespace, names: tuple[str, ...], scaling: tuple[int, ...], repeats: int
+) -> int:
+    """Our planner and TrajOpt side by side; exit 2 if TrajOpt is not installed, 1 if our
+    planner failed a problem (TrajOpt failing is a result, not an error)."""
+    from uamkit.peer.trajopt import INSTALL_HINT, trajopt_available
+
+    if not trajopt_available():
+        print(f"uamkit: error: {INSTALL_HINT}", file=sys.stderr)
+        return 2
+    from uamkit.bench.peer import format_peer_benchmark, run_peer_benchmark
+
+    report = run_peer_benchmark(
+        args.repeats,
+        args.waypoints,
+        scaling,
+        repeats,
+        names,
+        _progress,
+        safety_distance_m=args.safety_distance,
+        collision_evaluator=args.collision_evaluator,
+    )
+    print(json.dumps(report, indent=2) if args.json else format_peer_benchmark(report))
+    return 0 if all(r["ours"]["success"] for r in report["problems"] + report["scaling"]) else 1
 
 
 def run_task(args: argparse.Namespace) -> int:

@@ -473,10 +473,36 @@ def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> li
     return found
 
 
+def _ordered_seeds(
+    solver: SequentialConvexSolver,
+) -> tuple[list[IKResult], list[tuple[str, np.ndarray]]]:
+    """The goal states and the seeds in the order :func:`plan` tries them: the straight line
+    first unless it is badly in collision, else by initial violation (detours first)."""
+    problem = solver.p
+    t0 = time.perf_counter()
+    goal_states = _goal_states(solver, np.random.default_rng(problem.options.seed))
+    seeds = _seeds(solver, [ik.q for ik in goal_states])
+    scored = seeds
+    if len(seeds) > 1:
+        solver.fractions = [[] for _ in range(problem.T)]  # score on the waypoints alone
+        first_violation = solver.violation(seeds[0][1])
+        if first_violation > 0.05 * problem.T:
+            scored = sorted(seeds, key=lambda s: solver.violation(s[1]))
+    solver.stats["seed_s"] = time.perf_counter() - t0
+    return goal_states, scored
+
+
+def initial_trajectory(problem: TrajOptProblem) -> np.ndarray:
+    """The (T, n) seed :func:`plan` starts from (IK goal state, interpolated, chain closed),
+    for handing the same start to another planner."""
+    return _ordered_seeds(SequentialConvexSolver(problem))[1][0][1].copy()
+
+
 MAX_REFINEMENTS = 3
 
 
-def _verify(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport:
+def verify_problem(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport:
+    """The independent dense check of ``X`` against ``problem`` (its safety distances, goals, limits)."""
     o = problem.options
     return verify_trajectory(
         problem.vkc,
@@ -513,17 +539,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     t_start = time.perf_counter()
     o = problem.options
     solver = SequentialConvexSolver(problem)
-    rng = np.random.default_rng(o.seed)
-    t0 = time.perf_counter()
-    goal_states = _goal_states(solver, rng)
-    seeds = _seeds(solver, [ik.q for ik in goal_states])
-    scored = seeds
-    if len(seeds) > 1:
-        solver.fractions = [[] for _ in range(problem.T)]  # score on the waypoints alone
-        first_violation = solver.violation(seeds[0][1])
-        if first_violation > 0.05 * problem.T:
-            scored = sorted(seeds, key=lambda s: solver.violation(s[1]))
-    solver.stats["seed_s"] = time.perf_counter() - t0
+    goal_states, scored = _ordered_seeds(solver)
     best: tuple[float, np.ndarray, int, float, VerificationReport] | None = None
     total_it = 0
     attempts = 0
@@ -532,13 +548,13 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         solver.fractions = [[0.5] for _ in range(problem.T)]
         X, it, viol, state = solver.optimize(seed)
         total_it += it
-        report = _verify(problem, X)
+        report = verify_problem(problem, X)
         for _ in range(MAX_REFINEMENTS):
             if report.ok or viol > 1e-4 or not _refine(solver, report):
                 break
             X, it, viol, state = solver.optimize(X, state)  # warm start with the new samples
             total_it += it
-            report = _verify(problem, X)
+            report = verify_problem(problem, X)
         score = len(report.violations) + viol
         if best is None or score < best[0]:
             best = (score, X, it, viol, report)
