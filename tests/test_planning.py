@@ -16,7 +16,7 @@ from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.goals import JointGoal, PoseGoal, PositionGoal
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.planning.solver import plan
-from uamkit.planning.verify import verify_trajectory
+from uamkit.planning.verify import CONTINUOUS_TOLERANCE_M, verify_trajectory
 from uamkit.spatial import se3
 from uamkit.vkc import Obstacle, build_vkc
 
@@ -158,7 +158,25 @@ def _check(problem, result):
     )
     assert report.ok, report.summary()
     np.testing.assert_allclose(result.trajectory[0], problem.start)
+    # brute force, no certification: every pair at 32 samples per step
+    brute = _sampled_min_distance(problem.vkc, result.trajectory, 32)
+    assert brute >= problem.options.safety_distance_m - CONTINUOUS_TOLERANCE_M
     return report
+
+
+def _sampled_min_distance(vkc, X, per_step):
+    model, data = vkc.model, vkc.model.createData()
+    gd = pin.GeometryData(vkc.collision)
+    for req in gd.distanceRequests:
+        req.enable_signed_distance = True
+    closest = np.inf
+    for t in range(len(X) - 1):
+        for s in np.linspace(0.0, 1.0, per_step + 1):
+            pin.framesForwardKinematics(model, data, (1 - s) * X[t] + s * X[t + 1])
+            pin.updateGeometryPlacements(model, data, vkc.collision, gd)
+            k = pin.computeDistances(vkc.collision, gd)
+            closest = min(closest, gd.distanceResults[k].min_distance)
+    return closest
 
 
 @pytest.mark.parametrize("make", [drawer_problem, door_problem, reach_problem])
@@ -197,19 +215,44 @@ def _free_problem(goals, obstacles=(), options=None):
 
 
 def test_verifier_catches_a_cut_between_waypoints():
-    """Two waypoints clear of a thin wall on either side: only the dense check sees the cut."""
+    """Two waypoints clear of a thin wall on either side: the motion between them cuts it, and
+    the verifier finds that even with no sample in between (its certification bisects)."""
     wall = Obstacle("wall", Geometry("box", (0.02, 3.0, 3.0)), se3((0.0, 0.0, 1.0)))
     problem = _free_problem((), (wall,))
     a = problem.vkc.state({"base_x": -0.6, "base_z": 1.0, "gripper": 0.00975})
     b = problem.vkc.state({"base_x": 0.6, "base_z": 1.0, "gripper": 0.00975})
-    ends = verify_trajectory(problem.vkc, np.vstack([a, b]), (), 0.02, substeps=1)
-    assert ends.ok  # both waypoints are clear...
-    report = verify_trajectory(problem.vkc, np.vstack([a, b]), (), 0.02, substeps=8)
-    assert not report.ok  # ...the motion between them is not
-    assert any(
-        v.kind == "collision" and 0 < v.waypoint < 1 and "wall" in v.where
-        for v in report.violations
-    )
+    for end in (a, b):  # both waypoints are clear...
+        assert verify_trajectory(problem.vkc, end[None], (), 0.02).ok
+    for substeps in (1, 8):  # ...the motion between them is not
+        report = verify_trajectory(problem.vkc, np.vstack([a, b]), (), 0.02, substeps=substeps)
+        assert not report.ok
+        assert any(
+            v.kind == "collision" and 0 < v.waypoint < 1 and "wall" in v.where and v.value < 0.02
+            for v in report.violations
+        )
+
+
+def test_certified_clearance_holds_between_samples(rng):
+    """A motion the verifier passes with one sample per step has, at 64 samples per step, no
+    pair closer than its required distance (less the certification tolerance); a motion that
+    grazes an obstacle between samples is caught."""
+    block = Obstacle("block", Geometry("box", (0.3, 0.3, 0.3)), se3((0.0, 0.0, 1.0)))
+    problem = _free_problem((), (block,))
+    vkc = problem.vkc
+    checked = caught = 0
+    for _ in range(12):
+        a = vkc.state({"base_x": -0.9, "base_z": 1.0 + rng.uniform(-1.2, 1.2), "gripper": 0.00975})
+        b = vkc.state({"base_x": 0.9, "base_z": 1.0 + rng.uniform(-1.2, 1.2), "gripper": 0.00975})
+        a[5], b[5] = rng.uniform(-1, 1, 2)  # yaw too: rotation levers
+        X = np.vstack([a, 0.5 * (a + b), b])
+        report = verify_trajectory(vkc, X, (), 0.02, substeps=1)
+        brute = _sampled_min_distance(vkc, X, 64)
+        if report.ok:
+            assert brute >= 0.02 - CONTINUOUS_TOLERANCE_M
+            checked += 1
+        elif brute < 0.02:
+            caught += 1
+    assert checked >= 2 and caught >= 2
 
 
 def test_unreachable_goal_is_a_planning_error():

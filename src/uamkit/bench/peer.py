@@ -4,8 +4,9 @@ Each problem (chain, start state, goals, waypoints, weights, safety distance) is
 handed to both: TrajOpt gets the chain as the exported URDF + SRDF and our planner's seed
 trajectory. The two planners alternate run by run (ours first on even runs, TrajOpt first on odd
 ones) so that neither always runs on a warm cache. Both final trajectories are re-checked by our
-independent verifier, densely (``verify_substeps`` samples between waypoints); the penetration
-column is the deepest signed distance below zero that check found.
+independent verifier, which samples every interval and certifies the clearance of every pair in
+between (bisecting where its motion bound cannot); the penetration column is the deepest signed
+distance below zero that check found.
 """
 
 from __future__ import annotations

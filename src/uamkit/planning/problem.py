@@ -50,7 +50,7 @@ class PlannerOptions:
     trust_min: float = 1e-4
     trust_max: float = 1.0
     restarts: int = 3  # further attempts from perturbed IK seeds when one fails verification
-    verify_substeps: int = 8  # verifier samples per waypoint interval
+    verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -114,14 +114,16 @@ class TrajOptProblem:
 
     def _difference(self, order: int) -> sp.csr_matrix:
         """Finite differences over the full trajectory [x_0; ...; x_{T-1}] (rows: per joint)."""
-        T = self.T
-        if order == 1:
-            D = sp.diags([-np.ones(T - 1), np.ones(T - 1)], [0, 1], shape=(T - 1, T))
-        else:
-            D = sp.diags(
-                [np.ones(T - 2), -2 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T)
-            )
-        return sp.kron(D, sp.identity(self.n), format="csr")
+        T, n = self.T, self.n
+        stencil = (-1.0, 1.0) if order == 1 else (1.0, -2.0, 1.0)
+        rows = (T - order) * n
+        # the same stencil on every joint: diagonals at offsets 0, n, 2n (kron(D, I) without kron)
+        return sp.diags(
+            [np.full(rows, c) for c in stencil],
+            [k * n for k in range(len(stencil))],
+            shape=(rows, T * n),
+            format="csr",
+        )
 
     def cost_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, float]:
         """(P, q, c) with f(X) = 0.5 X^T P X + q^T X + c for eq. (4); X excludes x_0."""

@@ -34,6 +34,9 @@ from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
 TRUST_SHRINK = 0.3
+# largest joint motion between the optimizer's collision samples at a joint's step limit
+SAMPLE_SPACING_M = 0.05
+SAMPLE_SPACING_RAD = 0.1
 TRUST_EXPAND = 1.5
 ACCEPT_RATIO = 0.25  # accept a step when the merit improves by this share of the prediction
 MIN_IMPROVEMENT = 1e-4  # absolute merit improvement below which a penalty level is converged
@@ -145,9 +148,25 @@ class SequentialConvexSolver:
         self.nx = problem.n_variables
         self.goal_tol = problem.goal_tolerance()
         self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
-        # collision samples inside each interval (t-1, t): the midpoint, plus refinements
-        self.fractions: list[list[float]] = [[0.5] for _ in range(self.T)]
+        # collision samples inside each interval (t-1, t): evenly spaced so that no joint moves
+        # more than SAMPLE_SPACING between samples at its step limit, plus refinements
+        self.fractions: list[list[float]] = self.initial_fractions()
         self._qp: tuple[Linearization, piqp.SparseSolver] | None = None
+
+    def initial_fractions(self, X: np.ndarray | None = None) -> list[list[float]]:
+        """Evenly spaced in-between samples for each interval: enough for no joint to move more
+        than the sample spacing between two of them along ``X`` (T, n), and than twice that at
+        its step limit (at least the midpoint)."""
+        p = self.p
+        prismatic = np.array([p.vkc.tree.joint(j).type == "prismatic" for j in p.vkc.joint_names])
+        spacing = np.where(prismatic, SAMPLE_SPACING_M, SAMPLE_SPACING_RAD)
+        need = np.full(self.T - 1, np.max(p.max_step() / (2 * spacing)))
+        if X is not None:
+            need = np.maximum(need, np.max(np.abs(np.diff(X, axis=0)) / spacing, axis=1))
+        counts = np.maximum(np.ceil(need - 1e-9).astype(int) - 1, 1)
+        out: list[list[float]] = [[0.5]]  # (interval 0 is unused)
+        out += [[(j + 1) / (m + 1) for j in range(m)] for m in counts]
+        return out
 
     # --- helpers ------------------------------------------------------------------------
     def full(self, X: np.ndarray) -> np.ndarray:
@@ -340,7 +359,10 @@ class SequentialConvexSolver:
                     Xf, merit, viol = Xn_full, new_merit, new_viol
                     trust = min(trust * TRUST_EXPAND, o.trust_max)
                     break
-                trust *= TRUST_SHRINK
+                # shrink around the rejected step itself: a step well inside the region would
+                # otherwise be proposed again, unchanged, until the region catches up with it
+                step = float(np.max(np.abs(Xn_full - Xf)))
+                trust = TRUST_SHRINK * min(trust, max(step, o.trust_min))
                 if trust < o.trust_min:
                     converged = True
                     break
@@ -545,7 +567,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     attempts = 0
     for _name, seed in scored[: 1 + o.restarts]:
         attempts += 1
-        solver.fractions = [[0.5] for _ in range(problem.T)]
+        solver.fractions = solver.initial_fractions(seed)
         X, it, viol, state = solver.optimize(seed)
         total_it += it
         report = verify_problem(problem, X)

@@ -2,12 +2,18 @@
 
 It shares no code with the optimizer's linearization: kinematics from a fresh Pinocchio data,
 distances of *every* checked pair from coal (no culling), chain residuals as plain pose
-differences. A plan counts as a success only when this verifier agrees.
+differences. Clearance is checked at ``substeps`` samples per interval and *certified* in
+between: a bound on how far any point of each body can move along the straight joint-space
+segment between two samples (:class:`_MotionBound`) gives a lower bound on every pair's distance
+there; where that bound is not enough the segment is halved (only for that pair) until it is, or
+until a sample below the required distance is found. So a passed trajectory keeps every pair at
+least its required distance minus ``CONTINUOUS_TOLERANCE_M`` everywhere, not only at the samples.
+A plan counts as a success only when this verifier agrees.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +25,9 @@ from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
 CHAIN_TOLERANCE_M = 3e-3
 CHAIN_TOLERANCE_RAD = 1e-2
 LIMIT_TOLERANCE = 1e-6
+# between samples the clearance is certified to within this of each pair's required distance
+CONTINUOUS_TOLERANCE_M = 2e-4
+MAX_BISECTIONS = 12  # halvings of a sample interval before an uncertified piece is reported
 
 
 def _pair_names(vkc: VirtualKinematicChain) -> list[str]:
@@ -29,6 +38,97 @@ def _pair_names(vkc: VirtualKinematicChain) -> list[str]:
         b = geometry_link(vkc.model, gm.geometryObjects[p.second])
         names.append(f"{a} / {b}")
     return names
+
+
+class _MotionBound:
+    """How far any point of a geometry can move between two configurations of the chain.
+
+    A point p of a body moves, per unit of joint j's velocity, at |v_j + w_j x (p - o_j)| <=
+    |v_j| + |w_j| |p - o_j| for each joint j that carries it (S_j = (v_j, w_j) its motion
+    axis, o_j its origin). |p - o_j| is bounded whatever the configuration by the lengths
+    along the chain from j to the body: the joint offsets, the travel of prismatic joints on
+    the way, the body's offset and its bounding-sphere radius. So along a straight line in
+    joint space from a to b, a body moves at most ``lever @ |b - a|``, and two bodies at
+    distances d_a, d_b that move at most delta_A, delta_B stay at least
+    (d_a + d_b - delta_A - delta_B) / 2 apart in between.
+    """
+
+    def __init__(self, model: pin.Model, gm: pin.GeometryModel):
+        self.model = model
+        self.gm = gm
+        joints = list(range(1, model.njoints))
+        self.idx_v = np.array([model.joints[j].idx_v for j in joints])
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        S = np.array([np.asarray(data.joints[j].S).reshape(6) for j in joints])
+        v_norm, w_norm = np.linalg.norm(S[:, :3], axis=1), np.linalg.norm(S[:, 3:], axis=1)
+        travel = np.zeros(model.njoints)  # how far a prismatic joint can move its child
+        for j in joints:
+            if v_norm[j - 1] > 0 and w_norm[j - 1] == 0:
+                k = model.joints[j].idx_q
+                lo, hi = model.lowerPositionLimit[k], model.upperPositionLimit[k]
+                travel[j] = (
+                    v_norm[j - 1] * max(abs(lo), abs(hi)) if np.isfinite(lo + hi) else np.inf
+                )
+        offset = np.array(
+            [np.linalg.norm(model.jointPlacements[j].translation) for j in range(model.njoints)]
+        )
+        self.lever = np.zeros((gm.ngeoms, len(joints)))
+        for g, obj in enumerate(gm.geometryObjects):
+            obj.geometry.computeLocalAABB()
+            local = obj.placement.translation + obj.placement.rotation @ obj.geometry.aabb_center
+            reach = float(np.linalg.norm(local)) + float(obj.geometry.aabb_radius)
+            path = [j for j in model.supports[obj.parentJoint] if j > 0]
+            for i, j in enumerate(path):
+                # from o_j to the body: the offsets and travels of the joints after j, then the body
+                after = path[i + 1 :]
+                dist = reach + sum(offset[k] + travel[k] for k in after) + travel[j]
+                self.lever[g, j - 1] = v_norm[j - 1] + w_norm[j - 1] * dist
+        self.pair_a = np.array([p.first for p in gm.collisionPairs], dtype=int)
+        self.pair_b = np.array([p.second for p in gm.collisionPairs], dtype=int)
+
+    def displacement(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+        """(G,) bound on any point's motion along the straight line from ``qa`` to ``qb``."""
+        return self.lever @ np.abs(pin.difference(self.model, qa, qb))[self.idx_v]
+
+    def pair_bound(self, pair: int, qa: np.ndarray, qb: np.ndarray, da: float, db: float) -> float:
+        """Lower bound on ``pair``'s distance between ``qa`` (distance da) and ``qb`` (db)."""
+        delta = self.displacement(qa, qb)
+        return 0.5 * (da + db - delta[self.pair_a[pair]] - delta[self.pair_b[pair]])
+
+    def bisect(
+        self,
+        data: pin.Data,
+        gd: pin.GeometryData,
+        pair: int,
+        at: Callable[[float], np.ndarray],
+        a: tuple[float, float],
+        b: tuple[float, float],
+        required: float,
+    ) -> tuple[tuple[float, float] | None, int, float]:
+        """Split (a, b) (each (where, distance)) until ``pair`` is certified on every piece or a
+        sample is below ``required``: ((where, distance) of that sample or None, samples
+        evaluated, closest distance seen)."""
+        stack = [(a, b, 0)]
+        evaluated, closest = 0, np.inf
+        while stack:
+            (wa, da), (wb, db), depth = stack.pop()
+            bound = self.pair_bound(pair, at(wa), at(wb), da, db)
+            if bound >= required - CONTINUOUS_TOLERANCE_M:
+                continue
+            if depth >= MAX_BISECTIONS:  # not certified this finely: its bound is the verdict
+                return (0.5 * (wa + wb), bound), evaluated, closest
+            wm = 0.5 * (wa + wb)
+            pin.forwardKinematics(self.model, data, at(wm))
+            pin.updateGeometryPlacements(self.model, data, self.gm, gd)
+            dm = float(pin.computeDistance(self.gm, gd, pair).min_distance)
+            evaluated += 1
+            closest = min(closest, dm)
+            if dm < required - 1e-6:
+                return (wm, dm), evaluated, closest
+            stack.append(((wa, da), (wm, dm), depth + 1))
+            stack.append(((wm, dm), (wb, db), depth + 1))
+        return None, evaluated, closest
 
 
 def verify_trajectory(
@@ -61,14 +161,6 @@ def verify_trajectory(
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
-    # one sweep for the closest pair, one collision sweep with each pair's required distance as
-    # its security margin (coal reports a collision below it); pairs are read one by one only
-    # where that sweep finds an offender
-    gd_req = pin.GeometryData(gm)
-    for pair, req in enumerate(gd_req.collisionRequests):
-        req.security_margin = float(required[pair]) - 1e-6
-        req.gjk_tolerance = 1e-9
-        req.enable_contact = False
     for t, x in enumerate(X):
         for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
             violations.append(
@@ -90,40 +182,74 @@ def verify_trajectory(
             )
 
     min_clear, min_pair, max_chain = np.inf, "", 0.0
-    samples = 0
     T = len(X)
+    wheres: list[float] = []
     for t in range(T - 1 if T > 1 else 1):
-        fractions = np.arange(substeps) / substeps if T > 1 else [0.0]
+        fractions = np.arange(substeps) / substeps if T > 1 else np.zeros(1)
         if t == T - 2:
             fractions = np.append(fractions, 1.0)
-        for s in fractions:
-            x = X[t] if T == 1 else (1 - s) * X[t] + s * X[t + 1]
-            where = t + s
-            samples += 1
-            pin.framesForwardKinematics(model, data, x)
-            for fid, X_target in vkc.chain_constraints:
-                err = X_target.inverse() * data.oMf[fid]
-                e_p = float(np.linalg.norm(err.translation))
-                e_r = float(np.linalg.norm(pin.log3(err.rotation)))
-                max_chain = max(max_chain, e_p)
-                if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
-                    violations.append(
-                        Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
+        wheres.extend(t + float(f) for f in fractions)
+
+    def at(where: float) -> np.ndarray:
+        t = min(int(np.floor(where)), max(T - 2, 0))
+        s = where - t
+        return X[t] if T == 1 else (1 - s) * X[t] + s * X[t + 1]
+
+    has_pairs = bool(gm.collisionPairs)
+    motion = _MotionBound(model, gm) if has_pairs else None
+    dist = np.zeros((len(wheres), len(links)))
+    for i, where in enumerate(wheres):
+        x = at(where)
+        pin.framesForwardKinematics(model, data, x)
+        for fid, X_target in vkc.chain_constraints:
+            err = X_target.inverse() * data.oMf[fid]
+            e_p = float(np.linalg.norm(err.translation))
+            e_r = float(np.linalg.norm(pin.log3(err.rotation)))
+            max_chain = max(max_chain, e_p)
+            if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
+                violations.append(
+                    Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
+                )
+        if motion is not None:
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            pin.computeDistances(gm, gd)  # every pair, no culling
+            d = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(links))
+            dist[i] = d
+            closest_pair = int(np.argmin(d))
+            if d[closest_pair] < min_clear:
+                min_clear, min_pair = float(d[closest_pair]), names[closest_pair]
+            for bad in np.flatnonzero(d < required - 1e-6):
+                violations.append(
+                    Violation(
+                        "collision", where, names[bad], float(d[bad]), float(required[bad])
                     )
-            if gm.collisionPairs:
-                pin.updateGeometryPlacements(model, data, gm, gd)
-                closest = int(pin.computeDistances(gm, gd))  # every pair, no culling
-                d_min = float(gd.distanceResults[closest].min_distance)
-                if d_min < min_clear:
-                    min_clear, min_pair = d_min, names[closest]
-                pin.updateGeometryPlacements(model, data, gm, gd_req)
-                if pin.computeCollisions(gm, gd_req, False):
-                    for pair, res in enumerate(gd_req.collisionResults):
-                        if res.isCollision():
-                            d = float(gd.distanceResults[pair].min_distance)
-                            violations.append(
-                                Violation("collision", where, names[pair], d, float(required[pair]))
-                            )
+                )
+    samples = len(wheres)
+    if motion is not None:
+        # between samples: certify every pair or bisect until a sample falls below its bound
+        for i in range(len(wheres) - 1):
+            wa, wb = wheres[i], wheres[i + 1]
+            delta = motion.displacement(at(wa), at(wb))
+            lower = 0.5 * (dist[i] + dist[i + 1] - delta[motion.pair_a] - delta[motion.pair_b])
+            for pair in map(int, np.flatnonzero(lower < required - CONTINUOUS_TOLERANCE_M)):
+                if min(dist[i, pair], dist[i + 1, pair]) < required[pair] - 1e-6:
+                    continue  # already reported at a sample
+                hit, evaluated, closest = motion.bisect(
+                    data,
+                    gd,
+                    pair,
+                    at,
+                    (wa, float(dist[i, pair])),
+                    (wb, float(dist[i + 1, pair])),
+                    float(required[pair]),
+                )
+                samples += evaluated
+                if closest < min_clear:
+                    min_clear, min_pair = closest, names[pair]
+                if hit is not None:
+                    violations.append(
+                        Violation("collision", hit[0], names[pair], hit[1], float(required[pair]))
+                    )
 
     goal_ratio = 0.0
     if goals:
