@@ -311,3 +311,36 @@ def test_verifier_verdict_matches_every_pair_distance(rng):
         assert report.min_clearance_m == pytest.approx(d.min(), abs=1e-9)
         flagged += not expected
     assert 5 < flagged < 55  # both verdicts occur
+
+
+def test_broad_phase_never_drops_a_close_pair(rng):
+    """The batched broad phase keeps every pair whose exact distance is below the cutoff, over
+    many configurations at once, and drops most of the far ones."""
+    problem = reach_problem()
+    ev = ChainEvaluator(problem)
+    col = ev.collision
+    qs = []
+    for _ in range(40):
+        q = problem.start.copy()
+        q[:3] = rng.uniform([0.2, -0.4, 0.3], [1.8, 0.4, 1.4])
+        q[3:9] = rng.uniform(-1.0, 1.0, 6)
+        qs.append(q)
+    cutoff = np.full(col.n_pairs, 0.05)
+    H = np.empty((len(qs), len(col.moving_joints), 4, 4))
+    for s, q in enumerate(qs):
+        pin.forwardKinematics(ev.model, ev.data, q)
+        H[s] = col.joint_placements(ev.data)
+    mask = col.candidates_batch(H, cutoff)
+    close = dropped = 0
+    for s, q in enumerate(qs):
+        pin.forwardKinematics(ev.model, ev.data, q)
+        col.update(ev.data)
+        for k in range(col.n_pairs):
+            d = col.distance_value(k)
+            if d < cutoff[k]:
+                close += 1
+                assert mask[s, k], (s, col.pair_links[k], d)
+            elif not mask[s, k]:
+                dropped += 1
+    assert close > 20
+    assert dropped > 0.5 * (mask.size - close)

@@ -106,7 +106,12 @@ class CollisionModel:
         self.moving_joints = sorted({int(self.geom_joint[k]) for k in self.moving_idx})
         col = {j: c for c, j in enumerate(self.moving_joints)}
         self._geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
-        self._M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
+        M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
+        self._M_R = M_jg[:, :3, :3].copy()  # geometry frames in their joints' frames
+        # box centres in their joints' frames, and the radius of the sphere around each box
+        self._c_joint = np.einsum("gij,gj->gi", self._M_R, self._centre_local) + M_jg[:, :3, 3]
+        self._box_radius = np.linalg.norm(self._obb_h, axis=1)
+        self._mov = np.array(self.moving_idx, dtype=int)
         self._jacobians: dict[int, np.ndarray] = {}
         self._static_R = self._obb_R.copy()
         self._static_c = self._centre.copy()
@@ -141,24 +146,36 @@ class CollisionModel:
 
     def candidates_batch(self, H: np.ndarray, cutoff: np.ndarray) -> np.ndarray:
         """(S, P) mask of pairs that may be closer than ``cutoff``, for S configurations given by
-        their joint placements ``H`` (S, J, 4, 4) from :meth:`joint_placements`."""
+        their joint placements ``H`` (S, J, 4, 4) from :meth:`joint_placements`.
+
+        Sphere against sphere first (cheap, over every pair), then the smaller geometry's sphere
+        against the larger one's oriented box for the pairs that pass."""
         S = H.shape[0]
-        G = len(self._geom_col)
-        R = np.broadcast_to(self._static_R, (S, G, 3, 3)).copy()
-        c = np.broadcast_to(self._static_c, (S, G, 3)).copy()
-        mov = np.array(self.moving_idx, dtype=int)
+        mov = self._mov
+        c = np.broadcast_to(self._static_c, (S, len(self._geom_col), 3)).copy()
         if mov.size:
-            Hg = np.einsum("sgij,gjk->sgik", H[:, self._geom_col[mov]], self._M_jg[mov])
-            R[:, mov] = Hg[..., :3, :3]
-            c[:, mov] = Hg[..., :3, 3] + np.einsum(
-                "sgij,gj->sgi", Hg[..., :3, :3], self._centre_local[mov]
-            )
+            Hj = H[:, self._geom_col[mov]]  # (S, M, 4, 4) placements of the carrying joints
+            c[:, mov] = (Hj[..., :3, :3] @ self._c_joint[mov][..., None])[..., 0] + Hj[..., :3, 3]
         big, small = self._big, self._small
-        d = c[:, small] - c[:, big]
-        local = np.einsum("spji,spj->spi", R[:, big], d)
-        outside = np.maximum(np.abs(local) - self._obb_h[big], 0.0)
-        gap = np.sqrt(np.einsum("spi,spi->sp", outside, outside)) - self.radius[small]
-        return gap < cutoff
+        d = c[:, small] - c[:, big]  # (S, P, 3)
+        reach = self._box_radius[big] + self.radius[small]
+        near = np.einsum("spi,spi->sp", d, d) < np.square(np.maximum(cutoff + reach, 0.0))
+        si, pi = np.nonzero(near)
+        mask = np.zeros((S, len(big)), dtype=bool)
+        if si.size == 0:
+            return mask
+        gb = big[pi]
+        R = np.broadcast_to(self._static_R[gb], (len(si), 3, 3)).copy()
+        moving = self._geom_col[gb] >= 0
+        if np.any(moving):
+            Hm = H[si[moving], self._geom_col[gb[moving]]]
+            R[moving] = Hm[:, :3, :3] @ self._M_R[gb[moving]]
+        local = np.einsum("kji,kj->ki", R, d[si, pi])
+        outside = np.maximum(np.abs(local) - self._obb_h[gb], 0.0)
+        gap = np.sqrt(np.einsum("ki,ki->k", outside, outside)) - self.radius[small[pi]]
+        keep = gap < cutoff[pi]
+        mask[si[keep], pi[keep]] = True
+        return mask
 
     def distance_value(self, pair: int) -> float:
         """Exact signed distance of ``pair`` only (after :meth:`update`)."""

@@ -220,9 +220,7 @@ def verify_trajectory(
                 min_clear, min_pair = float(d[closest_pair]), names[closest_pair]
             for bad in np.flatnonzero(d < required - 1e-6):
                 violations.append(
-                    Violation(
-                        "collision", where, names[bad], float(d[bad]), float(required[bad])
-                    )
+                    Violation("collision", where, names[bad], float(d[bad]), float(required[bad]))
                 )
     samples = len(wheres)
     if motion is not None:
