@@ -344,3 +344,68 @@ def test_broad_phase_never_drops_a_close_pair(rng):
                 dropped += 1
     assert close > 20
     assert dropped > 0.5 * (mask.size - close)
+
+
+def test_attitude_terms_match_finite_differences(rng):
+    """The generator-twist and body-tilt heights and their Jacobians, against finite differences
+    and against the twist the allocation model needs for a straight-up force."""
+    from uamkit.planning.gimbal import body_tilt, generator_twist
+
+    problem = reach_problem()
+    vkc = problem.vkc
+    model, data = vkc.model, vkc.model.createData()
+    terms = (generator_twist(vkc), body_tilt(vkc))
+    assert terms[0].n == 4 and terms[1].n == 1
+    for _ in range(10):
+        q = problem.start.copy()
+        q[3:6] = rng.uniform(-1.2, 1.2, 3)
+        for term in terms:
+
+            def h(x, term=term):
+                pin.framesForwardKinematics(model, data, x)
+                return term.values(data).copy()
+
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            J = term.jacobian(data)
+            np.testing.assert_allclose(J, _fd(h, q, 1e-6), atol=1e-6)
+        # the twist: sin(beta) of the unit force that points straight up, in the mount frame
+        pin.framesForwardKinematics(model, data, q)
+        s = terms[0].values(data)
+        for i in range(4):
+            R_WG = data.oMf[model.getFrameId(f"generator_{i}_gimbal")].rotation
+            up_local = R_WG.T @ np.array([0.0, 0.0, 1.0])
+            assert s[i] == pytest.approx(up_local[0], abs=1e-12)
+
+
+def test_plans_keep_within_the_attitude_limits():
+    """Reaching up, the free flight tilts the body by about 0.35 rad; with a 0.25 rad tilt limit
+    it stays within it at every sample; a base goal beyond the limit fails naming the term."""
+    goal = PositionGoal("gripper_tcp", np.array([1.2, 0.3, 1.6]), name="reach up")
+
+    def max_tilt(problem, X):
+        model, data = problem.vkc.model, problem.vkc.model.createData()
+        base = model.getFrameId("base_link")
+        worst = 0.0
+        for t in range(len(X) - 1):
+            for s in np.linspace(0.0, 1.0, 9):
+                pin.framesForwardKinematics(model, data, (1 - s) * X[t] + s * X[t + 1])
+                worst = max(worst, np.arccos(np.clip(data.oMf[base].rotation[2, 2], -1, 1)))
+        return worst
+
+    free = _free_problem((goal,), options=PlannerOptions(restarts=1))
+    assert max_tilt(free, plan(free).trajectory) > 0.3
+    options = PlannerOptions(restarts=1, max_tilt_rad=0.25, max_generator_twist_rad=0.25)
+    problem = _free_problem((goal,), options=options)
+    assert max_tilt(problem, plan(problem).trajectory) <= 0.25 + 1e-9
+    tilted = PoseGoal(
+        "base_link",
+        pin.SE3(pin.rpy.rpyToMatrix(0.6, 0.0, 0.0), np.array([1.0, 0.5, 1.3])),
+        0.01,
+        0.05,
+        name="tilted base",
+    )
+    with pytest.raises(PlanningError, match="tilt"):
+        plan(_free_problem((tilted,), options=options))
+    with pytest.raises(PlanningError, match="max_tilt_rad"):
+        PlannerOptions(max_tilt_rad=4.0)

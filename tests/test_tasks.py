@@ -234,6 +234,14 @@ position = [1.0, 0.0, 0.6]
         ),
         (BASE + "[[steps]]\naction = 'release'", "release, but the gripper holds nothing"),
         (
+            BASE + "[planner]\nmax_tilt_rad = 4.0\n[[steps]]\naction = 'release'",
+            "planner.max_tilt_rad: must be in [0, 3.14) rad",
+        ),
+        (
+            BASE + "[planner]\nmax_generator_twist_rad = 2\n[[steps]]\naction = 'release'",
+            "planner.max_generator_twist_rad: must be in [0, 1.5) rad",
+        ),
+        (
             BASE
             + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 0.1",
             "needs a grasp of its handle first",

@@ -50,12 +50,22 @@ class PlannerOptions:
     trust_min: float = 1e-4
     trust_max: float = 1.0
     restarts: int = 3  # further attempts from perturbed IK seeds when one fails verification
+    # attitude term: no generator needs more gimbal twist than this to push straight up at a
+    # waypoint (None: off; see uamkit.planning.gimbal)
+    max_generator_twist_rad: float | None = None
+    max_tilt_rad: float | None = None  # the body's tilt from upright at a waypoint (None: off)
     verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
     seed: int = 0
 
     def __post_init__(self) -> None:
         if self.n_waypoints < 3:
             raise PlanningError(f"n_waypoints must be at least 3, got {self.n_waypoints}")
+        t = self.max_generator_twist_rad
+        if t is not None and not 0.0 < t < math.pi / 2:
+            raise PlanningError(f"max_generator_twist_rad must be in (0, pi/2), got {t}")
+        t = self.max_tilt_rad
+        if t is not None and not 0.0 < t < math.pi:
+            raise PlanningError(f"max_tilt_rad must be in (0, pi), got {t}")
         if self.safety_distance_m < 0:
             raise PlanningError(f"safety_distance_m must be >= 0, got {self.safety_distance_m}")
 

@@ -16,6 +16,7 @@ projected on the chain manifold; restarts perturb the IK start with a seeded gen
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -26,6 +27,7 @@ import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
 from uamkit.planning.evaluate import ChainEvaluator
+from uamkit.planning.gimbal import AxisHeights, body_tilt, generator_twist
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
@@ -34,6 +36,8 @@ from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
 TRUST_SHRINK = 0.3
+ATTITUDE_BUFFER_RAD = 0.02  # the optimizer keeps this inside the twist and tilt limits
+ATTITUDE_ACTIVE = 0.3  # attitude rows enter the QP this close (in sin / cos) to their bound
 # largest joint motion between the optimizer's collision samples at a joint's step limit
 SAMPLE_SPACING_M = 0.05
 SAMPLE_SPACING_RAD = 0.1
@@ -147,11 +151,31 @@ class SequentialConvexSolver:
         self.T = problem.T
         self.nx = problem.n_variables
         self.goal_tol = problem.goal_tolerance()
+        o = problem.options
+        # attitude terms (uamkit.planning.gimbal), each as (axes, lower, upper) on the axes'
+        # world heights; the optimizer keeps a little inside what the verifier checks exactly
+        self.attitude: list[tuple[AxisHeights, float, float]] = []
+        if o.max_generator_twist_rad is not None:
+            b = math.sin(o.max_generator_twist_rad - ATTITUDE_BUFFER_RAD)
+            self.attitude.append((generator_twist(problem.vkc), -b, b))
+        if o.max_tilt_rad is not None:
+            self.attitude.append(
+                (body_tilt(problem.vkc), math.cos(o.max_tilt_rad - ATTITUDE_BUFFER_RAD), 2.0)
+            )
+        self.attitude = [a for a in self.attitude if a[0].n]
         self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
         # collision samples inside each interval (t-1, t): evenly spaced so that no joint moves
         # more than SAMPLE_SPACING between samples at its step limit, plus refinements
         self.fractions: list[list[float]] = self.initial_fractions()
         self._qp: tuple[Linearization, piqp.SparseSolver] | None = None
+
+    def attitude_violation(self, data: pin.Data) -> float:
+        """l1 violation of the attitude terms at the placements in ``data``."""
+        v = 0.0
+        for axes, lo, hi in self.attitude:
+            h = axes.values(data)
+            v += float(np.sum(np.maximum(lo - h, 0.0) + np.maximum(h - hi, 0.0)))
+        return v
 
     def initial_fractions(self, X: np.ndarray | None = None) -> list[list[float]]:
         """Evenly spaced in-between samples for each interval: enough for no joint to move more
@@ -189,6 +213,9 @@ class SequentialConvexSolver:
         v = 0.0
         for t in range(1, self.T):
             final = t == self.T - 1
+            if self.attitude:
+                ev.at(Xf[t], jacobians=False)
+                v += self.attitude_violation(ev.data)
             if ev.n_chain or (final and self.p.goals):
                 ev.at(Xf[t], jacobians=False)
                 v += float(np.sum(np.maximum(np.abs(ev.chain()) - tol, 0.0)))
@@ -224,6 +251,23 @@ class SequentialConvexSolver:
         tol_chain = self.p.options.chain_tolerance
         for t in range(1, self.T):
             final = t == self.T - 1
+            if self.attitude:
+                ev.at(Xf[t], jacobians=True)
+            for axes, lo, hi in self.attitude:
+                h = axes.values(ev.data)
+                for sign, limit in ((1.0, lo), (-1.0, -hi)):
+                    # sign h >= limit; rows enter the QP once they come near their bound
+                    near = np.flatnonzero(sign * h < limit + ATTITUDE_ACTIVE)
+                    if not near.size:
+                        continue
+                    grads.extend(sign * axes.jacobian(ev.data)[near])
+                    value.extend(sign * h[near])
+                    bound.extend([limit] * near.size)
+                    is_eq.extend([False] * near.size)
+                    ta.extend([t] * near.size)
+                    wa.extend([1.0] * near.size)
+                    tb.extend([t] * near.size)
+                    wb.extend([0.0] * near.size)
             if not (ev.n_chain or (final and self.p.goals)):
                 continue
             ev.at(Xf[t], jacobians=True)
@@ -534,6 +578,8 @@ def verify_problem(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport
         pair_safety=problem.pair_safety,
         substeps=o.verify_substeps,
         max_step=problem.max_step(),
+        max_generator_twist_rad=o.max_generator_twist_rad,
+        max_tilt_rad=o.max_tilt_rad,
     )
 
 

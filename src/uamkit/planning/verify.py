@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pinocchio as pin
 
+from uamkit.models.platform import BASE_LINK
 from uamkit.planning.goals import Goal
 from uamkit.planning.result import VerificationReport, Violation
 from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
@@ -138,8 +139,10 @@ def verify_trajectory(
     safety_distance_m: float,
     *,
     pair_safety: dict[frozenset[str], float] | None = None,
-    substeps: int = 8,
+    substeps: int = 2,
     max_step: np.ndarray | None = None,
+    max_generator_twist_rad: float | None = None,
+    max_tilt_rad: float | None = None,
 ) -> VerificationReport:
     """Check limits, chain closure, goals and clearance at ``substeps`` samples per interval."""
     X = np.asarray(trajectory, dtype=float)
@@ -196,6 +199,13 @@ def verify_trajectory(
         return X[t] if T == 1 else (1 - s) * X[t] + s * X[t + 1]
 
     has_pairs = bool(gm.collisionPairs)
+    base_frame = model.getFrameId(BASE_LINK) if model.existFrame(BASE_LINK) else None
+    gimbals: list[int] = []
+    twist_limit = np.inf
+    if max_generator_twist_rad is not None:
+        twist_limit = max_generator_twist_rad
+        while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
+            gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
     motion = _MotionBound(model, gm) if has_pairs else None
     dist = np.zeros((len(wheres), len(links)))
     for i, where in enumerate(wheres):
@@ -210,6 +220,17 @@ def verify_trajectory(
                 violations.append(
                     Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
                 )
+        for i_gen, fid in enumerate(gimbals):
+            # the twist generator i needs to push straight up: its tilting axis' world height
+            need = float(np.arcsin(np.clip(data.oMf[fid].rotation[2, 0], -1.0, 1.0)))
+            if abs(need) > twist_limit + 1e-9:
+                violations.append(
+                    Violation("twist", where, f"generator_{i_gen}", abs(need), twist_limit)
+                )
+        if max_tilt_rad is not None and base_frame is not None:
+            tilt = float(np.arccos(np.clip(data.oMf[base_frame].rotation[2, 2], -1.0, 1.0)))
+            if tilt > max_tilt_rad + 1e-9:
+                violations.append(Violation("tilt", where, BASE_LINK, tilt, max_tilt_rad))
         if motion is not None:
             pin.updateGeometryPlacements(model, data, gm, gd)
             pin.computeDistances(gm, gd)  # every pair, no culling

@@ -174,6 +174,8 @@ def plan_task(scenario: Scenario, progress: Progress | None = None) -> TaskPlan:
             n_waypoints=scenario.planner.waypoints,
             safety_distance_m=scenario.planner.safety_distance_m,
             restarts=scenario.planner.restarts,
+            max_generator_twist_rad=scenario.planner.max_generator_twist_rad or None,
+            max_tilt_rad=scenario.planner.max_tilt_rad or None,
             seed=scenario.seed + step.index,
         )
         ctx = ActionContext(platform, options)

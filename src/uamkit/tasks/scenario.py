@@ -112,6 +112,10 @@ class PlannerSpec:
     waypoints: int = 30
     safety_distance_m: float = 0.02
     restarts: int = 3
+    # no generator needs more gimbal twist than this to hold the platform up (0: no limit)
+    max_generator_twist_rad: float = 0.0
+    # the body tilts at most this far from upright at a waypoint (0: no limit)
+    max_tilt_rad: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -469,14 +473,32 @@ def parse_scenario(
             raise ctx.fail("robot.params", f"file not found: {params}")
     start = ctx.values(robot.get("start", {}), "robot.start")
     pl = ctx.table(raw.get("planner", {}), "planner")
-    ctx.keys(pl, "planner", {"waypoints", "safety_distance_m", "restarts"})
+    ctx.keys(
+        pl,
+        "planner",
+        {"waypoints", "safety_distance_m", "restarts", "max_generator_twist_rad", "max_tilt_rad"},
+    )
     planner = PlannerSpec(
         waypoints=ctx.integer(pl.get("waypoints", 30), "planner.waypoints", 3),
         safety_distance_m=ctx.number(
             pl.get("safety_distance_m", 0.02), "planner.safety_distance_m"
         ),
         restarts=ctx.integer(pl.get("restarts", 3), "planner.restarts", 0),
+        max_generator_twist_rad=ctx.number(
+            pl.get("max_generator_twist_rad", 0.0), "planner.max_generator_twist_rad"
+        ),
+        max_tilt_rad=ctx.number(pl.get("max_tilt_rad", 0.0), "planner.max_tilt_rad"),
     )
+    if not 0.0 <= planner.max_tilt_rad < 3.14:
+        raise ctx.fail(
+            "planner.max_tilt_rad",
+            f"must be in [0, 3.14) rad (0: no limit), got {planner.max_tilt_rad}",
+        )
+    if not 0.0 <= planner.max_generator_twist_rad < 1.5:
+        raise ctx.fail(
+            "planner.max_generator_twist_rad",
+            f"must be in [0, 1.5) rad (0: no limit), got {planner.max_generator_twist_rad}",
+        )
     if planner.safety_distance_m < 0:
         raise ctx.fail(
             "planner.safety_distance_m", f"must be >= 0, got {planner.safety_distance_m}"
