@@ -85,6 +85,44 @@ def test_bulb_ends_in_its_socket(plans):
     assert np.max(np.abs(np.concatenate(roll))) > np.pi / 2
 
 
+def test_bulb_task_succeeds_in_closed_loop(plans):
+    """Task 1 flown in the simulator with the default noise and delay: the platform flips, the
+    bulb is let go inside the socket's funnel and ends seated; tracking stays tight."""
+    from uamkit.sim.loop import Simulator
+    from uamkit.sim.metrics import task_checks
+    from uamkit.tasks.plan_io import plan_document
+    from uamkit.tasks.runner import robot_platform
+
+    scenario = load_scenario(SCENARIOS["lightbulb"])
+    doc = plan_document(plans["lightbulb"])
+    sim = Simulator(robot_platform(scenario), scenario, doc)
+    result = sim.run()
+    assert result.stable
+    checks = task_checks(result, scenario, doc)
+    assert checks and all(c.passed for c in checks), checks
+    assert result.socket_capture is not None and result.socket_capture.captured
+    assert float(np.sqrt(np.mean(result.log.position_error**2))) < 0.03
+    # the body was upside down at some point (its z axis pointing down)
+    R_down = [np.cos(r) * np.cos(p) for r, p in result.log.state[:, 3:5]]
+    assert min(R_down) < -0.5
+
+
+def test_socket_holds_only_a_bulb_let_go_in_its_funnel(plans):
+    """Let go far from the socket (at the start), the bulb is not captured."""
+    import mujoco
+
+    from uamkit.sim.loop import CAPTURE_RADIUS_M, Simulator
+    from uamkit.tasks.plan_io import plan_document
+    from uamkit.tasks.runner import robot_platform
+
+    scenario = load_scenario(SCENARIOS["lightbulb"])
+    sim = Simulator(robot_platform(scenario), scenario, plan_document(plans["lightbulb"]))
+    mujoco.mj_forward(sim.world.model, sim.world.data)  # the start state, placed
+    insert = next(s for s in scenario.steps if s.action == "insert")
+    capture = sim._socket_capture(insert)
+    assert not capture.captured and capture.lateral_m > CAPTURE_RADIUS_M
+
+
 def test_plan_cli_writes_summary_and_plan(tmp_path, capsys):
     """`uamkit plan` exits 0 and writes summary.json with the documented keys and plan.json."""
     out = tmp_path / "out"

@@ -41,12 +41,14 @@ class Mixer:
             [np.ones(g.rotor_count), r[:, 1], -r[:, 0], -spin * g.rotor_torque_coefficient_m]
         )
         self.M_inv = np.linalg.inv(self.M)
+        # torque per newton of differential thrust about x, and of drag about z
+        self.authority = (float(np.max(np.abs(r[:, 1]))), float(g.rotor_torque_coefficient_m))
         self.t_min, self.t_max = g.rotor_thrust_min_n, g.rotor_thrust_max_n
 
     def mix(self, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotor thrusts (n, 4) for rows (thrust, tau_x, tau_y, tau_z) and which were clipped."""
         t = wrench @ self.M_inv.T
-        clipped = np.clip(t, self.t_min, self.t_max)
+        clipped = np.minimum(np.maximum(t, self.t_min), self.t_max)
         return clipped, np.abs(clipped - t) > 1e-9
 
 
@@ -76,11 +78,21 @@ class GimbalControllers:
         e = cmd_angles - angles
         e[:, 0] = np.remainder(e[:, 0] + math.pi, 2 * math.pi) - math.pi
         lim = self.gains.integral_limit_rad_s
-        self.integral = np.clip(self.integral + e * dt, -lim, lim)
+        self.integral = np.minimum(np.maximum(self.integral + e * dt, -lim), lim)
         tau = self.kp * e - self.kd * rates + self.kp * self.gains.k_i * self.integral
         # torque along the tilt axis a_t = (cos b, 0, sin b) and the twist axis e_y, in the
-        # quadcopter's frame; near |b| = pi/2 the tilt axis turns into the thrust axis and only
-        # the rotors' drag torque (the mixer's z row) can turn it
+        # quadcopter's frame. The tilt torque tau_a = tau_x cos b + tau_z sin b can come from
+        # differential thrust (tau_x) or from the rotors' much weaker drag (tau_z): split it
+        # with the least effort relative to each one's authority (the rest of (tau_x, 0, tau_z),
+        # across both gimbal axes, goes into the frame through the gimbal). Near |b| = pi/2 the
+        # tilt axis turns into the thrust axis and only drag is left.
         b = angles[:, 1]
-        wrench = np.column_stack([thrust, tau[:, 0] * np.cos(b), tau[:, 1], tau[:, 0] * np.sin(b)])
+        cb, sb = np.cos(b), np.sin(b)
+        ax, az = self.mixer.authority
+        share = tau[:, 0] / (ax * ax * cb * cb + az * az * sb * sb)
+        wrench = np.empty((self.n, 4))
+        wrench[:, 0] = thrust
+        wrench[:, 1] = share * ax * ax * cb
+        wrench[:, 2] = tau[:, 1]
+        wrench[:, 3] = share * az * az * sb
         return self.mixer.mix(wrench)

@@ -19,6 +19,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from uamkit.control.allocation import ALLOCATORS
 from uamkit.control.arm import ArmController
@@ -28,7 +29,7 @@ from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import PlatformModel, gimbal_joint_names
 from uamkit.sim.config import SimConfig
 from uamkit.sim.reference import Reference, base_rotation
-from uamkit.sim.world import World, build_world, engage_weld, release_weld
+from uamkit.sim.world import World, build_world, engage_weld, engage_weld_at, release_weld
 from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import object_link
@@ -71,6 +72,7 @@ class SimResult:
     frames: tuple[tuple[float, np.ndarray], ...] = ()  # (t, qpos) at FRAME_HZ, for pictures
     segment_ends: tuple[float, ...] = ()  # when each segment's motion and hold ended (s)
     segment_steps: tuple[int, ...] = ()  # the plan step each segment belongs to
+    socket_capture: SocketCapture | None = None  # the bulb against its socket when let go
 
     @property
     def real_time_factor(self) -> float:
@@ -143,6 +145,28 @@ class Simulator:
         self.arm_act = np.array([m.actuator(n).id for n in self.arm_names])
         self.grip_act = m.actuator("gripper").id
         self.free_qvel = m.joint("base_link_free").dofadr[0]
+        self.capture: SocketCapture | None = None  # set when a bulb is let go in its socket
+
+    def _socket_capture(self, step: Any) -> SocketCapture:
+        """Where the bulb's tip is, against the socket's receptacle axis, as the gripper lets
+        go; within the capture funnel the socket's thread takes it to its seat (the pose the
+        plan put it in), outside it the bulb is not held."""
+        scenario, w = self.scenario, self.world
+        bulb, socket = scenario.object(step.object), scenario.object(step.into)
+        X_bulb = _body_pose(w, object_link(bulb.name, bulb.tree.root))
+        X_sock = _body_pose(w, object_link(socket.name, socket.tree.root))
+        tip = X_bulb * bulb.tree.link_poses({})[step.link]
+        rec = X_sock * socket.tree.link_poses({})[step.into_link]
+        local = rec.actInv(tip.translation)
+        lateral = float(np.hypot(local[0], local[1]))
+        axial = float(local[2])
+        captured = lateral <= CAPTURE_RADIUS_M and axial >= -CAPTURE_DEPTH_M
+        final = self.plan["objects_final"][bulb.name]
+        X_seated = pin.SE3(
+            pin.Quaternion(*final["quat_wxyz"]).toRotationMatrix(),
+            np.asarray(final["position"], dtype=float),
+        )
+        return SocketCapture(captured, lateral, axial, X_sock.actInv(X_seated))
 
     def _events(self) -> list[tuple[float, str, Any]]:
         """(time, kind, payload) of the gripper events, from the scenario's steps."""
@@ -218,7 +242,11 @@ class Simulator:
                         w.set_contacts(carried, True)
                         carried = None
                     if step.action == "insert" and step.object in w.socket_welds:
-                        engage_weld(w, w.socket_welds[step.object])
+                        self.capture = self._socket_capture(step)
+                        if self.capture.captured:
+                            engage_weld_at(
+                                w, w.socket_welds[step.object], self.capture.relative_pose
+                            )
             if tick % remote == 0:
                 ref, q_r, qd_r, qdd_r, ref_q = self.reference.flight(t)
                 p = d.xpos[self.base] + rng.normal(0, cfg.mocap_position_noise_m, 3)
@@ -317,7 +345,29 @@ class Simulator:
             tuple(frames),
             ends,
             steps,
+            self.capture,
         )
+
+
+# the socket's funnel: a bulb released with its tip this close to the receptacle axis, and no
+# more than CAPTURE_DEPTH_M short of the opening, is drawn to its seat by the thread
+CAPTURE_RADIUS_M = 0.015
+CAPTURE_DEPTH_M = 0.02
+
+
+@dataclass(frozen=True)
+class SocketCapture:
+    """The bulb's tip against the receptacle when it was let go."""
+
+    captured: bool
+    lateral_m: float  # distance from the receptacle axis
+    axial_m: float  # along the axis, past the opening (negative: short of it)
+    relative_pose: pin.SE3  # the seated bulb root in the socket root's frame
+
+
+def _body_pose(world: World, body: str) -> pin.SE3:
+    b = world.body(body)
+    return pin.SE3(world.data.xmat[b].reshape(3, 3).copy(), world.data.xpos[b].copy())
 
 
 def _small_rotation(v: np.ndarray) -> np.ndarray:

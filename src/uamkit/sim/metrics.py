@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from uamkit.sim.loop import SimResult, object_pose
+from uamkit.sim.loop import CAPTURE_RADIUS_M, SimResult, object_pose
 from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import object_link
 
@@ -92,6 +92,16 @@ def task_checks(result: SimResult, scenario: Scenario, plan: dict[str, Any]) -> 
             seat = _link_world(result, scenario, socket.name, step.into_link)
             goal = seat[0] + seat[1] @ np.array([0.0, 0.0, step.depth])
             err = float(np.linalg.norm(tip[0] - goal))
+            cap = result.socket_capture
+            if cap is not None:
+                checks.append(
+                    TaskCheck(
+                        f"{bulb.name} let go within {socket.name}'s funnel (off its axis)",
+                        cap.captured,
+                        cap.lateral_m,
+                        CAPTURE_RADIUS_M,
+                    )
+                )
             checks.append(
                 TaskCheck(
                     f"{bulb.name} seated in {socket.name}",

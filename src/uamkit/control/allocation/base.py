@@ -47,7 +47,9 @@ class GeneratorCommand:
 
     def as_vector(self) -> np.ndarray:
         """[T_1, a_1, b_1, ..., T_n, a_n, b_n]."""
-        return np.column_stack([self.thrust, self.alpha, self.beta]).ravel()
+        out = np.empty(3 * len(self.thrust))
+        out[0::3], out[1::3], out[2::3] = self.thrust, self.alpha, self.beta
+        return out
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class AllocatorBase(abc.ABC):
                 for p in self.psi
             ]
         )
+        self.RzT = np.ascontiguousarray(self.Rz.transpose(0, 2, 1))
         self.W = wrench_matrix(self.d)
         self.W_pinv = np.linalg.pinv(self.W)
         _, _, Vt = np.linalg.svd(self.W)
@@ -112,17 +115,20 @@ class AllocatorBase(abc.ABC):
 
     def forces_of(self, cmd: GeneratorCommand) -> np.ndarray:
         """(n, 3) body-frame forces of a command (eq. 2, all generators at once)."""
-        sa, ca, sb, cb = np.sin(cmd.alpha), np.cos(cmd.alpha), np.sin(cmd.beta), np.cos(cmd.beta)
-        local = np.column_stack([sb, -sa * cb, ca * cb]) * cmd.thrust[:, None]
-        return np.einsum("nij,nj->ni", self.Rz, local)
+        cb = np.cos(cmd.beta) * cmd.thrust
+        local = np.empty((self.n, 3, 1))
+        local[:, 0, 0] = np.sin(cmd.beta) * cmd.thrust
+        local[:, 1, 0] = -np.sin(cmd.alpha) * cb
+        local[:, 2, 0] = np.cos(cmd.alpha) * cb
+        return (self.Rz @ local)[:, :, 0]
 
     def command_of(self, forces: np.ndarray) -> GeneratorCommand:
         """The exact (T, alpha, beta) of each force (inverse of eq. 2), alpha unwrapped next to
         the previous command; a zero force keeps the previous gimbal angles."""
-        local = np.einsum("nji,nj->ni", self.Rz, forces)
+        local = (self.RzT @ forces[:, :, None])[:, :, 0]
         T = np.linalg.norm(local, axis=1)
         safe = np.maximum(T, 1e-12)
-        b = np.arcsin(np.clip(local[:, 0] / safe, -1.0, 1.0))
+        b = np.arcsin(np.minimum(np.maximum(local[:, 0] / safe, -1.0), 1.0))
         a = np.arctan2(-local[:, 1], local[:, 2])
         none = T < 1e-9
         a = np.where(none, self.previous.alpha, a)

@@ -74,17 +74,12 @@ class NullspaceAllocator(AllocatorBase):
         """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
         T, a, b = cmd.thrust, cmd.alpha, cmd.beta
         sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
-        z = np.zeros(self.n)
         # columns d/dT, d/dalpha, d/dbeta of the local force [sb, -sa cb, ca cb] T
-        local = np.stack(
-            [
-                np.stack([sb, -sa * cb, ca * cb], axis=1),
-                np.stack([z, -T * ca * cb, -T * sa * cb], axis=1),
-                np.stack([T * cb, T * sa * sb, -T * ca * sb], axis=1),
-            ],
-            axis=2,
-        )  # (n, 3 rows, 3 cols)
-        blocks = np.einsum("nij,njk->nik", self.Rz, local)
+        local = np.zeros((self.n, 3, 3))  # (n, 3 rows, 3 cols)
+        local[:, 0, 0], local[:, 1, 0], local[:, 2, 0] = sb, -sa * cb, ca * cb
+        local[:, 1, 1], local[:, 2, 1] = -T * ca * cb, -T * sa * cb
+        local[:, 0, 2], local[:, 1, 2], local[:, 2, 2] = T * cb, T * sa * sb, -T * ca * sb
+        blocks = self.Rz @ local
         J = np.zeros((3 * self.n, 3 * self.n))
         J[self._rows, self._cols] = blocks.reshape(self.n, 9).ravel()
         return J
@@ -150,12 +145,18 @@ class NullspaceAllocator(AllocatorBase):
             slack = solver.result.x[n3 : n3 + 6]
         x = x0 + d
 
+        # the hard limits, exactly (the QP meets them only to its tolerance)
+        T_lo, T_hi = lim.thrust_min_n, lim.thrust_max_n
+        a_lo = np.maximum(cmd0.alpha - step_a, -r)
+        a_hi = np.minimum(cmd0.alpha + step_a, r)
+        b_lo = np.maximum(cmd0.beta - step, -rb)
+        b_hi = np.minimum(cmd0.beta + step, rb)
+
         def limit(c: GeneratorCommand) -> GeneratorCommand:
-            """The hard limits, exactly (the QP meets them only to its tolerance)."""
             return GeneratorCommand(
-                np.clip(c.thrust, lim.thrust_min_n, lim.thrust_max_n),
-                np.clip(c.alpha, cmd0.alpha - step_a, cmd0.alpha + step_a).clip(-r, r),
-                np.clip(c.beta, cmd0.beta - step, cmd0.beta + step).clip(-rb, rb),
+                np.minimum(np.maximum(c.thrust, T_lo), T_hi),
+                np.minimum(np.maximum(c.alpha, a_lo), a_hi),
+                np.minimum(np.maximum(c.beta, b_lo), b_hi),
             )
 
         cmd = limit(GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy()))
@@ -168,7 +169,7 @@ class NullspaceAllocator(AllocatorBase):
             # the projection must not undo the limits; where it would, the request was not
             # reachable in this step and the limited command is reported as saturated
             clipped = limit(exact)
-            limited = not np.allclose(clipped.as_vector(), exact.as_vector(), atol=1e-12)
+            limited = float(np.max(np.abs(clipped.as_vector() - exact.as_vector()))) > 1e-12
             cmd = clipped
             feasible = feasible and not limited
         return self.result(cmd, u, saturated=not feasible)
