@@ -105,6 +105,12 @@ def test_bulb_task_succeeds_in_closed_loop(plans):
     # the body was upside down at some point (its z axis pointing down)
     R_down = [np.cos(r) * np.cos(p) for r, p in result.log.state[:, 3:5]]
     assert min(R_down) < -0.5
+    # the pictures look at it from below the ceiling, not at the ceiling from above
+    from uamkit.viz.render import _camera
+
+    cam = _camera(result)
+    cam_z = cam.lookat[2] - cam.distance * np.sin(np.radians(cam.elevation))
+    assert cam_z < 2.2
 
 
 def test_socket_holds_only_a_bulb_let_go_in_its_funnel(plans):

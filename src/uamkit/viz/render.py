@@ -21,7 +21,30 @@ def _camera(result: SimResult) -> mujoco.MjvCamera:
     cam.lookat[:] = xs.mean(axis=0) + np.array([0.0, 0.0, -0.2])
     cam.distance = float(np.clip(np.ptp(xs, axis=0).max() * 1.3 + 1.8, 2.0, 6.0))
     cam.azimuth, cam.elevation = 135.0, -25.0
+    # under a ceiling (a static shape entirely above where the robot flew) look from below it
+    ceiling = _ceiling(result, float(xs[:, 2].max()))
+    if ceiling is not None:
+        height = cam.distance * np.sin(np.radians(-cam.elevation))
+        room = ceiling - 0.15 - cam.lookat[2]
+        if height > room:
+            s = float(np.clip(room / cam.distance, -0.35, 0.42))
+            cam.elevation = -float(np.degrees(np.arcsin(s)))
     return cam
+
+
+def _ceiling(result: SimResult, top: float) -> float | None:
+    """Lowest underside of the static shapes wholly above height ``top`` (None if none)."""
+    m, d = result.world.model, result.world.data
+    lows = []
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] != 0 or m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+            continue  # the world's own boxes: the scenario's obstacles
+        R = d.geom_xmat[g].reshape(3, 3)
+        half_height = float(np.abs(R[2]) @ m.geom_size[g])
+        low = float(d.geom_xpos[g][2]) - half_height
+        if low > top:
+            lows.append(low)
+    return min(lows) if lows else None
 
 
 def _renderer(result: SimResult, width: int, height: int) -> mujoco.Renderer:
