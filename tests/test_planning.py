@@ -349,16 +349,16 @@ def test_broad_phase_never_drops_a_close_pair(rng):
 def test_attitude_terms_match_finite_differences(rng):
     """The generator-twist and body-tilt heights and their Jacobians, against finite differences
     and against the twist the allocation model needs for a straight-up force."""
-    from uamkit.planning.gimbal import body_tilt, generator_twist
+    from uamkit.planning.gimbal import body_tilt, generator_tilting_room, generator_twist
 
     problem = reach_problem()
     vkc = problem.vkc
     model, data = vkc.model, vkc.model.createData()
-    terms = (generator_twist(vkc), body_tilt(vkc))
-    assert terms[0].n == 4 and terms[1].n == 1
+    terms = (generator_twist(vkc), body_tilt(vkc), generator_tilting_room(vkc, 2.5))
+    assert terms[0].n == 4 and terms[1].n == 1 and terms[2].n == 4
     for _ in range(10):
         q = problem.start.copy()
-        q[3:6] = rng.uniform(-1.2, 1.2, 3)
+        q[3:6] = rng.uniform(-2.8, 2.8, 3)
         for term in terms:
 
             def h(x, term=term):
@@ -369,13 +369,17 @@ def test_attitude_terms_match_finite_differences(rng):
             pin.updateFramePlacements(model, data)
             J = term.jacobian(data)
             np.testing.assert_allclose(J, _fd(h, q, 1e-6), atol=1e-6)
-        # the twist: sin(beta) of the unit force that points straight up, in the mount frame
+        # the twist: sin(beta) of the unit force that points straight up, in the mount frame;
+        # the tilting room: >= 0 exactly where that force's alpha is within +-2.5 rad
         pin.framesForwardKinematics(model, data, q)
         s = terms[0].values(data)
+        room = terms[2].values(data)
         for i in range(4):
             R_WG = data.oMf[model.getFrameId(f"generator_{i}_gimbal")].rotation
             up_local = R_WG.T @ np.array([0.0, 0.0, 1.0])
             assert s[i] == pytest.approx(up_local[0], abs=1e-12)
+            alpha = np.arctan2(-up_local[1], up_local[2])
+            assert (room[i] >= 0) == (abs(alpha) <= 2.5)
 
 
 def test_plans_keep_within_the_attitude_limits():
@@ -409,3 +413,15 @@ def test_plans_keep_within_the_attitude_limits():
         plan(_free_problem((tilted,), options=options))
     with pytest.raises(PlanningError, match="max_tilt_rad"):
         PlannerOptions(max_tilt_rad=4.0)
+    # upside down about the x axis, the generators tilting about it need alpha near pi
+    flipped = PoseGoal(
+        "base_link",
+        pin.SE3(pin.rpy.rpyToMatrix(3.0, 0.0, 0.0), np.array([0.0, 0.0, 1.3])),
+        0.01,
+        0.05,
+        name="flipped base",
+    )
+    assert plan(_free_problem((flipped,), options=PlannerOptions(restarts=0))).success
+    limited = PlannerOptions(restarts=0, max_generator_tilting_rad=2.5)
+    with pytest.raises(PlanningError, match="tilting|flipped base"):
+        plan(_free_problem((flipped,), options=limited))

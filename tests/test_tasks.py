@@ -286,6 +286,10 @@ position = [1.0, 0.0, 0.6]
             "planner.max_generator_twist_rad: must be in [0, 1.5) rad",
         ),
         (
+            BASE + "[planner]\nmax_generator_tilting_rad = 1.0\n[[steps]]\naction = 'release'",
+            "planner.max_generator_tilting_rad: must be in [1.58, 3.14) rad",
+        ),
+        (
             BASE
             + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 0.1",
             "needs a grasp of its handle first",

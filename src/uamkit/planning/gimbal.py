@@ -11,7 +11,9 @@ Near |b| = pi/2 the tilting axis is the thrust axis and the generator can no lon
 
 at every waypoint: an attitude term beside eqs. (5)-(10). A second, optional term bounds the
 body's tilt from upright, (R_WB e_z) . e_z >= cos(max_tilt), for tasks that need no flip (the
-gimbals' tilting range ends at +-pi, which an upside-down body about a tilting axis reaches). With four generators a quarter turn
+gimbals' tilting range ends at +-pi, which an upside-down body about a tilting axis reaches),
+and a third keeps each generator's straight-up direction away from the end of that range
+(:class:`TiltingRoom`). With four generators a quarter turn
 apart, a body tilted by theta about an axis at 45 degrees to their arms needs twists of only
 asin(sin(theta) / sqrt 2), so the planner picks diagonal tilts and flips on its own.
 """
@@ -31,8 +33,9 @@ def _frame(model: pin.Model, name: str) -> int | None:
     return model.getFrameId(name) if model.existFrame(name) else None
 
 
-def tilting_axes(vkc: VirtualKinematicChain) -> np.ndarray:
-    """(n, 3) each generator's tilting axis in the body frame (none for a robot without
+def mount_axes(vkc: VirtualKinematicChain, column: int = 0) -> np.ndarray:
+    """(n, 3) an axis of each generator's mount frame in the body frame: ``column`` 0 is its
+    tilting axis, 2 its thrust axis at zero gimbal angles (none for a robot without
     ``generator_<i>_gimbal`` frames)."""
     model = vkc.model
     base = _frame(model, BASE_LINK)
@@ -44,9 +47,14 @@ def tilting_axes(vkc: VirtualKinematicChain) -> np.ndarray:
     axes = []
     i = 0
     while (fid := _frame(model, f"generator_{i}_gimbal")) is not None:
-        axes.append(R_WB.T @ data.oMf[fid].rotation[:, 0])
+        axes.append(R_WB.T @ data.oMf[fid].rotation[:, column])
         i += 1
     return np.array(axes).reshape(-1, 3)
+
+
+def tilting_axes(vkc: VirtualKinematicChain) -> np.ndarray:
+    """(n, 3) each generator's tilting axis in the body frame."""
+    return mount_axes(vkc, 0)
 
 
 class AxisHeights:
@@ -91,3 +99,36 @@ def generator_twist(vkc: VirtualKinematicChain) -> AxisHeights:
 def body_tilt(vkc: VirtualKinematicChain) -> AxisHeights:
     """cos of the body's tilt from upright (its z axis against the world's)."""
     return AxisHeights(vkc, E_Z[None])
+
+
+class TiltingRoom:
+    """How far each generator's straight-up direction keeps from the end of its tilting range.
+
+    Up, in generator i's mount frame, is d = (h_x, h_y, h_z) with h_k the world heights of the
+    mount axes; it needs the tilting angle alpha = atan2(-h_y, h_z). |alpha| <= pi - phi holds
+    exactly where |h_y| cos(phi) + h_z sin(phi) >= 0 (outside a wedge of half-angle phi around
+    the mount's downward axis): these are the values, kept >= 0."""
+
+    def __init__(self, vkc: VirtualKinematicChain, margin_rad: float):
+        self.y = AxisHeights(vkc, mount_axes(vkc, 1))
+        self.z = AxisHeights(vkc, mount_axes(vkc, 2))
+        self.c, self.s = float(np.cos(margin_rad)), float(np.sin(margin_rad))
+
+    @property
+    def n(self) -> int:
+        """Number of generators."""
+        return self.y.n
+
+    def values(self, data: pin.Data) -> np.ndarray:
+        """(n,) |h_y| cos(phi) + h_z sin(phi)."""
+        return np.abs(self.y.values(data)) * self.c + self.z.values(data) * self.s
+
+    def jacobian(self, data: pin.Data) -> np.ndarray:
+        """(n, nv) its Jacobian (the side of |h_y| it is on)."""
+        sign = np.where(self.y.values(data) >= 0.0, 1.0, -1.0)
+        return (sign * self.c)[:, None] * self.y.jacobian(data) + self.s * self.z.jacobian(data)
+
+
+def generator_tilting_room(vkc: VirtualKinematicChain, max_tilting_rad: float) -> TiltingRoom:
+    """The tilting-range term for |alpha| <= ``max_tilting_rad`` (in (pi/2, pi))."""
+    return TiltingRoom(vkc, np.pi - max_tilting_rad)

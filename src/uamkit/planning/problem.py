@@ -54,6 +54,8 @@ class PlannerOptions:
     # waypoint (None: off; see uamkit.planning.gimbal)
     max_generator_twist_rad: float | None = None
     max_tilt_rad: float | None = None  # the body's tilt from upright at a waypoint (None: off)
+    # the tilting angle each generator needs to push straight up stays within this (None: off)
+    max_generator_tilting_rad: float | None = None
     verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
     seed: int = 0
 
@@ -63,6 +65,9 @@ class PlannerOptions:
         t = self.max_generator_twist_rad
         if t is not None and not 0.0 < t < math.pi / 2:
             raise PlanningError(f"max_generator_twist_rad must be in (0, pi/2), got {t}")
+        t = self.max_generator_tilting_rad
+        if t is not None and not math.pi / 2 < t < math.pi:
+            raise PlanningError(f"max_generator_tilting_rad must be in (pi/2, pi), got {t}")
         t = self.max_tilt_rad
         if t is not None and not 0.0 < t < math.pi:
             raise PlanningError(f"max_tilt_rad must be in (0, pi), got {t}")

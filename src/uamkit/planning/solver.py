@@ -27,7 +27,13 @@ import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
 from uamkit.planning.evaluate import ChainEvaluator
-from uamkit.planning.gimbal import AxisHeights, body_tilt, generator_twist
+from uamkit.planning.gimbal import (
+    AxisHeights,
+    TiltingRoom,
+    body_tilt,
+    generator_tilting_room,
+    generator_twist,
+)
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
@@ -154,7 +160,12 @@ class SequentialConvexSolver:
         o = problem.options
         # attitude terms (uamkit.planning.gimbal), each as (axes, lower, upper) on the axes'
         # world heights; the optimizer keeps a little inside what the verifier checks exactly
-        self.attitude: list[tuple[AxisHeights, float, float]] = []
+        self.attitude: list[tuple[AxisHeights | TiltingRoom, float, float]] = []
+        if o.max_generator_tilting_rad is not None:
+            room = generator_tilting_room(
+                problem.vkc, o.max_generator_tilting_rad - ATTITUDE_BUFFER_RAD
+            )
+            self.attitude.append((room, 0.0, 2.0))
         if o.max_generator_twist_rad is not None:
             b = math.sin(o.max_generator_twist_rad - ATTITUDE_BUFFER_RAD)
             self.attitude.append((generator_twist(problem.vkc), -b, b))
@@ -580,6 +591,7 @@ def verify_problem(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport
         max_step=problem.max_step(),
         max_generator_twist_rad=o.max_generator_twist_rad,
         max_tilt_rad=o.max_tilt_rad,
+        max_generator_tilting_rad=o.max_generator_tilting_rad,
     )
 
 

@@ -143,6 +143,7 @@ def verify_trajectory(
     max_step: np.ndarray | None = None,
     max_generator_twist_rad: float | None = None,
     max_tilt_rad: float | None = None,
+    max_generator_tilting_rad: float | None = None,
 ) -> VerificationReport:
     """Check limits, chain closure, goals and clearance at ``substeps`` samples per interval."""
     X = np.asarray(trajectory, dtype=float)
@@ -201,9 +202,9 @@ def verify_trajectory(
     has_pairs = bool(gm.collisionPairs)
     base_frame = model.getFrameId(BASE_LINK) if model.existFrame(BASE_LINK) else None
     gimbals: list[int] = []
-    twist_limit = np.inf
-    if max_generator_twist_rad is not None:
-        twist_limit = max_generator_twist_rad
+    twist_limit = max_generator_twist_rad if max_generator_twist_rad is not None else np.inf
+    tilting_limit = max_generator_tilting_rad if max_generator_tilting_rad is not None else np.inf
+    if max_generator_twist_rad is not None or max_generator_tilting_rad is not None:
         while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
             gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
     motion = _MotionBound(model, gm) if has_pairs else None
@@ -221,11 +222,17 @@ def verify_trajectory(
                     Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
                 )
         for i_gen, fid in enumerate(gimbals):
-            # the twist generator i needs to push straight up: its tilting axis' world height
-            need = float(np.arcsin(np.clip(data.oMf[fid].rotation[2, 0], -1.0, 1.0)))
+            # up in generator i's mount frame: the world heights of its axes
+            up = data.oMf[fid].rotation[2]
+            need = float(np.arcsin(np.clip(up[0], -1.0, 1.0)))  # the twist it needs
             if abs(need) > twist_limit + 1e-9:
                 violations.append(
                     Violation("twist", where, f"generator_{i_gen}", abs(need), twist_limit)
+                )
+            alpha = abs(float(np.arctan2(-up[1], up[2])))  # the tilting angle it needs
+            if alpha > tilting_limit + 1e-9:
+                violations.append(
+                    Violation("tilting", where, f"generator_{i_gen}", alpha, tilting_limit)
                 )
         if max_tilt_rad is not None and base_frame is not None:
             tilt = float(np.arccos(np.clip(data.oMf[base_frame].rotation[2, 2], -1.0, 1.0)))

@@ -176,6 +176,7 @@ def plan_task(scenario: Scenario, progress: Progress | None = None) -> TaskPlan:
             restarts=scenario.planner.restarts,
             max_generator_twist_rad=scenario.planner.max_generator_twist_rad or None,
             max_tilt_rad=scenario.planner.max_tilt_rad or None,
+            max_generator_tilting_rad=scenario.planner.max_generator_tilting_rad or None,
             seed=scenario.seed + step.index,
         )
         ctx = ActionContext(platform, options)

@@ -116,6 +116,8 @@ class PlannerSpec:
     max_generator_twist_rad: float = 0.0
     # the body tilts at most this far from upright at a waypoint (0: no limit)
     max_tilt_rad: float = 0.0
+    # no generator needs a tilting angle beyond this to hold the platform up (0: no limit)
+    max_generator_tilting_rad: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -476,7 +478,14 @@ def parse_scenario(
     ctx.keys(
         pl,
         "planner",
-        {"waypoints", "safety_distance_m", "restarts", "max_generator_twist_rad", "max_tilt_rad"},
+        {
+            "waypoints",
+            "safety_distance_m",
+            "restarts",
+            "max_generator_twist_rad",
+            "max_tilt_rad",
+            "max_generator_tilting_rad",
+        },
     )
     planner = PlannerSpec(
         waypoints=ctx.integer(pl.get("waypoints", 30), "planner.waypoints", 3),
@@ -488,7 +497,16 @@ def parse_scenario(
             pl.get("max_generator_twist_rad", 0.0), "planner.max_generator_twist_rad"
         ),
         max_tilt_rad=ctx.number(pl.get("max_tilt_rad", 0.0), "planner.max_tilt_rad"),
+        max_generator_tilting_rad=ctx.number(
+            pl.get("max_generator_tilting_rad", 0.0), "planner.max_generator_tilting_rad"
+        ),
     )
+    tilting = planner.max_generator_tilting_rad
+    if tilting != 0.0 and not 1.58 <= tilting < 3.14:
+        raise ctx.fail(
+            "planner.max_generator_tilting_rad",
+            f"must be in [1.58, 3.14) rad (0: no limit), got {tilting}",
+        )
     if not 0.0 <= planner.max_tilt_rad < 3.14:
         raise ctx.fail(
             "planner.max_tilt_rad",
