@@ -423,5 +423,5 @@ def test_plans_keep_within_the_attitude_limits():
     )
     assert plan(_free_problem((flipped,), options=PlannerOptions(restarts=0))).success
     limited = PlannerOptions(restarts=0, max_generator_tilting_rad=2.5)
-    with pytest.raises(PlanningError, match="tilting|flipped base"):
+    with pytest.raises(PlanningError, match=r"tilting|flipped base"):
         plan(_free_problem((flipped,), options=limited))
