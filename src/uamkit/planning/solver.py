@@ -630,7 +630,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         total_it += it
         report = verify_problem(problem, X)
         for _ in range(MAX_REFINEMENTS):
-            if report.ok or viol > 1e-4 or not _refine(solver, report):
+            if report.ok or viol > NEARLY_FEASIBLE or not _refine(solver, report):
                 break
             X, it, viol, state = solver.optimize(X, state)  # warm start with the new samples
             total_it += it
