@@ -150,6 +150,13 @@ def test_manipulator_matrices(platform, rng):
         tau = pin.rnea(m, data, q, v, a)
         np.testing.assert_allclose(M @ a + md.coriolis(q, v) + md.gravity(q), tau, atol=1e-10)
         np.testing.assert_allclose(md.forward(q, v, tau), a, atol=1e-8)
+        # the one-pass form the arm controller uses, with the body tilted
+        R = rpy_to_matrix(rng.uniform(-1.0, 1.0, 3))
+        np.testing.assert_allclose(
+            md.inverse_dynamics(q, v, a, R),
+            md.mass_matrix(q) @ a + md.coriolis(q, v) + md.gravity(q, R),
+            atol=1e-10,
+        )
 
 
 def test_external_jacobian_maps_tcp_force_to_torques(platform, rng):
@@ -176,3 +183,11 @@ def test_gravity_follows_the_attitude(platform):
     np.testing.assert_allclose(
         md.gravity(q, rpy_to_matrix([np.pi, 0, 0])), -md.gravity(q), atol=1e-12
     )
+
+
+def test_cross3_is_the_cross_product(rng):
+    from uamkit.spatial import cross3
+
+    for _ in range(20):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-14)

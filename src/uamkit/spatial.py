@@ -23,6 +23,13 @@ def skew(v: Sequence[float]) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors (np.cross's generality costs tens of us in the control loops)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def rot_x(a: float) -> np.ndarray:
     """Rotation about x by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)

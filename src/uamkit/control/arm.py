@@ -50,12 +50,9 @@ class ArmController:
         k = self.gains
         e = q_r - q
         de = qd_r - qd
-        self.integral = np.clip(self.integral + e * dt, -k.integral_limit, k.integral_limit)
+        lim = k.integral_limit
+        self.integral = np.minimum(np.maximum(self.integral + e * dt, -lim), lim)
         qdd = qdd_r + k.k_m1 * e + k.k_m2 * de + k.k_m3 * self.integral
-        tau = (
-            self.dynamics.mass_matrix(q) @ qdd
-            + self.dynamics.coriolis(q, qd)
-            + self.dynamics.gravity(q, R_WB)
-        )
+        tau = self.dynamics.inverse_dynamics(q, qd, qdd, R_WB)  # M qdd + C + G, eq. (15)
         m = len(self.effort)
-        return np.clip(tau[:m], -self.effort, self.effort)
+        return np.minimum(np.maximum(tau[:m], -self.effort), self.effort)

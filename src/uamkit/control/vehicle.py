@@ -17,6 +17,7 @@ import numpy as np
 
 from uamkit.dynamics.vehicle import VehicleDynamics
 from uamkit.models.platform import PlatformModel
+from uamkit.spatial import cross3
 
 
 def vee(S: np.ndarray) -> np.ndarray:
@@ -82,13 +83,13 @@ class FlightController:
         e_th = 0.5 * vee(R.T @ ref.R - ref.R.T @ R)
         e_w = R.T @ ref.R @ ref.w - w
         lim = k.integral_limit
-        self.int_p = np.clip(self.int_p + e_p * dt, -lim, lim)
-        self.int_th = np.clip(self.int_th + e_th * dt, -lim, lim)
+        self.int_p = np.minimum(np.maximum(self.int_p + e_p * dt, -lim), lim)
+        self.int_th = np.minimum(np.maximum(self.int_th + e_th * dt, -lim), lim)
         u_v = ref.a + k.k_v1 * e_v + k.k_v2 * e_p + k.k_v3 * self.int_p
         u_w = ref.dw + k.k_w1 * e_w + k.k_w2 * e_th + k.k_w3 * self.int_th
         props = self.dynamics.mass_properties(q_M)
         J = props.inertia_B_kgm2
         tau_g = self.dynamics.gravity_torque(q_M, R, props)
         force = props.mass_kg * R.T @ (u_v + np.array([0.0, 0.0, self.g]))
-        torque = J @ u_w - (tau_g - np.cross(w, J @ w))
+        torque = J @ u_w - (tau_g - cross3(w, J @ w))
         return np.concatenate([force, torque])

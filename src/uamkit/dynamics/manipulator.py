@@ -35,8 +35,11 @@ class ManipulatorDynamics:
             raise AssertionError(f"unexpected arm joint order {names}")
 
     def _set_gravity(self, R_WB: np.ndarray | None) -> None:
-        g_W = np.array([0.0, 0.0, -self.gravity_m_s2])
-        self.model.gravity.linear = g_W if R_WB is None else np.asarray(R_WB).T @ g_W
+        # gravity in F_B: -g times the world z axis seen from the body (R_WB's last row)
+        g = -self.gravity_m_s2
+        self.model.gravity.linear = (
+            np.array([0.0, 0.0, g]) if R_WB is None else g * np.asarray(R_WB)[2]
+        )
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M_M(q), symmetric positive definite (n x n)."""
@@ -56,6 +59,21 @@ class ManipulatorDynamics:
         self.model.gravity.linear = np.zeros(3)
         return np.array(
             pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(v, float))
+        )
+
+    def inverse_dynamics(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, R_WB: np.ndarray | None = None
+    ) -> np.ndarray:
+        """M_M(q) a + C_M(q, v) + G_M(q): eq. (3) solved for the torques, in one RNEA pass."""
+        self._set_gravity(R_WB)
+        return np.array(
+            pin.rnea(
+                self.model,
+                self.data,
+                np.asarray(q, dtype=float),
+                np.asarray(v, dtype=float),
+                np.asarray(a, dtype=float),
+            )
         )
 
     def external_jacobian(self, q: np.ndarray) -> np.ndarray:

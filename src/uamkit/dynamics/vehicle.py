@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import PlatformModel, default_platform
+from uamkit.spatial import cross3
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ class VehicleDynamics:
         """tau_g (N m, F_B): torque of gravity about the body origin."""
         p = props or self.mass_properties(q_M)
         f_B = np.asarray(R_WB).T @ np.array([0.0, 0.0, -p.mass_kg * self.gravity_m_s2])
-        return np.cross(p.com_B_m, f_B)
+        return cross3(p.com_B_m, f_B)
 
     def accelerations(
         self, q_M: np.ndarray, R_WB: np.ndarray, omega_B: np.ndarray, u: np.ndarray
@@ -75,5 +76,5 @@ class VehicleDynamics:
         J = p.inertia_B_kgm2
         w = np.asarray(omega_B, dtype=float)
         a_W = (np.asarray(R_WB) @ u[:3]) / p.mass_kg - np.array([0.0, 0.0, self.gravity_m_s2])
-        tau = u[3:] + self.gravity_torque(q_M, R_WB, p) - np.cross(w, J @ w)
+        tau = u[3:] + self.gravity_torque(q_M, R_WB, p) - cross3(w, J @ w)
         return a_W, np.linalg.solve(J, tau)

@@ -12,6 +12,7 @@ The loop returns a result object and never plots.
 from __future__ import annotations
 
 import collections
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -222,7 +223,13 @@ class Simulator:
         stable = True
         t_wall = time.perf_counter()
         next_report = 0.0
-        for tick in range(n_ticks):
+        # physics runs in strides between the loops' updates (and the commands' arrivals), which
+        # all fall on multiples of the stride; the gripper events land within one stride
+        stride = math.gcd(remote, onboard, arm_every, max(cfg.delay_ticks, remote))
+        grip = d.joint("gripper")
+        grip_qpos, grip_qvel = grip.qpos, grip.qvel
+        clip_sum, clip_count = 0.0, 0
+        for tick in range(0, n_ticks, stride):
             t = tick / cfg.physics_hz
             while events and events[0][0] <= t:
                 _, kind, step = events.pop(0)
@@ -309,26 +316,26 @@ class Simulator:
                     thrust_cmd, angle_cmd, angles, rates, dt_onboard
                 )
                 d.ctrl[self.rotor_ids.ravel()] = rotor_cmd.ravel()
-                rows["_clip"].append(clipped.mean())
+                clip_sum += np.count_nonzero(clipped) / clipped.size
+                clip_count += 1
             if tick % arm_every == 0:
                 qa = d.qpos[self.arm_qpos] + rng.normal(0, cfg.joint_noise_rad, 3)
                 qda = d.qvel[self.arm_qvel]
                 R_est = d.xmat[self.base].reshape(3, 3)
-                grip = d.joint("gripper")
                 tau = arm.update(
                     q_r,
                     qd_r,
                     qdd_r,
-                    np.concatenate([qa, grip.qpos]),
-                    np.concatenate([qda, grip.qvel]),
+                    np.concatenate([qa, grip_qpos]),
+                    np.concatenate([qda, grip_qvel]),
                     R_est,
                     dt_arm,
                 )
                 d.ctrl[self.arm_act] = tau
                 d.ctrl[self.grip_act] = gripper_target
-            mujoco.mj_step(m, d)
+            mujoco.mj_step(m, d, stride)
         wall = time.perf_counter() - t_wall
-        sat = float(np.mean(rows.pop("_clip"))) if rows.get("_clip") else 0.0
+        sat = clip_sum / clip_count if clip_count else 0.0
         log = SimLog(**{k: np.asarray(v) for k, v in rows.items()})
         duration = float(log.t[-1]) if len(log.t) else 0.0
         ends = tuple(s.t0 + s.duration + s.hold for s in self.reference.segments)
