@@ -224,11 +224,12 @@ class SequentialConvexSolver:
         v = 0.0
         for t in range(1, self.T):
             final = t == self.T - 1
+            chain_or_goal = bool(ev.n_chain) or (final and bool(self.p.goals))
+            if self.attitude or chain_or_goal:
+                ev.at(Xf[t], jacobians=False)
             if self.attitude:
-                ev.at(Xf[t], jacobians=False)
                 v += self.attitude_violation(ev.data)
-            if ev.n_chain or (final and self.p.goals):
-                ev.at(Xf[t], jacobians=False)
+            if chain_or_goal:
                 v += float(np.sum(np.maximum(np.abs(ev.chain()) - tol, 0.0)))
                 if final and self.p.goals:
                     v += float(
@@ -262,7 +263,8 @@ class SequentialConvexSolver:
         tol_chain = self.p.options.chain_tolerance
         for t in range(1, self.T):
             final = t == self.T - 1
-            if self.attitude:
+            chain_or_goal = bool(ev.n_chain) or (final and bool(self.p.goals))
+            if self.attitude or chain_or_goal:
                 ev.at(Xf[t], jacobians=True)
             for axes, lo, hi in self.attitude:
                 h = axes.values(ev.data)
@@ -279,9 +281,8 @@ class SequentialConvexSolver:
                     wa.extend([1.0] * near.size)
                     tb.extend([t] * near.size)
                     wb.extend([0.0] * near.size)
-            if not (ev.n_chain or (final and self.p.goals)):
+            if not chain_or_goal:
                 continue
-            ev.at(Xf[t], jacobians=True)
             h, Jh = ev.chain(), ev.chain_jacobian()
             tols = np.full(len(h), tol_chain)
             if final and self.p.goals:
