@@ -13,6 +13,7 @@ Decision variables are the waypoints x_1..x_{T-1} (x_0 is the start state). Term
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -129,27 +130,14 @@ class TrajOptProblem:
 
     def _difference(self, order: int) -> sp.csr_matrix:
         """Finite differences over the full trajectory [x_0; ...; x_{T-1}] (rows: per joint)."""
-        T, n = self.T, self.n
-        stencil = (-1.0, 1.0) if order == 1 else (1.0, -2.0, 1.0)
-        rows = (T - order) * n
-        # the same stencil on every joint: diagonals at offsets 0, n, 2n (kron(D, I) without kron)
-        return sp.diags(
-            [np.full(rows, c) for c in stencil],
-            [k * n for k in range(len(stencil))],
-            shape=(rows, T * n),
-            format="csr",
-        )
+        return _difference(self.T, self.n, order)
 
     def cost_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, float]:
         """(P, q, c) with f(X) = 0.5 X^T P X + q^T X + c for eq. (4); X excludes x_0."""
-        wv = np.full(self.n, self.options.weight_velocity)
-        wa = np.full(self.n, self.options.weight_acceleration)
-        Dv = sp.diags(np.tile(wv, self.T - 1)) @ self._difference(1)
-        Da = sp.diags(np.tile(wa, self.T - 2)) @ self._difference(2)
-        D = sp.vstack([Dv, Da]).tocsc()
-        D0, D1 = D[:, : self.n], D[:, self.n :]
+        P, D0, D1 = _cost_blocks(
+            self.T, self.n, self.options.weight_velocity, self.options.weight_acceleration
+        )
         r0 = D0 @ self.start
-        P = (2.0 * (D1.T @ D1)).tocsc()
         q = 2.0 * (D1.T @ r0)
         return P, np.asarray(q).ravel(), float(r0 @ r0)
 
@@ -168,10 +156,9 @@ class TrajOptProblem:
         acc = step * self.options.max_second_difference_ratio
         rows, lows, ups = [], [], []
         for order, bound in ((1, step), (2, acc)):
-            D = self._difference(order)
-            D0, D1 = D[:, : self.n], D[:, self.n :]
+            D0, D1 = _split_difference(self.T, self.n, order)
             c = D0 @ self.start
-            b = np.tile(bound, D.shape[0] // self.n)
+            b = np.tile(bound, D0.shape[0] // self.n)
             rows.append(D1)
             lows.append(-b - c)
             ups.append(b - c)
@@ -209,3 +196,37 @@ class TrajOptProblem:
             "safety_distance_m": self.options.safety_distance_m,
             "xi_goal": self.xi_goal() if self.goals else math.nan,
         }
+
+
+# the banded matrices depend on the sizes (and weights) only: built once per shape, shared
+# read-only by every problem of that shape (each step of a task, each benchmark run)
+@functools.lru_cache(maxsize=64)
+def _difference(T: int, n: int, order: int) -> sp.csr_matrix:
+    stencil = (-1.0, 1.0) if order == 1 else (1.0, -2.0, 1.0)
+    rows = (T - order) * n
+    # the same stencil on every joint: diagonals at offsets 0, n, 2n (kron(D, I) without kron)
+    return sp.diags(
+        [np.full(rows, c) for c in stencil],
+        [k * n for k in range(len(stencil))],
+        shape=(rows, T * n),
+        format="csr",
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _split_difference(T: int, n: int, order: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """The difference matrix's columns of x_0 and of X."""
+    D = _difference(T, n, order)
+    return D[:, :n], D[:, n:]
+
+
+@functools.lru_cache(maxsize=64)
+def _cost_blocks(
+    T: int, n: int, w_v: float, w_a: float
+) -> tuple[sp.csc_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """P of eq. (4) over X, and the weighted differences' columns of x_0 and of X."""
+    Dv = sp.diags(np.full((T - 1) * n, w_v)) @ _difference(T, n, 1)
+    Da = sp.diags(np.full((T - 2) * n, w_a)) @ _difference(T, n, 2)
+    D = sp.vstack([Dv, Da]).tocsc()
+    D0, D1 = D[:, :n].tocsr(), D[:, n:].tocsr()
+    return (2.0 * (D1.T @ D1)).tocsc(), D0, D1

@@ -208,7 +208,24 @@ def verify_trajectory(
         while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
             gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
     motion = _MotionBound(model, gm) if has_pairs else None
-    dist = np.zeros((len(wheres), len(links)))
+    # every pair's distance at a sample is read only where it matters (a pair below its bound
+    # there, or an interval the closest distance alone cannot certify); otherwise the closest
+    # distance bounds them all
+    rows: list[np.ndarray | None] = [None] * len(wheres)
+    dmin = np.full(len(wheres), np.inf)
+    req_max = float(np.max(required)) if len(required) else 0.0
+
+    def all_pairs(i: int, placed: bool = False) -> np.ndarray:
+        row = rows[i]
+        if row is None:
+            if not placed:
+                pin.forwardKinematics(model, data, at(wheres[i]))
+                pin.updateGeometryPlacements(model, data, gm, gd)
+                pin.computeDistances(gm, gd)
+            row = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(links))
+            rows[i] = row
+        return row
+
     for i, where in enumerate(wheres):
         x = at(where)
         pin.framesForwardKinematics(model, data, x)
@@ -240,33 +257,39 @@ def verify_trajectory(
                 violations.append(Violation("tilt", where, BASE_LINK, tilt, max_tilt_rad))
         if motion is not None:
             pin.updateGeometryPlacements(model, data, gm, gd)
-            pin.computeDistances(gm, gd)  # every pair, no culling
-            d = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(links))
-            dist[i] = d
-            closest_pair = int(np.argmin(d))
-            if d[closest_pair] < min_clear:
-                min_clear, min_pair = float(d[closest_pair]), names[closest_pair]
-            for bad in np.flatnonzero(d < required - 1e-6):
-                violations.append(
-                    Violation("collision", where, names[bad], float(d[bad]), float(required[bad]))
-                )
+            closest_pair = int(pin.computeDistances(gm, gd))  # every pair, no culling
+            dmin[i] = float(gd.distanceResults[closest_pair].min_distance)
+            if dmin[i] < min_clear:
+                min_clear, min_pair = float(dmin[i]), names[closest_pair]
+            if dmin[i] < req_max - 1e-6:
+                d = all_pairs(i, placed=True)
+                for bad in np.flatnonzero(d < required - 1e-6):
+                    violations.append(
+                        Violation(
+                            "collision", where, names[bad], float(d[bad]), float(required[bad])
+                        )
+                    )
     samples = len(wheres)
     if motion is not None:
         # between samples: certify every pair or bisect until a sample falls below its bound
         for i in range(len(wheres) - 1):
             wa, wb = wheres[i], wheres[i + 1]
             delta = motion.displacement(at(wa), at(wb))
-            lower = 0.5 * (dist[i] + dist[i + 1] - delta[motion.pair_a] - delta[motion.pair_b])
+            moves = delta[motion.pair_a] + delta[motion.pair_b]
+            if 0.5 * (dmin[i] + dmin[i + 1] - np.max(moves)) >= req_max - CONTINUOUS_TOLERANCE_M:
+                continue  # the closest distance certifies every pair
+            da, db = all_pairs(i), all_pairs(i + 1)
+            lower = 0.5 * (da + db - moves)
             for pair in map(int, np.flatnonzero(lower < required - CONTINUOUS_TOLERANCE_M)):
-                if min(dist[i, pair], dist[i + 1, pair]) < required[pair] - 1e-6:
+                if min(da[pair], db[pair]) < required[pair] - 1e-6:
                     continue  # already reported at a sample
                 hit, evaluated, closest = motion.bisect(
                     data,
                     gd,
                     pair,
                     at,
-                    (wa, float(dist[i, pair])),
-                    (wb, float(dist[i + 1, pair])),
+                    (wa, float(da[pair])),
+                    (wb, float(db[pair])),
                     float(required[pair]),
                 )
                 samples += evaluated
