@@ -154,8 +154,8 @@ class Simulator:
         plan put it in), outside it the bulb is not held."""
         scenario, w = self.scenario, self.world
         bulb, socket = scenario.object(step.object), scenario.object(step.into)
-        X_bulb = _body_pose(w, object_link(bulb.name, bulb.tree.root))
-        X_sock = _body_pose(w, object_link(socket.name, socket.tree.root))
+        X_bulb = pin.SE3(*object_pose(w, scenario, bulb.name)[::-1])
+        X_sock = pin.SE3(*object_pose(w, scenario, socket.name)[::-1])
         tip = X_bulb * bulb.tree.link_poses({})[step.link]
         rec = X_sock * socket.tree.link_poses({})[step.into_link]
         local = rec.actInv(tip.translation)
@@ -225,7 +225,7 @@ class Simulator:
         next_report = 0.0
         # physics runs in strides between the loops' updates (and the commands' arrivals), which
         # all fall on multiples of the stride; the gripper events land within one stride
-        stride = math.gcd(remote, onboard, arm_every, max(cfg.delay_ticks, remote))
+        stride = math.gcd(remote, onboard, arm_every, cfg.delay_ticks)
         grip = d.joint("gripper")
         grip_qpos, grip_qvel = grip.qpos, grip.qvel
         clip_sum, clip_count = 0.0, 0
@@ -370,11 +370,6 @@ class SocketCapture:
     lateral_m: float  # distance from the receptacle axis
     axial_m: float  # along the axis, past the opening (negative: short of it)
     relative_pose: pin.SE3  # the seated bulb root in the socket root's frame
-
-
-def _body_pose(world: World, body: str) -> pin.SE3:
-    b = world.body(body)
-    return pin.SE3(world.data.xmat[b].reshape(3, 3).copy(), world.data.xpos[b].copy())
 
 
 def _small_rotation(v: np.ndarray) -> np.ndarray:

@@ -169,21 +169,17 @@ def engage_weld(world: World, eq_id: int) -> None:
     # relative pose of body2 in body1's frame
     R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
     R2, p2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
-    engage_weld_at(world, eq_id, R1.T @ R2, R1.T @ (p2 - p1))
+    engage_weld_at(world, eq_id, pin.SE3(R1.T @ R2, R1.T @ (p2 - p1)))
 
 
-def engage_weld_at(
-    world: World, eq_id: int, R12: np.ndarray | pin.SE3, p12: np.ndarray | None = None
-) -> None:
-    """Activate a weld that holds body2 at pose (R12, p12) in body1's frame (an SE3 for both);
-    from elsewhere the weld's spring pulls it there (a socket drawing a bulb to its seat)."""
-    if isinstance(R12, pin.SE3):
-        R12, p12 = R12.rotation, R12.translation
+def engage_weld_at(world: World, eq_id: int, X12: pin.SE3) -> None:
+    """Activate a weld that holds body2 at pose ``X12`` in body1's frame; from elsewhere the
+    weld's spring pulls it there (a socket drawing a bulb to its seat)."""
     m = world.model
     data = m.eq_data[eq_id]
     data[0:3] = 0.0  # anchor at body2's origin, in body2's frame
-    data[3:6] = p12
-    data[6:10] = quat_wxyz(np.asarray(R12))
+    data[3:6] = X12.translation
+    data[6:10] = quat_wxyz(X12.rotation)
     data[10] = 1.0
     world.data.eq_active[eq_id] = 1
 
