@@ -112,3 +112,42 @@ def test_downwash_aware_jets_stay_outside_the_cones(rng):
     rp = _settle(plain, u, 5)
     inside_plain = int(np.sum(alloc.jet_margins(rp.forces) < 0))
     assert inside_plain > 0  # the baseline would have hit the cones here
+
+
+def test_relaxed_step_is_the_qp_solution_where_no_limit_binds(rng):
+    """The closed-form step (limits dropped) that the allocator takes when it lands inside the
+    limits equals what the QP solver finds with them; where a limit binds, the QP's step
+    differs and lies inside."""
+    from uamkit.control.allocation import kernels
+
+    alloc = NullspaceAllocator(P)
+    lim = alloc.limits
+    checked = {"inside": 0, "binding": 0}
+    _settle(alloc, _hover_wrench(np.eye(3)))
+    for k in range(60):
+        # a slowly turning request first (inside the limits), then jumps (the rates bind)
+        R = rpy_to_matrix([0.2 * np.sin(k / 30), 0.1 * np.sin(k / 40), 0.0])
+        extra = rng.normal(0, 0.01 if k < 30 else 3.0, 6)
+        u = _hover_wrench(R, extra * [1, 1, 1, 0.05, 0.05, 0.05])
+        cmd = alloc.previous
+        F0 = alloc.forces_of(cmd).ravel()
+        J = alloc.force_jacobian(cmd)
+        F_star = alloc.W_pinv @ u
+        lo, hi = kernels.step_bounds(
+            cmd.thrust, cmd.alpha, cmd.beta, lim.thrust_min_n, lim.thrust_max_n,
+            lim.gimbal_rate_rad_s * DT, lim.gimbal_range_rad,
+            min(lim.gimbal_range_rad, lim.twist_limit_rad), 0.2,
+        )  # fmt: skip
+        d, s = kernels.relaxed_step(
+            J, alloc.W, F0, F_star, u, alloc._step_weights, alloc.force_weight, alloc.slack_weight
+        )
+        d_qp, s_qp = alloc._solve_qp(J, F0, F_star, u, np.zeros((0, 12)), np.zeros(0), lo, hi)
+        if np.all(d >= lo) and np.all(d <= hi):
+            np.testing.assert_allclose(d_qp, d, atol=1e-6)
+            np.testing.assert_allclose(s_qp, s, atol=1e-6)
+            checked["inside"] += 1
+        else:
+            assert np.all(d_qp >= lo - 1e-7) and np.all(d_qp <= hi + 1e-7)
+            checked["binding"] += 1
+        alloc.allocate(u, DT)
+    assert checked["inside"] >= 10 and checked["binding"] >= 10, checked

@@ -191,3 +191,62 @@ def test_body_rates_of_the_virtual_base_angles(rng):
         dR = (base_rotation(ang + h * rate) - base_rotation(ang - h * rate)) / (2 * h)
         W = base_rotation(ang).T @ dR
         np.testing.assert_allclose(base_rates(ang, rate), [W[2, 1], W[0, 2], W[1, 0]], atol=1e-6)
+
+
+def test_base_rotation_is_rx_ry_rz_and_vectorizes(rng):
+    """R_x(a) R_y(b) R_z(c), one angle triple or many at once."""
+    from uamkit.sim.reference import base_rotation
+    from uamkit.spatial import rot_x, rot_y, rot_z
+
+    A = rng.uniform(-3, 3, (6, 3))
+    Rs = base_rotation(A)
+    for a, R in zip(A, Rs, strict=True):
+        np.testing.assert_allclose(R, rot_x(a[0]) @ rot_y(a[1]) @ rot_z(a[2]), atol=1e-12)
+        np.testing.assert_allclose(base_rotation(a), R, atol=0)
+
+
+def test_reference_sampled_at_once_matches_each_time(rng):
+    """The whole run's reference, sampled in one call (as the simulator does), equals the
+    reference evaluated time by time, across segment ends and holds."""
+    from uamkit.sim.reference import Reference
+
+    plan = _plan(2, 0.5)
+    seg2 = dict(plan["steps"][0]["segments"][0], name="back")
+    seg2["waypoints"] = seg2["waypoints"][::-1].copy()
+    plan["steps"][0]["segments"].append(seg2)
+    ref = Reference(plan, hold_s=0.3)
+    ts = np.sort(rng.uniform(-0.1, ref.duration + 0.2, 200))
+    s = ref.sample(ts)
+    for k, t in enumerate(ts):
+        f, q_r, qd_r, qdd_r, q = ref.flight(float(t))
+        np.testing.assert_allclose(np.r_[q_r, qd_r, qdd_r], np.r_[q[6:], s.qd[k, 6:], s.qdd[k, 6:]])
+        seg = ref.segment_at(float(t))
+        assert ref.segments[s.segment[k]] is seg
+        qt, qdt, qddt = seg.path(float(t) - seg.t0)
+        np.testing.assert_allclose(s.q[k], qt, atol=1e-12)
+        np.testing.assert_allclose(s.qd[k], qdt, atol=1e-12)
+        np.testing.assert_allclose(s.qdd[k], qddt, atol=1e-12)
+        np.testing.assert_allclose(f.p, qt[:3], atol=1e-12)
+        np.testing.assert_allclose(q_r, qt[6:], atol=1e-12)
+    assert set(s.segment) == {0, 1}
+
+
+def test_feedback_linearization_inverts_the_vehicle_dynamics(rng):
+    """With the state on its reference, u_d of eqs. (11)-(13) makes eq. (1) produce exactly the
+    reference accelerations, at any attitude, body rate and arm configuration."""
+    from uamkit.dynamics.vehicle import VehicleDynamics
+    from uamkit.models.platform import default_platform
+    from uamkit.spatial import rpy_to_matrix
+
+    platform = default_platform()
+    fc, vd = FlightController(platform), VehicleDynamics(platform)
+    for _ in range(5):
+        R = rpy_to_matrix(rng.uniform(-1.5, 1.5, 3))
+        p, v, w = rng.normal(0, 1, 3), rng.normal(0, 0.5, 3), rng.normal(0, 1, 3)
+        a_r, dw_r = rng.normal(0, 1, 3), rng.normal(0, 2, 3)
+        q_M = platform.neutral_arm() + np.r_[rng.uniform(-1, 1, 3), 0.0]
+        fc.reset()
+        u = fc.update(FlightReference(p, v, a_r, R, w, dw_r), p, v, R, w, q_M, 0.01)
+        a, dw = vd.accelerations(q_M, R, w, u)
+        np.testing.assert_allclose(a, a_r, atol=1e-9)
+        np.testing.assert_allclose(dw, dw_r, atol=1e-9)

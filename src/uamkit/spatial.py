@@ -8,6 +8,7 @@ in the name (``quat_wxyz``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -88,11 +89,12 @@ def inertia_about_origin(mass: float, com: np.ndarray, inertia_com: np.ndarray) 
 
 def matrix_to_xyz_intrinsic(R: np.ndarray) -> np.ndarray:
     """Angles (a, b, c) with R = R_x(a) R_y(b) R_z(c): the virtual base's roll-pitch-yaw joints."""
-    b = float(np.arcsin(np.clip(R[0, 2], -1.0, 1.0)))
-    if abs(R[0, 2]) < 1.0 - 1e-9:
-        a = float(np.arctan2(-R[1, 2], R[2, 2]))
-        c = float(np.arctan2(-R[0, 1], R[0, 0]))
+    r02 = float(R[0, 2])
+    b = math.asin(min(max(r02, -1.0), 1.0))
+    if abs(r02) < 1.0 - 1e-9:
+        a = math.atan2(-float(R[1, 2]), float(R[2, 2]))
+        c = math.atan2(-float(R[0, 1]), float(R[0, 0]))
     else:  # gimbal lock: put everything into a
-        a = float(np.arctan2(R[2, 1], R[1, 1]))
+        a = math.atan2(float(R[2, 1]), float(R[1, 1]))
         c = 0.0
     return np.array([a, b, c])

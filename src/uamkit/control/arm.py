@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uamkit.dynamics.manipulator import ManipulatorDynamics
@@ -35,6 +36,8 @@ class ArmController:
         self.n = self.dynamics.model.nv
         self.integral = np.zeros(self.n)
         self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
+        k = self.gains
+        self._gains = np.array([k.k_m1, k.k_m2, k.k_m3, k.integral_limit])
 
     def update(
         self,
@@ -47,12 +50,37 @@ class ArmController:
         dt: float,
     ) -> np.ndarray:
         """Torques of the revolute joints (N m), saturated at the motors' limits."""
-        k = self.gains
-        e = q_r - q
-        de = qd_r - qd
-        lim = k.integral_limit
-        self.integral = np.minimum(np.maximum(self.integral + e * dt, -lim), lim)
-        qdd = qdd_r + k.k_m1 * e + k.k_m2 * de + k.k_m3 * self.integral
+        f = np.ascontiguousarray
+        q_r, qd_r, qdd_r, q, qd = (
+            f(q_r, float),
+            f(qd_r, float),
+            f(qdd_r, float),
+            f(q, float),
+            f(qd, float),
+        )
+        qdd = _desired_acceleration(q_r, qd_r, qdd_r, q, qd, self.integral, self._gains, float(dt))
         tau = self.dynamics.inverse_dynamics(q, qd, qdd, R_WB)  # M qdd + C + G, eq. (15)
-        m = len(self.effort)
-        return np.minimum(np.maximum(tau[:m], -self.effort), self.effort)
+        return np.minimum(np.maximum(tau[: len(self.effort)], -self.effort), self.effort)
+
+
+@numba.njit(
+    "f8[::1](f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8)", cache=True
+)
+def _desired_acceleration(
+    q_r: np.ndarray,
+    qd_r: np.ndarray,
+    qdd_r: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    integral: np.ndarray,
+    gains: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Eq. (16) (advances the integral in place). ``gains`` = [K_M1, K_M2, K_M3, limit]."""
+    qdd = qdd_r.copy()
+    lim = gains[3]
+    for i in range(q.shape[0]):
+        e = q_r[i] - q[i]
+        integral[i] = min(max(integral[i] + e * dt, -lim), lim)
+        qdd[i] += gains[0] * e + gains[1] * (qd_r[i] - qd[i]) + gains[2] * integral[i]
+    return qdd

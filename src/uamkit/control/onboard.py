@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uamkit.models.params import PlatformParams
@@ -40,16 +41,89 @@ class Mixer:
         self.M = np.vstack(
             [np.ones(g.rotor_count), r[:, 1], -r[:, 0], -spin * g.rotor_torque_coefficient_m]
         )
-        self.M_inv = np.linalg.inv(self.M)
+        self.M_inv = np.ascontiguousarray(np.linalg.inv(self.M))
         # torque per newton of differential thrust about x, and of drag about z
         self.authority = (float(np.max(np.abs(r[:, 1]))), float(g.rotor_torque_coefficient_m))
         self.t_min, self.t_max = g.rotor_thrust_min_n, g.rotor_thrust_max_n
 
     def mix(self, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotor thrusts (n, 4) for rows (thrust, tau_x, tau_y, tau_z) and which were clipped."""
-        t = wrench @ self.M_inv.T
-        clipped = np.minimum(np.maximum(t, self.t_min), self.t_max)
-        return clipped, np.abs(clipped - t) > 1e-9
+        w = np.ascontiguousarray(np.atleast_2d(wrench), dtype=float)
+        rotor = np.empty((len(w), self.M.shape[1]))
+        clipped = np.empty(rotor.shape, dtype=np.bool_)
+        for i in range(len(w)):
+            _mix(w[i], self.M_inv, self.t_min, self.t_max, rotor[i], clipped[i])
+        return rotor, clipped
+
+
+@numba.njit("void(f8[::1], f8[:, ::1], f8, f8, f8[::1], b1[::1])", cache=True)
+def _mix(
+    wrench: np.ndarray,
+    M_inv: np.ndarray,
+    t_min: float,
+    t_max: float,
+    rotor: np.ndarray,
+    clipped: np.ndarray,
+) -> None:
+    """Rotor thrusts of one quadcopter for (thrust, tau_x, tau_y, tau_z), clipped to the
+    motors' range; written into ``rotor`` with the clipped flags."""
+    for k in range(M_inv.shape[0]):
+        t = 0.0
+        for c in range(4):
+            t += M_inv[k, c] * wrench[c]
+        tc = min(max(t, t_min), t_max)
+        rotor[k] = tc
+        clipped[k] = abs(tc - t) > 1e-9
+
+
+@numba.njit(
+    "void(f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1],"
+    " f8[:, ::1], f8, f8, f8[:, ::1], b1[:, ::1])",
+    cache=True,
+)
+def _gimbal_step(
+    thrust: np.ndarray,
+    cmd: np.ndarray,
+    angles: np.ndarray,
+    rates: np.ndarray,
+    integral: np.ndarray,
+    gains: np.ndarray,
+    dt: float,
+    authority: np.ndarray,
+    M_inv: np.ndarray,
+    t_min: float,
+    t_max: float,
+    rotor: np.ndarray,
+    clipped: np.ndarray,
+) -> None:
+    """One onboard period of every generator (see :meth:`GimbalControllers.update`); writes the
+    rotor thrusts and clipped flags, and advances the integrals in place.
+    ``gains`` = [kp_tilt, kp_twist, kd_tilt, kd_twist, k_i, integral limit]."""
+    ax, az = authority[0], authority[1]
+    lim = gains[5]
+    wrench = np.empty(4)
+    for i in range(thrust.shape[0]):
+        tau = np.empty(2)
+        for j in range(2):
+            e = cmd[i, j] - angles[i, j]
+            if j == 0:  # the tilting angle wraps
+                e = (e + math.pi) % (2.0 * math.pi) - math.pi
+            integral[i, j] = min(max(integral[i, j] + e * dt, -lim), lim)
+            kp = gains[j]
+            tau[j] = kp * e - gains[2 + j] * rates[i, j] + kp * gains[4] * integral[i, j]
+        # torque along the tilt axis a_t = (cos b, 0, sin b) and the twist axis e_y, in the
+        # quadcopter's frame. The tilt torque tau_a = tau_x cos b + tau_z sin b can come from
+        # differential thrust (tau_x) or from the rotors' much weaker drag (tau_z): split it
+        # with the least effort relative to each one's authority (the rest of (tau_x, 0, tau_z),
+        # across both gimbal axes, goes into the frame through the gimbal). Near |b| = pi/2 the
+        # tilt axis turns into the thrust axis and only drag is left.
+        cb, sb = math.cos(angles[i, 1]), math.sin(angles[i, 1])
+        share = tau[0] / (ax * ax * cb * cb + az * az * sb * sb)
+        wrench[0] = thrust[i]
+        wrench[1] = share * ax * ax * cb
+        wrench[2] = tau[1]
+        wrench[3] = share * az * az * sb
+        _mix(wrench, M_inv, t_min, t_max, rotor[i], clipped[i])
 
 
 class GimbalControllers:
@@ -64,6 +138,9 @@ class GimbalControllers:
         self.n = len(params.generator.yaw_offsets_rad)
         self.integral = np.zeros((self.n, 2))
         self.mixer = Mixer(params)
+        g = self.gains
+        self._gains = np.array([*self.kp, *self.kd, g.k_i, g.integral_limit_rad_s])
+        self._authority = np.array(self.mixer.authority)
 
     def update(
         self,
@@ -75,24 +152,23 @@ class GimbalControllers:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Rotor thrusts (n, 4) and clipped flags for commanded thrust (n,) and angles (n, 2),
         from measured angles and rates (n, 2)."""
-        e = cmd_angles - angles
-        e[:, 0] = np.remainder(e[:, 0] + math.pi, 2 * math.pi) - math.pi
-        lim = self.gains.integral_limit_rad_s
-        self.integral = np.minimum(np.maximum(self.integral + e * dt, -lim), lim)
-        tau = self.kp * e - self.kd * rates + self.kp * self.gains.k_i * self.integral
-        # torque along the tilt axis a_t = (cos b, 0, sin b) and the twist axis e_y, in the
-        # quadcopter's frame. The tilt torque tau_a = tau_x cos b + tau_z sin b can come from
-        # differential thrust (tau_x) or from the rotors' much weaker drag (tau_z): split it
-        # with the least effort relative to each one's authority (the rest of (tau_x, 0, tau_z),
-        # across both gimbal axes, goes into the frame through the gimbal). Near |b| = pi/2 the
-        # tilt axis turns into the thrust axis and only drag is left.
-        b = angles[:, 1]
-        cb, sb = np.cos(b), np.sin(b)
-        ax, az = self.mixer.authority
-        share = tau[:, 0] / (ax * ax * cb * cb + az * az * sb * sb)
-        wrench = np.empty((self.n, 4))
-        wrench[:, 0] = thrust
-        wrench[:, 1] = share * ax * ax * cb
-        wrench[:, 2] = tau[:, 1]
-        wrench[:, 3] = share * az * az * sb
-        return self.mixer.mix(wrench)
+        rotors = self.mixer.M.shape[1]
+        rotor = np.empty((self.n, rotors))
+        clipped = np.empty((self.n, rotors), dtype=np.bool_)
+        mx = self.mixer
+        _gimbal_step(
+            np.ascontiguousarray(thrust, dtype=float),
+            np.ascontiguousarray(cmd_angles, dtype=float),
+            np.ascontiguousarray(angles, dtype=float),
+            np.ascontiguousarray(rates, dtype=float),
+            self.integral,
+            self._gains,
+            float(dt),
+            self._authority,
+            mx.M_inv,
+            mx.t_min,
+            mx.t_max,
+            rotor,
+            clipped,
+        )
+        return rotor, clipped

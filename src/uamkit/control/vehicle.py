@@ -13,16 +13,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uamkit.dynamics.vehicle import VehicleDynamics
 from uamkit.models.platform import PlatformModel
-from uamkit.spatial import cross3
-
-
-def vee(S: np.ndarray) -> np.ndarray:
-    """[S]_v of a skew-symmetric 3x3 matrix."""
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
 @dataclass(frozen=True)
@@ -60,6 +55,8 @@ class FlightController:
         self.g = platform.params.gravity_m_s2
         self.int_p = np.zeros(3)
         self.int_th = np.zeros(3)
+        k = self.gains
+        self._gains = np.array([k.k_v1, k.k_v2, k.k_v3, k.k_w1, k.k_w2, k.k_w3, k.integral_limit])
 
     def reset(self) -> None:
         """Clear the integrators."""
@@ -77,19 +74,77 @@ class FlightController:
         dt: float,
     ) -> np.ndarray:
         """Desired body wrench u_d = [force (N); torque (N m)] in F_B."""
-        k = self.gains
-        e_p = ref.p - p
-        e_v = ref.v - v
-        e_th = 0.5 * vee(R.T @ ref.R - ref.R.T @ R)
-        e_w = R.T @ ref.R @ ref.w - w
-        lim = k.integral_limit
-        self.int_p = np.minimum(np.maximum(self.int_p + e_p * dt, -lim), lim)
-        self.int_th = np.minimum(np.maximum(self.int_th + e_th * dt, -lim), lim)
-        u_v = ref.a + k.k_v1 * e_v + k.k_v2 * e_p + k.k_v3 * self.int_p
-        u_w = ref.dw + k.k_w1 * e_w + k.k_w2 * e_th + k.k_w3 * self.int_th
         props = self.dynamics.mass_properties(q_M)
-        J = props.inertia_B_kgm2
-        tau_g = self.dynamics.gravity_torque(q_M, R, props)
-        force = props.mass_kg * R.T @ (u_v + np.array([0.0, 0.0, self.g]))
-        torque = J @ u_w - (tau_g - cross3(w, J @ w))
-        return np.concatenate([force, torque])
+        f = np.ascontiguousarray
+        return _feedback_linearization(
+            f(ref.p, float),
+            f(ref.v, float),
+            f(ref.a, float),
+            f(ref.R, float),
+            f(ref.w, float),
+            f(ref.dw, float),
+            f(p, float),
+            f(v, float),
+            f(R, float),
+            f(w, float),
+            self.int_p,
+            self.int_th,
+            self._gains,
+            float(dt),
+            props.mass_kg,
+            props.com_B_m,
+            props.inertia_B_kgm2,
+            self.g,
+        )
+
+
+@numba.njit(
+    "f8[::1](f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1],"
+    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
+    cache=True,
+)
+def _feedback_linearization(
+    p_r: np.ndarray,
+    v_r: np.ndarray,
+    a_r: np.ndarray,
+    R_r: np.ndarray,
+    w_r: np.ndarray,
+    dw_r: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    R: np.ndarray,
+    w: np.ndarray,
+    int_p: np.ndarray,
+    int_th: np.ndarray,
+    gains: np.ndarray,
+    dt: float,
+    mass: float,
+    com: np.ndarray,
+    J: np.ndarray,
+    g: float,
+) -> np.ndarray:
+    """Eqs. (11)-(13) (see the module docstring); advances the integrals in place.
+    ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2, k_w3, integral limit]."""
+    lim = gains[6]
+    E = R.T @ R_r  # R^T R_r
+    e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    e_w = E @ w_r - w
+    u_v = np.empty(3)
+    u_w = np.empty(3)
+    for k in range(3):
+        e_p = p_r[k] - p[k]
+        int_p[k] = min(max(int_p[k] + e_p * dt, -lim), lim)
+        int_th[k] = min(max(int_th[k] + e_th[k] * dt, -lim), lim)
+        u_v[k] = a_r[k] + gains[0] * (v_r[k] - v[k]) + gains[1] * e_p + gains[2] * int_p[k]
+        u_w[k] = dw_r[k] + gains[3] * e_w[k] + gains[4] * e_th[k] + gains[5] * int_th[k]
+    u_v[2] += g
+    out = np.empty(6)
+    out[:3] = mass * (R.T @ u_v)
+    # tau_g = c x (R^T (-m g z_W)) and the gyroscopic term w x J w
+    f_g = -mass * g * R[2]
+    Jw = J @ w
+    Ju = J @ u_w
+    out[3] = Ju[0] - (com[1] * f_g[2] - com[2] * f_g[1]) + (w[1] * Jw[2] - w[2] * Jw[1])
+    out[4] = Ju[1] - (com[2] * f_g[0] - com[0] * f_g[2]) + (w[2] * Jw[0] - w[0] * Jw[2])
+    out[5] = Ju[2] - (com[0] * f_g[1] - com[1] * f_g[0]) + (w[0] * Jw[1] - w[1] * Jw[0])
+    return out

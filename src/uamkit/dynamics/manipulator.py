@@ -29,6 +29,8 @@ class ManipulatorDynamics:
         self.data = self.model.createData()
         self.tcp_frame_id = self.model.getFrameId(TCP_FRAME)
         self.gravity_m_s2 = self.platform.params.gravity_m_s2
+        self._gravity = self.model.gravity  # a reference into the model
+        self._g_level = np.array([0.0, 0.0, -self.gravity_m_s2])
         self._lower = np.tril_indices(self.model.nv, -1)
         names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
         if tuple(n for n in names if n in arm) != self.platform.arm_joint_names:
@@ -37,9 +39,7 @@ class ManipulatorDynamics:
     def _set_gravity(self, R_WB: np.ndarray | None) -> None:
         # gravity in F_B: -g times the world z axis seen from the body (R_WB's last row)
         g = -self.gravity_m_s2
-        self.model.gravity.linear = (
-            np.array([0.0, 0.0, g]) if R_WB is None else g * np.asarray(R_WB)[2]
-        )
+        self._gravity.linear = self._g_level if R_WB is None else g * np.asarray(R_WB)[2]
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M_M(q), symmetric positive definite (n x n)."""
@@ -66,15 +66,8 @@ class ManipulatorDynamics:
     ) -> np.ndarray:
         """M_M(q) a + C_M(q, v) + G_M(q): eq. (3) solved for the torques, in one RNEA pass."""
         self._set_gravity(R_WB)
-        return np.array(
-            pin.rnea(
-                self.model,
-                self.data,
-                np.asarray(q, dtype=float),
-                np.asarray(v, dtype=float),
-                np.asarray(a, dtype=float),
-            )
-        )
+        f = np.ascontiguousarray
+        return np.array(pin.rnea(self.model, self.data, f(q, float), f(v, float), f(a, float)))
 
     def external_jacobian(self, q: np.ndarray) -> np.ndarray:
         """J_ext (n x 6): joint torques from a wrench [force; torque] at the TCP, in F_B axes."""

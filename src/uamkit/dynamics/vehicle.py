@@ -36,25 +36,33 @@ class MassProperties:
         return self.inertia_B_kgm2 - self.mass_kg * (float(c @ c) * np.eye(3) - np.outer(c, c))
 
 
+_LOWER = np.tril_indices(3, -1)
+
+
 class VehicleDynamics:
     """m, J(q_M), tau_g(q_M, R_WB) and the eq. (1) accelerations for one platform."""
 
     def __init__(self, platform: PlatformModel | None = None):
         self.platform = platform or default_platform()
-        self._model = self.platform.model
+        # the floating-base model: the base block of its joint-space inertia (CRBA) is the
+        # composite spatial inertia of the whole platform in F_B
+        self._model = self.platform.floating
         self._data = self._model.createData()
+        self._q = pin.neutral(self._model)
+        self._arm = self.platform.arm_q_indices(self._model)
         self.gravity_m_s2 = self.platform.params.gravity_m_s2
         self.mass_kg = self.platform.params.total_mass_kg
 
     def mass_properties(self, q_M: np.ndarray) -> MassProperties:
         """Composite mass properties at arm configuration ``q_M`` (gimbals at zero)."""
-        m = self._model
-        pin.forwardKinematics(m, self._data, self.platform.configuration(q_M))
-        total = pin.Inertia(m.inertias[0])
-        for i in range(1, m.njoints):
-            total += self._data.oMi[i].act(m.inertias[i])
-        S = total.matrix()
-        return MassProperties(float(total.mass), np.array(total.lever), np.array(S[3:, 3:]))
+        self._q[self._arm] = q_M
+        M = pin.crba(self._model, self._data, self._q)  # upper triangle is what CRBA fills
+        m = float(M[0, 0])
+        # the linear-angular block is m [c]x^T
+        com = np.array([M[1, 5], M[2, 3], M[0, 4]]) / m
+        J = np.array(M[3:6, 3:6])
+        J[_LOWER] = J.T[_LOWER]
+        return MassProperties(m, com, J)
 
     def inertia(self, q_M: np.ndarray) -> np.ndarray:
         """J(q_M): 3x3 inertia about the body origin in F_B (kg m^2)."""

@@ -23,13 +23,14 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.control.allocation import ALLOCATORS
+from uamkit.control.allocation.base import GeneratorCommand
 from uamkit.control.arm import ArmController
 from uamkit.control.onboard import GimbalControllers
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import PlatformModel, gimbal_joint_names
 from uamkit.sim.config import SimConfig
-from uamkit.sim.reference import Reference, base_rotation
+from uamkit.sim.reference import FlightSamples, Reference, base_rotation
 from uamkit.sim.world import World, build_world, engage_weld, engage_weld_at, release_weld
 from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.tasks.scenario import Scenario
@@ -180,9 +181,30 @@ class Simulator:
                 events.append((seg.t0 + seg.duration, "grasp", step))
         return sorted(events, key=lambda e: e[0])
 
+    def _grip_event(self, kind: str, step: Any, carried: str | None) -> str | None:
+        """Engage or release the welds of a gripper event; returns what is carried after it."""
+        w = self.world
+        if kind == "grasp":
+            eq = w.welds.get((step.object, step.link))
+            if eq is not None:
+                engage_weld(w, eq)
+            if self.scenario.object(step.object).movable:
+                w.set_contacts(step.object, False)
+                return str(step.object)
+            return carried
+        for eq in w.welds.values():
+            release_weld(w, eq)
+        if carried is not None:
+            w.set_contacts(carried, True)
+        if step.action == "insert" and step.object in w.socket_welds:
+            self.capture = self._socket_capture(step)
+            if self.capture.captured:
+                engage_weld_at(w, w.socket_welds[step.object], self.capture.relative_pose)
+        return None
+
     def run(self, progress: Progress | None = None) -> SimResult:
         """Simulate the whole plan."""
-        cfg, w, rng = self.config, self.world, self.rng
+        cfg, w = self.config, self.world
         m, d = w.model, w.data
         q0, _, _ = self.reference.joints(0.0)
         _set_robot_state(w, self.platform, q0)
@@ -211,137 +233,102 @@ class Simulator:
             onboard / cfg.physics_hz,
             arm_every / cfg.physics_hz,
         )
+        # the reference at every remote-PC tick, sampled at once
+        refs = self.reference.sample(np.arange(0, n_ticks, remote) / cfg.physics_hz)
+        noise = _Noises(self.rng, cfg)
         events = self._events()
         grip_closed = 0.5 * params.arm.gripper.opening_min_m
         gripper_target = q0[9]
-        rows: dict[str, list[Any]] = collections.defaultdict(list)
-        rotor_cmd = np.full((4, 4), hover_rotor)
+        log = _LogBuffer(len(refs))
         clipped = np.zeros((4, 4), dtype=bool)
-        cmd = hover_cmd
         carried: str | None = None
         frames: list[tuple[float, np.ndarray]] = []
         stable = True
-        t_wall = time.perf_counter()
         next_report = 0.0
         # physics runs in strides between the loops' updates (and the commands' arrivals), which
         # all fall on multiples of the stride; the gripper events land within one stride
         stride = math.gcd(remote, onboard, arm_every, cfg.delay_ticks)
-        grip = d.joint("gripper")
-        grip_qpos, grip_qvel = grip.qpos, grip.qvel
+        frame_every = cfg.physics_hz // FRAME_HZ
+        base, fv = self.base, self.free_qvel
+        gim_q, gim_v = _span(self.gimbal_qpos.ravel()), _span(self.gimbal_qvel.ravel())
+        rotor_ctrl = _span(self.rotor_ids.ravel())
+        arm_q = _span(np.append(self.arm_qpos, m.joint("gripper").qposadr[0]))
+        arm_v = _span(np.append(self.arm_qvel, m.joint("gripper").dofadr[0]))
+        arm_ctrl, grip_act = _span(self.arm_act), self.grip_act
+        n_arm = len(self.arm_qpos)
         clip_sum, clip_count = 0.0, 0
+        t_wall = time.perf_counter()
         for tick in range(0, n_ticks, stride):
             t = tick / cfg.physics_hz
             while events and events[0][0] <= t:
                 _, kind, step = events.pop(0)
-                if kind == "grasp":
-                    gripper_target = grip_closed
-                    eq = w.welds.get((step.object, step.link))
-                    if eq is not None:
-                        engage_weld(w, eq)
-                    if self.scenario.object(step.object).movable:
-                        w.set_contacts(step.object, False)
-                        carried = step.object
-                else:
-                    for eq in w.welds.values():
-                        release_weld(w, eq)
-                    gripper_target = q0[9]
-                    if carried is not None:
-                        w.set_contacts(carried, True)
-                        carried = None
-                    if step.action == "insert" and step.object in w.socket_welds:
-                        self.capture = self._socket_capture(step)
-                        if self.capture.captured:
-                            engage_weld_at(
-                                w, w.socket_welds[step.object], self.capture.relative_pose
-                            )
+                carried = self._grip_event(kind, step, carried)
+                gripper_target = grip_closed if kind == "grasp" else q0[9]
             if tick % remote == 0:
-                ref, q_r, qd_r, qdd_r, ref_q = self.reference.flight(t)
-                p = d.xpos[self.base] + rng.normal(0, cfg.mocap_position_noise_m, 3)
-                R_true = d.xmat[self.base].reshape(3, 3)
-                dR = _small_rotation(rng.normal(0, cfg.mocap_attitude_noise_rad, 3))
-                R = R_true @ dR
-                v = d.qvel[self.free_qvel : self.free_qvel + 3] + rng.normal(
-                    0, cfg.mocap_velocity_noise_m_s, 3
-                )
-                om = d.qvel[self.free_qvel + 3 : self.free_qvel + 6] + rng.normal(
-                    0, cfg.mocap_rate_noise_rad_s, 3
-                )
-                q_M = np.concatenate([d.qpos[self.arm_qpos], [gripper_target]])
+                k = tick // remote
+                ref = refs.flight(k)
+                n = noise.remote()
+                R_true = d.xmat[base].reshape(3, 3)
+                R = R_true @ pin.exp3(n[3:6])
+                p = d.xpos[base] + n[0:3]
+                v = d.qvel[fv : fv + 3] + n[6:9]
+                om = d.qvel[fv + 3 : fv + 6] + n[9:12]
+                q_M = d.qpos[arm_q].copy()
+                q_M[n_arm] = gripper_target
                 u = flight.update(ref, p, v, R, om, q_M, dt_remote)
-                res = allocator.allocate(u, dt_remote)
-                cmd = res.command
-                thrust = cmd.thrust + rng.normal(0, cfg.command_noise_n, 4)
-                angles = np.column_stack([cmd.alpha, cmd.beta]) + rng.normal(
-                    0, cfg.command_angle_noise_rad, (4, 2)
+                cmd = allocator.allocate(u, dt_remote).command
+                downlink.send(
+                    tick,
+                    (
+                        cmd.thrust + n[12:16],
+                        np.column_stack([cmd.alpha, cmd.beta]) + n[16:24].reshape(4, 2),
+                        refs.q[k, 6:],
+                        refs.qd[k, 6:],
+                        refs.qdd[k, 6:],
+                    ),
                 )
-                downlink.send(tick, (thrust, angles, q_r, qd_r, qdd_r))
                 # log the true state
-                q_true = np.concatenate(
-                    [
-                        d.xpos[self.base],
-                        matrix_to_xyz_intrinsic(R_true),
-                        d.qpos[self.arm_qpos],
-                        [d.joint("gripper").qpos[0]],
-                    ]
+                pos_err = log.record(
+                    k, t, refs, d, base, R_true, arm_q, cmd, gim_q, rotor_ctrl, clipped
                 )
-                rows["t"].append(t)
-                rows["reference"].append(ref_q)
-                rows["state"].append(q_true)
-                rows["position_error"].append(float(np.linalg.norm(ref.p - d.xpos[self.base])))
-                E = ref.R.T @ R_true
-                rows["attitude_error"].append(
-                    float(np.arccos(np.clip((np.trace(E) - 1) / 2, -1.0, 1.0)))
-                )
-                rows["thrust_cmd"].append(cmd.thrust.copy())
-                rows["alpha_cmd"].append(cmd.alpha.copy())
-                rows["beta_cmd"].append(cmd.beta.copy())
-                rows["alpha"].append(d.qpos[self.gimbal_qpos[:, 0]].copy())
-                rows["beta"].append(d.qpos[self.gimbal_qpos[:, 1]].copy())
-                rows["rotor_thrust"].append(d.actuator_force[self.rotor_ids.ravel()].copy())
-                rows["rotor_saturated"].append(clipped.ravel().copy())
-                rows["segment"].append(self.reference.segments.index(self.reference.segment_at(t)))
-                if rows["position_error"][-1] > 0.5 or not np.all(np.isfinite(d.qpos)):
+                if pos_err > 0.5 or not np.all(np.isfinite(d.qpos)):
                     stable = False
                     break
-                if tick % (cfg.physics_hz // FRAME_HZ) == 0:
+                if tick % frame_every == 0:
                     frames.append((t, d.qpos.copy()))
                 if progress is not None and t >= next_report:
                     progress(f"simulating: {t:5.1f} / {self.reference.duration:.1f} s")
                     next_report += 5.0
             thrust_cmd, angle_cmd, q_r, qd_r, qdd_r = downlink.receive(tick)
             if tick % onboard == 0:
-                angles = d.qpos[self.gimbal_qpos] + rng.normal(0, cfg.imu_angle_noise_rad, (4, 2))
-                rates = d.qvel[self.gimbal_qvel] + rng.normal(0, cfg.imu_rate_noise_rad_s, (4, 2))
+                n = noise.onboard()
                 rotor_cmd, clipped = gimbals.update(
-                    thrust_cmd, angle_cmd, angles, rates, dt_onboard
+                    thrust_cmd,
+                    angle_cmd,
+                    d.qpos[gim_q].reshape(4, 2) + n[:8].reshape(4, 2),
+                    d.qvel[gim_v].reshape(4, 2) + n[8:].reshape(4, 2),
+                    dt_onboard,
                 )
-                d.ctrl[self.rotor_ids.ravel()] = rotor_cmd.ravel()
+                d.ctrl[rotor_ctrl] = rotor_cmd.ravel()
                 clip_sum += np.count_nonzero(clipped) / clipped.size
                 clip_count += 1
             if tick % arm_every == 0:
-                qa = d.qpos[self.arm_qpos] + rng.normal(0, cfg.joint_noise_rad, 3)
-                qda = d.qvel[self.arm_qvel]
-                R_est = d.xmat[self.base].reshape(3, 3)
+                qa = d.qpos[arm_q].copy()
+                qa[:n_arm] += noise.arm()
                 tau = arm.update(
-                    q_r,
-                    qd_r,
-                    qdd_r,
-                    np.concatenate([qa, grip_qpos]),
-                    np.concatenate([qda, grip_qvel]),
-                    R_est,
-                    dt_arm,
+                    q_r, qd_r, qdd_r, qa, d.qvel[arm_v], d.xmat[base].reshape(3, 3), dt_arm
                 )
-                d.ctrl[self.arm_act] = tau
-                d.ctrl[self.grip_act] = gripper_target
+                d.ctrl[arm_ctrl] = tau
+                d.ctrl[grip_act] = gripper_target
             mujoco.mj_step(m, d, stride)
         wall = time.perf_counter() - t_wall
         sat = clip_sum / clip_count if clip_count else 0.0
-        log = SimLog(**{k: np.asarray(v) for k, v in rows.items()})
-        duration = float(log.t[-1]) if len(log.t) else 0.0
+        sim_log = log.finish()
+        duration = float(sim_log.t[-1]) if len(sim_log.t) else 0.0
         ends = tuple(s.t0 + s.duration + s.hold for s in self.reference.segments)
         steps = tuple(s.step for s in self.reference.segments)
         return SimResult(
-            log,
+            sim_log,
             duration,
             wall,
             tuple(s.name for s in self.reference.segments),
@@ -354,6 +341,131 @@ class Simulator:
             steps,
             self.capture,
         )
+
+
+def _span(idx: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive indices (a cheap view), else the index array."""
+    idx = np.asarray(idx, dtype=int)
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
+class _Noises:
+    """The run's noise, drawn from its generator in blocks (one call per block instead of
+    several per tick). Rows: remote PC (mocap position, attitude, velocity, rate; command
+    thrusts and angles), onboard (gimbal angle and rate estimates), arm (encoders)."""
+
+    BLOCK = 512
+
+    def __init__(self, rng: np.random.Generator, cfg: SimConfig):
+        self.rng = rng
+        rep = np.repeat
+        self.sigma = {
+            "remote": np.concatenate(
+                [
+                    rep(cfg.mocap_position_noise_m, 3),
+                    rep(cfg.mocap_attitude_noise_rad, 3),
+                    rep(cfg.mocap_velocity_noise_m_s, 3),
+                    rep(cfg.mocap_rate_noise_rad_s, 3),
+                    rep(cfg.command_noise_n, 4),
+                    rep(cfg.command_angle_noise_rad, 8),
+                ]
+            ),
+            "onboard": np.concatenate(
+                [rep(cfg.imu_angle_noise_rad, 8), rep(cfg.imu_rate_noise_rad_s, 8)]
+            ),
+            "arm": rep(cfg.joint_noise_rad, 3),
+        }
+        self.blocks = {k: np.empty((0, len(v))) for k, v in self.sigma.items()}
+        self.at = dict.fromkeys(self.sigma, 0)
+
+    def _draw(self, kind: str) -> np.ndarray:
+        i = self.at[kind]
+        block = self.blocks[kind]
+        if i == len(block):
+            block = self.rng.standard_normal((self.BLOCK, len(self.sigma[kind])))
+            block *= self.sigma[kind]
+            self.blocks[kind], i = block, 0
+        self.at[kind] = i + 1
+        return block[i]
+
+    def remote(self) -> np.ndarray:
+        return self._draw("remote")
+
+    def onboard(self) -> np.ndarray:
+        return self._draw("onboard")
+
+    def arm(self) -> np.ndarray:
+        return self._draw("arm")
+
+
+class _LogBuffer:
+    """The :class:`SimLog` columns, preallocated for every remote-PC tick."""
+
+    def __init__(self, rows: int):
+        z = np.zeros
+        self.cols: dict[str, np.ndarray] = {
+            "t": z(rows),
+            "reference": z((rows, 10)),
+            "state": z((rows, 10)),
+            "position_error": z(rows),
+            "attitude_error": z(rows),
+            "thrust_cmd": z((rows, 4)),
+            "alpha_cmd": z((rows, 4)),
+            "beta_cmd": z((rows, 4)),
+            "alpha": z((rows, 4)),
+            "beta": z((rows, 4)),
+            "rotor_thrust": z((rows, 16)),
+            "rotor_saturated": z((rows, 16), dtype=bool),
+            "segment": z(rows, dtype=int),
+        }
+        self.rows = 0
+
+    def record(
+        self,
+        k: int,
+        t: float,
+        refs: FlightSamples,
+        d: mujoco.MjData,
+        base: int,
+        R_true: np.ndarray,
+        arm_q: slice | np.ndarray,
+        cmd: GeneratorCommand,
+        gimbal_q: slice | np.ndarray,
+        rotor_ctrl: slice | np.ndarray,
+        clipped: np.ndarray,
+    ) -> float:
+        """Row ``k``: the reference and the true state; returns the position error (m)."""
+        c = self.cols
+        p = d.xpos[base]
+        c["t"][k] = t
+        c["reference"][k] = refs.q[k]
+        row = c["state"][k]
+        row[:3] = p
+        row[3:6] = matrix_to_xyz_intrinsic(R_true)
+        row[6:] = d.qpos[arm_q]
+        err = float(np.linalg.norm(refs.p[k] - p))
+        c["position_error"][k] = err
+        E = refs.R[k].T @ R_true
+        c["attitude_error"][k] = math.acos(
+            min(max((E[0, 0] + E[1, 1] + E[2, 2] - 1) / 2, -1.0), 1.0)
+        )
+        c["thrust_cmd"][k] = cmd.thrust
+        c["alpha_cmd"][k] = cmd.alpha
+        c["beta_cmd"][k] = cmd.beta
+        gim = d.qpos[gimbal_q]
+        c["alpha"][k] = gim[0::2]
+        c["beta"][k] = gim[1::2]
+        c["rotor_thrust"][k] = d.actuator_force[rotor_ctrl]
+        c["rotor_saturated"][k] = clipped.ravel()
+        c["segment"][k] = refs.segment[k]
+        self.rows = k + 1
+        return err
+
+    def finish(self) -> SimLog:
+        """The log of the rows recorded."""
+        return SimLog(**{name: col[: self.rows].copy() for name, col in self.cols.items()})
 
 
 # the socket's funnel: a bulb released with its tip this close to the receptacle axis, and no
@@ -370,15 +482,6 @@ class SocketCapture:
     lateral_m: float  # distance from the receptacle axis
     axial_m: float  # along the axis, past the opening (negative: short of it)
     relative_pose: pin.SE3  # the seated bulb root in the socket root's frame
-
-
-def _small_rotation(v: np.ndarray) -> np.ndarray:
-    """exp([v]x) for a small rotation vector."""
-    R = np.zeros(9)
-    quat = np.zeros(4)
-    mujoco.mju_axisAngle2Quat(quat, v / max(np.linalg.norm(v), 1e-12), float(np.linalg.norm(v)))
-    mujoco.mju_quat2Mat(R, quat)
-    return R.reshape(3, 3)
 
 
 def object_pose(world: World, scenario: Scenario, name: str) -> tuple[np.ndarray, np.ndarray]:

@@ -10,24 +10,62 @@ from typing import Any
 import numpy as np
 
 from uamkit.control.vehicle import FlightReference
-from uamkit.spatial import rot_x, rot_y, rot_z
 from uamkit.trajectory import TimedPath, time_path
 
 
 def base_rotation(angles: np.ndarray) -> np.ndarray:
-    """R_WB of the virtual base angles (roll, pitch, yaw): R_x R_y R_z."""
-    return rot_x(angles[0]) @ rot_y(angles[1]) @ rot_z(angles[2])
+    """R_WB = R_x(a) R_y(b) R_z(c) of the virtual base angles (roll a, pitch b, yaw c);
+    ``angles`` (..., 3) gives rotations (..., 3, 3)."""
+    a = np.asarray(angles, dtype=float)
+    sa, sb, sc = np.sin(a[..., 0]), np.sin(a[..., 1]), np.sin(a[..., 2])
+    ca, cb, cc = np.cos(a[..., 0]), np.cos(a[..., 1]), np.cos(a[..., 2])
+    R = np.empty((*a.shape[:-1], 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = cb * cc, -cb * sc, sb
+    R[..., 1, 0] = ca * sc + sa * sb * cc
+    R[..., 1, 1] = ca * cc - sa * sb * sc
+    R[..., 1, 2] = -sa * cb
+    R[..., 2, 0] = sa * sc - ca * sb * cc
+    R[..., 2, 1] = sa * cc + ca * sb * sc
+    R[..., 2, 2] = ca * cb
+    return R
 
 
 def base_rates(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
-    """Body angular velocity of R_x(a) R_y(b) R_z(c) for angle rates (a', b', c')."""
-    _, b, c = angles
-    Rz, Ry = rot_z(c), rot_y(b)
-    return (
-        Rz.T @ Ry.T @ np.array([rates[0], 0, 0])
-        + Rz.T @ np.array([0, rates[1], 0])
-        + np.array([0, 0, rates[2]])
-    )
+    """Body angular velocity of R_x(a) R_y(b) R_z(c) for angle rates (a', b', c'):
+    R_z^T R_y^T a' e_x + R_z^T b' e_y + c' e_z; (..., 3) in, (..., 3) out."""
+    a, r = np.asarray(angles, dtype=float), np.asarray(rates, dtype=float)
+    sb, cb = np.sin(a[..., 1]), np.cos(a[..., 1])
+    sc, cc = np.sin(a[..., 2]), np.cos(a[..., 2])
+    w = np.empty(np.broadcast_shapes(a.shape, r.shape))
+    w[..., 0] = cc * cb * r[..., 0] + sc * r[..., 1]
+    w[..., 1] = -sc * cb * r[..., 0] + cc * r[..., 1]
+    w[..., 2] = sb * r[..., 0] + r[..., 2]
+    return w
+
+
+@dataclass(frozen=True, eq=False)
+class FlightSamples:
+    """The reference sampled at times ``t`` (K,): the body frame's (position, velocity,
+    acceleration, rotation, body rates and their derivative) and the 10 planning joints."""
+
+    t: np.ndarray
+    p: np.ndarray  # (K, 3)
+    v: np.ndarray
+    a: np.ndarray
+    R: np.ndarray  # (K, 3, 3)
+    w: np.ndarray  # (K, 3) body frame
+    dw: np.ndarray
+    q: np.ndarray  # (K, 10)
+    qd: np.ndarray
+    qdd: np.ndarray
+    segment: np.ndarray  # (K,) index of the active segment
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def flight(self, k: int) -> FlightReference:
+        """The body-frame reference of sample ``k``."""
+        return FlightReference(self.p[k], self.v[k], self.a[k], self.R[k], self.w[k], self.dw[k])
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,27 +112,49 @@ class Reference:
                 t += path.duration + hold_s
         self.duration = t
 
+    def segment_index(self, t: float | np.ndarray) -> np.ndarray:
+        """Index of the segment active at each time (the last one after the end)."""
+        ends = np.array([s.t_end for s in self.segments])
+        return np.minimum(np.searchsorted(ends, t, side="right"), len(self.segments) - 1)
+
     def segment_at(self, t: float) -> SegmentReference:
         """The segment active at time ``t`` (the last one after the end)."""
-        for s in self.segments:
-            if t < s.t_end:
-                return s
-        return self.segments[-1]
+        return self.segments[int(self.segment_index(t))]
+
+    def joints_at(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, q', q'') of the 10 planning joints at each of the times ``ts`` (K,)."""
+        ts = np.atleast_1d(np.asarray(ts, dtype=float))
+        idx = self.segment_index(ts)
+        out = [np.empty((len(ts), 10)) for _ in range(3)]
+        for k in np.unique(idx):
+            sel = idx == k
+            s = self.segments[k]
+            for o, v in zip(out, s.path(ts[sel] - s.t0), strict=True):
+                o[sel] = v
+        return out[0], out[1], out[2]
 
     def joints(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q', q'') of the 10 planning joints at ``t``."""
-        s = self.segment_at(t)
-        q, qd, qdd = s.path(t - s.t0)
-        return q, qd, qdd
+        q, qd, qdd = self.joints_at(np.array([t]))
+        return q[0], qd[0], qdd[0]
+
+    def sample(self, ts: np.ndarray) -> FlightSamples:
+        """The reference at each of the times ``ts``, all at once (the body rates' derivative by
+        a forward difference over 1 ms)."""
+        ts = np.atleast_1d(np.asarray(ts, dtype=float))
+        q, qd, qdd = self.joints_at(ts)
+        h = 1e-3
+        w = base_rates(q[:, 3:6], qd[:, 3:6])
+        q2, qd2, _ = self.joints_at(ts + h)
+        dw = (base_rates(q2[:, 3:6], qd2[:, 3:6]) - w) / h
+        R = base_rotation(q[:, 3:6])
+        return FlightSamples(
+            ts, q[:, :3], qd[:, :3], qdd[:, :3], R, w, dw, q, qd, qdd, self.segment_index(ts)
+        )
 
     def flight(
         self, t: float
     ) -> tuple[FlightReference, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The body-frame reference, the arm's (q, q', q''), and all 10 planning joints at ``t``."""
-        q, qd, qdd = self.joints(t)
-        h = 1e-3
-        w = base_rates(q[3:6], qd[3:6])
-        q2, qd2, _ = self.joints(t + h)
-        dw = (base_rates(q2[3:6], qd2[3:6]) - w) / h
-        ref = FlightReference(q[:3], qd[:3], qdd[:3], base_rotation(q[3:6]), w, dw)
-        return ref, q[6:], qd[6:], qdd[6:], q
+        s = self.sample(np.array([t]))
+        return s.flight(0), s.q[0, 6:], s.qd[0, 6:], s.qdd[0, 6:], s.q[0]

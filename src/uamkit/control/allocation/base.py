@@ -8,6 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
+from uamkit.control.allocation import kernels
 from uamkit.dynamics.wrench import wrench_matrix
 from uamkit.models.params import PlatformParams
 
@@ -94,8 +95,7 @@ class AllocatorBase(abc.ABC):
                 for p in self.psi
             ]
         )
-        self.RzT = np.ascontiguousarray(self.Rz.transpose(0, 2, 1))
-        self.W = wrench_matrix(self.d)
+        self.W = np.ascontiguousarray(wrench_matrix(self.d))
         self.W_pinv = np.linalg.pinv(self.W)
         _, _, Vt = np.linalg.svd(self.W)
         self.N = Vt[6:].T  # (3n, 3n - 6) nullspace basis of W
@@ -115,32 +115,19 @@ class AllocatorBase(abc.ABC):
 
     def forces_of(self, cmd: GeneratorCommand) -> np.ndarray:
         """(n, 3) body-frame forces of a command (eq. 2, all generators at once)."""
-        cb = np.cos(cmd.beta) * cmd.thrust
-        local = np.empty((self.n, 3, 1))
-        local[:, 0, 0] = np.sin(cmd.beta) * cmd.thrust
-        local[:, 1, 0] = -np.sin(cmd.alpha) * cb
-        local[:, 2, 0] = np.cos(cmd.alpha) * cb
-        return (self.Rz @ local)[:, :, 0]
+        return kernels.generator_forces(cmd.thrust, cmd.alpha, cmd.beta, self.Rz)
 
     def command_of(self, forces: np.ndarray) -> GeneratorCommand:
         """The exact (T, alpha, beta) of each force (inverse of eq. 2), alpha unwrapped next to
-        the previous command; a zero force keeps the previous gimbal angles."""
-        local = (self.RzT @ forces[:, :, None])[:, :, 0]
-        T = np.linalg.norm(local, axis=1)
-        safe = np.maximum(T, 1e-12)
-        b = np.arcsin(np.minimum(np.maximum(local[:, 0] / safe, -1.0), 1.0))
-        a = np.arctan2(-local[:, 1], local[:, 2])
-        none = T < 1e-9
-        a = np.where(none, self.previous.alpha, a)
-        b = np.where(none, self.previous.beta, b)
-        # (alpha, beta) and (alpha + pi, pi - beta) point the thrust the same way: take the one
-        # nearer the previous command, so that the gimbals never swing half a turn
-        a0, b0 = self.previous.alpha, self.previous.beta
-        a1 = a0 + np.remainder(a - a0 + np.pi, 2 * np.pi) - np.pi
-        a2 = a0 + np.remainder(a + np.pi - a0 + np.pi, 2 * np.pi) - np.pi
-        b2 = b0 + np.remainder(np.pi - b - b0 + np.pi, 2 * np.pi) - np.pi
-        first = np.abs(a1 - a0) + np.abs(b - b0) <= np.abs(a2 - a0) + np.abs(b2 - b0)
-        return GeneratorCommand(T, np.where(first, a1, a2), np.where(first, b, b2))
+        the previous command; of the two gimbal solutions that point the thrust the same way,
+        the one nearer the previous command (a zero force keeps the previous angles)."""
+        T, a, b = kernels.generator_commands(
+            np.ascontiguousarray(forces, dtype=float),
+            self.Rz,
+            self.previous.alpha,
+            self.previous.beta,
+        )
+        return GeneratorCommand(T, a, b)
 
     def result(self, cmd: GeneratorCommand, u: np.ndarray, saturated: bool) -> AllocationResult:
         """Package a command with the wrench it makes, and remember it."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import piqp
 
+from uamkit.control.allocation import kernels
 from uamkit.control.allocation.base import (
     AllocationLimits,
     AllocationResult,
@@ -47,9 +48,7 @@ class NullspaceAllocator(AllocatorBase):
         self._solver: piqp.DenseSolver | None = None
         self._solver_nc = -1
         self._P: dict[int, np.ndarray] = {}
-        idx = np.arange(3 * self.n).reshape(self.n, 3)
-        self._rows = np.repeat(idx, 3, axis=1).ravel()  # block (i): rows 3i..3i+2, each 3 times
-        self._cols = np.tile(idx, (1, 3)).ravel()
+        self._step_weights = np.tile(self.step_weight, self.n)
 
     # --- cones (none here; see DownwashAwareAllocator) ----------------------------------
     def cone_rows(
@@ -72,33 +71,22 @@ class NullspaceAllocator(AllocatorBase):
 
     def force_jacobian(self, cmd: GeneratorCommand) -> np.ndarray:
         """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
-        T, a, b = cmd.thrust, cmd.alpha, cmd.beta
-        sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
-        # columns d/dT, d/dalpha, d/dbeta of the local force [sb, -sa cb, ca cb] T
-        local = np.zeros((self.n, 3, 3))  # (n, 3 rows, 3 cols)
-        local[:, 0, 0], local[:, 1, 0], local[:, 2, 0] = sb, -sa * cb, ca * cb
-        local[:, 1, 1], local[:, 2, 1] = -T * ca * cb, -T * sa * cb
-        local[:, 0, 2], local[:, 1, 2], local[:, 2, 2] = T * cb, T * sa * sb, -T * ca * sb
-        blocks = self.Rz @ local
-        J = np.zeros((3 * self.n, 3 * self.n))
-        J[self._rows, self._cols] = blocks.reshape(self.n, 9).ravel()
-        return J
+        return kernels.force_jacobian(cmd.thrust, cmd.alpha, cmd.beta, self.Rz)
 
-    def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
-        """Allocate ``u`` from the previous command, ``dt`` seconds later."""
-        u = np.asarray(u, dtype=float)
-        n3 = 3 * self.n
-        cmd0 = self.previous
-        x0 = cmd0.as_vector()
-        F0 = self.forces_of(cmd0).ravel()
-        J = self.force_jacobian(cmd0)
-        G_c, h_c = self.cone_rows(F0, J, cmd0)
-        nc = len(h_c)
-        # variables z = [d (3n), s (6), c (nc)]
-        nz = n3 + 6 + nc
-        # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
-        # nullspace is then spent only where the limits (or the cones) require it
-        F_star = self.W_pinv @ u
+    def _solve_qp(
+        self,
+        J: np.ndarray,
+        F0: np.ndarray,
+        F_star: np.ndarray,
+        u: np.ndarray,
+        G_c: np.ndarray,
+        h_c: np.ndarray,
+        lo_d: np.ndarray,
+        hi_d: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The allocation QP with its limits (PIQP): the actuator step d and the wrench slack."""
+        n3, nc = 3 * self.n, len(h_c)
+        nz = n3 + 6 + nc  # variables z = [d (3n), s (6), c (nc)]
         P = self._hessian(nc).copy()
         P[:n3, :n3] += 2 * self.force_weight * (J.T @ J)
         q = np.zeros(nz)
@@ -107,21 +95,10 @@ class NullspaceAllocator(AllocatorBase):
         A[:, :n3] = self.W @ J
         A[:, n3 : n3 + 6] = -np.eye(6)
         b = u - self.W @ F0
-        lim = self.limits
-        step = lim.gimbal_rate_rad_s * max(dt, 1e-4)
-        r = lim.gimbal_range_rad
-        T0, a0, b0 = x0[0::3], x0[1::3], x0[2::3]
         lo = np.full(nz, -np.inf)
         hi = np.full(nz, np.inf)
-        lo[0:n3:3], hi[0:n3:3] = lim.thrust_min_n - T0, lim.thrust_max_n - T0
-        # a quadcopter turns about its tilt axis through differential thrust only as far as that
-        # axis lies in its rotor plane (cos beta); near the twist singularity it is slow
-        step_a = step * np.maximum(np.cos(b0), TILT_RATE_FLOOR)
-        lo[1:n3:3], hi[1:n3:3] = np.maximum(-step_a, -r - a0), np.minimum(step_a, r - a0)
-        rb = min(r, lim.twist_limit_rad)
-        lo[2:n3:3], hi[2:n3:3] = np.maximum(-step, -rb - b0), np.minimum(step, rb - b0)
+        lo[:n3], hi[:n3] = lo_d, hi_d
         lo[n3 + 6 :] = 0.0
-        lo = np.minimum(lo, hi)
         G = h = None
         if nc:
             G = np.zeros((nc, nz))
@@ -138,38 +115,60 @@ class NullspaceAllocator(AllocatorBase):
             solver.update(P=P, c=q, A=A, b=b, G=G, h_u=h, x_l=lo, x_u=hi)
         status = solver.solve()
         if status not in (piqp.PIQP_SOLVED, piqp.PIQP_MAX_ITER_REACHED):
-            d = np.zeros(n3)  # keep the previous command
-            slack = np.full(6, np.inf)
-        else:
-            d = solver.result.x[:n3]
-            slack = solver.result.x[n3 : n3 + 6]
-        x = x0 + d
+            return np.zeros(n3), np.full(6, np.inf)  # keep the previous command
+        return solver.result.x[:n3].copy(), solver.result.x[n3 : n3 + 6].copy()
 
+    def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
+        """Allocate ``u`` from the previous command, ``dt`` seconds later."""
+        u = np.ascontiguousarray(u, dtype=float)
+        cmd0 = self.previous
+        x0 = cmd0.as_vector()
+        F0 = self.forces_of(cmd0).ravel()
+        J = self.force_jacobian(cmd0)
+        G_c, h_c = self.cone_rows(F0, J, cmd0)
+        # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
+        # nullspace is then spent only where the limits (or the cones) require it
+        F_star = self.W_pinv @ u
+        lim = self.limits
+        lo, hi = kernels.step_bounds(
+            cmd0.thrust,
+            cmd0.alpha,
+            cmd0.beta,
+            lim.thrust_min_n,
+            lim.thrust_max_n,
+            lim.gimbal_rate_rad_s * max(dt, 1e-4),
+            lim.gimbal_range_rad,
+            min(lim.gimbal_range_rad, lim.twist_limit_rad),
+            TILT_RATE_FLOOR,
+        )
+        # most of the time no limit binds: the minimizer without them is the QP's solution
+        d, slack = kernels.relaxed_step(
+            J, self.W, F0, F_star, u, self._step_weights, self.force_weight, self.slack_weight
+        )
+        tol = 1e-12
+        inside = bool(np.all(d >= lo - tol) and np.all(d <= hi + tol))
+        if inside and len(h_c):
+            inside = bool(np.all(G_c @ d <= h_c + tol))
+        if not inside:
+            d, slack = self._solve_qp(J, F0, F_star, u, G_c, h_c, lo, hi)
         # the hard limits, exactly (the QP meets them only to its tolerance)
-        T_lo, T_hi = lim.thrust_min_n, lim.thrust_max_n
-        a_lo = np.maximum(cmd0.alpha - step_a, -r)
-        a_hi = np.minimum(cmd0.alpha + step_a, r)
-        b_lo = np.maximum(cmd0.beta - step, -rb)
-        b_hi = np.minimum(cmd0.beta + step, rb)
-
-        def limit(c: GeneratorCommand) -> GeneratorCommand:
-            return GeneratorCommand(
-                np.minimum(np.maximum(c.thrust, T_lo), T_hi),
-                np.minimum(np.maximum(c.alpha, a_lo), a_hi),
-                np.minimum(np.maximum(c.beta, b_lo), b_hi),
-            )
-
-        cmd = limit(GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy()))
+        x_lo, x_hi = x0 + lo, x0 + hi
+        x = np.minimum(np.maximum(x0 + d, x_lo), x_hi)
+        cmd = _command(x)
         feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, float(np.linalg.norm(u))))
         if feasible:  # project onto W F = u: the linearization error vanishes
             F = self.forces_of(cmd).ravel()
             F = F + self.W_pinv @ (u - self.W @ F)
             self.previous = cmd  # unwrap the new angles next to this step's
-            exact = self.command_of(F.reshape(self.n, 3))
+            exact = self.command_of(F.reshape(self.n, 3)).as_vector()
             # the projection must not undo the limits; where it would, the request was not
             # reachable in this step and the limited command is reported as saturated
-            clipped = limit(exact)
-            limited = float(np.max(np.abs(clipped.as_vector() - exact.as_vector()))) > 1e-12
-            cmd = clipped
-            feasible = feasible and not limited
+            clipped = np.minimum(np.maximum(exact, x_lo), x_hi)
+            feasible = float(np.max(np.abs(clipped - exact))) <= 1e-12
+            cmd = _command(clipped)
         return self.result(cmd, u, saturated=not feasible)
+
+
+def _command(x: np.ndarray) -> GeneratorCommand:
+    """The command of [T_1, a_1, b_1, ..., T_n, a_n, b_n]."""
+    return GeneratorCommand(x[0::3].copy(), x[1::3].copy(), x[2::3].copy())

@@ -1,0 +1,154 @@
+"""Compiled kernels of the allocation (numba): the force <-> actuator maps of eq. (2) and the
+allocation step with its limits relaxed. They run at the remote-PC rate inside the closed
+loop, where NumPy's per-call overhead on 4-element arrays would cost more than the maths."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# explicit signatures: compiled (or loaded from numba's cache) on import, never inside a timed
+# loop; C-contiguous float64 arrays only
+F1, F2, F3 = "f8[::1]", "f8[:, ::1]", "f8[:, :, ::1]"
+
+
+@numba.njit(f"{F2}({F1}, {F1}, {F1}, {F3})", cache=True)
+def generator_forces(
+    thrust: np.ndarray, alpha: np.ndarray, beta: np.ndarray, Rz: np.ndarray
+) -> np.ndarray:
+    """(n, 3) body-frame forces Rz_i [sin b, -sin a cos b, cos a cos b] T of every generator."""
+    n = thrust.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        cb = math.cos(beta[i]) * thrust[i]
+        lx = math.sin(beta[i]) * thrust[i]
+        ly = -math.sin(alpha[i]) * cb
+        lz = math.cos(alpha[i]) * cb
+        for r in range(3):
+            out[i, r] = Rz[i, r, 0] * lx + Rz[i, r, 1] * ly + Rz[i, r, 2] * lz
+    return out
+
+
+@numba.njit("f8(f8, f8)", cache=True)
+def _wrap_near(x: float, ref: float) -> float:
+    """``x`` moved by whole turns to within half a turn of ``ref``."""
+    return ref + (x - ref + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(f"Tuple(({F1}, {F1}, {F1}))({F2}, {F3}, {F1}, {F1})", cache=True)
+def generator_commands(
+    forces: np.ndarray, Rz: np.ndarray, alpha0: np.ndarray, beta0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The exact (T, alpha, beta) of each force (inverse of eq. 2). Of the two gimbal solutions
+    (alpha, beta) and (alpha + pi, pi - beta), which point the thrust the same way, the one
+    nearer the previous angles (alpha0, beta0) is taken, alpha unwrapped next to alpha0, so that
+    the gimbals never swing half a turn; a zero force keeps the previous angles."""
+    n = forces.shape[0]
+    T, a, b = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        # local force: Rz_i^T f_i
+        lx = Rz[i, 0, 0] * forces[i, 0] + Rz[i, 1, 0] * forces[i, 1] + Rz[i, 2, 0] * forces[i, 2]
+        ly = Rz[i, 0, 1] * forces[i, 0] + Rz[i, 1, 1] * forces[i, 1] + Rz[i, 2, 1] * forces[i, 2]
+        lz = Rz[i, 0, 2] * forces[i, 0] + Rz[i, 1, 2] * forces[i, 1] + Rz[i, 2, 2] * forces[i, 2]
+        t = math.sqrt(lx * lx + ly * ly + lz * lz)
+        T[i] = t
+        if t < 1e-9:
+            a[i], b[i] = alpha0[i], beta0[i]
+            continue
+        bi = math.asin(min(max(lx / t, -1.0), 1.0))
+        ai = math.atan2(-ly, lz)
+        a1 = _wrap_near(ai, alpha0[i])
+        a2 = _wrap_near(ai + math.pi, alpha0[i])
+        b2 = _wrap_near(math.pi - bi, beta0[i])
+        if abs(a1 - alpha0[i]) + abs(bi - beta0[i]) <= abs(a2 - alpha0[i]) + abs(b2 - beta0[i]):
+            a[i], b[i] = a1, bi
+        else:
+            a[i], b[i] = a2, b2
+    return T, a, b
+
+
+@numba.njit(f"{F2}({F1}, {F1}, {F1}, {F3})", cache=True)
+def force_jacobian(
+    thrust: np.ndarray, alpha: np.ndarray, beta: np.ndarray, Rz: np.ndarray
+) -> np.ndarray:
+    """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
+    n = thrust.shape[0]
+    J = np.zeros((3 * n, 3 * n))
+    local = np.empty((3, 3))
+    for i in range(n):
+        T = thrust[i]
+        sa, ca = math.sin(alpha[i]), math.cos(alpha[i])
+        sb, cb = math.sin(beta[i]), math.cos(beta[i])
+        # columns d/dT, d/dalpha, d/dbeta of the local force [sb, -sa cb, ca cb] T
+        local[0, 0], local[1, 0], local[2, 0] = sb, -sa * cb, ca * cb
+        local[0, 1], local[1, 1], local[2, 1] = 0.0, -T * ca * cb, -T * sa * cb
+        local[0, 2], local[1, 2], local[2, 2] = T * cb, T * sa * sb, -T * ca * sb
+        for r in range(3):
+            for c in range(3):
+                J[3 * i + r, 3 * i + c] = (
+                    Rz[i, r, 0] * local[0, c]
+                    + Rz[i, r, 1] * local[1, c]
+                    + Rz[i, r, 2] * local[2, c]
+                )
+    return J
+
+
+@numba.njit(f"Tuple(({F1}, {F1}))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8)", cache=True)
+def relaxed_step(
+    J: np.ndarray,
+    W: np.ndarray,
+    F0: np.ndarray,
+    F_star: np.ndarray,
+    u: np.ndarray,
+    step_weight: np.ndarray,
+    force_weight: float,
+    slack_weight: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The allocation QP's minimizer with its bounds and cones dropped:
+
+        min d' H d + lam |F0 + J d - F*|^2 + rho |s|^2   s.t.  W (F0 + J d) - s = u,
+
+    i.e. (H + lam J'J + rho (WJ)'(WJ)) d = lam J'(F* - F0) + rho (WJ)'(u - W F0), s = W (F0 + J d) - u.
+    Where it satisfies the bounds it is the QP's solution (the problem is convex)."""
+    WJ = W @ J
+    b = u - W @ F0
+    K = force_weight * (J.T @ J) + slack_weight * (WJ.T @ WJ)
+    for k in range(K.shape[0]):
+        K[k, k] += step_weight[k]
+    rhs = force_weight * (J.T @ (F_star - F0)) + slack_weight * (WJ.T @ b)
+    d = np.linalg.solve(K, rhs)
+    return d, WJ @ d - b
+
+
+@numba.njit(f"Tuple(({F1}, {F1}))({F1}, {F1}, {F1}, f8, f8, f8, f8, f8, f8)", cache=True)
+def step_bounds(
+    thrust: np.ndarray,
+    alpha: np.ndarray,
+    beta: np.ndarray,
+    thrust_min: float,
+    thrust_max: float,
+    step: float,
+    gimbal_range: float,
+    twist_range: float,
+    tilt_rate_floor: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (lo, hi) of the actuator step [dT, d_alpha, d_beta] per generator from the
+    command (thrust, alpha, beta): thrust range, gimbal range, and the gimbal rate over one
+    period (``step`` rad). A quadcopter turns about its tilt axis through differential thrust
+    only as far as that axis lies in its rotor plane (cos beta), so the tilting step shrinks
+    toward the twist singularity, to no less than ``tilt_rate_floor`` of the rate limit."""
+    n = thrust.shape[0]
+    lo, hi = np.empty(3 * n), np.empty(3 * n)
+    for i in range(n):
+        step_a = step * max(math.cos(beta[i]), tilt_rate_floor)
+        lo[3 * i] = thrust_min - thrust[i]
+        hi[3 * i] = thrust_max - thrust[i]
+        lo[3 * i + 1] = max(-step_a, -gimbal_range - alpha[i])
+        hi[3 * i + 1] = min(step_a, gimbal_range - alpha[i])
+        lo[3 * i + 2] = max(-step, -twist_range - beta[i])
+        hi[3 * i + 2] = min(step, twist_range - beta[i])
+        for k in range(3 * i, 3 * i + 3):  # outside the range already: no step
+            lo[k] = min(lo[k], hi[k])
+    return lo, hi
