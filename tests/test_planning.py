@@ -382,6 +382,49 @@ def test_attitude_terms_match_finite_differences(rng):
             assert (room[i] >= 0) == (abs(alpha) <= 2.5)
 
 
+def test_a_tilted_start_funnels_into_the_tilt_limit():
+    """A segment that starts tilted beyond its limit (as after reaching into a shelf) comes
+    upright: the bound closes linearly from the start tilt to the limit over the first half of
+    the waypoints, planner and verifier alike; staying tilted is caught after the start."""
+    from uamkit.planning.gimbal import FUNNEL_FRACTION, funnel
+
+    limit = 0.4
+    start_tilt = np.array([1.2])
+    np.testing.assert_allclose(funnel(limit, start_tilt, 0.0, 31), [1.2])
+    np.testing.assert_allclose(funnel(limit, start_tilt, 7.5, 31), [0.8])
+    np.testing.assert_allclose(funnel(limit, start_tilt, [15.0, 30.0], 31), [[0.4], [0.4]])
+    np.testing.assert_allclose(funnel(limit, np.array([0.1]), 0.0, 31), [0.4])  # already inside
+
+    options = PlannerOptions(restarts=1, max_tilt_rad=limit)
+    problem = _free_problem(
+        (PositionGoal("gripper_tcp", np.array([0.8, 0.2, 0.8]), name="reach"),), options=options
+    )
+    problem = TrajOptProblem(
+        problem.vkc,
+        problem.vkc.state({"base_z": 1.0, "base_roll": 1.2, "gripper": 0.00975}),
+        problem.goals,
+        options,
+        fixed_joints=("gripper",),
+    )
+    result = plan(problem)
+    X = result.trajectory
+    T = len(X)
+    model, data = problem.vkc.model, problem.vkc.model.createData()
+    base = model.getFrameId("base_link")
+    for t, x in enumerate(X):
+        pin.framesForwardKinematics(model, data, x)
+        tilt = np.arccos(np.clip(data.oMf[base].rotation[2, 2], -1, 1))
+        assert tilt <= funnel(limit, start_tilt, t, T)[0] + 1e-9, (t, tilt)
+        if t >= FUNNEL_FRACTION * (T - 1):
+            assert tilt <= limit + 1e-9
+    # the start held throughout: fine at the start, a violation once the funnel has closed in
+    still = np.repeat(X[:1], T, axis=0)
+    report = verify_trajectory(problem.vkc, still, (), 0.02, max_tilt_rad=limit)
+    tilts = [v for v in report.violations if v.kind == "tilt"]
+    assert tilts and min(v.waypoint for v in tilts) > 0
+    assert max(v.waypoint for v in tilts) == pytest.approx(T - 1)
+
+
 def test_plans_keep_within_the_attitude_limits():
     """Reaching up, the free flight tilts the body by about 0.35 rad; with a 0.25 rad tilt limit
     it stays within it at every sample; a base goal beyond the limit fails naming the term."""

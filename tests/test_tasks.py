@@ -113,6 +113,28 @@ def test_bulb_task_succeeds_in_closed_loop(plans):
     assert cam_z < 2.2
 
 
+def test_cabinet_task_succeeds_in_closed_loop(plans):
+    """Task 2 flown with the default noise and delay: the door opened, the toy put on the
+    shelf with the body tilted past 90 degrees, then upright again (the steps' tilt limit
+    funnels in) to close the door; the simulator's checks find the door shut and the toy in."""
+    from uamkit.sim.loop import Simulator
+    from uamkit.sim.metrics import task_checks
+    from uamkit.tasks.plan_io import plan_document
+    from uamkit.tasks.runner import robot_platform
+
+    scenario = load_scenario(SCENARIOS["cabinet"])
+    doc = plan_document(plans["cabinet"])
+    result = Simulator(robot_platform(scenario), scenario, doc).run()
+    assert result.stable
+    checks = task_checks(result, scenario, doc)
+    assert {c.name.split(" ")[0] for c in checks} >= {"cabinet/door_joint", "toy"}
+    assert all(c.passed for c in checks), checks
+    log = result.log
+    tilt = np.degrees(np.arccos(np.cos(log.state[:, 3]) * np.cos(log.state[:, 4])))
+    closing = log.segment == len(result.segments) - 1
+    assert tilt.max() > 90 and tilt[closing].max() < np.degrees(0.8) + 10
+
+
 def test_socket_holds_only_a_bulb_let_go_in_its_funnel(plans):
     """Let go far from the socket (at the start), the bulb is not captured."""
     import mujoco
@@ -226,6 +248,18 @@ value = 0.2
     assert plan["objects_final"]["chest"]["joints"]["slide"] == pytest.approx(0.2, abs=0.011)
 
 
+def test_a_step_may_set_its_own_planner_options():
+    """A step's ``planner`` table overrides the scenario's ``[planner]`` for that step only;
+    the keys it leaves out come from the scenario."""
+    sc = load_scenario(SCENARIOS["cabinet"])
+    assert sc.planner.max_generator_twist_rad == pytest.approx(0.9)
+    steps = {s.name: s for s in sc.steps}
+    close = steps["close the door"].planner
+    assert close is not None and close.max_tilt_rad == pytest.approx(0.8)
+    assert close.max_generator_twist_rad == pytest.approx(0.9)  # inherited
+    assert steps["open the door"].planner == sc.planner
+
+
 BASE = """
 name = "bad"
 [[objects]]
@@ -293,6 +327,14 @@ position = [1.0, 0.0, 0.6]
             BASE
             + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 0.1",
             "needs a grasp of its handle first",
+        ),
+        (
+            BASE + "[[steps]]\naction = 'release'\nplanner = { max_tilt_rad = -1 }",
+            "steps[0].planner.max_tilt_rad: must be in [0, 3.14) rad",
+        ),
+        (
+            BASE + "[[steps]]\naction = 'release'\nplanner = { tilt = 0.5 }",
+            "steps[0].planner.tilt: unknown key; valid keys are",
         ),
         (
             BASE + "[robot]\nstart = { base_q = 1.0 }\n[[steps]]\naction = 'release'",

@@ -16,6 +16,11 @@ and a third keeps each generator's straight-up direction away from the end of th
 (:class:`TiltingRoom`). With four generators a quarter turn
 apart, a body tilted by theta about an axis at 45 degrees to their arms needs twists of only
 asin(sin(theta) / sqrt 2), so the planner picks diagonal tilts and flips on its own.
+
+A segment that starts beyond a limit (a step planned upright after one that ended tilted) is
+held to a *funnel* instead: the bound on each angle closes linearly from its start value to the
+limit over the first ``FUNNEL_FRACTION`` of the waypoints (:func:`funnel`), and is the limit
+from there on. Planner and verifier apply the same funnel.
 """
 
 from __future__ import annotations
@@ -27,6 +32,18 @@ from uamkit.models.platform import BASE_LINK
 from uamkit.vkc.chain import VirtualKinematicChain
 
 E_Z = np.array([0.0, 0.0, 1.0])
+FUNNEL_FRACTION = 0.5  # a segment starting beyond a limit is within it after this share of it
+
+
+def funnel(limit: float, start: np.ndarray, where: np.ndarray | float, T: int) -> np.ndarray:
+    """The bound on an angle at waypoint position ``where`` (0 .. T - 1, fractions between
+    waypoints) of a T-waypoint segment whose angles start at ``start`` (n,): ``limit``, or for
+    an angle that starts beyond it, a bound closing linearly from the start value to ``limit``
+    by position FUNNEL_FRACTION (T - 1). Returns (len(where), n), or (n,) for a scalar."""
+    span = max(1.0, FUNNEL_FRACTION * (T - 1))
+    w = np.asarray(where, dtype=float)
+    share = np.clip(1.0 - w / span, 0.0, 1.0)[..., None]
+    return limit + np.maximum(np.asarray(start, dtype=float) - limit, 0.0) * share
 
 
 def _frame(model: pin.Model, name: str) -> int | None:
@@ -73,13 +90,14 @@ class AxisHeights:
         """Number of axes."""
         return len(self.axes)
 
-    def values(self, data: pin.Data) -> np.ndarray:
-        """(n,) (R_WB a_k) . e_z, after frame placements in ``data``."""
+    def values(self, data: pin.Data, t: int | None = None) -> np.ndarray:
+        """(n,) (R_WB a_k) . e_z, after frame placements in ``data`` (the same at every
+        waypoint ``t``)."""
         if not self.n:
             return np.zeros(0)
         return (data.oMf[self.base].rotation @ self.axes.T)[2]
 
-    def jacobian(self, data: pin.Data) -> np.ndarray:
+    def jacobian(self, data: pin.Data, t: int | None = None) -> np.ndarray:
         """(n, nv) d values / dq (needs joint Jacobians in ``data``).
 
         d(R a)/dt = w x (R a), so d/dt (R a).e_z = ((R a) x e_z) . w, w from the base's
@@ -107,28 +125,47 @@ class TiltingRoom:
     Up, in generator i's mount frame, is d = (h_x, h_y, h_z) with h_k the world heights of the
     mount axes; it needs the tilting angle alpha = atan2(-h_y, h_z). |alpha| <= pi - phi holds
     exactly where |h_y| cos(phi) + h_z sin(phi) >= 0 (outside a wedge of half-angle phi around
-    the mount's downward axis): these are the values, kept >= 0."""
+    the mount's downward axis): these are the values, kept >= 0. The margin phi may differ per
+    waypoint and generator (a funnel): ``margin_rad`` scalar or (T, n)."""
 
-    def __init__(self, vkc: VirtualKinematicChain, margin_rad: float):
+    def __init__(self, vkc: VirtualKinematicChain, margin_rad: float | np.ndarray):
         self.y = AxisHeights(vkc, mount_axes(vkc, 1))
         self.z = AxisHeights(vkc, mount_axes(vkc, 2))
-        self.c, self.s = float(np.cos(margin_rad)), float(np.sin(margin_rad))
+        self.c, self.s = np.cos(margin_rad), np.sin(margin_rad)
 
     @property
     def n(self) -> int:
         """Number of generators."""
         return self.y.n
 
-    def values(self, data: pin.Data) -> np.ndarray:
-        """(n,) |h_y| cos(phi) + h_z sin(phi)."""
-        return np.abs(self.y.values(data)) * self.c + self.z.values(data) * self.s
+    def _cs(self, t: int | None) -> tuple[np.ndarray, np.ndarray]:
+        if np.ndim(self.c) < 2:
+            return self.c, self.s
+        if t is None:
+            raise ValueError("this tilting-range term differs per waypoint: pass t")
+        return self.c[t], self.s[t]
 
-    def jacobian(self, data: pin.Data) -> np.ndarray:
+    def angles(self, data: pin.Data) -> np.ndarray:
+        """(n,) |alpha|, the tilting angle each generator needs to push straight up."""
+        return np.abs(np.arctan2(-self.y.values(data), self.z.values(data)))
+
+    def values(self, data: pin.Data, t: int | None = None) -> np.ndarray:
+        """(n,) |h_y| cos(phi) + h_z sin(phi) (at waypoint ``t``'s margin)."""
+        c, s = self._cs(t)
+        return np.abs(self.y.values(data)) * c + self.z.values(data) * s
+
+    def jacobian(self, data: pin.Data, t: int | None = None) -> np.ndarray:
         """(n, nv) its Jacobian (the side of |h_y| it is on)."""
+        c, s = self._cs(t)
         sign = np.where(self.y.values(data) >= 0.0, 1.0, -1.0)
-        return (sign * self.c)[:, None] * self.y.jacobian(data) + self.s * self.z.jacobian(data)
+        return (sign * c)[:, None] * self.y.jacobian(data) + np.asarray(s)[
+            ..., None
+        ] * self.z.jacobian(data)
 
 
-def generator_tilting_room(vkc: VirtualKinematicChain, max_tilting_rad: float) -> TiltingRoom:
-    """The tilting-range term for |alpha| <= ``max_tilting_rad`` (in (pi/2, pi))."""
-    return TiltingRoom(vkc, np.pi - max_tilting_rad)
+def generator_tilting_room(
+    vkc: VirtualKinematicChain, max_tilting_rad: float | np.ndarray
+) -> TiltingRoom:
+    """The tilting-range term for |alpha| <= ``max_tilting_rad`` (in (pi/2, pi); scalar, or
+    (T, n) per waypoint and generator)."""
+    return TiltingRoom(vkc, np.pi - np.asarray(max_tilting_rad, dtype=float))

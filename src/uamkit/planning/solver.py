@@ -16,7 +16,6 @@ projected on the chain manifold; restarts perturb the IK start with a seeded gen
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ from uamkit.planning.gimbal import (
     AxisHeights,
     TiltingRoom,
     body_tilt,
+    funnel,
     generator_tilting_room,
     generator_twist,
 )
@@ -157,35 +157,48 @@ class SequentialConvexSolver:
         self.T = problem.T
         self.nx = problem.n_variables
         self.goal_tol = problem.goal_tolerance()
-        o = problem.options
-        # attitude terms (uamkit.planning.gimbal), each as (axes, lower, upper) on the axes'
-        # world heights; the optimizer keeps a little inside what the verifier checks exactly
-        self.attitude: list[tuple[AxisHeights | TiltingRoom, float, float]] = []
-        if o.max_generator_tilting_rad is not None:
-            room = generator_tilting_room(
-                problem.vkc, o.max_generator_tilting_rad - ATTITUDE_BUFFER_RAD
-            )
-            self.attitude.append((room, 0.0, 2.0))
-        if o.max_generator_twist_rad is not None:
-            b = math.sin(o.max_generator_twist_rad - ATTITUDE_BUFFER_RAD)
-            self.attitude.append((generator_twist(problem.vkc), -b, b))
-        if o.max_tilt_rad is not None:
-            self.attitude.append(
-                (body_tilt(problem.vkc), math.cos(o.max_tilt_rad - ATTITUDE_BUFFER_RAD), 2.0)
-            )
-        self.attitude = [a for a in self.attitude if a[0].n]
+        self.attitude = self.attitude_terms()
         self.stats = {"linearize_s": 0.0, "qp_s": 0.0, "merit_s": 0.0, "ik_s": 0.0}
         # collision samples inside each interval (t-1, t): evenly spaced so that no joint moves
         # more than SAMPLE_SPACING between samples at its step limit, plus refinements
         self.fractions: list[list[float]] = self.initial_fractions()
         self._qp: tuple[Linearization, piqp.SparseSolver] | None = None
 
-    def attitude_violation(self, data: pin.Data) -> float:
-        """l1 violation of the attitude terms at the placements in ``data``."""
+    def attitude_terms(self) -> list[tuple[AxisHeights | TiltingRoom, np.ndarray, np.ndarray]]:
+        """The attitude terms (uamkit.planning.gimbal), each as (axes, lower, upper) on the axes'
+        world heights, bounds (T, n) per waypoint: the limits, funnelled where the start is
+        beyond them; the optimizer keeps a little inside what the verifier checks exactly."""
+        p, o, T = self.p, self.p.options, self.T
+        vkc, buf = p.vkc, ATTITUDE_BUFFER_RAD
+        where = np.arange(T)
+        data = vkc.model.createData()
+        pin.framesForwardKinematics(vkc.model, data, p.start)
+        terms: list[tuple[AxisHeights | TiltingRoom, np.ndarray, np.ndarray]] = []
+        if o.max_generator_tilting_rad is not None:
+            start = generator_tilting_room(vkc, o.max_generator_tilting_rad).angles(data)
+            lim = funnel(o.max_generator_tilting_rad, start, where, T) - buf
+            room = generator_tilting_room(vkc, np.minimum(lim, np.pi))
+            terms.append((room, np.zeros_like(lim), np.full_like(lim, 2.0)))
+        if o.max_generator_twist_rad is not None:
+            twist = generator_twist(vkc)
+            start = np.arcsin(np.clip(np.abs(twist.values(data)), 0.0, 1.0))
+            b = np.sin(
+                np.minimum(funnel(o.max_generator_twist_rad, start, where, T) - buf, np.pi / 2)
+            )
+            terms.append((twist, -b, b))
+        if o.max_tilt_rad is not None:
+            tilt = body_tilt(vkc)
+            start = np.arccos(np.clip(tilt.values(data), -1.0, 1.0))
+            lo = np.cos(np.minimum(funnel(o.max_tilt_rad, start, where, T) - buf, np.pi))
+            terms.append((tilt, lo, np.full_like(lo, 2.0)))
+        return [a for a in terms if a[0].n]
+
+    def attitude_violation(self, data: pin.Data, t: int) -> float:
+        """l1 violation of the attitude terms at waypoint ``t``, placements in ``data``."""
         v = 0.0
         for axes, lo, hi in self.attitude:
-            h = axes.values(data)
-            v += float(np.sum(np.maximum(lo - h, 0.0) + np.maximum(h - hi, 0.0)))
+            h = axes.values(data, t)
+            v += float(np.sum(np.maximum(lo[t] - h, 0.0) + np.maximum(h - hi[t], 0.0)))
         return v
 
     def initial_fractions(self, X: np.ndarray | None = None) -> list[list[float]]:
@@ -228,7 +241,7 @@ class SequentialConvexSolver:
             if self.attitude or chain_or_goal:
                 ev.at(Xf[t], jacobians=False)
             if self.attitude:
-                v += self.attitude_violation(ev.data)
+                v += self.attitude_violation(ev.data, t)
             if chain_or_goal:
                 v += float(np.sum(np.maximum(np.abs(ev.chain()) - tol, 0.0)))
                 if final and self.p.goals:
@@ -267,15 +280,15 @@ class SequentialConvexSolver:
             if self.attitude or chain_or_goal:
                 ev.at(Xf[t], jacobians=True)
             for axes, lo, hi in self.attitude:
-                h = axes.values(ev.data)
-                for sign, limit in ((1.0, lo), (-1.0, -hi)):
+                h = axes.values(ev.data, t)
+                for sign, limit in ((1.0, lo[t]), (-1.0, -hi[t])):
                     # sign h >= limit; rows enter the QP once they come near their bound
                     near = np.flatnonzero(sign * h < limit + ATTITUDE_ACTIVE)
                     if not near.size:
                         continue
-                    grads.extend(sign * axes.jacobian(ev.data)[near])
+                    grads.extend(sign * axes.jacobian(ev.data, t)[near])
                     value.extend(sign * h[near])
-                    bound.extend([limit] * near.size)
+                    bound.extend(limit[near])
                     is_eq.extend([False] * near.size)
                     ta.extend([t] * near.size)
                     wa.extend([1.0] * near.size)

@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import BASE_LINK
+from uamkit.planning.gimbal import funnel
 from uamkit.planning.goals import Goal
 from uamkit.planning.result import VerificationReport, Violation
 from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
@@ -202,11 +203,31 @@ def verify_trajectory(
     has_pairs = bool(gm.collisionPairs)
     base_frame = model.getFrameId(BASE_LINK) if model.existFrame(BASE_LINK) else None
     gimbals: list[int] = []
-    twist_limit = max_generator_twist_rad if max_generator_twist_rad is not None else np.inf
-    tilting_limit = max_generator_tilting_rad if max_generator_tilting_rad is not None else np.inf
-    if max_generator_twist_rad is not None or max_generator_tilting_rad is not None:
-        while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
-            gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
+    while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
+        gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
+    limits = {
+        kind: limit
+        for kind, limit, have in (
+            ("twist", max_generator_twist_rad, bool(gimbals)),
+            ("tilting", max_generator_tilting_rad, bool(gimbals)),
+            ("tilt", max_tilt_rad, base_frame is not None),
+        )
+        if limit is not None and have
+    }
+
+    def attitude_angles(data: pin.Data) -> dict[str, np.ndarray]:
+        """The twist and tilting angle each generator needs to push straight up, and the
+        body's tilt from upright, at the placements in ``data``."""
+        # up in generator i's mount frame: the world heights of its axes
+        up = np.array([data.oMf[fid].rotation[2] for fid in gimbals]).reshape(-1, 3)
+        R = data.oMf[base_frame].rotation if base_frame is not None else np.eye(3)
+        return {
+            "twist": np.abs(np.arcsin(np.clip(up[:, 0], -1.0, 1.0))),
+            "tilting": np.abs(np.arctan2(-up[:, 1], up[:, 2])),
+            "tilt": np.array([np.arccos(np.clip(R[2, 2], -1.0, 1.0))]),
+        }
+
+    start: dict[str, np.ndarray] = {}
     motion = _MotionBound(model, gm) if has_pairs else None
     # every pair's distance at a sample is read only where it matters (a pair below its bound
     # there, or an interval the closest distance alone cannot certify); otherwise the closest
@@ -238,23 +259,16 @@ def verify_trajectory(
                 violations.append(
                     Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
                 )
-        for i_gen, fid in enumerate(gimbals):
-            # up in generator i's mount frame: the world heights of its axes
-            up = data.oMf[fid].rotation[2]
-            need = float(np.arcsin(np.clip(up[0], -1.0, 1.0)))  # the twist it needs
-            if abs(need) > twist_limit + 1e-9:
+        angles = attitude_angles(data)
+        if i == 0:  # a segment that starts beyond a limit gets its funnel (planning.gimbal)
+            start = angles
+        for kind, limit in limits.items():
+            bound = funnel(limit, start[kind], where, T)
+            for k in np.flatnonzero(angles[kind] > bound + 1e-9):
+                name = BASE_LINK if kind == "tilt" else f"generator_{k}"
                 violations.append(
-                    Violation("twist", where, f"generator_{i_gen}", abs(need), twist_limit)
+                    Violation(kind, where, name, float(angles[kind][k]), float(bound[k]))
                 )
-            alpha = abs(float(np.arctan2(-up[1], up[2])))  # the tilting angle it needs
-            if alpha > tilting_limit + 1e-9:
-                violations.append(
-                    Violation("tilting", where, f"generator_{i_gen}", alpha, tilting_limit)
-                )
-        if max_tilt_rad is not None and base_frame is not None:
-            tilt = float(np.arccos(np.clip(data.oMf[base_frame].rotation[2, 2], -1.0, 1.0)))
-            if tilt > max_tilt_rad + 1e-9:
-                violations.append(Violation("tilt", where, BASE_LINK, tilt, max_tilt_rad))
         if motion is not None:
             pin.updateGeometryPlacements(model, data, gm, gd)
             closest_pair = int(pin.computeDistances(gm, gd))  # every pair, no culling

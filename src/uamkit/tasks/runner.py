@@ -170,13 +170,14 @@ def plan_task(scenario: Scenario, progress: Progress | None = None) -> TaskPlan:
     n = len(scenario.steps)
     for step in scenario.steps:
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
+        spec = step.planner or scenario.planner
         options = PlannerOptions(
-            n_waypoints=scenario.planner.waypoints,
-            safety_distance_m=scenario.planner.safety_distance_m,
-            restarts=scenario.planner.restarts,
-            max_generator_twist_rad=scenario.planner.max_generator_twist_rad or None,
-            max_tilt_rad=scenario.planner.max_tilt_rad or None,
-            max_generator_tilting_rad=scenario.planner.max_generator_tilting_rad or None,
+            n_waypoints=spec.waypoints,
+            safety_distance_m=spec.safety_distance_m,
+            restarts=spec.restarts,
+            max_generator_twist_rad=spec.max_generator_twist_rad or None,
+            max_tilt_rad=spec.max_tilt_rad or None,
+            max_generator_tilting_rad=spec.max_generator_tilting_rad or None,
             seed=scenario.seed + step.index,
         )
         ctx = ActionContext(platform, options)

@@ -23,6 +23,7 @@ Example (see ``scenarios/drawer.toml`` for a whole task)::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -103,6 +104,9 @@ class StepSpec:
     depth: float = 0.0  # insert: how far past the receptacle opening (m)
     offset: float = 0.0  # insert: start this far before the opening (m)
     retreat: float = 0.06  # release: back off along the TCP axis (m)
+    # the planner options of this step: the scenario's [planner], with the step's own
+    # ``planner = { ... }`` keys over them
+    planner: PlannerSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -323,6 +327,55 @@ _STEP_KEYS = {
 }
 
 
+_PLANNER_KEYS = {
+    "waypoints",
+    "safety_distance_m",
+    "restarts",
+    "max_generator_twist_rad",
+    "max_tilt_rad",
+    "max_generator_tilting_rad",
+}
+
+
+def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerSpec) -> PlannerSpec:
+    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``."""
+    pl = ctx.table(raw, where)
+    ctx.keys(pl, where, _PLANNER_KEYS)
+
+    def number(key: str) -> float:
+        return ctx.number(pl.get(key, getattr(default, key)), f"{where}.{key}")
+
+    planner = PlannerSpec(
+        waypoints=ctx.integer(pl.get("waypoints", default.waypoints), f"{where}.waypoints", 3),
+        safety_distance_m=number("safety_distance_m"),
+        restarts=ctx.integer(pl.get("restarts", default.restarts), f"{where}.restarts", 0),
+        max_generator_twist_rad=number("max_generator_twist_rad"),
+        max_tilt_rad=number("max_tilt_rad"),
+        max_generator_tilting_rad=number("max_generator_tilting_rad"),
+    )
+    tilting = planner.max_generator_tilting_rad
+    if tilting != 0.0 and not 1.58 <= tilting < 3.14:
+        raise ctx.fail(
+            f"{where}.max_generator_tilting_rad",
+            f"must be in [1.58, 3.14) rad (0: no limit), got {tilting}",
+        )
+    if not 0.0 <= planner.max_tilt_rad < 3.14:
+        raise ctx.fail(
+            f"{where}.max_tilt_rad",
+            f"must be in [0, 3.14) rad (0: no limit), got {planner.max_tilt_rad}",
+        )
+    if not 0.0 <= planner.max_generator_twist_rad < 1.5:
+        raise ctx.fail(
+            f"{where}.max_generator_twist_rad",
+            f"must be in [0, 1.5) rad (0: no limit), got {planner.max_generator_twist_rad}",
+        )
+    if planner.safety_distance_m < 0:
+        raise ctx.fail(
+            f"{where}.safety_distance_m", f"must be >= 0, got {planner.safety_distance_m}"
+        )
+    return planner
+
+
 def _step(ctx: _Ctx, raw: Any, k: int, objects: dict[str, ObjectSpec]) -> StepSpec:
     where = f"steps[{k}]"
     t = ctx.table(raw, where)
@@ -332,7 +385,7 @@ def _step(ctx: _Ctx, raw: Any, k: int, objects: dict[str, ObjectSpec]) -> StepSp
             f"{where}.action", f"unknown action {action!r}; actions are: {', '.join(ACTIONS)}"
         )
     allowed, required = _STEP_KEYS[action]
-    ctx.keys(t, where, allowed | {"action", "name"}, required)
+    ctx.keys(t, where, allowed | {"action", "name", "planner"}, required)
     name = ctx.string(t.get("name", f"{action} {k + 1}"), f"{where}.name")
 
     def obj_named(n: str, at: str) -> ObjectSpec:
@@ -474,53 +527,7 @@ def parse_scenario(
         if not params.is_file():
             raise ctx.fail("robot.params", f"file not found: {params}")
     start = ctx.values(robot.get("start", {}), "robot.start")
-    pl = ctx.table(raw.get("planner", {}), "planner")
-    ctx.keys(
-        pl,
-        "planner",
-        {
-            "waypoints",
-            "safety_distance_m",
-            "restarts",
-            "max_generator_twist_rad",
-            "max_tilt_rad",
-            "max_generator_tilting_rad",
-        },
-    )
-    planner = PlannerSpec(
-        waypoints=ctx.integer(pl.get("waypoints", 30), "planner.waypoints", 3),
-        safety_distance_m=ctx.number(
-            pl.get("safety_distance_m", 0.02), "planner.safety_distance_m"
-        ),
-        restarts=ctx.integer(pl.get("restarts", 3), "planner.restarts", 0),
-        max_generator_twist_rad=ctx.number(
-            pl.get("max_generator_twist_rad", 0.0), "planner.max_generator_twist_rad"
-        ),
-        max_tilt_rad=ctx.number(pl.get("max_tilt_rad", 0.0), "planner.max_tilt_rad"),
-        max_generator_tilting_rad=ctx.number(
-            pl.get("max_generator_tilting_rad", 0.0), "planner.max_generator_tilting_rad"
-        ),
-    )
-    tilting = planner.max_generator_tilting_rad
-    if tilting != 0.0 and not 1.58 <= tilting < 3.14:
-        raise ctx.fail(
-            "planner.max_generator_tilting_rad",
-            f"must be in [1.58, 3.14) rad (0: no limit), got {tilting}",
-        )
-    if not 0.0 <= planner.max_tilt_rad < 3.14:
-        raise ctx.fail(
-            "planner.max_tilt_rad",
-            f"must be in [0, 3.14) rad (0: no limit), got {planner.max_tilt_rad}",
-        )
-    if not 0.0 <= planner.max_generator_twist_rad < 1.5:
-        raise ctx.fail(
-            "planner.max_generator_twist_rad",
-            f"must be in [0, 1.5) rad (0: no limit), got {planner.max_generator_twist_rad}",
-        )
-    if planner.safety_distance_m < 0:
-        raise ctx.fail(
-            "planner.safety_distance_m", f"must be >= 0, got {planner.safety_distance_m}"
-        )
+    planner = _planner(ctx, raw.get("planner", {}), "planner", PlannerSpec())
     objs_raw = raw.get("objects", [])
     if not isinstance(objs_raw, list):
         raise ctx.fail("objects", "expected an array of tables ([[objects]])")
@@ -543,7 +550,15 @@ def parse_scenario(
     steps_raw = raw["steps"]
     if not isinstance(steps_raw, list) or not steps_raw:
         raise ctx.fail("steps", "expected at least one [[steps]] table")
-    steps = tuple(_step(ctx, s, k, objects) for k, s in enumerate(steps_raw))
+    steps = tuple(
+        dataclasses.replace(
+            _step(ctx, s, k, objects),
+            planner=_planner(ctx, s["planner"], f"steps[{k}].planner", planner)
+            if "planner" in s
+            else planner,
+        )
+        for k, s in enumerate(steps_raw)
+    )
     return Scenario(
         name,
         path,
