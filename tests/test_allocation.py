@@ -138,11 +138,14 @@ def test_relaxed_step_is_the_qp_solution_where_no_limit_binds(rng):
             lim.gimbal_rate_rad_s * DT, lim.gimbal_range_rad,
             min(lim.gimbal_range_rad, lim.twist_limit_rad), 0.2,
         )  # fmt: skip
-        d, s = kernels.relaxed_step(
-            J, alloc.W, F0, F_star, u, alloc._step_weights, alloc.force_weight, alloc.slack_weight
-        )
-        d_qp, s_qp = alloc._solve_qp(J, F0, F_star, u, np.zeros((0, 12)), np.zeros(0), lo, hi)
-        if np.all(d >= lo) and np.all(d <= hi):
+        none, no = np.zeros((0, 12)), np.zeros(0)
+        d, s, inside = kernels.relaxed_step(
+            J, alloc.W, F0, F_star, u, alloc._step_weights, alloc.force_weight,
+            alloc.slack_weight, lo, hi, none, no,
+        )  # fmt: skip
+        d_qp, s_qp = alloc._solve_qp(J, F0, F_star, u, none, no, lo, hi)
+        assert inside == bool(np.all(d >= lo - 1e-12) and np.all(d <= hi + 1e-12))
+        if inside:
             np.testing.assert_allclose(d_qp, d, atol=1e-6)
             np.testing.assert_allclose(s_qp, s, atol=1e-6)
             checked["inside"] += 1

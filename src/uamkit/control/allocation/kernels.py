@@ -95,7 +95,10 @@ def force_jacobian(
     return J
 
 
-@numba.njit(f"Tuple(({F1}, {F1}))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8)", cache=True)
+@numba.njit(
+    f"Tuple(({F1}, {F1}, b1))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8, {F1}, {F1}, {F2}, {F1})",
+    cache=True,
+)
 def relaxed_step(
     J: np.ndarray,
     W: np.ndarray,
@@ -105,13 +108,18 @@ def relaxed_step(
     step_weight: np.ndarray,
     force_weight: float,
     slack_weight: float,
-) -> tuple[np.ndarray, np.ndarray]:
+    lo: np.ndarray,
+    hi: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """The allocation QP's minimizer with its bounds and cones dropped:
 
         min d' H d + lam |F0 + J d - F*|^2 + rho |s|^2   s.t.  W (F0 + J d) - s = u,
 
-    i.e. (H + lam J'J + rho (WJ)'(WJ)) d = lam J'(F* - F0) + rho (WJ)'(u - W F0), s = W (F0 + J d) - u.
-    Where it satisfies the bounds it is the QP's solution (the problem is convex)."""
+    i.e. (H + lam J'J + rho (WJ)'(WJ)) d = lam J'(F* - F0) + rho (WJ)'(u - W F0), s = W (F0 + J d) - u,
+    and whether it satisfies the bounds lo <= d <= hi and the cone rows G d <= h: there it is
+    the QP's solution (the problem is convex)."""
     WJ = W @ J
     b = u - W @ F0
     K = force_weight * (J.T @ J) + slack_weight * (WJ.T @ WJ)
@@ -119,7 +127,56 @@ def relaxed_step(
         K[k, k] += step_weight[k]
     rhs = force_weight * (J.T @ (F_star - F0)) + slack_weight * (WJ.T @ b)
     d = np.linalg.solve(K, rhs)
-    return d, WJ @ d - b
+    tol = 1e-12
+    inside = True
+    for k in range(d.shape[0]):
+        if d[k] < lo[k] - tol or d[k] > hi[k] + tol:
+            inside = False
+    if inside and G.shape[0]:
+        g = G @ d
+        for r in range(g.shape[0]):
+            if g[r] > h[r] + tol:
+                inside = False
+    return d, WJ @ d - b, inside
+
+
+@numba.njit(f"Tuple(({F1}, b1))({F1}, {F1}, {F1}, {F1}, {F1}, {F1}, {F2}, {F2}, {F3})", cache=True)
+def finish_step(
+    x0: np.ndarray,
+    d: np.ndarray,
+    slack: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    u: np.ndarray,
+    W: np.ndarray,
+    W_pinv: np.ndarray,
+    Rz: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """The command [T_1, a_1, b_1, ...] after the step ``d`` from ``x0``, and whether the
+    wrench ``u`` is met exactly. The step is clipped to the hard limits (the QP meets them only
+    to its tolerance); where the wrench slack vanished, the forces are projected onto W F = u
+    (F <- F + W^+ (u - W F): the linearization error vanishes) and turned back into angles next
+    to the step's; the projection must not undo the limits: where it would, the request was not
+    reachable in this step and the limited command is reported as not exact."""
+    n3 = x0.shape[0]
+    n = n3 // 3
+    x = np.empty(n3)
+    for k in range(n3):
+        x[k] = min(max(x0[k] + d[k], x0[k] + lo[k]), x0[k] + hi[k])
+    if math.sqrt(np.sum(slack * slack)) >= 1e-6 * max(1.0, math.sqrt(np.sum(u * u))):
+        return x, False
+    T, a, b = x[0::3].copy(), x[1::3].copy(), x[2::3].copy()
+    F = generator_forces(T, a, b, Rz).ravel()
+    F = F + W_pinv @ (u - W @ F)
+    Te, ae, be = generator_commands(F.reshape(n, 3), Rz, a, b)
+    exact = True
+    for i in range(n):
+        for k, v in ((3 * i, Te[i]), (3 * i + 1, ae[i]), (3 * i + 2, be[i])):
+            c = min(max(v, x0[k] + lo[k]), x0[k] + hi[k])
+            if abs(c - v) > 1e-12:
+                exact = False
+            x[k] = c
+    return x, exact
 
 
 @numba.njit(f"Tuple(({F1}, {F1}))({F1}, {F1}, {F1}, f8, f8, f8, f8, f8, f8)", cache=True)

@@ -142,31 +142,24 @@ class NullspaceAllocator(AllocatorBase):
             TILT_RATE_FLOOR,
         )
         # most of the time no limit binds: the minimizer without them is the QP's solution
-        d, slack = kernels.relaxed_step(
-            J, self.W, F0, F_star, u, self._step_weights, self.force_weight, self.slack_weight
+        d, slack, inside = kernels.relaxed_step(
+            J,
+            self.W,
+            F0,
+            F_star,
+            u,
+            self._step_weights,
+            self.force_weight,
+            self.slack_weight,
+            lo,
+            hi,
+            np.ascontiguousarray(G_c, dtype=float),
+            np.ascontiguousarray(h_c, dtype=float),
         )
-        tol = 1e-12
-        inside = bool(np.all(d >= lo - tol) and np.all(d <= hi + tol))
-        if inside and len(h_c):
-            inside = bool(np.all(G_c @ d <= h_c + tol))
         if not inside:
             d, slack = self._solve_qp(J, F0, F_star, u, G_c, h_c, lo, hi)
-        # the hard limits, exactly (the QP meets them only to its tolerance)
-        x_lo, x_hi = x0 + lo, x0 + hi
-        x = np.minimum(np.maximum(x0 + d, x_lo), x_hi)
-        cmd = _command(x)
-        feasible = bool(np.linalg.norm(slack) < 1e-6 * max(1.0, float(np.linalg.norm(u))))
-        if feasible:  # project onto W F = u: the linearization error vanishes
-            F = self.forces_of(cmd).ravel()
-            F = F + self.W_pinv @ (u - self.W @ F)
-            self.previous = cmd  # unwrap the new angles next to this step's
-            exact = self.command_of(F.reshape(self.n, 3)).as_vector()
-            # the projection must not undo the limits; where it would, the request was not
-            # reachable in this step and the limited command is reported as saturated
-            clipped = np.minimum(np.maximum(exact, x_lo), x_hi)
-            feasible = float(np.max(np.abs(clipped - exact))) <= 1e-12
-            cmd = _command(clipped)
-        return self.result(cmd, u, saturated=not feasible)
+        x, exact = kernels.finish_step(x0, d, slack, lo, hi, u, self.W, self.W_pinv, self.Rz)
+        return self.result(_command(x), u, saturated=not exact)
 
 
 def _command(x: np.ndarray) -> GeneratorCommand:
