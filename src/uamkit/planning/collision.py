@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -49,6 +50,51 @@ class PairDistance:
     normal: np.ndarray
 
 
+class _Shapes:
+    """What the distance queries need of a chain's geometry, made once per chain: each
+    geometry's link, joint and bounding sphere, the pairs, and the broad phase's boxes."""
+
+    def __init__(self, vkc: VirtualKinematicChain):
+        model, gm = vkc.model, vkc.collision
+        self.links = [geometry_link(model, g) for g in gm.geometryObjects]
+        self.geom_joint = np.array([g.parentJoint for g in gm.geometryObjects])
+        self.radius = np.array([bounding_radius(g) for g in gm.geometryObjects])
+        pairs = [(p.first, p.second) for p in gm.collisionPairs]
+        self.pair_a = np.array([a for a, _ in pairs], dtype=int)
+        self.pair_b = np.array([b for _, b in pairs], dtype=int)
+        self.pair_links = [(self.links[a], self.links[b]) for a, b in pairs]
+        # broad phase: every geometry has an oriented box (its local AABB) and a bounding sphere;
+        # a pair's lower bound is the distance from the smaller one's sphere to the larger one's box
+        self.moving_idx = [int(k) for k in np.flatnonzero(self.geom_joint != 0)]
+        self.centre_local = np.zeros((gm.ngeoms, 3))
+        self.centre = np.zeros((gm.ngeoms, 3))  # at the neutral configuration (static ones: always)
+        self.obb_R = np.tile(np.eye(3), (gm.ngeoms, 1, 1))
+        self.obb_h = np.zeros((gm.ngeoms, 3))
+        gd0 = pin.GeometryData(gm)
+        pin.updateGeometryPlacements(model, model.createData(), gm, gd0, pin.neutral(model))
+        for k, g in enumerate(gm.geometryObjects):
+            g.geometry.computeLocalAABB()
+            box = g.geometry.aabb_local
+            self.centre_local[k] = 0.5 * (np.array(box.min_) + np.array(box.max_))
+            self.obb_h[k] = 0.5 * (np.array(box.max_) - np.array(box.min_))
+            M = gd0.oMg[k]
+            self.centre[k] = M.translation + M.rotation @ self.centre_local[k]
+            self.obb_R[k] = M.rotation
+        big_a = self.radius[self.pair_a] >= self.radius[self.pair_b]
+        self.big = np.where(big_a, self.pair_a, self.pair_b)
+        self.small = np.where(big_a, self.pair_b, self.pair_a)
+        # batched broad phase over many configurations: moving geometries from joint placements
+        self.moving_joints = sorted({int(self.geom_joint[k]) for k in self.moving_idx})
+        col = {j: c for c, j in enumerate(self.moving_joints)}
+        self.geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
+        M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
+        self.M_R = M_jg[:, :3, :3].copy()  # geometry frames in their joints' frames
+        # box centres in their joints' frames, and the radius of the sphere around each box
+        self.c_joint = np.einsum("gij,gj->gi", self.M_R, self.centre_local) + M_jg[:, :3, 3]
+        self.box_radius = np.linalg.norm(self.obb_h, axis=1)
+        self.mov = np.array(self.moving_idx, dtype=int)
+
+
 class CollisionModel:
     """Collision pairs of a chain, their links and safety distances, and distance queries."""
 
@@ -62,59 +108,25 @@ class CollisionModel:
         self.model = vkc.model
         self.geom_model = vkc.collision
         self.geom_data = pin.GeometryData(self.geom_model)
-        gm = self.geom_model
-        self.links = [geometry_link(self.model, g) for g in gm.geometryObjects]
-        self.geom_joint = np.array([g.parentJoint for g in gm.geometryObjects])
-        self.radius = np.array([bounding_radius(g) for g in gm.geometryObjects])
-        pairs = [(p.first, p.second) for p in gm.collisionPairs]
-        self.pair_a = np.array([a for a, _ in pairs], dtype=int)
-        self.pair_b = np.array([b for _, b in pairs], dtype=int)
-        overrides = pair_safety or {}
-        self.safety = np.array(
-            [
-                overrides.get(frozenset((self.links[a], self.links[b])), safety_distance)
-                for a, b in pairs
-            ]
-        )
-        self.pair_links = [(self.links[a], self.links[b]) for a, b in pairs]
         for req in self.geom_data.distanceRequests:
             req.enable_signed_distance = True
             req.gjk_tolerance = GJK_TOLERANCE
-        # broad phase: every geometry has an oriented box (its local AABB) and a bounding sphere;
-        # a pair's lower bound is the distance from the smaller one's sphere to the larger one's box
-        self.moving_idx = [int(k) for k in np.flatnonzero(self.geom_joint != 0)]
-        self._centre_local = np.zeros((gm.ngeoms, 3))
-        self._centre = np.zeros((gm.ngeoms, 3))
-        self._obb_R = np.tile(np.eye(3), (gm.ngeoms, 1, 1))
-        self._obb_h = np.zeros((gm.ngeoms, 3))
-        gd0 = pin.GeometryData(gm)
-        pin.updateGeometryPlacements(
-            self.model, self.model.createData(), gm, gd0, pin.neutral(self.model)
+        sh = vkc.derived("collision.shapes", lambda: _Shapes(vkc))
+        self.links, self.geom_joint, self.radius = sh.links, sh.geom_joint, sh.radius
+        self.pair_a, self.pair_b, self.pair_links = sh.pair_a, sh.pair_b, sh.pair_links
+        overrides = pair_safety or {}
+        self.safety = np.array(
+            [overrides.get(frozenset(pl), safety_distance) for pl in self.pair_links]
         )
-        for k, g in enumerate(gm.geometryObjects):
-            g.geometry.computeLocalAABB()
-            box = g.geometry.aabb_local
-            self._centre_local[k] = 0.5 * (np.array(box.min_) + np.array(box.max_))
-            self._obb_h[k] = 0.5 * (np.array(box.max_) - np.array(box.min_))
-            M = gd0.oMg[k]
-            self._centre[k] = M.translation + M.rotation @ self._centre_local[k]
-            self._obb_R[k] = M.rotation
-        big_a = self.radius[self.pair_a] >= self.radius[self.pair_b]
-        self._big = np.where(big_a, self.pair_a, self.pair_b)
-        self._small = np.where(big_a, self.pair_b, self.pair_a)
-        # batched broad phase over many configurations: moving geometries from joint placements
-        self.moving_joints = sorted({int(self.geom_joint[k]) for k in self.moving_idx})
-        col = {j: c for c, j in enumerate(self.moving_joints)}
-        self._geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
-        M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
-        self._M_R = M_jg[:, :3, :3].copy()  # geometry frames in their joints' frames
-        # box centres in their joints' frames, and the radius of the sphere around each box
-        self._c_joint = np.einsum("gij,gj->gi", self._M_R, self._centre_local) + M_jg[:, :3, 3]
-        self._box_radius = np.linalg.norm(self._obb_h, axis=1)
-        self._mov = np.array(self.moving_idx, dtype=int)
+        self.moving_idx = sh.moving_idx
+        self._centre_local, self._obb_h = sh.centre_local, sh.obb_h
+        self._centre, self._obb_R = sh.centre.copy(), sh.obb_R.copy()  # moving ones: updated
+        self._big, self._small = sh.big, sh.small
+        self.moving_joints = sh.moving_joints
+        self._geom_col, self._M_R, self._c_joint = sh.geom_col, sh.M_R, sh.c_joint
+        self._box_radius, self._mov = sh.box_radius, sh.mov
         self._jacobians: dict[int, np.ndarray] = {}
-        self._static_R = self._obb_R.copy()
-        self._static_c = self._centre.copy()
+        self._static_R, self._static_c = sh.obb_R, sh.centre
 
     @property
     def n_pairs(self) -> int:
@@ -142,7 +154,8 @@ class CollisionModel:
 
     def joint_placements(self, data: pin.Data) -> np.ndarray:
         """(J, 4, 4) world placements of the joints carrying moving geometries (after FK)."""
-        return np.array([data.oMi[j].homogeneous for j in self.moving_joints])
+        placements = data.oMi.tolist()  # one call for all (indexing them one by one is slower)
+        return np.array([placements[j].homogeneous for j in self.moving_joints])
 
     def candidates_batch(self, H: np.ndarray, cutoff: np.ndarray) -> np.ndarray:
         """(S, P) mask of pairs that may be closer than ``cutoff``, for S configurations given by
@@ -184,6 +197,14 @@ class CollisionModel:
     def distance(self, pair: int) -> PairDistance:
         """Exact signed distance of ``pair`` (after :meth:`update`)."""
         res = pin.computeDistance(self.geom_model, self.geom_data, int(pair))
+        return self._pair_distance(int(pair), res)
+
+    def distance_below(self, pair: int, cutoff: float) -> PairDistance | None:
+        """:meth:`distance` of ``pair`` if it is below ``cutoff``, else None (cheaper)."""
+        res = pin.computeDistance(self.geom_model, self.geom_data, int(pair))
+        return self._pair_distance(int(pair), res) if res.min_distance < cutoff else None
+
+    def _pair_distance(self, pair: int, res: Any) -> PairDistance:
         # copies: coal's results are views that the next query overwrites
         p1 = np.array(res.getNearestPoint1())
         p2 = np.array(res.getNearestPoint2())
@@ -191,14 +212,14 @@ class CollisionModel:
         nn = math.sqrt(n @ n)
         if nn > 1e-12:
             n = n / nn
-        return PairDistance(int(pair), float(res.min_distance), p1, p2, n)
+        return PairDistance(pair, float(res.min_distance), p1, p2, n)
 
     def near(self, margin: float) -> list[PairDistance]:
         """Exact distances of every pair closer than its safety distance + ``margin``."""
         out = []
         for k in self.candidates(self.safety + margin):
-            pd = self.distance(k)
-            if pd.distance < self.safety[k] + margin:
+            pd = self.distance_below(k, self.safety[k] + margin)
+            if pd is not None:
                 out.append(pd)
         return out
 

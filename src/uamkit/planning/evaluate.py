@@ -91,8 +91,8 @@ class ChainEvaluator:
         m = self.margin if margin is None else margin
         rows = []
         for k in col.candidates(self.bound + m):
-            pd = col.distance(k)
-            if pd.distance < self.bound[k] + m:
+            pd = col.distance_below(k, self.bound[k] + m)
+            if pd is not None:
                 grad = col.gradient(self.data, pd) if jacobians else _EMPTY
                 rows.append(CollisionRow(int(k), pd.distance, float(self.bound[k]), grad))
         return rows
@@ -123,8 +123,8 @@ class ChainEvaluator:
                         if d < cutoff[k]:
                             rows.append(CollisionRow(int(k), d, float(self.bound[k]), _EMPTY))
                         continue
-                    pd = col.distance(int(k))
-                    if pd.distance < cutoff[k]:
+                    pd = col.distance_below(int(k), cutoff[k])
+                    if pd is not None:
                         rows.append(
                             CollisionRow(
                                 int(k),

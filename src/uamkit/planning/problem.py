@@ -155,11 +155,14 @@ class TrajOptProblem:
         step = self.max_step()
         acc = step * self.options.max_second_difference_ratio
         rows, lows, ups = [], [], []
+        # rows of the joints that move (a fixed joint's variables are pinned by their bounds)
+        fixed = [self.vkc.index(j) for j in self.fixed_joints]
         for order, bound in ((1, step), (2, acc)):
             D0, D1 = _split_difference(self.T, self.n, order)
-            c = D0 @ self.start
-            b = np.tile(bound, D0.shape[0] // self.n)
-            rows.append(D1)
+            keep = np.flatnonzero(~np.isin(np.arange(D0.shape[0]) % self.n, fixed))
+            c = (D0 @ self.start)[keep]
+            b = np.tile(bound, D0.shape[0] // self.n)[keep]
+            rows.append(D1[keep])
             lows.append(-b - c)
             ups.append(b - c)
         return sp.vstack(rows).tocsr(), np.concatenate(lows), np.concatenate(ups)

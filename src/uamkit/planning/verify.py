@@ -32,14 +32,19 @@ CONTINUOUS_TOLERANCE_M = 2e-4
 MAX_BISECTIONS = 12  # halvings of a sample interval before an uncertified piece is reported
 
 
-def _pair_names(vkc: VirtualKinematicChain) -> list[str]:
+def _pair_links(vkc: VirtualKinematicChain) -> list[tuple[str, str]]:
     gm = vkc.collision
-    names = []
-    for p in gm.collisionPairs:
-        a = geometry_link(vkc.model, gm.geometryObjects[p.first])
-        b = geometry_link(vkc.model, gm.geometryObjects[p.second])
-        names.append(f"{a} / {b}")
-    return names
+    return [
+        (
+            geometry_link(vkc.model, gm.geometryObjects[p.first]),
+            geometry_link(vkc.model, gm.geometryObjects[p.second]),
+        )
+        for p in gm.collisionPairs
+    ]
+
+
+def _pair_names(vkc: VirtualKinematicChain) -> list[str]:
+    return [f"{a} / {b}" for a, b in _pair_links(vkc)]
 
 
 class _MotionBound:
@@ -154,15 +159,9 @@ def verify_trajectory(
     gd = pin.GeometryData(gm)
     for req in gd.distanceRequests:
         req.enable_signed_distance = True
-    names = _pair_names(vkc)
+    names = vkc.derived("verify.pair_names", lambda: _pair_names(vkc))
     overrides = pair_safety or {}
-    links = [
-        (
-            geometry_link(model, gm.geometryObjects[p.first]),
-            geometry_link(model, gm.geometryObjects[p.second]),
-        )
-        for p in gm.collisionPairs
-    ]
+    links = vkc.derived("verify.pair_links", lambda: _pair_links(vkc))
     required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
     violations: list[Violation] = []
     lo, hi = vkc.lower, vkc.upper
@@ -228,7 +227,7 @@ def verify_trajectory(
         }
 
     start: dict[str, np.ndarray] = {}
-    motion = _MotionBound(model, gm) if has_pairs else None
+    motion = vkc.derived("verify.motion", lambda: _MotionBound(model, gm)) if has_pairs else None
     # every pair's distance at a sample is read only where it matters (a pair below its bound
     # there, or an interval the closest distance alone cannot certify); otherwise the closest
     # distance bounds them all
@@ -259,7 +258,7 @@ def verify_trajectory(
                 violations.append(
                     Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
                 )
-        angles = attitude_angles(data)
+        angles = attitude_angles(data) if limits else {}
         if i == 0:  # a segment that starts beyond a limit gets its funnel (planning.gimbal)
             start = angles
         for kind, limit in limits.items():

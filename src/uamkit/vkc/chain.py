@@ -15,8 +15,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +27,8 @@ from uamkit.models.platform import BASE_LINK, NEVER_COLLIDE, TCP_FRAME, Platform
 from uamkit.models.tree import Geometry, Joint, KinematicTree, Link
 from uamkit.models.urdf import to_urdf
 from uamkit.vkc.invert import invert_tree
+
+T = TypeVar("T")
 
 WORLD = "world"
 VIRTUAL_BASE_JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw")
@@ -179,6 +182,14 @@ class VirtualKinematicChain:
     grasp: Grasp | None = None
     held: Held | None = None
     static_objects: tuple[str, ...] = ()
+    # what planners and checkers derive from the (never modified) models, made once per chain
+    _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
+
+    def derived(self, key: str, make: Callable[[], T]) -> T:
+        """``make()``, computed once per chain and kept under ``key`` (read-only data only)."""
+        if key not in self._derived:
+            self._derived[key] = make()
+        return cast(T, self._derived[key])
 
     @property
     def nq(self) -> int:
