@@ -31,7 +31,8 @@ def test_model_exports_load_in_both_engines(tmp_path, capsys):
     assert main(["model", "--export-urdf", str(urdf), "--export-mjcf", str(mjcf)]) == 0
     assert "thrust-to-weight" in capsys.readouterr().out
     model = pin.buildModelFromUrdf(str(urdf))
-    assert model.nq == 13  # 8 gimbals + 3 arm + 2 fingers (mimic not collapsed here)
+    assert model.nv == 13  # 8 gimbals + 3 arm + 2 fingers (mimic not collapsed here)
+    assert model.nq == 17  # the 4 continuous tilting joints take (cos, sin) each
     mj = mujoco.MjModel.from_xml_path(str(mjcf))
     assert mj.nu == 16 + 3 + 1
 

@@ -95,8 +95,13 @@ def test_hover_holds_and_free_fall_is_g(mj):
 
 
 def test_joint_limits_are_in_radians(mj, platform):
-    """MuJoCo gets the same joint ranges as the URDF (its compiler defaults to degrees)."""
+    """MuJoCo gets the same joint ranges as the URDF (its compiler defaults to degrees); the
+    tilting gimbals, with a full turn of range, are continuous and unlimited in both."""
     model, _ = mj
-    for name in ("arm_joint_1", "arm_joint_3", "generator_0_tilt", "generator_2_twist"):
+    for name in ("arm_joint_1", "arm_joint_3", "generator_2_twist"):
         j = platform.tree.joint(name)
         np.testing.assert_allclose(model.joint(name).range, [j.lower, j.upper])
+        assert model.jnt_limited[model.joint(name).id]
+    for i in range(4):
+        assert platform.tree.joint(f"generator_{i}_tilt").type == "continuous"
+        assert not model.jnt_limited[model.joint(f"generator_{i}_tilt").id]

@@ -118,7 +118,9 @@ def _generator_links(p: PlatformParams) -> tuple[list[Link], list[Joint]]:
         joints.append(
             Joint(
                 tilt,
-                "revolute",
+                # a full turn of range is a continuous joint (the authors' CAD): the tilting
+                # angle wraps instead of stopping at +-pi, which a flip about that axis needs
+                "continuous" if g.gimbal_range_rad >= math.pi - 1e-9 else "revolute",
                 BASE_LINK,
                 f"{name}_gimbal",
                 se3(d[i], (0, 0, psi)),

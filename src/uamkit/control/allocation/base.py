@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -19,7 +20,7 @@ class AllocationLimits:
 
     thrust_min_n: float
     thrust_max_n: float  # per generator, less a margin for the quadcopter's own attitude control
-    gimbal_range_rad: float
+    gimbal_range_rad: float  # |alpha|, |beta| within this (inf: a continuous tilting joint)
     gimbal_rate_rad_s: float
     twist_limit_rad: float = (
         1.25  # |beta| below this keeps clear of the gimbal's singularity at pi/2
@@ -30,10 +31,13 @@ class AllocationLimits:
         """Limits of the platform; ``attitude_margin`` of each generator's thrust is kept for
         its own tilting torques (REFERENCE: part of the margin is needed for attitude)."""
         g = p.generator
+        # a full turn of range is a continuous tilting joint (see models.platform): the
+        # tilting angle may wind on past +-pi; the twist keeps its own limit
+        continuous = g.gimbal_range_rad >= math.pi - 1e-9
         return AllocationLimits(
             g.rotor_count * g.rotor_thrust_min_n,
             (1.0 - attitude_margin) * g.max_thrust_n,
-            g.gimbal_range_rad,
+            math.inf if continuous else g.gimbal_range_rad,
             g.gimbal_rate_max_rad_s,
         )
 
