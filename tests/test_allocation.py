@@ -154,3 +154,20 @@ def test_relaxed_step_is_the_qp_solution_where_no_limit_binds(rng):
             checked["binding"] += 1
         alloc.allocate(u, DT)
     assert checked["inside"] >= 10 and checked["binding"] >= 10, checked
+
+
+def test_tilting_winds_past_half_a_turn():
+    """The tilting joints are continuous: rolled a full turn about the x axis, the generators
+    whose tilting axis is x follow it past +-pi (no stop at the range end) and the wrench is
+    met all the way (to a few mN where the other two sit at their twist limit)."""
+    alloc = NullspaceAllocator(P)
+    assert alloc.limits.gimbal_range_rad == np.inf
+    x_axis = [i for i in range(alloc.n) if abs(alloc.Rz[i][0, 0]) > 0.99]  # tilting about x
+    assert len(x_axis) == 2
+    worst = 0.0
+    for k in range(1, 1201):  # 2 pi in 12 s
+        R = rpy_to_matrix([2 * np.pi * k / 1200, 0.0, 0.0])
+        r = alloc.allocate(_hover_wrench(R), DT)
+        worst = max(worst, float(np.linalg.norm(r.wrench - _hover_wrench(R))))
+    assert worst < 0.01
+    assert np.all(np.abs(r.command.alpha[x_axis]) > 1.9 * np.pi)  # a whole turn, wound on
