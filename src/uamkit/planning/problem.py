@@ -156,13 +156,12 @@ class TrajOptProblem:
         acc = step * self.options.max_second_difference_ratio
         rows, lows, ups = [], [], []
         # rows of the joints that move (a fixed joint's variables are pinned by their bounds)
-        fixed = [self.vkc.index(j) for j in self.fixed_joints]
+        fixed = tuple(sorted(self.vkc.index(j) for j in self.fixed_joints))
         for order, bound in ((1, step), (2, acc)):
-            D0, D1 = _split_difference(self.T, self.n, order)
-            keep = np.flatnonzero(~np.isin(np.arange(D0.shape[0]) % self.n, fixed))
-            c = (D0 @ self.start)[keep]
-            b = np.tile(bound, D0.shape[0] // self.n)[keep]
-            rows.append(D1[keep])
+            D0, D1, keep = _moving_difference(self.T, self.n, order, fixed)
+            c = D0 @ self.start
+            b = np.tile(bound, self.T - order)[keep]
+            rows.append(D1)
             lows.append(-b - c)
             ups.append(b - c)
         return sp.vstack(rows).tocsr(), np.concatenate(lows), np.concatenate(ups)
@@ -221,6 +220,16 @@ def _split_difference(T: int, n: int, order: int) -> tuple[sp.csr_matrix, sp.csr
     """The difference matrix's columns of x_0 and of X."""
     D = _difference(T, n, order)
     return D[:, :n], D[:, n:]
+
+
+@functools.lru_cache(maxsize=64)
+def _moving_difference(
+    T: int, n: int, order: int, fixed: tuple[int, ...]
+) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
+    """:func:`_split_difference` without the rows of the ``fixed`` joints, and the kept rows."""
+    D0, D1 = _split_difference(T, n, order)
+    keep = np.flatnonzero(~np.isin(np.arange(D0.shape[0]) % n, fixed))
+    return D0[keep], D1[keep], keep
 
 
 @functools.lru_cache(maxsize=64)
