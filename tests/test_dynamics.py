@@ -17,23 +17,26 @@ from uamkit.dynamics import (
     wrench_jacobians,
     wrench_matrix,
 )
-from uamkit.spatial import rpy_to_matrix, skew
+from uamkit.spatial import rpy_to_matrix
 
 
-def test_inertia_and_com_match_floating_base_crba(platform, rng):
-    """J(q_M), c(q_M) equal the composite inertia of the free-flyer model (CRBA) at many poses."""
+def test_inertia_and_com_are_the_sum_of_the_bodies(platform, rng):
+    """J(q_M), c(q_M) (from the floating-base CRBA) equal every body's spatial inertia moved into
+    the body frame and summed, on the fixed-base model, at many poses."""
     vd = VehicleDynamics(platform)
-    fdata = platform.floating.createData()
+    model = platform.model
+    data = model.createData()
     for _ in range(25):
         q_M = random_arm(platform, rng)
         props = vd.mass_properties(q_M)
-        M = pin.crba(platform.floating, fdata, platform.configuration(q_M, platform.floating))
-        M = np.triu(M) + np.triu(M, 1).T
-        m = props.mass_kg
-        np.testing.assert_allclose(M[:3, :3], m * np.eye(3), atol=1e-12)
-        np.testing.assert_allclose(M[3:6, 3:6], props.inertia_B_kgm2, atol=1e-12)
-        # the coupling block is m [c]x^T: the CoM shift
-        np.testing.assert_allclose(M[:3, 3:6], -m * skew(props.com_B_m), atol=1e-12)
+        pin.forwardKinematics(model, data, platform.configuration(q_M))
+        total = pin.Inertia(model.inertias[0])
+        for i in range(1, model.njoints):
+            total += data.oMi[i].act(model.inertias[i])
+        assert props.mass_kg == pytest.approx(total.mass, abs=1e-12)
+        np.testing.assert_allclose(props.com_B_m, total.lever, atol=1e-12)
+        np.testing.assert_allclose(props.inertia_B_kgm2, total.matrix()[3:, 3:], atol=1e-12)
+        np.testing.assert_allclose(props.inertia_B_kgm2, props.inertia_B_kgm2.T, atol=0)
 
 
 def test_com_moves_with_the_arm(platform):

@@ -110,7 +110,9 @@ class GeneratorParams:
     rotor_thrust_min_n: float
     rotor_time_constant_s: float  # first-order motor (thrust) lag
     rotor_torque_coefficient_m: float  # yaw drag torque per newton of thrust
-    gimbal_range_rad: float  # each gimbal angle stays within [-range, range]
+    # each gimbal angle stays within [-range, range]; pi (a full turn) makes the tilting joint
+    # continuous (it may wind on past +-pi), as in the authors' CAD
+    gimbal_range_rad: float
     gimbal_rate_max_rad_s: float
     gimbal_damping_nms: float  # viscous damping of each passive gimbal joint
     collision_radius_m: float  # planning sphere around each quadcopter
