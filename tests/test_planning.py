@@ -425,6 +425,26 @@ def test_a_tilted_start_funnels_into_the_tilt_limit():
     assert max(v.waypoint for v in tilts) == pytest.approx(T - 1)
 
 
+@pytest.mark.parametrize(
+    ("limit", "roll"), [("max_generator_twist_rad", 1.2), ("max_generator_tilting_rad", 2.6)]
+)
+def test_generator_limits_funnel_in_too(limit, roll):
+    """Started rolled beyond a generator limit, a plan comes within it (the verifier passes
+    it); holding the start still is caught right after the start, by that term."""
+    options = PlannerOptions(restarts=1, **{limit: 0.5 if "twist" in limit else 2.0})
+    vkc = _free_problem(()).vkc
+    start = vkc.state({"base_z": 1.0, "base_roll": roll, "gripper": 0.00975})
+    goal = PositionGoal("gripper_tcp", np.array([0.8, 0.2, 0.8]), name="reach")
+    problem = TrajOptProblem(vkc, start, (goal,), options, fixed_joints=("gripper",))
+    result = plan(problem)
+    assert result.verification.ok
+    still = np.repeat(result.trajectory[:1], problem.T, axis=0)
+    report = verify_trajectory(vkc, still, (), 0.02, **{limit: getattr(options, limit)})
+    kind = "twist" if "twist" in limit else "tilting"
+    assert report.violations and {v.kind for v in report.violations} == {kind}
+    assert min(v.waypoint for v in report.violations) == pytest.approx(0.5)
+
+
 def test_plans_keep_within_the_attitude_limits():
     """Reaching up, the free flight tilts the body by about 0.35 rad; with a 0.25 rad tilt limit
     it stays within it at every sample; a base goal beyond the limit fails naming the term."""
