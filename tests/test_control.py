@@ -250,3 +250,20 @@ def test_feedback_linearization_inverts_the_vehicle_dynamics(rng):
         a, dw = vd.accelerations(q_M, R, w, u)
         np.testing.assert_allclose(a, a_r, atol=1e-9)
         np.testing.assert_allclose(dw, dw_r, atol=1e-9)
+
+
+def test_bench_sim_reports_the_median_of_identical_runs(capsys):
+    """``uamkit bench sim``: the drawer flown twice with one seed is the same run (only its wall
+    time differs), the real-time factor is their median; bad --repeats exits 2."""
+    import json
+
+    from uamkit.cli.main import main
+
+    assert main(["bench", "sim", "--repeats", "0"]) == 2
+    assert "--repeats must be at least 1" in capsys.readouterr().err
+    assert main(["bench", "sim", "--repeats", "2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["success"] and r["deterministic"] and r["runs"] == 2
+    assert r["real_time_factor_min"] <= r["real_time_factor"] <= r["real_time_factor_max"]
+    assert r["loop_time_s"] == pytest.approx(r["duration_s"] / r["real_time_factor"])
+    assert set(r["allocator_us_per_call"]) == {"nullspace", "downwash", "pseudoinverse"}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 import time
 from pathlib import Path
 from typing import Any
@@ -36,8 +37,13 @@ def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
     return out
 
 
-def run_sim_benchmark(scenario_path: Path, allocator: str = "nullspace") -> dict[str, Any]:
-    """Plan the scenario, fly it once, and time the allocators."""
+def run_sim_benchmark(
+    scenario_path: Path, allocator: str = "nullspace", repeats: int = 3
+) -> dict[str, Any]:
+    """Plan the scenario, fly it ``repeats`` times (the same seed: the same run, timed again),
+    and time the allocators; the real-time factor is the median over the runs."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}")
     scenario = load_scenario(scenario_path)
     plan = plan_task(scenario)
     if not plan.success:
@@ -47,18 +53,26 @@ def run_sim_benchmark(scenario_path: Path, allocator: str = "nullspace") -> dict
             "success": False,
             "error": "planning failed",
         }
-    _, sim = simulate_plan(
-        robot_platform(scenario), scenario, plan_document(plan), SimConfig(allocator=allocator)
-    )
+    platform, doc = robot_platform(scenario), plan_document(plan)
+    runs = [
+        simulate_plan(platform, scenario, doc, SimConfig(allocator=allocator))[1]
+        for _ in range(repeats)
+    ]
+    sim = runs[0]
+    factors = [r["real_time_factor"] for r in runs]
     return {
         "benchmark": "sim",
         "scenario": scenario.name,
-        "success": sim["success"],
+        "success": all(r["success"] for r in runs),
         "duration_s": sim["duration_s"],
-        "wall_time_s": sim["wall_time_s"],
-        "real_time_factor": sim["real_time_factor"],
+        "runs": repeats,
+        "loop_time_s": sim["duration_s"] / statistics.median(factors),
+        "real_time_factor": statistics.median(factors),
+        "real_time_factor_min": min(factors),
+        "real_time_factor_max": max(factors),
         "position_rmse_m": sim["position_rmse_m"],
         "attitude_rmse_deg": sim["attitude_rmse_deg"],
+        "deterministic": all(r["position_rmse_m"] == sim["position_rmse_m"] for r in runs),
         "allocator": allocator,
         "allocator_us_per_call": allocator_cost(),
     }
@@ -70,7 +84,8 @@ def format_sim_benchmark(r: dict[str, Any]) -> str:
         return f"sim benchmark: {r['scenario']}: {r.get('error')}"
     lines = [
         f"closed-loop simulation of '{r['scenario']}' ({r['allocator']} allocation)",
-        f"  simulated {r['duration_s']:.1f} s in {r['wall_time_s']:.1f} s: {r['real_time_factor']:.1f}x real time",
+        f"  simulated {r['duration_s']:.1f} s in {r['loop_time_s']:.2f} s: {r['real_time_factor']:.1f}x real time"
+        f" (median of {r['runs']}; {r['real_time_factor_min']:.1f}-{r['real_time_factor_max']:.1f}x)",
         f"  tracking: position RMSE {1000 * r['position_rmse_m']:.1f} mm, attitude RMSE {r['attitude_rmse_deg']:.2f} deg;"
         f" task {'succeeded' if r['success'] else 'FAILED'}",
         "  allocator cost (median per call):",

@@ -1,4 +1,4 @@
-"""``uamkit bench``: shipped benchmarks (planning now; simulation later)."""
+"""``uamkit bench``: the shipped benchmarks (planning, whole tasks, closed-loop simulation)."""
 
 from __future__ import annotations
 
@@ -75,6 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "scenario", nargs="?", type=Path, default=None, help="scenario (default: the drawer task)"
     )
     ps.add_argument("--allocator", default="nullspace", help="allocation method of the run")
+    ps.add_argument(
+        "--repeats", type=int, default=3, help="runs to time (default 3; the median is reported)"
+    )
     ps.add_argument("--json", action="store_true", help="print the results as JSON")
     ps.set_defaults(func=run_sim)
 
@@ -157,6 +160,14 @@ def run_sim(args: argparse.Namespace) -> int:
     from uamkit.sim.config import SimConfig
 
     SimConfig(allocator=args.allocator)  # validate
-    report = run_sim_benchmark(args.scenario or shipped_scenario("drawer"), args.allocator)
+    if args.repeats < 1:
+        print(
+            f"uamkit bench sim: error: --repeats must be at least 1, got {args.repeats}",
+            file=sys.stderr,
+        )
+        return 2
+    report = run_sim_benchmark(
+        args.scenario or shipped_scenario("drawer"), args.allocator, args.repeats
+    )
     print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
     return 0 if report["success"] else 1
