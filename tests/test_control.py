@@ -267,3 +267,17 @@ def test_bench_sim_reports_the_median_of_identical_runs(capsys):
     assert r["real_time_factor_min"] <= r["real_time_factor"] <= r["real_time_factor_max"]
     assert r["loop_time_s"] == pytest.approx(r["duration_s"] / r["real_time_factor"])
     assert set(r["allocator_us_per_call"]) == {"nullspace", "downwash", "pseudoinverse"}
+
+
+def test_a_slower_motion_capture_is_a_staler_one():
+    """The remote PC controls on the latest motion-capture sample: at 20 Hz instead of 100 Hz
+    the same flight (no noise) tracks measurably worse; at 100 Hz it is the default run."""
+    plan = _plan(0, 0.6)
+    fast = _fly(plan, **QUIET)
+    assert (
+        _fly(plan, mocap_hz=100, **QUIET).log.position_error.tolist()
+        == fast.log.position_error.tolist()
+    )
+    slow = _fly(plan, mocap_hz=20, **QUIET)
+    rmse = [float(np.sqrt(np.mean(r.log.position_error**2))) for r in (fast, slow)]
+    assert rmse[1] > 1.2 * rmse[0], rmse

@@ -12,7 +12,7 @@ import pytest
 from uamkit.cli.main import main
 from uamkit.planning.verify import verify_trajectory
 from uamkit.tasks.runner import plan_task
-from uamkit.tasks.scenario import load_scenario
+from uamkit.tasks.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {
@@ -260,6 +260,37 @@ def test_a_step_may_set_its_own_planner_options():
     assert steps["open the door"].planner == sc.planner
 
 
+def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_path):
+    """``[sim]`` sets the closed loop (Table I values where a key is left out, the scenario's
+    seed unless given); ``uamkit run/simulate`` flags go over it."""
+    import argparse
+
+    from uamkit.cli.simulate import _config
+    from uamkit.sim.config import SimConfig
+
+    sc = parse_scenario(
+        {
+            "name": "x",
+            "seed": 7,
+            "sim": {"delay_s": 0.03, "allocator": "downwash", "mocap_hz": 50},
+            "steps": [{"action": "goto", "base": {"position": [0, 0, 1]}}],
+        }
+    )
+    assert (sc.sim.delay_s, sc.sim.allocator, sc.sim.mocap_hz, sc.sim.seed) == (
+        0.03,
+        "downwash",
+        50,
+        7,
+    )
+    assert sc.sim.imu_angle_noise_rad == SimConfig().imu_angle_noise_rad
+    none = argparse.Namespace(allocator=None, delay=None, seed=None, no_noise=False)
+    assert _config(none, sc) == sc.sim
+    flags = argparse.Namespace(allocator="nullspace", delay=0.0, seed=3, no_noise=True)
+    c = _config(flags, sc)
+    assert (c.allocator, c.delay_s, c.seed, c.mocap_hz) == ("nullspace", 0.0, 3, 50)
+    assert c.command_noise_n == 0.0 and c.mocap_position_noise_m == 0.0
+
+
 BASE = """
 name = "bad"
 [[objects]]
@@ -327,6 +358,18 @@ position = [1.0, 0.0, 0.6]
             BASE
             + "[[steps]]\naction = 'articulate'\nobject = 'cabinet'\njoint = 'drawer_joint'\nvalue = 0.1",
             "needs a grasp of its handle first",
+        ),
+        (
+            BASE + "[sim]\ndelay_s = 0.0205\n[[steps]]\naction = 'release'",
+            "sim.delay_s: got 0.0205, expected a whole number of physics ticks",
+        ),
+        (
+            BASE + "[sim]\nmocap_hz = 300\n[[steps]]\naction = 'release'",
+            "sim.mocap_hz: got 300, expected a rate that divides physics_hz = 1000",
+        ),
+        (
+            BASE + "[sim]\nimu_noise = 0.1\n[[steps]]\naction = 'release'",
+            "sim.imu_noise: unknown key; valid keys are: allocator, arm_hz",
         ),
         (
             BASE + "[[steps]]\naction = 'release'\nplanner = { max_tilt_rad = -1 }",

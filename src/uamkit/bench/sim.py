@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,6 @@ import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
 from uamkit.models.params import default_params
-from uamkit.sim.config import SimConfig
 from uamkit.sim.run import simulate_plan
 from uamkit.tasks.plan_io import plan_document
 from uamkit.tasks.runner import plan_task, robot_platform
@@ -38,7 +38,7 @@ def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
 
 
 def run_sim_benchmark(
-    scenario_path: Path, allocator: str = "nullspace", repeats: int = 3
+    scenario_path: Path, allocator: str | None = None, repeats: int = 3
 ) -> dict[str, Any]:
     """Plan the scenario, fly it ``repeats`` times (the same seed: the same run, timed again),
     and time the allocators; the real-time factor is the median over the runs."""
@@ -54,10 +54,8 @@ def run_sim_benchmark(
             "error": "planning failed",
         }
     platform, doc = robot_platform(scenario), plan_document(plan)
-    runs = [
-        simulate_plan(platform, scenario, doc, SimConfig(allocator=allocator))[1]
-        for _ in range(repeats)
-    ]
+    config = scenario.sim if allocator is None else replace(scenario.sim, allocator=allocator)
+    runs = [simulate_plan(platform, scenario, doc, config)[1] for _ in range(repeats)]
     sim = runs[0]
     factors = [r["real_time_factor"] for r in runs]
     return {
@@ -73,7 +71,7 @@ def run_sim_benchmark(
         "position_rmse_m": sim["position_rmse_m"],
         "attitude_rmse_deg": sim["attitude_rmse_deg"],
         "deterministic": all(r["position_rmse_m"] == sim["position_rmse_m"] for r in runs),
-        "allocator": allocator,
+        "allocator": config.allocator,
         "allocator_us_per_call": allocator_cost(),
     }
 

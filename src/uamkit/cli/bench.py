@@ -74,7 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     ps.add_argument(
         "scenario", nargs="?", type=Path, default=None, help="scenario (default: the drawer task)"
     )
-    ps.add_argument("--allocator", default="nullspace", help="allocation method of the run")
+    ps.add_argument(
+        "--allocator",
+        default=None,
+        help="allocation method of the run (default: the scenario's [sim] allocator)",
+    )
     ps.add_argument(
         "--repeats", type=int, default=3, help="runs to time (default 3; the median is reported)"
     )
@@ -159,7 +163,8 @@ def run_sim(args: argparse.Namespace) -> int:
     from uamkit.bench.sim import format_sim_benchmark, run_sim_benchmark
     from uamkit.sim.config import SimConfig
 
-    SimConfig(allocator=args.allocator)  # validate
+    if args.allocator is not None:
+        SimConfig(allocator=args.allocator)  # validate
     if args.repeats < 1:
         print(
             f"uamkit bench sim: error: --repeats must be at least 1, got {args.repeats}",

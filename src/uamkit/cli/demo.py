@@ -18,7 +18,6 @@ from uamkit.io import write_json_atomic, write_text_atomic
 from uamkit.models.mjcf import platform_mjcf
 from uamkit.models.platform import default_platform
 from uamkit.models.summary import model_summary
-from uamkit.sim.config import SimConfig
 from uamkit.tasks.plan_io import plan_document, write_plan
 from uamkit.tasks.runner import plan_task
 from uamkit.tasks.scenario import load_scenario
@@ -74,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         scenario,
         json.loads(json.dumps(plan_document(plan))),
         summary,
-        SimConfig(seed=scenario.seed),
+        scenario.sim,
     )
     print(f"\nresults in {where}:")
     print("  plan.json        every step's waypoints, timing and attachments")

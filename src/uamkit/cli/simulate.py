@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -21,14 +22,20 @@ from uamkit.tasks.scenario import Scenario, load_scenario
 def _sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
-        "--allocator", choices=ALLOCATOR_NAMES, default="nullspace", help="control allocation"
+        "--allocator",
+        choices=ALLOCATOR_NAMES,
+        default=None,
+        help="control allocation (default: the scenario's [sim] allocator, else nullspace)",
     )
     p.add_argument("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
     p.add_argument(
         "--no-noise", action="store_true", help="no measurement, IMU or communication noise"
     )
     p.add_argument(
-        "--delay", type=float, default=0.02, help="communication delay (s, default 0.02)"
+        "--delay",
+        type=float,
+        default=None,
+        help="communication delay (s; default: the scenario's [sim] delay_s, else 0.02)",
     )
 
 
@@ -44,19 +51,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=simulate)
 
 
-def _config(args: argparse.Namespace, seed: int) -> SimConfig:
-    kw: dict[str, object] = {
-        "allocator": args.allocator,
-        "delay_s": args.delay,
-        "seed": seed if args.seed is None else args.seed,
-    }
+def _config(args: argparse.Namespace, scenario: Scenario) -> SimConfig:
+    """The scenario's [sim] settings with the command line's over them."""
+    kw: dict[str, object] = {}
+    if args.allocator is not None:
+        kw["allocator"] = args.allocator
+    if args.delay is not None:
+        kw["delay_s"] = args.delay
+    if args.seed is not None:
+        kw["seed"] = args.seed
     if args.no_noise:
         kw |= {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
-    return SimConfig(**kw)  # type: ignore[arg-type]
+    return dataclasses.replace(scenario.sim, **kw)  # type: ignore[arg-type]
 
 
 def _fly(args: argparse.Namespace, scenario: Scenario, plan_doc: dict, summary: dict) -> int:
-    return fly(args.out, scenario, plan_doc, summary, _config(args, scenario.seed))
+    return fly(args.out, scenario, plan_doc, summary, _config(args, scenario))
 
 
 def fly(out: Path, scenario: Scenario, plan_doc: dict, summary: dict, config: SimConfig) -> int:
@@ -125,7 +135,7 @@ def write_visuals(out: Path, scenario: Scenario, summary: dict, result: SimResul
 def run(args: argparse.Namespace) -> int:
     """Plan, then simulate."""
     scenario = load_scenario(args.scenario)
-    SimConfig(allocator=args.allocator, delay_s=args.delay)  # validate before planning
+    _config(args, scenario)  # validate before planning
     plan = plan_task(scenario, progress)
     summary_path = write_plan(plan, args.out)
     summary = json.loads(summary_path.read_text())

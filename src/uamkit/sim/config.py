@@ -59,14 +59,7 @@ class SimConfig:
             raise ParameterError(
                 "allocator", self.allocator, f"one of {', '.join(ALLOCATOR_NAMES)}"
             )
-        for name in (
-            "mocap_position_noise_m",
-            "mocap_attitude_noise_rad",
-            "imu_angle_noise_rad",
-            "command_noise_n",
-            "joint_noise_rad",
-            "hold_s",
-        ):
+        for name in [f for f in self.__dataclass_fields__ if "noise" in f] + ["hold_s"]:
             if getattr(self, name) < 0:
                 raise ParameterError(name, getattr(self, name), "a non-negative value")
 

@@ -1,7 +1,8 @@
 """The closed loop (Fig. 3) at the paper's rates, with delay, noise and saturation.
 
-Per physics tick (``physics_hz``): MuJoCo steps. Every ``remote_hz`` tick the remote PC reads
-the motion capture (noisy), runs feedback linearization and the allocation, and sends the
+Per physics tick (``physics_hz``): MuJoCo steps. Every ``mocap_hz`` tick the motion capture
+samples the body's pose and twist (noisy); every ``remote_hz`` tick the remote PC takes the
+latest sample, runs feedback linearization and the allocation, and sends the
 generator commands and the arm reference, which arrive ``delay_s`` later. Every ``onboard_hz``
 tick each quadcopter turns its gimbal (PID on noisy angle estimates) and mixes its rotor
 thrusts (clipped at 0..t_max; the motors then lag). Every ``arm_hz`` tick the arm controller
@@ -247,7 +248,8 @@ class Simulator:
         next_report = 0.0
         # physics runs in strides between the loops' updates (and the commands' arrivals), which
         # all fall on multiples of the stride; the gripper events land within one stride
-        stride = math.gcd(remote, onboard, arm_every, cfg.delay_ticks)
+        mocap_every = cfg.ticks(cfg.mocap_hz)
+        stride = math.gcd(remote, onboard, arm_every, cfg.delay_ticks, mocap_every)
         frame_every = cfg.physics_hz // FRAME_HZ
         base, fv = self.base, self.free_qvel
         gim_q, gim_v = _span(self.gimbal_qpos.ravel()), _span(self.gimbal_qvel.ravel())
@@ -264,24 +266,29 @@ class Simulator:
                 _, kind, step = events.pop(0)
                 carried = self._grip_event(kind, step, carried)
                 gripper_target = grip_closed if kind == "grasp" else q0[9]
-            if tick % remote == 0:
+            if tick % mocap_every == 0:  # motion capture: the body's pose and twist, noisy
+                n = noise.mocap()
+                mocap = (
+                    d.xpos[base] + n[0:3],
+                    d.xmat[base].reshape(3, 3) @ pin.exp3(n[3:6]),
+                    d.qvel[fv : fv + 3] + n[6:9],
+                    d.qvel[fv + 3 : fv + 6] + n[9:12],
+                )
+            if tick % remote == 0:  # the remote PC, on the latest motion-capture sample
                 k = tick // remote
                 ref = refs.flight(k)
-                n = noise.remote()
+                p, R, v, om = mocap
                 R_true = d.xmat[base].reshape(3, 3)
-                R = R_true @ pin.exp3(n[3:6])
-                p = d.xpos[base] + n[0:3]
-                v = d.qvel[fv : fv + 3] + n[6:9]
-                om = d.qvel[fv + 3 : fv + 6] + n[9:12]
                 q_M = d.qpos[arm_q].copy()
                 q_M[n_arm] = gripper_target
                 u = flight.update(ref, p, v, R, om, q_M, dt_remote)
                 cmd = allocator.allocate(u, dt_remote).command
+                n = noise.command()
                 downlink.send(
                     tick,
                     (
-                        cmd.thrust + n[12:16],
-                        np.column_stack([cmd.alpha, cmd.beta]) + n[16:24].reshape(4, 2),
+                        cmd.thrust + n[0:4],
+                        np.column_stack([cmd.alpha, cmd.beta]) + n[4:12].reshape(4, 2),
                         refs.q[k, 6:],
                         refs.qd[k, 6:],
                         refs.qdd[k, 6:],
@@ -353,8 +360,9 @@ def _span(idx: np.ndarray) -> slice | np.ndarray:
 
 class _Noises:
     """The run's noise, drawn from its generator in blocks (one call per block instead of
-    several per tick). Rows: remote PC (mocap position, attitude, velocity, rate; command
-    thrusts and angles), onboard (gimbal angle and rate estimates), arm (encoders)."""
+    several per tick). Rows: motion capture (position, attitude, velocity, rate), commands
+    (thrusts and angles, on the way to the platform), onboard (gimbal angle and rate
+    estimates), arm (encoders)."""
 
     BLOCK = 512
 
@@ -362,15 +370,16 @@ class _Noises:
         self.rng = rng
         rep = np.repeat
         self.sigma = {
-            "remote": np.concatenate(
+            "mocap": np.concatenate(
                 [
                     rep(cfg.mocap_position_noise_m, 3),
                     rep(cfg.mocap_attitude_noise_rad, 3),
                     rep(cfg.mocap_velocity_noise_m_s, 3),
                     rep(cfg.mocap_rate_noise_rad_s, 3),
-                    rep(cfg.command_noise_n, 4),
-                    rep(cfg.command_angle_noise_rad, 8),
                 ]
+            ),
+            "command": np.concatenate(
+                [rep(cfg.command_noise_n, 4), rep(cfg.command_angle_noise_rad, 8)]
             ),
             "onboard": np.concatenate(
                 [rep(cfg.imu_angle_noise_rad, 8), rep(cfg.imu_rate_noise_rad_s, 8)]
@@ -390,8 +399,11 @@ class _Noises:
         self.at[kind] = i + 1
         return block[i]
 
-    def remote(self) -> np.ndarray:
-        return self._draw("remote")
+    def mocap(self) -> np.ndarray:
+        return self._draw("mocap")
+
+    def command(self) -> np.ndarray:
+        return self._draw("command")
 
     def onboard(self) -> np.ndarray:
         return self._draw("onboard")

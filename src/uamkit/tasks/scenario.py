@@ -34,9 +34,10 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.assets import ASSET_ROOT
-from uamkit.errors import ModelError, ScenarioError
+from uamkit.errors import ModelError, ParameterError, ScenarioError
 from uamkit.models.tree import Geometry, KinematicTree
 from uamkit.models.urdf import load_urdf
+from uamkit.sim.config import SimConfig
 from uamkit.spatial import se3
 
 ACTIONS = ("goto", "grasp", "release", "articulate", "place", "insert")
@@ -138,6 +139,7 @@ class Scenario:
     steps: tuple[StepSpec, ...]
     planner: PlannerSpec = field(default_factory=PlannerSpec)
     description: str = ""
+    sim: SimConfig = field(default_factory=SimConfig)  # the closed loop's settings ([sim])
 
     def object(self, name: str) -> ObjectSpec:
         """The object called ``name``."""
@@ -327,6 +329,27 @@ _STEP_KEYS = {
 }
 
 
+def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
+    """The ``[sim]`` table: closed-loop settings (rates, delay, noise, allocator, seed), the
+    paper's values (``SimConfig``'s defaults) where a key is left out; the seed defaults to the
+    scenario's."""
+    t = ctx.table(raw, "sim")
+    ctx.keys(t, "sim", set(SimConfig.__dataclass_fields__))
+    kw: dict[str, Any] = {"seed": seed}
+    for name, value in t.items():
+        kind, where = str(SimConfig.__dataclass_fields__[name].type), f"sim.{name}"
+        if kind == "str":
+            kw[name] = ctx.string(value, where)
+        elif kind == "int":
+            kw[name] = ctx.integer(value, where)
+        else:
+            kw[name] = ctx.number(value, where)
+    try:
+        return SimConfig(**kw)
+    except ParameterError as exc:
+        raise ctx.fail(f"sim.{exc.field}", f"got {exc.value!r}, expected {exc.expected}") from None
+
+
 _PLANNER_KEYS = {
     "waypoints",
     "safety_distance_m",
@@ -513,7 +536,17 @@ def parse_scenario(
     ctx.keys(
         raw,
         "(top level)",
-        {"name", "description", "seed", "robot", "planner", "objects", "obstacles", "steps"},
+        {
+            "name",
+            "description",
+            "seed",
+            "robot",
+            "planner",
+            "sim",
+            "objects",
+            "obstacles",
+            "steps",
+        },
         {"name", "steps"},
     )
     name = ctx.string(raw["name"], "name")
@@ -528,6 +561,7 @@ def parse_scenario(
             raise ctx.fail("robot.params", f"file not found: {params}")
     start = ctx.values(robot.get("start", {}), "robot.start")
     planner = _planner(ctx, raw.get("planner", {}), "planner", PlannerSpec())
+    sim = _sim(ctx, raw.get("sim", {}), seed)
     objs_raw = raw.get("objects", [])
     if not isinstance(objs_raw, list):
         raise ctx.fail("objects", "expected an array of tables ([[objects]])")
@@ -570,4 +604,5 @@ def parse_scenario(
         steps,
         planner,
         str(raw.get("description", "")),
+        sim,
     )
