@@ -158,9 +158,8 @@ class TiltingRoom:
         """(n, nv) its Jacobian (the side of |h_y| it is on)."""
         c, s = self._cs(t)
         sign = np.where(self.y.values(data) >= 0.0, 1.0, -1.0)
-        return (sign * c)[:, None] * self.y.jacobian(data) + np.asarray(s)[
-            ..., None
-        ] * self.z.jacobian(data)
+        J_y, J_z = self.y.jacobian(data), self.z.jacobian(data)
+        return (sign * c)[:, None] * J_y + np.asarray(s)[..., None] * J_z
 
 
 def generator_tilting_room(
