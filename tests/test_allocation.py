@@ -171,3 +171,22 @@ def test_tilting_winds_past_half_a_turn():
         worst = max(worst, float(np.linalg.norm(r.wrench - _hover_wrench(R))))
     assert worst < 0.01
     assert np.all(np.abs(r.command.alpha[x_axis]) > 1.9 * np.pi)  # a whole turn, wound on
+
+
+def test_a_limited_gimbal_range_is_respected():
+    """A platform whose tilting gimbals stop short of a full turn (range 0.6 rad) gets tilting
+    and twisting angles within that range, even when the request asks for more."""
+    import dataclasses
+
+    params = dataclasses.replace(
+        P, generator=dataclasses.replace(P.generator, gimbal_range_rad=0.6)
+    )
+    alloc = NullspaceAllocator(params)
+    assert alloc.limits.gimbal_range_rad == pytest.approx(0.6)
+    worst = 0.0
+    for k in range(1, 401):
+        R = rpy_to_matrix([1.2 * min(1.0, k / 200), 0.0, 0.0])  # beyond what 0.6 rad can hold
+        r = alloc.allocate(_hover_wrench(R), DT)
+        worst = max(worst, float(np.max(np.abs(np.r_[r.command.alpha, r.command.beta]))))
+    assert worst <= 0.6 + 1e-12
+    assert r.saturated
