@@ -94,7 +94,10 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     for j in s["joints"]:
         extra = f"  mimics {j['mimic']}" if j["mimic"] else ""
-        lines.append(
-            f"    {j['name']:<20} {j['type']:<10} [{j['lower']:+.4g}, {j['upper']:+.4g}]{extra}"
+        span = (
+            "(unlimited)"
+            if j["type"] == "continuous"
+            else f"[{j['lower']:+.4g}, {j['upper']:+.4g}]"
         )
+        lines.append(f"    {j['name']:<20} {j['type']:<10} {span}{extra}")
     return "\n".join(lines)
