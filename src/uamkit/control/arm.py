@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import pinocchio as pin
 
 from uamkit.dynamics.manipulator import ManipulatorDynamics
 from uamkit.models.platform import PlatformModel
@@ -38,6 +39,11 @@ class ArmController:
         self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
         k = self.gains
         self._gains = np.array([k.k_m1, k.k_m2, k.k_m3, k.integral_limit])
+
+    def set_payload(self, inertia: pin.Inertia | None) -> None:
+        """A carried object's inertia in the palm link's frame (None: nothing held): with it in
+        the model, eq. (15) compensates the payload's weight and inertia."""
+        self.dynamics.set_payload(inertia)
 
     def update(
         self,

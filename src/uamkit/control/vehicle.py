@@ -22,12 +22,15 @@ from uamkit.models.platform import PlatformModel
 
 @dataclass(frozen=True)
 class FlightGains:
-    """Diagonal gains of eq. (12) (per axis; 1/s^2 etc.). Defaults: poles near 4 rad/s for
-    position and 8 rad/s for attitude, slow integrators; chosen for 100 Hz with 20 ms delay."""
+    """Diagonal gains of eq. (12) (per axis; 1/s^2 etc.). Defaults: the error dynamics of
+    eq. (14) have a pole pair near -3.9 +- 1.9j rad/s and a slow integrator pole (-0.54) for
+    position, near -5.8 +- 1.3j and -0.43 for attitude; chosen for 100 Hz with 20 ms delay
+    (the attitude loop is limited by how fast the quadcopters turn their gimbals; faster
+    position poles upset the flips, see the README)."""
 
-    k_v1: float = 6.0  # velocity error, 1/s
-    k_v2: float = 12.0  # position error, 1/s^2
-    k_v3: float = 4.0  # integral of the position error, 1/s^3
+    k_v1: float = 8.25  # velocity error, 1/s
+    k_v2: float = 22.7  # position error, 1/s^2
+    k_v3: float = 10.0  # integral of the position error, 1/s^3
     k_w1: float = 12.0
     k_w2: float = 40.0
     k_w3: float = 15.0

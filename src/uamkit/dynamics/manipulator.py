@@ -35,11 +35,27 @@ class ManipulatorDynamics:
         names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
         if tuple(n for n in names if n in arm) != self.platform.arm_joint_names:
             raise AssertionError(f"unexpected arm joint order {names}")
+        # a held payload rides on the last revolute joint's link (the gripper's palm)
+        revolute = [
+            n
+            for n in self.platform.arm_joint_names
+            if self.platform.tree.joint(n).type == "revolute"
+        ]
+        self.payload_joint = self.model.getJointId(revolute[-1])
+        self._bare_inertia = pin.Inertia(self.model.inertias[self.payload_joint])
 
     def _set_gravity(self, R_WB: np.ndarray | None) -> None:
         # gravity in F_B: -g times the world z axis seen from the body (R_WB's last row)
         g = -self.gravity_m_s2
         self._gravity.linear = self._g_level if R_WB is None else g * np.asarray(R_WB)[2]
+
+    def set_payload(self, inertia: pin.Inertia | None) -> None:
+        """Hold ``inertia`` (a carried object, in the frame of the palm link: the child of the
+        last revolute joint) as part of that link in every later M_M, C_M, G_M; None drops it."""
+        total = pin.Inertia(self._bare_inertia)
+        if inertia is not None:
+            total += inertia
+        self.model.inertias[self.payload_joint] = total
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M_M(q), symmetric positive definite (n x n)."""

@@ -32,7 +32,14 @@ from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import PlatformModel, gimbal_joint_names
 from uamkit.sim.config import SimConfig
 from uamkit.sim.reference import FlightSamples, Reference, base_rotation
-from uamkit.sim.world import World, build_world, engage_weld, engage_weld_at, release_weld
+from uamkit.sim.world import (
+    GRIP_BODY,
+    World,
+    build_world,
+    engage_weld,
+    engage_weld_at,
+    release_weld,
+)
 from uamkit.spatial import matrix_to_xyz_intrinsic
 from uamkit.tasks.scenario import Scenario
 from uamkit.vkc.chain import object_link
@@ -266,6 +273,10 @@ class Simulator:
                 _, kind, step = events.pop(0)
                 carried = self._grip_event(kind, step, carried)
                 gripper_target = grip_closed if kind == "grasp" else q0[9]
+                # the arm's model carries what the gripper holds (the plan knows the object)
+                arm.set_payload(
+                    None if carried is None else payload_inertia(w, self.scenario, carried)
+                )
             if tick % mocap_every == 0:  # motion capture: the body's pose and twist, noisy
                 n = noise.mocap()
                 mocap = (
@@ -494,6 +505,31 @@ class SocketCapture:
     lateral_m: float  # distance from the receptacle axis
     axial_m: float  # along the axis, past the opening (negative: short of it)
     relative_pose: pin.SE3  # the seated bulb root in the socket root's frame
+
+
+def payload_inertia(world: World, scenario: Scenario, name: str) -> pin.Inertia:
+    """The spatial inertia of object ``name`` (all its bodies) in the frame of the body the
+    gripper welds it to, at the current state: the payload of the arm's computed torque."""
+    m, d = world.model, world.data
+    grip = world.body(GRIP_BODY)
+    X_WG = pin.SE3(d.xmat[grip].reshape(3, 3).copy(), d.xpos[grip].copy())
+    obj = scenario.object(name)
+    root = world.body(object_link(obj.name, obj.tree.root))
+    total = pin.Inertia.Zero()
+    for b in range(m.nbody):
+        if m.body_rootid[b] != m.body_rootid[root] or not _descends(m, b, root):
+            continue
+        # body b's inertia about its CoM along its principal axes, placed in the world
+        X_WI = pin.SE3(d.ximat[b].reshape(3, 3).copy(), d.xipos[b].copy())
+        I_b = pin.Inertia(float(m.body_mass[b]), np.zeros(3), np.diag(m.body_inertia[b]))
+        total += (X_WG.inverse() * X_WI).act(I_b)
+    return total
+
+
+def _descends(m: mujoco.MjModel, b: int, ancestor: int) -> bool:
+    while b != ancestor and b != 0:
+        b = int(m.body_parentid[b])
+    return b == ancestor
 
 
 def object_pose(world: World, scenario: Scenario, name: str) -> tuple[np.ndarray, np.ndarray]:

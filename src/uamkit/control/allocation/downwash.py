@@ -25,6 +25,10 @@ class DownwashAwareAllocator(NullspaceAllocator):
     """Nullspace allocation with jet exclusion cones (half-angle ``cone_half_angle_rad``)."""
 
     name = "downwash"
+    # lighter gimbal-step costs than the plain method's: with its cone rows, heavy step costs
+    # lose the light-bulb flip on every noise seed tried (measured, README)
+    step_weight = np.array([0.01, 1.0, 1.0])
+    force_weight = 1.0
 
     def __init__(
         self,

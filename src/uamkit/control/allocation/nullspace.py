@@ -36,11 +36,13 @@ class NullspaceAllocator(AllocatorBase):
     """Exact wrench within thrust and gimbal range and rate limits."""
 
     name = "nullspace"
-    # per generator: dT (1/N^2), d_alpha, d_beta (1/rad^2). The gimbals' steps cost more than
-    # the thrust's: near a large twist a small change of force turns alpha a lot, and a
-    # quadcopter that cannot follow its gimbal command upsets the wrench
-    step_weight = np.array([0.01, 1.0, 1.0])
-    force_weight = 1.0  # on |F - W^+ u|^2 (1/N^2)
+    # per generator: dT (1/N^2), d_alpha, d_beta (1/rad^2). The gimbals' steps cost far more
+    # than the pull toward the least-norm forces: near a large twist a small change of force
+    # turns alpha a lot, and a quadcopter that cannot follow its gimbal command (the rate
+    # limit) makes the allocation saturate and bang its thrusts; the nullspace is there to
+    # spread the forces so that the gimbals move smoothly
+    step_weight = np.array([0.01, 20.0, 20.0])
+    force_weight = 0.05  # on |F - W^+ u|^2 (1/N^2)
     slack_weight = 1e6  # on the wrench slack
     cone_slack_weight = 1e4
 
