@@ -194,3 +194,28 @@ def test_cross3_is_the_cross_product(rng):
     for _ in range(20):
         a, b = rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-14)
+
+
+def test_a_payload_adds_its_weight_to_the_arm_torques(platform, rng):
+    """A point mass held in the palm link's frame adds J_p^T (m g) to G_M (J_p: the point's
+    Jacobian), and dropping it restores the bare arm."""
+    from uamkit.dynamics.manipulator import ManipulatorDynamics
+
+    md = ManipulatorDynamics(platform)
+    model, data = md.model, md.model.createData()
+    m, p = 0.05, np.array([0.01, -0.02, 0.12])
+    for _ in range(5):
+        q = np.r_[rng.uniform(-1.2, 1.2, 3), 0.01, 0.01][: model.nq]
+        R = rpy_to_matrix(rng.uniform(-1, 1, 3))
+        bare = md.gravity(q, R)
+        md.set_payload(pin.Inertia(m, p, np.zeros((3, 3))))
+        held = md.gravity(q, R)
+        md.set_payload(None)
+        np.testing.assert_allclose(md.gravity(q, R), bare, atol=1e-12)
+        # the point's translational Jacobian in F_B axes, and gravity in F_B
+        J = pin.computeJointJacobian(model, data, q, md.payload_joint)  # local frame of the joint
+        pin.forwardKinematics(model, data, q)
+        R_j = data.oMi[md.payload_joint].rotation
+        J_p = R_j @ (J[:3] - pin.skew(p) @ J[3:])
+        g_B = -md.gravity_m_s2 * R[2]
+        np.testing.assert_allclose(held - bare, -J_p.T @ (m * g_B), atol=1e-10)

@@ -129,6 +129,9 @@ def test_cabinet_task_succeeds_in_closed_loop(plans):
     checks = task_checks(result, scenario, doc)
     assert {c.name.split(" ")[0] for c in checks} >= {"cabinet/door_joint", "toy"}
     assert all(c.passed for c in checks), checks
+    # the arm's model carries the toy, so its weight does not sag the arm at the release
+    toy = next(c for c in checks if c.name.startswith("toy"))
+    assert toy.value < 0.015, toy
     log = result.log
     tilt = np.degrees(np.arccos(np.cos(log.state[:, 3]) * np.cos(log.state[:, 4])))
     closing = log.segment == len(result.segments) - 1
