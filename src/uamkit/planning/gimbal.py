@@ -10,10 +10,10 @@ Near |b| = pi/2 the tilting axis is the thrust axis and the generator can no lon
     |(R_WB x_i) . e_z| <= sin(max_twist)                        for every generator i
 
 at every waypoint: an attitude term beside eqs. (5)-(10). A second, optional term bounds the
-body's tilt from upright, (R_WB e_z) . e_z >= cos(max_tilt), for tasks that need no flip (the
-gimbals' tilting range ends at +-pi, which an upside-down body about a tilting axis reaches),
-and a third keeps each generator's straight-up direction away from the end of that range
-(:class:`TiltingRoom`). With four generators a quarter turn
+body's tilt from upright, (R_WB e_z) . e_z >= cos(max_tilt), for tasks or steps that need no
+flip (a tilted platform tracks worse), and a third keeps each generator's straight-up direction
+away from the end of its tilting range, for a platform whose tilting gimbals stop short of a
+full turn (:class:`TiltingRoom`; the default's are continuous). With four generators a quarter turn
 apart, a body tilted by theta about an axis at 45 degrees to their arms needs twists of only
 asin(sin(theta) / sqrt 2), so the planner picks diagonal tilts and flips on its own.
 
