@@ -24,16 +24,16 @@ from uamkit.models.platform import PlatformModel
 class FlightGains:
     """Diagonal gains of eq. (12) (per axis; 1/s^2 etc.). Defaults: the error dynamics of
     eq. (14) have a pole pair near -3.9 +- 1.9j rad/s and a slow integrator pole (-0.54) for
-    position, near -5.8 +- 1.3j and -0.43 for attitude; chosen for 100 Hz with 20 ms delay
+    position, poles at -7.2, -2.8 and -2.0 for attitude; chosen for 100 Hz with 20 ms delay
     (the attitude loop is limited by how fast the quadcopters turn their gimbals; faster
-    position poles upset the flips, see the README)."""
+    position poles or attitude gains upset the flips, see the README)."""
 
     k_v1: float = 8.25  # velocity error, 1/s
     k_v2: float = 22.7  # position error, 1/s^2
     k_v3: float = 10.0  # integral of the position error, 1/s^3
     k_w1: float = 12.0
     k_w2: float = 40.0
-    k_w3: float = 15.0
+    k_w3: float = 40.0
     integral_limit: float = 0.5  # clamp of each integral (m s or rad s)
 
 
