@@ -209,6 +209,7 @@ def test_reference_sampled_at_once_matches_each_time(rng):
     """The whole run's reference, sampled in one call (as the simulator does), equals the
     reference evaluated time by time, across segment ends and holds."""
     from uamkit.sim.reference import Reference
+    from uamkit.spatial import rot_x, rot_y, rot_z
 
     plan = _plan(2, 0.5)
     seg2 = dict(plan["steps"][0]["segments"][0], name="back")
@@ -217,17 +218,26 @@ def test_reference_sampled_at_once_matches_each_time(rng):
     ref = Reference(plan, hold_s=0.3)
     ts = np.sort(rng.uniform(-0.1, ref.duration + 0.2, 200))
     s = ref.sample(ts)
+    h = 1e-6
     for k, t in enumerate(ts):
-        f, q_r, qd_r, qdd_r, q = ref.flight(float(t))
-        np.testing.assert_allclose(np.r_[q_r, qd_r, qdd_r], np.r_[q[6:], s.qd[k, 6:], s.qdd[k, 6:]])
-        seg = ref.segment_at(float(t))
-        assert ref.segments[s.segment[k]] is seg
+        # the active segment: the first whose hold has not ended (the last one after the end)
+        i = next((i for i, seg in enumerate(ref.segments) if t < seg.t_end), len(ref.segments) - 1)
+        assert s.segment[k] == i
+        seg = ref.segments[i]
         qt, qdt, qddt = seg.path(float(t) - seg.t0)
         np.testing.assert_allclose(s.q[k], qt, atol=1e-12)
         np.testing.assert_allclose(s.qd[k], qdt, atol=1e-12)
         np.testing.assert_allclose(s.qdd[k], qddt, atol=1e-12)
-        np.testing.assert_allclose(f.p, qt[:3], atol=1e-12)
-        np.testing.assert_allclose(q_r, qt[6:], atol=1e-12)
+        # the body frame: position, R_x R_y R_z of the angles, body rates from dR/dt
+        np.testing.assert_allclose(s.p[k], qt[:3], atol=1e-12)
+        R = rot_x(qt[3]) @ rot_y(qt[4]) @ rot_z(qt[5])
+        np.testing.assert_allclose(s.R[k], R, atol=1e-12)
+        a1, a0 = qt[3:6] + h * qdt[3:6], qt[3:6] - h * qdt[3:6]
+        dR = (
+            rot_x(a1[0]) @ rot_y(a1[1]) @ rot_z(a1[2]) - rot_x(a0[0]) @ rot_y(a0[1]) @ rot_z(a0[2])
+        ) / (2 * h)
+        W = R.T @ dR
+        np.testing.assert_allclose(s.w[k], [W[2, 1], W[0, 2], W[1, 0]], atol=1e-6)
     assert set(s.segment) == {0, 1}
 
 

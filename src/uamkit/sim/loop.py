@@ -517,7 +517,7 @@ def payload_inertia(world: World, scenario: Scenario, name: str) -> pin.Inertia:
     root = world.body(object_link(obj.name, obj.tree.root))
     total = pin.Inertia.Zero()
     for b in range(m.nbody):
-        if m.body_rootid[b] != m.body_rootid[root] or not _descends(m, b, root):
+        if not _descends(m, b, root):
             continue
         # body b's inertia about its CoM along its principal axes, placed in the world
         X_WI = pin.SE3(d.ximat[b].reshape(3, 3).copy(), d.xipos[b].copy())

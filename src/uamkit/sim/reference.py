@@ -117,10 +117,6 @@ class Reference:
         ends = np.array([s.t_end for s in self.segments])
         return np.minimum(np.searchsorted(ends, t, side="right"), len(self.segments) - 1)
 
-    def segment_at(self, t: float) -> SegmentReference:
-        """The segment active at time ``t`` (the last one after the end)."""
-        return self.segments[int(self.segment_index(t))]
-
     def joints_at(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q', q'') of the 10 planning joints at each of the times ``ts`` (K,)."""
         ts = np.atleast_1d(np.asarray(ts, dtype=float))
@@ -151,10 +147,3 @@ class Reference:
         return FlightSamples(
             ts, q[:, :3], qd[:, :3], qdd[:, :3], R, w, dw, q, qd, qdd, self.segment_index(ts)
         )
-
-    def flight(
-        self, t: float
-    ) -> tuple[FlightReference, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The body-frame reference, the arm's (q, q', q''), and all 10 planning joints at ``t``."""
-        s = self.sample(np.array([t]))
-        return s.flight(0), s.q[0, 6:], s.qd[0, 6:], s.qdd[0, 6:], s.q[0]
