@@ -101,8 +101,6 @@ class AllocatorBase(abc.ABC):
         )
         self.W = np.ascontiguousarray(wrench_matrix(self.d))
         self.W_pinv = np.ascontiguousarray(np.linalg.pinv(self.W))
-        _, _, Vt = np.linalg.svd(self.W)
-        self.N = Vt[6:].T  # (3n, 3n - 6) nullspace basis of W
         hover = params.total_mass_kg * params.gravity_m_s2 / self.n
         self.previous = GeneratorCommand(np.full(self.n, hover), np.zeros(self.n), np.zeros(self.n))
 
