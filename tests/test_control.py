@@ -10,12 +10,13 @@ from uamkit.control.onboard import Mixer
 from uamkit.control.vehicle import FlightController, FlightReference
 from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
+from uamkit.models.platform import default_platform
+from uamkit.models.scene import WorldSpec
+from uamkit.plan import Plan, PlanStep, Segment
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Simulator
-from uamkit.sim.run import JOINTS as SIM_JOINTS
-from uamkit.tasks.scenario import parse_scenario
 
-JOINTS = list(SIM_JOINTS)
+JOINTS = default_platform().robot_joint_names
 QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
 
 
@@ -73,28 +74,17 @@ def _plan(column: int | None = None, value: float = 0.0, n: int = 20):
     X = np.tile(q, (n, 1))
     if column is not None:
         X[:, column] = np.linspace(0.0, value, n)
-    seg = {
-        "name": "move",
-        "joint_names": JOINTS,
-        "waypoints": X,
-        "time_s": np.arange(n) * 0.1,
-        "attachment": {},
-    }
-    return {
-        "steps": [{"name": "move", "action": "goto", "events": [], "segments": [seg]}],
-        "objects_initial": {},
-    }
+    seg = Segment("move", JOINTS, X, np.arange(n) * 0.1)
+    return _plan_of(seg)
 
 
-SCENE = parse_scenario(
-    {"name": "empty", "steps": [{"action": "goto", "base": {"position": [0, 0, 1.0]}}]}
-)
+def _plan_of(*segments: Segment) -> Plan:
+    step = PlanStep(0, "move", "goto", True, segments)
+    return Plan("empty", JOINTS, (step,), {}, {}, True)
 
 
 def _fly(plan, **kw):
-    from uamkit.models.platform import default_platform
-
-    return Simulator(default_platform(), SCENE, plan, SimConfig(**kw)).run()
+    return Simulator(default_platform(), WorldSpec(), plan, SimConfig(**kw)).run()
 
 
 def test_hover_equilibrium_in_closed_loop():
@@ -211,11 +201,9 @@ def test_reference_sampled_at_once_matches_each_time(rng):
     from uamkit.sim.reference import Reference
     from uamkit.spatial import rot_x, rot_y, rot_z
 
-    plan = _plan(2, 0.5)
-    seg2 = dict(plan["steps"][0]["segments"][0], name="back")
-    seg2["waypoints"] = seg2["waypoints"][::-1].copy()
-    plan["steps"][0]["segments"].append(seg2)
-    ref = Reference(plan, hold_s=0.3)
+    seg = next(_plan(2, 0.5).segments())
+    back = Segment("back", seg.joint_names, seg.waypoints[::-1].copy(), seg.time_s)
+    ref = Reference(_plan_of(seg, back), hold_s=0.3)
     ts = np.sort(rng.uniform(-0.1, ref.duration + 0.2, 200))
     s = ref.sample(ts)
     h = 1e-6

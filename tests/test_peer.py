@@ -8,8 +8,8 @@ import pinocchio as pin
 import pytest
 
 import uamkit.peer.trajopt as peer_mod
+from uamkit.bench.problems import drawer_problem, with_waypoints
 from uamkit.cli.main import main
-from uamkit.planning.benchmarks import drawer_problem, with_waypoints
 from uamkit.planning.problem import PlannerOptions
 from uamkit.planning.solver import initial_trajectory
 

@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from uamkit.bench.problems import door_problem, drawer_problem, reach_problem
 from uamkit.errors import PlanningError
 from uamkit.models.tree import Geometry
-from uamkit.planning.benchmarks import door_problem, drawer_problem, reach_problem
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.goals import JointGoal, PoseGoal, PositionGoal

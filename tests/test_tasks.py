@@ -10,14 +10,11 @@ import numpy as np
 import pytest
 
 from uamkit.cli.main import main
+from uamkit.pipeline import plan_task
 from uamkit.planning.verify import verify_trajectory
-from uamkit.tasks.runner import plan_task
-from uamkit.tasks.scenario import load_scenario, parse_scenario
+from uamkit.scenario import load_scenario, parse_scenario, scenario_path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = {
-    name: ROOT / "scenarios" / f"{name}.toml" for name in ("drawer", "cabinet", "lightbulb")
-}
+SCENARIOS = {name: scenario_path(name) for name in ("drawer", "cabinet", "lightbulb")}
 
 
 @pytest.fixture(scope="module")
@@ -90,15 +87,14 @@ def test_bulb_task_succeeds_in_closed_loop(plans):
     bulb is let go inside the socket's funnel and ends seated; tracking stays tight."""
     from uamkit.sim.loop import Simulator
     from uamkit.sim.metrics import task_checks
-    from uamkit.tasks.plan_io import plan_document
     from uamkit.tasks.runner import robot_platform
 
     scenario = load_scenario(SCENARIOS["lightbulb"])
-    doc = plan_document(plans["lightbulb"])
-    sim = Simulator(robot_platform(scenario), scenario, doc)
+    plan = plans["lightbulb"].plan
+    sim = Simulator(robot_platform(scenario.task), scenario.world, plan)
     result = sim.run()
     assert result.stable
-    checks = task_checks(result, scenario, doc)
+    checks = task_checks(result, scenario.world, plan)
     assert checks and all(c.passed for c in checks), checks
     assert result.socket_capture is not None and result.socket_capture.captured
     assert float(np.sqrt(np.mean(result.log.position_error**2))) < 0.03
@@ -119,14 +115,13 @@ def test_cabinet_task_succeeds_in_closed_loop(plans):
     funnels in) to close the door; the simulator's checks find the door shut and the toy in."""
     from uamkit.sim.loop import Simulator
     from uamkit.sim.metrics import task_checks
-    from uamkit.tasks.plan_io import plan_document
     from uamkit.tasks.runner import robot_platform
 
     scenario = load_scenario(SCENARIOS["cabinet"])
-    doc = plan_document(plans["cabinet"])
-    result = Simulator(robot_platform(scenario), scenario, doc).run()
+    plan = plans["cabinet"].plan
+    result = Simulator(robot_platform(scenario.task), scenario.world, plan).run()
     assert result.stable
-    checks = task_checks(result, scenario, doc)
+    checks = task_checks(result, scenario.world, plan)
     assert {c.name.split(" ")[0] for c in checks} >= {"cabinet/door_joint", "toy"}
     assert all(c.passed for c in checks), checks
     # the arm's model carries the toy, so its weight does not sag the arm at the release
@@ -142,15 +137,16 @@ def test_socket_holds_only_a_bulb_let_go_in_its_funnel(plans):
     """Let go far from the socket (at the start), the bulb is not captured."""
     import mujoco
 
-    from uamkit.sim.loop import CAPTURE_RADIUS_M, Simulator
-    from uamkit.tasks.plan_io import plan_document
+    from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper
+    from uamkit.sim.loop import Simulator
     from uamkit.tasks.runner import robot_platform
 
     scenario = load_scenario(SCENARIOS["lightbulb"])
-    sim = Simulator(robot_platform(scenario), scenario, plan_document(plans["lightbulb"]))
+    plan = plans["lightbulb"].plan
+    sim = Simulator(robot_platform(scenario.task), scenario.world, plan)
     mujoco.mj_forward(sim.world.model, sim.world.data)  # the start state, placed
-    insert = next(s for s in scenario.steps if s.action == "insert")
-    capture = sim._socket_capture(insert)
+    [(bulb, seat)] = plan.seats()
+    capture = Gripper(sim.world, scenario.world, plan).socket_capture(bulb, seat)
     assert not capture.captured and capture.lateral_m > CAPTURE_RADIUS_M
 
 
@@ -173,7 +169,7 @@ def test_plan_cli_writes_summary_and_plan(tmp_path, capsys):
         } <= set(step)
         assert step["success"] is True
     plan = json.loads((out / "plan.json").read_text())
-    assert plan["format"] == "uamkit-plan/1" and len(plan["steps"]) == 4
+    assert plan["format"] == "uamkit-plan/2" and len(plan["steps"]) == 4
     seg = plan["steps"][2]["segments"][0]
     assert len(seg["waypoints"]) == 30 and len(seg["time_s"]) == 30
     assert seg["attachment"]["kind"] == "carried" and seg["attachment"]["object"] == "bulb"
@@ -186,7 +182,9 @@ def test_same_seed_same_plan(tmp_path):
     assert main(["plan", str(SCENARIOS["lightbulb"]), "--out", str(a)]) == 0
     assert main(["plan", str(SCENARIOS["lightbulb"]), "--out", str(b)]) == 0
     pa, pb = (json.loads((d / "plan.json").read_text()) for d in (a, b))
-    assert pa["steps"] == pb["steps"]
+    # everything but the wall-clock planning times
+    assert [s["segments"] for s in pa["steps"]] == [s["segments"] for s in pb["steps"]]
+    assert pa["objects_final"] == pb["objects_final"]
 
 
 USER_CABINET = """<?xml version="1.0"?>
@@ -255,12 +253,13 @@ def test_a_step_may_set_its_own_planner_options():
     """A step's ``planner`` table overrides the scenario's ``[planner]`` for that step only;
     the keys it leaves out come from the scenario."""
     sc = load_scenario(SCENARIOS["cabinet"])
-    assert sc.planner.max_generator_twist_rad == pytest.approx(0.9)
     steps = {s.name: s for s in sc.steps}
+    scenario_wide = steps["open the door"].planner  # no planner table of its own
+    assert scenario_wide.max_generator_twist_rad == pytest.approx(0.9)
+    assert scenario_wide.max_tilt_rad is None
     close = steps["close the door"].planner
-    assert close is not None and close.max_tilt_rad == pytest.approx(0.8)
+    assert close.max_tilt_rad == pytest.approx(0.8)
     assert close.max_generator_twist_rad == pytest.approx(0.9)  # inherited
-    assert steps["open the door"].planner == sc.planner
 
 
 def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_path):
@@ -268,7 +267,7 @@ def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_pa
     seed unless given); ``uamkit run/simulate`` flags go over it."""
     import argparse
 
-    from uamkit.cli.simulate import _config
+    from uamkit.cli.simulate import sim_config
     from uamkit.sim.config import SimConfig
 
     sc = parse_scenario(
@@ -287,9 +286,9 @@ def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_pa
     )
     assert sc.sim.imu_angle_noise_rad == SimConfig().imu_angle_noise_rad
     none = argparse.Namespace(allocator=None, delay=None, seed=None, no_noise=False)
-    assert _config(none, sc) == sc.sim
+    assert sim_config(none, sc) == sc.sim
     flags = argparse.Namespace(allocator="nullspace", delay=0.0, seed=3, no_noise=True)
-    c = _config(flags, sc)
+    c = sim_config(flags, sc)
     assert (c.allocator, c.delay_s, c.seed, c.mocap_hz) == ("nullspace", 0.0, 3, 50)
     assert c.command_noise_n == 0.0 and c.mocap_position_noise_m == 0.0
 

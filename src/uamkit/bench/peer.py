@@ -17,9 +17,9 @@ import time
 from typing import Any
 
 from uamkit.bench.planning import Progress, machine
+from uamkit.bench.problems import PROBLEMS, with_waypoints
 from uamkit.errors import PlanningError
 from uamkit.peer.trajopt import PACKAGE, TrajOptPeer
-from uamkit.planning.benchmarks import PROBLEMS, with_waypoints
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.planning.result import VerificationReport
 from uamkit.planning.solver import initial_trajectory, plan, verify_problem

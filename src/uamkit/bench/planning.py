@@ -14,8 +14,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from uamkit.bench.problems import PROBLEMS, with_waypoints
 from uamkit.errors import PlanningError
-from uamkit.planning.benchmarks import PROBLEMS, with_waypoints
 from uamkit.planning.problem import PlannerOptions
 from uamkit.planning.solver import plan
 

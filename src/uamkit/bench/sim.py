@@ -11,11 +11,10 @@ from typing import Any
 import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
+from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
-from uamkit.sim.run import simulate_plan
-from uamkit.tasks.plan_io import plan_document
-from uamkit.tasks.runner import plan_task, robot_platform
-from uamkit.tasks.scenario import load_scenario
+from uamkit.pipeline import plan_task, simulate_plan
+from uamkit.scenario import load_scenario
 
 
 def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
@@ -38,12 +37,12 @@ def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
 
 
 def run_sim_benchmark(
-    scenario_path: Path, allocator: str | None = None, repeats: int = 3
+    scenario_path: Path | str, allocator: str | None = None, repeats: int = 3
 ) -> dict[str, Any]:
     """Plan the scenario, fly it ``repeats`` times (the same seed: the same run, timed again),
     and time the allocators; the real-time factor is the median over the runs."""
     if repeats < 1:
-        raise ValueError(f"repeats must be at least 1, got {repeats}")
+        raise ParameterError("repeats", repeats, "at least 1")
     scenario = load_scenario(scenario_path)
     plan = plan_task(scenario)
     if not plan.success:
@@ -53,9 +52,8 @@ def run_sim_benchmark(
             "success": False,
             "error": "planning failed",
         }
-    platform, doc = robot_platform(scenario), plan_document(plan)
     config = scenario.sim if allocator is None else replace(scenario.sim, allocator=allocator)
-    runs = [simulate_plan(platform, scenario, doc, config)[1] for _ in range(repeats)]
+    runs = [simulate_plan(plan, scenario, config).summary for _ in range(repeats)]
     sim = runs[0]
     factors = [r["real_time_factor"] for r in runs]
     return {

@@ -8,25 +8,21 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from uamkit.tasks.runner import plan_task
-from uamkit.tasks.scenario import load_scenario
+from uamkit.pipeline import plan_task
+from uamkit.scenario import load_scenario, scenario_path
 
 SHIPPED = ("drawer", "cabinet", "lightbulb")
 
 
-def shipped_scenario(name: str) -> Path:
-    """Path of a scenario shipped in the repository's ``scenarios/`` folder."""
-    return Path(__file__).resolve().parents[3] / "scenarios" / f"{name}.toml"
-
-
 def run_task_benchmark(
-    paths: Sequence[Path], repeats: int = 3, progress: Callable[[str], None] | None = None
+    paths: Sequence[Path | str], repeats: int = 3, progress: Callable[[str], None] | None = None
 ) -> dict[str, Any]:
     """Plan each scenario ``repeats`` times; per scenario the median, min and max wall time."""
     say = progress or (lambda _m: None)
     rows = []
     for path in paths:
         scenario = load_scenario(path)
+        path = scenario_path(path)
         times, ok, steps = [], True, 0
         for k in range(repeats):
             say(f"{scenario.name}: run {k + 1}/{repeats}")

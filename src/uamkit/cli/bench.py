@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
-from uamkit.bench.task import SHIPPED, format_task_benchmark, run_task_benchmark, shipped_scenario
+from uamkit.bench.problems import PROBLEMS
+from uamkit.bench.task import SHIPPED, format_task_benchmark, run_task_benchmark
 from uamkit.peer.trajopt import COLLISION_EVALUATORS
-from uamkit.planning.benchmarks import PROBLEMS
 
 
 def _progress(msg: str) -> None:
@@ -152,7 +152,7 @@ def run_task(args: argparse.Namespace) -> int:
 
     if args.repeats < 1:
         raise ParameterError("--repeats", args.repeats, "at least 1")
-    paths = args.scenarios or [shipped_scenario(n) for n in SHIPPED]
+    paths = args.scenarios or list(SHIPPED)
     report = run_task_benchmark(paths, args.repeats, _progress)
     print(json.dumps(report, indent=2) if args.json else format_task_benchmark(report))
     return 0 if all(r["success"] for r in report["scenarios"]) else 1
@@ -171,8 +171,6 @@ def run_sim(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    report = run_sim_benchmark(
-        args.scenario or shipped_scenario("drawer"), args.allocator, args.repeats
-    )
+    report = run_sim_benchmark(args.scenario or "drawer", args.allocator, args.repeats)
     print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
     return 0 if report["success"] else 1

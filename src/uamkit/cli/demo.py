@@ -11,16 +11,14 @@ import json
 import sys
 from pathlib import Path
 
-from uamkit.bench.task import shipped_scenario
 from uamkit.cli.plan import progress
 from uamkit.cli.simulate import fly
+from uamkit.dynamics.summary import model_summary
 from uamkit.io import write_json_atomic, write_text_atomic
 from uamkit.models.mjcf import platform_mjcf
 from uamkit.models.platform import default_platform
-from uamkit.models.summary import model_summary
-from uamkit.tasks.plan_io import plan_document, write_plan
-from uamkit.tasks.runner import plan_task
-from uamkit.tasks.scenario import load_scenario
+from uamkit.pipeline import plan_task, prepare_out, write_plan_results
+from uamkit.scenario import load_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,14 +31,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenario",
         type=Path,
         default=None,
-        help="scenario to run (default: scenarios/drawer.toml)",
+        help="scenario file or shipped name to run (default: drawer)",
     )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the model files, plan the scenario, print where everything is."""
-    out: Path = args.out
+    out: Path = prepare_out(args.out)
+    scenario = load_scenario(args.scenario or "drawer")
     platform = default_platform()
     summary = model_summary(platform)
     print(
@@ -50,10 +49,9 @@ def run(args: argparse.Namespace) -> int:
     write_text_atomic(out / "model" / "uam.urdf", platform.urdf)
     write_text_atomic(out / "model" / "uam.xml", platform_mjcf(platform.params))
     write_json_atomic(out / "model" / "model.json", summary)
-    scenario = load_scenario(args.scenario or shipped_scenario("drawer"))
     print(f"planning '{scenario.name}': {scenario.description}")
     plan = plan_task(scenario, progress)
-    write_plan(plan, out)
+    write_plan_results(plan, out)
     for s in plan.steps:
         status = "ok" if s.success else "FAILED"
         print(
@@ -68,13 +66,7 @@ def run(args: argparse.Namespace) -> int:
         f"\nplanned all {len(plan.steps)} steps in {plan.planning_time_s:.2f} s; flying it in the simulator"
     )
     summary = json.loads((out / "summary.json").read_text())
-    code = fly(
-        out,
-        scenario,
-        json.loads(json.dumps(plan_document(plan))),
-        summary,
-        scenario.sim,
-    )
+    code = fly(out, scenario, plan.plan, summary, scenario.sim)
     print(f"\nresults in {where}:")
     print("  plan.json        every step's waypoints, timing and attachments")
     print("  summary.json     planning (per step) and simulation metrics, task checks")

@@ -6,12 +6,12 @@ import argparse
 import json
 from pathlib import Path
 
+from uamkit.dynamics.summary import format_summary, model_summary
 from uamkit.errors import ParameterError
 from uamkit.io import write_text_atomic
 from uamkit.models.mjcf import platform_mjcf
 from uamkit.models.params import load_params
 from uamkit.models.platform import build_platform
-from uamkit.models.summary import format_summary, model_summary
 
 
 def _arm(text: str) -> list[float]:

@@ -6,9 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from uamkit.tasks.plan_io import write_plan
-from uamkit.tasks.runner import plan_task
-from uamkit.tasks.scenario import load_scenario
+from uamkit.pipeline import plan_task, prepare_out, write_plan_results
+from uamkit.scenario import load_scenario
 
 EXIT_FAILED = 1
 
@@ -22,7 +21,9 @@ def progress(msg: str) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("plan", help="plan a scenario (TOML) step by step")
-    p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/drawer.toml")
+    p.add_argument(
+        "scenario", type=Path, help="scenario file, or a shipped scenario's name (e.g. drawer)"
+    )
     p.add_argument(
         "--out", type=Path, required=True, help="output folder (plan.json, summary.json)"
     )
@@ -32,8 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Plan; exit 0 only if every step was planned and verified."""
     scenario = load_scenario(args.scenario)
+    prepare_out(args.out)  # refuse a bad --out before planning
     plan = plan_task(scenario, progress)
-    summary = write_plan(plan, args.out)
+    summary = write_plan_results(plan, args.out)
     for s in plan.steps:
         mark = "ok " if s.success else "FAILED"
         clear = f"{s.min_clearance_m * 1000:6.1f} mm" if s.segments else "      -"

@@ -30,6 +30,9 @@ from uamkit.spatial import se3
 
 BASE_LINK = "base_link"
 TCP_FRAME = "gripper_tcp"
+# the planning model's virtual base (Sec. IV-A): x, y, z prismatic, then roll, pitch, yaw
+# revolute, so that R_WB = R_x R_y R_z; the robot's planning joints are these, then q_M
+VIRTUAL_BASE_JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw")
 ROTOR_SPIN = (1.0, -1.0, 1.0, -1.0)
 # Link pairs that cannot touch by construction: the coupled fingers never close fully, and the
 # wrist roll turns the fingers about the axis of arm link 2, keeping their distance.
@@ -243,6 +246,11 @@ class PlatformModel:
     def arm_joint_names(self) -> tuple[str, ...]:
         """Names of q_M in order."""
         return self.params.arm.joint_names
+
+    @property
+    def robot_joint_names(self) -> tuple[str, ...]:
+        """The robot's planning joints: the virtual base, then q_M (the paper's 6 + 4)."""
+        return (*VIRTUAL_BASE_JOINTS, *self.arm_joint_names)
 
     def arm_q_indices(self, model: pin.Model | None = None) -> np.ndarray:
         """Indices of q_M in the configuration vector of ``model`` (default: fixed-base)."""

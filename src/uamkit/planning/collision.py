@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from uamkit.planning.cache import PerChain
 from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
 
 GJK_TOLERANCE = 1e-9  # m; coal's default (1e-6) makes distances too noisy for gradients
@@ -111,7 +112,7 @@ class CollisionModel:
         for req in self.geom_data.distanceRequests:
             req.enable_signed_distance = True
             req.gjk_tolerance = GJK_TOLERANCE
-        sh = vkc.derived("collision.shapes", lambda: _Shapes(vkc))
+        sh = _SHAPES(vkc)
         self.links, self.geom_joint, self.radius = sh.links, sh.geom_joint, sh.radius
         self.pair_a, self.pair_b, self.pair_links = sh.pair_a, sh.pair_b, sh.pair_links
         overrides = pair_safety or {}
@@ -247,3 +248,6 @@ class CollisionModel:
                 J = self._jacobians[jid] = pin.getJointJacobian(self.model, data, jid, pin.WORLD)
             g += sign * (n @ J[:3] + pxn @ J[3:])
         return g
+
+
+_SHAPES = PerChain(_Shapes)

@@ -25,6 +25,7 @@ import piqp
 import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.gimbal import (
     AxisHeights,
@@ -39,7 +40,6 @@ from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.verify import verify_trajectory
 from uamkit.spatial import matrix_to_xyz_intrinsic
-from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS
 
 TRUST_SHRINK = 0.3
 ATTITUDE_BUFFER_RAD = 0.02  # the optimizer keeps this inside the twist and tilt limits

@@ -14,11 +14,13 @@ A plan counts as a success only when this verifier agrees.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import BASE_LINK
+from uamkit.planning.cache import PerChain
 from uamkit.planning.gimbal import funnel
 from uamkit.planning.goals import Goal
 from uamkit.planning.result import VerificationReport, Violation
@@ -138,6 +140,232 @@ class _MotionBound:
         return None, evaluated, closest
 
 
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """Where a trajectory is checked: ``substeps`` points per interval and the end, as
+    fractional waypoint indices, and the state at any such point (straight in joint space)."""
+
+    X: np.ndarray
+    wheres: tuple[float, ...]
+
+    @classmethod
+    def of(cls, X: np.ndarray, substeps: int) -> _Samples:
+        T = len(X)
+        wheres: list[float] = []
+        for t in range(T - 1 if T > 1 else 1):
+            fractions = np.arange(substeps) / substeps if T > 1 else np.zeros(1)
+            if t == T - 2:
+                fractions = np.append(fractions, 1.0)
+            wheres.extend(t + float(f) for f in fractions)
+        return cls(X, tuple(wheres))
+
+    def at(self, where: float) -> np.ndarray:
+        T = len(self.X)
+        t = min(int(np.floor(where)), max(T - 2, 0))
+        s = where - t
+        return self.X[t] if T == 1 else (1 - s) * self.X[t] + s * self.X[t + 1]
+
+
+def _limit_violations(vkc: VirtualKinematicChain, X: np.ndarray) -> list[Violation]:
+    """Joint limits (eq. 7) at every waypoint."""
+    lo, hi = vkc.lower, vkc.upper
+    out = []
+    for t, x in enumerate(X):
+        for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
+            bound = float(lo[k] if x[k] < lo[k] else hi[k])
+            out.append(Violation("limit", t, vkc.joint_names[k], float(x[k]), bound))
+    return out
+
+
+def _step_violations(
+    vkc: VirtualKinematicChain, X: np.ndarray, max_step: np.ndarray | None
+) -> list[Violation]:
+    """Per-step limits (eq. 8) between waypoints."""
+    if max_step is None:
+        return []
+    steps = np.abs(np.diff(X, axis=0))
+    return [
+        Violation("step", t + 0.5, vkc.joint_names[k], float(steps[t, k]), float(max_step[k]))
+        for t, k in zip(*np.nonzero(steps > max_step + 1e-6), strict=True)
+    ]
+
+
+def _chain_violations(
+    vkc: VirtualKinematicChain, data: pin.Data, where: float
+) -> tuple[list[Violation], float]:
+    """Chain closure (eq. 5) at the placements in ``data``; the violations and the largest
+    position error."""
+    out, worst = [], 0.0
+    for fid, X_target in vkc.chain_constraints:
+        err = X_target.inverse() * data.oMf[fid]
+        e_p = float(np.linalg.norm(err.translation))
+        e_r = float(np.linalg.norm(pin.log3(err.rotation)))
+        worst = max(worst, e_p)
+        if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
+            out.append(
+                Violation("chain", where, vkc.model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
+            )
+    return out, worst
+
+
+class _Attitude:
+    """The attitude terms (planning.gimbal) checked exactly: the twist and tilting angle each
+    generator needs to push straight up, and the body's tilt, within their limits (funnelled
+    in from a start beyond them)."""
+
+    def __init__(self, model: pin.Model, limits: dict[str, float | None], T: int):
+        self.T = T
+        self.base = model.getFrameId(BASE_LINK) if model.existFrame(BASE_LINK) else None
+        self.gimbals: list[int] = []
+        while model.existFrame(f"generator_{len(self.gimbals)}_gimbal"):
+            self.gimbals.append(model.getFrameId(f"generator_{len(self.gimbals)}_gimbal"))
+        have = {"twist": bool(self.gimbals), "tilting": bool(self.gimbals)}
+        have["tilt"] = self.base is not None
+        self.limits = {k: v for k, v in limits.items() if v is not None and have[k]}
+        self.start: dict[str, np.ndarray] = {}
+
+    def angles(self, data: pin.Data) -> dict[str, np.ndarray]:
+        """The angles at the placements in ``data``."""
+        # up in generator i's mount frame: the world heights of its axes
+        up = np.array([data.oMf[fid].rotation[2] for fid in self.gimbals]).reshape(-1, 3)
+        R = data.oMf[self.base].rotation if self.base is not None else np.eye(3)
+        return {
+            "twist": np.abs(np.arcsin(np.clip(up[:, 0], -1.0, 1.0))),
+            "tilting": np.abs(np.arctan2(-up[:, 1], up[:, 2])),
+            "tilt": np.array([np.arccos(np.clip(R[2, 2], -1.0, 1.0))]),
+        }
+
+    def violations(self, data: pin.Data, where: float, first: bool) -> list[Violation]:
+        """The limits broken at this sample (the first sample sets each funnel's start)."""
+        if not self.limits:
+            return []
+        angles = self.angles(data)
+        if first:
+            self.start = angles
+        out = []
+        for kind, limit in self.limits.items():
+            bound = funnel(limit, self.start[kind], where, self.T)
+            for k in np.flatnonzero(angles[kind] > bound + 1e-9):
+                name = BASE_LINK if kind == "tilt" else f"generator_{k}"
+                out.append(Violation(kind, where, name, float(angles[kind][k]), float(bound[k])))
+        return out
+
+
+class _Clearance:
+    """Every checked pair's distance at the samples (read only where it matters: a pair below
+    its bound there, or an interval the closest distance alone cannot certify; otherwise the
+    closest distance bounds them all), and certified between them."""
+
+    def __init__(
+        self,
+        vkc: VirtualKinematicChain,
+        data: pin.Data,
+        samples: _Samples,
+        safety_distance_m: float,
+        pair_safety: dict[frozenset[str], float] | None,
+    ):
+        self.model, self.data, self.gm, self.samples = vkc.model, data, vkc.collision, samples
+        self.gd = pin.GeometryData(self.gm)
+        for req in self.gd.distanceRequests:
+            req.enable_signed_distance = True
+        self.names = _PAIR_NAMES(vkc)
+        overrides = pair_safety or {}
+        self.links = _PAIR_LINKS(vkc)
+        self.required = np.array(
+            [overrides.get(frozenset(l), safety_distance_m) for l in self.links]
+        )
+        self.req_max = float(np.max(self.required)) if len(self.required) else 0.0
+        self.motion = _MOTION(vkc) if self.gm.collisionPairs else None
+        n = len(samples.wheres)
+        self.rows: list[np.ndarray | None] = [None] * n
+        self.dmin = np.full(n, np.inf)
+        self.min_clear, self.min_pair = np.inf, ""
+        self.evaluated = 0
+
+    def _seen(self, distance: float, pair: str) -> None:
+        if distance < self.min_clear:
+            self.min_clear, self.min_pair = float(distance), pair
+
+    def all_pairs(self, i: int, placed: bool = False) -> np.ndarray:
+        """Every pair's distance at sample ``i`` (placed: the geometry is already there)."""
+        row = self.rows[i]
+        if row is None:
+            m, gm, gd = self.model, self.gm, self.gd
+            if not placed:
+                pin.forwardKinematics(m, self.data, self.samples.at(self.samples.wheres[i]))
+                pin.updateGeometryPlacements(m, self.data, gm, gd)
+                pin.computeDistances(gm, gd)
+            row = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(self.links))
+            self.rows[i] = row
+        return row
+
+    def at_sample(self, i: int) -> list[Violation]:
+        """The pairs below their distance at sample ``i`` (kinematics already computed)."""
+        if self.motion is None:
+            return []
+        pin.updateGeometryPlacements(self.model, self.data, self.gm, self.gd)
+        closest_pair = int(pin.computeDistances(self.gm, self.gd))  # every pair, no culling
+        self.dmin[i] = float(self.gd.distanceResults[closest_pair].min_distance)
+        self._seen(self.dmin[i], self.names[closest_pair])
+        if self.dmin[i] >= self.req_max - 1e-6:
+            return []
+        d = self.all_pairs(i, placed=True)
+        where = self.samples.wheres[i]
+        return [
+            Violation("collision", where, self.names[k], float(d[k]), float(self.required[k]))
+            for k in np.flatnonzero(d < self.required - 1e-6)
+        ]
+
+    def between(self) -> list[Violation]:
+        """Certify every pair between consecutive samples, or bisect until a sample falls
+        below its bound."""
+        if self.motion is None:
+            return []
+        motion, at, wheres = self.motion, self.samples.at, self.samples.wheres
+        out = []
+        for i in range(len(wheres) - 1):
+            wa, wb = wheres[i], wheres[i + 1]
+            delta = motion.displacement(at(wa), at(wb))
+            moves = delta[motion.pair_a] + delta[motion.pair_b]
+            bound = 0.5 * (self.dmin[i] + self.dmin[i + 1] - np.max(moves))
+            if bound >= self.req_max - CONTINUOUS_TOLERANCE_M:
+                continue  # the closest distance certifies every pair
+            da, db = self.all_pairs(i), self.all_pairs(i + 1)
+            lower = 0.5 * (da + db - moves)
+            for pair in map(int, np.flatnonzero(lower < self.required - CONTINUOUS_TOLERANCE_M)):
+                if min(da[pair], db[pair]) < self.required[pair] - 1e-6:
+                    continue  # already reported at a sample
+                need = float(self.required[pair])
+                hit, evaluated, closest = motion.bisect(
+                    self.data, self.gd, pair, at, (wa, float(da[pair])), (wb, float(db[pair])), need
+                )
+                self.evaluated += evaluated
+                self._seen(closest, self.names[pair])
+                if hit is not None:
+                    out.append(Violation("collision", hit[0], self.names[pair], hit[1], need))
+        return out
+
+
+def _goal_violations(
+    vkc: VirtualKinematicChain, data: pin.Data, X: np.ndarray, goals: Sequence[Goal]
+) -> tuple[list[Violation], float]:
+    """Goals (eq. 6) at the last waypoint; the violations and the largest residual over its
+    tolerance."""
+    if not goals:
+        return [], 0.0
+    pin.framesForwardKinematics(vkc.model, data, X[-1])
+    pin.computeJointJacobians(vkc.model, data, X[-1])
+    out, worst = [], 0.0
+    for g in goals:
+        r = g.residual(vkc, data, X[-1])
+        ratio = float(np.max(np.abs(r) / g.tolerance()))
+        worst = max(worst, ratio)
+        if ratio > 1.0 + 1e-9:
+            value, bound = float(np.max(np.abs(r))), float(np.min(g.tolerance()))
+            out.append(Violation("goal", len(X) - 1, g.name, value, bound))
+    return out, worst
+
+
 def verify_trajectory(
     vkc: VirtualKinematicChain,
     trajectory: np.ndarray,
@@ -153,190 +381,32 @@ def verify_trajectory(
 ) -> VerificationReport:
     """Check limits, chain closure, goals and clearance at ``substeps`` samples per interval."""
     X = np.asarray(trajectory, dtype=float)
-    model = vkc.model
-    data = model.createData()
-    gm = vkc.collision
-    gd = pin.GeometryData(gm)
-    for req in gd.distanceRequests:
-        req.enable_signed_distance = True
-    names = vkc.derived("verify.pair_names", lambda: _pair_names(vkc))
-    overrides = pair_safety or {}
-    links = vkc.derived("verify.pair_links", lambda: _pair_links(vkc))
-    required = np.array([overrides.get(frozenset(l), safety_distance_m) for l in links])
-    violations: list[Violation] = []
-    lo, hi = vkc.lower, vkc.upper
-    for t, x in enumerate(X):
-        for k in np.flatnonzero((x < lo - LIMIT_TOLERANCE) | (x > hi + LIMIT_TOLERANCE)):
-            violations.append(
-                Violation(
-                    "limit",
-                    t,
-                    vkc.joint_names[k],
-                    float(x[k]),
-                    float(lo[k] if x[k] < lo[k] else hi[k]),
-                )
-            )
-    if max_step is not None:
-        steps = np.abs(np.diff(X, axis=0))
-        for t, k in zip(*np.nonzero(steps > max_step + 1e-6), strict=True):
-            violations.append(
-                Violation(
-                    "step", t + 0.5, vkc.joint_names[k], float(steps[t, k]), float(max_step[k])
-                )
-            )
-
-    min_clear, min_pair, max_chain = np.inf, "", 0.0
-    T = len(X)
-    wheres: list[float] = []
-    for t in range(T - 1 if T > 1 else 1):
-        fractions = np.arange(substeps) / substeps if T > 1 else np.zeros(1)
-        if t == T - 2:
-            fractions = np.append(fractions, 1.0)
-        wheres.extend(t + float(f) for f in fractions)
-
-    def at(where: float) -> np.ndarray:
-        t = min(int(np.floor(where)), max(T - 2, 0))
-        s = where - t
-        return X[t] if T == 1 else (1 - s) * X[t] + s * X[t + 1]
-
-    has_pairs = bool(gm.collisionPairs)
-    base_frame = model.getFrameId(BASE_LINK) if model.existFrame(BASE_LINK) else None
-    gimbals: list[int] = []
-    while model.existFrame(f"generator_{len(gimbals)}_gimbal"):
-        gimbals.append(model.getFrameId(f"generator_{len(gimbals)}_gimbal"))
-    limits = {
-        kind: limit
-        for kind, limit, have in (
-            ("twist", max_generator_twist_rad, bool(gimbals)),
-            ("tilting", max_generator_tilting_rad, bool(gimbals)),
-            ("tilt", max_tilt_rad, base_frame is not None),
-        )
-        if limit is not None and have
-    }
-
-    def attitude_angles(data: pin.Data) -> dict[str, np.ndarray]:
-        """The twist and tilting angle each generator needs to push straight up, and the
-        body's tilt from upright, at the placements in ``data``."""
-        # up in generator i's mount frame: the world heights of its axes
-        up = np.array([data.oMf[fid].rotation[2] for fid in gimbals]).reshape(-1, 3)
-        R = data.oMf[base_frame].rotation if base_frame is not None else np.eye(3)
-        return {
-            "twist": np.abs(np.arcsin(np.clip(up[:, 0], -1.0, 1.0))),
-            "tilting": np.abs(np.arctan2(-up[:, 1], up[:, 2])),
-            "tilt": np.array([np.arccos(np.clip(R[2, 2], -1.0, 1.0))]),
-        }
-
-    start: dict[str, np.ndarray] = {}
-    motion = vkc.derived("verify.motion", lambda: _MotionBound(model, gm)) if has_pairs else None
-    # every pair's distance at a sample is read only where it matters (a pair below its bound
-    # there, or an interval the closest distance alone cannot certify); otherwise the closest
-    # distance bounds them all
-    rows: list[np.ndarray | None] = [None] * len(wheres)
-    dmin = np.full(len(wheres), np.inf)
-    req_max = float(np.max(required)) if len(required) else 0.0
-
-    def all_pairs(i: int, placed: bool = False) -> np.ndarray:
-        row = rows[i]
-        if row is None:
-            if not placed:
-                pin.forwardKinematics(model, data, at(wheres[i]))
-                pin.updateGeometryPlacements(model, data, gm, gd)
-                pin.computeDistances(gm, gd)
-            row = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(links))
-            rows[i] = row
-        return row
-
-    for i, where in enumerate(wheres):
-        x = at(where)
-        pin.framesForwardKinematics(model, data, x)
-        for fid, X_target in vkc.chain_constraints:
-            err = X_target.inverse() * data.oMf[fid]
-            e_p = float(np.linalg.norm(err.translation))
-            e_r = float(np.linalg.norm(pin.log3(err.rotation)))
-            max_chain = max(max_chain, e_p)
-            if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
-                violations.append(
-                    Violation("chain", where, model.frames[fid].name, e_p, CHAIN_TOLERANCE_M)
-                )
-        angles = attitude_angles(data) if limits else {}
-        if i == 0:  # a segment that starts beyond a limit gets its funnel (planning.gimbal)
-            start = angles
-        for kind, limit in limits.items():
-            bound = funnel(limit, start[kind], where, T)
-            for k in np.flatnonzero(angles[kind] > bound + 1e-9):
-                name = BASE_LINK if kind == "tilt" else f"generator_{k}"
-                violations.append(
-                    Violation(kind, where, name, float(angles[kind][k]), float(bound[k]))
-                )
-        if motion is not None:
-            pin.updateGeometryPlacements(model, data, gm, gd)
-            closest_pair = int(pin.computeDistances(gm, gd))  # every pair, no culling
-            dmin[i] = float(gd.distanceResults[closest_pair].min_distance)
-            if dmin[i] < min_clear:
-                min_clear, min_pair = float(dmin[i]), names[closest_pair]
-            if dmin[i] < req_max - 1e-6:
-                d = all_pairs(i, placed=True)
-                for bad in np.flatnonzero(d < required - 1e-6):
-                    violations.append(
-                        Violation(
-                            "collision", where, names[bad], float(d[bad]), float(required[bad])
-                        )
-                    )
-    samples = len(wheres)
-    if motion is not None:
-        # between samples: certify every pair or bisect until a sample falls below its bound
-        for i in range(len(wheres) - 1):
-            wa, wb = wheres[i], wheres[i + 1]
-            delta = motion.displacement(at(wa), at(wb))
-            moves = delta[motion.pair_a] + delta[motion.pair_b]
-            if 0.5 * (dmin[i] + dmin[i + 1] - np.max(moves)) >= req_max - CONTINUOUS_TOLERANCE_M:
-                continue  # the closest distance certifies every pair
-            da, db = all_pairs(i), all_pairs(i + 1)
-            lower = 0.5 * (da + db - moves)
-            for pair in map(int, np.flatnonzero(lower < required - CONTINUOUS_TOLERANCE_M)):
-                if min(da[pair], db[pair]) < required[pair] - 1e-6:
-                    continue  # already reported at a sample
-                hit, evaluated, closest = motion.bisect(
-                    data,
-                    gd,
-                    pair,
-                    at,
-                    (wa, float(da[pair])),
-                    (wb, float(db[pair])),
-                    float(required[pair]),
-                )
-                samples += evaluated
-                if closest < min_clear:
-                    min_clear, min_pair = closest, names[pair]
-                if hit is not None:
-                    violations.append(
-                        Violation("collision", hit[0], names[pair], hit[1], float(required[pair]))
-                    )
-
-    goal_ratio = 0.0
-    if goals:
-        pin.framesForwardKinematics(model, data, X[-1])
-        pin.computeJointJacobians(model, data, X[-1])
-        for g in goals:
-            r = g.residual(vkc, data, X[-1])
-            ratio = float(np.max(np.abs(r) / g.tolerance()))
-            goal_ratio = max(goal_ratio, ratio)
-            if ratio > 1.0 + 1e-9:
-                violations.append(
-                    Violation(
-                        "goal",
-                        T - 1,
-                        g.name,
-                        float(np.max(np.abs(r))),
-                        float(np.min(g.tolerance())),
-                    )
-                )
+    data = vkc.model.createData()
+    samples = _Samples.of(X, substeps)
+    violations = _limit_violations(vkc, X) + _step_violations(vkc, X, max_step)
+    limits = {"twist": max_generator_twist_rad, "tilting": max_generator_tilting_rad}
+    attitude = _Attitude(vkc.model, {**limits, "tilt": max_tilt_rad}, len(X))
+    clearance = _Clearance(vkc, data, samples, safety_distance_m, pair_safety)
+    max_chain = 0.0
+    for i, where in enumerate(samples.wheres):
+        pin.framesForwardKinematics(vkc.model, data, samples.at(where))
+        chain, err = _chain_violations(vkc, data, where)
+        max_chain = max(max_chain, err)
+        violations += chain + attitude.violations(data, where, i == 0) + clearance.at_sample(i)
+    violations += clearance.between()
+    goal, goal_ratio = _goal_violations(vkc, data, X, goals)
+    violations += goal
     return VerificationReport(
         ok=not violations,
-        min_clearance_m=float(min_clear),
-        min_clearance_pair=min_pair,
+        min_clearance_m=float(clearance.min_clear),
+        min_clearance_pair=clearance.min_pair,
         max_chain_error=max_chain,
         max_goal_ratio=goal_ratio,
-        samples=samples,
+        samples=len(samples.wheres) + clearance.evaluated,
         violations=tuple(violations),
     )
+
+
+_PAIR_LINKS = PerChain(_pair_links)
+_PAIR_NAMES = PerChain(_pair_names)
+_MOTION = PerChain(lambda vkc: _MotionBound(vkc.model, vkc.collision))

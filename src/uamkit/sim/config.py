@@ -31,6 +31,7 @@ class SimConfig:
     joint_noise_rad: float = 0.0005  # arm encoders
     allocator: str = "nullspace"
     hold_s: float = 0.6  # pause at the end of each segment (gripper closing or opening)
+    stop_error_m: float = 0.5  # the run stops as unstable once the position error exceeds this
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -62,6 +63,8 @@ class SimConfig:
         for name in [f for f in self.__dataclass_fields__ if "noise" in f] + ["hold_s"]:
             if getattr(self, name) < 0:
                 raise ParameterError(name, getattr(self, name), "a non-negative value")
+        if not self.stop_error_m > 0:
+            raise ParameterError("stop_error_m", self.stop_error_m, "a positive distance (m)")
 
     def ticks(self, hz: int) -> int:
         """Physics ticks per period of a loop running at ``hz``."""

@@ -6,10 +6,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from uamkit.sim.loop import CAPTURE_RADIUS_M, SimResult, object_pose
-from uamkit.tasks.scenario import Scenario
-from uamkit.vkc.chain import object_link
+from uamkit.models.scene import WorldSpec, object_link
+from uamkit.plan import Plan
+from uamkit.sim.events import CAPTURE_RADIUS_M, object_pose
+from uamkit.sim.loop import SimResult
 
 JOINT_TOLERANCE = 0.02  # m or rad: an articulated joint at its planned final value
 OBJECT_TOLERANCE_M = 0.03  # a carried object within this of where the plan put it
@@ -56,77 +58,70 @@ def tracking_metrics(result: SimResult) -> dict[str, float]:
     }
 
 
-def task_checks(result: SimResult, scenario: Scenario, plan: dict[str, Any]) -> list[TaskCheck]:
-    """Did the world end as planned? Articulated joints, carried objects, bulbs in sockets."""
-    final = plan["objects_final"]
-    initial = plan["objects_initial"]
-    checks: list[TaskCheck] = []
+def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+    """Each articulated joint at its planned final value (joints the plan moved or held)."""
     d = result.world.data
-    for obj in scenario.objects:
-        target = final[obj.name]
-        for jn, v in target["joints"].items():
-            if abs(v - initial[obj.name]["joints"].get(jn, v)) < 1e-9 and not any(
-                s.action == "articulate" and s.object == obj.name for s in scenario.steps
-            ):
+    articulated = plan.articulated_objects()
+    checks = []
+    for obj in spec.objects:
+        before = plan.objects_initial[obj.name].joints
+        for jn, v in plan.objects_final[obj.name].joints.items():
+            if abs(v - before.get(jn, v)) < 1e-9 and obj.name not in articulated:
                 continue
             q = float(d.joint(object_link(obj.name, jn)).qpos[0])
-            checks.append(
-                TaskCheck(
-                    f"{obj.name}/{jn} at {v:.3g}",
-                    abs(q - v) <= JOINT_TOLERANCE,
-                    abs(q - v),
-                    JOINT_TOLERANCE,
-                )
-            )
-        if obj.movable:
-            p, _ = object_pose(result.world, scenario, obj.name)
-            err = float(np.linalg.norm(p - np.asarray(target["position"])))
-            where = "in place"
-            checks.append(
-                TaskCheck(f"{obj.name} {where}", err <= OBJECT_TOLERANCE_M, err, OBJECT_TOLERANCE_M)
-            )
-    for step in scenario.steps:
-        if step.action == "insert" and step.object and step.into and step.into_link and step.link:
-            bulb, socket = scenario.object(step.object), scenario.object(step.into)
-            tip = _link_world(result, scenario, bulb.name, step.link)
-            seat = _link_world(result, scenario, socket.name, step.into_link)
-            goal = seat[0] + seat[1] @ np.array([0.0, 0.0, step.depth])
-            err = float(np.linalg.norm(tip[0] - goal))
-            cap = result.socket_capture
-            if cap is not None:
-                checks.append(
-                    TaskCheck(
-                        f"{bulb.name} let go within {socket.name}'s funnel (off its axis)",
-                        cap.captured,
-                        cap.lateral_m,
-                        CAPTURE_RADIUS_M,
-                    )
-                )
-            checks.append(
-                TaskCheck(
-                    f"{bulb.name} seated in {socket.name}",
-                    err <= SOCKET_TOLERANCE_M,
-                    err,
-                    SOCKET_TOLERANCE_M,
-                )
-            )
+            ok = abs(q - v) <= JOINT_TOLERANCE
+            checks.append(TaskCheck(f"{obj.name}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE))
     return checks
 
 
+def _object_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+    """Each free object where the plan put it."""
+    checks = []
+    for obj in spec.objects:
+        if obj.movable:
+            p, _ = object_pose(result.world, spec, obj.name)
+            err = float(np.linalg.norm(p - plan.objects_final[obj.name].position))
+            ok = err <= OBJECT_TOLERANCE_M
+            checks.append(TaskCheck(f"{obj.name} in place", ok, err, OBJECT_TOLERANCE_M))
+    return checks
+
+
+def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+    """Each object let go into a seat: caught by the socket's funnel, and seated."""
+    checks = []
+    for obj_name, seat in plan.seats():
+        tip = _link_world(result, spec, obj_name, seat.tip)
+        rec = _link_world(result, spec, seat.socket, seat.receptacle)
+        goal = rec[0] + rec[1] @ np.array([0.0, 0.0, seat.depth_m])
+        err = float(np.linalg.norm(tip[0] - goal))
+        cap = result.socket_capture
+        if cap is not None:
+            name = f"{obj_name} let go within {seat.socket}'s funnel (off its axis)"
+            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M))
+        ok = err <= SOCKET_TOLERANCE_M
+        checks.append(TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M))
+    return checks
+
+
+def task_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+    """Did the world end as planned? Articulated joints, carried objects, bulbs in sockets."""
+    return (
+        _joint_checks(result, spec, plan)
+        + _object_checks(result, spec, plan)
+        + _seat_checks(result, spec, plan)
+    )
+
+
 def _link_world(
-    result: SimResult, scenario: Scenario, obj_name: str, link: str
+    result: SimResult, spec: WorldSpec, obj_name: str, link: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """World pose of an object's link in the simulation (from its body and the tree)."""
-    obj = scenario.object(obj_name)
-    p_root, R_root = object_pose(result.world, scenario, obj_name)
-    import pinocchio as pin
-
-    X_root = pin.SE3(R_root, p_root)
-    X = X_root * obj.tree.link_poses({})[link] if not obj.tree.moving_joints else None
-    if X is None:
-        q = {
-            j.name: float(result.world.data.joint(object_link(obj_name, j.name)).qpos[0])
-            for j in obj.tree.moving_joints
-        }
-        X = X_root * obj.tree.link_poses(q)[link]
+    obj = spec.object(obj_name)
+    p_root, R_root = object_pose(result.world, spec, obj_name)
+    d = result.world.data
+    q = {
+        j.name: float(d.joint(object_link(obj_name, j.name)).qpos[0])
+        for j in obj.tree.moving_joints
+    }
+    X = pin.SE3(R_root, p_root) * obj.tree.link_poses(q)[link]
     return np.array(X.translation), np.array(X.rotation)

@@ -4,12 +4,12 @@ minimum-jerk trajectory within the nominal speed and acceleration limits, at res
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from uamkit.control.vehicle import FlightReference
+from uamkit.plan import Attachment, GripperEvent, Plan
 from uamkit.trajectory import TimedPath, time_path
 
 
@@ -46,7 +46,7 @@ def base_rates(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class FlightSamples:
     """The reference sampled at times ``t`` (K,): the body frame's (position, velocity,
-    acceleration, rotation, body rates and their derivative) and the 10 planning joints."""
+    acceleration, rotation, body rates and their derivative) and the robot's planning joints."""
 
     t: np.ndarray
     p: np.ndarray  # (K, 3)
@@ -55,7 +55,7 @@ class FlightSamples:
     R: np.ndarray  # (K, 3, 3)
     w: np.ndarray  # (K, 3) body frame
     dw: np.ndarray
-    q: np.ndarray  # (K, 10)
+    q: np.ndarray  # (K, n): the robot's planning joints
     qd: np.ndarray
     qdd: np.ndarray
     segment: np.ndarray  # (K,) index of the active segment
@@ -70,16 +70,16 @@ class FlightSamples:
 
 @dataclass(frozen=True, eq=False)
 class SegmentReference:
-    """One segment in time: spline of the robot's 10 planning joints."""
+    """One segment in time: spline of the robot's planning joints."""
 
     name: str
     t0: float
     duration: float
     hold: float
     path: TimedPath
-    attachment: dict[str, Any] = field(default_factory=dict)
+    attachment: Attachment | None = None
     step: int = 0
-    events: tuple[str, ...] = ()
+    events: tuple[GripperEvent, ...] = ()
 
     @property
     def t_end(self) -> float:
@@ -90,23 +90,16 @@ class SegmentReference:
 class Reference:
     """The whole plan as a function of time."""
 
-    def __init__(self, plan: dict[str, Any], hold_s: float):
+    def __init__(self, plan: Plan, hold_s: float):
         self.segments: list[SegmentReference] = []
+        self.n_joints = n = len(plan.robot_joints)
         t = 0.0
-        for k, step in enumerate(plan["steps"]):
-            for seg in step["segments"]:
-                X = np.asarray(seg["waypoints"])[:, :10]
-                path = time_path(X, seg["joint_names"][:10])
+        for k, step in enumerate(plan.steps):
+            for seg in step.segments:
+                path = time_path(np.asarray(seg.waypoints)[:, :n], seg.joint_names[:n])
                 self.segments.append(
                     SegmentReference(
-                        seg["name"],
-                        t,
-                        path.duration,
-                        hold_s,
-                        path,
-                        seg.get("attachment", {}),
-                        k,
-                        tuple(step.get("events", ())),
+                        seg.name, t, path.duration, hold_s, path, seg.attachment, k, seg.events
                     )
                 )
                 t += path.duration + hold_s
@@ -118,10 +111,10 @@ class Reference:
         return np.minimum(np.searchsorted(ends, t, side="right"), len(self.segments) - 1)
 
     def joints_at(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, q', q'') of the 10 planning joints at each of the times ``ts`` (K,)."""
+        """(q, q', q'') of the planning joints at each of the times ``ts`` (K,)."""
         ts = np.atleast_1d(np.asarray(ts, dtype=float))
         idx = self.segment_index(ts)
-        out = [np.empty((len(ts), 10)) for _ in range(3)]
+        out = [np.empty((len(ts), self.n_joints)) for _ in range(3)]
         for k in np.unique(idx):
             sel = idx == k
             s = self.segments[k]
@@ -130,7 +123,7 @@ class Reference:
         return out[0], out[1], out[2]
 
     def joints(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, q', q'') of the 10 planning joints at ``t``."""
+        """(q, q', q'') of the planning joints at ``t``."""
         q, qd, qdd = self.joints_at(np.array([t]))
         return q[0], qd[0], qdd[0]
 

@@ -19,36 +19,24 @@ from typing import Any
 import numpy as np
 
 from uamkit.models.platform import PlatformModel
+from uamkit.models.scene import WorldSpec
+from uamkit.plan import Plan
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Progress, SimResult, Simulator
 from uamkit.sim.metrics import task_checks, tracking_metrics
-from uamkit.tasks.scenario import Scenario
-
-JOINTS = (
-    "base_x",
-    "base_y",
-    "base_z",
-    "base_roll",
-    "base_pitch",
-    "base_yaw",
-    "arm_joint_1",
-    "arm_joint_2",
-    "arm_joint_3",
-    "gripper",
-)
 
 
-def simulate_plan(
+def fly_plan(
     platform: PlatformModel,
-    scenario: Scenario,
-    plan: dict[str, Any],
+    world: WorldSpec,
+    plan: Plan,
     config: SimConfig,
     progress: Progress | None = None,
 ) -> tuple[SimResult, dict[str, Any]]:
-    """Fly ``plan``; the result and the ``sim`` entry of ``summary.json``."""
+    """Fly ``plan`` in ``world``; the result and the ``sim`` entry of ``summary.json``."""
     t0 = time.perf_counter()
-    result = Simulator(platform, scenario, plan, config).run(progress)
-    checks = task_checks(result, scenario, plan) if result.stable else []
+    result = Simulator(platform, world, plan, config).run(progress)
+    checks = task_checks(result, world, plan) if result.stable else []
     metrics = tracking_metrics(result)
     success = result.stable and bool(checks) and all(c.passed for c in checks)
     summary = {
@@ -65,14 +53,14 @@ def simulate_plan(
     return result, summary
 
 
-def write_timeseries(result: SimResult, path: Path) -> Path:
+def write_timeseries(result: SimResult, path: Path, joint_names: tuple[str, ...]) -> Path:
     """Save the log as ``timeseries.npz`` (atomically)."""
     L = result.log
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
         **{k: getattr(L, k) for k in L.__dataclass_fields__},
-        joint_names=np.array(JOINTS),
+        joint_names=np.array(joint_names),
         segment_names=np.array(result.segments),
     )
     path.parent.mkdir(parents=True, exist_ok=True)

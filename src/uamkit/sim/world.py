@@ -10,20 +10,24 @@ handle move the drawer.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
+from uamkit.errors import UamkitError, unknown_name
 from uamkit.models.mjcf import COLLISION_GROUP, add_platform, add_tree, new_spec
 from uamkit.models.params import PlatformParams
+from uamkit.models.scene import SEP, WorldSpec, object_link
 from uamkit.models.tree import Geometry, KinematicTree
+from uamkit.plan import Plan
 from uamkit.spatial import quat_wxyz
-from uamkit.tasks.scenario import Scenario
-from uamkit.vkc.chain import SEP, object_link
 
 GRIP_BODY = "arm_link_3"
+
+
+class SimulationError(UamkitError):
+    """The simulated world cannot be built or run as asked."""
 
 
 @dataclass
@@ -47,7 +51,8 @@ class World:
         """Body id (raises with the list of bodies if unknown)."""
         i = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
         if i < 0:
-            raise KeyError(f"no body '{name}' in the simulated world")
+            names = [self.model.body(b).name for b in range(self.model.nbody)]
+            raise SimulationError(unknown_name("body", name, "the simulated world", names))
         return i
 
 
@@ -80,12 +85,9 @@ def _body_of_link(tree: KinematicTree, link: str) -> str:
         cur = j.parent
 
 
-def build_world(
-    params: PlatformParams, scenario: Scenario, plan: dict[str, Any], physics_hz: int
-) -> World:
-    """The MuJoCo world of a scenario, objects at their planned initial states."""
+def _new_world_spec(name: str, params: PlatformParams, physics_hz: int) -> mujoco.MjSpec:
     spec = new_spec()
-    spec.modelname = scenario.name
+    spec.modelname = name
     spec.option.timestep = 1.0 / physics_hz
     spec.option.gravity = [0.0, 0.0, -params.gravity_m_s2]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -93,72 +95,93 @@ def build_world(
     light = spec.worldbody.add_light(name="sun")
     light.pos = [0.0, 0.0, 4.0]
     light.dir = [0.0, 0.0, -1.0]
-    body = add_platform(spec, params, pin.SE3.Identity())
-    del body
-    initial = plan["objects_initial"]
-    for obj in scenario.objects:
-        state = initial[obj.name]
-        X = pin.SE3(
-            pin.Quaternion(*state["quat_wxyz"]).toRotationMatrix(), np.asarray(state["position"])
-        )
-        add_tree(spec, obj.tree, X, prefix=obj.name + SEP, free=obj.movable)
-    for ob in scenario.obstacles:
-        _obstacle(spec, ob.name, ob.geometry, ob.X_W)
-    # robot shapes make no contacts; objects do
+    add_platform(spec, params, pin.SE3.Identity())
+    return spec
+
+
+def _weld(
+    spec: mujoco.MjSpec, name: str, body1: str, body2: str, solref: list[float] | None = None
+) -> str:
+    eq = spec.add_equality(name=name)
+    if solref is not None:
+        eq.solref = solref
+    eq.type = mujoco.mjtEq.mjEQ_WELD
+    eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+    eq.name1 = body1
+    eq.name2 = body2
+    eq.active = False
+    return name
+
+
+def _set_contacts(spec: mujoco.MjSpec, world: WorldSpec) -> None:
+    """Robot shapes make no contacts; objects do."""
+    prefixes = tuple(o.name + SEP for o in world.objects)
     for g in spec.geoms:
-        if g.group == COLLISION_GROUP and not (g.name or "").startswith(
-            tuple(o.name + SEP for o in scenario.objects)
-        ):
+        if g.group != COLLISION_GROUP:
+            continue
+        if not (g.name or "").startswith(prefixes):
             g.contype = 0
             g.conaffinity = 0
-        if g.group == COLLISION_GROUP:
-            g.friction = [1.0, 0.01, 0.001]
-            g.condim = 3
-    welds: dict[tuple[str, str], int] = {}
-    names: dict[tuple[str, str], str] = {}
-    for step in scenario.steps:
-        if step.action == "grasp" and step.object and step.link:
-            obj = scenario.object(step.object)
-            link_body = object_link(obj.name, _body_of_link(obj.tree, step.link))
-            key = (obj.name, step.link)
-            if key not in names:
-                eq = spec.add_equality(name=f"grip_{obj.name}_{step.link}")
-                eq.type = mujoco.mjtEq.mjEQ_WELD
-                eq.objtype = mujoco.mjtObj.mjOBJ_BODY
-                eq.name1 = GRIP_BODY
-                eq.name2 = link_body
-                eq.active = False
-                eq.solref = [0.01, 1.0]
-                names[key] = eq.name
+        g.friction = [1.0, 0.01, 0.001]
+        g.condim = 3
+
+
+def _weld_names(spec: mujoco.MjSpec, world: WorldSpec, plan: Plan) -> tuple[dict, dict]:
+    """A weld for every (object, link) the gripper closes on, and one per seat (the socket's
+    thread holding what is let go in it)."""
+    grips: dict[tuple[str, str], str] = {}
+    for seg in plan.segments():
+        for e in seg.events:
+            if e.action != "close" or e.link is None or (e.object, e.link) in grips:
+                continue
+            obj = world.object(e.object)
+            body = object_link(obj.name, _body_of_link(obj.tree, e.link))
+            name = f"grip_{obj.name}_{e.link}"
+            grips[(obj.name, e.link)] = _weld(spec, name, GRIP_BODY, body, [0.01, 1.0])
     sockets: dict[str, str] = {}
-    for step in scenario.steps:
-        if step.action == "insert" and step.object and step.into:
-            obj, into = scenario.object(step.object), scenario.object(step.into)
-            eq = spec.add_equality(name=f"socket_{obj.name}")
-            eq.type = mujoco.mjtEq.mjEQ_WELD
-            eq.objtype = mujoco.mjtObj.mjOBJ_BODY
-            eq.name1 = object_link(into.name, into.tree.root)
-            eq.name2 = object_link(obj.name, obj.tree.root)
-            eq.active = False
-            sockets[obj.name] = eq.name
+    for obj_name, seat in plan.seats():
+        obj, into = world.object(obj_name), world.object(seat.socket)
+        sockets[obj.name] = _weld(
+            spec,
+            f"socket_{obj.name}",
+            object_link(into.name, into.tree.root),
+            object_link(obj.name, obj.tree.root),
+        )
+    return grips, sockets
+
+
+def build_world(params: PlatformParams, world: WorldSpec, plan: Plan, physics_hz: int) -> World:
+    """The MuJoCo world of a plan: the platform, ``world``'s objects at the plan's initial
+    states, its obstacles, and the welds the plan's gripper events use."""
+    spec = _new_world_spec(world.name, params, physics_hz)
+    for obj in world.objects:
+        if obj.name not in plan.objects_initial:
+            raise SimulationError(f"the plan has no initial state of object '{obj.name}'")
+        state = plan.objects_initial[obj.name]
+        add_tree(spec, obj.tree, state.X_W, prefix=obj.name + SEP, free=obj.movable)
+    for ob in world.obstacles:
+        _obstacle(spec, ob.name, ob.geometry, ob.X_W)
+    _set_contacts(spec, world)
+    grips, sockets = _weld_names(spec, world, plan)
     model = spec.compile()
     data = mujoco.MjData(model)
-    for key, n in names.items():
-        welds[key] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n)
-    socket_ids = {
-        o: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n) for o, n in sockets.items()
-    }
+
+    def eq_id(n: str) -> int:
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, n)
+
     object_geoms = {
         o.name: [
             g
             for g in range(model.ngeom)
             if (model.geom(g).name or "").startswith(o.name + SEP) and model.geom_contype[g]
         ]
-        for o in scenario.objects
+        for o in world.objects
     }
-    for obj in scenario.objects:
-        for jn, v in initial[obj.name]["joints"].items():
+    for obj in world.objects:
+        for jn, v in plan.objects_initial[obj.name].joints.items():
             data.joint(object_link(obj.name, jn)).qpos = v
+    welds = {k: eq_id(n) for k, n in grips.items()}
+    socket_ids = {o: eq_id(n) for o, n in sockets.items()}
     return World(model, data, spec, welds, socket_ids, object_geoms)
 
 

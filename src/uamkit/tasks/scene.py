@@ -12,9 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from uamkit.models.params import GRIPPER_JOINT
 from uamkit.models.platform import PlatformModel
-from uamkit.tasks.scenario import Scenario
-from uamkit.vkc.chain import VIRTUAL_BASE_JOINTS, Grasp, Held, Obstacle, Rider, SceneObject
+from uamkit.models.scene import Obstacle, SceneObject
+from uamkit.tasks.steps import TaskSpec
+from uamkit.vkc.chain import Grasp, Held, Rider
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,17 +89,17 @@ class Scene:
         return float(self.q[self.joint_names.index(joint)])
 
 
-def initial_scene(scenario: Scenario, platform: PlatformModel) -> Scene:
+def initial_scene(task: TaskSpec, platform: PlatformModel) -> Scene:
     """The scene before the first step (start state validated by the runner)."""
-    names = (*VIRTUAL_BASE_JOINTS, *platform.arm_joint_names)
+    names = platform.robot_joint_names
     q = np.zeros(len(names))
-    q[names.index("gripper")] = platform.neutral_arm()[-1]
-    for k, v in scenario.start.items():
-        q[names.index(k)] = v
-    objects = {o.name: SceneObject(o.name, o.tree, o.X_W, dict(o.joints)) for o in scenario.objects}
-    movable = frozenset(o.name for o in scenario.objects if o.movable)
-    obstacles = tuple(Obstacle(ob.name, ob.geometry, ob.X_W) for ob in scenario.obstacles)
-    return Scene(names, q, objects, movable, obstacles)
+    q[names.index(GRIPPER_JOINT)] = platform.neutral_arm()[-1]  # half open
+    for k, v in task.start.items():
+        if k in names:
+            q[names.index(k)] = v
+    objects = {o.name: o for o in task.objects}
+    movable = frozenset(o.name for o in task.objects if o.movable)
+    return Scene(names, q, objects, movable, tuple(task.obstacles))
 
 
 def released(scene: Scene, X_W_tcp: pin.SE3, on: tuple[str, str] | None = None) -> Scene:

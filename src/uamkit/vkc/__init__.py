@@ -1,15 +1,14 @@
 """Virtual kinematic chains: virtual base, kinematic inversion, virtual joint (Sec. IV-A)."""
 
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS
+from uamkit.models.scene import Obstacle, SceneObject, object_link
 from uamkit.vkc.chain import (
-    VIRTUAL_BASE_JOINTS,
     Grasp,
     Held,
-    Obstacle,
-    SceneObject,
+    Rider,
     VirtualBaseLimits,
     VirtualKinematicChain,
     build_vkc,
-    object_link,
 )
 from uamkit.vkc.invert import InvertedTree, invert_tree
 
@@ -19,6 +18,7 @@ __all__ = [
     "Held",
     "InvertedTree",
     "Obstacle",
+    "Rider",
     "SceneObject",
     "VirtualBaseLimits",
     "VirtualKinematicChain",

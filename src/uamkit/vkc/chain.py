@@ -15,31 +15,31 @@ from __future__ import annotations
 import dataclasses
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar, cast
+from typing import TypeVar
 
 import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ModelError, unknown_name
-from uamkit.models.platform import BASE_LINK, NEVER_COLLIDE, TCP_FRAME, PlatformModel
-from uamkit.models.tree import Geometry, Joint, KinematicTree, Link
+from uamkit.models.platform import (
+    BASE_LINK,
+    NEVER_COLLIDE,
+    TCP_FRAME,
+    VIRTUAL_BASE_JOINTS,
+    PlatformModel,
+)
+from uamkit.models.scene import SEP, Obstacle, SceneObject, object_link
+from uamkit.models.tree import Joint, KinematicTree, Link
 from uamkit.models.urdf import to_urdf
 from uamkit.vkc.invert import invert_tree
 
 T = TypeVar("T")
 
 WORLD = "world"
-VIRTUAL_BASE_JOINTS = ("base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw")
 GRIPPER_GROUP = ("arm_link_3", "gripper_finger_left", "gripper_finger_right")
 VIRTUAL_JOINT = "virtual_joint"
-SEP = "__"
-
-
-def object_link(obj: str, link: str) -> str:
-    """Name of an object's link inside a chain (``<object>__<link>``)."""
-    return f"{obj}{SEP}{link}"
 
 
 @dataclass(frozen=True)
@@ -56,48 +56,6 @@ class VirtualBaseLimits:
                 raise ModelError(
                     f"virtual base joint '{name}': lower {lo} must be below upper {hi}"
                 )
-
-
-@dataclass(frozen=True, eq=False)
-class Obstacle:
-    """A static shape in the world."""
-
-    name: str
-    geometry: Geometry
-    X_W: pin.SE3 = field(default_factory=pin.SE3.Identity)
-
-
-@dataclass(frozen=True, eq=False)
-class SceneObject:
-    """An object model placed in the world with its joint values (rad / m)."""
-
-    name: str
-    tree: KinematicTree
-    X_W_root: pin.SE3
-    q: dict[str, float] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        known = {j.name for j in self.tree.moving_joints}
-        for k in self.q:
-            if k not in known:
-                raise ModelError(unknown_name("joint", k, self.name, sorted(known)))
-
-    def link_poses(self) -> dict[str, pin.SE3]:
-        """World pose of every link at the current joint values."""
-        return self.tree.link_poses(self.q, self.X_W_root)
-
-    def static_obstacles(self, skip: Sequence[str] = ()) -> list[Obstacle]:
-        """Every collision shape of the object, as world-fixed obstacles (links in ``skip`` left out)."""
-        poses = self.link_poses()
-        out = []
-        for link in self.tree.links:
-            if link.name in skip:
-                continue
-            for k, g in enumerate(link.collisions):
-                out.append(
-                    Obstacle(f"{object_link(self.name, link.name)}_{k}", g, poses[link.name])
-                )
-        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,14 +140,6 @@ class VirtualKinematicChain:
     grasp: Grasp | None = None
     held: Held | None = None
     static_objects: tuple[str, ...] = ()
-    # what planners and checkers derive from the (never modified) models, made once per chain
-    _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
-
-    def derived(self, key: str, make: Callable[[], T]) -> T:
-        """``make()``, computed once per chain and kept under ``key`` (read-only data only)."""
-        if key not in self._derived:
-            self._derived[key] = make()
-        return cast(T, self._derived[key])
 
     @property
     def nq(self) -> int:
@@ -294,6 +244,197 @@ def _disabled_pairs(
     return frozenset(out)
 
 
+@dataclass
+class _ChainParts:
+    """The chain as it is being assembled by :func:`build_vkc`'s steps."""
+
+    tree: KinematicTree
+    static_objects: list[SceneObject]
+    tip: str = TCP_FRAME
+    groups: dict[str, str] = field(default_factory=dict)  # link -> object it belongs to
+    static: set[str] = field(default_factory=set)  # world-fixed links
+    extra_disabled: list[tuple[str, str]] = field(default_factory=lambda: list(NEVER_COLLIDE))
+    chain_targets: list[tuple[str, pin.SE3]] = field(default_factory=list)  # eq. (5)
+    object_offsets: dict[str, tuple[str, pin.SE3]] = field(default_factory=dict)
+    skip_grasped: list[str] = field(default_factory=list)  # the grasped object's moving links
+
+    def join(
+        self, links: Sequence[str], obj: str, offsets: dict[str, pin.SE3] | None = None
+    ) -> None:
+        """Links of object ``obj`` that move with the chain (their original frames kept)."""
+        for l in links:
+            self.groups[l] = obj
+            self.object_offsets[l] = (l, (offsets or {}).get(l, pin.SE3.Identity()))
+
+
+def _robot_parts(
+    platform: PlatformModel, limits: VirtualBaseLimits, objects: Sequence[SceneObject], name: str
+) -> _ChainParts:
+    """Virtual base and the platform with its gimbals locked (the paper's planning model)."""
+    gimbals = [j.name for j in platform.tree.joints if j.name.endswith(("_tilt", "_twist"))]
+    robot = lock_joints(platform.tree, {}, gimbals)
+    links, joints = _virtual_base(limits)
+    tree = KinematicTree(name, tuple(links) + robot.links, tuple(joints) + robot.joints)
+    return _ChainParts(tree, list(objects))
+
+
+def _attach_grasped(parts: _ChainParts, grasp: Grasp, riders: Sequence[Rider]) -> None:
+    """The articulated object inverted at its grasp link, hanging from the virtual joint; its
+    fixed part ends the chain (eq. 5 holds it at its world pose)."""
+    obj = grasp.obj
+    ptree = obj.tree.prefixed(obj.name + SEP)
+    glink = object_link(obj.name, grasp.link)
+    ptree.link(glink)
+    moving_path = [j for j in ptree.path_from_root(glink) if j.is_moving]
+    if not moving_path:
+        raise ModelError(
+            f"cannot articulate '{obj.name}' at '{grasp.link}': no moving joint between its root "
+            f"'{obj.tree.root}' and that link"
+        )
+    prefixed_q = {object_link(obj.name, k): v for k, v in obj.q.items()}
+    on_path = {j.name for j in moving_path}
+    off_path = [j.name for j in ptree.joints if j.is_moving and j.name not in on_path]
+    ptree = lock_joints(ptree, prefixed_q, off_path)
+    inv = invert_tree(ptree, glink)
+    # the part that moves: below the first moving joint; its parent link B ends the chain
+    base_side = moving_path[0].parent
+    moving = set(ptree.subtree_links(moving_path[0].child))
+    keep = moving | {base_side}
+    sub = KinematicTree(
+        inv.tree.name,
+        tuple(Link(l.name) if l.name == base_side else l for l in inv.tree.links if l.name in keep),
+        tuple(j for j in inv.tree.joints if j.parent in keep and j.child in keep),
+    )
+    parts.tree = parts.tree.attached(
+        sub, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, glink, grasp.X_tcp_link)
+    )
+    rigid = _rigid_bodies(sub)
+    parts.join(sub.link_names, obj.name, {l: inv.original_frame(l) for l in sub.link_names})
+    for l in sub.link_names:
+        if rigid[l] == rigid[glink]:  # the grasped body may touch the gripper
+            parts.extra_disabled += [(g, l) for g in GRIPPER_GROUP]
+    parts.chain_targets.append((base_side, ptree.link_poses(prefixed_q, obj.X_W_root)[base_side]))
+    parts.tip = base_side
+    parts.static_objects.append(obj)
+    parts.skip_grasped = [l.removeprefix(obj.name + SEP) for l in moving]
+    for rider in riders:
+        support = object_link(obj.name, rider.link)
+        if support in moving:  # on a fixed part it stays a static object
+            _attach_rider(parts, rider, support, inv.original_frame(support), sub)
+
+
+def _attach_rider(
+    parts: _ChainParts, rider: Rider, support: str, X_support: pin.SE3, sub: KinematicTree
+) -> None:
+    """An object resting on a moving link of the grasped object joins the chain there."""
+    rtree = lock_joints(
+        rider.obj.tree.prefixed(rider.obj.name + SEP),
+        {object_link(rider.obj.name, k): v for k, v in rider.obj.q.items()},
+    )
+    X = X_support * rider.X_link_root
+    parts.tree = parts.tree.attached(
+        rtree, Joint(f"{rider.obj.name}_rests_on", "fixed", support, rtree.root, X)
+    )
+    rigid_all = _rigid_bodies(parts.tree)
+    rigid_support = rigid_all[support]
+    parts.join(rtree.link_names, rider.obj.name)
+    for l in rtree.link_names:
+        parts.extra_disabled += [(l, m) for m in sub.link_names if rigid_all[m] == rigid_support]
+
+
+def _attach_held(parts: _ChainParts, held: Held) -> None:
+    """A carried free object hangs rigidly from the virtual joint."""
+    hobj = held.obj
+    htree = lock_joints(
+        hobj.tree.prefixed(hobj.name + SEP),
+        {object_link(hobj.name, k): v for k, v in hobj.q.items()},
+    )
+    parts.tree = parts.tree.attached(
+        htree, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, htree.root, held.X_tcp_root)
+    )
+    parts.join(htree.link_names, hobj.name)
+    for l in htree.link_names:
+        parts.extra_disabled += [(g, l) for g in GRIPPER_GROUP]
+    parts.tip = htree.root
+
+
+def _allow_touch(parts: _ChainParts, touch: Sequence[tuple[str, str]], name: str) -> None:
+    """The gripper may touch the rigid body of each (object, link) in ``touch``."""
+    for obj_name, link in touch:
+        matches = [o for o in parts.static_objects if o.name == obj_name]
+        if not matches:
+            raise ModelError(
+                unknown_name("object", obj_name, name, [o.name for o in parts.static_objects])
+            )
+        otree = matches[0].tree
+        otree.link(link)
+        rigid = _rigid_bodies(otree)
+        for olink in otree.links:
+            if rigid[olink.name] == rigid[link]:
+                for k in range(len(olink.collisions)):
+                    parts.extra_disabled += [
+                        (g, f"{object_link(obj_name, olink.name)}_{k}") for g in GRIPPER_GROUP
+                    ]
+
+
+def _add_static_world(
+    parts: _ChainParts, grasp: Grasp | None, obstacles: Sequence[Obstacle], name: str
+) -> None:
+    """Other objects (the grasped one without its moving part) and obstacles, as fixed links
+    of the world."""
+    world_obstacles = list(obstacles)
+    for o in parts.static_objects:
+        skip = parts.skip_grasped if grasp is not None and o is grasp.obj else []
+        for ob in o.static_obstacles(skip):
+            world_obstacles.append(ob)
+            parts.groups[ob.name] = o.name
+    extra_links, extra_joints = [], []
+    for ob in world_obstacles:
+        if ob.name in parts.tree.link_names:
+            raise ModelError(f"obstacle name '{ob.name}' clashes with a link of the chain")
+        extra_links.append(Link(ob.name, collisions=(ob.geometry,), visuals=(ob.geometry,)))
+        extra_joints.append(Joint(f"{ob.name}_fixed", "fixed", WORLD, ob.name, ob.X_W))
+        parts.static.add(ob.name)
+    t = parts.tree
+    parts.tree = KinematicTree(name, t.links + tuple(extra_links), t.joints + tuple(extra_joints))
+
+
+def _compile(
+    parts: _ChainParts, name: str, grasp: Grasp | None, held: Held | None
+) -> VirtualKinematicChain:
+    """Pinocchio and collision models of the assembled tree, the objects' original frames and
+    the collision pairs."""
+    urdf = to_urdf(parts.tree)
+    model = pin.buildModelFromXML(urdf, mimic=True)
+    collision = pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION)
+    object_frames: dict[str, int] = {}
+    for l, (link, X_off) in parts.object_offsets.items():
+        parent = model.getFrameId(link)
+        f = model.frames[parent]
+        frame = pin.Frame(
+            l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME
+        )
+        object_frames[l] = model.addFrame(frame)
+    chain = tuple((object_frames[l], X) for l, X in parts.chain_targets)
+    disabled = _disabled_pairs(parts.tree, parts.static, parts.groups, parts.extra_disabled)
+    _add_collision_pairs(model, collision, disabled)
+    joint_names = tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0)
+    return VirtualKinematicChain(
+        name,
+        parts.tree,
+        model,
+        collision,
+        joint_names,
+        parts.tip,
+        chain,
+        object_frames,
+        disabled,
+        grasp,
+        held,
+        tuple(o.name for o in parts.static_objects),
+    )
+
+
 def build_vkc(
     platform: PlatformModel,
     *,
@@ -315,154 +456,14 @@ def build_vkc(
         raise ModelError(
             "a chain can hold one thing: an articulated object (grasp) or a free object (held)"
         )
-    limits = base_limits or VirtualBaseLimits()
-    gimbals = [j.name for j in platform.tree.joints if j.name.endswith(("_tilt", "_twist"))]
-    robot = lock_joints(platform.tree, {}, gimbals)
-    links, joints = _virtual_base(limits)
-    tree = KinematicTree(name, tuple(links) + robot.links, tuple(joints) + robot.joints)
-    groups: dict[str, str] = {}
-    static: set[str] = set()
-    extra_disabled: list[tuple[str, str]] = list(NEVER_COLLIDE)
-    chain_targets: list[tuple[str, pin.SE3]] = []
-    object_offsets: dict[str, tuple[str, pin.SE3]] = {}
-    tip = TCP_FRAME
-    static_objects = list(objects)
-
-    skip_grasped: list[str] = []
+    parts = _robot_parts(platform, base_limits or VirtualBaseLimits(), objects, name)
     if grasp is not None:
-        obj = grasp.obj
-        ptree = obj.tree.prefixed(obj.name + SEP)
-        glink = object_link(obj.name, grasp.link)
-        ptree.link(glink)
-        path = ptree.path_from_root(glink)
-        moving_path = [j for j in path if j.is_moving]
-        if not moving_path:
-            raise ModelError(
-                f"cannot articulate '{obj.name}' at '{grasp.link}': no moving joint between its root "
-                f"'{obj.tree.root}' and that link"
-            )
-        prefixed_q = {object_link(obj.name, k): v for k, v in obj.q.items()}
-        on_path = {j.name for j in moving_path}
-        off_path = [j.name for j in ptree.joints if j.is_moving and j.name not in on_path]
-        ptree = lock_joints(ptree, prefixed_q, off_path)
-        inv = invert_tree(ptree, glink)
-        # the part that moves: below the first moving joint; its parent link B ends the chain
-        base_side = moving_path[0].parent
-        moving = set(ptree.subtree_links(moving_path[0].child))
-        keep = moving | {base_side}
-        sub = KinematicTree(
-            inv.tree.name,
-            tuple(
-                Link(l.name) if l.name == base_side else l for l in inv.tree.links if l.name in keep
-            ),
-            tuple(j for j in inv.tree.joints if j.parent in keep and j.child in keep),
-        )
-        tree = tree.attached(sub, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, glink, grasp.X_tcp_link))
-        rigid = _rigid_bodies(sub)
-        for l in sub.link_names:
-            groups[l] = obj.name
-            object_offsets[l] = (l, inv.original_frame(l))
-            if rigid[l] == rigid[glink]:  # the grasped body may touch the gripper
-                extra_disabled += [(g, l) for g in GRIPPER_GROUP]
-        chain_targets.append((base_side, ptree.link_poses(prefixed_q, obj.X_W_root)[base_side]))
-        tip = base_side
-        static_objects.append(obj)
-        skip_grasped = [l.removeprefix(obj.name + SEP) for l in moving]
-        for rider in riders:
-            support = object_link(obj.name, rider.link)
-            if support not in moving:
-                continue  # rests on a fixed part: it stays a static object
-            rtree = lock_joints(
-                rider.obj.tree.prefixed(rider.obj.name + SEP),
-                {object_link(rider.obj.name, k): v for k, v in rider.obj.q.items()},
-            )
-            X = inv.original_frame(support) * rider.X_link_root
-            tree = tree.attached(
-                rtree, Joint(f"{rider.obj.name}_rests_on", "fixed", support, rtree.root, X)
-            )
-            rigid_support = _rigid_bodies(tree)[support]
-            rigid_all = _rigid_bodies(tree)
-            for l in rtree.link_names:
-                groups[l] = rider.obj.name
-                object_offsets[l] = (l, pin.SE3.Identity())
-                extra_disabled += [(l, m) for m in sub.link_names if rigid_all[m] == rigid_support]
+        _attach_grasped(parts, grasp, riders)
     if held is not None:
-        hobj = held.obj
-        htree = lock_joints(
-            hobj.tree.prefixed(hobj.name + SEP),
-            {object_link(hobj.name, k): v for k, v in hobj.q.items()},
-        )
-        tree = tree.attached(
-            htree, Joint(VIRTUAL_JOINT, "fixed", TCP_FRAME, htree.root, held.X_tcp_root)
-        )
-        for l in htree.link_names:
-            groups[l] = hobj.name
-            object_offsets[l] = (l, pin.SE3.Identity())
-            extra_disabled += [(g, l) for g in GRIPPER_GROUP]
-        tip = htree.root
-
-    # static world: other objects (the grasped one without its moving part) and obstacles
-    world_obstacles = list(obstacles)
-    for o in static_objects:
-        skip = skip_grasped if grasp is not None and o is grasp.obj else []
-        for ob in o.static_obstacles(skip):
-            world_obstacles.append(ob)
-            groups[ob.name] = o.name
-    for obj_name, link in touch:
-        matches = [o for o in static_objects if o.name == obj_name]
-        if not matches:
-            raise ModelError(
-                unknown_name("object", obj_name, name, [o.name for o in static_objects])
-            )
-        otree = matches[0].tree
-        otree.link(link)
-        rigid = _rigid_bodies(otree)
-        for olink in otree.links:
-            if rigid[olink.name] == rigid[link]:
-                for k in range(len(olink.collisions)):
-                    extra_disabled += [
-                        (g, f"{object_link(obj_name, olink.name)}_{k}") for g in GRIPPER_GROUP
-                    ]
-    extra_links, extra_joints = [], []
-    for ob in world_obstacles:
-        if ob.name in tree.link_names:
-            raise ModelError(f"obstacle name '{ob.name}' clashes with a link of the chain")
-        extra_links.append(Link(ob.name, collisions=(ob.geometry,), visuals=(ob.geometry,)))
-        extra_joints.append(Joint(f"{ob.name}_fixed", "fixed", WORLD, ob.name, ob.X_W))
-        static.add(ob.name)
-    tree = KinematicTree(name, tree.links + tuple(extra_links), tree.joints + tuple(extra_joints))
-
-    urdf = to_urdf(tree)
-    model = pin.buildModelFromXML(urdf, mimic=True)
-    collision = pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION)
-    object_frames: dict[str, int] = {}
-    for l, (link, X_off) in object_offsets.items():
-        parent = model.getFrameId(link)
-        f = model.frames[parent]
-        fid = model.addFrame(
-            pin.Frame(
-                l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME
-            )
-        )
-        object_frames[l] = fid
-    chain = tuple((object_frames[l], X) for l, X in chain_targets)
-    disabled = _disabled_pairs(tree, static, groups, extra_disabled)
-    _add_collision_pairs(model, collision, disabled)
-    joint_names = tuple(model.names[j] for j in range(1, model.njoints) if model.nqs[j] > 0)
-    return VirtualKinematicChain(
-        name,
-        tree,
-        model,
-        collision,
-        joint_names,
-        tip,
-        chain,
-        object_frames,
-        disabled,
-        grasp,
-        held,
-        tuple(o.name for o in static_objects),
-    )
+        _attach_held(parts, held)
+    _add_static_world(parts, grasp, obstacles, name)
+    _allow_touch(parts, touch, name)
+    return _compile(parts, name, grasp, held)
 
 
 def geometry_link(model: pin.Model, geom: pin.GeometryObject) -> str:

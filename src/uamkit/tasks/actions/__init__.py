@@ -1,14 +1,19 @@
-"""One module per action; :data:`ACTIONS` maps the scenario's action names to them."""
+"""One module per action; :data:`ACTIONS` maps the action names to them (each takes the
+step dataclass of its action, ``uamkit.tasks.steps``)."""
+
+from collections.abc import Callable
+from typing import Any
 
 from uamkit.tasks.actions.articulate import articulate
-from uamkit.tasks.actions.base import ActionContext, Segment, StepOutcome
+from uamkit.tasks.actions.base import ActionContext, PlannedSegment, StepOutcome
 from uamkit.tasks.actions.goto import goto
 from uamkit.tasks.actions.grasp import grasp
 from uamkit.tasks.actions.insert import insert
 from uamkit.tasks.actions.place import place
 from uamkit.tasks.actions.release import release
+from uamkit.tasks.scene import Scene
 
-ACTIONS = {
+ACTIONS: dict[str, Callable[[ActionContext, Scene, Any], StepOutcome]] = {
     "goto": goto,
     "grasp": grasp,
     "release": release,
@@ -17,4 +22,4 @@ ACTIONS = {
     "insert": insert,
 }
 
-__all__ = ["ACTIONS", "ActionContext", "Segment", "StepOutcome"]
+__all__ = ["ACTIONS", "ActionContext", "PlannedSegment", "StepOutcome"]

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 from uamkit.errors import ScenarioError
+from uamkit.models.scene import object_link
 from uamkit.planning.goals import JointGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
-from uamkit.tasks.scenario import StepSpec
 from uamkit.tasks.scene import Scene
-from uamkit.vkc.chain import object_link
+from uamkit.tasks.steps import ArticulateStep
 
 JOINT_TOLERANCE = 0.01  # m or rad
 
 
-def articulate(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOutcome:
     """Move the grasped object's joint to ``step.value`` on the inverted VKC."""
-    assert step.object is not None and step.joint is not None and step.value is not None
     if scene.grasp is None or scene.grasp.obj.name != step.object:
         raise ScenarioError(
             f"step '{step.name}': articulating '{step.object}' needs it grasped first (a grasp step)"

@@ -6,20 +6,30 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import PlanningError
+from uamkit.errors import PlanningError, ScenarioError
 from uamkit.models.platform import TCP_FRAME, PlatformModel
+from uamkit.models.scene import object_link
+from uamkit.plan import (
+    ArticulatedAttachment,
+    Attachment,
+    CarriedAttachment,
+    GripperEvent,
+    SegmentStats,
+)
+from uamkit.plan import Segment as PlanSegment
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.goals import Goal
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.planning.result import PlanResult
 from uamkit.planning.solver import plan
 from uamkit.tasks.scene import Scene
-from uamkit.vkc.chain import VirtualKinematicChain, build_vkc, object_link
+from uamkit.trajectory import time_path
+from uamkit.vkc.chain import VirtualKinematicChain, build_vkc
 
 NEAR_CONTACT_MARGIN_M = (
     1e-3  # pairs closer than the safety distance at a step's start keep this much
@@ -35,29 +45,58 @@ class ActionContext:
 
 
 @dataclass(frozen=True, eq=False)
-class Segment:
-    """One planned motion of a step, with what the gripper held during it."""
+class PlannedSegment:
+    """One planned motion of a step: what the plan contract gets (:meth:`contract`) and, for
+    re-checks, the problem it solved and the planner's result."""
 
     name: str
     joint_names: tuple[str, ...]
     waypoints: np.ndarray  # (T, n)
     result: PlanResult
-    attachment: dict[str, object] = field(default_factory=dict)
-    problem: TrajOptProblem | None = None  # the chain and per-pair safety, for re-checks
+    problem: TrajOptProblem
+    n_robot: int  # the robot's planning joints are the first n_robot columns
+    attachment: Attachment | None = None
+    events: tuple[GripperEvent, ...] = ()
 
     @property
     def robot_waypoints(self) -> np.ndarray:
-        """The robot's 10 planning joints (virtual base + q_M) of every waypoint."""
-        return self.waypoints[:, :10]
+        """The robot's planning joints (virtual base + q_M) of every waypoint."""
+        return self.waypoints[:, : self.n_robot]
+
+    def with_events(self, *events: GripperEvent) -> PlannedSegment:
+        """The segment with ``events`` added."""
+        return dataclasses.replace(self, events=self.events + events)
+
+    def contract(self) -> PlanSegment:
+        """The segment as the plan contract has it, timed as the flown reference will be."""
+        n = self.n_robot
+        times = time_path(self.waypoints[:, :n], self.joint_names[:n]).waypoint_times(
+            len(self.waypoints)
+        )
+        stats = SegmentStats(
+            self.result.iterations, self.result.min_clearance_m, self.result.max_violation
+        )
+        return PlanSegment(
+            self.name,
+            self.joint_names,
+            self.waypoints,
+            times,
+            self.attachment,
+            self.events,
+            stats,
+        )
 
 
 @dataclass(frozen=True, eq=False)
 class StepOutcome:
-    """What an action returns: its motion segments and the scene after it."""
+    """What an action returns: its motion segments, the scene after it, what happened in
+    words, and gripper events that no segment of the step could carry (a release without a
+    retreat: the task planner puts them at the end of the motion before)."""
 
-    segments: tuple[Segment, ...]
+    segments: tuple[PlannedSegment, ...]
     scene: Scene
-    events: tuple[str, ...] = ()  # e.g. "gripper closed on cabinet/handle_grasp"
+    notes: tuple[str, ...] = ()  # e.g. "gripper closed on cabinet/handle_grasp"
+    loose_events: tuple[GripperEvent, ...] = ()
 
 
 def step_vkc(
@@ -119,7 +158,7 @@ def plan_segment(
     name: str,
     touch: Sequence[tuple[str, str]] = (),
     pair_safety: dict[frozenset[str], float] | None = None,
-) -> tuple[Segment, Scene]:
+) -> tuple[PlannedSegment, Scene]:
     """Plan one motion from the scene to ``goals``; the scene after it (robot moved, grasped
     object's joints at their new values)."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
@@ -132,7 +171,7 @@ def plan_segment(
     X = result.trajectory
     n_robot = len(scene.joint_names)
     after = dataclasses.replace(scene, q=X[-1, :n_robot].copy())
-    attachment: dict[str, object] = {}
+    attachment: Attachment | None = None
     if scene.grasp is not None:
         obj = scene.grasp.obj
         values = dict(obj.q)
@@ -143,19 +182,10 @@ def plan_segment(
             after.with_object(moved), grasp=dataclasses.replace(scene.grasp, obj=moved)
         )
         after = after.after_articulation()
-        attachment = {
-            "kind": "articulated",
-            "object": obj.name,
-            "link": scene.grasp.link,
-            "X_tcp_link": scene.grasp.X_tcp_link.homogeneous.tolist(),
-        }
+        attachment = ArticulatedAttachment(obj.name, scene.grasp.link, scene.grasp.X_tcp_link)
     elif scene.held is not None:
-        attachment = {
-            "kind": "carried",
-            "object": scene.held.obj.name,
-            "X_tcp_root": scene.held.X_tcp_root.homogeneous.tolist(),
-        }
-    return Segment(name, vkc.joint_names, X, result, attachment, problem), after
+        attachment = CarriedAttachment(scene.held.obj.name, scene.held.X_tcp_root)
+    return PlannedSegment(name, vkc.joint_names, X, result, problem, n_robot, attachment), after
 
 
 @functools.lru_cache(maxsize=8)
@@ -169,7 +199,13 @@ def tcp_pose(ctx: ActionContext, scene: Scene) -> pin.SE3:
     return vkc.frame_pose(vkc.state(dict(zip(scene.joint_names, scene.q, strict=True))), TCP_FRAME)
 
 
-def held_frame(scene: Scene, link: str) -> str:
+def held_frame(scene: Scene, link: str, step: str) -> str:
     """Chain frame name of a link of the carried object."""
-    assert scene.held is not None
+    if scene.held is None:
+        raise ScenarioError(f"step '{step}': the gripper carries nothing")
+    if link not in scene.held.obj.tree.link_names:
+        raise ScenarioError(
+            f"step '{step}': unknown link '{link}' of the carried '{scene.held.obj.name}'; "
+            f"links: {', '.join(scene.held.obj.tree.link_names)}"
+        )
     return object_link(scene.held.obj.name, link)

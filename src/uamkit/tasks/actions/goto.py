@@ -8,13 +8,12 @@ from uamkit.errors import ScenarioError
 from uamkit.models.platform import BASE_LINK, TCP_FRAME
 from uamkit.planning.goals import Goal, PoseGoal, PositionGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
-from uamkit.tasks.scenario import StepSpec
 from uamkit.tasks.scene import Scene
+from uamkit.tasks.steps import GotoStep
 
 
-def goto(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+def goto(ctx: ActionContext, scene: Scene, step: GotoStep) -> StepOutcome:
     """Plan to ``step.target`` (world, or relative to ``step.relative_to``)."""
-    assert step.target is not None
     if scene.grasp is not None:
         raise ScenarioError(
             f"step '{step.name}': goto while holding '{scene.grasp.obj.name}' at a joint; "
@@ -23,12 +22,7 @@ def goto(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
     if step.frame == "held":
         if scene.held is None:
             raise ScenarioError(f"step '{step.name}': goto with 'held' needs a carried object")
-        frame = held_frame(scene, step.link or "")
-        if step.link not in scene.held.obj.tree.link_names:
-            raise ScenarioError(
-                f"step '{step.name}': unknown link '{step.link}' of the carried "
-                f"'{scene.held.obj.name}'; links: {', '.join(scene.held.obj.tree.link_names)}"
-            )
+        frame = held_frame(scene, step.link or "", step.name)
     else:
         frame = TCP_FRAME if step.frame == "tcp" else BASE_LINK
     X_ref = None

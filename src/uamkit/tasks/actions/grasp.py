@@ -11,27 +11,36 @@ import dataclasses
 
 from uamkit.errors import ScenarioError
 from uamkit.models.platform import TCP_FRAME
+from uamkit.plan import GripperEvent
 from uamkit.planning.goals import PoseGoal
-from uamkit.tasks.actions.base import ActionContext, Segment, StepOutcome, plan_segment, tcp_pose
+from uamkit.tasks.actions.base import (
+    ActionContext,
+    PlannedSegment,
+    StepOutcome,
+    plan_segment,
+    tcp_pose,
+)
 from uamkit.tasks.actions.release import release_segment
-from uamkit.tasks.scenario import StepSpec
 from uamkit.tasks.scene import Scene
+from uamkit.tasks.steps import RETREAT_M, GraspStep
 from uamkit.vkc.chain import Grasp, Held
 
 GRASP_POSITION_TOLERANCE_M = 0.003
 GRASP_ROTATION_TOLERANCE_RAD = 0.03
 
 
-def grasp(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
     """Approach ``step.link`` of ``step.object`` with the TCP and close the gripper."""
-    assert step.object is not None and step.link is not None
-    segments: list[Segment] = []
-    events: list[str] = []
+    segments: list[PlannedSegment] = []
+    notes: list[str] = []
+    opening: GripperEvent | None = None  # let go of what it held, with no retreat
     if scene.holding is not None:
-        seg, scene, event = release_segment(ctx, scene, 0.06, step.name)
-        events.append(event)
+        seg, scene, note, event = release_segment(ctx, scene, RETREAT_M, step.name)
+        notes.append(note)
         if seg is not None:
             segments.append(seg)
+        else:
+            opening = dataclasses.replace(event, at="start")
     obj = scene.objects[step.object]
     X_goal = obj.link_poses()[step.link]
     goal = PoseGoal(
@@ -44,7 +53,8 @@ def grasp(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
     segment, scene = plan_segment(
         ctx, scene, [goal], name=f"{step.name}: approach", touch=[(obj.name, step.link)]
     )
-    segments.append(segment)
+    closing = GripperEvent("close", "end", obj.name, step.link)
+    segments.append(segment.with_events(*(() if opening is None else (opening,)), closing))
     X_tcp = tcp_pose(ctx, scene)
     if obj.name in scene.movable:
         scene = dataclasses.replace(scene, held=Held(obj, X_tcp.actInv(obj.X_W_root)))
@@ -56,5 +66,5 @@ def grasp(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
                 f"it and the object's root) and the object is not movable; set movable = true to carry it"
             )
         scene = dataclasses.replace(scene, grasp=Grasp(obj, step.link, X_tcp.actInv(X_goal)))
-    events.append(f"gripper closed on {obj.name}/{step.link}")
-    return StepOutcome(tuple(segments), scene, tuple(events))
+    notes.append(f"gripper closed on {obj.name}/{step.link}")
+    return StepOutcome(tuple(segments), scene, tuple(notes))

@@ -9,26 +9,27 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ScenarioError
+from uamkit.models.scene import object_link
+from uamkit.plan import Seat
 from uamkit.planning.goals import PoseGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
-from uamkit.tasks.actions.release import release_segment
-from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.actions.release import let_go
 from uamkit.tasks.scene import Scene
-from uamkit.vkc.chain import GRIPPER_GROUP, object_link
+from uamkit.tasks.steps import InsertStep
+from uamkit.vkc.chain import GRIPPER_GROUP
 
 FINGER_CLEARANCE_M = 0.003  # the gripper may come this close to the receptacle while inserting
 
 
-def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
     """Move ``step.link`` of the carried object to ``depth`` past the receptacle's opening."""
-    assert step.object is not None and step.into is not None and step.into_link is not None
     if scene.held is None or scene.held.obj.name != step.object:
         raise ScenarioError(
             f"step '{step.name}': inserting '{step.object}' needs it picked up first"
         )
     obj, into = scene.held.obj, scene.objects[step.into]
-    X_open = into.link_poses()[step.into_link]
-    X_goal = X_open * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, step.depth]))
+    X_open = into.link_poses()[step.receptacle]
+    X_goal = X_open * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, step.depth_m]))
     pair_safety = {}
     for hl in obj.tree.links:
         if not hl.collisions:
@@ -48,15 +49,16 @@ def insert(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
                     FINGER_CLEARANCE_M
                 )
     goal = PoseGoal(
-        held_frame(scene, step.link or ""),
+        held_frame(scene, step.link, step.name),
         X_goal,
         0.002,
         0.03,
-        name=f"{obj.name}/{step.link} {step.depth * 1000:.0f} mm into {into.name}",
+        name=f"{obj.name}/{step.link} {step.depth_m * 1000:.0f} mm into {into.name}",
     )
     segment, scene = plan_segment(
         ctx, scene, [goal], name=f"{step.name}: insert", pair_safety=pair_safety
     )
-    back, scene, event = release_segment(ctx, scene, 0.06, step.name, (step.into, step.into_link))
-    segments = (segment,) if back is None else (segment, back)
-    return StepOutcome(segments, scene, (f"{obj.name} inserted into {into.name}", event))
+    seat = Seat(step.into, step.receptacle, step.link, step.depth_m)
+    notes = (f"{obj.name} inserted into {into.name}",)
+    on = (step.into, step.receptacle)
+    return let_go(ctx, scene, (segment,), step.retreat_m, step.name, on, seat, notes)

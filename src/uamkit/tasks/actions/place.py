@@ -8,19 +8,18 @@ object, never into it.
 from __future__ import annotations
 
 from uamkit.errors import ScenarioError
+from uamkit.models.scene import object_link
 from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
-from uamkit.tasks.actions.release import release_segment
-from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.actions.release import let_go
 from uamkit.tasks.scene import Scene
-from uamkit.vkc.chain import object_link
+from uamkit.tasks.steps import PlaceStep
 
 PLACE_CLEARANCE_M = 0.002
 
 
-def place(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
+def place(ctx: ActionContext, scene: Scene, step: PlaceStep) -> StepOutcome:
     """Carry the held object to its target, release it there and retreat."""
-    assert step.target is not None and step.object is not None
     if scene.held is None or scene.held.obj.name != step.object:
         raise ScenarioError(
             f"step '{step.name}': placing '{step.object}' needs it picked up first (a grasp step)"
@@ -39,7 +38,7 @@ def place(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
                     pair_safety[frozenset((h, f"{object_link(into.name, l.name)}_{k}"))] = (
                         PLACE_CLEARANCE_M
                     )
-    frame = held_frame(scene, obj.tree.root)
+    frame = held_frame(scene, obj.tree.root, step.name)
     goals: list[Goal]
     if step.target.rpy is None:  # upright, any yaw
         p = step.target.position if X_ref is None else X_ref.act(step.target.position)
@@ -55,12 +54,5 @@ def place(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
     segment, scene = plan_segment(
         ctx, scene, goals, name=f"{step.name}: carry", pair_safety=pair_safety
     )
-    back, scene, event = release_segment(
-        ctx,
-        scene,
-        0.06,
-        step.name,
-        (step.into, step.into_link) if step.into and step.into_link else None,
-    )
-    segments = (segment,) if back is None else (segment, back)
-    return StepOutcome(segments, scene, (event,))
+    on = (step.into, step.into_link) if step.into and step.into_link else None
+    return let_go(ctx, scene, (segment,), step.retreat_m, step.name, on)

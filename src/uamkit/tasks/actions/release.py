@@ -7,37 +7,70 @@ import pinocchio as pin
 
 from uamkit.errors import ScenarioError
 from uamkit.models.platform import TCP_FRAME
+from uamkit.plan import GripperEvent, Seat
 from uamkit.planning.goals import PoseGoal
-from uamkit.tasks.actions.base import ActionContext, Segment, StepOutcome, plan_segment, tcp_pose
-from uamkit.tasks.scenario import StepSpec
+from uamkit.tasks.actions.base import (
+    ActionContext,
+    PlannedSegment,
+    StepOutcome,
+    plan_segment,
+    tcp_pose,
+)
 from uamkit.tasks.scene import Scene, released
+from uamkit.tasks.steps import ReleaseStep
 
 
 def release_segment(
-    ctx: ActionContext, scene: Scene, retreat_m: float, name: str, on: tuple[str, str] | None = None
-) -> tuple[Segment | None, Scene, str]:
-    """Open the gripper where it is (a carried object then rests on ``on`` = (object, link)),
-    then back off ``retreat_m`` along the TCP axis."""
+    ctx: ActionContext,
+    scene: Scene,
+    retreat_m: float,
+    name: str,
+    on: tuple[str, str] | None = None,
+    seat: Seat | None = None,
+) -> tuple[PlannedSegment | None, Scene, str, GripperEvent]:
+    """Open the gripper where it is (a carried object then rests on ``on`` = (object, link),
+    or is let go into ``seat``), then back off ``retreat_m`` along the TCP axis. Returns the
+    retreat (None when ``retreat_m`` is 0; its start carries the opening), the scene after it,
+    what happened in words and the opening event."""
     holding = scene.holding
     if holding is None:
         raise ScenarioError(f"step '{name}': the gripper holds nothing to release")
     X_tcp = tcp_pose(ctx, scene)
     if scene.grasp is not None:
         touch = [(holding, scene.grasp.link)]
-    else:
-        assert scene.held is not None
+    elif scene.held is not None:
         touch = [(holding, link) for link in scene.held.obj.tree.link_names]
     scene = released(scene, X_tcp, on)
-    event = f"gripper opened, released {holding}"
+    note = f"gripper opened, released {holding}"
     if retreat_m <= 0.0:
-        return None, scene, event
+        return None, scene, note, GripperEvent("open", "end", holding, seat=seat)
+    event = GripperEvent("open", "start", holding, seat=seat)
     X_back = X_tcp * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, -retreat_m]))
     goal = PoseGoal(TCP_FRAME, X_back, 0.005, 0.05, name=f"back off {retreat_m * 100:.0f} cm")
     segment, scene = plan_segment(ctx, scene, [goal], name=f"{name}: retreat", touch=touch)
-    return segment, scene, event
+    return segment.with_events(event), scene, note, event
 
 
-def release(ctx: ActionContext, scene: Scene, step: StepSpec) -> StepOutcome:
-    """Open the gripper and retreat (``retreat`` m, default 6 cm)."""
-    segment, scene, event = release_segment(ctx, scene, step.retreat, step.name)
-    return StepOutcome(() if segment is None else (segment,), scene, (event,))
+def let_go(
+    ctx: ActionContext,
+    scene: Scene,
+    before: tuple[PlannedSegment, ...],
+    retreat_m: float,
+    name: str,
+    on: tuple[str, str] | None = None,
+    seat: Seat | None = None,
+    notes: tuple[str, ...] = (),
+) -> StepOutcome:
+    """The outcome of a step that ends by letting go: its motions ``before``, then the
+    retreat; without a retreat the opening comes at the end of the last motion."""
+    back, scene, note, event = release_segment(ctx, scene, retreat_m, name, on, seat)
+    if back is not None:
+        return StepOutcome((*before, back), scene, (*notes, note))
+    if before:
+        return StepOutcome((*before[:-1], before[-1].with_events(event)), scene, (*notes, note))
+    return StepOutcome((), scene, (*notes, note), (event,))
+
+
+def release(ctx: ActionContext, scene: Scene, step: ReleaseStep) -> StepOutcome:
+    """Open the gripper and retreat (``retreat_m``, default 6 cm)."""
+    return let_go(ctx, scene, (), step.retreat_m, step.name)

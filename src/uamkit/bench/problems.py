@@ -22,6 +22,7 @@ import pinocchio as pin
 from uamkit.assets import asset_path
 from uamkit.errors import PlanningError
 from uamkit.models.platform import TCP_FRAME, PlatformModel, default_platform
+from uamkit.models.scene import Obstacle, SceneObject, object_link
 from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.evaluate import ChainEvaluator
@@ -29,7 +30,7 @@ from uamkit.planning.goals import JointGoal, PoseGoal
 from uamkit.planning.ik import solve_ik
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.spatial import se3
-from uamkit.vkc.chain import Grasp, Obstacle, SceneObject, build_vkc, object_link
+from uamkit.vkc.chain import Grasp, build_vkc
 
 GRIPPER_HALF_OPEN = 0.00975
 

@@ -1,0 +1,610 @@
+"""Scenario files (TOML): robot, objects, obstacles, steps, planner options, closed-loop
+settings and seed.
+
+Everything is validated before any planning starts. Errors name the file, the field and what
+would be valid; unknown objects, links or joints list the available names. A scenario is a
+task (``uamkit.tasks.steps.TaskSpec``: what the planner needs) and the closed loop's settings
+(``uamkit.sim.config.SimConfig``, its ``[sim]`` table): the two meet only here and in the plan.
+
+Example (see ``uamkit/assets/scenarios/drawer.toml`` for a whole task)::
+
+    name = "drawer"
+    seed = 0
+    [robot]
+    start = { base_x = 0.0, base_z = 1.0 }
+    [[objects]]
+    name = "cabinet"
+    model = "drawer_cabinet"            # or: urdf = "my_model.urdf" (relative to this file)
+    position = [1.2, 0.0, 0.6]
+    rpy = [0.0, 0.0, 0.0]
+    joints = { drawer_joint = 0.0 }
+    [[steps]]
+    action = "grasp"
+    object = "cabinet"
+    link = "handle_grasp"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from uamkit.assets import ASSET_ROOT
+from uamkit.errors import ModelError, ParameterError, PlanningError, ScenarioError
+from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+from uamkit.models.tree import Geometry
+from uamkit.models.urdf import load_urdf
+from uamkit.planning.problem import PlannerOptions
+from uamkit.sim.config import SimConfig
+from uamkit.spatial import se3
+from uamkit.tasks.steps import (
+    INSERT_DEPTH_M,
+    RETREAT_M,
+    STEP_TYPES,
+    ArticulateStep,
+    GotoStep,
+    GraspStep,
+    InsertStep,
+    PlaceStep,
+    PoseTarget,
+    ReleaseStep,
+    Step,
+    TaskSpec,
+)
+
+ACTIONS = tuple(STEP_TYPES)
+FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
+SCENARIO_ROOT = ASSET_ROOT / "scenarios"
+
+
+def builtin_models() -> list[str]:
+    """Names of the shipped object models."""
+    return sorted(
+        p.name for p in (ASSET_ROOT / "objects").iterdir() if (p / "model.urdf").is_file()
+    )
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package (the paper's tasks)."""
+    return sorted(p.stem for p in SCENARIO_ROOT.glob("*.toml"))
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """A scenario file: a path to one, or the name of a shipped scenario (``drawer``)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    if p.suffix == "" and len(p.parts) == 1 and (SCENARIO_ROOT / f"{p}.toml").is_file():
+        return SCENARIO_ROOT / f"{p}.toml"
+    raise ScenarioError(
+        f"scenario file not found: {p} (give a path, or one of the shipped scenarios: "
+        f"{', '.join(shipped_scenarios())})"
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario: the task and the closed loop's settings."""
+
+    task: TaskSpec
+    sim: SimConfig = field(default_factory=SimConfig)
+    description: str = ""
+    path: Path | None = None
+
+    @property
+    def name(self) -> str:
+        """The scenario's name."""
+        return self.task.name
+
+    @property
+    def steps(self) -> tuple[Step, ...]:
+        """The task's steps."""
+        return self.task.steps
+
+    @property
+    def objects(self) -> tuple[SceneObject, ...]:
+        """The task's objects."""
+        return self.task.objects
+
+    @property
+    def seed(self) -> int:
+        """The task's seed (planning; the simulation's noise seed defaults to it)."""
+        return self.task.seed
+
+    @property
+    def world(self) -> WorldSpec:
+        """What the simulator builds besides the robot."""
+        return self.task.world
+
+    def object(self, name: str) -> SceneObject:
+        """The object called ``name``."""
+        return self.task.object(name)
+
+
+# --- parsing helpers ----------------------------------------------------------------------
+
+
+class _Ctx:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, message: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {where}: {message}")
+
+    def table(self, value: Any, where: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(where, f"expected a table, got {type(value).__name__} {value!r}")
+        return value
+
+    def keys(
+        self,
+        table: dict[str, Any],
+        where: str,
+        allowed: set[str],
+        required: frozenset[str] | set[str] = frozenset(),
+    ) -> None:
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            raise self.fail(
+                f"{where}.{unknown[0]}",
+                f"unknown key; valid keys are: {', '.join(sorted(allowed))}",
+            )
+        missing = sorted(required - set(table))
+        if missing:
+            raise self.fail(where, f"missing '{missing[0]}'")
+
+    def number(self, value: Any, where: str) -> float:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise self.fail(where, f"expected a number, got {value!r}")
+        return float(value)
+
+    def integer(self, value: Any, where: str, low: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(where, f"expected an integer, got {value!r}")
+        if low is not None and value < low:
+            raise self.fail(where, f"expected an integer >= {low}, got {value}")
+        return value
+
+    def string(self, value: Any, where: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(where, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def vector(self, value: Any, where: str, n: int = 3) -> np.ndarray:
+        if not isinstance(value, list) or len(value) != n:
+            raise self.fail(where, f"expected a list of {n} numbers, got {value!r}")
+        return np.array([self.number(v, f"{where}[{i}]") for i, v in enumerate(value)])
+
+    def values(self, value: Any, where: str) -> dict[str, float]:
+        t = self.table(value, where)
+        return {k: self.number(v, f"{where}.{k}") for k, v in t.items()}
+
+
+def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
+    where = f"objects[{k}]"
+    t = ctx.table(raw, where)
+    ctx.keys(
+        t,
+        where,
+        {"name", "model", "urdf", "position", "rpy", "joints", "movable"},
+        {"name", "position"},
+    )
+    name = ctx.string(t["name"], f"{where}.name")
+    if not name.isidentifier():
+        raise ctx.fail(f"{where}.name", f"'{name}' must be letters, digits and underscores")
+    if ("model" in t) == ("urdf" in t):
+        raise ctx.fail(where, "give exactly one of 'model' (a built-in model) or 'urdf' (a file)")
+    if "model" in t:
+        model = ctx.string(t["model"], f"{where}.model")
+        if model not in builtin_models():
+            raise ctx.fail(
+                f"{where}.model",
+                f"unknown model '{model}'; built-in models are: {', '.join(builtin_models())}",
+            )
+        path = ASSET_ROOT / "objects" / model / "model.urdf"
+        source = model
+    else:
+        rel = Path(ctx.string(t["urdf"], f"{where}.urdf"))
+        path = rel if rel.is_absolute() or base is None else base / rel
+        if not path.is_file():
+            raise ctx.fail(f"{where}.urdf", f"file not found: {path}")
+        source = str(path)
+    try:
+        tree = load_urdf(path)
+    except ModelError as exc:
+        raise ctx.fail(f"{where}.urdf", str(exc)) from None
+    X_W = se3(
+        ctx.vector(t["position"], f"{where}.position"),
+        ctx.vector(t.get("rpy", [0, 0, 0]), f"{where}.rpy"),
+    )
+    joints = ctx.values(t.get("joints", {}), f"{where}.joints")
+    moving = {j.name: j for j in tree.moving_joints}
+    for jn, v in joints.items():
+        if jn not in moving:
+            raise ctx.fail(
+                f"{where}.joints.{jn}",
+                f"unknown joint '{jn}'; joints of '{name}' are: {', '.join(moving) or '(none)'}",
+            )
+        j = moving[jn]
+        if j.type != "continuous" and not j.lower - 1e-9 <= v <= j.upper + 1e-9:
+            raise ctx.fail(
+                f"{where}.joints.{jn}", f"{v} is outside the joint's limits [{j.lower}, {j.upper}]"
+            )
+    movable = t.get("movable", source in FREE_MODELS)
+    if not isinstance(movable, bool):
+        raise ctx.fail(f"{where}.movable", f"expected true or false, got {movable!r}")
+    return SceneObject(name, tree, X_W, joints, movable, source)
+
+
+def _obstacle(ctx: _Ctx, raw: Any, k: int) -> Obstacle:
+    where = f"obstacles[{k}]"
+    t = ctx.table(raw, where)
+    ctx.keys(
+        t,
+        where,
+        {"name", "box", "sphere", "cylinder", "position", "rpy", "color"},
+        {"name", "position"},
+    )
+    shapes = [s for s in ("box", "sphere", "cylinder") if s in t]
+    if len(shapes) != 1:
+        raise ctx.fail(
+            where,
+            "give exactly one shape: box = [x, y, z], sphere = radius or cylinder = [radius, length]",
+        )
+    kind = shapes[0]
+    if kind == "box":
+        size = tuple(ctx.vector(t["box"], f"{where}.box"))
+    elif kind == "sphere":
+        size = (ctx.number(t["sphere"], f"{where}.sphere"),)
+    else:
+        size = tuple(ctx.vector(t["cylinder"], f"{where}.cylinder", 2))
+    if min(size) <= 0:
+        raise ctx.fail(f"{where}.{kind}", f"sizes must be positive, got {list(size)}")
+    rgba = (
+        tuple(ctx.vector(t["color"], f"{where}.color", 4))
+        if "color" in t
+        else (0.55, 0.55, 0.6, 1.0)
+    )
+    X_W = se3(
+        ctx.vector(t["position"], f"{where}.position"),
+        ctx.vector(t.get("rpy", [0, 0, 0]), f"{where}.rpy"),
+    )
+    return Obstacle(ctx.string(t["name"], f"{where}.name"), Geometry(kind, size, rgba=rgba), X_W)
+
+
+def _pose(ctx: _Ctx, raw: Any, where: str) -> PoseTarget:
+    t = ctx.table(raw, where)
+    ctx.keys(t, where, {"position", "rpy"}, {"position"})
+    rpy = ctx.vector(t["rpy"], f"{where}.rpy") if "rpy" in t else None
+    return PoseTarget(ctx.vector(t["position"], f"{where}.position"), rpy)
+
+
+def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
+    """The ``[sim]`` table: closed-loop settings (rates, delay, noise, allocator, seed), the
+    paper's values (``SimConfig``'s defaults) where a key is left out; the seed defaults to the
+    scenario's."""
+    t = ctx.table(raw, "sim")
+    ctx.keys(t, "sim", set(SimConfig.__dataclass_fields__))
+    kw: dict[str, Any] = {"seed": seed}
+    for name, value in t.items():
+        kind, where = str(SimConfig.__dataclass_fields__[name].type), f"sim.{name}"
+        if kind == "str":
+            kw[name] = ctx.string(value, where)
+        elif kind == "int":
+            kw[name] = ctx.integer(value, where)
+        else:
+            kw[name] = ctx.number(value, where)
+    try:
+        return SimConfig(**kw)
+    except ParameterError as exc:
+        raise ctx.fail(f"sim.{exc.field}", f"got {exc.value!r}, expected {exc.expected}") from None
+
+
+# the [planner] keys of a scenario: (PlannerOptions field, valid range; 0 turns a limit off)
+_PLANNER_KEYS: dict[str, tuple[str, str]] = {
+    "waypoints": ("n_waypoints", "an integer >= 3"),
+    "safety_distance_m": ("safety_distance_m", ">= 0"),
+    "restarts": ("restarts", "an integer >= 0"),
+    "max_generator_twist_rad": ("max_generator_twist_rad", "in [0, 1.5) rad (0: no limit)"),
+    "max_tilt_rad": ("max_tilt_rad", "in [0, 3.14) rad (0: no limit)"),
+    "max_generator_tilting_rad": (
+        "max_generator_tilting_rad",
+        "in [1.58, 3.14) rad (0: no limit)",
+    ),
+}
+_PLANNER_RANGES: dict[str, tuple[float, float]] = {
+    "safety_distance_m": (0.0, math.inf),
+    "max_generator_twist_rad": (0.0, 1.5),
+    "max_tilt_rad": (0.0, 3.14),
+    "max_generator_tilting_rad": (1.58, 3.14),
+}
+
+
+def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> PlannerOptions:
+    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``."""
+    pl = ctx.table(raw, where)
+    ctx.keys(pl, where, set(_PLANNER_KEYS))
+    kw: dict[str, Any] = {}
+    for key, value in pl.items():
+        name, valid = _PLANNER_KEYS[key]
+        at = f"{where}.{key}"
+        if key in ("waypoints", "restarts"):
+            kw[name] = ctx.integer(value, at, 3 if key == "waypoints" else 0)
+            continue
+        v = ctx.number(value, at)
+        lo, hi = _PLANNER_RANGES[key]
+        off = v == 0.0 and key != "safety_distance_m"
+        if not off and not (lo <= v < hi):
+            raise ctx.fail(at, f"must be {valid}, got {v}")
+        kw[name] = None if off else v
+    try:
+        return dataclasses.replace(default, **kw)
+    except PlanningError as exc:
+        raise ctx.fail(where, str(exc)) from None
+
+
+class _StepReader:
+    """Reads one ``[[steps]]`` table into its action's step dataclass."""
+
+    KEYS: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
+        "goto": ({"tcp", "base", "held", "relative_to"}, set()),
+        "grasp": ({"object", "link"}, {"object", "link"}),
+        "release": ({"retreat"}, set()),
+        "articulate": ({"object", "joint", "value"}, {"object", "joint", "value"}),
+        "place": (
+            {"object", "position", "rpy", "into", "link", "retreat"},
+            {"object", "position"},
+        ),
+        "insert": (
+            {"object", "into", "link", "receptacle", "depth", "retreat"},
+            {"object", "into", "link", "receptacle"},
+        ),
+    }
+
+    def __init__(self, ctx: _Ctx, objects: dict[str, SceneObject], k: int, t: dict[str, Any]):
+        self.ctx, self.objects, self.k, self.t = ctx, objects, k, t
+        self.where = f"steps[{k}]"
+
+    def object_named(self, n: str, at: str) -> SceneObject:
+        if n not in self.objects:
+            raise self.ctx.fail(
+                at, f"unknown object '{n}'; objects are: {', '.join(self.objects) or '(none)'}"
+            )
+        return self.objects[n]
+
+    def object(self, key: str) -> SceneObject:
+        at = f"{self.where}.{key}"
+        return self.object_named(self.ctx.string(self.t[key], at), at)
+
+    def link_of(self, o: SceneObject, value: Any, at: str) -> str:
+        ln = self.ctx.string(value, at)
+        if ln not in o.tree.link_names:
+            raise self.ctx.fail(
+                at, f"unknown link '{ln}'; links of '{o.name}' are: {', '.join(o.tree.link_names)}"
+            )
+        return ln
+
+    def link(self, o: SceneObject, key: str) -> str:
+        return self.link_of(o, self.t[key], f"{self.where}.{key}")
+
+    def number(self, key: str, default: float) -> float:
+        return self.ctx.number(self.t.get(key, default), f"{self.where}.{key}")
+
+    def read(self, name: str, planner: PlannerOptions) -> Step:
+        action = self.t["action"]
+        return getattr(self, f"_{action}")(self.k, name, planner)
+
+    def _goto(self, k: int, name: str, planner: PlannerOptions) -> GotoStep:
+        ctx, t, where = self.ctx, self.t, self.where
+        frames = [f for f in ("tcp", "base", "held") if f in t]
+        if len(frames) != 1:
+            raise ctx.fail(
+                where,
+                "goto needs exactly one of 'tcp', 'base' or 'held' = { position = [...], rpy = [...] }",
+            )
+        frame = frames[0]
+        raw_target = dict(ctx.table(t[frame], f"{where}.{frame}"))
+        link = None
+        if frame == "held":
+            if "link" not in raw_target:
+                raise ctx.fail(
+                    f"{where}.held", "missing 'link' (the frame of the held object to move)"
+                )
+            link = ctx.string(raw_target.pop("link"), f"{where}.held.link")
+        rel = None
+        if "relative_to" in t:
+            at = f"{where}.relative_to"
+            r = ctx.table(t["relative_to"], at)
+            ctx.keys(r, at, {"object", "link"}, {"object", "link"})
+            ro = self.object_named(ctx.string(r["object"], f"{at}.object"), f"{at}.object")
+            rel = (ro.name, self.link_of(ro, r["link"], f"{at}.link"))
+        target = _pose(ctx, raw_target, f"{where}.{frame}")
+        return GotoStep(k, name, frame, target, link, rel, planner=planner)
+
+    def _grasp(self, k: int, name: str, planner: PlannerOptions) -> GraspStep:
+        o = self.object("object")
+        return GraspStep(k, name, o.name, self.link(o, "link"), planner=planner)
+
+    def _release(self, k: int, name: str, planner: PlannerOptions) -> ReleaseStep:
+        return ReleaseStep(k, name, self.retreat(), planner=planner)
+
+    def retreat(self) -> float:
+        r = self.number("retreat", RETREAT_M)
+        if r < 0:
+            raise self.ctx.fail(f"{self.where}.retreat", f"must be >= 0 m, got {r}")
+        return r
+
+    def _articulate(self, k: int, name: str, planner: PlannerOptions) -> ArticulateStep:
+        ctx, where = self.ctx, self.where
+        o = self.object("object")
+        jn = ctx.string(self.t["joint"], f"{where}.joint")
+        moving = {j.name: j for j in o.tree.moving_joints}
+        if jn not in moving:
+            raise ctx.fail(
+                f"{where}.joint",
+                f"unknown joint '{jn}'; joints of '{o.name}' are: {', '.join(moving) or '(none)'}",
+            )
+        v = ctx.number(self.t["value"], f"{where}.value")
+        j = moving[jn]
+        if j.type != "continuous" and not j.lower - 1e-9 <= v <= j.upper + 1e-9:
+            raise ctx.fail(
+                f"{where}.value", f"{v} is outside the limits of '{jn}': [{j.lower}, {j.upper}]"
+            )
+        return ArticulateStep(k, name, o.name, jn, v, planner=planner)
+
+    def _place(self, k: int, name: str, planner: PlannerOptions) -> PlaceStep:
+        t, where = self.t, self.where
+        o = self.object("object")
+        target = _pose(self.ctx, {key: t[key] for key in ("position", "rpy") if key in t}, where)
+        into = self.object("into").name if "into" in t else None
+        into_link = None
+        if "link" in t:
+            if into is None:
+                raise self.ctx.fail(
+                    f"{where}.link", "'link' names a link of 'into'; give 'into' too"
+                )
+            into_link = self.link(self.objects[into], "link")
+        return PlaceStep(k, name, o.name, target, into, into_link, self.retreat(), planner=planner)
+
+    def _insert(self, k: int, name: str, planner: PlannerOptions) -> InsertStep:
+        o, into = self.object("object"), self.object("into")
+        return InsertStep(
+            k,
+            name,
+            o.name,
+            self.link(o, "link"),
+            into.name,
+            self.link(into, "receptacle"),
+            self.number("depth", INSERT_DEPTH_M),
+            retreat_m=self.retreat(),
+            planner=planner,
+        )
+
+
+def _step(
+    ctx: _Ctx, raw: Any, k: int, objects: dict[str, SceneObject], planner: PlannerOptions
+) -> Step:
+    where = f"steps[{k}]"
+    t = ctx.table(raw, where)
+    action = t.get("action")
+    if action not in ACTIONS:
+        raise ctx.fail(
+            f"{where}.action", f"unknown action {action!r}; actions are: {', '.join(ACTIONS)}"
+        )
+    allowed, required = _StepReader.KEYS[action]
+    ctx.keys(t, where, allowed | {"action", "name", "planner"}, required)
+    name = ctx.string(t.get("name", f"{action} {k + 1}"), f"{where}.name")
+    if "planner" in t:
+        planner = _planner(ctx, t["planner"], f"{where}.planner", planner)
+    return _StepReader(ctx, objects, k, t).read(name, planner)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (a path, or a shipped scenario's name)."""
+    p = scenario_path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{p}: cannot be read: {exc}") from None
+    return parse_scenario(raw, source=str(p), base=p.parent, path=p)
+
+
+_TOP_KEYS = {
+    "name",
+    "description",
+    "seed",
+    "robot",
+    "planner",
+    "sim",
+    "objects",
+    "obstacles",
+    "steps",
+}
+
+
+def _robot(
+    ctx: _Ctx, raw: dict[str, Any], base: Path | None
+) -> tuple[Path | None, dict[str, float]]:
+    robot = ctx.table(raw.get("robot", {}), "robot")
+    ctx.keys(robot, "robot", {"params", "start"})
+    params = None
+    if "params" in robot:
+        params = Path(ctx.string(robot["params"], "robot.params"))
+        params = params if params.is_absolute() or base is None else base / params
+        if not params.is_file():
+            raise ctx.fail("robot.params", f"file not found: {params}")
+    return params, ctx.values(robot.get("start", {}), "robot.start")
+
+
+def _array(ctx: _Ctx, raw: dict[str, Any], key: str) -> list[Any]:
+    value = raw.get(key, [])
+    if not isinstance(value, list):
+        raise ctx.fail(key, f"expected an array of tables ([[{key}]])")
+    return value
+
+
+def _world(
+    ctx: _Ctx, raw: dict[str, Any], base: Path | None
+) -> tuple[dict[str, SceneObject], tuple[Obstacle, ...]]:
+    objects: dict[str, SceneObject] = {}
+    for k, o in enumerate(_array(ctx, raw, "objects")):
+        spec = _object(ctx, o, k, base)
+        if spec.name in objects:
+            raise ctx.fail(f"objects[{k}].name", f"duplicate object name '{spec.name}'")
+        objects[spec.name] = spec
+    obstacles = tuple(_obstacle(ctx, o, k) for k, o in enumerate(_array(ctx, raw, "obstacles")))
+    names = [o.name for o in obstacles]
+    dup = sorted({n for n in names if names.count(n) > 1 or n in objects})
+    if dup:
+        raise ctx.fail(
+            "obstacles", f"duplicate name '{dup[0]}' (obstacle and object names must be unique)"
+        )
+    return objects, obstacles
+
+
+def parse_scenario(
+    raw: dict[str, Any],
+    source: str = "<scenario>",
+    base: Path | None = None,
+    path: Path | None = None,
+) -> Scenario:
+    """Validate a scenario given as a parsed TOML table."""
+    ctx = _Ctx(source)
+    ctx.table(raw, "(top level)")
+    ctx.keys(raw, "(top level)", _TOP_KEYS, {"name", "steps"})
+    name = ctx.string(raw["name"], "name")
+    seed = ctx.integer(raw.get("seed", 0), "seed", 0)
+    params, start = _robot(ctx, raw, base)
+    planner = _planner(ctx, raw.get("planner", {}), "planner", PlannerOptions())
+    sim = _sim(ctx, raw.get("sim", {}), seed)
+    objects, obstacles = _world(ctx, raw, base)
+    steps_raw = raw["steps"]
+    if not isinstance(steps_raw, list) or not steps_raw:
+        raise ctx.fail("steps", "expected at least one [[steps]] table")
+    steps = tuple(_step(ctx, s, k, objects, planner) for k, s in enumerate(steps_raw))
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ctx.fail("description", f"expected a string, got {description!r}")
+    task = TaskSpec(
+        name,
+        tuple(objects.values()),
+        obstacles,
+        steps,
+        start,
+        params,
+        seed,
+        str(path) if path else "",
+    )
+    return Scenario(task, sim, description, path)

@@ -1,0 +1,147 @@
+"""What a task is made of: the objects and obstacles, the robot's start, and the steps, one
+dataclass per action. Each default is stated here, once; the scenario parser
+(``uamkit.scenario``) fills these from a file, and a script may build them directly.
+
+Every step carries its planner options (``PlannerOptions``; the task planner sets each step's
+seed from the task's).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.errors import ScenarioError
+from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+from uamkit.planning.problem import PlannerOptions
+from uamkit.spatial import se3
+
+RETREAT_M = 0.06  # after letting go, the TCP backs off this far along its axis
+INSERT_DEPTH_M = 0.015  # insert: how far past the receptacle's opening the tip goes
+INSERT_OFFSET_M = 0.0  # insert: start this far before the opening
+
+
+@dataclass(frozen=True, eq=False)
+class PoseTarget:
+    """A world pose (position m, roll-pitch-yaw rad); orientation may be left free."""
+
+    position: np.ndarray
+    rpy: np.ndarray | None = None
+
+    def se3(self) -> pin.SE3:
+        """The pose (identity rotation when the orientation is free)."""
+        return se3(self.position, self.rpy if self.rpy is not None else (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """What every step has: its place in the sequence, a name and its planner options."""
+
+    action: ClassVar[str] = ""
+    index: int
+    name: str
+    planner: PlannerOptions = field(default_factory=PlannerOptions, kw_only=True)
+
+
+@dataclass(frozen=True, eq=False)
+class GotoStep(Step):
+    """Bring the TCP, the body frame or a frame (``link``) of the carried object to a pose,
+    in the world or in ``relative_to`` = (object, link)."""
+
+    action: ClassVar[str] = "goto"
+    frame: str  # "tcp", "base" or "held"
+    target: PoseTarget
+    link: str | None = None  # frame "held": the link of the carried object
+    relative_to: tuple[str, str] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class GraspStep(Step):
+    """Fly to ``link`` of ``object`` and close the gripper on it."""
+
+    action: ClassVar[str] = "grasp"
+    object: str
+    link: str
+
+
+@dataclass(frozen=True, eq=False)
+class ReleaseStep(Step):
+    """Open the gripper and back off ``retreat_m`` along the TCP axis."""
+
+    action: ClassVar[str] = "release"
+    retreat_m: float = RETREAT_M
+
+
+@dataclass(frozen=True, eq=False)
+class ArticulateStep(Step):
+    """Drive ``joint`` of the grasped ``object`` to ``value`` (m or rad)."""
+
+    action: ClassVar[str] = "articulate"
+    object: str
+    joint: str
+    value: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlaceStep(Step):
+    """Put the carried ``object`` at ``target`` (its root; in ``into``'s ``into_link`` if
+    given), let go and back off."""
+
+    action: ClassVar[str] = "place"
+    object: str
+    target: PoseTarget
+    into: str | None = None
+    into_link: str | None = None
+    retreat_m: float = RETREAT_M
+
+
+@dataclass(frozen=True, eq=False)
+class InsertStep(Step):
+    """Feed ``link`` of the carried ``object`` ``depth_m`` into ``into``'s ``receptacle``,
+    let go and back off."""
+
+    action: ClassVar[str] = "insert"
+    object: str
+    link: str
+    into: str
+    receptacle: str
+    depth_m: float = INSERT_DEPTH_M
+    offset_m: float = INSERT_OFFSET_M
+    retreat_m: float = RETREAT_M
+
+
+STEP_TYPES: dict[str, type[Step]] = {
+    t.action: t for t in (GotoStep, GraspStep, ReleaseStep, ArticulateStep, PlaceStep, InsertStep)
+}
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpec:
+    """A whole task: the world, the robot's start, the steps and the seed."""
+
+    name: str
+    objects: tuple[SceneObject, ...]
+    obstacles: tuple[Obstacle, ...]
+    steps: tuple[Step, ...]
+    start: dict[str, float] = field(default_factory=dict)
+    robot_params: Path | None = None
+    seed: int = 0
+    source: str = ""  # where the task came from (a file), for messages
+
+    def object(self, name: str) -> SceneObject:
+        """The object called ``name``."""
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise ScenarioError(
+            f"unknown object '{name}'; objects are: {', '.join(o.name for o in self.objects)}"
+        )
+
+    @property
+    def world(self) -> WorldSpec:
+        """The world description the simulator builds."""
+        return WorldSpec(self.objects, self.obstacles, self.name)
