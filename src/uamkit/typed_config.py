@@ -32,53 +32,62 @@ def _describe(tp: Any) -> str:
     )
 
 
+def _union(tp: Any, value: Any, path: str, source: str | None) -> Any:
+    args = get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    for arg in args:
+        if arg is type(None):
+            continue
+        try:
+            return _convert(arg, value, path, source)
+        except ParameterError:
+            pass
+    raise ParameterError(path, value, _describe(tp), source)
+
+
+def _tuple(tp: Any, value: Any, path: str, source: str | None) -> tuple[Any, ...]:
+    args = get_args(tp)
+    if not isinstance(value, list | tuple):
+        raise ParameterError(path, value, _describe(tp), source)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_convert(args[0], v, f"{path}[{i}]", source) for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise ParameterError(path, value, _describe(tp), source)
+    return tuple(
+        _convert(a, v, f"{path}[{i}]", source)
+        for i, (a, v) in enumerate(zip(args, value, strict=True))
+    )
+
+
+def _scalar(tp: Any, value: Any, path: str, source: str | None) -> Any:
+    """A number, integer, boolean or string, type-checked (a boolean is not a number)."""
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(path, value, "a number", source)
+        return float(value)
+    ok, expected = {
+        int: (isinstance(value, int) and not isinstance(value, bool), "an integer"),
+        bool: (isinstance(value, bool), "true or false"),
+        str: (isinstance(value, str), "a string"),
+    }[tp]
+    if not ok:
+        raise ParameterError(path, value, expected, source)
+    return value
+
+
 def _convert(tp: Any, value: Any, path: str, source: str | None) -> Any:
     origin = get_origin(tp)
     if origin in (typing.Union, types.UnionType):
-        args = get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return _convert(arg, value, path, source)
-            except ParameterError as exc:
-                errors.append(exc)
-        raise ParameterError(path, value, _describe(tp), source)
+        return _union(tp, value, path, source)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ParameterError(path, value, _describe(tp), source)
         return from_table(tp, value, path=path, source=source)  # type: ignore[arg-type]
     if origin is tuple:
-        args = get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ParameterError(path, value, _describe(tp), source)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, f"{path}[{i}]", source) for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ParameterError(path, value, _describe(tp), source)
-        return tuple(
-            _convert(a, v, f"{path}[{i}]", source)
-            for i, (a, v) in enumerate(zip(args, value, strict=True))
-        )
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParameterError(path, value, "a number", source)
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParameterError(path, value, "an integer", source)
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ParameterError(path, value, "true or false", source)
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ParameterError(path, value, "a string", source)
-        return value
+        return _tuple(tp, value, path, source)
+    if tp in (float, int, bool, str):
+        return _scalar(tp, value, path, source)
     if origin is dict:
         if not isinstance(value, dict):
             raise ParameterError(path, value, "a table", source)

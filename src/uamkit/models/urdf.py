@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -155,6 +156,86 @@ def _geometry(el: ET.Element, where: str, base_dir: Path | None) -> Geometry:
     raise ModelError(f"{where}: unknown geometry <{shape.tag}>; valid: box, sphere, cylinder, mesh")
 
 
+def _inertial(el: ET.Element, where: str) -> Inertial | None:
+    ine = el.find("inertial")
+    if ine is None:
+        return None
+    m_el, i_el = ine.find("mass"), ine.find("inertia")
+    if m_el is None or i_el is None:
+        raise ModelError(f"{where}: <inertial> needs <mass> and <inertia>")
+    (mass,) = _floats(m_el, "value", 1, where)
+    if mass < 0:
+        raise ModelError(f"{where}: negative mass {mass}")
+    v = {k: _floats(i_el, k, 1, where, "0")[0] for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    inertia = np.array(
+        [
+            [v["ixx"], v["ixy"], v["ixz"]],
+            [v["ixy"], v["iyy"], v["iyz"]],
+            [v["ixz"], v["iyz"], v["izz"]],
+        ]
+    )
+    return Inertial(mass, _origin(ine, where), inertia)
+
+
+def _link(el: ET.Element, source: str, base_dir: Path | None) -> Link:
+    lname = el.get("name")
+    if not lname:
+        raise ModelError(f"{source}: a <link> has no name")
+    where = f"{source}, link '{lname}'"
+    collisions = tuple(_geometry(c, where, base_dir) for c in el.findall("collision"))
+    visuals = tuple(_geometry(c, where, base_dir) for c in el.findall("visual"))
+    return Link(lname, _inertial(el, where), collisions, visuals)
+
+
+def _joint_options(el: ET.Element, jtype: str, where: str) -> dict[str, Any]:
+    """Axis, limits, dynamics and mimic of a <joint>, as Joint keyword arguments."""
+    kw: dict[str, Any] = {}
+    axis_el = el.find("axis")
+    if axis_el is not None:
+        kw["axis"] = _floats(axis_el, "xyz", 3, where)
+    elif jtype != "fixed":
+        kw["axis"] = (1.0, 0.0, 0.0)  # the URDF default
+    lim = el.find("limit")
+    if lim is not None:
+        kw["lower"] = _floats(lim, "lower", 1, where, "0")[0]
+        kw["upper"] = _floats(lim, "upper", 1, where, "0")[0]
+        kw["velocity"] = _floats(lim, "velocity", 1, where, "1")[0]
+        kw["effort"] = _floats(lim, "effort", 1, where, "1")[0]
+    elif jtype in ("revolute", "prismatic"):
+        raise ModelError(f"{where}: a {jtype} joint needs <limit lower=... upper=...>")
+    dyn = el.find("dynamics")
+    if dyn is not None:
+        kw["damping"] = _floats(dyn, "damping", 1, where, "0")[0]
+        kw["friction"] = _floats(dyn, "friction", 1, where, "0")[0]
+    mim = el.find("mimic")
+    if mim is not None:
+        kw["mimic"] = (
+            mim.get("joint", ""),
+            _floats(mim, "multiplier", 1, where, "1")[0],
+            _floats(mim, "offset", 1, where, "0")[0],
+        )
+    return kw
+
+
+def _joint(el: ET.Element, source: str) -> Joint:
+    jname = el.get("name") or "?"
+    where = f"{source}, joint '{jname}'"
+    jtype = el.get("type", "")
+    if jtype not in JOINT_TYPES:
+        raise ModelError(f"{where}: unsupported type '{jtype}'; valid: {', '.join(JOINT_TYPES)}")
+    parent, child = el.find("parent"), el.find("child")
+    if parent is None or child is None or not parent.get("link") or not child.get("link"):
+        raise ModelError(f"{where}: needs <parent link=...> and <child link=...>")
+    return Joint(
+        jname,
+        jtype,
+        parent.get("link", ""),
+        child.get("link", ""),
+        _origin(el, where),
+        **_joint_options(el, jtype, where),
+    )
+
+
 def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None) -> KinematicTree:
     """Parse a URDF document; ``source`` names it in error messages."""
     try:
@@ -164,85 +245,10 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
     if robot.tag != "robot":
         raise ModelError(f"{source}: the root element must be <robot>, got <{robot.tag}>")
     name = robot.get("name") or "robot"
-    links = []
-    for el in robot.findall("link"):
-        lname = el.get("name")
-        if not lname:
-            raise ModelError(f"{source}: a <link> has no name")
-        where = f"{source}, link '{lname}'"
-        inertial = None
-        ine = el.find("inertial")
-        if ine is not None:
-            m_el, i_el = ine.find("mass"), ine.find("inertia")
-            if m_el is None or i_el is None:
-                raise ModelError(f"{where}: <inertial> needs <mass> and <inertia>")
-            (mass,) = _floats(m_el, "value", 1, where)
-            if mass < 0:
-                raise ModelError(f"{where}: negative mass {mass}")
-            v = {
-                k: _floats(i_el, k, 1, where, "0")[0]
-                for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-            }
-            inertia = np.array(
-                [
-                    [v["ixx"], v["ixy"], v["ixz"]],
-                    [v["ixy"], v["iyy"], v["iyz"]],
-                    [v["ixz"], v["iyz"], v["izz"]],
-                ]
-            )
-            inertial = Inertial(mass, _origin(ine, where), inertia)
-        collisions = tuple(_geometry(c, where, base_dir) for c in el.findall("collision"))
-        visuals = tuple(_geometry(c, where, base_dir) for c in el.findall("visual"))
-        links.append(Link(lname, inertial, collisions, visuals))
-    joints = []
-    for el in robot.findall("joint"):
-        jname = el.get("name") or "?"
-        where = f"{source}, joint '{jname}'"
-        jtype = el.get("type", "")
-        if jtype not in JOINT_TYPES:
-            raise ModelError(
-                f"{where}: unsupported type '{jtype}'; valid: {', '.join(JOINT_TYPES)}"
-            )
-        parent, child = el.find("parent"), el.find("child")
-        if parent is None or child is None or not parent.get("link") or not child.get("link"):
-            raise ModelError(f"{where}: needs <parent link=...> and <child link=...>")
-        kw: dict = {}
-        axis_el = el.find("axis")
-        if axis_el is not None:
-            kw["axis"] = _floats(axis_el, "xyz", 3, where)
-        elif jtype != "fixed":
-            kw["axis"] = (1.0, 0.0, 0.0)  # the URDF default
-        lim = el.find("limit")
-        if lim is not None:
-            kw["lower"] = _floats(lim, "lower", 1, where, "0")[0]
-            kw["upper"] = _floats(lim, "upper", 1, where, "0")[0]
-            kw["velocity"] = _floats(lim, "velocity", 1, where, "1")[0]
-            kw["effort"] = _floats(lim, "effort", 1, where, "1")[0]
-        elif jtype in ("revolute", "prismatic"):
-            raise ModelError(f"{where}: a {jtype} joint needs <limit lower=... upper=...>")
-        dyn = el.find("dynamics")
-        if dyn is not None:
-            kw["damping"] = _floats(dyn, "damping", 1, where, "0")[0]
-            kw["friction"] = _floats(dyn, "friction", 1, where, "0")[0]
-        mim = el.find("mimic")
-        if mim is not None:
-            kw["mimic"] = (
-                mim.get("joint", ""),
-                _floats(mim, "multiplier", 1, where, "1")[0],
-                _floats(mim, "offset", 1, where, "0")[0],
-            )
-        joints.append(
-            Joint(
-                jname,
-                jtype,
-                parent.get("link", ""),
-                child.get("link", ""),
-                _origin(el, where),
-                **kw,
-            )
-        )
+    links = tuple(_link(el, source, base_dir) for el in robot.findall("link"))
+    joints = tuple(_joint(el, source) for el in robot.findall("joint"))
     try:
-        return KinematicTree(name, tuple(links), tuple(joints))
+        return KinematicTree(name, links, joints)
     except ModelError as exc:
         raise ModelError(f"{source}: {exc}") from None
 

@@ -58,6 +58,10 @@ class PlannerOptions:
     # the tilting angle each generator needs to push straight up stays within this (None: off)
     max_generator_tilting_rad: float | None = None
     verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
+    # the QP back end (PIQP): tolerances and iteration cap of each sub-problem
+    qp_eps_abs: float = 1e-7
+    qp_eps_rel: float = 1e-7
+    qp_max_iter: int = 200
     seed: int = 0
 
     def __post_init__(self) -> None:

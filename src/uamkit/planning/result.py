@@ -51,6 +51,18 @@ class VerificationReport:
         )
 
 
+@dataclass
+class SolverStats:
+    """Where a solve spent its time (s), and how many QPs it solved."""
+
+    linearize_s: float = 0.0
+    qp_s: float = 0.0
+    merit_s: float = 0.0
+    ik_s: float = 0.0
+    seed_s: float = 0.0
+    qp_calls: int = 0
+
+
 @dataclass(frozen=True)
 class PlanResult:
     """A solved (and verified) action: waypoints, statistics and the verifier's report."""
@@ -67,7 +79,7 @@ class PlanResult:
     solve_time_s: float
     attempts: int
     verification: VerificationReport
-    timings: dict[str, float] = field(default_factory=dict)
+    stats: SolverStats = field(default_factory=SolverStats)
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready statistics (without the waypoints)."""

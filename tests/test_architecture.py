@@ -1,0 +1,170 @@
+"""The architecture as tests: the import-linter contracts in pyproject.toml hold, no module
+import cycle exists anywhere in the package, no function is longer than 100 lines, the
+complexity rules are on without exceptions, and the public API is importable."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import grimp
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "uamkit"
+MAX_FUNCTION_LINES = 100
+
+
+def test_import_contracts_hold():
+    """`lint-imports` (import-linter) keeps every contract of pyproject.toml."""
+    exe = Path(sys.executable).with_name("lint-imports")
+    done = subprocess.run(
+        [str(exe), "--config", str(ROOT / "pyproject.toml")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "0 broken" in done.stdout
+
+
+def test_the_contracts_list_no_exceptions():
+    """The layers contract covers every subpackage (exhaustive) and ignores no import."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    for contract in config["contracts"]:
+        assert not contract.get("ignore_imports"), contract["name"]
+        assert not contract.get("exhaustive_ignores"), contract["name"]
+    layers = next(c for c in config["contracts"] if c["type"] == "layers")
+    assert layers["exhaustive"] is True
+
+
+def _cycles(graph: grimp.ImportGraph) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    out: list[list[str]] = []
+    counter = 0
+    for root in sorted(graph.modules):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph.find_modules_directly_imported_by(root))))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = counter
+                    counter += 1
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append(
+                        (child, iter(sorted(graph.find_modules_directly_imported_by(child))))
+                    )
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    m = stack.pop()
+                    on_stack.discard(m)
+                    component.append(m)
+                    if m == node:
+                        break
+                if len(component) > 1:
+                    out.append(sorted(component))
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    """The check below can fail: a graph with a -> b -> c -> a has that cycle."""
+    g = grimp.ImportGraph()
+    for a, b in (("x.a", "x.b"), ("x.b", "x.c"), ("x.c", "x.a"), ("x.c", "x.d")):
+        g.add_import(importer=a, imported=b)
+    assert _cycles(g) == [["x.a", "x.b", "x.c"]]
+
+
+def test_no_import_cycle_in_the_package():
+    """No module of uamkit imports itself through others (imports inside functions count)."""
+    graph = grimp.build_graph("uamkit", cache_dir=None)
+    assert _cycles(graph) == []
+
+
+def _functions(path: Path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            yield node.name, node.lineno, node.end_lineno - node.lineno + 1
+
+
+def test_no_function_is_longer_than_100_lines():
+    long = [
+        f"{p.relative_to(ROOT)}:{line} {name} ({n} lines)"
+        for p in sorted(PACKAGE.rglob("*.py"))
+        for name, line, n in _functions(p)
+        if n > MAX_FUNCTION_LINES
+    ]
+    assert long == []
+
+
+def test_complexity_rules_are_on_without_exceptions():
+    """ruff checks C901 (max-complexity 15) and PLR0915 (max-statements 60) on src/, with no
+    per-file ignores (`make lint` runs it)."""
+    ruff = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["ruff"]
+    lint = ruff["lint"]
+    assert {"C901", "PLR0915"} <= set(lint["select"])
+    assert lint["mccabe"]["max-complexity"] == 15
+    assert lint["pylint"]["max-statements"] == 60
+    assert "per-file-ignores" not in lint and "per-file-ignores" not in ruff
+    exe = Path(sys.executable).with_name("ruff")
+    done = subprocess.run(
+        [str(exe), "check", "--select", "C901,PLR0915", str(PACKAGE)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "load_scenario",
+        "plan_task",
+        "simulate_plan",
+        "write_plan_results",
+        "SimConfig",
+        "PlannerOptions",
+        "build_vkc",
+        "plan_problem",
+        "Plan",
+        "TaskSpec",
+        "UamkitError",
+    ],
+)
+def test_the_public_api_is_importable(name):
+    import uamkit
+
+    assert name in uamkit.__all__
+    assert getattr(uamkit, name) is not None
+
+
+def test_unknown_public_names_are_refused():
+    import uamkit
+
+    with pytest.raises(AttributeError, match="no attribute 'plan_everything'"):
+        _ = uamkit.plan_everything  # type: ignore[attr-defined]
