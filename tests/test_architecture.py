@@ -168,3 +168,60 @@ def test_unknown_public_names_are_refused():
 
     with pytest.raises(AttributeError, match="no attribute 'plan_everything'"):
         _ = uamkit.plan_everything  # type: ignore[attr-defined]
+
+
+def _error_classes() -> set[str]:
+    """Names of every UamkitError subclass defined in the package (all modules imported)."""
+    import importlib
+    import pkgutil
+
+    import uamkit
+    from uamkit.errors import UamkitError
+
+    for info in pkgutil.walk_packages(uamkit.__path__, "uamkit."):
+        if not info.name.startswith("uamkit.peer"):  # imports the optional TrajOpt lazily
+            importlib.import_module(info.name)
+    importlib.import_module("uamkit.peer.trajopt")
+    names, todo = set(), [UamkitError]
+    while todo:
+        cls = todo.pop()
+        names.add(cls.__name__)
+        todo.extend(cls.__subclasses__())
+    return names
+
+
+# raised on purpose, and not errors of a uamkit call: the module attribute protocol, and
+# argparse's own type-conversion error (argparse turns it into a usage message and exit 2)
+NOT_UAMKIT_ERRORS = {"AttributeError": "uamkit/__init__.py", "ArgumentTypeError": "uamkit/cli"}
+
+
+def test_every_error_raised_is_a_uamkit_error():
+    """No ``assert`` guards anything in the package, and every ``raise`` raises a subclass of
+    UamkitError (or re-raises)."""
+    allowed = _error_classes()
+    trees = {p: ast.parse(p.read_text()) for p in sorted(PACKAGE.rglob("*.py"))}
+    # functions that build an error to raise (``raise ctx.fail(...)``), by their annotation
+    allowed |= {
+        node.name
+        for tree in trees.values()
+        for node in ast.walk(tree)
+        if isinstance(node, ast.FunctionDef)
+        and isinstance(node.returns, ast.Name | ast.Constant)
+        and getattr(node.returns, "id", getattr(node.returns, "value", None)) in allowed
+    }
+    bad = []
+    for path, tree in trees.items():
+        rel = str(path.relative_to(ROOT / "src"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Assert):
+                bad.append(f"{rel}:{node.lineno} assert")
+            if not isinstance(node, ast.Raise) or node.exc is None:
+                continue
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            name = exc.attr if isinstance(exc, ast.Attribute) else getattr(exc, "id", "?")
+            if name in allowed or rel.startswith(NOT_UAMKIT_ERRORS.get(name, "-")):
+                continue
+            if name in ("exc", "error", "err"):  # a caught exception raised again
+                continue
+            bad.append(f"{rel}:{node.lineno} raise {name}")
+    assert bad == []

@@ -19,7 +19,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uamkit.errors import UamkitError
 from uamkit.io import write_json_atomic
@@ -28,11 +28,12 @@ from uamkit.models.scene import WorldSpec
 from uamkit.plan import Plan, read_plan, write_plan_json
 from uamkit.scenario import Scenario, load_scenario
 from uamkit.sim.config import SimConfig
-from uamkit.sim.loop import SimResult
-from uamkit.sim.run import fly_plan, write_timeseries
 from uamkit.tasks.runner import TaskPlan, robot_platform
 from uamkit.tasks.runner import plan_task as _plan_steps
 from uamkit.tasks.steps import TaskSpec
+
+if TYPE_CHECKING:  # the simulator (MuJoCo, compiled kernels) loads only to fly
+    from uamkit.sim.loop import SimResult
 
 Progress = Callable[[str], None]
 
@@ -155,6 +156,8 @@ def simulate_plan(
     else:
         world, cfg = scenario, config or SimConfig()
         platform = platform or (plan.platform if isinstance(plan, TaskPlan) else default_platform())
+    from uamkit.sim.run import fly_plan
+
     result, summary = fly_plan(platform, world, p, cfg, progress)
     return Flight(p, result, summary, cfg)
 
@@ -180,6 +183,8 @@ def write_flight_results(
 ) -> tuple[dict[str, Any], Path]:
     """Write ``timeseries.npz``, ``summary.json`` (``summary`` with the ``sim`` entry) and the
     pictures and report; returns the full summary and the report's path."""
+    from uamkit.sim.run import write_timeseries
+
     folder = prepare_out(out)
     write_timeseries(flight.result, folder / "timeseries.npz", flight.plan.robot_joints)
     full = {

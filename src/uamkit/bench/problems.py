@@ -76,7 +76,8 @@ def _articulation(
 ) -> TrajOptProblem:
     q_free, grasp = _cached_grasp(obj.name, tuple(sorted(guess.items())))
     vkc = build_vkc(platform, grasp=grasp, name=name)
-    start = vkc.state({n: q_free[k] for k, n in enumerate(vkc.joint_names[:10])})
+    n_robot = len(platform.robot_joint_names)
+    start = vkc.state({n: q_free[k] for k, n in enumerate(vkc.joint_names[:n_robot])})
     start[vkc.index(object_link(obj.name, joint))] = obj.q.get(joint, 0.0)
     goal = JointGoal({object_link(obj.name, joint): target}, 0.01, name=f"{joint} = {target:g}")
     return TrajOptProblem(vkc, start, (goal,), options, fixed_joints=("gripper",), name=name)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from uamkit.errors import ModelError
 from uamkit.models.platform import TCP_FRAME, PlatformModel, default_platform
 
 
@@ -34,7 +35,10 @@ class ManipulatorDynamics:
         self._lower = np.tril_indices(self.model.nv, -1)
         names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
         if tuple(n for n in names if n in arm) != self.platform.arm_joint_names:
-            raise AssertionError(f"unexpected arm joint order {names}")
+            raise ModelError(
+                f"the arm joints must come in the order {list(self.platform.arm_joint_names)}; "
+                f"the model has {names}"
+            )
         # a held payload rides on the last revolute joint's link (the gripper's palm)
         revolute = [
             n

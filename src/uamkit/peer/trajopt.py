@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import UamkitError
+from uamkit.errors import PlanningError, UamkitError
 from uamkit.planning.goals import JointGoal, PoseGoal, PositionGoal
 from uamkit.planning.problem import TrajOptProblem
 
@@ -176,7 +176,7 @@ class TrajOptPeer:
         max_iterations: int = 500,
     ):
         if collision_evaluator not in COLLISION_EVALUATORS:
-            raise ValueError(
+            raise PeerUnavailable(
                 f"collision_evaluator must be one of {', '.join(COLLISION_EVALUATORS)}, "
                 f"got {collision_evaluator!r}"
             )
@@ -359,7 +359,7 @@ class TrajOptPeer:
         tt, p = m.trajopt, self.problem
         seed = np.asarray(seed, dtype=float)
         if seed.shape != (p.T, p.n):
-            raise ValueError(f"seed has shape {seed.shape}, expected {(p.T, p.n)}")
+            raise PlanningError(f"seed has shape {seed.shape}, expected {(p.T, p.n)}")
         pci = tt.ProblemConstructionInfo(self.env)
         pci.kin = self.env.getJointGroup(GROUP)
         info = pci.basic_info

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from uamkit.errors import PlanningError
 from uamkit.models.platform import BASE_LINK
 from uamkit.vkc.chain import VirtualKinematicChain
 
@@ -142,7 +143,7 @@ class TiltingRoom:
         if np.ndim(self.c) < 2:
             return self.c, self.s
         if t is None:
-            raise ValueError("this tilting-range term differs per waypoint: pass t")
+            raise PlanningError("this tilting-range term differs per waypoint: pass t")
         return self.c[t], self.s[t]
 
     def angles(self, data: pin.Data) -> np.ndarray:

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 from PIL import Image
 
+from uamkit.errors import UamkitError
 from uamkit.sim.loop import SimResult
 
 
@@ -105,7 +106,7 @@ def render_animation(
     images = [Image.fromarray(_frame(renderer, result, q, cam)) for _, q in result.frames[::every]]
     renderer.close()
     if not images:
-        raise ValueError("no frames to animate")
+        raise UamkitError("no frames to animate (the run recorded no snapshots)")
     images[0].save(
         path, save_all=True, append_images=images[1:], duration=100 * every, loop=0, optimize=True
     )

@@ -16,6 +16,7 @@ import numpy as np
 
 from uamkit.control.allocation.base import AllocationLimits, GeneratorCommand
 from uamkit.control.allocation.nullspace import NullspaceAllocator
+from uamkit.errors import ParameterError
 from uamkit.models.params import PlatformParams
 
 DEFAULT_CONE_HALF_ANGLE_RAD = math.radians(30.0)
@@ -38,7 +39,9 @@ class DownwashAwareAllocator(NullspaceAllocator):
     ):
         super().__init__(params, limits)
         if not 0.0 < cone_half_angle_rad < math.pi / 2:
-            raise ValueError(f"cone_half_angle_rad must be in (0, pi/2), got {cone_half_angle_rad}")
+            raise ParameterError(
+                "cone_half_angle_rad", cone_half_angle_rad, "an angle in (0, pi/2) rad"
+            )
         self.cos_cone = math.cos(cone_half_angle_rad)
         self.cones: list[tuple[int, np.ndarray]] = []  # (generator, unit direction to protect)
         for i in range(self.n):
