@@ -427,3 +427,25 @@ tcp = { position = [30.0, 0.0, 1.0] }
     assert "goal" in summary["plan"]["failed_step"]["error"]
     assert not (out / "plan.json").exists()
     assert "failed at step 1" in capsys.readouterr().err
+
+
+def test_an_out_that_is_a_file_is_refused_before_planning(tmp_path, capsys):
+    """`--out` naming a file: exit 2, one line naming the problem, the file untouched."""
+    target = tmp_path / "results"
+    target.write_text("mine")
+    assert main(["plan", "lightbulb", "--out", str(target)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"uamkit plan: error: --out {target}: is a file, not a folder; name a folder for the results"
+    ]
+    assert target.read_text() == "mine"
+
+
+def test_a_plan_file_of_another_format_is_refused(tmp_path, capsys):
+    """A plan.json of the old format, or with a malformed field, is refused naming it."""
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "plan.json").write_text('{"format": "uamkit-plan/1", "steps": []}')
+    assert main(["simulate", str(old), "--out", str(tmp_path / "o")]) == 2
+    assert "unknown plan format 'uamkit-plan/1'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

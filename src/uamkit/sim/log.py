@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from uamkit.control.allocation.base import GeneratorCommand
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.sim.reference import FlightSamples
 from uamkit.spatial import matrix_to_xyz_intrinsic
 
@@ -19,8 +20,8 @@ class SimLog:
     ``uamkit.sim.run``)."""
 
     t: np.ndarray  # (K,)
-    reference: np.ndarray  # (K, 10) planning joints: base x y z roll pitch yaw, arm 1-3, gripper
-    state: np.ndarray  # (K, 10) the same, measured (true state)
+    reference: np.ndarray  # (K, n) planning joints: base x y z roll pitch yaw, then q_M
+    state: np.ndarray  # (K, n) the same, measured (true state)
     position_error: np.ndarray  # (K,) m
     attitude_error: np.ndarray  # (K,) rad
     thrust_cmd: np.ndarray  # (K, 4) N
@@ -77,7 +78,7 @@ class LogBuffer:
         row = c["state"][k]
         row[:3] = p
         row[3:6] = matrix_to_xyz_intrinsic(R_true)
-        row[6:] = d.qpos[arm_q]
+        row[len(VIRTUAL_BASE_JOINTS) :] = d.qpos[arm_q]
         err = float(np.linalg.norm(refs.p[k] - p))
         c["position_error"][k] = err
         E = refs.R[k].T @ R_true

@@ -28,7 +28,7 @@ from uamkit.control.arm import ArmController
 from uamkit.control.onboard import GimbalControllers
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
-from uamkit.models.platform import PlatformModel, gimbal_joint_names
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import WorldSpec
 from uamkit.plan import Plan
 from uamkit.sim.config import SimConfig
@@ -40,6 +40,7 @@ from uamkit.sim.world import World, build_world
 
 Progress = Callable[[str], None]
 FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
+NB = len(VIRTUAL_BASE_JOINTS)  # the robot's planning joints: the virtual base, then q_M
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +134,7 @@ class _Run:
         hover = self.allocator.previous
         self.downlink = Delay(
             cfg.delay_ticks,
-            (hover.thrust.copy(), np.zeros((4, 2)), self.q0[6:], np.zeros(4), np.zeros(4)),
+            (hover.thrust.copy(), np.zeros((4, 2)), self.q0[NB:], np.zeros(4), np.zeros(4)),
         )
         self.every = {
             hz: cfg.ticks(getattr(cfg, hz))
@@ -191,7 +192,7 @@ class _Run:
         n = self.noise.command()
         angles = np.column_stack([cmd.alpha, cmd.beta]) + n[4:12].reshape(4, 2)
         self.downlink.send(
-            tick, (cmd.thrust + n[0:4], angles, refs.q[k, 6:], refs.qd[k, 6:], refs.qdd[k, 6:])
+            tick, (cmd.thrust + n[0:4], angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
         R_true = d.xmat[h.base].reshape(3, 3)
         args = (d, h.base, R_true, h.arm_q, cmd, h.gimbal_q, h.rotor_ctrl, self.clipped)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.models.scene import WorldSpec, object_link
 from uamkit.plan import Plan
 from uamkit.sim.events import CAPTURE_RADIUS_M, object_pose
@@ -48,7 +49,8 @@ def tracking_metrics(result: SimResult) -> dict[str, float]:
             "max_position_error_m": float("nan"),
             "saturation_fraction": float("nan"),
         }
-    arm_err = L.reference[:, 6:9] - L.state[:, 6:9]
+    arm = slice(len(VIRTUAL_BASE_JOINTS), -1)  # q_M without the gripper
+    arm_err = L.reference[:, arm] - L.state[:, arm]
     return {
         "position_rmse_m": float(np.sqrt(np.mean(L.position_error**2))),
         "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(L.attitude_error**2)))),
