@@ -605,6 +605,6 @@ def parse_scenario(
         start,
         params,
         seed,
-        str(path) if path else "",
+        str(path.resolve()) if path else "",  # so that a saved plan finds it from anywhere
     )
     return Scenario(task, sim, description, path)
