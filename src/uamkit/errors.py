@@ -33,12 +33,18 @@ class ScenarioError(UamkitError, ValueError):
 
 
 class PlanningError(UamkitError):
-    """A planning problem could not be solved; carries the problem and the last result."""
+    """A planning problem could not be solved; carries the problem, the last result and a
+    ``category`` of the failure (what campaigns count): ``goal unreachable``, ``goal in
+    collision``, ``start in collision``, or the kind of constraint left violated (``goal``,
+    ``collision``, ``chain``, ``limit``, ``step``, ``attitude``), else ``planning``."""
 
-    def __init__(self, message: str, problem: Any = None, result: Any = None):
+    def __init__(
+        self, message: str, problem: Any = None, result: Any = None, category: str = "planning"
+    ):
         super().__init__(message)
         self.problem = problem
         self.result = result
+        self.category = category
 
 
 def unknown_name(kind: str, name: str, owner: str, choices: list[str] | tuple[str, ...]) -> str:

@@ -101,6 +101,7 @@ def summary_document(plan: Plan) -> dict[str, Any]:
             "index": failed.index,
             "name": failed.name,
             "error": failed.error,
+            "category": failed.failure,
         }
     elif not plan.success:
         doc["plan"]["failed_step"] = {

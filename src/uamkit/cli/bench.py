@@ -84,6 +84,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     ps.add_argument("--json", action="store_true", help="print the results as JSON")
     ps.set_defaults(func=run_sim)
+    pc = which.add_parser(
+        "campaign", help="trials per minute of a small campaign on 1 and 2 local Dask workers"
+    )
+    pc.add_argument("--family", default="lightbulb", help="task family (default lightbulb)")
+    pc.add_argument("--trials", type=int, default=20, help="trials per run (default 20)")
+    pc.add_argument("--mode", choices=("plan", "fly"), default="fly", help="default fly")
+    pc.add_argument("--json", action="store_true", help="print the results as JSON")
+    pc.set_defaults(func=run_campaign_bench)
 
 
 def run_planning(args: argparse.Namespace) -> int:
@@ -174,3 +182,17 @@ def run_sim(args: argparse.Namespace) -> int:
     report = run_sim_benchmark(args.scenario or "drawer", args.allocator, args.repeats)
     print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
     return 0 if report["success"] else 1
+
+
+def run_campaign_bench(args: argparse.Namespace) -> int:
+    """Run the campaign throughput benchmark."""
+    from uamkit.bench.campaign import format_campaign_benchmark, run_campaign_benchmark
+    from uamkit.campaign.families import family
+    from uamkit.errors import ParameterError
+
+    family(args.family)  # validate
+    if args.trials < 2:
+        raise ParameterError("--trials", args.trials, "at least 2")
+    report = run_campaign_benchmark(args.family, args.trials, args.mode)
+    print(json.dumps(report, indent=2) if args.json else format_campaign_benchmark(report))
+    return 0

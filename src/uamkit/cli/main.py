@@ -19,7 +19,7 @@ EXIT_FAILURE = 1
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command registered."""
-    from uamkit.cli import bench, demo, model, plan, simulate
+    from uamkit.cli import bench, campaign, demo, model, plan, simulate
 
     parser = argparse.ArgumentParser(
         prog="uamkit",
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"uamkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (model, plan, simulate, bench, demo):
+    for module in (model, plan, simulate, campaign, bench, demo):
         module.register(sub)
     return parser
 

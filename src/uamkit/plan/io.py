@@ -118,6 +118,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
         }
         if s.error is not None:
             step["error"] = s.error
+        if s.failure is not None:
+            step["failure"] = s.failure
         steps.append(step)
     return {
         "format": PLAN_FORMAT,
@@ -251,6 +253,7 @@ class _Reader:
             float(v.get("planning_time_s", 0.0)),
             tuple(str(n) for n in notes) if isinstance(notes, list) else (),
             v.get("error"),
+            v.get("failure"),
         )
 
 

@@ -145,6 +145,7 @@ class PlanStep:
     planning_time_s: float = 0.0
     notes: tuple[str, ...] = ()  # what happened, in words ("gripper closed on cabinet/handle")
     error: str | None = None
+    failure: str | None = None  # the failure's category (see PlanningError.category)
 
     @property
     def iterations(self) -> int:

@@ -89,17 +89,33 @@ def _attempt(solver: SequentialConvexSolver, seed: np.ndarray) -> _Attempt:
     return _Attempt(X, total, float(viol), report)
 
 
-def _failure_hint(problem: TrajOptProblem, ik: IKResult) -> str:
-    """What the goal's IK says about a failure."""
+def _failure_hint(problem: TrajOptProblem, ik: IKResult) -> tuple[str, str | None]:
+    """What the goal's IK says about a failure: a hint and, where it decides, the category."""
     if problem.goals and not ik.converged:
         names = ", ".join(g.name for g in problem.goals)
         return (
             f" No configuration within the joint limits meets the goal ({names}): the closest is "
-            f"{ik.goal_error:.3g} x its tolerance away."
+            f"{ik.goal_error:.3g} x its tolerance away.",
+            "goal unreachable",
         )
     if problem.goals and ik.min_distance_margin < 0:
-        return " Every configuration found for the goal is in collision (is the goal inside an obstacle?)."
-    return ""
+        return (
+            " Every configuration found for the goal is in collision (is the goal inside an obstacle?).",
+            "goal in collision",
+        )
+    return "", None
+
+
+_KIND_ORDER = ("goal", "collision", "chain", "limit", "step")
+
+
+def failure_category(report: VerificationReport) -> str:
+    """The kind of constraint a failed plan leaves violated, the most telling first."""
+    kinds = {v.kind for v in report.violations}
+    for kind in _KIND_ORDER:
+        if kind in kinds:
+            return kind
+    return "attitude" if kinds & {"twist", "tilting", "tilt"} else "planning"
 
 
 def plan(problem: TrajOptProblem) -> PlanResult:
@@ -138,12 +154,14 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         stats=dataclasses.replace(solver.stats),
     )
     if not report.ok:
+        hint, category = _failure_hint(problem, goal_states[0])
         raise PlanningError(
             f"planning '{problem.name}' failed after {len(attempts)} attempt(s), {total_it} iterations: "
             + report.summary().rstrip(".")
             + "."
-            + _failure_hint(problem, goal_states[0]),
+            + hint,
             problem=problem,
             result=result,
+            category=category or failure_category(report),
         )
     return result

@@ -521,6 +521,7 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(raw, source=str(p), base=p.parent, path=p)
 
 
+# "vary": a campaign's distributions over this scenario (read by `uamkit campaign`, not here)
 _TOP_KEYS = {
     "name",
     "description",
@@ -531,6 +532,7 @@ _TOP_KEYS = {
     "objects",
     "obstacles",
     "steps",
+    "vary",
 }
 
 

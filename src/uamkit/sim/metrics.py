@@ -27,11 +27,13 @@ class TaskCheck:
     passed: bool
     value: float
     tolerance: float
+    kind: str = ""  # "joint" (an articulated joint), "placement" (a free object), "seat"
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {
             "name": self.name,
+            "kind": self.kind,
             "passed": self.passed,
             "value": self.value,
             "tolerance": self.tolerance,
@@ -72,7 +74,9 @@ def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCh
                 continue
             q = float(d.joint(object_link(obj.name, jn)).qpos[0])
             ok = abs(q - v) <= JOINT_TOLERANCE
-            checks.append(TaskCheck(f"{obj.name}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE))
+            checks.append(
+                TaskCheck(f"{obj.name}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, "joint")
+            )
     return checks
 
 
@@ -84,7 +88,9 @@ def _object_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskC
             p, _ = object_pose(result.world, spec, obj.name)
             err = float(np.linalg.norm(p - plan.objects_final[obj.name].position))
             ok = err <= OBJECT_TOLERANCE_M
-            checks.append(TaskCheck(f"{obj.name} in place", ok, err, OBJECT_TOLERANCE_M))
+            checks.append(
+                TaskCheck(f"{obj.name} in place", ok, err, OBJECT_TOLERANCE_M, "placement")
+            )
     return checks
 
 
@@ -99,9 +105,11 @@ def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskChe
         cap = result.socket_capture
         if cap is not None:
             name = f"{obj_name} let go within {seat.socket}'s funnel (off its axis)"
-            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M))
+            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M, "seat"))
         ok = err <= SOCKET_TOLERANCE_M
-        checks.append(TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M))
+        checks.append(
+            TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M, "seat")
+        )
     return checks
 
 

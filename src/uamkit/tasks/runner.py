@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import pinocchio as pin
 
-from uamkit.errors import ScenarioError, UamkitError
+from uamkit.errors import PlanningError, ScenarioError, UamkitError
 from uamkit.models.params import load_params
 from uamkit.models.platform import PlatformModel, build_platform, default_platform
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
@@ -48,6 +48,7 @@ class StepResult:
     planning_time_s: float = 0.0
     notes: tuple[str, ...] = ()
     error: str | None = None
+    failure: str | None = None  # the failure's category (PlanningError.category)
 
     @property
     def min_clearance_m(self) -> float:
@@ -65,6 +66,7 @@ class StepResult:
             self.planning_time_s,
             self.notes,
             self.error,
+            self.failure,
         )
 
 
@@ -224,8 +226,18 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
             outcome = ACTIONS[step.action](ctx, scene, step)
         except UamkitError as exc:  # a planning failure, or a step that cannot apply here
             dt = time.perf_counter() - t0
+            failure = exc.category if isinstance(exc, PlanningError) else "step precondition"
             results.append(
-                StepResult(step.index, step.name, step.action, False, (), dt, error=str(exc))
+                StepResult(
+                    step.index,
+                    step.name,
+                    step.action,
+                    False,
+                    (),
+                    dt,
+                    error=str(exc),
+                    failure=failure,
+                )
             )
             say(f"  step {step.index + 1} failed: {exc}")
             break

@@ -143,7 +143,8 @@ def near_contact_safety(
         a, b = col.pair_links[pd.pair]
         if pd.distance < -1e-4:
             raise PlanningError(
-                f"the step starts in collision: {a} / {b} penetrate by {-pd.distance * 1000:.1f} mm"
+                f"the step starts in collision: {a} / {b} penetrate by {-pd.distance * 1000:.1f} mm",
+                category="start in collision",
             )
         key = frozenset((a, b))
         out[key] = min(out.get(key, safety), max(0.0, pd.distance - NEAR_CONTACT_MARGIN_M))

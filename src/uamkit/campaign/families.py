@@ -1,0 +1,262 @@
+"""Task families: each of the paper's three tasks as a generator of randomized instances.
+
+An instance is the shipped scenario (as data) with its receptacle, table, objects, targets and
+start drawn from the ranges below, then the whole set-up turned to any heading and moved over a
+3 m square. Every range is stated with why an instance in it is one this platform can do by
+construction (the same geometry as the shipped task, reached from a similar side); what the
+ranges cannot rule out (the start overlapping the table, say) is checked after drawing, and the
+instance drawn again: each trial reports how many draws it needed (``redraws``), none is
+silently dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from uamkit.campaign.scene_edit import Raw, move_scene, named
+from uamkit.errors import ScenarioError, UamkitError
+from uamkit.scenario import parse_scenario, scenario_path
+from uamkit.tasks.runner import check_task, robot_platform
+
+MAX_DRAWS = 50  # an instance that is not sensible after this many draws is an error
+
+
+@dataclass(frozen=True)
+class Range:
+    """One varied parameter: uniform on [low, high] (``unit``), and why that range."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+
+
+@dataclass(frozen=True)
+class Instance:
+    """A drawn scenario (as data), the parameters it was drawn with, and the redraws needed."""
+
+    raw: Raw
+    params: dict[str, float]
+    redraws: int = 0
+
+
+PI = math.pi
+SCENE = {
+    "scene_yaw_rad": Range(-PI, PI, "rad", "any heading of the whole set-up"),
+    "scene_x_m": Range(-1.5, 1.5, "m", "anywhere in a 3 m square (the floor moves with it)"),
+    "scene_y_m": Range(-1.5, 1.5, "m", "anywhere in a 3 m square (the floor moves with it)"),
+}
+
+
+def _draw(rng: np.random.Generator, ranges: dict[str, Range]) -> dict[str, float]:
+    return {k: float(rng.uniform(r.low, r.high)) for k, r in ranges.items()}
+
+
+def _put(raw: Raw, obj: str, position: list[float], yaw: float | None = None) -> None:
+    o = named(raw["objects"], obj, "object", "family")
+    o["position"] = [float(v) for v in position]
+    if yaw is not None:
+        o["rpy"] = [0.0, 0.0, float(yaw)]
+
+
+def _on_table(p: dict[str, float], table: str, dx: str, dy: str) -> tuple[float, float]:
+    """A point (dx, dy) of the table's top frame, in the scene."""
+    c, s = math.cos(p[f"{table}_yaw_rad"]), math.sin(p[f"{table}_yaw_rad"])
+    x, y = p[f"{table}_x_m"], p[f"{table}_y_m"]
+    return x + c * p[dx] - s * p[dy], y + s * p[dx] + c * p[dy]
+
+
+def _stand(raw: Raw, height: float, cabinet_x: float, offset: float, yaw: float = 0.0) -> None:
+    """The stand under the cabinet: ``height`` tall, ``offset`` behind its origin, turned with it."""
+    stand = named(raw["obstacles"], "cabinet_stand", "obstacle", "family")
+    stand["box"] = [stand["box"][0], stand["box"][1], float(height)]
+    stand["position"] = [cabinet_x + offset * math.cos(yaw), offset * math.sin(yaw), 0.5 * height]
+    stand["rpy"] = [0.0, 0.0, float(yaw)]
+
+
+def _start(raw: Raw, p: dict[str, float]) -> None:
+    raw.setdefault("robot", {})["start"] = {
+        "base_x": p["start_x_m"],
+        "base_y": p["start_y_m"],
+        "base_z": p["start_z_m"],
+    }
+
+
+DRAWER = {
+    **SCENE,
+    "cabinet_height_m": Range(0.35, 0.85, "m", "the stand under the chest: its top 0.57-1.07 m up"),
+    "cabinet_yaw_rad": Range(-0.5, 0.5, "rad", "the chest turned up to 29 deg toward the table"),
+    "drawer_opening_m": Range(
+        0.20, 0.32, "m", "open enough for the gripper around the 30 mm toy; 0.32 m is the stop"
+    ),
+    "toy_target_x_frac": Range(
+        0.0, 1.0, "", "from 5 cm behind the drawer front to 7 cm before the carcass front"
+    ),
+    "toy_target_y_m": Range(-0.14, 0.14, "m", "the drawer's inner width less the toy and fingers"),
+    "table_x_m": Range(1.6, 2.3, "m", "the table beside the chest, never overlapping it"),
+    "table_y_m": Range(0.8, 1.4, "m", "the table beside the chest, never overlapping it"),
+    "table_yaw_rad": Range(-PI, PI, "rad", "any table heading (the toy is grasped from above)"),
+    "toy_dx_m": Range(-0.25, 0.25, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "toy_dy_m": Range(-0.15, 0.15, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "toy_yaw_rad": Range(-PI, PI, "rad", "a square toy grasped from above: any yaw"),
+    "start_x_m": Range(1.8, 2.8, "m", "in front of the chest and the table, as shipped"),
+    "start_y_m": Range(-0.6, 0.6, "m", "in front of the chest and the table, as shipped"),
+    "start_z_m": Range(0.9, 1.5, "m", "hovering 0.9-1.5 m up"),
+}
+
+
+def _drawer(p: dict[str, float]) -> Raw:
+    raw = _shipped("drawer")
+    h = p["cabinet_height_m"]
+    _put(raw, "cabinet", [1.0, 0.0, h], p["cabinet_yaw_rad"])
+    _stand(raw, h, 1.0, -0.04, p["cabinet_yaw_rad"])
+    o = p["drawer_opening_m"]
+    named(raw["steps"], "open the drawer", "step", "family")["value"] = o
+    x = -0.05 - p["toy_target_x_frac"] * (o - 0.12)  # the part of the drawer outside the chest
+    place = named(raw["steps"], "drop the toy into the drawer", "step", "family")
+    place["position"] = [x, p["toy_target_y_m"], place["position"][2]]
+    _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
+    tx, ty = _on_table(p, "table", "toy_dx_m", "toy_dy_m")
+    _put(raw, "toy", [tx, ty, 0.70], p["table_yaw_rad"] + p["toy_yaw_rad"])
+    _start(raw, p)
+    return raw
+
+
+CABINET = {
+    **SCENE,
+    "cabinet_height_m": Range(
+        0.3, 0.8, "m", "the stand under the cabinet: its shelf 0.56-1.06 m up"
+    ),
+    "door_angle_rad": Range(
+        -1.57, -1.25, "rad", "the door open 72-90 deg: wide enough to reach the shelf past it"
+    ),
+    "shelf_x_m": Range(0.03, 0.15, "m", "on the shelf, 5-17 cm in from the carcass front"),
+    "shelf_y_m": Range(-0.15, 0.10, "m", "across the shelf, clear of the walls and the hinge side"),
+    "shelf_yaw_rad": Range(-0.4, 0.4, "rad", "the toy standing up to 23 deg turned"),
+    "table_x_m": Range(1.7, 2.3, "m", "the table beside the cabinet, never overlapping it"),
+    "table_y_m": Range(-1.4, -0.8, "m", "the table beside the cabinet, never overlapping it"),
+    "table_yaw_rad": Range(-0.6, 0.6, "rad", "the table's long edge roughly toward the robot"),
+    "toy_dx_m": Range(0.28, 0.36, "m", "at the table's +x edge: the toy is grasped from its side"),
+    "toy_dy_m": Range(-0.2, 0.2, "m", "along that edge"),
+    "toy_yaw_rad": Range(-0.3, 0.3, "rad", "its grasp side facing off the table, within 17 deg"),
+    "start_x_m": Range(1.8, 2.8, "m", "in front of the cabinet and the table, as shipped"),
+    "start_y_m": Range(-0.5, 0.5, "m", "in front of the cabinet and the table, as shipped"),
+    "start_z_m": Range(0.9, 1.5, "m", "hovering 0.9-1.5 m up"),
+}
+
+
+def _cabinet(p: dict[str, float]) -> Raw:
+    raw = _shipped("cabinet")
+    h = p["cabinet_height_m"]
+    _put(raw, "cabinet", [1.0, 0.0, h])
+    _stand(raw, h, 1.0, -0.04)
+    named(raw["steps"], "open the door", "step", "family")["value"] = p["door_angle_rad"]
+    place = named(raw["steps"], "put the toy into the cabinet", "step", "family")
+    place["position"] = [p["shelf_x_m"], p["shelf_y_m"], place["position"][2]]
+    place["rpy"] = [0.0, 0.0, p["shelf_yaw_rad"]]
+    _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
+    tx, ty = _on_table(p, "table", "toy_dx_m", "toy_dy_m")
+    _put(raw, "toy", [tx, ty, 0.70], p["table_yaw_rad"] + p["toy_yaw_rad"])
+    _start(raw, p)
+    return raw
+
+
+LIGHTBULB = {
+    **SCENE,
+    "ceiling_height_m": Range(2.0, 2.5, "m", "a room's ceiling: the flip needs about 1 m under it"),
+    "socket_x_m": Range(2.3, 2.9, "m", "beyond the table, as shipped"),
+    "socket_y_m": Range(-0.4, 0.4, "m", "beyond the table, as shipped"),
+    "socket_yaw_rad": Range(-PI, PI, "rad", "a round receptacle: any yaw"),
+    "table_x_m": Range(1.3, 1.7, "m", "between the start and the socket"),
+    "table_y_m": Range(-0.3, 0.3, "m", "between the start and the socket"),
+    "table_yaw_rad": Range(-PI, PI, "rad", "any table heading (the bulb is grasped from above)"),
+    "bulb_dx_m": Range(-0.25, 0.25, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "bulb_dy_m": Range(-0.15, 0.15, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "start_x_m": Range(0.3, 0.9, "m", "before the table, as shipped"),
+    "start_y_m": Range(-0.5, 0.5, "m", "before the table, as shipped"),
+    "start_z_m": Range(0.9, 1.4, "m", "hovering 0.9-1.4 m up, under the ceiling"),
+}
+
+
+def _lightbulb(p: dict[str, float]) -> Raw:
+    raw = _shipped("lightbulb")
+    h = p["ceiling_height_m"]
+    _put(raw, "socket", [p["socket_x_m"], p["socket_y_m"], h], p["socket_yaw_rad"])
+    ceiling = named(raw["obstacles"], "ceiling", "obstacle", "family")
+    ceiling["position"] = [ceiling["position"][0], ceiling["position"][1], h + 0.01]
+    _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
+    bx, by = _on_table(p, "table", "bulb_dx_m", "bulb_dy_m")
+    _put(raw, "bulb", [bx, by, 0.70])
+    _start(raw, p)
+    return raw
+
+
+def _shipped(name: str) -> Raw:
+    return tomllib.loads(scenario_path(name).read_text())
+
+
+@dataclass(frozen=True)
+class Family:
+    """A task family: its ranges and how an instance is built from drawn parameters."""
+
+    name: str
+    description: str
+    ranges: dict[str, Range]
+    build: Callable[[dict[str, float]], Raw]
+
+    def sample(self, rng: np.random.Generator) -> Instance:
+        """A sensible instance (drawn again while it is not; ``redraws`` counts how often)."""
+        for k in range(MAX_DRAWS):
+            p = _draw(rng, self.ranges)
+            raw = move_scene(self.build(p), p["scene_yaw_rad"], (p["scene_x_m"], p["scene_y_m"]))
+            raw["name"] = f"{self.name}_instance"
+            if sensible(raw):
+                return Instance(raw, p, k)
+        raise UamkitError(f"family '{self.name}': no sensible instance in {MAX_DRAWS} draws")
+
+
+def sensible(raw: Raw) -> bool:
+    """The instance is a valid scenario whose start is within the limits and collision-free."""
+    try:
+        task = parse_scenario(raw).task
+        check_task(task, robot_platform(task))
+    except ScenarioError:
+        return False
+    return True
+
+
+FAMILIES: dict[str, Family] = {
+    "drawer": Family(
+        "drawer", "open a drawer, put a toy from the table into it, close it", DRAWER, _drawer
+    ),
+    "cabinet": Family(
+        "cabinet", "open a cabinet door, put a toy on its shelf, close the door", CABINET, _cabinet
+    ),
+    "lightbulb": Family(
+        "lightbulb",
+        "pick a bulb from a table, flip, install it in a ceiling socket",
+        LIGHTBULB,
+        _lightbulb,
+    ),
+}
+
+
+def family(name: str) -> Family:
+    """The family called ``name``."""
+    if name not in FAMILIES:
+        raise ScenarioError(f"unknown family '{name}'; families are: {', '.join(FAMILIES)}")
+    return FAMILIES[name]
+
+
+def describe(fam: Family) -> list[dict[str, Any]]:
+    """The family's ranges as rows (for the README and ``campaign.json``)."""
+    return [
+        {"parameter": k, "low": r.low, "high": r.high, "unit": r.unit, "why": r.why}
+        for k, r in fam.ranges.items()
+    ]

@@ -1,0 +1,165 @@
+"""``report.html`` of a campaign: success against every varied parameter, the tracking errors'
+histograms, the failure breakdown, and links to every failed trial's scenario file."""
+
+from __future__ import annotations
+
+import html
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from uamkit.campaign.stats import wilson
+from uamkit.io import write_text_atomic
+
+if TYPE_CHECKING:
+    from uamkit.campaign.spec import CampaignSpec
+
+BINS = 5
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _by_parameter(rows: list[dict[str, Any]], out: Path) -> Path | None:
+    """Success rate (Wilson 95 % bars) in quantile bins of each varied parameter."""
+    names = [k for k in rows[0] if k.startswith("p:") and isinstance(rows[0][k], int | float)]
+    if not names:
+        return None
+    cols = 3
+    fig, axes = plt.subplots(
+        math.ceil(len(names) / cols),
+        cols,
+        figsize=(12, 2.6 * math.ceil(len(names) / cols)),
+        squeeze=False,
+    )
+    ok = np.array([bool(r["success"]) for r in rows])
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        x = np.array([r[name] if r[name] is not None else np.nan for r in rows], dtype=float)
+        edges = np.unique(np.nanquantile(x, np.linspace(0, 1, BINS + 1)))
+        if len(edges) < 2:
+            edges = np.array([np.nanmin(x), np.nanmin(x) + 1e-9])
+        idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+        mids, rates, lo, hi = [], [], [], []
+        for b in range(len(edges) - 1):
+            sel = idx == b
+            n, s = int(sel.sum()), int(ok[sel].sum())
+            if not n:
+                continue
+            a, c = wilson(s, n)
+            mids.append(0.5 * (edges[b] + edges[b + 1]))
+            rates.append(s / n)
+            lo.append(s / n - a)
+            hi.append(c - s / n)
+        ax.errorbar(mids, rates, yerr=[lo, hi], fmt="o-", capsize=3)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(name[2:], fontsize=9)
+        ax.set_ylabel("success")
+    for ax in axes.ravel()[len(names) :]:
+        ax.axis("off")
+    return _save(fig, out / "success_by_parameter.png")
+
+
+def _errors(rows: list[dict[str, Any]], out: Path) -> Path | None:
+    flown = [r for r in rows if r.get("position_rmse_m") is not None]
+    if not flown:
+        return None
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3))
+    for ax, key, scale, label in (
+        (axes[0], "position_rmse_m", 1000, "position RMSE (mm)"),
+        (axes[1], "attitude_rmse_deg", 1, "attitude RMSE (deg)"),
+        (axes[2], "max_position_error_m", 1000, "largest position error (mm)"),
+    ):
+        v = np.array([r[key] * scale for r in flown if r[key] is not None])
+        ax.hist(v[np.isfinite(v)], bins=20)
+        ax.set_xlabel(label)
+        ax.set_ylabel("trials")
+    return _save(fig, out / "errors.png")
+
+
+def _failures(summary: dict[str, Any], out: Path) -> Path | None:
+    cats = summary["failures"]
+    if not cats:
+        return None
+    fig, ax = plt.subplots(figsize=(8, 0.5 + 0.4 * len(cats)))
+    ax.barh(list(cats), [c["successes"] for c in cats.values()])
+    ax.invert_yaxis()
+    ax.set_xlabel("failed trials")
+    return _save(fig, out / "failures.png")
+
+
+def _rate(r: dict[str, Any]) -> str:
+    if r["rate"] is None:
+        return "-"
+    lo, hi = r["ci95"]
+    return f"{100 * r['rate']:.1f} % ({r['successes']} of {r['trials']}; 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+
+
+def write_report(
+    out: Path, spec: CampaignSpec, rows: list[dict[str, Any]], summary: dict[str, Any]
+) -> Path:
+    """Write ``out/report.html`` (and its pictures) from the records and the summary."""
+    e = html.escape
+    figures = [
+        f
+        for f in (_by_parameter(rows, out), _errors(rows, out), _failures(summary, out))
+        if rows and f
+    ]
+    lines = [
+        "<!doctype html><html><head><meta charset='utf-8'>",
+        f"<title>uamkit campaign: {e(spec.name)}</title>",
+        "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto}"
+        "td,th{border:1px solid #ccc;padding:3px 8px}table{border-collapse:collapse}"
+        "img{max-width:100%}</style></head><body>",
+        f"<h1>Campaign {e(spec.name)}</h1>",
+        f"<p>{summary['trials']} trials, mode <b>{e(spec.mode)}</b>, seed {spec.seed}"
+        + (f", family <b>{e(spec.family)}</b>" if spec.family else "")
+        + f"; {summary['redraws']} instances drawn again (not sensible).</p>",
+        "<table><tr><th>rate</th><th>value</th></tr>",
+        f"<tr><td>success</td><td>{_rate(summary['success'])}</td></tr>",
+        f"<tr><td>planning</td><td>{_rate(summary['planning'])}</td></tr>",
+    ]
+    if "flight_given_plan" in summary:
+        lines.append(
+            f"<tr><td>flight, given a plan</td><td>{_rate(summary['flight_given_plan'])}</td></tr>"
+        )
+    lines.append(
+        "</table><h2>Failures</h2><table><tr><th>category</th><th>share of trials</th></tr>"
+    )
+    lines += [
+        f"<tr><td>{e(k)}</td><td>{_rate(v)}</td></tr>" for k, v in summary["failures"].items()
+    ]
+    lines.append(
+        "</table><h2>Steps that failed</h2><table><tr><th>step</th><th>share of trials</th></tr>"
+    )
+    lines += [
+        f"<tr><td>{e(k)}</td><td>{_rate(v)}</td></tr>" for k, v in summary["failed_steps"].items()
+    ]
+    lines.append("</table>")
+    lines += [f"<p><img src='{e(f.name)}' alt='{e(f.stem)}'></p>" for f in figures]
+    lines.append(
+        "<h2>Failed trials</h2><p>Each file is a plain scenario that reproduces the trial.</p><ul>"
+    )
+    for r in rows:
+        if not r["success"]:
+            why = r["plan_failure"] or r["flight_failure"] or "error"
+            step = (
+                f" at step {r['failed_step'] + 1} ({e(str(r['failed_step_name']))})"
+                if r["failed_step"] is not None
+                else ""
+            )
+            name = f"failures/trial_{int(r['trial']):04d}.toml"
+            lines.append(
+                f"<li><a href='{name}'>trial {int(r['trial'])}</a>: {e(str(why))}{step}</li>"
+            )
+    lines.append("</ul></body></html>")
+    return write_text_atomic(out / "report.html", "\n".join(lines) + "\n")

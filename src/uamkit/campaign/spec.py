@@ -1,0 +1,261 @@
+"""A campaign's specification (``SPEC.toml``): what to vary, in which conditions, how often.
+
+::
+
+    [campaign]
+    family = "drawer"          # a shipped family (drawer, cabinet, lightbulb), or:
+    # scenario = "my_task.toml"  # a scenario made a family by a [vary] table (here or in it)
+    trials = 200
+    mode = "fly"               # "plan": planning only; "fly": plan, then fly in the closed loop
+    seed = 0                   # with the trial number, it draws every trial's instance and noise
+
+    [conditions]               # the closed loop's conditions (mode "fly")
+    noise = true               # the paper's noise, a seed of its own per trial; false: none
+    delay_s = 0.02             # or { uniform = [0.01, 0.03] } (whole milliseconds) / { choice = [...] }
+    allocator = "nullspace"
+
+    [vary]                     # with scenario: distributions over its fields (see uamkit.campaign.vary)
+    "steps.open the drawer.value" = { uniform = [0.2, 0.3] }
+
+A spec can be given as a family's name alone (``uamkit campaign drawer``): 200 trials, flown,
+seed 0, the paper's conditions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamkit.campaign.families import FAMILIES, Instance, family, sensible
+from uamkit.campaign.scene_edit import Raw, absolute_paths
+from uamkit.campaign.vary import Dist, apply, parse_vary
+from uamkit.errors import ScenarioError
+from uamkit.scenario import parse_scenario, scenario_path
+from uamkit.sim.config import ALLOCATOR_NAMES
+from uamkit.tasks.runner import check_task, robot_platform
+
+MODES = ("plan", "fly")
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """The closed loop's conditions of every trial."""
+
+    noise: bool = True
+    delay_s: float | Dist = 0.02
+    allocator: str = "nullspace"
+
+    def draw(self, rng: np.random.Generator) -> dict[str, Any]:
+        """This trial's settings: the delay (whole milliseconds) and allocator, and noise."""
+        delay = self.delay_s.draw(rng) if isinstance(self.delay_s, Dist) else self.delay_s
+        return {"delay_s": round(float(delay), 3), "allocator": self.allocator, "noise": self.noise}
+
+
+@dataclass(frozen=True, eq=False)
+class CampaignSpec:
+    """A validated campaign specification."""
+
+    name: str
+    trials: int
+    mode: str
+    seed: int
+    conditions: Conditions
+    family: str | None = None
+    base: Raw | None = None  # the scenario made a family (paths absolute)
+    vary: tuple[Dist, ...] = ()
+    doc: dict[str, Any] = field(default_factory=dict)  # the spec as given, for workers
+
+    @property
+    def fingerprint(self) -> str:
+        """A digest of everything that decides the trials (not their number)."""
+        d = {k: v for k, v in self.doc.items() if k != "trials"}
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    def instance(self, trial: int) -> tuple[Instance, dict[str, Any], int]:
+        """Trial ``trial``'s instance, its conditions and its noise seed (all from the
+        campaign's seed and the trial number)."""
+        rng = np.random.default_rng([self.seed, trial])
+        if self.family is not None:
+            inst = family(self.family).sample(rng)
+        else:
+            inst = _vary_instance(self.base or {}, self.vary, rng)
+        conditions = self.conditions.draw(rng)
+        noise_seed = int(np.random.SeedSequence([self.seed, trial, 1]).generate_state(1)[0] >> 1)
+        return inst, conditions, noise_seed
+
+
+def _vary_instance(base: Raw, dists: tuple[Dist, ...], rng: np.random.Generator) -> Instance:
+    from uamkit.campaign.families import MAX_DRAWS
+    from uamkit.errors import UamkitError
+
+    for k in range(MAX_DRAWS):
+        raw, params = apply(base, dists, rng)
+        if sensible(raw):
+            return Instance(raw, params, k)
+    raise UamkitError(f"no sensible instance of '{base.get('name')}' in {MAX_DRAWS} draws")
+
+
+def _fail(source: str, where: str, message: str) -> ScenarioError:
+    return ScenarioError(f"{source}: {where}: {message}")
+
+
+def _integer(t: dict[str, Any], key: str, default: int, low: int, source: str) -> int:
+    v = t.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or v < low:
+        raise _fail(source, f"campaign.{key}", f"expected an integer >= {low}, got {v!r}")
+    return v
+
+
+def _conditions(t: Any, source: str) -> Conditions:
+    if not isinstance(t, dict):
+        raise _fail(source, "conditions", f"expected a table, got {t!r}")
+    unknown = sorted(set(t) - {"noise", "delay_s", "allocator"})
+    if unknown:
+        raise _fail(
+            source,
+            f"conditions.{unknown[0]}",
+            "unknown key; valid keys are: allocator, delay_s, noise",
+        )
+    noise = t.get("noise", True)
+    if not isinstance(noise, bool):
+        raise _fail(source, "conditions.noise", f"expected true or false, got {noise!r}")
+    allocator = t.get("allocator", "nullspace")
+    if allocator not in ALLOCATOR_NAMES:
+        raise _fail(
+            source,
+            "conditions.allocator",
+            f"unknown allocator {allocator!r}; allocators are: {', '.join(ALLOCATOR_NAMES)}",
+        )
+    delay = t.get("delay_s", 0.02)
+    if isinstance(delay, dict):
+        d = parse_vary({"conditions": {"delay_s": 0.02}}, {"conditions.delay_s": delay}, source)[0]
+        lows = [d.args[0]] if d.kind != "choice" else list(d.args)
+        if any(not isinstance(x, int | float) or x < 0 for x in lows):
+            raise _fail(source, "conditions.delay_s", "delays must be >= 0 s")
+        return Conditions(noise, d, allocator)
+    if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0 <= delay < 1:
+        raise _fail(source, "conditions.delay_s", f"expected a delay in [0, 1) s, got {delay!r}")
+    return Conditions(noise, float(delay), allocator)
+
+
+def spec_from_doc(
+    doc: dict[str, Any], source: str = "<campaign>", base_dir: Path | None = None
+) -> CampaignSpec:
+    """Validate a campaign specification given as a parsed TOML table."""
+    unknown = sorted(set(doc) - {"campaign", "conditions", "vary"})
+    if unknown:
+        raise _fail(
+            source, unknown[0], "unknown table; valid tables are: campaign, conditions, vary"
+        )
+    c = doc.get("campaign")
+    if not isinstance(c, dict):
+        raise _fail(source, "campaign", "missing the [campaign] table")
+    bad = sorted(set(c) - {"family", "scenario", "trials", "mode", "seed", "name"})
+    if bad:
+        raise _fail(
+            source,
+            f"campaign.{bad[0]}",
+            "unknown key; valid keys are: family, mode, name, scenario, seed, trials",
+        )
+    if ("family" in c) == ("scenario" in c):
+        raise _fail(
+            source,
+            "campaign",
+            "give exactly one of 'family' (a shipped family) or 'scenario' (a file)",
+        )
+    mode = c.get("mode", "fly")
+    if mode not in MODES:
+        raise _fail(source, "campaign.mode", f"expected 'plan' or 'fly', got {mode!r}")
+    trials = _integer(c, "trials", 200, 1, source)
+    seed = _integer(c, "seed", 0, 0, source)
+    conditions = _conditions(doc.get("conditions", {}), source)
+    if "family" in c:
+        if c["family"] not in FAMILIES:
+            raise _fail(
+                source,
+                "campaign.family",
+                f"unknown family {c['family']!r}; families are: {', '.join(FAMILIES)}",
+            )
+        if "vary" in doc:
+            raise _fail(
+                source, "vary", "a family varies its own ranges; [vary] goes with 'scenario'"
+            )
+        name = str(c.get("name", c["family"]))
+        return CampaignSpec(name, trials, mode, seed, conditions, family=c["family"], doc=doc)
+    base, vary = _scenario_family(doc, c["scenario"], source, base_dir)
+    name = str(c.get("name", base.get("name", "campaign")))
+    resolved = {
+        **doc,
+        "campaign": {**c, "scenario": str(scenario_path_of(c["scenario"], base_dir))},
+    }
+    return CampaignSpec(name, trials, mode, seed, conditions, base=base, vary=vary, doc=resolved)
+
+
+def scenario_path_of(value: Any, base_dir: Path | None) -> Path:
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(f"campaign.scenario: expected a file path, got {value!r}")
+    p = Path(value)
+    if not p.is_absolute() and base_dir is not None and (base_dir / p).is_file():
+        p = base_dir / p
+    return scenario_path(p).resolve()
+
+
+def _scenario_family(
+    doc: dict[str, Any], value: Any, source: str, base_dir: Path | None
+) -> tuple[Raw, tuple[Dist, ...]]:
+    path = scenario_path_of(value, base_dir)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    raw = absolute_paths(raw, path.parent)
+    table = doc.get("vary", raw.pop("vary", None))
+    raw.pop("vary", None)
+    if table is None:
+        raise _fail(source, "vary", f"'{path}' has no [vary] table and the spec gives none")
+    parse_scenario(raw, source=str(path))  # the scenario itself is valid
+    vary = parse_vary(raw, table, source)
+    # one draw of every distribution must still be a valid scenario (a wrong type shows here)
+    trial, _ = apply(raw, vary, np.random.default_rng(0))
+    try:
+        task = parse_scenario(trial, source=f"{source} (a drawn instance)").task
+        check_task(task, robot_platform(task))
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc}; check the [vary] table") from None
+    return raw, vary
+
+
+def load_spec(
+    value: str | Path, trials: int | None = None, mode: str | None = None, seed: int | None = None
+) -> CampaignSpec:
+    """A spec file, or a family's name; ``trials``, ``mode`` and ``seed`` over it."""
+    p = Path(value)
+    if p.is_file():
+        try:
+            doc = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+        source, base_dir = str(p), p.parent
+    elif str(value) in FAMILIES:
+        doc, source, base_dir = {"campaign": {"family": str(value)}}, str(value), None
+    else:
+        raise ScenarioError(
+            f"campaign spec not found: {p} (give a file, or a family: {', '.join(FAMILIES)})"
+        )
+    c = (
+        dict(doc.get("campaign", {}))
+        if isinstance(doc.get("campaign"), dict)
+        else doc.get("campaign")
+    )
+    if isinstance(c, dict):
+        for key, v in (("trials", trials), ("mode", mode), ("seed", seed)):
+            if v is not None:
+                c[key] = v
+        doc = {**doc, "campaign": c}
+    return spec_from_doc(doc, source, base_dir)

@@ -1,0 +1,72 @@
+"""Success rates with Wilson score intervals, overall, per failure category and per step."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+Z95 = 1.959963984540054  # the two-sided 95 % normal quantile
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (lower, upper); (0, 1) for n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    d = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def rate(successes: int, n: int) -> dict[str, Any]:
+    """A rate with its interval, JSON-ready."""
+    lo, hi = wilson(successes, n)
+    return {
+        "successes": successes,
+        "trials": n,
+        "rate": successes / n if n else None,
+        "ci95": [lo, hi],
+    }
+
+
+def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
+    """What ``campaign.json`` reports over the trials' records."""
+    n = len(rows)
+    planned = sum(1 for r in rows if r["plan_success"])
+    out: dict[str, Any] = {
+        "trials": n,
+        "success": rate(sum(1 for r in rows if r["success"]), n),
+        "planning": rate(planned, n),
+        "redraws": sum(r["redraws"] or 0 for r in rows),
+    }
+    if mode == "fly":
+        flown = [r for r in rows if r["flown"]]
+        out["flight_given_plan"] = rate(sum(1 for r in flown if r["flight_success"]), len(flown))
+    failures = Counter(
+        (r["plan_failure"] and f"plan: {r['plan_failure']}")
+        or (r["flight_failure"] and f"flight: {r['flight_failure']}")
+        or ("error" if r["error"] else None)
+        for r in rows
+        if not r["success"]
+    )
+    out["failures"] = {k: rate(v, n) for k, v in sorted(failures.items(), key=lambda kv: -kv[1])}
+    steps = Counter(r["failed_step_name"] for r in rows if r["failed_step_name"])
+    out["failed_steps"] = {k: rate(v, n) for k, v in sorted(steps.items(), key=lambda kv: -kv[1])}
+    reached: Counter[int] = Counter()
+    for r in rows:  # how many trials got past each step
+        last = r["failed_step"] if r["failed_step"] is not None else 10**6
+        for k in range(min(last, 64)):
+            reached[k] += 1
+    out["per_step_planning"] = {
+        str(k): rate(reached[k], reached[k] + sum(1 for r in rows if r["failed_step"] == k))
+        for k in sorted(
+            set(reached) | {r["failed_step"] for r in rows if r["failed_step"] is not None}
+        )
+    }
+    metrics = [r["position_rmse_m"] for r in rows if r.get("position_rmse_m") is not None]
+    if metrics:
+        s = sorted(metrics)
+        out["position_rmse_m"] = {"median": s[len(s) // 2], "max": s[-1]}
+    return out

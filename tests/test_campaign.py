@@ -1,0 +1,324 @@
+"""Campaigns: families deterministic and within their ranges, [vary] tables validated, trials
+resumable without loss or doubles, failures reproducible, and an external Dask cluster."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from uamkit.campaign.families import FAMILIES, sensible
+from uamkit.campaign.spec import load_spec
+from uamkit.campaign.stats import wilson
+from uamkit.cli.main import main
+
+UAMKIT = [sys.executable, "-m", "uamkit.cli.main"]
+
+
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_family_instances_are_deterministic_and_within_their_ranges(name):
+    fam = FAMILIES[name]
+    a = [fam.sample(np.random.default_rng([7, k])) for k in range(4)]
+    b = [fam.sample(np.random.default_rng([7, k])) for k in range(4)]
+    for x, y in zip(a, b, strict=True):
+        assert x.raw == y.raw and x.params == y.params and x.redraws == y.redraws
+        assert sensible(x.raw)
+        for key, r in fam.ranges.items():
+            assert r.low <= x.params[key] <= r.high, key
+    assert a[0].raw != a[1].raw  # other trials, other instances
+
+
+def test_wilson_interval_matches_its_formula():
+    """Against values computed by hand from the Wilson score formula."""
+    lo, hi = wilson(9, 10)
+    assert lo == pytest.approx(0.5958, abs=1e-4) and hi == pytest.approx(0.9821, abs=1e-4)
+    lo, hi = wilson(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+SCENARIO = """
+name = "climb"
+[robot]
+start = { base_z = 1.0 }
+[[steps]]
+name = "fly up"
+action = "goto"
+base = { position = [0.0, 0.0, 1.5] }
+"""
+
+
+def _spec(tmp_path: Path, vary: str, trials: int = 4) -> Path:
+    (tmp_path / "climb.toml").write_text(SCENARIO)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        f'[campaign]\nscenario = "climb.toml"\ntrials = {trials}\nmode = "plan"\nseed = 3\n'
+        f"[vary]\n{vary}\n"
+    )
+    return spec
+
+
+@pytest.mark.parametrize(
+    ("vary", "message"),
+    [
+        (
+            '"steps.fly upp.base.position" = { uniform = [[0, 0, 1], [0, 0, 2]] }',
+            "unknown step 'fly upp'",
+        ),
+        ('"steps.fly up.base.position" = { uniform = [1, 2] }', "must have its shape"),
+        (
+            '"steps.fly up.base.position" = { uniform = [[0, 0, 2], [0, 0, 1]] }',
+            "low must not exceed high",
+        ),
+        ('"robot.start.base_z" = { gauss = [1, 2] }', "unknown distribution 'gauss'"),
+        ('"robot.begin.base_z" = { uniform = [1, 2] }', "no field 'robot.begin'"),
+        ('"robot.start.base_zz" = { uniform = [1, 2] }', "robot.start.base_zz: unknown joint"),
+    ],
+)
+def test_a_bad_vary_table_is_refused_with_the_field_named(tmp_path, capsys, vary, message):
+    code = main(
+        ["campaign", str(_spec(tmp_path, vary)), "--out", str(tmp_path / "out"), "--workers", "0"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    assert err.startswith("uamkit campaign: error:") and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_failed_trial_is_reproduced_by_its_scenario_file(tmp_path):
+    """A climb of more than 29 steps of 0.15 m (eq. 8's step limit, 30 waypoints) fails; each
+    failure's file fails the same way, at the same step, for the same reason."""
+    spec = _spec(
+        tmp_path, '"steps.fly up.base.position" = { uniform = [[0, 0, 1], [0, 0, 25]] }', 6
+    )
+    out = tmp_path / "out"
+    assert main(["campaign", str(spec), "--out", str(out), "--workers", "0"]) == 0
+    rows = pq.read_table(out / "trials.parquet").to_pylist()
+    failed = [r for r in rows if not r["success"]]
+    assert failed and len(failed) < len(rows)
+    for r in rows:
+        if r["success"]:
+            assert r["p:steps.fly up.base.position[2]"] < 1.0 + 29 * 0.15 + 0.01
+    for r in failed:
+        assert r["p:steps.fly up.base.position[2]"] > 1.0 + 29 * 0.15 - 0.05
+        again = tmp_path / f"again_{r['trial']}"
+        file = out / "failures" / f"trial_{r['trial']:04d}.toml"
+        assert main(["plan", str(file), "--out", str(again)]) == 1
+        summary = json.loads((again / "summary.json").read_text())
+        step = summary["plan"]["failed_step"]
+        assert (step["index"], step["category"]) == (r["failed_step"], r["plan_failure"])
+    report = json.loads((out / "campaign.json").read_text())
+    assert report["success"]["successes"] == len(rows) - len(failed)
+    assert report["failures"][f"plan: {failed[0]['plan_failure']}"]["successes"] >= 1
+
+
+def _records(out: Path) -> list[Path]:
+    return sorted((out / "records").glob("trial_*.json")) if (out / "records").is_dir() else []
+
+
+@pytest.mark.slow
+def test_a_killed_campaign_resumes_with_every_trial_exactly_once(tmp_path):
+    out = tmp_path / "out"
+    cmd = [*UAMKIT, "campaign", "lightbulb", "--mode", "plan", "--trials", "8", "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "1"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 300
+    while len(_records(out)) < 2 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the command and its Dask workers, mid-campaign
+    proc.wait(timeout=60)
+    first = {p.name: p.read_text() for p in _records(out)}
+    assert 2 <= len(first) < 8
+    assert not (out / "trials.parquet").exists()
+    assert (
+        main(
+            [
+                "campaign",
+                "lightbulb",
+                "--mode",
+                "plan",
+                "--trials",
+                "8",
+                "--out",
+                str(out),
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
+    rows = pq.read_table(out / "trials.parquet").to_pylist()
+    assert sorted(r["trial"] for r in rows) == list(range(8))
+    for name, text in first.items():  # the trials done before were not run again
+        assert (out / "records" / name).read_text() == text
+    # the same campaign run without interruption gives the same trials
+    fresh = tmp_path / "fresh"
+    assert (
+        main(
+            [
+                "campaign",
+                "lightbulb",
+                "--mode",
+                "plan",
+                "--trials",
+                "8",
+                "--out",
+                str(fresh),
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
+    again = pq.read_table(fresh / "trials.parquet").to_pylist()
+    keys = [
+        k
+        for k in rows[0]
+        if k.startswith(("p:", "c:")) or k in ("success", "noise_seed", "failed_step")
+    ]
+    assert [[r[k] for k in keys] for r in rows] == [[r[k] for k in keys] for r in again]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.slow
+def test_a_campaign_runs_on_an_external_scheduler_with_two_workers(tmp_path):
+    from distributed import Client
+
+    dask = str(Path(sys.executable).with_name("dask"))
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        dask,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+            assert len(client.scheduler_info()["workers"]) == 2
+        out = tmp_path / "out"
+        code = main(
+            [
+                "campaign",
+                "lightbulb",
+                "--mode",
+                "plan",
+                "--trials",
+                "4",
+                "--out",
+                str(out),
+                "--scheduler",
+                address,
+            ]
+        )
+        assert code == 0
+        rows = pq.read_table(out / "trials.parquet").to_pylist()
+        assert sorted(r["trial"] for r in rows) == [0, 1, 2, 3]
+        assert all(r["plan_success"] for r in rows)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=60)
+
+
+def test_an_unknown_scheduler_is_refused(tmp_path, capsys):
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    code = main(
+        [
+            "campaign",
+            "lightbulb",
+            "--trials",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+            "--scheduler",
+            address,
+        ]
+    )
+    assert code == 2 and "cannot connect" in capsys.readouterr().err
+
+
+def test_a_campaign_folder_of_another_campaign_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "campaign",
+                "lightbulb",
+                "--mode",
+                "plan",
+                "--trials",
+                "1",
+                "--out",
+                str(out),
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "campaign",
+                "lightbulb",
+                "--mode",
+                "plan",
+                "--trials",
+                "1",
+                "--seed",
+                "5",
+                "--out",
+                str(out),
+                "--workers",
+                "0",
+            ]
+        )
+        == 2
+    )
+    assert "holds another campaign" in capsys.readouterr().err
+
+
+def test_spec_instances_are_the_same_for_the_same_seed_and_trial():
+    spec = load_spec("drawer", trials=3, seed=11)
+    a, b = spec.instance(2), spec.instance(2)
+    assert a[0].raw == b[0].raw and a[1:] == b[1:]
+    assert spec.instance(1)[2] != a[2]
