@@ -125,12 +125,16 @@ def _records(out: Path) -> list[Path]:
     return sorted((out / "records").glob("trial_*.json")) if (out / "records").is_dir() else []
 
 
+def _plan_campaign(out: Path, *extra: str) -> list[str]:
+    """A small planning campaign of the light-bulb family (argv after ``uamkit``)."""
+    return ["campaign", "lightbulb", "--mode", "plan", "--trials", "8", "--out", str(out), *extra]
+
+
 @pytest.mark.slow
 def test_a_killed_campaign_resumes_with_every_trial_exactly_once(tmp_path):
     out = tmp_path / "out"
-    cmd = [*UAMKIT, "campaign", "lightbulb", "--mode", "plan", "--trials", "8", "--out", str(out)]
     proc = subprocess.Popen(
-        [*cmd, "--workers", "1"],
+        [*UAMKIT, *_plan_campaign(out, "--workers", "1")],
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -143,46 +147,14 @@ def test_a_killed_campaign_resumes_with_every_trial_exactly_once(tmp_path):
     first = {p.name: p.read_text() for p in _records(out)}
     assert 2 <= len(first) < 8
     assert not (out / "trials.parquet").exists()
-    assert (
-        main(
-            [
-                "campaign",
-                "lightbulb",
-                "--mode",
-                "plan",
-                "--trials",
-                "8",
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 0
-    )
+    assert main(_plan_campaign(out, "--workers", "0")) == 0
     rows = pq.read_table(out / "trials.parquet").to_pylist()
     assert sorted(r["trial"] for r in rows) == list(range(8))
     for name, text in first.items():  # the trials done before were not run again
         assert (out / "records" / name).read_text() == text
     # the same campaign run without interruption gives the same trials
     fresh = tmp_path / "fresh"
-    assert (
-        main(
-            [
-                "campaign",
-                "lightbulb",
-                "--mode",
-                "plan",
-                "--trials",
-                "8",
-                "--out",
-                str(fresh),
-                "--workers",
-                "0",
-            ]
-        )
-        == 0
-    )
+    assert main(_plan_campaign(fresh, "--workers", "0")) == 0
     again = pq.read_table(fresh / "trials.parquet").to_pylist()
     keys = [
         k

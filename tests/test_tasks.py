@@ -449,3 +449,57 @@ def test_a_plan_file_of_another_format_is_refused(tmp_path, capsys):
     assert main(["simulate", str(old), "--out", str(tmp_path / "o")]) == 2
     assert "unknown plan format 'uamkit-plan/1'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+CHEST_SCENARIO = """
+name = "user_chest"
+[robot]
+start = { base_x = -0.4, base_y = 1.6, base_z = 1.1 }
+[[objects]]
+name = "chest"
+urdf = "chest.urdf"
+position = [-0.3, 0.6, 0.5]
+rpy = [0.0, 0.0, 1.5707963267948966]
+[[steps]]
+action = "grasp"
+object = "chest"
+link = "knob_grasp"
+[[steps]]
+action = "articulate"
+object = "chest"
+joint = "slide"
+value = 0.2
+[[steps]]
+action = "release"
+"""
+
+
+def test_a_continuous_joint_plans_and_flies(tmp_path, capsys):
+    """A knob on a continuous joint (free to spin) between the tray and the grasp: the chain
+    takes it as one unlimited revolute coordinate; the tray opens in the plan and in flight."""
+    urdf = USER_CABINET.replace(
+        '<joint name="knob_mount" type="fixed"><parent link="tray"/><child link="knob"/><origin xyz="0.06 0 0"/></joint>',
+        '<joint name="knob_spin" type="continuous"><parent link="tray"/><child link="knob"/><origin xyz="0.06 0 0"/>'
+        '<axis xyz="1 0 0"/><dynamics damping="0.01"/></joint>',
+    )
+    assert 'type="continuous"' in urdf
+    (tmp_path / "chest.urdf").write_text(urdf)
+    path = _scenario(tmp_path, CHEST_SCENARIO)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    checks = {c["name"].split(" ")[0]: c for c in summary["sim"]["task_checks"]}
+    assert checks["chest/slide"]["passed"]
+    plan = json.loads((out / "plan.json").read_text())
+    names = plan["steps"][1]["segments"][0]["joint_names"]
+    assert "chest__knob_spin" in names and "chest__slide" in names
+
+
+def test_a_floating_joint_is_refused_with_the_joint_named(tmp_path, capsys):
+    urdf = USER_CABINET.replace('type="prismatic"', 'type="floating"')
+    (tmp_path / "chest.urdf").write_text(urdf)
+    path = _scenario(tmp_path, CHEST_SCENARIO)
+    assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "joint 'slide': unsupported type 'floating'" in err, err
+    assert "valid: fixed, revolute, continuous, prismatic" in err

@@ -40,6 +40,7 @@ T = TypeVar("T")
 WORLD = "world"
 GRIPPER_GROUP = ("arm_link_3", "gripper_finger_left", "gripper_finger_right")
 VIRTUAL_JOINT = "virtual_joint"
+UNLIMITED_RAD = 100.0 * math.pi  # the range given to an object's continuous joint (50 turns)
 
 
 @dataclass(frozen=True)
@@ -399,11 +400,25 @@ def _add_static_world(
     parts.tree = KinematicTree(name, t.links + tuple(extra_links), t.joints + tuple(extra_joints))
 
 
+def _unlimited(tree: KinematicTree) -> KinematicTree:
+    """Continuous joints as revolute joints of +-UNLIMITED_RAD: one coordinate each (a
+    continuous joint is (cos, sin) in Pinocchio, which the planner's per-joint rows do not
+    take), turning as far as any plan could want."""
+    joints = tuple(
+        dataclasses.replace(j, type="revolute", lower=-UNLIMITED_RAD, upper=UNLIMITED_RAD)
+        if j.type == "continuous"
+        else j
+        for j in tree.joints
+    )
+    return KinematicTree(tree.name, tree.links, joints)
+
+
 def _compile(
     parts: _ChainParts, name: str, grasp: Grasp | None, held: Held | None
 ) -> VirtualKinematicChain:
     """Pinocchio and collision models of the assembled tree, the objects' original frames and
     the collision pairs."""
+    parts.tree = _unlimited(parts.tree)
     urdf = to_urdf(parts.tree)
     model = pin.buildModelFromXML(urdf, mimic=True)
     collision = pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION)
