@@ -35,9 +35,8 @@ def test_task_in_code_example_opens_and_closes_the_drawer(tmp_path):
     done = _run(tmp_path, "task_in_code.py", "out")
     assert done.returncode == 0, done.stderr
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
-    assert plan["objects_final"]["cabinet"]["joints"]["drawer_joint"] == pytest.approx(
-        0.0, abs=0.011
-    )
+    closed = plan["objects_final"]["cabinet"]["joints"]["drawer_joint"]
+    assert closed == pytest.approx(0.0, abs=0.001)  # closing means closed
     assert [s["action"] for s in plan["steps"]] == ["grasp", "articulate", "articulate", "release"]
 
 

@@ -488,3 +488,35 @@ def test_plans_keep_within_the_attitude_limits():
     limited = PlannerOptions(restarts=0, max_generator_tilting_rad=2.5)
     with pytest.raises(PlanningError, match=r"tilting|flipped base"):
         plan(_free_problem((flipped,), options=limited))
+
+
+def test_goal_sampler_puts_the_goal_frame_exactly_on_its_target(rng):
+    """Each sampled goal configuration of the free-flying chain has the TCP on the goal pose
+    (the base solves it exactly for any arm configuration), within the joint limits."""
+    from uamkit.planning.scp import SequentialConvexSolver
+    from uamkit.planning.seeding import goal_candidates
+
+    problem = reach_problem()
+    solver = SequentialConvexSolver(problem)
+    (goal,) = problem.goals
+    candidates = goal_candidates(solver, rng)
+    assert candidates and solver.goal_samples >= len(candidates)
+    lo, hi = problem.bounds()
+    for q in candidates:
+        X = problem.vkc.frame_pose(q, goal.frame)
+        assert np.linalg.norm(X.translation - goal.X_W_goal.translation) < 1e-9
+        assert np.linalg.norm(pin.log3(X.rotation.T @ goal.X_W_goal.rotation)) < 1e-9
+        assert np.all(q >= lo[: problem.n] - 1e-9) and np.all(q <= hi[: problem.n] + 1e-9)
+
+
+def test_a_blocked_goal_is_told_apart_from_an_unreachable_one():
+    """A TCP pose inside a solid block: every configuration meeting it collides, and the error
+    says so, naming what is in the way (category 'goal blocked')."""
+    block = Obstacle("block", Geometry("box", (0.6, 0.6, 0.6)), se3((1.0, 0.0, 1.0)))
+    X_goal = pin.SE3(pin.rpy.rpyToMatrix(0.0, np.pi / 2, 0.0), np.array([1.0, 0.0, 1.0]))
+    problem = _free_problem((PoseGoal("gripper_tcp", X_goal, name="inside block"),), (block,))
+    with pytest.raises(PlanningError) as info:
+        plan(problem)
+    assert info.value.category == "goal blocked"
+    assert "No collision-free configuration reaches the goal" in str(info.value)
+    assert "block" in str(info.value).split("the best still has")[1]

@@ -50,7 +50,7 @@ def test_drawer_task_leaves_the_toy_in_the_closed_drawer(plans):
     """After the drawer task the drawer is shut and the toy rests inside it."""
     final = plans["drawer"].scenes[-1]
     cab = final.objects["cabinet"]
-    assert cab.q["drawer_joint"] == pytest.approx(0.0, abs=0.011)
+    assert cab.q["drawer_joint"] == pytest.approx(0.0, abs=0.001)  # closed means closed
     X_drawer = cab.link_poses()["drawer"]
     p = X_drawer.actInv(final.objects["toy"].X_W_root).translation
     assert -0.33 < p[0] < 0.0 and abs(p[1]) < 0.2 and p[2] == pytest.approx(-0.065, abs=0.01)
@@ -61,7 +61,7 @@ def test_cabinet_task_leaves_the_toy_on_the_shelf_behind_the_door(plans):
     """The toy stands on the shelf inside the carcass, the door is closed."""
     final = plans["cabinet"].scenes[-1]
     cab = final.objects["cabinet"]
-    assert cab.q["door_joint"] == pytest.approx(0.0, abs=0.011)
+    assert cab.q["door_joint"] == pytest.approx(0.0, abs=0.005)  # closed means closed
     p = cab.X_W_root.actInv(final.objects["toy"].X_W_root).translation
     assert 0.0 < p[0] < 0.19 and p[2] == pytest.approx(0.265, abs=0.01)
     R = final.objects["toy"].X_W_root.rotation

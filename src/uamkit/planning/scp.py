@@ -110,6 +110,10 @@ class SequentialConvexSolver:
         self.nx = problem.n_variables
         self.goal_tol = problem.goal_tolerance()
         self.attitude = self.attitude_terms()
+        # what the goal sampler found (uamkit.planning.seeding): how many goal configurations
+        # it built, and the pairs in the way at the best of them (empty: a clear one exists)
+        self.goal_samples = 0
+        self.goal_blockers: list[tuple[str, str, float]] = []
         # collision samples inside each interval (t-1, t): evenly spaced so that no joint moves
         # more than SAMPLE_SPACING between samples at its step limit, plus refinements
         self.fractions: list[list[float]] = self.initial_fractions()

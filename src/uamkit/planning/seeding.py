@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
-from uamkit.planning.goals import PoseGoal
+from uamkit.planning.goals import AxisGoal, PoseGoal, PositionGoal
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
@@ -108,9 +108,97 @@ def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
     return q
 
 
+ARM_SAMPLES = 40  # arm configurations tried per goal orientation by the goal sampler
+FREE_YAWS = 8  # headings tried about the vertical where the goal leaves the yaw free
+GOAL_CANDIDATES = 6  # the sampler's best candidates that IK then polishes
+
+
+def _goal_rotations(
+    problem: TrajOptProblem, X_start: pin.SE3
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(frame, target position, target rotations) of the first frame goal: a pose goal's own
+    rotation; for a position goal, its frame's rotation at the start turned about the
+    vertical to every heading (kept upright where an axis goal asks for it)."""
+    pose = next((g for g in problem.goals if isinstance(g, PoseGoal)), None)
+    if pose is not None:
+        return [(pose.frame, pose.X_W_goal.translation, pose.X_W_goal.rotation[None])]
+    pos = next((g for g in problem.goals if isinstance(g, PositionGoal)), None)
+    if pos is None:
+        return []
+    upright = any(isinstance(g, AxisGoal) and g.frame == pos.frame for g in problem.goals)
+    R0 = np.eye(3) if upright else X_start.rotation
+    yaws = 2 * np.pi * np.arange(FREE_YAWS) / FREE_YAWS
+    rotations = np.array([pin.rpy.rpyToMatrix(0.0, 0.0, y) @ R0 for y in yaws])
+    return [(pos.frame, np.asarray(pos.p_W_goal, dtype=float), rotations)]
+
+
+def goal_candidates(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[np.ndarray]:
+    """Goal configurations of a free-flying chain built from sampled arm configurations: for
+    each, the virtual base that puts the goal frame exactly on its target (the base is free in
+    6 DoF, so every arm configuration has one), ranked by collision, the attitude limits and
+    the distance from the start. IK then only polishes the best few."""
+    p = solver.p
+    vkc = p.vkc
+    if vkc.chain_constraints or vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS or not p.goals:
+        return []
+    targets = _goal_rotations(p, vkc.frame_pose(p.start, _first_frame(p)))
+    if not targets:
+        return []
+    frame, p_goal, rotations = targets[0]
+    lo, hi = solver.lo[: p.n], solver.hi[: p.n]
+    fixed = {vkc.index(j) for j in p.fixed_joints if j in vkc.joint_names}
+    arm = [k for k in range(6, p.n) if k not in fixed and hi[k] > lo[k]]
+    samples = [p.start[arm]] + [rng.uniform(lo[arm], hi[arm]) for _ in range(ARM_SAMPLES - 1)]
+    scored: list[tuple[float, np.ndarray]] = []
+    for q_arm in samples:
+        q = p.start.copy()
+        q[:6] = 0.0  # the base at the world origin: the frame's pose is then X_BF
+        q[arm] = q_arm
+        X_BF = vkc.frame_pose(q, frame)
+        for R in rotations:
+            X_WB = pin.SE3(R, p_goal) * X_BF.inverse()
+            q[:3] = X_WB.translation
+            q[3:6] = matrix_to_xyz_intrinsic(X_WB.rotation)
+            q[5] += 2 * np.pi * np.round((p.start[5] - q[5]) / (2 * np.pi))  # the nearest turn
+            if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
+                continue
+            scored.append((_candidate_cost(solver, q), q.copy()))
+    scored.sort(key=lambda c: c[0])
+    solver.goal_samples = len(scored)
+    if scored:
+        solver.goal_blockers = _blockers(solver, scored[0][1])
+    return [q for _, q in scored[:GOAL_CANDIDATES]]
+
+
+def _blockers(solver: SequentialConvexSolver, q: np.ndarray) -> list[tuple[str, str, float]]:
+    """The pairs closer than their bound at ``q``, deepest first: (link, link, shortfall m)."""
+    ev = solver.ev
+    ev.at(q, jacobians=False)
+    rows = [r for r in ev.collisions(False, margin=0.0) if r.distance < r.bound]
+    rows.sort(key=lambda r: r.distance - r.bound)
+    return [(*ev.collision.pair_links[r.pair], float(r.bound - r.distance)) for r in rows]
+
+
+def _first_frame(problem: TrajOptProblem) -> str:
+    return next(g.frame for g in problem.goals if isinstance(g, PoseGoal | PositionGoal))
+
+
+def _candidate_cost(solver: SequentialConvexSolver, q: np.ndarray) -> float:
+    """Penetration (heavily), the attitude terms' violation, then the distance from the start."""
+    ev = solver.ev
+    ev.at(q, jacobians=False)
+    rows = ev.collisions(False, margin=0.0)
+    penetration = sum(max(r.bound - r.distance, 0.0) for r in rows)
+    attitude = solver.attitude_violation(ev.data, solver.T - 1) if solver.attitude else 0.0
+    travel = float(np.linalg.norm(q[:3] - solver.p.start[:3])) + 0.3 * float(
+        np.linalg.norm(q[3:] - solver.p.start[3:])
+    )
+    return 100.0 * penetration + 10.0 * attitude + 0.01 * travel
+
+
 def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[IKResult]:
-    """IK solutions of the goals: from the start, then (if that fails) from the rigid guess and
-    from perturbed starts; converged ones first."""
+    """IK solutions of the goals: from the start, then (if that fails) from the rigid guess,
+    from perturbed starts and from the goal sampler's candidates; converged ones first."""
     p = solver.p
     if not p.goals:
         return [IKResult(p.start.copy(), 0.0, 0.0, np.inf, 0)]
@@ -129,6 +217,12 @@ def _goal_states(solver: SequentialConvexSolver, rng: np.random.Generator) -> li
         found.append(ik)
         if ik.converged and ik.min_distance_margin >= 0:
             break
+    else:  # none of those: sample goal configurations, and polish the best
+        for q0 in goal_candidates(solver, rng):
+            ik = solve_ik(solver.ev, q0, q_rest=q0)
+            found.append(ik)
+            if ik.converged and ik.min_distance_margin >= 0:
+                break
     solver.stats.ik_s += time.perf_counter() - t0
     found.sort(key=lambda ik: (not (ik.converged and ik.min_distance_margin >= 0), ik.goal_error))
     return found

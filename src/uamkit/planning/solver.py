@@ -89,8 +89,21 @@ def _attempt(solver: SequentialConvexSolver, seed: np.ndarray) -> _Attempt:
     return _Attempt(X, total, float(viol), report)
 
 
-def _failure_hint(problem: TrajOptProblem, ik: IKResult) -> tuple[str, str | None]:
+def _failure_hint(solver: SequentialConvexSolver, ik: IKResult) -> tuple[str, str | None]:
     """What the goal's IK says about a failure: a hint and, where it decides, the category."""
+    problem = solver.p
+    if problem.goals and not ik.converged and solver.goal_blockers:
+        a, b, depth = solver.goal_blockers[0]
+        names = ", ".join(g.name for g in problem.goals)
+        more = len(solver.goal_blockers) - 1
+        return (
+            f" No collision-free configuration reaches the goal ({names}): of "
+            f"{solver.goal_samples} goal configurations sampled, the best still has {a} / {b} "
+            f"{1000 * depth:.0f} mm short of their clearance"
+            + (f" (and {more} more pair(s))" if more else "")
+            + "; something is in the way.",
+            "goal blocked",
+        )
     if problem.goals and not ik.converged:
         names = ", ".join(g.name for g in problem.goals)
         return (
@@ -154,7 +167,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         stats=dataclasses.replace(solver.stats),
     )
     if not report.ok:
-        hint, category = _failure_hint(problem, goal_states[0])
+        hint, category = _failure_hint(solver, goal_states[0])
         raise PlanningError(
             f"planning '{problem.name}' failed after {len(attempts)} attempt(s), {total_it} iterations: "
             + report.summary().rstrip(".")

@@ -47,8 +47,8 @@ UNLIMITED_RAD = 100.0 * math.pi  # the range given to an object's continuous joi
 class VirtualBaseLimits:
     """Limits of the virtual base joints (m and rad), in the order x, y, z, roll, pitch, yaw."""
 
-    lower: tuple[float, ...] = (-10.0, -10.0, -10.0, -math.pi, -math.pi, -math.pi)
-    upper: tuple[float, ...] = (10.0, 10.0, 10.0, math.pi, math.pi, math.pi)
+    lower: tuple[float, ...] = (-10.0, -10.0, -10.0, -math.pi, -math.pi, -2 * math.pi)
+    upper: tuple[float, ...] = (10.0, 10.0, 10.0, math.pi, math.pi, 2 * math.pi)
     velocity: tuple[float, ...] = (2.0, 2.0, 2.0, 3.0, 3.0, 3.0)
 
     def __post_init__(self) -> None:

@@ -4,12 +4,24 @@ from __future__ import annotations
 
 from uamkit.errors import ScenarioError
 from uamkit.models.scene import object_link
+from uamkit.models.tree import Joint
 from uamkit.planning.goals import JointGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import ArticulateStep
 
 JOINT_TOLERANCE = 0.01  # m or rad
+# to a joint limit (closing a drawer or a door), it ends this close to it: closed means closed
+AT_LIMIT_TOLERANCE = {"prismatic": 0.001, "revolute": 0.005}
+
+
+def joint_tolerance(joint: Joint, value: float) -> float:
+    """How close the joint must end to ``value``: tighter at one of its limits."""
+    at_limit = (
+        joint.type in AT_LIMIT_TOLERANCE
+        and min(abs(value - joint.lower), abs(value - joint.upper)) < 1e-9
+    )
+    return AT_LIMIT_TOLERANCE[joint.type] if at_limit else JOINT_TOLERANCE
 
 
 def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOutcome:
@@ -26,7 +38,7 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         )
     goal = JointGoal(
         {object_link(step.object, step.joint): step.value},
-        JOINT_TOLERANCE,
+        joint_tolerance(scene.grasp.obj.tree.joint(step.joint), step.value),
         name=f"{step.object}/{step.joint} = {step.value:g}",
     )
     segment, scene = plan_segment(ctx, scene, [goal], name=step.name)
