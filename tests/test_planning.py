@@ -520,3 +520,24 @@ def test_a_blocked_goal_is_told_apart_from_an_unreachable_one():
     assert info.value.category == "goal blocked"
     assert "No collision-free configuration reaches the goal" in str(info.value)
     assert "block" in str(info.value).split("the best still has")[1]
+
+
+def test_a_heading_across_the_yaw_cut_is_reached_the_short_way():
+    """From a heading of +3.0 rad to one of -3.0 rad (0.28 rad apart across +-pi): the base
+    turns by about 0.28 rad, not by 6 rad the long way round."""
+    from uamkit.models.platform import default_platform
+
+    vkc = build_vkc(default_platform())
+    start = vkc.state({"base_z": 1.0, "base_yaw": 3.0, "gripper": 0.00975})
+    X_goal = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, -3.0), np.array([0.3, 0.0, 1.0]))
+    problem = TrajOptProblem(
+        vkc,
+        start,
+        (PoseGoal("base_link", X_goal, name="turned"),),
+        PlannerOptions(restarts=1),
+        fixed_joints=("gripper",),
+    )
+    result = plan(problem)
+    yaw = result.trajectory[:, vkc.index("base_yaw")]
+    assert abs(yaw[-1] - yaw[0]) == pytest.approx(2 * np.pi - 6.0, abs=0.05)
+    assert np.max(np.abs(yaw - yaw[0])) < 0.4
