@@ -47,6 +47,7 @@ def _plan(rng: np.random.Generator) -> Plan:
         X,
         np.linspace(0, 3, 5),
         ArticulatedAttachment("cabinet", "handle_grasp", se3((0.01, 0, 0.02), (0.1, 0.2, 0.3))),
+        targets={("cabinet", "drawer_joint"): 0.3},
     )
     carry = Segment(
         "insert: retreat",
@@ -79,6 +80,7 @@ def test_a_plan_survives_plan_json_unchanged(tmp_path, rng):
     assert back.articulated_objects() == {"cabinet"}
     assert back.seats() == (("bulb", Seat("socket", "receptacle", "tip", 0.01)),)
     assert back.step_of_segments() == (0, 1, 1)
+    assert back.joint_targets() == {("cabinet", "drawer_joint"): 0.3}
 
 
 @pytest.mark.parametrize(

@@ -503,3 +503,65 @@ def test_a_floating_joint_is_refused_with_the_joint_named(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "joint 'slide': unsupported type 'floating'" in err, err
     assert "valid: fixed, revolute, continuous, prismatic" in err
+
+
+def _mesh_chest(folder: Path) -> str:
+    """The user's chest with every box a mesh file (STL and OBJ, some scaled, one through
+    package://), and the knob on a continuous joint."""
+    import re
+
+    import trimesh
+
+    (folder / "chest_pkg" / "meshes").mkdir(parents=True)
+    urdf = USER_CABINET.replace(
+        '<joint name="knob_mount" type="fixed"><parent link="tray"/><child link="knob"/><origin xyz="0.06 0 0"/></joint>',
+        '<joint name="knob_spin" type="continuous"><parent link="tray"/><child link="knob"/><origin xyz="0.06 0 0"/>'
+        '<axis xyz="1 0 0"/></joint>',
+    )
+    k = 0
+
+    def mesh(match: re.Match[str]) -> str:
+        nonlocal k
+        size = [float(v) for v in match.group(1).split()]
+        k += 1
+        if k % 3 == 0:  # through package://, an OBJ at half scale
+            trimesh.creation.box(extents=[2 * s for s in size]).export(
+                folder / "chest_pkg" / "meshes" / f"panel_{k}.obj"
+            )
+            name, scale = f"package://chest_pkg/meshes/panel_{k}.obj", "0.5 0.5 0.5"
+        else:
+            trimesh.creation.box(extents=size).export(folder / f"panel_{k}.stl")
+            name, scale = f"panel_{k}.stl", "1 1 1"
+        return f'<mesh filename="{name}" scale="{scale}"/>'
+
+    urdf = re.sub(r'<box size="([^"]+)"/>', mesh, urdf)
+    assert "<box" not in urdf and k >= 6
+    return urdf
+
+
+def test_a_chest_of_mesh_files_with_a_continuous_knob_plans_and_flies(
+    tmp_path, capsys, monkeypatch
+):
+    """Meshes (STL, OBJ, scaled, relative and package:// paths) become convex parts that the
+    planner, its certified verifier and MuJoCo take exactly; the tray opens in flight."""
+    monkeypatch.setenv("UAMKIT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("UAMKIT_PACKAGE_PATH", str(tmp_path))
+    (tmp_path / "chest.urdf").write_text(_mesh_chest(tmp_path))
+    path = _scenario(tmp_path, CHEST_SCENARIO)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(c["passed"] for c in summary["sim"]["task_checks"])
+    assert all(s["min_clearance_m"] >= 0.0 for s in summary["plan"]["steps"] if s["segments"])
+    assert list((tmp_path / "cache" / "meshes").rglob("part_*.stl"))
+
+
+def test_a_missing_mesh_is_refused_with_the_link_named(tmp_path, capsys):
+    urdf = USER_CABINET.replace(
+        '<box size="0.5 0.7 0.02"/>', '<mesh filename="package://nowhere/plate.stl"/>', 1
+    )
+    (tmp_path / "chest.urdf").write_text(urdf)
+    path = _scenario(tmp_path, CHEST_SCENARIO)
+    assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "link 'frame': mesh 'package://nowhere/plate.stl' not found" in err, err

@@ -18,7 +18,6 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import ModelError
 from uamkit.models.params import GRIPPER_JOINT, PlatformParams, default_params
 from uamkit.models.platform import BASE_LINK, ROTOR_SPIN, build_tree, generator_link
 from uamkit.models.tree import Geometry, Joint, KinematicTree, Link
@@ -38,7 +37,9 @@ def _set_pose(el, X: pin.SE3) -> None:
     el.quat = quat_wxyz(X.rotation)
 
 
-def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: bool) -> None:
+def _add_geom(
+    spec: mujoco.MjSpec, body, g: Geometry, X_body_link: pin.SE3, name: str, collision: bool
+) -> None:
     geom = body.add_geom(name=name)
     if g.kind == "box":
         geom.type = mujoco.mjtGeom.mjGEOM_BOX
@@ -49,10 +50,11 @@ def _add_geom(body, g: Geometry, X_body_link: pin.SE3, name: str, collision: boo
     elif g.kind == "cylinder":
         geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
         geom.size = [g.size[0], 0.5 * g.size[1], 0.0]
-    else:
-        raise ModelError(
-            f"geometry '{name}': meshes are not supported in MuJoCo models yet; use primitives"
-        )
+    else:  # a convex mesh part (uamkit.models.meshes): MuJoCo collides its hull, exactly it
+        mesh = spec.add_mesh(name=f"{name}_mesh", file=str(g.mesh_path))
+        mesh.scale = np.asarray(g.size, dtype=float)
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = mesh.name
     _set_pose(geom, X_body_link * g.origin)
     geom.rgba = np.asarray(g.rgba, dtype=float)
     geom.mass = 0.0
@@ -100,9 +102,9 @@ def _fill_body(
 ) -> None:
     """Put ``link`` (at X_body_link in ``body``) and its subtree into ``body``."""
     for k, g in enumerate(link.collisions):
-        _add_geom(body, g, X_body_link, f"{prefix}{link.name}_collision_{k}", True)
+        _add_geom(spec, body, g, X_body_link, f"{prefix}{link.name}_collision_{k}", True)
     for k, g in enumerate(link.visuals):
-        _add_geom(body, g, X_body_link, f"{prefix}{link.name}_visual_{k}", False)
+        _add_geom(spec, body, g, X_body_link, f"{prefix}{link.name}_visual_{k}", False)
     for j in tree.child_joints(link.name):
         child = tree.link(j.child)
         if not j.is_moving and _is_bare(child):

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ModelError
+from uamkit.models.meshes import convex_parts, resolve_mesh
 from uamkit.models.tree import JOINT_TYPES, Geometry, Inertial, Joint, KinematicTree, Link
 from uamkit.spatial import matrix_to_rpy, rpy_to_matrix
 
@@ -149,9 +150,7 @@ def _geometry(el: ET.Element, where: str, base_dir: Path | None) -> Geometry:
         filename = shape.get("filename")
         if not filename:
             raise ModelError(f"{where}: <mesh> needs a filename")
-        path = Path(filename.removeprefix("file://"))
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
+        path = resolve_mesh(filename, base_dir, where)
         return Geometry("mesh", _floats(shape, "scale", 3, where, "1 1 1"), origin, rgba, str(path))
     raise ModelError(f"{where}: unknown geometry <{shape.tag}>; valid: box, sphere, cylinder, mesh")
 
@@ -182,9 +181,23 @@ def _link(el: ET.Element, source: str, base_dir: Path | None) -> Link:
     if not lname:
         raise ModelError(f"{source}: a <link> has no name")
     where = f"{source}, link '{lname}'"
-    collisions = tuple(_geometry(c, where, base_dir) for c in el.findall("collision"))
-    visuals = tuple(_geometry(c, where, base_dir) for c in el.findall("visual"))
+    collisions = _convex(
+        tuple(_geometry(c, where, base_dir) for c in el.findall("collision")), where
+    )
+    visuals = _convex(tuple(_geometry(c, where, base_dir) for c in el.findall("visual")), where)
     return Link(lname, _inertial(el, where), collisions, visuals)
+
+
+def _convex(geoms: tuple[Geometry, ...], where: str) -> tuple[Geometry, ...]:
+    """Each mesh as its convex parts (uamkit.models.meshes); primitives as they are."""
+    out: list[Geometry] = []
+    for g in geoms:
+        if g.kind != "mesh" or g.mesh_path is None:
+            out.append(g)
+            continue
+        for part in convex_parts(Path(g.mesh_path), g.size, where):
+            out.append(Geometry("mesh", (1.0, 1.0, 1.0), g.origin, g.rgba, str(part)))
+    return tuple(out)
 
 
 def _joint_options(el: ET.Element, jtype: str, where: str) -> dict[str, Any]:

@@ -96,6 +96,7 @@ def _segment(seg: Segment) -> dict[str, Any]:
         "time_s": np.asarray(seg.time_s).tolist(),
         "attachment": _attachment(seg.attachment),
         "events": [_event(e) for e in seg.events],
+        "targets": [{"object": o, "joint": j, "value": v} for (o, j), v in seg.targets.items()],
         "stats": {
             "iterations": seg.stats.iterations,
             "min_clearance_m": _finite_or_none(seg.stats.min_clearance_m),
@@ -238,7 +239,19 @@ class _Reader:
                 float(clear) if isinstance(clear, int | float) else float("inf"),
                 float(stats.get("max_violation", 0.0)) if isinstance(stats, dict) else 0.0,
             ),
+            self.targets(v.get("targets", []), f"{where}.targets"),
         )
+
+    def targets(self, v: Any, where: str) -> dict[tuple[str, str], float]:
+        if not isinstance(v, list):
+            raise self.fail(where, f"expected a list, got {v!r}")
+        return {
+            (
+                self.get(t, "object", f"{where}[{k}]", str),
+                self.get(t, "joint", f"{where}[{k}]", str),
+            ): self.number(t, "value", f"{where}[{k}]")
+            for k, t in enumerate(v)
+        }
 
     def step(self, k: int, v: Any) -> PlanStep:
         where = f"steps[{k}]"

@@ -112,6 +112,8 @@ class Segment:
     attachment: Attachment | None = None
     events: tuple[GripperEvent, ...] = ()
     stats: SegmentStats = field(default_factory=SegmentStats)
+    # object joints the segment drives to a value (an articulation's goal): (object, joint) -> value
+    targets: Mapping[tuple[str, str], float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         X = np.asarray(self.waypoints, dtype=float)
@@ -204,6 +206,13 @@ class Plan:
     def step_of_segments(self) -> tuple[int, ...]:
         """For each segment in order, the index of its step."""
         return tuple(k for k, step in enumerate(self.steps) for _ in step.segments)
+
+    def joint_targets(self) -> dict[tuple[str, str], float]:
+        """Every object joint the plan drives, with the value it is last driven to."""
+        out: dict[tuple[str, str], float] = {}
+        for s in self.segments():
+            out.update(s.targets)
+        return out
 
     def articulated_objects(self) -> frozenset[str]:
         """Objects whose joints the plan moves (held at a link during a segment)."""

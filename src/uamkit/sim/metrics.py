@@ -63,20 +63,16 @@ def tracking_metrics(result: SimResult) -> dict[str, float]:
 
 
 def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
-    """Each articulated joint at its planned final value (joints the plan moved or held)."""
+    """Each joint the plan drives (an articulation's goal) at its planned final value; joints
+    that only follow (a knob spinning freely) are not the task."""
     d = result.world.data
-    articulated = plan.articulated_objects()
     checks = []
-    for obj in spec.objects:
-        before = plan.objects_initial[obj.name].joints
-        for jn, v in plan.objects_final[obj.name].joints.items():
-            if abs(v - before.get(jn, v)) < 1e-9 and obj.name not in articulated:
-                continue
-            q = float(d.joint(object_link(obj.name, jn)).qpos[0])
-            ok = abs(q - v) <= JOINT_TOLERANCE
-            checks.append(
-                TaskCheck(f"{obj.name}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, "joint")
-            )
+    for (obj, jn), _ in plan.joint_targets().items():
+        spec.object(obj)  # an object of this world
+        v = plan.objects_final[obj].joints[jn]
+        q = float(d.joint(object_link(obj, jn)).qpos[0])
+        ok = abs(q - v) <= JOINT_TOLERANCE
+        checks.append(TaskCheck(f"{obj}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, "joint"))
     return checks
 
 

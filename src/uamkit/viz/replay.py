@@ -48,6 +48,19 @@ def _add_geom(
         scene.add_icosphere(
             name, radius=float(size[0]), color=color, position=pos, wxyz=quat, opacity=opacity
         )
+    elif kind == mujoco.mjtGeom.mjGEOM_MESH:  # a user object's convex mesh part
+        mid = int(m.geom_dataid[g])
+        v0, nv = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
+        f0, nf = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
+        scene.add_mesh_simple(
+            name,
+            vertices=np.asarray(m.mesh_vert[v0 : v0 + nv], dtype=np.float32),
+            faces=np.asarray(m.mesh_face[f0 : f0 + nf], dtype=np.uint32),
+            color=color,
+            position=pos,
+            wxyz=quat,
+            opacity=opacity,
+        )
     elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
         scene.add_cylinder(
             name,

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -413,6 +414,16 @@ def _unlimited(tree: KinematicTree) -> KinematicTree:
     return KinematicTree(tree.name, tree.links, joints)
 
 
+def _meshes_as_convex(collision: pin.GeometryModel) -> None:
+    """Mesh geometry (each a convex part, see uamkit.models.meshes) as coal convex shapes:
+    signed distances with witness points, as for the primitives."""
+    for obj in collision.geometryObjects:
+        g = obj.geometry
+        if isinstance(g, coal.BVHModelBase):
+            g.buildConvexRepresentation(False)
+            obj.geometry = g.convex
+
+
 def _compile(
     parts: _ChainParts, name: str, grasp: Grasp | None, held: Held | None
 ) -> VirtualKinematicChain:
@@ -422,6 +433,7 @@ def _compile(
     urdf = to_urdf(parts.tree)
     model = pin.buildModelFromXML(urdf, mimic=True)
     collision = pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION)
+    _meshes_as_convex(collision)
     object_frames: dict[str, int] = {}
     for l, (link, X_off) in parts.object_offsets.items():
         parent = model.getFrameId(link)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from uamkit.errors import ScenarioError
 from uamkit.models.scene import object_link
 from uamkit.models.tree import Joint
@@ -42,4 +44,5 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         name=f"{step.object}/{step.joint} = {step.value:g}",
     )
     segment, scene = plan_segment(ctx, scene, [goal], name=step.name)
+    segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -57,6 +57,7 @@ class PlannedSegment:
     n_robot: int  # the robot's planning joints are the first n_robot columns
     attachment: Attachment | None = None
     events: tuple[GripperEvent, ...] = ()
+    targets: dict[tuple[str, str], float] = field(default_factory=dict)  # see plan.Segment
 
     @property
     def robot_waypoints(self) -> np.ndarray:
@@ -84,6 +85,7 @@ class PlannedSegment:
             self.attachment,
             self.events,
             stats,
+            dict(self.targets),
         )
 
 
