@@ -294,3 +294,30 @@ def test_spec_instances_are_the_same_for_the_same_seed_and_trial():
     a, b = spec.instance(2), spec.instance(2)
     assert a[0].raw == b[0].raw and a[1:] == b[1:]
     assert spec.instance(1)[2] != a[2]
+
+
+def test_extra_obstacles_keep_out_of_the_task_and_vary_per_trial():
+    """A family with clutter: the boxes are in the instance, within their ranges, at least the
+    keep-out distance from every object and the start (in the scene's own frame), and the
+    instance still plans."""
+    from uamkit.campaign.families import CLUTTER, CLUTTER_KEEP_OUT_M
+    from uamkit.pipeline import plan_task
+    from uamkit.scenario import parse_scenario
+
+    spec = load_spec("lightbulb", trials=2, mode="plan", obstacles=3)
+    inst, _, _ = spec.instance(0)
+    boxes = [o for o in inst.raw["obstacles"] if o["name"].startswith("clutter_")]
+    assert len(boxes) == 3
+    p = inst.params
+    for k in range(3):
+        for key, r in CLUTTER.items():
+            assert r.low <= p[f"clutter_{k}_{key}"] <= r.high
+    # distances are the same in the moved scene (a rigid motion)
+    objects = [np.asarray(o["position"][:2]) for o in inst.raw["objects"]]
+    start = inst.raw["robot"]["start"]
+    objects.append(np.array([start["base_x"], start["base_y"]]))
+    for b in boxes:
+        xy = np.asarray(b["position"][:2])
+        assert min(np.linalg.norm(xy - q) for q in objects) >= CLUTTER_KEEP_OUT_M - 1e-9
+    assert spec.instance(1)[0].params != p
+    assert plan_task(parse_scenario(inst.raw)).success

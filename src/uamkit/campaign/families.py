@@ -210,15 +210,56 @@ class Family:
     ranges: dict[str, Range]
     build: Callable[[dict[str, float]], Raw]
 
-    def sample(self, rng: np.random.Generator) -> Instance:
-        """A sensible instance (drawn again while it is not; ``redraws`` counts how often)."""
+    def sample(self, rng: np.random.Generator, obstacles: int = 0) -> Instance:
+        """A sensible instance (drawn again while it is not; ``redraws`` counts how often),
+        with ``obstacles`` extra boxes (:data:`CLUTTER`) in the set-up."""
         for k in range(MAX_DRAWS):
             p = _draw(rng, self.ranges)
-            raw = move_scene(self.build(p), p["scene_yaw_rad"], (p["scene_x_m"], p["scene_y_m"]))
+            built = self.build(p)
+            p |= _clutter(built, rng, obstacles)
+            raw = move_scene(built, p["scene_yaw_rad"], (p["scene_x_m"], p["scene_y_m"]))
             raw["name"] = f"{self.name}_instance"
             if sensible(raw):
                 return Instance(raw, p, k)
         raise UamkitError(f"family '{self.name}': no sensible instance in {MAX_DRAWS} draws")
+
+
+# optional extra obstacles ("clutter"): upright boxes standing on the floor of the set-up
+CLUTTER = {
+    "x_m": Range(0.0, 3.0, "m", "over the set-up (the shipped scenes span x 0.5-2.6 m)"),
+    "y_m": Range(-1.5, 1.5, "m", "over the set-up"),
+    "yaw_rad": Range(-PI, PI, "rad", "any heading"),
+    "size_x_m": Range(0.1, 0.4, "m", "a post, a crate or a chair"),
+    "size_y_m": Range(0.1, 0.4, "m", "a post, a crate or a chair"),
+    "height_m": Range(0.3, 1.5, "m", "from a stool to a shelf"),
+}
+CLUTTER_KEEP_OUT_M = 0.6  # no box within this (horizontally) of an object or the start
+
+
+def _clutter(raw: Raw, rng: np.random.Generator, n: int) -> dict[str, float]:
+    """Add ``n`` boxes that keep out of the objects' and the start's way; their parameters."""
+    start = raw.get("robot", {}).get("start", {})
+    keep = [np.asarray(o["position"][:2], dtype=float) for o in raw.get("objects", [])]
+    keep.append(np.array([start.get("base_x", 0.0), start.get("base_y", 0.0)]))
+    params: dict[str, float] = {}
+    for k in range(n):
+        for _ in range(MAX_DRAWS):
+            b = _draw(rng, CLUTTER)
+            xy = np.array([b["x_m"], b["y_m"]])
+            if min(float(np.linalg.norm(xy - q)) for q in keep) >= CLUTTER_KEEP_OUT_M:
+                break
+        raw.setdefault("obstacles", []).append(
+            {
+                "name": f"clutter_{k}",
+                "box": [b["size_x_m"], b["size_y_m"], b["height_m"]],
+                "position": [b["x_m"], b["y_m"], 0.5 * b["height_m"]],
+                "rpy": [0.0, 0.0, b["yaw_rad"]],
+                "color": [0.45, 0.35, 0.3, 1.0],
+            }
+        )
+        keep.append(xy)
+        params |= {f"clutter_{k}_{key}": v for key, v in b.items()}
+    return params
 
 
 def sensible(raw: Raw) -> bool:

@@ -67,6 +67,7 @@ class CampaignSpec:
     seed: int
     conditions: Conditions
     family: str | None = None
+    obstacles: int = 0  # extra boxes in each instance of a family
     base: Raw | None = None  # the scenario made a family (paths absolute)
     vary: tuple[Dist, ...] = ()
     doc: dict[str, Any] = field(default_factory=dict)  # the spec as given, for workers
@@ -82,7 +83,7 @@ class CampaignSpec:
         campaign's seed and the trial number)."""
         rng = np.random.default_rng([self.seed, trial])
         if self.family is not None:
-            inst = family(self.family).sample(rng)
+            inst = family(self.family).sample(rng, self.obstacles)
         else:
             inst = _vary_instance(self.base or {}, self.vary, rng)
         conditions = self.conditions.draw(rng)
@@ -156,12 +157,11 @@ def spec_from_doc(
     c = doc.get("campaign")
     if not isinstance(c, dict):
         raise _fail(source, "campaign", "missing the [campaign] table")
-    bad = sorted(set(c) - {"family", "scenario", "trials", "mode", "seed", "name"})
+    keys = {"family", "scenario", "trials", "mode", "seed", "name", "obstacles"}
+    bad = sorted(set(c) - keys)
     if bad:
         raise _fail(
-            source,
-            f"campaign.{bad[0]}",
-            "unknown key; valid keys are: family, mode, name, scenario, seed, trials",
+            source, f"campaign.{bad[0]}", f"unknown key; valid keys are: {', '.join(sorted(keys))}"
         )
     if ("family" in c) == ("scenario" in c):
         raise _fail(
@@ -187,7 +187,14 @@ def spec_from_doc(
                 source, "vary", "a family varies its own ranges; [vary] goes with 'scenario'"
             )
         name = str(c.get("name", c["family"]))
-        return CampaignSpec(name, trials, mode, seed, conditions, family=c["family"], doc=doc)
+        obstacles = _integer(c, "obstacles", 0, 0, source)
+        return CampaignSpec(
+            name, trials, mode, seed, conditions, family=c["family"], obstacles=obstacles, doc=doc
+        )
+    if "obstacles" in c:
+        raise _fail(
+            source, "campaign.obstacles", "extra obstacles go with 'family'; a scenario has its own"
+        )
     base, vary = _scenario_family(doc, c["scenario"], source, base_dir)
     name = str(c.get("name", base.get("name", "campaign")))
     resolved = {
@@ -232,9 +239,13 @@ def _scenario_family(
 
 
 def load_spec(
-    value: str | Path, trials: int | None = None, mode: str | None = None, seed: int | None = None
+    value: str | Path,
+    trials: int | None = None,
+    mode: str | None = None,
+    seed: int | None = None,
+    obstacles: int | None = None,
 ) -> CampaignSpec:
-    """A spec file, or a family's name; ``trials``, ``mode`` and ``seed`` over it."""
+    """A spec file, or a family's name; ``trials``, ``mode``, ``seed`` and ``obstacles`` over it."""
     p = Path(value)
     if p.is_file():
         try:
@@ -254,7 +265,12 @@ def load_spec(
         else doc.get("campaign")
     )
     if isinstance(c, dict):
-        for key, v in (("trials", trials), ("mode", mode), ("seed", seed)):
+        for key, v in (
+            ("trials", trials),
+            ("mode", mode),
+            ("seed", seed),
+            ("obstacles", obstacles),
+        ):
             if v is not None:
                 c[key] = v
         doc = {**doc, "campaign": c}

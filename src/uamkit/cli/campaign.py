@@ -25,6 +25,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=None, help="number of trials (over the spec's)")
     p.add_argument("--mode", choices=("plan", "fly"), default=None, help="plan only, or also fly")
     p.add_argument("--seed", type=int, default=None, help="campaign seed (over the spec's)")
+    p.add_argument(
+        "--obstacles",
+        type=int,
+        default=None,
+        help="extra boxes in every instance of a family (over the spec's; default 0)",
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
@@ -48,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--trials: expected 1 or more, got {args.trials}")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected 0 or more, got {args.seed}")
-    spec = load_spec(args.spec, args.trials, args.mode, args.seed)
+    spec = load_spec(args.spec, args.trials, args.mode, args.seed, args.obstacles)
     update, stop = terminal_progress()
     try:
         result = run_campaign(
