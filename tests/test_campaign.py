@@ -250,42 +250,9 @@ def test_an_unknown_scheduler_is_refused(tmp_path, capsys):
 
 def test_a_campaign_folder_of_another_campaign_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
-    assert (
-        main(
-            [
-                "campaign",
-                "lightbulb",
-                "--mode",
-                "plan",
-                "--trials",
-                "1",
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                "campaign",
-                "lightbulb",
-                "--mode",
-                "plan",
-                "--trials",
-                "1",
-                "--seed",
-                "5",
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
+    one = ["campaign", "lightbulb", "--mode", "plan", "--trials", "1", "--workers", "0"]
+    assert main([*one, "--out", str(out)]) == 0
+    assert main([*one, "--seed", "5", "--out", str(out)]) == 2
     assert "holds another campaign" in capsys.readouterr().err
 
 

@@ -212,18 +212,7 @@ USER_CABINET = """<?xml version="1.0"?>
 """
 
 
-def _scenario(tmp_path: Path, body: str) -> Path:
-    path = tmp_path / "scenario.toml"
-    path.write_text(body)
-    return path
-
-
-def test_user_urdf_object_works_without_code_changes(tmp_path, capsys):
-    """A differently sized chest from the user's own URDF, rotated and placed elsewhere, opens."""
-    (tmp_path / "chest.urdf").write_text(USER_CABINET)
-    path = _scenario(
-        tmp_path,
-        """
+CHEST_SCENARIO = """
 name = "user_chest"
 [robot]
 start = { base_x = -0.4, base_y = 1.6, base_z = 1.1 }
@@ -241,8 +230,21 @@ action = "articulate"
 object = "chest"
 joint = "slide"
 value = 0.2
-""",
-    )
+[[steps]]
+action = "release"
+"""
+
+
+def _scenario(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(body)
+    return path
+
+
+def test_user_urdf_object_works_without_code_changes(tmp_path, capsys):
+    """A differently sized chest from the user's own URDF, rotated and placed elsewhere, opens."""
+    (tmp_path / "chest.urdf").write_text(USER_CABINET)
+    path = _scenario(tmp_path, CHEST_SCENARIO)
     out = tmp_path / "out"
     assert main(["plan", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
     plan = json.loads((out / "plan.json").read_text())
@@ -449,29 +451,6 @@ def test_a_plan_file_of_another_format_is_refused(tmp_path, capsys):
     assert main(["simulate", str(old), "--out", str(tmp_path / "o")]) == 2
     assert "unknown plan format 'uamkit-plan/1'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
-
-
-CHEST_SCENARIO = """
-name = "user_chest"
-[robot]
-start = { base_x = -0.4, base_y = 1.6, base_z = 1.1 }
-[[objects]]
-name = "chest"
-urdf = "chest.urdf"
-position = [-0.3, 0.6, 0.5]
-rpy = [0.0, 0.0, 1.5707963267948966]
-[[steps]]
-action = "grasp"
-object = "chest"
-link = "knob_grasp"
-[[steps]]
-action = "articulate"
-object = "chest"
-joint = "slide"
-value = 0.2
-[[steps]]
-action = "release"
-"""
 
 
 def test_a_continuous_joint_plans_and_flies(tmp_path, capsys):
