@@ -225,3 +225,21 @@ def test_every_error_raised_is_a_uamkit_error():
                 continue
             bad.append(f"{rel}:{node.lineno} raise {name}")
     assert bad == []
+
+
+def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
+    """A bug (here injected) is reported in one line naming where it happened; with
+    UAMKIT_DEBUG set the traceback comes through."""
+    import uamkit.cli.model as model_cli
+    from uamkit.cli.main import main
+
+    def broken(args):
+        raise ZeroDivisionError("injected")
+
+    monkeypatch.setattr(model_cli, "run", broken)
+    assert main(["model"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("uamkit model: internal error: ZeroDivisionError")
+    monkeypatch.setenv("UAMKIT_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["model"])
