@@ -136,8 +136,22 @@ CABINET = {
     "door_angle_rad": Range(
         -1.57, -1.25, "rad", "the door open 72-90 deg: wide enough to reach the shelf past it"
     ),
-    "shelf_x_m": Range(0.03, 0.15, "m", "on the shelf, 5-17 cm in from the carcass front"),
-    "shelf_y_m": Range(-0.15, 0.10, "m", "across the shelf, clear of the walls and the hinge side"),
+    # the part of the shelf this platform reaches, as measured by the first cabinet campaign
+    # (docs/campaigns/after_goal_sampler/cabinet.json: 200 trials over x 0.03-0.15, y -0.15-0.10)
+    "shelf_x_m": Range(
+        0.07,
+        0.15,
+        "m",
+        "5-13 cm in from the carcass front; deeper, the tilted platform's "
+        "generators meet the carcass (17 of 21 placements blocked below 7 cm)",
+    ),
+    "shelf_y_m": Range(
+        -0.15,
+        -0.08,
+        "m",
+        "the side away from the door's hinge; toward it the open door stands "
+        "where the generators must be (79 of 81 blocked at y >= 0)",
+    ),
     "shelf_yaw_rad": Range(-0.4, 0.4, "rad", "the toy standing up to 23 deg turned"),
     "table_x_m": Range(1.7, 2.3, "m", "the table beside the cabinet, never overlapping it"),
     "table_y_m": Range(-1.4, -0.8, "m", "the table beside the cabinet, never overlapping it"),
