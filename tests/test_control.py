@@ -264,6 +264,8 @@ def test_bench_sim_reports_the_median_of_identical_runs(capsys):
     assert r["success"] and r["deterministic"] and r["runs"] == 2
     assert r["real_time_factor_min"] <= r["real_time_factor"] <= r["real_time_factor_max"]
     assert r["loop_time_s"] == pytest.approx(r["duration_s"] / r["real_time_factor"])
+    # the physics alone over the same strides (recorded inputs, no control) costs less
+    assert 0 < r["physics_only_s"] < r["loop_time_s"] and r["overhead_ratio"] > 1.0
     assert set(r["allocator_us_per_call"]) == {"nullspace", "downwash", "pseudoinverse"}
 
 

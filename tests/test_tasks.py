@@ -544,3 +544,20 @@ def test_a_missing_mesh_is_refused_with_the_link_named(tmp_path, capsys):
     assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "link 'frame': mesh 'package://nowhere/plate.stl' not found" in err, err
+
+
+def test_the_physics_alone_replays_a_run_exactly(plans):
+    """The recorded actuator inputs and gripper events, stepped without the controllers,
+    reproduce the run's final state to the bit (what `uamkit bench sim` times as physics)."""
+    from uamkit.sim.loop import Simulator, physics_only
+    from uamkit.tasks.runner import robot_platform
+
+    scenario = load_scenario(SCENARIOS["lightbulb"])
+    plan = plans["lightbulb"].plan
+    platform = robot_platform(scenario.task)
+    result = Simulator(platform, scenario.world, plan).run(record_inputs=True)
+    assert result.stable and result.inputs is not None
+    assert [e.action for _, e in result.inputs.events] == ["close", "open"]
+    seconds, qpos = physics_only(Simulator(platform, scenario.world, plan), result.inputs)
+    np.testing.assert_array_equal(qpos, result.final_qpos)
+    assert seconds > 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
-from uamkit.errors import ParameterError
+from uamkit.errors import ParameterError, UamkitError
 from uamkit.models.params import default_params
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import load_scenario
@@ -53,8 +54,14 @@ def run_sim_benchmark(
             "error": "planning failed",
         }
     config = scenario.sim if allocator is None else replace(scenario.sim, allocator=allocator)
-    runs = [simulate_plan(plan, scenario, config).summary for _ in range(repeats)]
+    replay = _physics_replay(plan, scenario, config)
+    runs, physics = [], []
+    for _ in range(repeats):  # interleaved: each loop timing beside a physics-only timing
+        runs.append(simulate_plan(plan, scenario, config).summary)
+        physics.append(replay())
     sim = runs[0]
+    loops = [r["duration_s"] / r["real_time_factor"] for r in runs]  # the loop alone
+    ratios = [lp / p for lp, p in zip(loops, physics, strict=True)]
     factors = [r["real_time_factor"] for r in runs]
     return {
         "benchmark": "sim",
@@ -66,12 +73,32 @@ def run_sim_benchmark(
         "real_time_factor": statistics.median(factors),
         "real_time_factor_min": min(factors),
         "real_time_factor_max": max(factors),
+        "physics_only_s": statistics.median(physics),
+        "overhead_ratio": statistics.median(ratios),
         "position_rmse_m": sim["position_rmse_m"],
         "attitude_rmse_deg": sim["attitude_rmse_deg"],
         "deterministic": all(r["position_rmse_m"] == sim["position_rmse_m"] for r in runs),
         "allocator": config.allocator,
         "allocator_us_per_call": allocator_cost(),
     }
+
+
+def _physics_replay(plan: Any, scenario: Any, config: Any) -> Callable[[], float]:
+    """A timer of the physics alone over the run's strides: the run flown once recording its
+    actuator inputs and gripper events, then replayed on a fresh world without control."""
+    from uamkit.sim.loop import Simulator, physics_only
+    from uamkit.tasks.runner import robot_platform
+
+    platform = robot_platform(scenario.task)
+    inputs = Simulator(platform, scenario.world, plan.plan, config).run(record_inputs=True).inputs
+    if inputs is None:  # cannot happen: the run was asked to record them
+        raise UamkitError("the simulated run recorded no actuator inputs")
+
+    def timed() -> float:
+        sim = Simulator(platform, scenario.world, plan.plan, config)
+        return physics_only(sim, inputs)[0]
+
+    return timed
 
 
 def format_sim_benchmark(r: dict[str, Any]) -> str:
@@ -82,6 +109,8 @@ def format_sim_benchmark(r: dict[str, Any]) -> str:
         f"closed-loop simulation of '{r['scenario']}' ({r['allocator']} allocation)",
         f"  simulated {r['duration_s']:.1f} s in {r['loop_time_s']:.2f} s: {r['real_time_factor']:.1f}x real time"
         f" (median of {r['runs']}; {r['real_time_factor_min']:.1f}-{r['real_time_factor_max']:.1f}x)",
+        f"  physics alone (the same strides and inputs, no control): {r['physics_only_s']:.2f} s;"
+        f" loop / physics = {r['overhead_ratio']:.2f}",
         f"  tracking: position RMSE {1000 * r['position_rmse_m']:.1f} mm, attitude RMSE {r['attitude_rmse_deg']:.2f} deg;"
         f" task {'succeeded' if r['success'] else 'FAILED'}",
         "  allocator cost (median per call):",

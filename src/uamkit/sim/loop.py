@@ -30,7 +30,7 @@ from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import WorldSpec
-from uamkit.plan import Plan
+from uamkit.plan import GripperEvent, Plan
 from uamkit.sim.config import SimConfig
 from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture, schedule
 from uamkit.sim.log import LogBuffer, SimLog
@@ -60,6 +60,9 @@ class SimResult:
     segment_steps: tuple[int, ...] = ()  # the plan step each segment belongs to
     socket_capture: SocketCapture | None = None  # the bulb against its socket when let go
     spec: WorldSpec = field(default_factory=WorldSpec)  # what the world was built from
+    # with run(record_inputs=True): every physics stride's actuator inputs and the gripper
+    # events by stride, to replay the physics without control (see physics_only)
+    inputs: RecordedInputs | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -79,6 +82,16 @@ def _set_robot_state(world: World, platform: PlatformModel, q: np.ndarray) -> No
     for k, name in enumerate(platform.arm_joint_names):
         d.joint(name).qpos = q[6 + k]
     d.joint("gripper_right").qpos = q[-1]
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedInputs:
+    """What drove the physics of a run: each stride's actuator inputs, and which gripper
+    events came before which stride."""
+
+    stride: int  # physics ticks per stride
+    ctrl: np.ndarray  # (K, nu)
+    events: tuple[tuple[int, GripperEvent], ...]  # (stride index, event)
 
 
 @dataclass(frozen=True)
@@ -160,11 +173,15 @@ class _Run:
         # physics runs in strides between the loops' updates (and the commands' arrivals),
         # which all fall on multiples of the stride; the gripper events land within one stride
         self.stride = math.gcd(*self.every.values(), cfg.delay_ticks)
+        self.recorded: list[np.ndarray] | None = None
+        self.recorded_events: list[tuple[int, GripperEvent]] = []
 
     def gripper_events(self, t: float) -> None:
         """Apply the gripper events due by ``t``; the arm's model carries what is held."""
         while self.events and self.events[0][0] <= t:
             _, event = self.events.pop(0)
+            if self.recorded is not None:
+                self.recorded_events.append((len(self.recorded), event))
             self.gripper.apply(event)
             self.gripper_target = self.grip_closed if event.action == "close" else self.q0[-1]
             self.arm.set_payload(self.gripper.payload())
@@ -231,6 +248,10 @@ class _Run:
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments
         log = self.log.finish()
+        inputs = None
+        if self.recorded is not None:
+            ctrl = np.array(self.recorded).reshape(len(self.recorded), -1)
+            inputs = RecordedInputs(self.stride, ctrl, tuple(self.recorded_events))
         return SimResult(
             log,
             float(log.t[-1]) if len(log.t) else 0.0,
@@ -245,6 +266,7 @@ class _Run:
             tuple(s.step for s in segs),
             self.gripper.capture,
             sim.spec,
+            inputs,
         )
 
 
@@ -266,9 +288,12 @@ class Simulator:
         self.world: World = build_world(platform.params, world, plan, self.config.physics_hz)
         self.reference = Reference(plan, self.config.hold_s)
 
-    def run(self, progress: Progress | None = None) -> SimResult:
-        """Simulate the whole plan."""
+    def run(self, progress: Progress | None = None, record_inputs: bool = False) -> SimResult:
+        """Simulate the whole plan (``record_inputs``: keep every stride's actuator inputs in
+        the result, for :func:`physics_only`)."""
         run, cfg = _Run(self), self.config
+        if record_inputs:
+            run.recorded = []
         every, m, d = run.every, run.m, run.d
         next_report, t_wall = 0.0, time.perf_counter()
         for tick in range(0, run.n_ticks, run.stride):
@@ -288,8 +313,28 @@ class Simulator:
                 run.onboard(thrust, angles)
             if tick % every["arm_hz"] == 0:
                 run.arm_step(q_r, qd_r, qdd_r)
+            if run.recorded is not None:
+                run.recorded.append(d.ctrl.copy())
             mujoco.mj_step(m, d, run.stride)
         return run.result(time.perf_counter() - t_wall)
+
+
+def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndarray]:
+    """The same world stepped over the same strides with a run's recorded actuator inputs and
+    gripper events, no control: (wall time in s, the final qpos). MuJoCo is deterministic, so
+    this replays the run's physics exactly (a test checks the final state)."""
+    _Run(sim)  # the same initial state
+    m, d = sim.world.model, sim.world.data
+    gripper = Gripper(sim.world, sim.spec, sim.plan)
+    events = list(inputs.events)
+    ctrl, stride = inputs.ctrl, inputs.stride
+    t0 = time.perf_counter()
+    for k in range(len(ctrl)):
+        while events and events[0][0] == k:
+            gripper.apply(events.pop(0)[1])
+        d.ctrl[:] = ctrl[k]
+        mujoco.mj_step(m, d, stride)
+    return time.perf_counter() - t0, d.qpos.copy()
 
 
 def _span(idx: np.ndarray) -> slice | np.ndarray:
@@ -300,4 +345,4 @@ def _span(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
-__all__ = ["CAPTURE_RADIUS_M", "SimLog", "SimResult", "Simulator", "SocketCapture"]
+__all__ = ["CAPTURE_RADIUS_M", "SimLog", "SimResult", "Simulator", "SocketCapture", "physics_only"]
