@@ -16,6 +16,8 @@ from uamkit.errors import ParameterError, UamkitError
 from uamkit.models.params import default_params
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import load_scenario
+from uamkit.sim.loop import Simulator, physics_only
+from uamkit.tasks.runner import robot_platform
 
 
 def allocator_cost(calls: int = 2000, seed: int = 0) -> dict[str, float]:
@@ -86,9 +88,6 @@ def run_sim_benchmark(
 def _physics_replay(plan: Any, scenario: Any, config: Any) -> Callable[[], float]:
     """A timer of the physics alone over the run's strides: the run flown once recording its
     actuator inputs and gripper events, then replayed on a fresh world without control."""
-    from uamkit.sim.loop import Simulator, physics_only
-    from uamkit.tasks.runner import robot_platform
-
     platform = robot_platform(scenario.task)
     inputs = Simulator(platform, scenario.world, plan.plan, config).run(record_inputs=True).inputs
     if inputs is None:  # cannot happen: the run was asked to record them

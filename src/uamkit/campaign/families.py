@@ -227,15 +227,16 @@ class Family:
     def sample(self, rng: np.random.Generator, obstacles: int = 0) -> Instance:
         """A sensible instance (drawn again while it is not; ``redraws`` counts how often),
         with ``obstacles`` extra boxes (:data:`CLUTTER`) in the set-up."""
-        for k in range(MAX_DRAWS):
+
+        def draw() -> tuple[Raw, dict[str, float]]:
             p = _draw(rng, self.ranges)
             built = self.build(p)
             p |= _clutter(built, rng, obstacles)
             raw = move_scene(built, p["scene_yaw_rad"], (p["scene_x_m"], p["scene_y_m"]))
             raw["name"] = f"{self.name}_instance"
-            if sensible(raw):
-                return Instance(raw, p, k)
-        raise UamkitError(f"family '{self.name}': no sensible instance in {MAX_DRAWS} draws")
+            return raw, p
+
+        return first_sensible(draw, f"family '{self.name}'")
 
 
 # optional extra obstacles ("clutter"): upright boxes standing on the floor of the set-up
@@ -274,6 +275,15 @@ def _clutter(raw: Raw, rng: np.random.Generator, n: int) -> dict[str, float]:
         keep.append(xy)
         params |= {f"clutter_{k}_{key}": v for key, v in b.items()}
     return params
+
+
+def first_sensible(draw: Callable[[], tuple[Raw, dict[str, Any]]], what: str) -> Instance:
+    """The first of ``draw()``'s instances that is :func:`sensible`, with the redraws counted."""
+    for k in range(MAX_DRAWS):
+        raw, params = draw()
+        if sensible(raw):
+            return Instance(raw, params, k)
+    raise UamkitError(f"{what}: no sensible instance in {MAX_DRAWS} draws")
 
 
 def sensible(raw: Raw) -> bool:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from uamkit.campaign.families import FAMILIES, describe
 from uamkit.campaign.report import write_report
 from uamkit.campaign.spec import CampaignSpec
 from uamkit.campaign.stats import summarize
@@ -143,8 +144,6 @@ def run_campaign(
 
 def finish(store: CampaignStore) -> dict[str, Any]:
     """``trials.parquet``, ``failures/``, ``campaign.json`` and ``report.html`` from the records."""
-    from uamkit.campaign.families import FAMILIES, describe
-
     spec = store.spec
     rows = store.rows()
     store.write_parquet(rows)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from uamkit.campaign.families import FAMILIES, Instance, family, sensible
+from uamkit.campaign.families import FAMILIES, Instance, family, first_sensible
 from uamkit.campaign.scene_edit import Raw, absolute_paths
 from uamkit.campaign.vary import Dist, apply, parse_vary
 from uamkit.errors import ScenarioError
@@ -92,14 +92,7 @@ class CampaignSpec:
 
 
 def _vary_instance(base: Raw, dists: tuple[Dist, ...], rng: np.random.Generator) -> Instance:
-    from uamkit.campaign.families import MAX_DRAWS
-    from uamkit.errors import UamkitError
-
-    for k in range(MAX_DRAWS):
-        raw, params = apply(base, dists, rng)
-        if sensible(raw):
-            return Instance(raw, params, k)
-    raise UamkitError(f"no sensible instance of '{base.get('name')}' in {MAX_DRAWS} draws")
+    return first_sensible(lambda: apply(base, dists, rng), f"scenario '{base.get('name')}'")
 
 
 def _fail(source: str, where: str, message: str) -> ScenarioError:

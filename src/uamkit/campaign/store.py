@@ -17,8 +17,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +26,7 @@ import tomli_w
 
 from uamkit.campaign.spec import CampaignSpec
 from uamkit.campaign.trial import instance_scenario
-from uamkit.io import write_json_atomic, write_text_atomic
+from uamkit.io import write_bytes_atomic, write_json_atomic, write_text_atomic
 from uamkit.pipeline import OutputError, prepare_out
 
 
@@ -92,12 +90,7 @@ class CampaignStore:
         table = pa.Table.from_pylist(rows)
         buf = io.BytesIO()
         pq.write_table(table, buf)
-        path = self.out / "trials.parquet"
-        fd, tmp = tempfile.mkstemp(prefix=".trials.", dir=self.out)
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.replace(tmp, path)
-        return path
+        return write_bytes_atomic(self.out / "trials.parquet", buf.getvalue())
 
     def write_failures(self, rows: list[dict[str, Any]]) -> list[Path]:
         """Each failed trial as a plain scenario file that reproduces it."""

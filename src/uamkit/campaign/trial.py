@@ -9,7 +9,7 @@ import traceback
 from typing import Any
 
 from uamkit.campaign.families import Instance
-from uamkit.campaign.spec import CampaignSpec, spec_from_doc
+from uamkit.campaign.spec import spec_from_doc
 from uamkit.errors import UamkitError
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import parse_scenario
@@ -57,7 +57,7 @@ def _empty(trial: int) -> dict[str, Any]:
     }
 
 
-def _fly(row: dict[str, Any], spec: CampaignSpec, scenario: Any, task_plan: Any) -> None:
+def _fly(row: dict[str, Any], scenario: Any, task_plan: Any) -> None:
     t0 = time.perf_counter()
     flight = simulate_plan(task_plan, scenario)
     m = flight.summary
@@ -104,7 +104,7 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
                 plan_error=(failed.error or "")[:2000],
             )
         elif spec.mode == "fly":
-            _fly(row, spec, scenario, task_plan)
+            _fly(row, scenario, task_plan)
         else:
             row["success"] = task_plan.success
     except UamkitError as exc:

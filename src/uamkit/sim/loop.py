@@ -292,16 +292,18 @@ class Simulator:
         """Simulate the whole plan (``record_inputs``: keep every stride's actuator inputs in
         the result, for :func:`physics_only`)."""
         run, cfg = _Run(self), self.config
+        mocap_every, remote_every = run.every["mocap_hz"], run.every["remote_hz"]
+        onboard_every, arm_every = run.every["onboard_hz"], run.every["arm_hz"]
         if record_inputs:
             run.recorded = []
-        every, m, d = run.every, run.m, run.d
+        m, d = run.m, run.d
         next_report, t_wall = 0.0, time.perf_counter()
         for tick in range(0, run.n_ticks, run.stride):
             t = tick / cfg.physics_hz
             run.gripper_events(t)
-            if tick % every["mocap_hz"] == 0:
+            if tick % mocap_every == 0:
                 run.mocap()
-            if tick % every["remote_hz"] == 0:
+            if tick % remote_every == 0:
                 if not run.remote(tick, t):
                     run.stable = False
                     break
@@ -309,9 +311,9 @@ class Simulator:
                     progress(f"simulating: {t:5.1f} / {self.reference.duration:.1f} s")
                     next_report += 5.0
             thrust, angles, q_r, qd_r, qdd_r = run.downlink.receive(tick)
-            if tick % every["onboard_hz"] == 0:
+            if tick % onboard_every == 0:
                 run.onboard(thrust, angles)
-            if tick % every["arm_hz"] == 0:
+            if tick % arm_every == 0:
                 run.arm_step(q_r, qd_r, qdd_r)
             if run.recorded is not None:
                 run.recorded.append(d.ctrl.copy())

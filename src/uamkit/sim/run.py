@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from uamkit.io import write_bytes_atomic
 from uamkit.models.platform import PlatformModel
 from uamkit.models.scene import WorldSpec
 from uamkit.plan import Plan
@@ -63,8 +64,4 @@ def write_timeseries(result: SimResult, path: Path, joint_names: tuple[str, ...]
         joint_names=np.array(joint_names),
         segment_names=np.array(result.segments),
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
-    return path
+    return write_bytes_atomic(path, buf.getvalue())

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_lyapunov
 
 from uamkit.errors import ParameterError
 
@@ -107,8 +107,6 @@ class DrydenTurbulence:
         self.state = [self._stationary(Phi, Lq) for Phi, Lq, _ in self.channels]
 
     def _stationary(self, Phi: np.ndarray, Lq: np.ndarray) -> np.ndarray:
-        from scipy.linalg import solve_discrete_lyapunov
-
         P = solve_discrete_lyapunov(Phi, Lq @ Lq.T)
         return np.linalg.cholesky(
             0.5 * (P + P.T) + 1e-18 * np.eye(len(P))

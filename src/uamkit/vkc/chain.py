@@ -17,7 +17,6 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TypeVar
 
 import coal
 import numpy as np
@@ -35,8 +34,6 @@ from uamkit.models.scene import SEP, Obstacle, SceneObject, object_link
 from uamkit.models.tree import Joint, KinematicTree, Link
 from uamkit.models.urdf import to_urdf
 from uamkit.vkc.invert import invert_tree
-
-T = TypeVar("T")
 
 WORLD = "world"
 GRIPPER_GROUP = ("arm_link_3", "gripper_finger_left", "gripper_finger_right")
