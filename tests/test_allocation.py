@@ -96,25 +96,6 @@ def test_nullspace_respects_thrust_range_and_rate_limits(rng):
         prev = c
 
 
-def test_downwash_aware_jets_stay_outside_the_cones(rng):
-    """Where the plain pseudo-inverse would blow a jet at a neighbour, the downwash-aware
-    allocation keeps every jet outside its exclusion cones and still makes the wrench."""
-    alloc = DownwashAwareAllocator(P)
-    plain = PseudoInverseAllocator(P)
-    # strongly tilted body: the jets must point well into the body plane
-    inside_plain = 0
-    for k in range(1, 500):
-        R = rpy_to_matrix([1.2 * min(1.0, k / 200), 0.4 * min(1.0, k / 200), 0.0])
-        u = _hover_wrench(R, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
-        r = alloc.allocate(u, DT)
-    margins = alloc.jet_margins(r.forces)
-    assert np.all(margins >= -1e-3)
-    np.testing.assert_allclose(r.wrench, u, atol=1e-5)
-    rp = _settle(plain, u, 5)
-    inside_plain = int(np.sum(alloc.jet_margins(rp.forces) < 0))
-    assert inside_plain > 0  # the baseline would have hit the cones here
-
-
 def test_relaxed_step_is_the_qp_solution_where_no_limit_binds(rng):
     """The closed-form step (limits dropped) that the allocator takes when it lands inside the
     limits equals what the QP solver finds with them; where a limit binds, the QP's step

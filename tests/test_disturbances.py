@@ -10,7 +10,8 @@ import pytest
 from scipy.signal import welch
 
 from uamkit.errors import ParameterError
-from uamkit.sim.downwash import B_D, S0, SPREAD, JetModel
+from uamkit.models import aero
+from uamkit.models.aero import B_D, S0, SPREAD, JetModel
 from uamkit.sim.wind import KNOT, DrydenParams, DrydenTurbulence, psd
 
 DT, V = 0.01, 4.0  # s, m/s
@@ -99,3 +100,53 @@ def test_a_generator_in_anothers_jet_loses_thrust_and_one_beside_it_does_not():
     # pointed away (the source tilted so its jet leaves sideways), the one below keeps it all
     away = np.array([1.0, 0.0, 0.0])
     assert jet.kept_thrust(jet.speed_at(np.zeros(3), away, below))[0] > 0.999
+
+
+def test_the_compiled_jet_is_the_published_formula(rng):
+    """The loop's compiled kernel gives JetModel's speeds (the formula above) at random
+    points, along the jet's direction, each point outside its own group's jet."""
+    jet = JetModel(7.5, 0.078)
+    src = np.array([[0.0, 0.0, 0.3], [0.2, 0.0, 0.0]])
+    axes = np.array([[0.0, 0.0, 1.0], [0.0, 0.6, 0.8]])  # thrust axes; the jets leave along minus
+    points = rng.uniform(-0.5, 0.5, (200, 3))
+    owner = np.full(200, -1, dtype=np.int64)
+    owner[:20] = 1  # these feel only the first group's jet
+    v = aero.jet_velocity(src, axes, np.array([7.5, 7.5]), points, owner, 0.078)
+    want = np.outer(jet.speed_at(src[0], -axes[0], points), -axes[0])
+    want[20:] += np.outer(jet.speed_at(src[1], -axes[1], points[20:]), -axes[1])
+    np.testing.assert_allclose(v, want, rtol=1e-12, atol=1e-12)
+
+
+def test_predicted_loss_is_zero_in_hover_and_positive_when_generators_stack():
+    """Body level, every jet points away from the generator plane: nothing lost. Body on its
+    side (the forces along +x), generator 0's jet runs through the frame into generator 2."""
+    c = np.array([[0.21, 0, 0], [0, 0.21, 0], [-0.21, 0, 0], [0, -0.21, 0]], dtype=float)
+    args = (0.0381, 1.225, 0.06, 0.078, 0.0)
+    assert aero.predicted_loss(c, np.tile([0.0, 0.0, 3.0], 4), *args) == 0.0
+    stacked = np.tile([3.0, 0.0, 0.0], 4)
+    lost = aero.predicted_loss(c, stacked, *args)
+    assert 0.5 < lost < 6.0
+    g = aero.predicted_loss_gradient(c, stacked, *args)
+    eps = 1e-4
+    for k in (0, 1, 6, 8):
+        f = stacked.copy()
+        f[k] += eps
+        fd = (
+            aero.predicted_loss(c, f, *args)
+            - aero.predicted_loss(c, stacked - np.eye(12)[k] * eps, *args)
+        ) / (2 * eps)
+        assert g[k] == pytest.approx(fd, rel=1e-3, abs=1e-6)
+
+
+def test_box_drag_is_half_rho_cd_area_speed_squared():
+    """Along a face normal the force is k A V^2 along the air's motion; across a rotated box
+    the area is the projected one."""
+    areas = aero.face_areas((0.1, 0.2, 0.3))
+    np.testing.assert_allclose(areas, [0.06, 0.03, 0.02])
+    k = 0.5 * 1.225 * 1.1
+    f = aero.box_drag(np.array([3.0, 0.0, 0.0]), np.eye(3), areas, k)
+    np.testing.assert_allclose(f, [k * 0.06 * 9.0, 0.0, 0.0])
+    c, s = math.cos(0.3), math.sin(0.3)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    f = aero.box_drag(np.array([3.0, 0.0, 0.0]), Rz, areas, k)
+    np.testing.assert_allclose(f[0], k * (c * 0.06 + s * 0.03) * 9.0)

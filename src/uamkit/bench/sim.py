@@ -16,6 +16,8 @@ from uamkit.errors import ParameterError, UamkitError
 from uamkit.models.params import default_params
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import load_scenario
+from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import Wind
 from uamkit.sim.loop import Simulator, physics_only
 from uamkit.tasks.runner import robot_platform
 
@@ -57,10 +59,18 @@ def run_sim_benchmark(
         }
     config = scenario.sim if allocator is None else replace(scenario.sim, allocator=allocator)
     replay = _physics_replay(plan, scenario, config)
-    runs, physics = [], []
+    # the same run with every disturbance on (the moderate world's mismatch, turbulent wind,
+    # dropouts and jitter, with this config's downwash) and with all of them off
+    on = replace(SimConfig.preset("moderate"), **_loop_fields(config))
+    off = replace(
+        config, interaction=replace(config.interaction, enabled=False), wind=Wind(drag=False)
+    )
+    runs, physics, t_on, t_off = [], [], [], []
     for _ in range(repeats):  # interleaved: each loop timing beside a physics-only timing
         runs.append(simulate_plan(plan, scenario, config).summary)
         physics.append(replay())
+        t_on.append(_loop_time(simulate_plan(plan, scenario, on).summary))
+        t_off.append(_loop_time(simulate_plan(plan, scenario, off).summary))
     sim = runs[0]
     loops = [r["duration_s"] / r["real_time_factor"] for r in runs]  # the loop alone
     ratios = [lp / p for lp, p in zip(loops, physics, strict=True)]
@@ -82,7 +92,21 @@ def run_sim_benchmark(
         "deterministic": all(r["position_rmse_m"] == sim["position_rmse_m"] for r in runs),
         "allocator": config.allocator,
         "allocator_us_per_call": allocator_cost(),
+        "loop_s_per_s_disturbances_on": statistics.median(t_on),
+        "loop_s_per_s_disturbances_off": statistics.median(t_off),
+        "disturbance_cost": statistics.median(t_on) / statistics.median(t_off) - 1.0,
     }
+
+
+def _loop_fields(config: SimConfig) -> dict[str, Any]:
+    """The settings of ``config`` that are not the world's (rates, allocator, seed)."""
+    keep = ("physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz", "allocator", "seed")
+    return {k: getattr(config, k) for k in keep}
+
+
+def _loop_time(summary: dict[str, Any]) -> float:
+    """Seconds of loop per simulated second."""
+    return summary["duration_s"] / summary["real_time_factor"] / max(summary["duration_s"], 1e-9)
 
 
 def _physics_replay(plan: Any, scenario: Any, config: Any) -> Callable[[], float]:
@@ -110,6 +134,8 @@ def format_sim_benchmark(r: dict[str, Any]) -> str:
         f" (median of {r['runs']}; {r['real_time_factor_min']:.1f}-{r['real_time_factor_max']:.1f}x)",
         f"  physics alone (the same strides and inputs, no control): {r['physics_only_s']:.2f} s;"
         f" loop / physics = {r['overhead_ratio']:.2f}",
+        f"  every disturbance on (the moderate world) costs {100 * r['disturbance_cost']:+.0f} %"
+        f" over all off",
         f"  tracking: position RMSE {1000 * r['position_rmse_m']:.1f} mm, attitude RMSE {r['attitude_rmse_deg']:.2f} deg;"
         f" task {'succeeded' if r['success'] else 'FAILED'}",
         "  allocator cost (median per call):",

@@ -10,9 +10,10 @@
     seed = 0                   # with the trial number, it draws every trial's instance and noise
 
     [conditions]               # the closed loop's conditions (mode "fly")
-    noise = true               # the paper's noise, a seed of its own per trial; false: none
+    world = "paper"            # a named world: ideal, paper, moderate, severe (uamkit.sim.disturbances)
+    noise = true               # the world's noise, a seed of its own per trial; false: none
     delay_s = 0.02             # or { uniform = [0.01, 0.03] } (whole milliseconds) / { choice = [...] }
-    allocator = "nullspace"
+    allocator = "downwash"
 
     [vary]                     # with scenario: distributions over its fields (see uamkit.campaign.vary)
     "steps.open the drawer.value" = { uniform = [0.2, 0.3] }
@@ -37,7 +38,8 @@ from uamkit.campaign.scene_edit import Raw, absolute_paths
 from uamkit.campaign.vary import Dist, apply, parse_vary
 from uamkit.errors import ScenarioError
 from uamkit.scenario import parse_scenario, scenario_path
-from uamkit.sim.config import ALLOCATOR_NAMES
+from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
+from uamkit.sim.disturbances import PRESETS
 from uamkit.tasks.runner import check_task, robot_platform
 
 MODES = ("plan", "fly")
@@ -48,13 +50,20 @@ class Conditions:
     """The closed loop's conditions of every trial."""
 
     noise: bool = True
-    delay_s: float | Dist = 0.02
-    allocator: str = "nullspace"
+    delay_s: float | Dist | None = None  # None: the world's
+    allocator: str = SimConfig.allocator
+    world: str = "paper"
 
     def draw(self, rng: np.random.Generator) -> dict[str, Any]:
-        """This trial's settings: the delay (whole milliseconds) and allocator, and noise."""
+        """This trial's settings: the world, the delay (whole milliseconds), the allocator and
+        whether there is noise."""
         delay = self.delay_s.draw(rng) if isinstance(self.delay_s, Dist) else self.delay_s
-        return {"delay_s": round(float(delay), 3), "allocator": self.allocator, "noise": self.noise}
+        return {
+            "world": self.world,
+            "delay_s": None if delay is None else round(float(delay), 3),
+            "allocator": self.allocator,
+            "noise": self.noise,
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,33 +118,40 @@ def _integer(t: dict[str, Any], key: str, default: int, low: int, source: str) -
 def _conditions(t: Any, source: str) -> Conditions:
     if not isinstance(t, dict):
         raise _fail(source, "conditions", f"expected a table, got {t!r}")
-    unknown = sorted(set(t) - {"noise", "delay_s", "allocator"})
+    unknown = sorted(set(t) - {"noise", "delay_s", "allocator", "world"})
     if unknown:
         raise _fail(
             source,
             f"conditions.{unknown[0]}",
-            "unknown key; valid keys are: allocator, delay_s, noise",
+            "unknown key; valid keys are: allocator, delay_s, noise, world",
+        )
+    world = t.get("world", "paper")
+    if world not in PRESETS:
+        raise _fail(
+            source, "conditions.world", f"unknown world {world!r}; worlds are: {', '.join(PRESETS)}"
         )
     noise = t.get("noise", True)
     if not isinstance(noise, bool):
         raise _fail(source, "conditions.noise", f"expected true or false, got {noise!r}")
-    allocator = t.get("allocator", "nullspace")
+    allocator = t.get("allocator", SimConfig.allocator)
     if allocator not in ALLOCATOR_NAMES:
         raise _fail(
             source,
             "conditions.allocator",
             f"unknown allocator {allocator!r}; allocators are: {', '.join(ALLOCATOR_NAMES)}",
         )
-    delay = t.get("delay_s", 0.02)
+    delay = t.get("delay_s")
+    if delay is None:
+        return Conditions(noise, None, allocator, world)
     if isinstance(delay, dict):
         d = parse_vary({"conditions": {"delay_s": 0.02}}, {"conditions.delay_s": delay}, source)[0]
         lows = [d.args[0]] if d.kind != "choice" else list(d.args)
         if any(not isinstance(x, int | float) or x < 0 for x in lows):
             raise _fail(source, "conditions.delay_s", "delays must be >= 0 s")
-        return Conditions(noise, d, allocator)
+        return Conditions(noise, d, allocator, world)
     if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0 <= delay < 1:
         raise _fail(source, "conditions.delay_s", f"expected a delay in [0, 1) s, got {delay!r}")
-    return Conditions(noise, float(delay), allocator)
+    return Conditions(noise, float(delay), allocator, world)
 
 
 def spec_from_doc(

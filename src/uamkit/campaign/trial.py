@@ -25,7 +25,10 @@ def instance_scenario(
     instance with its conditions in ``[sim]``, so that ``uamkit run`` flies exactly this trial."""
     raw = dict(inst.raw)
     sim = dict(raw.get("sim", {}))
-    sim.update(seed=noise_seed, delay_s=conditions["delay_s"], allocator=conditions["allocator"])
+    sim.update(seed=noise_seed, allocator=conditions["allocator"])
+    sim["preset"] = conditions.get("world", "paper")
+    if conditions.get("delay_s") is not None:
+        sim["delay_s"] = conditions["delay_s"]
     if not conditions["noise"]:
         sim.update(QUIET)
     raw["sim"] = sim

@@ -84,6 +84,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     ps.add_argument("--json", action="store_true", help="print the results as JSON")
     ps.set_defaults(func=run_sim)
+    pa = which.add_parser(
+        "allocation",
+        help="every allocator on the three shipped tasks: successes, tracking, downwash loss",
+    )
+    pa.add_argument("--seeds", type=int, default=6, help="noise seeds 0..N-1 (default 6)")
+    pa.add_argument(
+        "--world",
+        default="paper",
+        help="named world: ideal, paper (default: downwash on), moderate, severe",
+    )
+    pa.add_argument("--json", action="store_true", help="print the results as JSON")
+    pa.set_defaults(func=run_allocation_bench)
     pc = which.add_parser(
         "campaign", help="trials per minute of a small campaign on 1 and 2 local Dask workers"
     )
@@ -182,6 +194,22 @@ def run_sim(args: argparse.Namespace) -> int:
     report = run_sim_benchmark(args.scenario or "drawer", args.allocator, args.repeats)
     print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
     return 0 if report["success"] else 1
+
+
+def run_allocation_bench(args: argparse.Namespace) -> int:
+    """Run the allocation benchmark; exit 1 if any run failed."""
+    from uamkit.bench.allocation import format_allocation_benchmark, run_allocation_benchmark
+    from uamkit.errors import ParameterError
+    from uamkit.sim.disturbances import PRESETS
+
+    if args.seeds < 1:
+        raise ParameterError("--seeds", args.seeds, "at least 1")
+    if args.world not in PRESETS:
+        raise ParameterError("--world", args.world, f"one of {', '.join(PRESETS)}")
+    report = run_allocation_benchmark(args.seeds, args.world, progress=_progress)
+    print(json.dumps(report, indent=2) if args.json else format_allocation_benchmark(report))
+    runs = [e for tasks in report["allocators"].values() for e in tasks.values()]
+    return 0 if all(e["successes"] == e["runs"] for e in runs) else 1
 
 
 def run_campaign_bench(args: argparse.Namespace) -> int:

@@ -23,6 +23,7 @@ from uamkit.pipeline import (
 from uamkit.plan import Plan
 from uamkit.scenario import Scenario, load_scenario
 from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
+from uamkit.sim.disturbances import PRESET_DESCRIPTIONS, PRESETS, TURBULENCE, RotorFault
 
 
 def _sim_args(p: argparse.ArgumentParser) -> None:
@@ -31,7 +32,7 @@ def _sim_args(p: argparse.ArgumentParser) -> None:
         "--allocator",
         choices=ALLOCATOR_NAMES,
         default=None,
-        help="control allocation (default: the scenario's [sim] allocator, else nullspace)",
+        help="control allocation (default: the scenario's [sim] allocator, else downwash)",
     )
     p.add_argument("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
     p.add_argument(
@@ -42,6 +43,38 @@ def _sim_args(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="communication delay (s; default: the scenario's [sim] delay_s, else 0.02)",
+    )
+    w = p.add_argument_group("the world (over the scenario's [sim] tables; README: the world)")
+    w.add_argument(
+        "--world",
+        choices=tuple(PRESETS),
+        default=None,
+        help="a named world's noise, delay and disturbances: "
+        + "; ".join(f"{k}: {v}" for k, v in PRESET_DESCRIPTIONS.items()),
+    )
+    w.add_argument("--wind", default=None, metavar="VX,VY,VZ", help="mean wind (m/s, world frame)")
+    w.add_argument(
+        "--turbulence",
+        choices=TURBULENCE,
+        default=None,
+        help="Dryden turbulence of MIL-F-8785C's named intensity",
+    )
+    w.add_argument(
+        "--no-downwash", action="store_true", help="no interaction between the generators' jets"
+    )
+    w.add_argument(
+        "--rotor-fault",
+        action="append",
+        default=[],
+        metavar="G,R,LOSS[,START_S]",
+        help="rotor R of generator G loses LOSS (0-1, 1: stopped) from START_S (repeatable)",
+    )
+    w.add_argument(
+        "--mocap-dropout",
+        type=float,
+        default=None,
+        metavar="RATE",
+        help="probability per motion-capture frame that a dropout starts",
     )
 
 
@@ -69,10 +102,64 @@ def sim_config(args: argparse.Namespace, scenario: Scenario) -> SimConfig:
     if args.no_noise:
         kw |= {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
     try:
-        return dataclasses.replace(scenario.sim, **kw)  # type: ignore[arg-type]
+        base = _world(args, scenario.sim)
+        return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
     except ParameterError as exc:
-        flag = {"delay_s": "--delay", "allocator": "--allocator"}.get(exc.field, exc.field)
+        flag = {
+            "delay_s": "--delay",
+            "allocator": "--allocator",
+            "mean_m_s": "--wind",
+            "mocap_dropout_rate": "--mocap-dropout",
+        }.get(exc.field, exc.field)
         raise ScenarioError(f"{flag}: got {exc.value!r}, expected {exc.expected}") from None
+
+
+def _numbers(flag: str, text: str, count: tuple[int, ...]) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in count:
+        want = " or ".join(str(c) for c in count)
+        raise ScenarioError(f"{flag}: got {text!r}, expected {want} comma-separated numbers")
+    return values
+
+
+def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
+    """The world flags over ``cfg``: a named world first, then each disturbance flag."""
+    flags = {"world": None, "wind": None, "turbulence": None, "no_downwash": False}
+    flags |= {"rotor_fault": [], "mocap_dropout": None}
+    args = argparse.Namespace(**{**flags, **vars(args)})
+    if args.world is not None:
+        preset = SimConfig.preset(args.world)
+        keep = {"physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz", "allocator"}
+        keep |= {"hold_s", "stop_error_m", "seed"}
+        cfg = dataclasses.replace(preset, **{k: getattr(cfg, k) for k in keep})
+    wind = cfg.wind
+    if args.wind is not None:
+        v = _numbers("--wind", args.wind, (3,))
+        wind = dataclasses.replace(wind, mean_m_s=(v[0], v[1], v[2]))
+    if args.turbulence is not None:
+        wind = dataclasses.replace(wind, turbulence=args.turbulence, turbulence_w20_m_s=0.0)
+    faults = cfg.faults
+    rotors = list(faults.rotors)
+    for text in args.rotor_fault:
+        v = _numbers("--rotor-fault", text, (3, 4))
+        if not (v[0].is_integer() and v[1].is_integer()):
+            raise ScenarioError(f"--rotor-fault: got {text!r}, expected whole G and R indices")
+        try:
+            rotors.append(RotorFault(int(v[0]), int(v[1]), v[2], v[3] if len(v) == 4 else 0.0))
+        except ParameterError as exc:
+            raise ScenarioError(
+                f"--rotor-fault {text}: {exc.field} got {exc.value!r}, expected {exc.expected}"
+            ) from None
+    faults = dataclasses.replace(faults, rotors=tuple(rotors))
+    if args.mocap_dropout is not None:
+        faults = dataclasses.replace(faults, mocap_dropout_rate=args.mocap_dropout)
+    interaction = cfg.interaction
+    if args.no_downwash:
+        interaction = dataclasses.replace(interaction, enabled=False)
+    return dataclasses.replace(cfg, wind=wind, faults=faults, interaction=interaction)
 
 
 def print_flight(flight: Flight) -> None:
@@ -85,6 +172,11 @@ def print_flight(flight: Flight) -> None:
         f"  position RMSE {1000 * sim['position_rmse_m']:.1f} mm (max {1000 * sim['max_position_error_m']:.1f}),"
         f" attitude RMSE {sim['attitude_rmse_deg']:.2f} deg, arm RMSE {sim['arm_rmse_rad']:.3f} rad,"
         f" rotors saturated {100 * sim['saturation_fraction']:.1f} %"
+    )
+    print(
+        f"  allocation '{sim['allocator']}': thrust lost to downwash"
+        f" {100 * sim['interference_loss_mean']:.2f} % on average,"
+        f" {100 * sim['interference_loss_max']:.1f} % at most"
     )
     for c in sim["task_checks"]:
         print(

@@ -42,6 +42,7 @@ from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
 from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.spatial import se3
 from uamkit.tasks.steps import (
     INSERT_DEPTH_M,
@@ -57,6 +58,7 @@ from uamkit.tasks.steps import (
     Step,
     TaskSpec,
 )
+from uamkit.typed_config import from_table
 
 ACTIONS = tuple(STEP_TYPES)
 FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
@@ -289,25 +291,43 @@ def _pose(ctx: _Ctx, raw: Any, where: str) -> PoseTarget:
     return PoseTarget(ctx.vector(t["position"], f"{where}.position"), rpy)
 
 
+_SIM_TABLES = {"interaction": Interaction, "mismatch": Mismatch, "wind": Wind, "faults": Faults}
+
+
 def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
-    """The ``[sim]`` table: closed-loop settings (rates, delay, noise, allocator, seed), the
-    paper's values (``SimConfig``'s defaults) where a key is left out; the seed defaults to the
-    scenario's."""
+    """The ``[sim]`` table: closed-loop settings (rates, delay, noise, allocator, seed) over the
+    named world ``preset`` (default ``paper``: Table I's noise and delay, downwash on), and the
+    disturbance tables ``[sim.interaction]``, ``[sim.mismatch]``, ``[sim.wind]`` and
+    ``[sim.faults]``, each over the preset's; the seed defaults to the scenario's."""
     t = ctx.table(raw, "sim")
-    ctx.keys(t, "sim", set(SimConfig.__dataclass_fields__))
+    fields = SimConfig.__dataclass_fields__
+    ctx.keys(t, "sim", (set(fields) | {"preset"}))
+    preset = ctx.string(t.get("preset", "paper"), "sim.preset")
+    if preset not in PRESETS:
+        raise ctx.fail("sim.preset", f"got {preset!r}, expected one of {', '.join(PRESETS)}")
+    base = SimConfig.preset(preset)
     kw: dict[str, Any] = {"seed": seed}
-    for name, value in t.items():
-        kind, where = str(SimConfig.__dataclass_fields__[name].type), f"sim.{name}"
-        if kind == "str":
-            kw[name] = ctx.string(value, where)
-        elif kind == "int":
-            kw[name] = ctx.integer(value, where)
-        else:
-            kw[name] = ctx.number(value, where)
     try:
-        return SimConfig(**kw)
+        for name, value in t.items():
+            where = f"sim.{name}"
+            if name == "preset":
+                continue
+            if name in _SIM_TABLES:
+                table = ctx.table(value, where)
+                current = dataclasses.asdict(getattr(base, name))
+                kw[name] = from_table(_SIM_TABLES[name], {**current, **table}, where)
+                continue
+            kind = str(fields[name].type)
+            if kind == "str":
+                kw[name] = ctx.string(value, where)
+            elif kind == "int":
+                kw[name] = ctx.integer(value, where)
+            else:
+                kw[name] = ctx.number(value, where)
+        return dataclasses.replace(base, **kw)
     except ParameterError as exc:
-        raise ctx.fail(f"sim.{exc.field}", f"got {exc.value!r}, expected {exc.expected}") from None
+        field_name = exc.field if exc.field.startswith("sim.") else f"sim.{exc.field}"
+        raise ctx.fail(field_name, f"got {exc.value!r}, expected {exc.expected}") from None
 
 
 # the [planner] keys of a scenario: (PlannerOptions field, valid range; 0 turns a limit off)

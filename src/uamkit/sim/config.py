@@ -1,11 +1,16 @@
 """Simulation settings (Table I defaults). Rates are integers in Hz; each control rate must
-divide the physics rate and the delay must be a whole number of physics ticks."""
+divide the physics rate and the delay must be a whole number of physics ticks. The world's
+disturbances are nested tables (``uamkit.sim.disturbances``); :meth:`SimConfig.preset` gives the
+named worlds."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
 
 from uamkit.errors import ParameterError
+from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 
 ALLOCATOR_NAMES = ("nullspace", "downwash", "pseudoinverse")
 
@@ -29,10 +34,25 @@ class SimConfig:
     command_noise_n: float = 0.01  # communication noise on the thrust commands
     command_angle_noise_rad: float = 0.001
     joint_noise_rad: float = 0.0005  # arm encoders
-    allocator: str = "nullspace"
+    allocator: str = "downwash"  # the downwash-aware allocation (README: it wins)
     hold_s: float = 0.6  # pause at the end of each segment (gripper closing or opening)
     stop_error_m: float = 0.5  # the run stops as unstable once the position error exceeds this
     seed: int = 0
+    interaction: Interaction = field(default_factory=Interaction)
+    mismatch: Mismatch = field(default_factory=Mismatch)
+    wind: Wind = field(default_factory=Wind)
+    faults: Faults = field(default_factory=Faults)
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> SimConfig:
+        """The named world ``name`` (``uamkit.sim.disturbances.PRESETS``) with ``overrides``."""
+        if name not in PRESETS:
+            raise ParameterError("preset", name, f"one of {', '.join(PRESETS)}")
+        return cls(**{**PRESETS[name], **overrides})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every setting, the nested tables as dictionaries (the summary's ``config``)."""
+        return dataclasses.asdict(self)
 
     def __post_init__(self) -> None:
         for name in ("physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz"):

@@ -29,9 +29,12 @@ class SimLog:
     beta_cmd: np.ndarray  # (K, 4) rad
     alpha: np.ndarray  # (K, 4) rad, gimbal angles reached
     beta: np.ndarray  # (K, 4)
-    rotor_thrust: np.ndarray  # (K, 16) N, after the motor lag
+    rotor_thrust: np.ndarray  # (K, 16) N, after the motor lag, the plant's gains and faults
     rotor_saturated: np.ndarray  # (K, 16) bool
     segment: np.ndarray  # (K,) index of the plan segment
+    interference_loss: np.ndarray  # (K, 4) share of each generator's thrust lost to downwash
+    interference_share: np.ndarray  # (K,) share of all thrust lost to downwash
+    wind: np.ndarray  # (K, 3) m/s, the wind (world frame) at the platform
 
 
 class LogBuffer:
@@ -53,6 +56,9 @@ class LogBuffer:
             "rotor_thrust": z((rows, 16)),
             "rotor_saturated": z((rows, 16), dtype=bool),
             "segment": z(rows, dtype=int),
+            "interference_loss": z((rows, 4)),
+            "interference_share": z(rows),
+            "wind": z((rows, 3)),
         }
         self.rows = 0
 
@@ -96,6 +102,18 @@ class LogBuffer:
         c["segment"][k] = refs.segment[k]
         self.rows = k + 1
         return err
+
+    def record_environment(
+        self, k: int, loss: np.ndarray, wind: np.ndarray, rotor_gain: np.ndarray
+    ) -> None:
+        """Row ``k``'s downwash losses (per generator, then lost and total thrust) and wind;
+        the rotors' thrusts scaled by their effectiveness (mismatch, faults, downwash)."""
+        c = self.cols
+        c["rotor_thrust"][k] *= rotor_gain
+        n = len(loss) - 2
+        c["interference_loss"][k] = loss[:n]
+        c["interference_share"][k] = loss[n] / loss[n + 1] if loss[n + 1] > 1e-9 else 0.0
+        c["wind"][k] = wind
 
     def finish(self) -> SimLog:
         """The log of the rows recorded."""

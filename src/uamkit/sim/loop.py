@@ -32,6 +32,8 @@ from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_jo
 from uamkit.models.scene import WorldSpec
 from uamkit.plan import GripperEvent, Plan
 from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
+from uamkit.sim.environment import Environment
 from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture, schedule
 from uamkit.sim.log import LogBuffer, SimLog
 from uamkit.sim.noise import Delay, Noise
@@ -41,6 +43,7 @@ from uamkit.sim.world import World, build_world
 Progress = Callable[[str], None]
 FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
 NB = len(VIRTUAL_BASE_JOINTS)  # the robot's planning joints: the virtual base, then q_M
+STREAM_MISMATCH, STREAM_WIND, STREAM_DROPOUT, STREAM_JITTER = 1, 2, 3, 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +66,9 @@ class SimResult:
     # with run(record_inputs=True): every physics stride's actuator inputs and the gripper
     # events by stride, to replay the physics without control (see physics_only)
     inputs: RecordedInputs | None = None
+    # the disturbances as realized: the plant's drawn mismatch, motion-capture frames lost
+    realized: dict = field(default_factory=dict)
+    allocator_us_per_call: float = 0.0  # the run's mean wall time per allocation
 
     @property
     def real_time_factor(self) -> float:
@@ -145,10 +151,6 @@ class _Run:
         self.gimbals = GimbalControllers(params)
         self.arm = ArmController(sim.platform)
         hover = self.allocator.previous
-        self.downlink = Delay(
-            cfg.delay_ticks,
-            (hover.thrust.copy(), np.zeros((4, 2)), self.q0[NB:], np.zeros(4), np.zeros(4)),
-        )
         self.every = {
             hz: cfg.ticks(getattr(cfg, hz))
             for hz in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz")
@@ -159,6 +161,12 @@ class _Run:
         remote = self.every["remote_hz"]
         self.refs = sim.reference.sample(np.arange(0, self.n_ticks, remote) / cfg.physics_hz)
         self.noise = Noise(sim.rng, cfg)
+        self.env = Environment(
+            w, params, sim.plant, cfg, sim.reference.duration, sim.stream(STREAM_WIND)
+        )
+        self.dropout_rng = sim.stream(STREAM_DROPOUT)
+        self.dropout_left, self.frames_lost = 0, 0
+        self.alloc_s, self.alloc_calls = 0.0, 0
         self.events = schedule(sim.reference)
         self.gripper = Gripper(w, sim.spec, sim.plan)
         self.grip_closed = 0.5 * params.arm.gripper.opening_min_m
@@ -173,6 +181,13 @@ class _Run:
         # physics runs in strides between the loops' updates (and the commands' arrivals),
         # which all fall on multiples of the stride; the gripper events land within one stride
         self.stride = math.gcd(*self.every.values(), cfg.delay_ticks)
+        self.downlink = Delay(
+            cfg.delay_ticks,
+            (hover.thrust.copy(), np.zeros((4, 2)), self.q0[NB:], np.zeros(4), np.zeros(4)),
+            jitter=round(cfg.faults.delay_jitter_s * cfg.physics_hz),
+            step=self.stride,
+            rng=sim.stream(STREAM_JITTER),
+        )
         self.recorded: list[np.ndarray] | None = None
         self.recorded_events: list[tuple[int, GripperEvent]] = []
 
@@ -187,8 +202,21 @@ class _Run:
             self.arm.set_payload(self.gripper.payload())
 
     def mocap(self) -> None:
-        """Motion capture: the body's pose and twist, noisy."""
+        """Motion capture: the body's pose and twist, noisy; a frame lost in a dropout leaves
+        the remote PC predicting the position from the last sample at its velocity."""
         d, h, n = self.d, self.h, self.noise.mocap()
+        faults = self.cfg.faults
+        if self.mocap_sample and faults.mocap_dropout_rate > 0:
+            if self.dropout_left == 0 and self.dropout_rng.random() < faults.mocap_dropout_rate:
+                self.dropout_left = int(
+                    self.dropout_rng.geometric(1.0 / faults.mocap_dropout_frames)
+                )
+            if self.dropout_left > 0:
+                self.dropout_left -= 1
+                self.frames_lost += 1
+                p, R, v, om = self.mocap_sample
+                self.mocap_sample = (p + v * self.dt["mocap_hz"], R, v, om)
+                return
         self.mocap_sample = (
             d.xpos[h.base] + n[0:3],
             d.xmat[h.base].reshape(3, 3) @ pin.exp3(n[3:6]),
@@ -205,7 +233,10 @@ class _Run:
         q_M = d.qpos[h.arm_q].copy()
         q_M[h.n_arm] = self.gripper_target
         u = self.flight.update(refs.flight(k), p, v, R, om, q_M, self.dt["remote_hz"])
+        t_alloc = time.perf_counter()
         cmd = self.allocator.allocate(u, self.dt["remote_hz"]).command
+        self.alloc_s += time.perf_counter() - t_alloc
+        self.alloc_calls += 1
         n = self.noise.command()
         angles = np.column_stack([cmd.alpha, cmd.beta]) + n[4:12].reshape(4, 2)
         self.downlink.send(
@@ -214,6 +245,8 @@ class _Run:
         R_true = d.xmat[h.base].reshape(3, 3)
         args = (d, h.base, R_true, h.arm_q, cmd, h.gimbal_q, h.rotor_ctrl, self.clipped)
         pos_err = self.log.record(k, t, refs, *args)
+        gain = self.m.actuator_gear[self.env.rotors, 2]
+        self.log.record_environment(k, self.env.loss, self.env.wind_now, gain)
         if pos_err > self.cfg.stop_error_m or not np.all(np.isfinite(d.qpos)):
             return False
         if tick % self.frame_every == 0:
@@ -267,6 +300,8 @@ class _Run:
             self.gripper.capture,
             sim.spec,
             inputs,
+            {"mismatch": sim.plant.drawn, "mocap_frames_lost": self.frames_lost},
+            1e6 * self.alloc_s / max(self.alloc_calls, 1),
         )
 
 
@@ -285,8 +320,17 @@ class Simulator:
         self.plan = plan
         self.config = config or SimConfig()
         self.rng = np.random.default_rng(self.config.seed)
-        self.world: World = build_world(platform.params, world, plan, self.config.physics_hz)
+        # the plant: the nominal parameters with the mismatch drawn (the controller keeps these)
+        self.plant: RealizedMismatch = realize_mismatch(
+            platform.params, self.config.mismatch, self.stream(STREAM_MISMATCH)
+        )
+        self.world: World = build_world(self.plant.params, world, plan, self.config.physics_hz)
         self.reference = Reference(plan, self.config.hold_s)
+
+    def stream(self, k: int) -> np.random.Generator:
+        """The run's random stream ``k`` (the noise uses ``rng``; each disturbance its own,
+        so that turning one on leaves the others' draws as they were)."""
+        return np.random.default_rng([self.config.seed, k])
 
     def run(self, progress: Progress | None = None, record_inputs: bool = False) -> SimResult:
         """Simulate the whole plan (``record_inputs``: keep every stride's actuator inputs in
@@ -304,6 +348,7 @@ class Simulator:
             if tick % mocap_every == 0:
                 run.mocap()
             if tick % remote_every == 0:
+                run.env.update(d, t)
                 if not run.remote(tick, t):
                     run.stable = False
                     break
@@ -323,10 +368,12 @@ class Simulator:
 
 def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndarray]:
     """The same world stepped over the same strides with a run's recorded actuator inputs and
-    gripper events, no control: (wall time in s, the final qpos). MuJoCo is deterministic, so
-    this replays the run's physics exactly (a test checks the final state)."""
-    _Run(sim)  # the same initial state
-    m, d = sim.world.model, sim.world.data
+    gripper events, no control (the world's effects, downwash and wind, are physics and stay):
+    (wall time in s, the final qpos). MuJoCo is deterministic, so this replays the run's physics
+    exactly (a test checks the final state)."""
+    run = _Run(sim)  # the same initial state and the same world
+    m, d, env = sim.world.model, sim.world.data, run.env
+    remote_every, hz = run.every["remote_hz"], sim.config.physics_hz
     gripper = Gripper(sim.world, sim.spec, sim.plan)
     events = list(inputs.events)
     ctrl, stride = inputs.ctrl, inputs.stride
@@ -334,6 +381,9 @@ def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndar
     for k in range(len(ctrl)):
         while events and events[0][0] == k:
             gripper.apply(events.pop(0)[1])
+        tick = k * stride
+        if tick % remote_every == 0:
+            env.update(d, tick / hz)
         d.ctrl[:] = ctrl[k]
         mujoco.mj_step(m, d, stride)
     return time.perf_counter() - t0, d.qpos.copy()

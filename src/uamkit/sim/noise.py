@@ -70,19 +70,40 @@ class Noise:
 
 
 class Delay:
-    """A queue that delivers what was sent ``ticks`` physics ticks earlier."""
+    """A queue that delivers what was sent ``ticks`` physics ticks earlier, or later by up to
+    ``jitter`` ticks in steps of ``step`` (drawn from ``rng``); a message that arrives after a
+    newer one is dropped (the receiver keeps the newest)."""
 
-    def __init__(self, ticks: int, initial: Any):
+    def __init__(
+        self,
+        ticks: int,
+        initial: Any,
+        jitter: int = 0,
+        step: int = 1,
+        rng: np.random.Generator | None = None,
+    ):
         self.ticks = ticks
-        self.queue: collections.deque[tuple[int, Any]] = collections.deque()
+        self.queue: collections.deque[tuple[int, int, Any]] = collections.deque()
         self.current = initial
+        self.sent = -1
+        self.jitter_steps = jitter // step if rng is not None else 0
+        self.step, self.rng = step, rng
 
     def send(self, tick: int, value: Any) -> None:
         """Send ``value`` at ``tick``."""
-        self.queue.append((tick + self.ticks, value))
+        arrival = tick + self.ticks
+        if self.jitter_steps:
+            arrival += self.step * int(self.rng.integers(0, self.jitter_steps + 1))  # type: ignore[union-attr]
+        self.queue.append((arrival, tick, value))
 
     def receive(self, tick: int) -> Any:
-        """The latest value that has arrived by ``tick``."""
-        while self.queue and self.queue[0][0] <= tick:
-            self.current = self.queue.popleft()[1]
+        """The newest value that has arrived by ``tick``."""
+        if not self.jitter_steps:
+            while self.queue and self.queue[0][0] <= tick:
+                self.current = self.queue.popleft()[2]
+            return self.current
+        for item in [q for q in self.queue if q[0] <= tick]:
+            self.queue.remove(item)
+            if item[1] > self.sent:
+                self.sent, self.current = item[1], item[2]
         return self.current

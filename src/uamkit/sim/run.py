@@ -5,8 +5,11 @@
 and ``state`` (K x 10: base x, y, z in m, base roll, pitch, yaw in rad (R = Rx Ry Rz), arm joints
 1-3 in rad, gripper half-opening in m); ``position_error`` (m) and ``attitude_error`` (rad);
 per generator ``thrust_cmd`` (N), ``alpha_cmd``, ``beta_cmd``, ``alpha``, ``beta`` (rad);
-``rotor_thrust`` (K x 16, N, after the motor lag) and ``rotor_saturated`` (bool);
-``segment`` (index into ``segment_names``); ``joint_names``.
+``rotor_thrust`` (K x 16, N, after the motor lag and the plant's gains, faults and downwash
+losses are applied to the rotor's force) and ``rotor_saturated`` (bool); ``interference_loss``
+(K x 4: each generator's share of thrust lost to the others' jets), ``interference_share`` (K:
+the share of all thrust lost), ``wind`` (K x 3, m/s, world frame); ``segment`` (index into
+``segment_names``); ``joint_names``.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ def fly_plan(
     result = Simulator(platform, world, plan, config).run(progress)
     checks = task_checks(result, world, plan) if result.stable else []
     metrics = tracking_metrics(result)
+    L = result.log
     success = result.stable and bool(checks) and all(c.passed for c in checks)
     summary = {
         "success": success,
@@ -49,7 +53,11 @@ def fly_plan(
         "task_checks": [c.as_dict() for c in checks],
         "stable": result.stable,
         "allocator": config.allocator,
-        "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
+        "allocator_us_per_call": result.allocator_us_per_call,
+        "interference_loss_mean": float(np.mean(L.interference_share)) if len(L.t) else 0.0,
+        "interference_loss_max": float(np.max(L.interference_share)) if len(L.t) else 0.0,
+        "config": config.as_dict(),
+        "realized": result.realized,
     }
     return result, summary
 

@@ -14,7 +14,7 @@ L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w = 0.1 W20,
 sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4, with the wind speed at 20 ft W20 of 15
 knots (light), 30 (moderate) or 45 (severe).
 
-Not yet wired into the closed loop (the disturbance world of the simulator is open work).
+The simulator's ``[sim.wind]`` table drives it (``uamkit.sim.environment``).
 """
 
 from __future__ import annotations
@@ -40,15 +40,20 @@ class DrydenParams:
     length: tuple[float, float, float]
 
     @classmethod
-    def low_altitude(cls, altitude_m: float, intensity: str = "light") -> DrydenParams:
-        """MIL-F-8785C's low-altitude model at ``altitude_m`` (at least 1 m) for an intensity."""
-        if intensity not in W20_KNOTS:
+    def low_altitude(
+        cls, altitude_m: float, intensity: str = "light", w20_m_s: float | None = None
+    ) -> DrydenParams:
+        """MIL-F-8785C's low-altitude model at ``altitude_m`` (at least 1 m) for a named
+        intensity, or for the wind speed at 20 ft ``w20_m_s`` when given."""
+        if w20_m_s is None and intensity not in W20_KNOTS:
             raise ParameterError("intensity", intensity, f"one of {', '.join(W20_KNOTS)}")
+        if w20_m_s is not None and not (0 < w20_m_s < 100):
+            raise ParameterError("w20_m_s", w20_m_s, "a wind speed in (0, 100) m/s")
         if not 1.0 <= altitude_m <= 300.0:
             raise ParameterError("altitude_m", altitude_m, "1 to 300 m (the low-altitude model)")
         h = altitude_m / FT
         k = 0.177 + 0.000823 * h
-        sigma_w = 0.1 * W20_KNOTS[intensity] * KNOT
+        sigma_w = 0.1 * (w20_m_s if w20_m_s is not None else W20_KNOTS[intensity] * KNOT)
         sigma_uv = sigma_w / k**0.4
         L_uv = h / k**1.2 * FT
         return cls((sigma_uv, sigma_uv, sigma_w), (L_uv, L_uv, altitude_m))

@@ -42,7 +42,8 @@ def _save(fig, out: Path, name: str) -> list[Path]:
 
 
 def plot_run(ts: dict[str, Any], out: Path, title: str = "") -> list[Path]:
-    """Write ``dof``, ``errors``, ``generators`` and ``rotors`` figures into ``out``."""
+    """Write ``dof``, ``errors``, ``generators``, ``rotors`` and ``world`` figures into
+    ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     t = ts["t"]
     paths: list[Path] = []
@@ -105,7 +106,37 @@ def plot_run(ts: dict[str, Any], out: Path, title: str = "") -> list[Path]:
         _boundaries(ax, ts)
     fig.suptitle("rotors (16) and saturation")
     paths += _save(fig, out, "rotors")
+    if "interference_loss" in ts:
+        paths += _plot_world(ts, out, colors)
     return paths
+
+
+def _plot_world(ts: dict[str, Any], out: Path, colors: list[str]) -> list[Path]:
+    """``world``: each generator's share of thrust lost to the others' jets, and, where the
+    air moves, the wind at the platform."""
+    t = ts["t"]
+    wind = ts["wind"]
+    windy = bool(np.any(wind))
+    fig, axes = plt.subplots(2 if windy else 1, 1, figsize=(11, 6 if windy else 3.5), sharex=True)
+    axes = np.atleast_1d(axes)
+    for i in range(ts["interference_loss"].shape[1]):
+        axes[0].plot(
+            t, 100 * ts["interference_loss"][:, i], color=colors[i], label=f"generator {i}"
+        )
+    axes[0].plot(t, 100 * ts["interference_share"], color="k", lw=1.2, label="all thrust")
+    axes[0].set_ylabel("thrust lost to downwash (%)")
+    axes[0].legend(loc="best", fontsize=8, ncol=5)
+    if windy:
+        for k, name in enumerate("xyz"):
+            axes[1].plot(t, wind[:, k], lw=0.8, label=f"wind {name}")
+        axes[1].plot(t, np.linalg.norm(wind, axis=1), color="k", lw=1.2, label="speed")
+        axes[1].set_ylabel("wind (m/s)")
+        axes[1].legend(loc="best", fontsize=8, ncol=4)
+    axes[-1].set_xlabel("time (s)")
+    for ax in axes:
+        _boundaries(ax, ts)
+    fig.suptitle("the world: downwash interference" + (" and wind" if windy else ""))
+    return _save(fig, out, "world")
 
 
 def load_timeseries(path: Path) -> dict[str, Any]:

@@ -1,75 +1,106 @@
-"""Downwash-aware allocation: the nullspace method with each jet kept out of cones around the
-directions toward the other generators and the central frame.
+"""Downwash-aware allocation: the nullspace method pulled away from the thrust the generators
+would lose in each other's jets.
 
-A reconstruction (REFERENCE.md: the published equations were not available). Generator i's jet
-leaves along -f_i/|f_i|; for every direction e from it toward another generator or the frame
-the allocation keeps  -f_i . e <= cos(theta) |f_i|  (the jet at least theta away from e),
-linearized at the previous command as a soft constraint of the QP, so that downwash does not hit
-the other modules while thrust efficiency stays high.
+The paper's downwash-aware allocation keeps each generator's jet off the other modules while
+the wrench stays exact (its equations were not available to us; REFERENCE.md). Here the jets
+are those of the simulator's model (:mod:`uamkit.models.aero`, the same constants): at the
+previous command's forces F0 the thrust predicted lost to interference, plus the frame's share
+of the jets' push, L(F), is linearized, and the nullspace allocation's pull toward the
+least-norm forces is moved down its gradient,
+
+    F_target = W^+ u - (w / (2 lam)) grad L(F0)     (each generator's shift at most ``max_shift_n``)
+
+so that the quadratic programme trades interference against the distance from the least-norm
+forces, inside the same thrust and gimbal rate and range limits, the wrench still exact. The
+cost is smooth where the jets' edges are (the jet's radial profile), so the forces move away
+gradually as the body tilts and the generators come to stand above one another, instead of
+switching at a cone's edge (an earlier version kept the jets out of 30-degree cones as
+constraints; passing 90 degrees of tilt they switched two generators off within one tick).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from uamkit.control.allocation.base import AllocationLimits, GeneratorCommand
+from uamkit.control.allocation.base import AllocationLimits
 from uamkit.control.allocation.nullspace import NullspaceAllocator
 from uamkit.errors import ParameterError
+from uamkit.models import aero
 from uamkit.models.params import PlatformParams
 
-DEFAULT_CONE_HALF_ANGLE_RAD = math.radians(30.0)
+# w and the cap: measured on the three shipped tasks in the default world (README): 0.1-0.3
+# halve nothing, 1 leaves a third of the nullspace allocation's loss, 3 a fifth
+LOSS_WEIGHT = 3.0  # w: squared newtons of force distance traded per newton of thrust lost
+MAX_SHIFT_N = 3.0  # the most a generator's target force moves for the jets (N)
+TWIST_WEIGHT = 0.3  # the twist pull's share of the force at TWIST_SOFT_RAD
+TWIST_WEIGHT_MAX = 1.0
+TWIST_SOFT_RAD = 0.9  # the planner's twist limit on the shipped tasks
 
 
 class DownwashAwareAllocator(NullspaceAllocator):
-    """Nullspace allocation with jet exclusion cones (half-angle ``cone_half_angle_rad``)."""
+    """Nullspace allocation that steers the jets off the other generators and the frame."""
 
     name = "downwash"
-    # lighter gimbal-step costs than the plain method's: with its cone rows, heavy step costs
-    # lose the light-bulb flip on every noise seed tried (measured, README)
-    step_weight = np.array([0.01, 1.0, 1.0])
-    force_weight = 1.0
 
     def __init__(
         self,
         params: PlatformParams,
         limits: AllocationLimits | None = None,
-        cone_half_angle_rad: float = DEFAULT_CONE_HALF_ANGLE_RAD,
+        air: aero.AeroParams | None = None,
+        loss_weight: float = LOSS_WEIGHT,
+        max_shift_n: float = MAX_SHIFT_N,
     ):
         super().__init__(params, limits)
-        if not 0.0 < cone_half_angle_rad < math.pi / 2:
-            raise ParameterError(
-                "cone_half_angle_rad", cone_half_angle_rad, "an angle in (0, pi/2) rad"
-            )
-        self.cos_cone = math.cos(cone_half_angle_rad)
-        self.cones: list[tuple[int, np.ndarray]] = []  # (generator, unit direction to protect)
-        for i in range(self.n):
-            for j in range(self.n):
-                if j != i:
-                    e = self.d[j] - self.d[i]
-                    self.cones.append((i, e / np.linalg.norm(e)))
-            e = -self.d[i]
-            self.cones.append((i, e / np.linalg.norm(e)))
+        if not (loss_weight >= 0 and np.isfinite(loss_weight)):
+            raise ParameterError("loss_weight", loss_weight, "a non-negative number")
+        self.air = air or aero.AeroParams()
+        self.loss_weight, self.max_shift_n = loss_weight, max_shift_n
+        self.centres = np.ascontiguousarray(self.d, dtype=float)
+        self.tangents = np.ascontiguousarray(self.Rz[:, :, 0])  # each generator's twist axis
+        self.spacing = aero.motor_spacing(params.generator.rotor_arm_m)
+        # the frame's share: the push of a jet of speed U on it is about k U^2 (N)
+        area_z = aero.face_areas(self.air.frame_box_m)[2]
+        self.body_weight = 0.5 * self.air.air_density_kg_m3 * self.air.drag_coefficient * area_z
 
-    def cone_rows(
-        self, F0: np.ndarray, J: np.ndarray, cmd: GeneratorCommand
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """-e . (f0 + J d) - cos(theta) (T0 + dT) <= 0 for every (generator, direction)."""
-        G = np.zeros((len(self.cones), 3 * self.n))
-        h = np.zeros(len(self.cones))
-        for r, (i, e) in enumerate(self.cones):
-            sl = slice(3 * i, 3 * i + 3)
-            G[r, sl] = -e @ J[sl, sl]
-            G[r, 3 * i] -= self.cos_cone
-            h[r] = e @ F0[sl] + self.cos_cone * cmd.thrust[i]
-        return G, h
+    def predicted_loss(self, forces: np.ndarray) -> float:
+        """L(F): thrust lost to the other generators' jets plus the frame's push (N)."""
+        a = self.air
+        return aero.predicted_loss(
+            self.centres,
+            np.ascontiguousarray(forces, dtype=float).ravel(),
+            a.rotor_radius_m,
+            a.air_density_kg_m3,
+            a.loss_per_speed_s_m,
+            self.spacing,
+            self.body_weight,
+        )
 
-    def jet_margins(self, forces: np.ndarray) -> np.ndarray:
-        """cos(theta) - cos(angle between jet and protected direction), per cone (>= 0: outside)."""
-        out = []
-        for i, e in self.cones:
-            f = forces[i]
-            T = np.linalg.norm(f)
-            out.append(self.cos_cone - (-f @ e) / T if T > 1e-9 else self.cos_cone)
-        return np.array(out)
+    def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
+        a = self.air
+        g = aero.predicted_loss_gradient(
+            self.centres,
+            np.ascontiguousarray(F0, dtype=float),
+            a.rotor_radius_m,
+            a.air_density_kg_m3,
+            a.loss_per_speed_s_m,
+            self.spacing,
+            self.body_weight,
+        ).reshape(-1, 3)
+        shift = -self.loss_weight / (2.0 * self.force_weight) * g
+        norms = np.linalg.norm(shift, axis=1, keepdims=True)
+        shift *= np.minimum(1.0, self.max_shift_n / np.maximum(norms, 1e-12))
+        return self.W_pinv @ u + shift.ravel() + self.twist_shift(F0)
+
+    def twist_shift(self, F0: np.ndarray) -> np.ndarray:
+        """A pull of each generator's force off its twisting direction that grows as the twist
+        nears its limit: -mu_i e_i (e_i . f_i), e_i the generator's tangential axis,
+        mu_i = TWIST_WEIGHT (|beta_i| / TWIST_SOFT_RAD)^4, at most TWIST_WEIGHT_MAX (so the
+        nullspace is spent on keeping the twists away from the gimbal singularity before the
+        hard limit binds)."""
+        return aero.twist_pull(
+            np.ascontiguousarray(F0, dtype=float).ravel(),
+            self.tangents,
+            TWIST_WEIGHT,
+            TWIST_SOFT_RAD,
+            TWIST_WEIGHT_MAX,
+        )

@@ -4,10 +4,10 @@ Every solution of W F = u is F = W^+ u + N z. Rather than search z directly, eac
 linearizes F(T, alpha, beta) at the previous command, F ~ F0 + J d, and solves a small QP for
 the actuator step d (and a heavily penalized wrench slack s):
 
-    min  d' H d + lam |F0 + J d - W^+ u|^2 + rho |s|^2 (+ rho_c |c|^2 with cone slacks c)
+    min  d' H d + lam |F0 + J d - F*|^2 + rho |s|^2 (+ rho_c |c|^2 with row slacks c)
     s.t. W (F0 + J d) - s = u
          T_min <= T0 + dT <= T_max, |d_alpha|, |d_beta| <= rate * dt, angles within range
-         (optional linear cone rows, see :mod:`.downwash`)
+         (optional soft linear rows G d <= h + c that a subclass may add; none shipped)
 
 then evaluates F at the new actuator values and projects it back onto W F = u
 (F <- F + W^+ (u - W F)), so the linearization error vanishes. The pull toward the
@@ -53,12 +53,16 @@ class NullspaceAllocator(AllocatorBase):
         self._P: dict[int, np.ndarray] = {}
         self._step_weights = np.tile(self.step_weight, self.n)
 
-    # --- cones (none here; see DownwashAwareAllocator) ----------------------------------
+    # --- extra linear rows: a hook for subclasses (none in the shipped allocators) -------
     def cone_rows(
         self, F0: np.ndarray, J: np.ndarray, cmd: GeneratorCommand
     ) -> tuple[np.ndarray, np.ndarray]:
         """Linear rows G d <= h (over the 3n actuator steps); none for the plain method."""
         return np.zeros((0, 3 * self.n)), np.zeros(0)
+
+    def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
+        """The forces the allocation is pulled toward: the least-norm W^+ u here."""
+        return self.W_pinv @ u
 
     def _hessian(self, nc: int) -> np.ndarray:
         """The QP's constant Hessian for ``nc`` cone slacks (cached)."""
@@ -130,8 +134,8 @@ class NullspaceAllocator(AllocatorBase):
         J = self.force_jacobian(cmd0)
         G_c, h_c = self.cone_rows(F0, J, cmd0)
         # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
-        # nullspace is then spent only where the limits (or the cones) require it
-        F_star = self.W_pinv @ u
+        # nullspace is then spent only where the limits (or a subclass's target) require it
+        F_star = self.force_target(u, F0)
         lim = self.limits
         lo, hi = kernels.step_bounds(
             cmd0.thrust,

@@ -1,0 +1,324 @@
+"""The simulated world's departures from the controller's model: downwash interaction, model
+mismatch, wind and faults, one frozen table each (a scenario's ``[sim.interaction]``,
+``[sim.mismatch]``, ``[sim.wind]``, ``[sim.faults]``), and the named worlds (presets) that set
+them together with the noise and the delay.
+
+Every draw comes from the run's seed: the mismatch from its own stream (so that changing the
+noise does not change the plant), the gusts and dropouts from theirs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from uamkit.errors import ParameterError
+from uamkit.models.aero import AeroParams
+from uamkit.models.params import PlatformParams, RigidBody
+from uamkit.sim.wind import W20_KNOTS
+
+TURBULENCE = ("none", *W20_KNOTS)
+
+
+def _finite(name: str, value: float, low: float = 0.0, high: float = math.inf) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and low <= value <= high):
+        raise ParameterError(name, value, f"a finite number in [{low:g}, {high:g}]")
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """``[sim.interaction]``: the generators' jets (uamkit.models.aero) taking thrust from the
+    generators they reach and pushing on the frame and the arm."""
+
+    enabled: bool = True
+    loss_per_speed_s_m: float = AeroParams.loss_per_speed_s_m  # b_v
+    rotor_radius_m: float = AeroParams.rotor_radius_m
+    jet_forces: bool = True  # the jets' push on the frame and the arm links
+
+    def __post_init__(self) -> None:
+        _finite("loss_per_speed_s_m", self.loss_per_speed_s_m, 0.0, 0.99)
+        _finite("rotor_radius_m", self.rotor_radius_m, 1e-3, 1.0)
+
+    def aero(self) -> AeroParams:
+        """The aerodynamic constants these settings choose."""
+        return AeroParams(
+            rotor_radius_m=self.rotor_radius_m, loss_per_speed_s_m=self.loss_per_speed_s_m
+        )
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """``[sim.mismatch]``: half-widths of uniform draws around the nominal values, which the
+    plant takes and the controller does not (factors 1 +- x; the CoM moves up to a distance in
+    a uniformly drawn direction)."""
+
+    mass: float = 0.0  # the frame's and each generator's mass
+    inertia: float = 0.0  # their principal moments (one factor per body)
+    com_offset_m: float = 0.0  # the frame's centre of mass
+    thrust_coefficient: float = 0.0  # per rotor
+    torque_coefficient: float = 0.0  # per rotor (the yaw drag torque per newton)
+    motor_time_constant: float = 0.0
+    arm_link_mass: float = 0.0  # each arm link's
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _finite(f.name, getattr(self, f.name), 0.0, 0.05 if f.name == "com_offset_m" else 0.5)
+
+    @property
+    def active(self) -> bool:
+        return any(getattr(self, f.name) for f in dataclasses.fields(self))
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A discrete gust: 1 - cos in time over ``duration_s`` from ``start_s``, peaking at
+    ``peak_m_s`` (world frame) halfway."""
+
+    start_s: float
+    duration_s: float
+    peak_m_s: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        _finite("start_s", self.start_s)
+        _finite("duration_s", self.duration_s, 1e-3)
+        for v in self.peak_m_s:
+            _finite("peak_m_s", v, -30.0, 30.0)
+
+    def at(self, t: float) -> np.ndarray:
+        """The gust's velocity at ``t`` (m/s)."""
+        x = (t - self.start_s) / self.duration_s
+        if not 0.0 <= x <= 1.0:
+            return np.zeros(3)
+        return 0.5 * (1.0 - math.cos(2 * math.pi * x)) * np.asarray(self.peak_m_s)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """``[sim.wind]``: a constant mean wind (world frame), Dryden turbulence about it
+    (MIL-F-8785C low altitude; ``uamkit.sim.wind``), discrete gusts, and the drag through which
+    the air acts on the frame, the generators and the arm (``uamkit.models.aero``)."""
+
+    mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # none, light, moderate or severe: the specification's intensities, whose wind at 20 ft
+    # W20 is 15, 30 or 45 knots (7.7, 15.4, 23.2 m/s: outdoor winds); or a W20 of one's own
+    turbulence: str = "none"
+    turbulence_w20_m_s: float = 0.0  # > 0: Dryden for this W20 (turbulence must be "none")
+    turbulence_altitude_m: float = 2.0  # the low-altitude model's height
+    gusts: tuple[Gust, ...] = ()
+    drag: bool = True  # air drag on the platform (also in still air, from its own motion)
+    drag_coefficient: float = AeroParams.drag_coefficient
+
+    def __post_init__(self) -> None:
+        for v in self.mean_m_s:
+            _finite("mean_m_s", v, -30.0, 30.0)
+        if self.turbulence not in TURBULENCE:
+            raise ParameterError("turbulence", self.turbulence, f"one of {', '.join(TURBULENCE)}")
+        _finite("turbulence_w20_m_s", self.turbulence_w20_m_s, 0.0, 60.0)
+        if self.turbulence_w20_m_s > 0 and self.turbulence != "none":
+            raise ParameterError(
+                "turbulence_w20_m_s",
+                self.turbulence_w20_m_s,
+                f"0 when turbulence is named ('{self.turbulence}'): give one or the other",
+            )
+        _finite("turbulence_altitude_m", self.turbulence_altitude_m, 1.0, 300.0)
+        _finite("drag_coefficient", self.drag_coefficient, 0.0, 5.0)
+
+    @property
+    def moving_air(self) -> bool:
+        return bool(any(self.mean_m_s) or self.turbulent or self.gusts)
+
+    @property
+    def turbulent(self) -> bool:
+        return self.turbulence != "none" or self.turbulence_w20_m_s > 0
+
+    def dryden(self):
+        """The Dryden parameters of this wind's turbulence (None: no turbulence)."""
+        from uamkit.sim.wind import DrydenParams
+
+        if not self.turbulent:
+            return None
+        w20 = self.turbulence_w20_m_s if self.turbulence_w20_m_s > 0 else None
+        return DrydenParams.low_altitude(self.turbulence_altitude_m, self.turbulence, w20)
+
+
+@dataclass(frozen=True)
+class RotorFault:
+    """One rotor losing ``loss`` of its effectiveness from ``start_s`` on (1: stopped)."""
+
+    generator: int
+    rotor: int
+    loss: float
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("generator", "rotor"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and 0 <= v < 4):
+                raise ParameterError(name, v, "an index 0 to 3")
+        _finite("loss", self.loss, 0.0, 1.0)
+        _finite("start_s", self.start_s)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """``[sim.faults]``: rotors losing effectiveness, motion-capture dropouts (a dropout starts
+    at a frame with probability ``mocap_dropout_rate`` and lasts a geometric number of frames
+    of mean ``mocap_dropout_frames``; meanwhile the remote PC predicts the pose from the last
+    sample at its velocity), and delay jitter (each command arrives up to ``delay_jitter_s``
+    later than the delay, uniformly, in whole physics strides; never before a newer one)."""
+
+    rotors: tuple[RotorFault, ...] = ()
+    mocap_dropout_rate: float = 0.0
+    mocap_dropout_frames: float = 1.0
+    delay_jitter_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("mocap_dropout_rate", self.mocap_dropout_rate, 0.0, 0.5)
+        _finite("mocap_dropout_frames", self.mocap_dropout_frames, 1.0, 1000.0)
+        _finite("delay_jitter_s", self.delay_jitter_s, 0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class RealizedMismatch:
+    """The draws of one run: the plant's parameters and per-rotor gains."""
+
+    params: PlatformParams  # the plant's (dataclasses.replace of the nominal)
+    thrust_gain: np.ndarray  # (16,) per rotor, generator-major
+    torque_gain: np.ndarray  # (16,)
+    drawn: dict[str, Any]  # the factors, for the summary
+
+    @classmethod
+    def nominal(cls, params: PlatformParams) -> RealizedMismatch:
+        return cls(params, np.ones(16), np.ones(16), {})
+
+
+def _scaled(body: RigidBody, mass: float, inertia: np.ndarray, com: np.ndarray) -> RigidBody:
+    return dataclasses.replace(
+        body,
+        mass_kg=body.mass_kg * mass,
+        inertia_diag_kgm2=tuple(float(v) for v in np.asarray(body.inertia_diag_kgm2) * inertia),
+        com_m=tuple(float(v) for v in np.asarray(body.com_m) + com),
+    )
+
+
+def realize_mismatch(
+    params: PlatformParams, mm: Mismatch, rng: np.random.Generator
+) -> RealizedMismatch:
+    """Draw the plant: ``params`` with the mismatch applied (the nominal object is untouched)."""
+    if not mm.active:
+        return RealizedMismatch.nominal(params)
+
+    def factor(x: float, n: int = 1) -> np.ndarray:
+        return 1.0 + rng.uniform(-x, x, n)
+
+    direction = rng.standard_normal(3)
+    com = direction / np.linalg.norm(direction) * rng.uniform(0.0, mm.com_offset_m)
+    m_frame, m_gen = factor(mm.mass)[0], factor(mm.mass)[0]
+    # one factor per body: scaling the moments alike keeps them physically consistent
+    i_frame, i_gen = np.repeat(factor(mm.inertia), 3), np.repeat(factor(mm.inertia), 3)
+    frame = dataclasses.replace(
+        params.frame, body=_scaled(params.frame.body, m_frame, i_frame, com)
+    )
+    tau = factor(mm.motor_time_constant)[0]
+    g = params.generator
+    generator = dataclasses.replace(
+        g,
+        body=_scaled(g.body, m_gen, i_gen, np.zeros(3)),
+        rotor_time_constant_s=g.rotor_time_constant_s * tau,
+    )
+    links = factor(mm.arm_link_mass, len(params.arm.joints))
+    joints = tuple(
+        dataclasses.replace(j, link=dataclasses.replace(j.link, mass_kg=j.link.mass_kg * f))
+        for j, f in zip(params.arm.joints, links, strict=True)
+    )
+    arm = dataclasses.replace(params.arm, joints=joints)
+    plant = dataclasses.replace(params, frame=frame, generator=generator, arm=arm)
+    thrust, torque = factor(mm.thrust_coefficient, 16), factor(mm.torque_coefficient, 16)
+    drawn = {
+        "frame_mass_factor": float(m_frame),
+        "generator_mass_factor": float(m_gen),
+        "frame_inertia_factor": float(i_frame[0]),
+        "generator_inertia_factor": float(i_gen[0]),
+        "frame_com_offset_m": com.tolist(),
+        "motor_time_constant_factor": float(tau),
+        "arm_link_mass_factors": links.tolist(),
+        "rotor_thrust_gains": thrust.tolist(),
+        "rotor_torque_gains": torque.tolist(),
+        "plant_mass_kg": plant.total_mass_kg,
+        "nominal_mass_kg": params.total_mass_kg,
+    }
+    return RealizedMismatch(plant, thrust, torque, drawn)
+
+
+# the named worlds: SimConfig fields over its defaults (which are the paper's noise and delay,
+# with downwash interaction on)
+_NO_NOISE = {
+    "mocap_position_noise_m": 0.0,
+    "mocap_attitude_noise_rad": 0.0,
+    "mocap_velocity_noise_m_s": 0.0,
+    "mocap_rate_noise_rad_s": 0.0,
+    "imu_angle_noise_rad": 0.0,
+    "imu_rate_noise_rad_s": 0.0,
+    "command_noise_n": 0.0,
+    "command_angle_noise_rad": 0.0,
+    "joint_noise_rad": 0.0,
+}
+PRESETS: dict[str, dict[str, Any]] = {
+    "ideal": {
+        **_NO_NOISE,
+        "delay_s": 0.0,
+        "interaction": Interaction(enabled=False),
+        "wind": Wind(drag=False),
+    },
+    "paper": {},
+    "moderate": {
+        "mismatch": Mismatch(
+            mass=0.10,
+            inertia=0.10,
+            com_offset_m=0.01,
+            thrust_coefficient=0.05,
+            torque_coefficient=0.10,
+            motor_time_constant=0.05,
+            arm_link_mass=0.05,
+        ),
+        # W20 = 5 m/s: sigma_u 1.0 m/s, sigma_w 0.5 m/s at 2 m (rotorpy's Dryden level); the
+        # specification's "moderate" is a 15 m/s outdoor wind (sigma_u 3 m/s at 2 m)
+        "wind": Wind(mean_m_s=(2.0, 0.0, 0.0), turbulence_w20_m_s=5.0),
+        "faults": Faults(mocap_dropout_rate=0.01, mocap_dropout_frames=2.0, delay_jitter_s=0.004),
+    },
+    "severe": {
+        "mismatch": Mismatch(
+            mass=0.20,
+            inertia=0.20,
+            com_offset_m=0.02,
+            thrust_coefficient=0.10,
+            torque_coefficient=0.20,
+            motor_time_constant=0.10,
+            arm_link_mass=0.10,
+        ),
+        "wind": Wind(
+            mean_m_s=(4.0, 0.0, 0.0),
+            turbulence="light",
+            gusts=(Gust(8.0, 2.0, (0.0, 3.0, 0.0)),),
+        ),
+        "faults": Faults(
+            rotors=(RotorFault(0, 0, 0.3, 5.0),),
+            mocap_dropout_rate=0.03,
+            mocap_dropout_frames=5.0,
+            delay_jitter_s=0.01,
+        ),
+    },
+}
+PRESET_DESCRIPTIONS = {
+    "ideal": "no noise, no delay, no downwash interaction, no drag: the controller's own model",
+    "paper": "Table I's noise and 20 ms delay, downwash interaction and drag on (the default)",
+    "moderate": "paper + mass/inertia +-10 %, CoM up to 1 cm, thrust +-5 %, 2 m/s wind with "
+    "Dryden turbulence of W20 = 5 m/s (sigma_u 1 m/s), 1 % mocap dropouts, 4 ms delay jitter",
+    "severe": "paper + mass/inertia +-20 %, CoM up to 2 cm, thrust +-10 %, 4 m/s wind with the "
+    "specification's light turbulence (W20 = 15 kn, sigma_u 2 m/s) and a 3 m/s side gust at 8 s, "
+    "one rotor at 70 % from 5 s, 3 % mocap dropouts of 5 frames, 10 ms delay jitter",
+}
