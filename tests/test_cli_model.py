@@ -81,7 +81,13 @@ def test_demo_runs_the_drawer_task_end_to_end(tmp_path, capsys):
         "arm_rmse_rad",
         "max_position_error_m",
         "saturation_fraction",
+        "interference_loss_mean",
+        "interference_loss_max",
+        "allocator_us_per_call",
+        "realized",
     } <= set(sim)
+    assert sim["allocator"] == "downwash" and sim["config"]["interaction"]["enabled"] is True
+    assert 0 < sim["interference_loss_mean"] <= sim["interference_loss_max"] < 0.5
     assert sim["position_rmse_m"] < 0.03 and sim["attitude_rmse_deg"] < 3.0
     _check_pictures(out, n_steps=6)
 
@@ -94,7 +100,7 @@ def _check_pictures(out, n_steps):
     import numpy as np
     from PIL import Image
 
-    for name in ("dof", "errors", "generators", "rotors"):
+    for name in ("dof", "errors", "generators", "rotors", "world"):
         with Image.open(out / f"{name}.png") as im:
             img = np.asarray(im.convert("L"), dtype=float)
         assert img.shape[0] > 200 and img.std() > 5.0  # not a blank page

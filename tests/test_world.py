@@ -324,3 +324,54 @@ def test_downwash_aware_allocation_passes_90_degrees_smoothly():
     assert np.median(errors) < 1e-6 and max(errors) < 0.05 * weight
     assert worst_step < 0.3  # N per 10 ms call
     assert lowest > 0.5
+
+
+def test_world_flags_go_over_the_scenario_and_bad_ones_exit_2(tmp_path, capsys):
+    """--world, --wind, --turbulence, --no-downwash, --rotor-fault and --mocap-dropout land in
+    the settings; a malformed flag is refused with its name and what is valid, exit 2."""
+    import argparse
+
+    from uamkit.cli.main import main
+    from uamkit.cli.simulate import sim_config
+    from uamkit.scenario import load_scenario
+
+    scenario = load_scenario("lightbulb")
+    args = argparse.Namespace(
+        allocator=None, delay=None, seed=None, no_noise=False, world="moderate",
+        wind="0,1.5,0", turbulence="light", no_downwash=True,
+        rotor_fault=["1,2,1.0,4.0"], mocap_dropout=0.05,
+    )  # fmt: skip
+    cfg = sim_config(args, scenario)
+    assert cfg.mismatch.mass == 0.10  # the named world's
+    assert cfg.wind.mean_m_s == (0.0, 1.5, 0.0) and cfg.wind.turbulence == "light"
+    assert not cfg.interaction.enabled and cfg.faults.mocap_dropout_rate == 0.05
+    assert cfg.faults.rotors == (RotorFault(1, 2, 1.0, 4.0),)
+    out = tmp_path / "o"
+    for flags, needle in (
+        (["--wind", "1,2"], "--wind: got '1,2', expected 3 comma-separated numbers"),
+        (["--rotor-fault", "0,7,0.5"], "--rotor-fault 0,7,0.5: rotor got 7"),
+        (["--mocap-dropout", "0.9"], "--mocap-dropout: got 0.9"),
+    ):
+        assert main(["run", "lightbulb", "--out", str(out), *flags]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and "Traceback" not in err
+        assert not out.exists()
+
+
+def test_bench_allocation_reports_every_allocator(capsys):
+    """`uamkit bench allocation`: the keys the benchmark promises, per allocator and task, on
+    one task and seed (the full benchmark is seeds 0-5 on three tasks); bad counts exit 2."""
+    from uamkit.bench.allocation import format_allocation_benchmark, run_allocation_benchmark
+    from uamkit.cli.main import main
+
+    r = run_allocation_benchmark(1, "paper", tasks=("lightbulb",))
+    assert set(r["allocators"]) == {"nullspace", "downwash", "pseudoinverse"}
+    for entry in (r["allocators"][a]["lightbulb"] for a in r["allocators"]):
+        keys = {"successes", "runs", "position_rmse_m", "attitude_rmse_deg"}
+        assert keys | {"interference_loss_mean", "us_per_call"} <= set(entry)
+        assert entry["runs"] == 1 and entry["us_per_call"] > 0
+    assert r["allocators"]["downwash"]["lightbulb"]["successes"] == 1
+    assert r["lowest_interference"]["lightbulb"] == "downwash"
+    assert "lowest interference loss: lightbulb: downwash" in format_allocation_benchmark(r)
+    assert main(["bench", "allocation", "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err

@@ -127,8 +127,8 @@ def _numbers(flag: str, text: str, count: tuple[int, ...]) -> list[float]:
 
 def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
     """The world flags over ``cfg``: a named world first, then each disturbance flag."""
-    flags = {"world": None, "wind": None, "turbulence": None, "no_downwash": False}
-    flags |= {"rotor_fault": [], "mocap_dropout": None}
+    flags: dict[str, Any] = {"world": None, "wind": None, "turbulence": None}
+    flags |= {"no_downwash": False, "rotor_fault": [], "mocap_dropout": None}
     args = argparse.Namespace(**{**flags, **vars(args)})
     if args.world is not None:
         preset = SimConfig.preset(args.world)

@@ -196,12 +196,16 @@ class RealizedMismatch:
         return cls(params, np.ones(16), np.ones(16), {})
 
 
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _scaled(body: RigidBody, mass: float, inertia: np.ndarray, com: np.ndarray) -> RigidBody:
     return dataclasses.replace(
         body,
         mass_kg=body.mass_kg * mass,
-        inertia_diag_kgm2=tuple(float(v) for v in np.asarray(body.inertia_diag_kgm2) * inertia),
-        com_m=tuple(float(v) for v in np.asarray(body.com_m) + com),
+        inertia_diag_kgm2=_vec3(np.asarray(body.inertia_diag_kgm2) * inertia),
+        com_m=_vec3(np.asarray(body.com_m) + com),
     )
 
 
