@@ -14,12 +14,12 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml requirements.lock
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade "pip==26.3"
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev,rig]"
 	@touch $(STAMP)
 
 # optional: C++ TrajOpt for `uamkit bench planning --peer trajopt`
 peer: setup
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev,peer]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev,rig,peer]"
 
 demo: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/uamkit demo --out $(DEMO_OUT)

@@ -22,7 +22,7 @@ EXIT_INTERNAL = 3
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command registered."""
-    from uamkit.cli import bench, campaign, demo, model, plan, simulate
+    from uamkit.cli import bench, campaign, demo, model, plan, rig, simulate
 
     parser = argparse.ArgumentParser(
         prog="uamkit",
@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"uamkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (model, plan, simulate, campaign, bench, demo):
+    for module in (model, plan, simulate, campaign, rig, bench, demo):
         module.register(sub)
     return parser
 

@@ -314,6 +314,7 @@ class Simulator:
         world: WorldSpec,
         plan: Plan,
         config: SimConfig | None = None,
+        floor: bool = False,
     ):
         self.platform = platform
         self.spec = world
@@ -324,8 +325,15 @@ class Simulator:
         self.plant: RealizedMismatch = realize_mismatch(
             platform.params, self.config.mismatch, self.stream(STREAM_MISMATCH)
         )
-        self.world: World = build_world(self.plant.params, world, plan, self.config.physics_hz)
+        self.world: World = build_world(
+            self.plant.params, world, plan, self.config.physics_hz, floor=floor
+        )
         self.reference = Reference(plan, self.config.hold_s)
+
+    def start(self) -> _Run:
+        """A run's initial state (its controllers, world and environment) for a driver of its
+        own, such as the real-time twin (``uamkit.rig.twin``); :meth:`run` drives one itself."""
+        return _Run(self)
 
     def stream(self, k: int) -> np.random.Generator:
         """The run's random stream ``k`` (the noise uses ``rng``; each disturbance its own,

@@ -113,14 +113,17 @@ def _weld(
     return name
 
 
-def _set_contacts(spec: mujoco.MjSpec, world: WorldSpec) -> None:
-    """Robot shapes make no contacts; objects do."""
+FLOOR_BIT = 2  # a floor touches the robot's shapes, and nothing else
+
+
+def _set_contacts(spec: mujoco.MjSpec, world: WorldSpec, floor: bool = False) -> None:
+    """Robot shapes make no contacts (with a floor: only with it); objects do."""
     prefixes = tuple(o.name + SEP for o in world.objects)
     for g in spec.geoms:
         if g.group != COLLISION_GROUP:
             continue
         if not (g.name or "").startswith(prefixes):
-            g.contype = 0
+            g.contype = FLOOR_BIT if floor else 0
             g.conaffinity = 0
         g.friction = [1.0, 0.01, 0.001]
         g.condim = 3
@@ -150,9 +153,12 @@ def _weld_names(spec: mujoco.MjSpec, world: WorldSpec, plan: Plan) -> tuple[dict
     return grips, sockets
 
 
-def build_world(params: PlatformParams, world: WorldSpec, plan: Plan, physics_hz: int) -> World:
+def build_world(
+    params: PlatformParams, world: WorldSpec, plan: Plan, physics_hz: int, floor: bool = False
+) -> World:
     """The MuJoCo world of a plan: the platform, ``world``'s objects at the plan's initial
-    states, its obstacles, and the welds the plan's gripper events use."""
+    states, its obstacles, and the welds the plan's gripper events use (``floor``: a ground
+    plane at z = 0 that the robot lands on, for the twin)."""
     spec = _new_world_spec(world.name, params, physics_hz)
     for obj in world.objects:
         if obj.name not in plan.objects_initial:
@@ -161,7 +167,13 @@ def build_world(params: PlatformParams, world: WorldSpec, plan: Plan, physics_hz
         add_tree(spec, obj.tree, state.X_W, prefix=obj.name + SEP, free=obj.movable)
     for ob in world.obstacles:
         _obstacle(spec, ob.name, ob.geometry, ob.X_W)
-    _set_contacts(spec, world)
+    if floor:
+        plane = spec.worldbody.add_geom(name="uamkit_floor")
+        plane.type = mujoco.mjtGeom.mjGEOM_PLANE
+        plane.size = [10.0, 10.0, 0.1]
+        plane.contype, plane.conaffinity = 0, FLOOR_BIT
+        plane.group = COLLISION_GROUP + 1  # not one of the scene's collision shapes
+    _set_contacts(spec, world, floor)
     grips, sockets = _weld_names(spec, world, plan)
     model = spec.compile()
     data = mujoco.MjData(model)

@@ -43,7 +43,7 @@ def _save(fig, out: Path, name: str) -> list[Path]:
 
 def plot_run(ts: dict[str, Any], out: Path, title: str = "") -> list[Path]:
     """Write ``dof``, ``errors``, ``generators``, ``rotors`` and ``world`` figures into
-    ``out``."""
+    ``out`` (the last two where their columns are there: a flight on a rig has neither)."""
     out.mkdir(parents=True, exist_ok=True)
     t = ts["t"]
     paths: list[Path] = []
@@ -93,6 +93,16 @@ def plot_run(ts: dict[str, Any], out: Path, title: str = "") -> list[Path]:
     fig.suptitle("thrust generator commands")
     paths += _save(fig, out, "generators")
 
+    if "rotor_thrust" in ts:
+        paths += _plot_rotors(ts, out)
+    if "interference_loss" in ts:
+        paths += _plot_world(ts, out, colors)
+    return paths
+
+
+def _plot_rotors(ts: dict[str, Any], out: Path) -> list[Path]:
+    """``rotors``: the 16 rotor thrusts against t_max and the share saturated."""
+    t = ts["t"]
     fig, (a1, a2) = plt.subplots(
         2, 1, figsize=(11, 5), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
     )
@@ -105,10 +115,7 @@ def plot_run(ts: dict[str, Any], out: Path, title: str = "") -> list[Path]:
     for ax in (a1, a2):
         _boundaries(ax, ts)
     fig.suptitle("rotors (16) and saturation")
-    paths += _save(fig, out, "rotors")
-    if "interference_loss" in ts:
-        paths += _plot_world(ts, out, colors)
-    return paths
+    return _save(fig, out, "rotors")
 
 
 def _plot_world(ts: dict[str, Any], out: Path, colors: list[str]) -> list[Path]:

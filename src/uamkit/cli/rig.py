@@ -1,0 +1,131 @@
+"""``uamkit fly PLAN_DIR --rig RIG.toml`` and ``uamkit twin SCENARIO_OR_PLAN --rig RIG.toml``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from uamkit.errors import UamkitError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``fly`` and ``twin``."""
+    f = sub.add_parser(
+        "fly", help="fly a saved plan on a real platform (or its twin) through a rig file"
+    )
+    f.add_argument("plan", type=Path, help="plan folder (written by `uamkit plan` or `run`)")
+    f.add_argument("--rig", required=True, help="rig file, or 'twin' for the shipped twin rig")
+    f.add_argument("--out", type=Path, required=True, help="output folder (log, summary, plots)")
+    f.add_argument("--allocator", default="downwash", help="control allocation (default: downwash)")
+    f.set_defaults(func=fly)
+    t = sub.add_parser(
+        "twin", help="serve the simulated plant in real time behind the rig's hardware links"
+    )
+    t.add_argument("source", type=Path, help="a plan folder, or a scenario (planned first)")
+    t.add_argument("--rig", required=True, help="rig file, or 'twin' for the shipped twin rig")
+    t.add_argument("--out", type=Path, required=True, help="output folder (twin_summary.json)")
+    t.add_argument("--world", default="paper", help="named world of the plant (default paper)")
+    t.add_argument("--duration", type=float, default=None, help="stop after this much flight (s)")
+    t.add_argument(
+        "--exit-after-idle",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop S seconds after the last setpoint (once some arrived)",
+    )
+    t.add_argument(
+        "--cut-mocap-at",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop streaming motion capture S seconds into the flight (a fault to test the "
+        "watchdog)",
+    )
+    t.set_defaults(func=twin)
+
+
+def _plan_and_scenario(source: Path):
+    from uamkit.pipeline import load_plan_and_scenario, plan_task
+    from uamkit.scenario import load_scenario
+
+    if source.is_dir() or source.suffix == ".json":
+        plan, scenario, _ = load_plan_and_scenario(source)
+        return plan, scenario
+    scenario = load_scenario(source)
+    task_plan = plan_task(scenario)
+    if not task_plan.success:
+        raise UamkitError(f"{source}: planning failed; nothing to serve")
+    return task_plan.plan, scenario
+
+
+def fly(args: argparse.Namespace) -> int:
+    """Pre-flight, fly, land; exit 0 when the plan was flown to the end and landed."""
+    from uamkit.pipeline import load_plan_and_scenario, prepare_out
+    from uamkit.rig.config import load_rig
+    from uamkit.rig.fly import fly_plan
+    from uamkit.sim.config import SimConfig
+    from uamkit.tasks.runner import robot_platform
+
+    SimConfig(allocator=args.allocator)  # validate
+    rig = load_rig(args.rig)
+    plan, scenario, _ = load_plan_and_scenario(args.plan)
+    prepare_out(args.out)
+    summary = fly_plan(
+        robot_platform(scenario.task), plan, rig, args.out, args.allocator, _progress
+    )
+    f = summary["flight"]
+    print(
+        f"flew '{plan.scenario}' on rig '{rig.name}': plan {'completed' if f['completed_plan'] else 'NOT completed'},"
+        f" {'landed' if f['landed'] else 'NOT landed'}"
+    )
+    if "position_rmse_m" in f:
+        print(
+            f"  position RMSE {1000 * f['position_rmse_m']:.1f} mm (max {1000 * f['max_position_error_m']:.0f}),"
+            f" attitude RMSE {f['attitude_rmse_deg']:.2f} deg"
+        )
+    print(
+        f"  loop: {f['ticks']} ticks, {100 * f['deadline_miss_share']:.2f} % deadlines missed,"
+        f" jitter {f['jitter_ms']:.2f} ms (worst {f['max_late_ms']:.1f} ms late)"
+    )
+    for e in f["watchdog_events"]:
+        print(f"  {e['event']}: {e['detail']} -> {e['mode']}")
+    print(f"results: {args.out.resolve()} (flight.mcap, summary.json, plots)")
+    return 0 if summary["success"] else 1
+
+
+def twin(args: argparse.Namespace) -> int:
+    """Serve the twin until stopped; print its task checks."""
+    from uamkit.pipeline import prepare_out
+    from uamkit.rig.config import load_rig
+    from uamkit.rig.twin import run_twin
+    from uamkit.sim.config import SimConfig
+    from uamkit.sim.disturbances import PRESETS
+    from uamkit.tasks.runner import robot_platform
+
+    if args.world not in PRESETS:
+        raise UamkitError(f"--world: got {args.world!r}, expected one of {', '.join(PRESETS)}")
+    rig = load_rig(args.rig)
+    plan, scenario = _plan_and_scenario(args.source)
+    prepare_out(args.out)
+    config = SimConfig.preset(args.world, seed=scenario.sim.seed)
+
+    def ready(tw) -> None:
+        print(f"twin of '{plan.scenario}' ready: {', '.join(rig.radios.uris)}; "
+              f"servos on {rig.servos.port}; NatNet on {rig.mocap.host}:{rig.mocap.command_port}",
+              flush=True)  # fmt: skip
+
+    summary = run_twin(
+        robot_platform(scenario.task), scenario.world, plan, rig, args.out, config,
+        args.duration, args.exit_after_idle, args.cut_mocap_at, ready,
+    )  # fmt: skip
+    for c in summary["task_checks"]:
+        print(f"  {'ok ' if c['passed'] else 'FAILED'} {c['name']}: {c['value']:.4f}")
+    print(
+        f"twin: {summary['simulated_s']:.1f} s simulated, worst lag {1000 * summary['max_lag_s']:.1f} ms"
+    )
+    return 0
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)

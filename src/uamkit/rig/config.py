@@ -1,0 +1,230 @@
+"""The rig file (``RIG.toml``): what connects the remote PC to a real platform (or its twin).
+
+::
+
+    name = "lab"
+    [mocap]
+    kind = "natnet"                 # natnet (OptiTrack NatNet), or through libmotioncapture:
+                                    # vicon, optitrack, qualisys, vrpn, mock
+    host = "127.0.0.1"              # the motion-capture server
+    command_port = 1510             # natnet: the server's command port
+    rigid_body_id = 1               # natnet: the platform's rigid body (streaming id)
+    body = "uam"                    # libmotioncapture: the platform's rigid body name
+    [radios]
+    uris = ["radio://0/80/2M/E7E7E7E701", "...", "...", "..."]   # one per generator, in order
+    thrust_max_n = 10.4             # a quadcopter's thrust at command 65535
+    thrust_curve = [0.0, 1.0]       # thrust / thrust_max = sum c_k (command / 65535)^k
+    [servos]
+    port = "/dev/ttyUSB0"
+    baudrate = 1000000
+    ids = [1, 2, 3]                 # the arm joints, in order
+    gripper_id = 4
+    ticks_per_rad = 651.8986        # 4096 / 2 pi
+    zero_ticks = [2048, 2048, 2048]
+    gripper_ticks_per_m = 40000.0   # gripper servo ticks per metre of half-opening
+    gripper_zero_ticks = 2048
+    [safety]
+    mocap_timeout_s = 0.2           # pose lost this long: hold and land
+    max_position_error_m = 0.3      # tracking error beyond this: hold and land
+    ...
+
+Every field is checked before anything connects; a bad one is refused with its dotted path
+and what would be valid.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uamkit.errors import ParameterError, UamkitError
+from uamkit.typed_config import from_table
+
+MOCAP_KINDS = ("natnet", "vicon", "optitrack", "qualisys", "vrpn", "mock")
+STOP_ACTIONS = ("land", "cut")
+
+
+class RigError(UamkitError, ValueError):
+    """A rig file cannot be used as written, or a link to the hardware cannot be opened."""
+
+
+class ArmingRefused(RigError):
+    """A pre-flight check failed: the platform was not armed (a failure, exit code 1)."""
+
+    is_failure = True
+
+
+def _positive(name: str, v: float) -> None:
+    if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+        raise ParameterError(name, v, "a positive finite number")
+
+
+@dataclass(frozen=True)
+class MocapConfig:
+    """``[mocap]``: the motion-capture system and the platform's rigid body in it."""
+
+    kind: str = "natnet"
+    host: str = "127.0.0.1"
+    command_port: int = 1510
+    rigid_body_id: int = 1
+    body: str = "uam"
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in MOCAP_KINDS:
+            raise ParameterError("kind", self.kind, f"one of {', '.join(MOCAP_KINDS)}")
+        if not 0 < self.command_port < 65536:
+            raise ParameterError("command_port", self.command_port, "a port 1-65535")
+        _positive("rate_hz", self.rate_hz)
+
+
+@dataclass(frozen=True)
+class RadioConfig:
+    """``[radios]``: one Crazyflie link per generator, and its thrust map."""
+
+    uris: tuple[str, ...]
+    thrust_max_n: float = 10.4
+    thrust_curve: tuple[float, ...] = (0.0, 1.0)
+    connect_timeout_s: float = 10.0
+    min_battery_v: float = 3.5  # per quadcopter, where the radio reports it
+
+    def __post_init__(self) -> None:
+        for i, uri in enumerate(self.uris):
+            if not uri.startswith(("radio://", "udp://", "usb://", "debug://", "tcp://")):
+                raise ParameterError(
+                    f"uris[{i}]", uri, "a cflib URI (radio://, udp://, usb://, tcp://, debug://)"
+                )
+        _positive("thrust_max_n", self.thrust_max_n)
+        _positive("connect_timeout_s", self.connect_timeout_s)
+        if len(self.thrust_curve) < 2 or not all(math.isfinite(c) for c in self.thrust_curve):
+            raise ParameterError("thrust_curve", list(self.thrust_curve), "two or more numbers")
+        # the curve must rise from 0 to 1 over the command range (it is inverted by bisection)
+        xs = [k / 64 for k in range(65)]
+        ys = [sum(c * x**j for j, c in enumerate(self.thrust_curve)) for x in xs]
+        if (
+            abs(ys[0]) > 1e-6
+            or abs(ys[-1] - 1.0) > 1e-6
+            or any(b <= a for a, b in itertools.pairwise(ys))
+        ):
+            raise ParameterError(
+                "thrust_curve",
+                list(self.thrust_curve),
+                "coefficients of a curve rising from 0 at command 0 to 1 at command 65535",
+            )
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """``[servos]``: the arm's Dynamixel servos (Protocol 2.0, position mode)."""
+
+    port: str
+    ids: tuple[int, ...]
+    gripper_id: int
+    baudrate: int = 1_000_000
+    ticks_per_rad: float = 4096 / (2 * math.pi)
+    zero_ticks: tuple[int, ...] = (2048, 2048, 2048)
+    directions: tuple[int, ...] = (1, 1, 1)
+    gripper_ticks_per_m: float = 40_000.0
+    gripper_zero_ticks: int = 2048
+
+    def __post_init__(self) -> None:
+        ids = [*self.ids, self.gripper_id]
+        if len(set(ids)) != len(ids) or not all(0 <= i <= 252 for i in ids):
+            raise ParameterError("ids", ids, "distinct Dynamixel IDs 0-252")
+        if len(self.zero_ticks) != len(self.ids) or len(self.directions) != len(self.ids):
+            raise ParameterError(
+                "zero_ticks", list(self.zero_ticks), f"{len(self.ids)} values, one per arm servo"
+            )
+        if any(d not in (1, -1) for d in self.directions):
+            raise ParameterError("directions", list(self.directions), "1 or -1 per servo")
+        _positive("baudrate", self.baudrate)
+        _positive("ticks_per_rad", self.ticks_per_rad)
+        _positive("gripper_ticks_per_m", self.gripper_ticks_per_m)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """``[safety]``: pre-flight limits, the watchdog, the geofence and the attitude envelope."""
+
+    mocap_timeout_s: float = 0.2
+    radio_timeout_s: float = 0.5
+    max_position_error_m: float = 0.3
+    max_start_distance_m: float = 0.15  # the platform must be this near the plan's start
+    max_missed_deadlines: float = 0.05  # share of the last second's ticks
+    geofence_min_m: tuple[float, float, float] = (-5.0, -5.0, 0.0)
+    geofence_max_m: tuple[float, float, float] = (5.0, 5.0, 3.0)
+    max_tilt_rad: float = 2.0  # the body's tilt from level; beyond it: hold and land
+    land_speed_m_s: float = 0.3  # controlled descent (pose tracked)
+    land_height_m: float = 0.05  # height (world z) at which the thrust is cut
+    blind_land_thrust: float = 0.9  # share of the weight while landing without a pose
+    blind_land_s: float = 2.0  # then cut
+    on_stop: str = "land"  # Ctrl-C: land or cut
+
+    def __post_init__(self) -> None:
+        for name in ("mocap_timeout_s", "radio_timeout_s", "max_position_error_m"):
+            _positive(name, getattr(self, name))
+        for name in ("max_start_distance_m", "land_speed_m_s", "blind_land_s", "max_tilt_rad"):
+            _positive(name, getattr(self, name))
+        if not 0 < self.max_missed_deadlines < 1:
+            raise ParameterError("max_missed_deadlines", self.max_missed_deadlines, "in (0, 1)")
+        if not 0 < self.blind_land_thrust < 1:
+            raise ParameterError("blind_land_thrust", self.blind_land_thrust, "in (0, 1)")
+        if any(lo >= hi for lo, hi in zip(self.geofence_min_m, self.geofence_max_m, strict=True)):
+            raise ParameterError(
+                "geofence_min_m", list(self.geofence_min_m), "below geofence_max_m on every axis"
+            )
+        if self.on_stop not in STOP_ACTIONS:
+            raise ParameterError("on_stop", self.on_stop, "land or cut")
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """A validated rig file."""
+
+    name: str
+    mocap: MocapConfig
+    radios: RadioConfig
+    servos: ServoConfig
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    rate_hz: int = 100  # the remote PC's control loop
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rate_hz, int) or not 10 <= self.rate_hz <= 1000:
+            raise ParameterError("rate_hz", self.rate_hz, "an integer rate of 10-1000 Hz")
+
+
+def parse_rig(raw: dict[str, Any], source: str, n_generators: int = 4) -> RigConfig:
+    """A rig from a parsed TOML document (``source`` names it in errors)."""
+    try:
+        rig = from_table(RigConfig, {"source": source, **raw}, source=source)
+    except ParameterError as exc:
+        raise RigError(str(exc)) from None
+    if len(rig.radios.uris) != n_generators:
+        raise RigError(
+            f"invalid parameter 'radios.uris' in {source}: got {len(rig.radios.uris)} URIs, "
+            f"expected {n_generators} (one per generator, in order)"
+        )
+    return rig
+
+
+def load_rig(path: str | Path, n_generators: int = 4) -> RigConfig:
+    """Read and check a rig file; nothing connects here."""
+    p = Path(path)
+    if not p.is_file():
+        from uamkit.assets import asset_path
+
+        shipped = asset_path("rigs") / f"{p.name}.toml"
+        if not p.suffix and shipped.is_file():
+            p = shipped
+        else:
+            raise RigError(f"{path}: no such rig file (the shipped one is 'twin')")
+    try:
+        raw = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise RigError(f"{p}: not valid TOML: {exc}") from None
+    return parse_rig(raw, str(p), n_generators)

@@ -1,0 +1,481 @@
+"""``uamkit fly``: the remote PC of Sec. VII in real time, on the simulator's own controller.
+
+A loop at the rig's rate (100 Hz) on the wall clock reads the platform's pose from motion
+capture (velocity and body rates by filtered differences of successive frames), runs the same
+feedback linearization and allocation as the simulator (imported from ``uamkit.control``), sends
+each quadcopter its attitude and thrust setpoint (``uamkit.rig.setpoints``) and the arm its
+servo goals. Before arming, pre-flight checks; while flying, a watchdog, a geofence and an
+attitude envelope, any of which switches to hold-and-land (a controlled descent where the pose
+is still tracked, a timed descent at a share of the weight where it is not); at the end of the
+plan it lands. Everything goes into ``flight.mcap``; ``summary.json`` and the plots are those of
+a simulated run.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.control.allocation import ALLOCATORS
+from uamkit.control.vehicle import FlightController, FlightReference
+from uamkit.io import write_json_atomic
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
+from uamkit.plan import Plan
+from uamkit.rig.config import ArmingRefused, RigConfig, RigError
+from uamkit.rig.links import MocapSource, Pose, Radios, Servos
+from uamkit.rig.record import FlightLog
+from uamkit.rig.setpoints import quad_attitude, roll_pitch_yaw, thrust_to_command
+from uamkit.sim.events import schedule
+from uamkit.sim.reference import Reference
+from uamkit.spatial import matrix_to_xyz_intrinsic, quat_wxyz
+
+NB = len(VIRTUAL_BASE_JOINTS)
+Progress = Callable[[str], None]
+HOLD_S = 0.6  # the simulator's pause at each segment's end
+
+
+@dataclass
+class Check:
+    """One pre-flight check."""
+
+    name: str
+    passed: bool
+    detail: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "passed": self.passed, "detail": self.detail}
+
+
+@dataclass
+class Estimator:
+    """Velocity and body rates from successive motion-capture frames (first-order filter)."""
+
+    blend: float = 0.5
+    last: Pose | None = None
+    v: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    w: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def update(self, pose: Pose) -> None:
+        prev = self.last
+        if prev is not None and pose.t > prev.t:
+            dt = pose.t - prev.t
+            v = (pose.p - prev.p) / dt
+            w = pin.log3(prev.R.T @ pose.R) / dt
+            self.v = self.blend * v + (1 - self.blend) * self.v
+            self.w = self.blend * w + (1 - self.blend) * self.w
+        self.last = pose
+
+
+class Flight:
+    """One flight of a plan on a rig: links, checks, the loop and its log."""
+
+    def __init__(
+        self,
+        platform: PlatformModel,
+        plan: Plan,
+        rig: RigConfig,
+        out: Path,
+        allocator: str = "downwash",
+        progress: Progress | None = None,
+    ):
+        self.platform, self.plan, self.rig, self.out = platform, plan, rig, out
+        self.progress = progress or (lambda _m: None)
+        self.reference = Reference(plan, HOLD_S)
+        self.dt = 1.0 / rig.rate_hz
+        times = np.arange(0.0, self.reference.duration + 1e-9, self.dt)
+        self.refs = self.reference.sample(times)
+        self.events = schedule(self.reference)
+        self.flight = FlightController(platform)
+        self.allocator = ALLOCATORS[allocator](platform.params)
+        self.Rz = self.allocator.Rz
+        self.weight = platform.params.total_mass_kg * platform.params.gravity_m_s2
+        out.mkdir(parents=True, exist_ok=True)
+        self.log = FlightLog(out / "flight.mcap")
+        self.mocap = MocapSource(rig.mocap)
+        self.radios = Radios(rig.radios, on_console=self._console)
+        self.servos = Servos(rig.servos)
+        self.estimator = Estimator()
+        self.mode = "idle"
+        self.events_log: list[dict[str, Any]] = []
+        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "ref", "state", "cmd", "seg")}
+        self.timing: list[tuple[float, float]] = []  # (late, work) per tick
+        self.stop_requested = False
+        self.grip = float(self.refs.q[0, -1])
+        self.q_arm = self.refs.q[0, NB:-1].copy()
+        self.land_from: np.ndarray | None = None
+        self.t_mode = 0.0
+        self.t0 = 0.0
+        self.skipped: list[float] = []  # when ticks were skipped
+
+    # --- links and checks --------------------------------------------------------------------
+    def _console(self, i: int, text: str) -> None:
+        self.log.write("/console", {"t": time.monotonic(), "quadcopter": i, "text": text})
+
+    def preflight(self) -> list[Check]:
+        """Connect everything and check it; stop at the first link that is not there."""
+        checks: list[Check] = []
+        for name, connect in (
+            ("motion capture", self.mocap.connect),
+            ("radio links", self.radios.connect),
+            ("servos", self.servos.connect),
+        ):
+            try:
+                connect()
+            except RigError as exc:
+                checks.append(Check(name, False, str(exc)))
+                return checks
+            checks.append(Check(name, True, "connected"))
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline and (
+            self.mocap.latest() is None or None in self.radios.battery_v
+        ):
+            time.sleep(0.05)
+        pose = self.mocap.latest()
+        checks.append(
+            Check(
+                "pose tracked",
+                pose is not None and pose.valid,
+                "frames arriving" if pose else "no frame",
+            )
+        )
+        volts = self.radios.battery_v
+        low = [
+            f"{uri}: {v:.2f} V"
+            for uri, v in zip(self.rig.radios.uris, volts, strict=True)
+            if v is not None and v < self.rig.radios.min_battery_v
+        ]
+        checks.append(Check("batteries", not low, ", ".join(low) or "ok where reported"))
+        off = self.servos.torque_on()
+        checks.append(Check("servo torque on", not off, f"off: {off}" if off else "all on"))
+        self.servos.start()
+        if pose is not None:
+            dist = float(np.linalg.norm(pose.p - self.refs.p[0]))
+            near = dist <= self.rig.safety.max_start_distance_m
+            checks.append(Check("near the plan's start", near, f"{dist:.3f} m from it"))
+        return checks
+
+    # --- the loop ---------------------------------------------------------------------------
+    def _trip(self, event: str, detail: str, mode: str, now: float) -> None:
+        if self.mode in ("blind", "done") or (self.mode == "land" and mode == "land"):
+            return
+        self.mode, self.t_mode = mode, now
+        self.events_log.append({"t": now, "event": event, "detail": detail, "mode": mode})
+        self.log.write("/watchdog", {"t": now, "event": event, "detail": detail, "mode": mode})
+        t = now - self.t0 if self.t0 else 0.0
+        self.progress(f"watchdog at {t:.1f} s: {event} ({detail}): {mode}")
+
+    def _watch(self, now: float, pose: Pose | None, k: int) -> None:
+        s = self.rig.safety
+        if pose is None or now - pose.t > s.mocap_timeout_s:
+            age = "never" if pose is None else f"{now - pose.t:.2f} s ago"
+            self._trip("motion capture lost", f"last frame {age}", "blind", now)
+            return
+        if self.radios.lost:
+            uri, msg = next(iter(self.radios.lost.items()))
+            self._trip("radio link down", f"{uri}: {msg}", "land", now)
+        recent = self.timing[-self.rig.rate_hz :]
+        if len(recent) >= self.rig.rate_hz // 2:
+            missed = sum(late > self.dt for late, _ in recent) / len(recent)
+            missed += self.skipped_recent(now) / self.rig.rate_hz
+            if missed > s.max_missed_deadlines:
+                self._trip(
+                    "deadlines missed", f"{100 * missed:.0f} % of the last ticks", "land", now
+                )
+        if self.mode == "plan":
+            err = float(np.linalg.norm(self.refs.p[min(k, len(self.refs.p) - 1)] - pose.p))
+            if err > s.max_position_error_m:
+                self._trip("tracking error", f"{err:.3f} m", "land", now)
+        lo, hi = np.array(s.geofence_min_m), np.array(s.geofence_max_m)
+        if np.any(pose.p < lo) or np.any(pose.p > hi):
+            self._trip("geofence", f"at {np.round(pose.p, 3).tolist()}", "land", now)
+        tilt = math.acos(max(-1.0, min(1.0, float(pose.R[2, 2]))))
+        if tilt > s.max_tilt_rad:
+            self._trip("attitude envelope", f"tilt {math.degrees(tilt):.0f} deg", "land", now)
+
+    def skipped_recent(self, now: float) -> int:
+        """Ticks skipped in the last second."""
+        return sum(1 for t in self.skipped if now - t < 1.0)
+
+    def _reference(self, k: int, pose: Pose, now: float) -> tuple[FlightReference, np.ndarray]:
+        """The plan's reference at tick k, or the descent's from where landing began."""
+        if self.mode == "plan":
+            return self.refs.flight(k), self.refs.q[k, NB:-1]
+        if self.land_from is None:
+            self.land_from = pose.p.copy()
+            self.land_yaw = roll_pitch_yaw(pose.R)[2]
+        s = self.rig.safety
+        z = max(s.land_height_m, self.land_from[2] - s.land_speed_m_s * (now - self.t_mode))
+        vz = -s.land_speed_m_s if z > s.land_height_m else 0.0
+        c, sn = math.cos(self.land_yaw), math.sin(self.land_yaw)
+        R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+        p = np.array([self.land_from[0], self.land_from[1], z])
+        zero = np.zeros(3)
+        return FlightReference(p, np.array([0.0, 0.0, vz]), zero, R, zero, zero), self.q_arm
+
+    def _command(self, k: int, now: float, pose: Pose) -> dict[str, Any]:
+        """Control and allocation on the pose; the setpoints sent."""
+        ref, q_arm = self._reference(k, pose, now)
+        self.q_arm = np.array(q_arm, dtype=float)
+        present = self.servos.read()
+        q_M = np.r_[present[0] if present else self.q_arm, self.grip]
+        self.estimator.update(pose)
+        e = self.estimator
+        u = self.flight.update(ref, pose.p, e.v, pose.R, e.w, q_M, self.dt)
+        cmd = self.allocator.allocate(u, self.dt).command
+        rolls, pitches, thrusts = [], [], []
+        for i in range(len(self.Rz)):
+            roll, pitch, _ = roll_pitch_yaw(
+                quad_attitude(pose.R, self.Rz[i], cmd.alpha[i], cmd.beta[i])
+            )
+            thrust = thrust_to_command(self.rig.radios, float(cmd.thrust[i]))
+            self.radios.send(i, math.degrees(roll), math.degrees(pitch), thrust)
+            rolls.append(math.degrees(roll))
+            pitches.append(math.degrees(pitch))
+            thrusts.append(thrust)
+        self.servos.write(self.q_arm, self.grip)
+        t = now
+        self.log.write(
+            "/allocation",
+            {"t": t, "wrench": u, "thrust_n": cmd.thrust, "alpha": cmd.alpha, "beta": cmd.beta},
+        )
+        self.log.write(
+            "/setpoints", {"t": t, "roll_deg": rolls, "pitch_deg": pitches, "thrust": thrusts}
+        )
+        self.log.write(
+            "/reference",
+            {"t": t, "position": ref.p, "rpy": matrix_to_xyz_intrinsic(ref.R), "arm": self.q_arm},
+        )
+        self.log.write(
+            "/servos",
+            {"t": t, "goal": self.q_arm, "present": q_M[:-1], "gripper_goal_m": self.grip},
+        )
+        if self.mode == "plan":
+            state = np.r_[pose.p, matrix_to_xyz_intrinsic(pose.R), q_M]
+            self.rows["t"].append(k * self.dt)
+            self.rows["ref"].append(self.refs.q[k])
+            self.rows["state"].append(state)
+            self.rows["cmd"].append(np.r_[cmd.thrust, cmd.alpha, cmd.beta])
+            self.rows["seg"].append(int(self.refs.segment[k]))
+        return {"pose": pose}
+
+    def _landed(self, now: float, pose: Pose) -> bool:
+        """Down at the landing height, or resting on something: the descent's reference has
+        reached the landing height a second ago and the platform no longer sinks."""
+        s = self.rig.safety
+        if pose.p[2] <= s.land_height_m + 0.03:
+            return True
+        if self.land_from is None:
+            return False
+        ramp_s = max(0.0, self.land_from[2] - s.land_height_m) / s.land_speed_m_s
+        return now - self.t_mode > ramp_s + 1.0 and abs(self.estimator.v[2]) < 0.05
+
+    def _blind(self, now: float) -> None:
+        """Level setpoints at a share of the weight, then nothing: landing without a pose."""
+        s = self.rig.safety
+        if now - self.t_mode > s.blind_land_s:
+            self._finish(now, "blind descent over")
+            return
+        thrust = thrust_to_command(
+            self.rig.radios, s.blind_land_thrust * self.weight / len(self.Rz)
+        )
+        for i in range(len(self.Rz)):
+            self.radios.send(i, 0.0, 0.0, thrust)
+
+    def _finish(self, now: float, why: str) -> None:
+        self.radios.cut()
+        if self.mode != "done":
+            self.events_log.append({"t": now, "event": "motors cut", "detail": why, "mode": "done"})
+            self.log.write(
+                "/watchdog", {"t": now, "event": "motors cut", "detail": why, "mode": "done"}
+            )
+        self.mode = "done"
+
+    def _tick(self, k: int, now: float) -> None:
+        pose = self.mocap.latest()
+        if pose is not None and self.mode != "blind":
+            w, x, y, z = quat_wxyz(pose.R)
+            self.log.write(
+                "/mocap/pose",
+                {
+                    "t": now,
+                    "position": pose.p,
+                    "quaternion_wxyz": [w, x, y, z],
+                    "age_s": now - pose.t,
+                },
+            )
+        if self.stop_requested:
+            self.stop_requested = False
+            if self.rig.safety.on_stop == "cut":
+                self._finish(now, "stop requested")
+                return
+            self._trip("stop requested", "Ctrl-C or SIGTERM", "land", now)
+        self._watch(now, pose, k)
+        t_plan = k * self.dt
+        while self.events and self.events[0][0] <= t_plan and self.mode == "plan":
+            ev = self.events.pop(0)[1]
+            self.grip = (
+                0.5 * self.platform.params.arm.gripper.opening_min_m
+                if ev.action == "close"
+                else float(self.refs.q[0, -1])
+            )
+        if self.mode == "plan" and k >= len(self.refs.p) - 1:
+            self._trip("plan done", f"{t_plan:.1f} s", "land", now)
+        if self.mode == "blind":
+            self._blind(now)
+        elif self.mode in ("plan", "land") and pose is not None:
+            self._command(min(k, len(self.refs.p) - 1), now, pose)
+            if self.mode == "land" and self._landed(now, pose):
+                self._finish(now, "landed")
+
+    def fly(self) -> dict[str, Any]:
+        """Pre-flight, then fly until landed or cut; the summary."""
+        checks = self.preflight()
+        summary: dict[str, Any] = {"rig": self.rig.name, "preflight": [c.as_dict() for c in checks]}
+        failed = [c for c in checks if not c.passed]
+        if failed:
+            summary |= {"armed": False, "success": False}
+            self._close(summary)
+            c = failed[0]
+            why = (
+                c.detail
+                if not c.passed and c.name in ("motion capture", "radio links", "servos")
+                else f"{c.name}: {c.detail}"
+            )
+            raise ArmingRefused(f"refused to arm: {why}")
+        self.progress("pre-flight passed; flying")
+        # no full garbage collection mid-flight (one stalled the loop by 90 ms): what exists is
+        # frozen, the young generation is collected in the ticks' spare time
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        self.mode = "plan"
+        t0 = self.t0 = time.monotonic()
+        k = 0
+        try:
+            while self.mode != "done":
+                deadline = t0 + k * self.dt
+                start = time.monotonic()
+                self._tick(k, start)
+                work = time.monotonic() - start
+                self.timing.append((start - deadline, work))
+                self.log.write(
+                    "/timing",
+                    {
+                        "t": start,
+                        "tick": k,
+                        "late_s": start - deadline,
+                        "period_s": self.dt,
+                        "work_s": work,
+                    },
+                )
+                if k % self.rig.rate_hz == 0 and None not in self.radios.battery_v:
+                    self.log.write("/battery", {"t": start, "volts": self.radios.battery_v})
+                # real time: a tick that cannot start by its deadline is skipped (counted)
+                k_next = max(k + 1, int((time.monotonic() - t0) / self.dt))
+                self.skipped += [time.monotonic()] * (k_next - k - 1)
+                k = k_next
+                pause = t0 + k * self.dt - time.monotonic()
+                if pause > 0.004:
+                    gc.collect(0)
+                pause = t0 + k * self.dt - time.monotonic()
+                if pause > 0:
+                    time.sleep(pause)
+        finally:
+            gc.enable()
+            gc.unfreeze()
+            for s, h in old.items():
+                signal.signal(s, h)
+            self.radios.cut()
+        summary |= {"armed": True, **self._metrics()}
+        self._close(summary)
+        return summary
+
+    def _on_signal(self, _sig: int, _frame: Any) -> None:
+        self.stop_requested = True
+
+    def _metrics(self) -> dict[str, Any]:
+        late = np.array([t[0] for t in self.timing])
+        rows = {k: np.array(v) for k, v in self.rows.items()}
+        completed = any(e["event"] == "plan done" for e in self.events_log)
+        tripped = [e for e in self.events_log if e["event"] not in ("plan done", "motors cut")]
+        flight: dict[str, Any] = {
+            "completed_plan": completed,
+            "landed": any(e["detail"] == "landed" for e in self.events_log),
+            "watchdog_events": self.events_log,
+            "ticks": len(late),
+            "deadline_miss_share": float(
+                (np.sum(late > self.dt) + len(self.skipped)) / max(len(late) + len(self.skipped), 1)
+            ),
+            "ticks_skipped": len(self.skipped),
+            "jitter_ms": float(1000 * np.std(late)) if len(late) else 0.0,
+            "max_late_ms": float(1000 * np.max(late)) if len(late) else 0.0,
+            "work_ms_mean": float(1000 * np.mean([t[1] for t in self.timing]))
+            if self.timing
+            else 0.0,
+        }
+        if len(rows["t"]):
+            err = np.linalg.norm(rows["ref"][:, :3] - rows["state"][:, :3], axis=1)
+            att = np.linalg.norm(
+                np.remainder(rows["ref"][:, 3:6] - rows["state"][:, 3:6] + np.pi, 2 * np.pi)
+                - np.pi,
+                axis=1,
+            )
+            flight |= {
+                "position_rmse_m": float(np.sqrt(np.mean(err**2))),
+                "max_position_error_m": float(np.max(err)),
+                "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(att**2)))),
+                "arm_rmse_rad": float(
+                    np.sqrt(np.mean((rows["ref"][:, NB:-1] - rows["state"][:, NB:-1]) ** 2))
+                ),
+            }
+            self._plots(rows, err, att)
+        success = completed and not tripped and flight["landed"]
+        return {"success": success, "flight": flight}
+
+    def _plots(self, rows: dict[str, np.ndarray], err: np.ndarray, att: np.ndarray) -> None:
+        from uamkit.viz.plots import plot_run
+
+        cmd = rows["cmd"]
+        ts = {
+            "t": rows["t"],
+            "reference": rows["ref"],
+            "state": rows["state"],
+            "position_error": err,
+            "attitude_error": att,
+            "thrust_cmd": cmd[:, 0:4],
+            "alpha_cmd": cmd[:, 4:8],
+            "beta_cmd": cmd[:, 8:12],
+            "alpha": cmd[:, 4:8],
+            "beta": cmd[:, 8:12],
+            "segment": rows["seg"],
+        }
+        plot_run(ts, self.out, title=f"{self.plan.scenario} on {self.rig.name}")
+
+    def _close(self, summary: dict[str, Any]) -> None:
+        for link in (self.radios, self.servos, self.mocap):
+            link.close()
+        summary["log"] = str(self.log.close())
+        summary["log_messages"] = dict(self.log.counts)
+        write_json_atomic(self.out / "summary.json", summary)
+
+
+def fly_plan(
+    platform: PlatformModel,
+    plan: Plan,
+    rig: RigConfig,
+    out: Path,
+    allocator: str = "downwash",
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Fly ``plan`` on ``rig``; ``out`` gets ``flight.mcap``, ``summary.json`` and the plots."""
+    return Flight(platform, plan, rig, out, allocator, progress).fly()
