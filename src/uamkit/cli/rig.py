@@ -102,6 +102,7 @@ def twin(args: argparse.Namespace) -> int:
     from uamkit.sim.config import SimConfig
     from uamkit.sim.disturbances import PRESETS
     from uamkit.tasks.runner import robot_platform
+    from uamkit.tasks.steps import PlaceStep
 
     if args.world not in PRESETS:
         raise UamkitError(f"--world: got {args.world!r}, expected one of {', '.join(PRESETS)}")
@@ -115,9 +116,14 @@ def twin(args: argparse.Namespace) -> int:
               f"servos on {rig.servos.port}; NatNet on {rig.mocap.host}:{rig.mocap.command_port}",
               flush=True)  # fmt: skip
 
+    placements = [
+        (st.object, st.into, st.into_link)
+        for st in scenario.task.steps
+        if isinstance(st, PlaceStep) and st.into is not None and st.into_link is not None
+    ]
     summary = run_twin(
         robot_platform(scenario.task), scenario.world, plan, rig, args.out, config,
-        args.duration, args.exit_after_idle, args.cut_mocap_at, ready,
+        args.duration, args.exit_after_idle, args.cut_mocap_at, ready, placements,
     )  # fmt: skip
     for c in summary["task_checks"]:
         print(f"  {'ok ' if c['passed'] else 'FAILED'} {c['name']}: {c['value']:.4f}")

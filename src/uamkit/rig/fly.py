@@ -16,6 +16,7 @@ from __future__ import annotations
 import gc
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -168,6 +169,10 @@ class Flight:
         if self.mode in ("blind", "done") or (self.mode == "land" and mode == "land"):
             return
         self.mode, self.t_mode = mode, now
+        if mode in ("land", "blind") and event != "plan done":
+            # let go of whatever is held (a handle would hold the platform up)
+            self.grip = float(self.refs.q[0, -1])
+            self.servos.write(self.q_arm, self.grip)
         self.events_log.append({"t": now, "event": event, "detail": detail, "mode": mode})
         self.log.write("/watchdog", {"t": now, "event": event, "detail": detail, "mode": mode})
         t = now - self.t0 if self.t0 else 0.0
@@ -182,6 +187,8 @@ class Flight:
         if self.radios.lost:
             uri, msg = next(iter(self.radios.lost.items()))
             self._trip("radio link down", f"{uri}: {msg}", "land", now)
+        if self.servos.error:
+            self._trip("servo link lost", self.servos.error, "land", now)
         recent = self.timing[-self.rig.rate_hz :]
         if len(recent) >= self.rig.rate_hz // 2:
             missed = sum(late > self.dt for late, _ in recent) / len(recent)
@@ -357,6 +364,9 @@ class Flight:
         gc.collect()
         gc.freeze()
         gc.disable()
+        # the link threads (the servo SDK polls its port) hand the interpreter back often
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(0.0005)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         self.mode = "plan"
         t0 = self.t0 = time.monotonic()
@@ -393,9 +403,11 @@ class Flight:
         finally:
             gc.enable()
             gc.unfreeze()
+            sys.setswitchinterval(switch)
             for s, h in old.items():
                 signal.signal(s, h)
             self.radios.cut()
+            self.servos.stop()
         summary |= {"armed": True, **self._metrics()}
         self._close(summary)
         return summary

@@ -222,7 +222,7 @@ class Servos:
     by a thread of their own (a serial round trip must not hold up the control loop): the loop
     sets the goals and takes the latest positions read."""
 
-    PERIOD_S = 0.01
+    PERIOD_S = 0.02  # 50 Hz: the positions feed the model's CoM; the goals move smoothly
 
     def __init__(self, cfg: ServoConfig):
         self.cfg = cfg
@@ -234,6 +234,7 @@ class Servos:
         self._thread: threading.Thread | None = None
         self._stop = False
         self.failed_reads = 0
+        self.error: str | None = None  # why the servo thread stopped
 
     def connect(self) -> None:
         """Open the port, ping every servo and switch its torque on (read back)."""
@@ -285,9 +286,13 @@ class Servos:
             t = time.monotonic()
             with self._lock:
                 goal = self._goal
-            if goal is not None:
-                self._write_now(*goal)
-            present = self._read_now()
+            try:
+                if goal is not None:
+                    self._write_now(*goal)
+                present = self._read_now()
+            except Exception as exc:
+                self.error = f"servo port {self.cfg.port}: {exc}"
+                return
             with self._lock:
                 if present is None:
                     self.failed_reads += 1
@@ -326,10 +331,15 @@ class Servos:
         )
         return q, (raw[-1] - c.gripper_zero_ticks) / c.gripper_ticks_per_m
 
-    def close(self) -> None:
+    def stop(self) -> None:
+        """Stop the servo thread (the port stays open)."""
         self._stop = True
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+            self._thread = None
+
+    def close(self) -> None:
+        self.stop()
         if self._port is not None:
             self._port.closePort()
             self._port = None

@@ -16,7 +16,7 @@ arrives the platform is held at the plan's start, as on a stand (plans start in 
 from __future__ import annotations
 
 import gc
-import math
+import os
 import signal
 import sys
 import time
@@ -39,8 +39,10 @@ from uamkit.rig.twin_links import CrazyflieServer, NatNetServer, ServoServer
 from uamkit.sim.config import SimConfig
 from uamkit.sim.events import schedule
 from uamkit.sim.loop import Simulator
-from uamkit.sim.metrics import task_checks
+from uamkit.sim.metrics import containment_checks, task_checks
 from uamkit.spatial import quat_wxyz
+
+SERVO_PROFILE_S = 0.04  # the servos' motion profile toward a new goal (time constant)
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,9 @@ class Twin:
         rig: RigConfig,
         config: SimConfig | None = None,
         cut_mocap_at_s: float | None = None,
+        placements: list[tuple[str, str, str]] | None = None,
     ):
+        self.placements = placements or []
         self.sim = Simulator(platform, world, plan, config or SimConfig(), floor=True)
         self.run = self.sim.start()
         self.rig, self.plan, self.spec = rig, plan, world
@@ -88,12 +92,13 @@ class Twin:
         self.gen_bodies = [int(m.site_bodyid[s]) for s in r.env.sites[::4]]
         self.events = [e for _, e in schedule(self.sim.reference)]
         self.gripper_closed = False
-        self.goal_prev: np.ndarray | None = None
+        self.goal_ref: np.ndarray | None = None
         # closed (half the smallest opening) below this, open above: midway to the plan's opening
         grip_open = float(self.sim.world.data.qpos[self.run.h.arm_q][-1])
         closed = 0.5 * platform.params.arm.gripper.opening_min_m
         self.grip_threshold = 0.5 * (grip_open + closed)
         self.goal_rate = np.zeros(len(rig.servos.ids))
+        self.sim_time = 0.0
         self.hold_qpos = self.sim.world.data.qpos.copy()
         self.released_at: float | None = None
         self.lag_max = 0.0
@@ -128,18 +133,25 @@ class Twin:
             on = [s.get(ADDR_TORQUE_ENABLE, 1) == 1 for s in tables]
             for k, s in enumerate(tables):
                 s.set(ADDR_PRESENT_POSITION, 4, self._ticks(k, float(q[k])))
-        # the servos' position loops: a stiff tracker of the goal (the simulator's computed
-        # torque toward it, the goal's rate from its last change); no torque where it is off
+        # the servos' position loops: each goal through the servo's motion profile (a first-
+        # order approach, SERVO_PROFILE_S) tracked stiffly by the simulator's computed torque;
+        # no torque where the torque is off
         g = np.array(goal[:n])
-        if self.goal_prev is None:
-            self.goal_prev = g
-        rate = (g - self.goal_prev) / dt if np.any(g != self.goal_prev) else self.goal_rate
-        self.goal_rate = 0.9 * self.goal_rate + 0.1 * rate
-        self.goal_prev = g
+        if self.goal_ref is None:
+            self.goal_ref = g.copy()
+        step = (g - self.goal_ref) * min(1.0, dt / SERVO_PROFILE_S)
+        self.goal_ref = self.goal_ref + step
+        self.goal_rate = step / dt
         R = d.xmat[h.base].reshape(3, 3)
         grip = float(q[n])
         tau = self.run.arm.update(
-            np.r_[g, grip], np.r_[self.goal_rate, 0.0], np.zeros(n + 1), q.copy(), qd.copy(), R, dt
+            np.r_[self.goal_ref, grip],
+            np.r_[self.goal_rate, 0.0],
+            np.zeros(n + 1),
+            q.copy(),
+            qd.copy(),
+            R,
+            dt,
         )
         d.ctrl[h.arm_ctrl] = np.where(on[:n], tau, 0.0)
         lo, hi = m.actuator_ctrlrange[h.grip_act]
@@ -151,6 +163,13 @@ class Twin:
             while self.events:
                 e = self.events.pop(0)
                 if e.action == want:
+                    if os.environ.get("UAMKIT_TWIN_DEBUG"):
+                        from uamkit.sim.events import object_pose
+
+                        toy = object_pose(self.sim.world, self.spec, "toy")[0]
+                        print(
+                            f"event {e.action} {e.object} at {self.sim_time:.2f}: {toy}", flush=True
+                        )
                     self.run.gripper.apply(e)
                     self.run.arm.set_payload(self.run.gripper.payload())
                     break
@@ -222,6 +241,7 @@ class Twin:
                 if tick % mocap_every == 0:
                     r.env.update(d, t_sim)
                     self._stream_pose(flight)
+                self.sim_time = t_sim
                 self._onboard(now, dt_stride)
                 self._arm(dt_stride)
                 if self.released_at is None:  # on the stand
@@ -236,9 +256,11 @@ class Twin:
         return tick / cfg.physics_hz
 
     def report(self, simulated_s: float) -> dict[str, Any]:
-        """The twin's summary: the task checks of the world as it ended, and its clock."""
+        """The twin's summary: the simulator's task checks of the world as it ended, whether
+        each placed object is inside what it was put into, and the clock."""
         state = _TwinState(self.sim.world, self.run.gripper.capture)
         checks = task_checks(state, self.spec, self.plan)  # type: ignore[arg-type]
+        checks += containment_checks(state, self.spec, self.placements)
         d, h = self.sim.world.data, self.h
         return {
             "success": bool(checks) and all(c.passed for c in checks),
@@ -248,8 +270,22 @@ class Twin:
             "setpoints_received": [cf.setpoints_received for cf in self.cfs],
             "final_base_position_m": d.xpos[h.base].tolist(),
             "final_base_speed_m_s": float(np.linalg.norm(d.qvel[h.free_v : h.free_v + 3])),
-            "landed": bool(d.xpos[h.base][2] < 0.3 and math.isfinite(d.xpos[h.base][2])),
+            "floor_contact": self._touching_floor(),
+            "landed": self._on_floor(),
         }
+
+    def _touching_floor(self) -> bool:
+        m, d = self.sim.world.model, self.sim.world.data
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "uamkit_floor")
+        return any(floor in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
+
+    def _on_floor(self) -> bool:
+        """The platform down on the floor: touching it and no longer falling (the passive
+        gimbals may still rock it a little)."""
+        d = self.sim.world.data
+        touching = self._touching_floor()
+        speed = float(np.linalg.norm(d.qvel[self.h.free_v : self.h.free_v + 3]))
+        return bool(touching and speed < 0.5)
 
     def close(self) -> None:
         for cf in self.cfs:
@@ -269,9 +305,10 @@ def run_twin(
     exit_after_idle_s: float | None = None,
     cut_mocap_at_s: float | None = None,
     ready: Any = None,
+    placements: list[tuple[str, str, str]] | None = None,
 ) -> dict[str, Any]:
     """Serve the twin until stopped; write ``twin_summary.json`` into ``out``."""
-    twin = Twin(platform, world, plan, rig, config, cut_mocap_at_s)
+    twin = Twin(platform, world, plan, rig, config, cut_mocap_at_s, placements)
     try:
         if ready is not None:
             ready(twin)

@@ -6,6 +6,7 @@ reads; the packet framing and checksums of Protocol 2.0 are the Dynamixel SDK's 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import struct
@@ -292,10 +293,8 @@ class ServoServer:
         self._stop = True
         self.thread.join(timeout=1.0)
         for fd in (self.master, self._slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         if os.path.islink(self.link_path):
             os.unlink(self.link_path)
 

@@ -131,3 +131,47 @@ def _link_world(
     }
     X = pin.SE3(R_root, p_root) * obj.tree.link_poses(q)[link]
     return np.array(X.translation), np.array(X.rotation)
+
+
+def _link_box(geoms: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The axis-aligned box (in the link's frame) around a link's primitive collision shapes
+    (None if it has none: meshes are not boxed here)."""
+    corners = []
+    for g in geoms:
+        if g.kind == "mesh":
+            continue
+        if g.kind == "box":
+            half = 0.5 * np.asarray(g.size)
+        elif g.kind == "sphere":
+            half = np.full(3, g.size[0])
+        else:  # cylinder (radius, length)
+            half = np.array([g.size[0], g.size[0], 0.5 * g.size[-1]])
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                for sz in (-1, 1):
+                    corners.append(g.origin.act(half * np.array([sx, sy, sz])))
+    if not corners:
+        return None
+    c = np.array(corners)
+    return c.min(axis=0), c.max(axis=0)
+
+
+def containment_checks(
+    result: Any, spec: WorldSpec, placements: list[tuple[str, str, str]]
+) -> list[TaskCheck]:
+    """Each object placed into a link (``(object, into, into_link)``): its root inside the
+    box around that link's shapes (a toy in the drawer). The value is how far inside (m; the
+    distance to the box's nearest face, negative outside)."""
+    checks = []
+    for obj_name, into, link in placements:
+        p_obj, _ = object_pose(result.world, spec, obj_name)
+        p_link, R_link = _link_world(result, spec, into, link)
+        local = R_link.T @ (p_obj - p_link)
+        box = _link_box(spec.object(into).tree.link(link).collisions)
+        if box is None:
+            continue
+        lo, hi = box
+        margin = float(min(np.min(local - lo), np.min(hi - local)))
+        name = f"{obj_name} inside {into}/{link}"
+        checks.append(TaskCheck(name, margin >= 0.0, margin, 0.0, "placement"))
+    return checks

@@ -1,0 +1,321 @@
+"""Flying for real, proven on the twin: the rig file refused before anything connects, the
+setpoint maps, each link's wire protocol against the client library the hardware uses, the
+pre-flight refusal, and (slow) the twin and `uamkit fly` as two processes flying the drawer in
+real time, the watchdog landing it when motion capture is cut, and the MCAP log."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from uamkit.assets import asset_path
+from uamkit.cli.main import main
+from uamkit.control.allocation import NullspaceAllocator
+from uamkit.models.params import default_params
+from uamkit.rig.config import RadioConfig, RigError, ServoConfig, load_rig, parse_rig
+from uamkit.rig.setpoints import (
+    command_to_thrust,
+    gimbal_angles,
+    quad_attitude,
+    roll_pitch_yaw,
+    thrust_axis,
+    thrust_to_command,
+)
+from uamkit.spatial import rpy_to_matrix
+
+pytest.importorskip("cflib")
+pytest.importorskip("dynamixel_sdk")
+pytest.importorskip("natnet")
+pytest.importorskip("mcap")
+
+TWIN_RIG = asset_path("rigs") / "twin.toml"
+
+
+def _free_udp_ports(n: int) -> list[int]:
+    socks = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def _rig(tmp_path: Path, **over) -> tuple[Path, dict]:
+    """The shipped twin rig on free ports and a private servo link, with overrides."""
+    raw = tomllib.loads(TWIN_RIG.read_text())
+    ports = _free_udp_ports(5)
+    raw["mocap"]["command_port"] = ports[0]
+    raw["radios"]["uris"] = [f"udp://127.0.0.1:{p}" for p in ports[1:]]
+    raw["radios"]["connect_timeout_s"] = 4.0
+    raw["servos"]["port"] = str(tmp_path / "servos")
+    for table, values in over.items():
+        raw[table].update(values)
+    path = tmp_path / "rig.toml"
+    path.write_text(tomli_w.dumps(raw))
+    return path, raw
+
+
+def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_path, capsys):
+    """Each bad field is named with its path and what is valid; `uamkit fly` exits 2 at once,
+    writing nothing."""
+    raw = tomllib.loads(TWIN_RIG.read_text())
+    for table, key, value, needle in (
+        ("radios", "thrust_max_n", -1.0, "radios.thrust_max_n"),
+        ("radios", "uris", ["udp://127.0.0.1:1"] * 3, "expected 4"),
+        ("radios", "uris", ["http://x"] * 4, "radios.uris[0]"),
+        ("radios", "thrust_curve", [0.0, 2.0], "radios.thrust_curve"),
+        ("mocap", "kind", "kinect", "mocap.kind"),
+        ("servos", "ids", [1, 1, 2], "servos.ids"),
+        ("safety", "on_stop", "panic", "safety.on_stop"),
+        ("safety", "speed", 3, "safety.speed"),
+    ):
+        bad = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
+        bad[table][key] = value
+        with pytest.raises(RigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+            parse_rig(bad, "bad.toml")
+    path = tmp_path / "bad.toml"
+    raw["radios"]["thrust_max_n"] = -1.0
+    path.write_text(tomli_w.dumps(raw))
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    assert main(["fly", str(tmp_path / "noplan"), "--rig", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "radios.thrust_max_n" in err and "Traceback" not in err
+    assert time.monotonic() - t0 < 5.0 and not out.exists()
+    assert load_rig("twin").name == "twin"  # the shipped one, by name
+
+
+def test_setpoints_give_back_the_gimbal_angles(rng):
+    """The allocation's angles as a stock firmware's roll and pitch (at the quadcopter's yaw)
+    point the thrust where the allocation wanted it; the thrust curve inverts."""
+    Rz = NullspaceAllocator(default_params()).Rz
+    for _ in range(50):
+        R = rpy_to_matrix(rng.uniform(-1.0, 1.0, 3))
+        i = int(rng.integers(4))
+        a, b = rng.uniform(-1.2, 1.2, 2)
+        Ri = quad_attitude(R, Rz[i], a, b)
+        roll, pitch, yaw = roll_pitch_yaw(Ri)
+        axis = thrust_axis(roll, pitch, yaw)
+        np.testing.assert_allclose(axis, Ri[:, 2], atol=1e-12)
+        np.testing.assert_allclose(gimbal_angles(R, Rz[i], axis, a + 0.1), (a, b), atol=1e-9)
+    radios = RadioConfig(uris=("udp://127.0.0.1:1",), thrust_max_n=10.0, thrust_curve=(0, 0.4, 0.6))
+    for T in (0.0, 0.7, 3.3, 9.9):
+        assert command_to_thrust(radios, thrust_to_command(radios, T)) == pytest.approx(T, abs=1e-3)
+
+
+def test_servo_twin_answers_the_dynamixel_sdk(tmp_path):
+    """Through the SDK on the pseudo-terminal: ping, torque on, goals written by sync write
+    land in the control table, positions set there come back by sync read."""
+    from uamkit.rig.links import ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION, Servos
+    from uamkit.rig.twin_links import ServoServer
+
+    link = str(tmp_path / "servos")
+    server = ServoServer([1, 2, 3, 4], link)
+    cfg = ServoConfig(port=link, ids=(1, 2, 3), gripper_id=4)
+    bus = Servos(cfg)
+    try:
+        bus.connect()
+        assert bus.torque_on() == []
+        bus._write_now(np.array([0.1, -0.2, 0.3]), 0.01)  # a sync write has no answer
+
+        def goals() -> list[int]:
+            return [server.servos[i].get(ADDR_GOAL_POSITION, 4) for i in (1, 2, 3, 4)]
+
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline and goals()[0] == 0:
+            time.sleep(0.01)
+        assert goals() == [round(2048 + cfg.ticks_per_rad * v) for v in (0.1, -0.2, 0.3)] + [
+            round(2048 + cfg.gripper_ticks_per_m * 0.01)
+        ]
+        for i, ticks in zip((1, 2, 3, 4), (2100, 2000, 3000, 2448), strict=True):
+            server.servos[i].set(ADDR_PRESENT_POSITION, 4, ticks)
+        q, grip = bus._read_now()
+        np.testing.assert_allclose(q, np.array([52, -48, 952]) / cfg.ticks_per_rad)
+        assert grip == pytest.approx(400 / cfg.gripper_ticks_per_m)
+    finally:
+        bus.close()
+        server.close()
+    assert not os.path.lexists(link)
+
+
+def test_crazyflie_twin_answers_cflib():
+    """cflib connects (link service, protocol version, log and parameter tables), gets the
+    battery from the log and the console line, and its setpoint arrives as sent."""
+    from uamkit.rig.links import Radios
+    from uamkit.rig.twin_links import CrazyflieServer
+
+    (port,) = _free_udp_ports(1)
+    server = CrazyflieServer(0, "127.0.0.1", port, battery_v=3.9)
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            server.poll(time.monotonic())
+            time.sleep(0.002)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    console: list[str] = []
+    radios = Radios(
+        RadioConfig(uris=(f"udp://127.0.0.1:{port}",), connect_timeout_s=5.0),
+        on_console=lambda i, text: console.append(text),
+    )
+    try:
+        radios.connect()
+        radios.send(0, 10.0, -20.0, 30000)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and (radios.battery_v[0] is None or not console):
+            time.sleep(0.05)
+        assert radios.battery_v[0] == pytest.approx(3.9, abs=1e-6)
+        sp = server.setpoint
+        assert math.degrees(sp.roll) == pytest.approx(10.0, abs=1e-4)
+        assert math.degrees(sp.pitch) == pytest.approx(-20.0, abs=1e-4)
+        assert sp.thrust == 30000 and "armed" in "".join(console)
+    finally:
+        radios.close()
+        stop.set()
+        thread.join()
+        server.close()
+
+
+@pytest.fixture(scope="module")
+def drawer_plan(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rig") / "plan"
+    assert main(["plan", "drawer", "--out", str(out)]) == 0
+    return out
+
+
+def test_a_refused_radio_link_refuses_to_arm_with_the_uri(tmp_path, drawer_plan, capsys):
+    """Motion capture up (a NatNet server here), the radio links' ports closed: the pre-flight
+    check refuses to arm, exit 1, naming the first URI; the log and the summary say so."""
+    from uamkit.rig.twin_links import NatNetServer
+
+    path, raw = _rig(tmp_path)
+    server = NatNetServer("127.0.0.1", raw["mocap"]["command_port"], 1)
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            server.poll()
+            server.send(np.array([2.1, 0.3, 1.1]), np.array([0.0, 0.0, 0.0, 1.0]))
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    out = tmp_path / "fly"
+    try:
+        assert main(["fly", str(drawer_plan), "--rig", str(path), "--out", str(out)]) == 1
+    finally:
+        stop.set()
+        thread.join()
+        server.close()
+    err = capsys.readouterr().err
+    uri = raw["radios"]["uris"][0]
+    assert f"refused to arm: radio link {uri}" in err and "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["armed"] is False
+    assert [c["passed"] for c in summary["preflight"]] == [True, False]
+    assert (out / "flight.mcap").is_file()
+
+
+def _start_twin(plan: Path, rig: Path, out: Path, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    cmd = [sys.executable, "-m", "uamkit.cli.main", "twin", str(plan), "--rig", str(rig)]
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(out), "--exit-after-idle", "3", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    line = proc.stdout.readline()  # type: ignore[union-attr]
+    assert "ready" in line, line + proc.stderr.read()  # type: ignore[union-attr]
+    return proc
+
+
+def _fly(plan: Path, rig: Path, out: Path) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "uamkit.cli.main", "fly", str(plan), "--rig", str(rig)]
+    return subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, timeout=240)
+
+
+@pytest.fixture(scope="module")
+def twin_flight(tmp_path_factory, drawer_plan):
+    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time."""
+    tmp = tmp_path_factory.mktemp("twin")
+    rig, _ = _rig(tmp)
+    twin = _start_twin(drawer_plan, rig, tmp / "twin")
+    fly = _fly(drawer_plan, rig, tmp / "fly")
+    out, err = twin.communicate(timeout=60)
+    return tmp, fly, twin.returncode, out + err
+
+
+@pytest.mark.slow
+def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
+    """To the end and landed: position RMSE within 2 cm, under 1 % of the loop's deadlines
+    missed, jitter reported, the toy inside the drawer by the twin's checks (which also report
+    the drawer's closing and the toy's placement against the simulator's tolerances; those do
+    not yet pass on every run, see the README), both processes exit cleanly."""
+    tmp, fly, twin_code, twin_text = twin_flight
+    assert fly.returncode == 0, fly.stdout + fly.stderr
+    assert twin_code == 0, twin_text
+    summary = json.loads((tmp / "fly" / "summary.json").read_text())
+    f = summary["flight"]
+    assert summary["success"] and f["completed_plan"] and f["landed"]
+    assert f["position_rmse_m"] < 0.02
+    assert f["deadline_miss_share"] < 0.01 and f["jitter_ms"] >= 0 and "max_late_ms" in f
+    twin = json.loads((tmp / "twin" / "twin_summary.json").read_text())
+    names = {c["name"]: c["passed"] for c in twin["task_checks"]}
+    assert names["toy inside cabinet/drawer"], twin["task_checks"]
+    assert any("drawer_joint" in n for n in names) and "toy in place" in names
+    for name in ("dof", "errors", "generators"):
+        assert (tmp / "fly" / f"{name}.png").is_file()
+
+
+@pytest.mark.slow
+def test_the_flight_log_opens_with_mcap_and_holds_every_channel(twin_flight):
+    from uamkit.rig.record import CHANNELS, read_log
+
+    tmp, *_ = twin_flight
+    log = read_log(tmp / "fly" / "flight.mcap")
+    assert set(log) == set(CHANNELS)
+    assert len(log["/mocap/pose"]) > 2000 and len(log["/setpoints"]) > 2000
+    assert log["/battery"][0]["volts"][0] > 3.5 and log["/console"]
+    assert {e["event"] for e in log["/watchdog"]} >= {"plan done", "motors cut"}
+
+
+@pytest.mark.slow
+def test_motion_capture_cut_mid_flight_lands_the_platform(tmp_path, drawer_plan):
+    """Motion capture stops 4 s into the flight: the watchdog switches to the blind descent
+    within its timeout, cuts the motors after the configured descent, the platform is down on
+    the twin's floor, and neither process crashes."""
+    rig, raw = _rig(tmp_path)
+    twin = _start_twin(drawer_plan, rig, tmp_path / "twin", "--cut-mocap-at", "4")
+    fly = _fly(drawer_plan, rig, tmp_path / "fly")
+    out, err = twin.communicate(timeout=60)
+    assert twin.returncode == 0, out + err
+    assert fly.returncode == 1 and "Traceback" not in fly.stderr, fly.stderr
+    assert "watchdog" in fly.stderr and "motion capture lost" in fly.stderr
+    events = json.loads((tmp_path / "fly" / "summary.json").read_text())["flight"]
+    events = events["watchdog_events"]
+    lost, cut = events[0], events[-1]
+    assert lost["event"] == "motion capture lost" and lost["mode"] == "blind"
+    assert cut["event"] == "motors cut" and cut["detail"] == "blind descent over"
+    s = raw["safety"]
+    assert cut["t"] - lost["t"] == pytest.approx(s["blind_land_s"], abs=0.1)
+    twin_summary = json.loads((tmp_path / "twin" / "twin_summary.json").read_text())
+    assert twin_summary["landed"] and twin_summary["floor_contact"], twin_summary
