@@ -266,10 +266,9 @@ def twin_flight(tmp_path_factory, drawer_plan):
 
 @pytest.mark.slow
 def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
-    """To the end and landed: position RMSE within 2 cm, under 1 % of the loop's deadlines
-    missed, jitter reported, the toy inside the drawer by the twin's checks (which also report
-    the drawer's closing and the toy's placement against the simulator's tolerances; those do
-    not yet pass on every run, see the README), both processes exit cleanly."""
+    """To the end and landed: the drawer opened and closed and the toy in it by the twin's task
+    checks (the simulator's, and the toy inside the drawer), position RMSE within 2 cm, under
+    1 % of the loop's deadlines missed, jitter reported; both processes exit cleanly."""
     tmp, fly, twin_code, twin_text = twin_flight
     assert fly.returncode == 0, fly.stdout + fly.stderr
     assert twin_code == 0, twin_text
@@ -280,8 +279,11 @@ def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     assert f["deadline_miss_share"] < 0.01 and f["jitter_ms"] >= 0 and "max_late_ms" in f
     twin = json.loads((tmp / "twin" / "twin_summary.json").read_text())
     names = {c["name"]: c["passed"] for c in twin["task_checks"]}
-    assert names["toy inside cabinet/drawer"], twin["task_checks"]
-    assert any("drawer_joint" in n for n in names) and "toy in place" in names
+    assert twin["success"], twin["task_checks"]
+    assert names["toy inside cabinet/drawer"] and names["toy in place"]
+    assert any("drawer_joint" in n for n in names)
+    # the drawer was opened in between: the gripper let go of the handle with it open
+    assert [e["action"] for e in twin["gripper_events"]][:2] == ["close", "open"]
     for name in ("dof", "errors", "generators"):
         assert (tmp / "fly" / f"{name}.png").is_file()
 

@@ -42,6 +42,7 @@ from uamkit.spatial import matrix_to_xyz_intrinsic, quat_wxyz
 NB = len(VIRTUAL_BASE_JOINTS)
 Progress = Callable[[str], None]
 HOLD_S = 0.6  # the simulator's pause at each segment's end
+RELEASE_S = 0.6  # landing: the gripper opens, the platform holds this long, then descends
 
 
 @dataclass
@@ -169,8 +170,9 @@ class Flight:
         if self.mode in ("blind", "done") or (self.mode == "land" and mode == "land"):
             return
         self.mode, self.t_mode = mode, now
-        if mode in ("land", "blind") and event != "plan done":
-            # let go of whatever is held (a handle would hold the platform up)
+        if mode in ("land", "blind"):
+            # let go of whatever is held first (a handle would hold the platform up, or be
+            # dragged down with it): the gripper opens, the descent starts RELEASE_S later
             self.grip = float(self.refs.q[0, -1])
             self.servos.write(self.q_arm, self.grip)
         self.events_log.append({"t": now, "event": event, "detail": detail, "mode": mode})
@@ -220,8 +222,9 @@ class Flight:
             self.land_from = pose.p.copy()
             self.land_yaw = roll_pitch_yaw(pose.R)[2]
         s = self.rig.safety
-        z = max(s.land_height_m, self.land_from[2] - s.land_speed_m_s * (now - self.t_mode))
-        vz = -s.land_speed_m_s if z > s.land_height_m else 0.0
+        t = max(0.0, now - self.t_mode - RELEASE_S)
+        z = max(s.land_height_m, self.land_from[2] - s.land_speed_m_s * t)
+        vz = -s.land_speed_m_s if s.land_height_m < z < self.land_from[2] else 0.0
         c, sn = math.cos(self.land_yaw), math.sin(self.land_yaw)
         R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
         p = np.array([self.land_from[0], self.land_from[1], z])
@@ -282,7 +285,7 @@ class Flight:
             return True
         if self.land_from is None:
             return False
-        ramp_s = max(0.0, self.land_from[2] - s.land_height_m) / s.land_speed_m_s
+        ramp_s = RELEASE_S + max(0.0, self.land_from[2] - s.land_height_m) / s.land_speed_m_s
         return now - self.t_mode > ramp_s + 1.0 and abs(self.estimator.v[2]) < 0.05
 
     def _blind(self, now: float) -> None:

@@ -16,7 +16,6 @@ arrives the platform is held at the plan's start, as on a stand (plans start in 
 from __future__ import annotations
 
 import gc
-import os
 import signal
 import sys
 import time
@@ -31,7 +30,7 @@ import numpy as np
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import PlatformModel
 from uamkit.models.scene import WorldSpec
-from uamkit.plan import Plan
+from uamkit.plan import GripperEvent, Plan
 from uamkit.rig.config import RigConfig, RigError
 from uamkit.rig.links import ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION, ADDR_TORQUE_ENABLE
 from uamkit.rig.setpoints import command_to_thrust, gimbal_angles, roll_pitch_yaw, thrust_axis
@@ -93,6 +92,8 @@ class Twin:
         self.events = [e for _, e in schedule(self.sim.reference)]
         self.gripper_closed = False
         self.goal_ref: np.ndarray | None = None
+        self.gripper_log: list[dict[str, Any]] = []
+        self.held: str | None = None
         # closed (half the smallest opening) below this, open above: midway to the plan's opening
         grip_open = float(self.sim.world.data.qpos[self.run.h.arm_q][-1])
         closed = 0.5 * platform.params.arm.gripper.opening_min_m
@@ -160,19 +161,20 @@ class Twin:
         if closing != self.gripper_closed:
             self.gripper_closed = closing
             want = "close" if closing else "open"
+            event = None
             while self.events:
                 e = self.events.pop(0)
                 if e.action == want:
-                    if os.environ.get("UAMKIT_TWIN_DEBUG"):
-                        from uamkit.sim.events import object_pose
-
-                        toy = object_pose(self.sim.world, self.spec, "toy")[0]
-                        print(
-                            f"event {e.action} {e.object} at {self.sim_time:.2f}: {toy}", flush=True
-                        )
-                    self.run.gripper.apply(e)
-                    self.run.arm.set_payload(self.run.gripper.payload())
+                    event = e
                     break
+            if event is None and want == "open" and self.held is not None:
+                # opened beyond the plan (before landing): it lets go of what it holds
+                event = GripperEvent("open", "end", self.held)
+            if event is not None:
+                self.held = event.object if event.action == "close" else None
+                self.gripper_log.append(self._event_record(event))
+                self.run.gripper.apply(event)
+                self.run.arm.set_payload(self.run.gripper.payload())
 
     # --- the quadcopters -------------------------------------------------------------------
     def _onboard(self, now: float, dt: float) -> None:
@@ -190,6 +192,22 @@ class Twin:
             thrust, angles, q_g.copy(), d.qvel[h.gimbal_v].reshape(4, 2).copy(), dt
         )
         d.ctrl[h.rotor_ctrl] = rotor_cmd.ravel()
+
+    def _event_record(self, e: Any) -> dict[str, Any]:
+        """A gripper event as applied: when, and where every free object was."""
+        from uamkit.sim.events import object_pose
+
+        where = {
+            o.name: object_pose(self.sim.world, self.spec, o.name)[0].round(4).tolist()
+            for o in self.spec.objects
+            if o.movable
+        }
+        return {
+            "t": round(self.sim_time, 3),
+            "action": e.action,
+            "object": e.object,
+            "objects": where,
+        }
 
     def _stream_pose(self, t_flight: float | None) -> None:
         cut = self.cut_mocap_at_s
@@ -271,6 +289,10 @@ class Twin:
             "final_base_position_m": d.xpos[h.base].tolist(),
             "final_base_speed_m_s": float(np.linalg.norm(d.qvel[h.free_v : h.free_v + 3])),
             "floor_contact": self._touching_floor(),
+            "gripper_events": self.gripper_log,
+            "final_objects": self._event_record(type("End", (), {"action": "end", "object": ""}))[
+                "objects"
+            ],
             "landed": self._on_floor(),
         }
 
