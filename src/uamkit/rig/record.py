@@ -82,9 +82,10 @@ class FlightLog:
 
 
 def _plain(x: Any) -> Any:
+    """Arrays as lists; anything else JSON cannot hold, as its text."""
     if hasattr(x, "tolist"):
         return x.tolist()
-    raise TypeError(f"cannot log {type(x).__name__}")
+    return str(x)
 
 
 def read_log(path: Path) -> dict[str, list[dict[str, Any]]]:
