@@ -321,3 +321,37 @@ def test_motion_capture_cut_mid_flight_lands_the_platform(tmp_path, drawer_plan)
     assert cut["t"] - lost["t"] == pytest.approx(s["blind_land_s"], abs=0.1)
     twin_summary = json.loads((tmp_path / "twin" / "twin_summary.json").read_text())
     assert twin_summary["landed"] and twin_summary["floor_contact"], twin_summary
+
+
+@pytest.mark.slow
+def test_ctrl_c_lands_and_logs_it(tmp_path, drawer_plan):
+    """SIGINT (Ctrl-C) mid-flight: the watchdog records the stop, the platform lands under
+    control (on_stop = land), the motors are cut, and `uamkit fly` exits 1 without a
+    traceback, its log whole."""
+    import signal
+
+    from uamkit.rig.record import read_log
+
+    rig, _ = _rig(tmp_path)
+    twin = _start_twin(drawer_plan, rig, tmp_path / "twin")
+    cmd = [sys.executable, "-m", "uamkit.cli.main", "fly", str(drawer_plan), "--rig", str(rig)]
+    fly = subprocess.Popen(
+        [*cmd, "--out", str(tmp_path / "fly")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (tmp_path / "fly" / "flight.mcap.partial").exists():
+        time.sleep(0.2)
+    time.sleep(5.0)  # flying
+    fly.send_signal(signal.SIGINT)
+    _out, err = fly.communicate(timeout=60)
+    twin.communicate(timeout=60)
+    assert fly.returncode == 1 and "Traceback" not in err, err
+    summary = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    events = [e["event"] for e in summary["flight"]["watchdog_events"]]
+    assert events[0] == "stop requested" and events[-1] == "motors cut"
+    assert summary["flight"]["landed"] and not summary["flight"]["completed_plan"]
+    log = read_log(tmp_path / "fly" / "flight.mcap")
+    assert [w["event"] for w in log["/watchdog"]] == events
