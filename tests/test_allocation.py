@@ -120,12 +120,11 @@ def test_relaxed_step_is_the_qp_solution_where_no_limit_binds(rng):
             lim.gimbal_rate_rad_s * DT, lim.gimbal_range_rad,
             min(lim.gimbal_range_rad, lim.twist_limit_rad), 0.2,
         )  # fmt: skip
-        none, no = np.zeros((0, 12)), np.zeros(0)
         d, s, inside = kernels.relaxed_step(
             J, alloc.W, F0, F_star, u, alloc._step_weights, alloc.force_weight,
-            alloc.slack_weight, lo, hi, none, no,
+            alloc.slack_weight, lo, hi,
         )  # fmt: skip
-        d_qp, s_qp = alloc._solve_qp(J, F0, F_star, u, none, no, lo, hi)
+        d_qp, s_qp = alloc._solve_qp(J, F0, F_star, u, lo, hi)
         assert inside == bool(np.all(d >= lo - 1e-12) and np.all(d <= hi + 1e-12))
         if inside:
             np.testing.assert_allclose(d_qp, d, atol=1e-6)

@@ -375,3 +375,5 @@ def test_bench_allocation_reports_every_allocator(capsys):
     assert "lowest interference loss: lightbulb: downwash" in format_allocation_benchmark(r)
     assert main(["bench", "allocation", "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
+    assert main(["bench", "allocation", "--allocators", "downwash,magic"]) == 2
+    assert "magic" in capsys.readouterr().err

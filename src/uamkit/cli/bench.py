@@ -94,6 +94,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="paper",
         help="named world: ideal, paper (default: downwash on), moderate, severe",
     )
+    pa.add_argument(
+        "--allocators",
+        default=None,
+        metavar="A,B",
+        help="comma-separated allocators to run (default: all)",
+    )
     pa.add_argument("--json", action="store_true", help="print the results as JSON")
     pa.set_defaults(func=run_allocation_bench)
     pc = which.add_parser(
@@ -206,7 +212,13 @@ def run_allocation_bench(args: argparse.Namespace) -> int:
         raise ParameterError("--seeds", args.seeds, "at least 1")
     if args.world not in PRESETS:
         raise ParameterError("--world", args.world, f"one of {', '.join(PRESETS)}")
-    report = run_allocation_benchmark(args.seeds, args.world, progress=_progress)
+    from uamkit.control.allocation import ALLOCATORS
+
+    names = tuple(ALLOCATORS) if args.allocators is None else tuple(args.allocators.split(","))
+    for name in names:
+        if name not in ALLOCATORS:
+            raise ParameterError("--allocators", name, f"one of {', '.join(ALLOCATORS)}")
+    report = run_allocation_benchmark(args.seeds, args.world, allocators=names, progress=_progress)
     print(json.dumps(report, indent=2) if args.json else format_allocation_benchmark(report))
     runs = [e for tasks in report["allocators"].values() for e in tasks.values()]
     return 0 if all(e["successes"] == e["runs"] for e in runs) else 1

@@ -231,7 +231,7 @@ class Flight:
         zero = np.zeros(3)
         return FlightReference(p, np.array([0.0, 0.0, vz]), zero, R, zero, zero), self.q_arm
 
-    def _command(self, k: int, now: float, pose: Pose) -> dict[str, Any]:
+    def _command(self, k: int, now: float, pose: Pose) -> None:
         """Control and allocation on the pose; the setpoints sent."""
         ref, q_arm = self._reference(k, pose, now)
         self.q_arm = np.array(q_arm, dtype=float)
@@ -275,7 +275,6 @@ class Flight:
             self.rows["state"].append(state)
             self.rows["cmd"].append(np.r_[cmd.thrust, cmd.alpha, cmd.beta])
             self.rows["seg"].append(int(self.refs.segment[k]))
-        return {"pose": pose}
 
     def _landed(self, now: float, pose: Pose) -> bool:
         """Down at the landing height, or resting on something: the descent's reference has

@@ -128,10 +128,6 @@ class Wind:
         _finite("drag_coefficient", self.drag_coefficient, 0.0, 5.0)
 
     @property
-    def moving_air(self) -> bool:
-        return bool(any(self.mean_m_s) or self.turbulent or self.gusts)
-
-    @property
     def turbulent(self) -> bool:
         return self.turbulence != "none" or self.turbulence_w20_m_s > 0
 

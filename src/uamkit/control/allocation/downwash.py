@@ -61,30 +61,21 @@ class DownwashAwareAllocator(NullspaceAllocator):
         # the frame's share: the push of a jet of speed U on it is about k U^2 (N)
         area_z = aero.face_areas(self.air.frame_box_m)[2]
         self.body_weight = 0.5 * self.air.air_density_kg_m3 * self.air.drag_coefficient * area_z
+        a = self.air  # the jet model's constants, in the kernels' order
+        self._jet_args = (
+            a.rotor_radius_m, a.air_density_kg_m3, a.loss_per_speed_s_m, self.spacing,
+            self.body_weight,
+        )  # fmt: skip
 
     def predicted_loss(self, forces: np.ndarray) -> float:
         """L(F): thrust lost to the other generators' jets plus the frame's push (N)."""
-        a = self.air
         return aero.predicted_loss(
-            self.centres,
-            np.ascontiguousarray(forces, dtype=float).ravel(),
-            a.rotor_radius_m,
-            a.air_density_kg_m3,
-            a.loss_per_speed_s_m,
-            self.spacing,
-            self.body_weight,
+            self.centres, np.ascontiguousarray(forces, dtype=float).ravel(), *self._jet_args
         )
 
     def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
-        a = self.air
         g = aero.predicted_loss_gradient(
-            self.centres,
-            np.ascontiguousarray(F0, dtype=float),
-            a.rotor_radius_m,
-            a.air_density_kg_m3,
-            a.loss_per_speed_s_m,
-            self.spacing,
-            self.body_weight,
+            self.centres, np.ascontiguousarray(F0, dtype=float), *self._jet_args
         ).reshape(-1, 3)
         shift = -self.loss_weight / (2.0 * self.force_weight) * g
         norms = np.linalg.norm(shift, axis=1, keepdims=True)

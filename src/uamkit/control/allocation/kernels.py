@@ -96,7 +96,7 @@ def force_jacobian(
 
 
 @numba.njit(
-    f"Tuple(({F1}, {F1}, b1))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8, {F1}, {F1}, {F2}, {F1})",
+    f"Tuple(({F1}, {F1}, b1))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8, {F1}, {F1})",
     cache=True,
 )
 def relaxed_step(
@@ -110,16 +110,14 @@ def relaxed_step(
     slack_weight: float,
     lo: np.ndarray,
     hi: np.ndarray,
-    G: np.ndarray,
-    h: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """The allocation QP's minimizer with its bounds and cones dropped:
+    """The allocation QP's minimizer with its bounds dropped:
 
         min d' H d + lam |F0 + J d - F*|^2 + rho |s|^2   s.t.  W (F0 + J d) - s = u,
 
     i.e. (H + lam J'J + rho (WJ)'(WJ)) d = lam J'(F* - F0) + rho (WJ)'(u - W F0), s = W (F0 + J d) - u,
-    and whether it satisfies the bounds lo <= d <= hi and the cone rows G d <= h: there it is
-    the QP's solution (the problem is convex)."""
+    and whether it satisfies the bounds lo <= d <= hi: there it is the QP's solution (the
+    problem is convex)."""
     WJ = W @ J
     b = u - W @ F0
     K = force_weight * (J.T @ J) + slack_weight * (WJ.T @ WJ)
@@ -132,11 +130,6 @@ def relaxed_step(
     for k in range(d.shape[0]):
         if d[k] < lo[k] - tol or d[k] > hi[k] + tol:
             inside = False
-    if inside and G.shape[0]:
-        g = G @ d
-        for r in range(g.shape[0]):
-            if g[r] > h[r] + tol:
-                inside = False
     return d, WJ @ d - b, inside
 
 

@@ -4,10 +4,9 @@ Every solution of W F = u is F = W^+ u + N z. Rather than search z directly, eac
 linearizes F(T, alpha, beta) at the previous command, F ~ F0 + J d, and solves a small QP for
 the actuator step d (and a heavily penalized wrench slack s):
 
-    min  d' H d + lam |F0 + J d - F*|^2 + rho |s|^2 (+ rho_c |c|^2 with row slacks c)
+    min  d' H d + lam |F0 + J d - F*|^2 + rho |s|^2
     s.t. W (F0 + J d) - s = u
          T_min <= T0 + dT <= T_max, |d_alpha|, |d_beta| <= rate * dt, angles within range
-         (optional soft linear rows G d <= h + c that a subclass may add; none shipped)
 
 then evaluates F at the new actuator values and projects it back onto W F = u
 (F <- F + W^+ (u - W F)), so the linearization error vanishes. The pull toward the
@@ -44,37 +43,20 @@ class NullspaceAllocator(AllocatorBase):
     step_weight = np.array([0.01, 20.0, 20.0])
     force_weight = 0.05  # on |F - W^+ u|^2 (1/N^2)
     slack_weight = 1e6  # on the wrench slack
-    cone_slack_weight = 1e4
 
     def __init__(self, params: PlatformParams, limits: AllocationLimits | None = None):
         super().__init__(params, limits)
         self._solver: piqp.DenseSolver | None = None
-        self._solver_nc = -1
-        self._P: dict[int, np.ndarray] = {}
         self._step_weights = np.tile(self.step_weight, self.n)
-
-    # --- extra linear rows: a hook for subclasses (none in the shipped allocators) -------
-    def cone_rows(
-        self, F0: np.ndarray, J: np.ndarray, cmd: GeneratorCommand
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Linear rows G d <= h (over the 3n actuator steps); none for the plain method."""
-        return np.zeros((0, 3 * self.n)), np.zeros(0)
+        n3 = 3 * self.n
+        P = np.zeros((n3 + 6, n3 + 6))  # the QP's constant Hessian, z = [d (3n), s (6)]
+        P[:n3, :n3] = np.diag(2 * self._step_weights)
+        P[n3:, n3:] = 2 * self.slack_weight * np.eye(6)
+        self._P = P
 
     def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
         """The forces the allocation is pulled toward: the least-norm W^+ u here."""
         return self.W_pinv @ u
-
-    def _hessian(self, nc: int) -> np.ndarray:
-        """The QP's constant Hessian for ``nc`` cone slacks (cached)."""
-        if nc not in self._P:
-            n3 = 3 * self.n
-            nz = n3 + 6 + nc
-            P = np.zeros((nz, nz))
-            P[:n3, :n3] = np.diag(2 * np.tile(self.step_weight, self.n))
-            P[n3 : n3 + 6, n3 : n3 + 6] = 2 * self.slack_weight * np.eye(6)
-            P[n3 + 6 :, n3 + 6 :] = 2 * self.cone_slack_weight * np.eye(nc)
-            self._P[nc] = P
-        return self._P[nc]
 
     def force_jacobian(self, cmd: GeneratorCommand) -> np.ndarray:
         """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
@@ -86,15 +68,13 @@ class NullspaceAllocator(AllocatorBase):
         F0: np.ndarray,
         F_star: np.ndarray,
         u: np.ndarray,
-        G_c: np.ndarray,
-        h_c: np.ndarray,
         lo_d: np.ndarray,
         hi_d: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The allocation QP with its limits (PIQP): the actuator step d and the wrench slack."""
-        n3, nc = 3 * self.n, len(h_c)
-        nz = n3 + 6 + nc  # variables z = [d (3n), s (6), c (nc)]
-        P = self._hessian(nc).copy()
+        n3 = 3 * self.n
+        nz = n3 + 6  # variables z = [d (3n), s (6)]
+        P = self._P.copy()
         P[:n3, :n3] += 2 * self.force_weight * (J.T @ J)
         q = np.zeros(nz)
         q[:n3] = 2 * self.force_weight * (J.T @ (F0 - F_star))
@@ -105,21 +85,14 @@ class NullspaceAllocator(AllocatorBase):
         lo = np.full(nz, -np.inf)
         hi = np.full(nz, np.inf)
         lo[:n3], hi[:n3] = lo_d, hi_d
-        lo[n3 + 6 :] = 0.0
-        G = h = None
-        if nc:
-            G = np.zeros((nc, nz))
-            G[:, :n3] = G_c
-            G[:, n3 + 6 :] = -np.eye(nc)
-            h = h_c
-        if self._solver is None or self._solver_nc != nc:
+        if self._solver is None:
             solver = piqp.DenseSolver()
             solver.settings.verbose = False
-            solver.setup(P, q, A, b, G, None, h, lo, hi)
-            self._solver, self._solver_nc = solver, nc
+            solver.setup(P, q, A, b, None, None, None, lo, hi)
+            self._solver = solver
         else:
             solver = self._solver
-            solver.update(P=P, c=q, A=A, b=b, G=G, h_u=h, x_l=lo, x_u=hi)
+            solver.update(P=P, c=q, A=A, b=b, x_l=lo, x_u=hi)
         status = solver.solve()
         if status not in (piqp.PIQP_SOLVED, piqp.PIQP_MAX_ITER_REACHED):
             return np.zeros(n3), np.full(6, np.inf)  # keep the previous command
@@ -132,7 +105,6 @@ class NullspaceAllocator(AllocatorBase):
         x0 = cmd0.as_vector()
         F0 = self.forces_of(cmd0).ravel()
         J = self.force_jacobian(cmd0)
-        G_c, h_c = self.cone_rows(F0, J, cmd0)
         # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
         # nullspace is then spent only where the limits (or a subclass's target) require it
         F_star = self.force_target(u, F0)
@@ -160,11 +132,9 @@ class NullspaceAllocator(AllocatorBase):
             self.slack_weight,
             lo,
             hi,
-            np.ascontiguousarray(G_c, dtype=float),
-            np.ascontiguousarray(h_c, dtype=float),
         )
         if not inside:
-            d, slack = self._solve_qp(J, F0, F_star, u, G_c, h_c, lo, hi)
+            d, slack = self._solve_qp(J, F0, F_star, u, lo, hi)
         x, exact = kernels.finish_step(x0, d, slack, lo, hi, u, self.W, self.W_pinv, self.Rz)
         return self.result(_command(x), u, saturated=not exact)
 
