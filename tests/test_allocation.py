@@ -171,3 +171,26 @@ def test_a_limited_gimbal_range_is_respected():
         worst = max(worst, float(np.max(np.abs(np.r_[r.command.alpha, r.command.beta]))))
     assert worst <= 0.6 + 1e-12
     assert r.saturated
+
+
+def test_the_compiled_step_equals_the_python_hook(rng):
+    """The downwash-aware allocation runs its target shift inside the compiled step; the same
+    allocator with the shift routed through Python (a subclass overriding ``target_shift``,
+    which the compiled step cannot see) gives the same commands, through tilts where the jets
+    matter and the gradient is not zero."""
+    from uamkit.control.allocation.downwash import DownwashAwareAllocator
+
+    class ViaPython(DownwashAwareAllocator):
+        def target_shift(self, F0):
+            return super().target_shift(F0)
+
+    fast, slow = DownwashAwareAllocator(P), ViaPython(P)
+    assert fast._compiled_shift and not slow._compiled_shift
+    moved = 0.0
+    for k in range(150):
+        R = rpy_to_matrix([1.6 * np.sin(k / 60), 0.3 * np.sin(k / 45), 0.0])
+        u = _hover_wrench(R, rng.normal(0, 0.2, 6) * [1, 1, 1, 0.05, 0.05, 0.05])
+        a, b = fast.allocate(u, DT), slow.allocate(u, DT)
+        np.testing.assert_allclose(a.command.as_vector(), b.command.as_vector(), atol=1e-9)
+        moved = max(moved, np.abs(fast.target_shift(a.forces.ravel())).max())
+    assert moved > 0.1  # the shift was at work

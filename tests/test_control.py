@@ -281,3 +281,72 @@ def test_a_slower_motion_capture_is_a_staler_one():
     slow = _fly(plan, mocap_hz=20, **QUIET)
     rmse = [float(np.sqrt(np.mean(r.log.position_error**2))) for r in (fast, slow)]
     assert rmse[1] > 1.2 * rmse[0], rmse
+
+
+def _push_point_mass(gains, force, seconds=4.0, dt=0.01, target=(0.0, 0.0, 0.0)):
+    """The flight controller holding ``target`` from the origin while the body, a point mass,
+    is pushed by a constant world ``force``: (estimate after each tick, position error after
+    each tick)."""
+    from uamkit.control.vehicle import FlightGains
+
+    platform = default_platform()
+    fc = FlightController(platform, FlightGains(**gains))
+    q_M = platform.neutral_arm()
+    mass = fc.dynamics.mass_properties(q_M).mass_kg
+    zero = np.zeros(3)
+    ref = FlightReference(np.array(target), zero, zero, np.eye(3), zero, zero)
+    p, v, estimates, errors = zero.copy(), zero.copy(), [], []
+    for _ in range(int(seconds / dt)):
+        u = fc.update(ref, p, v, np.eye(3), zero, q_M, dt)
+        fc.commanded(u[:3])
+        v = v + dt * ((u[:3] + force) / mass - [0.0, 0.0, fc.g])
+        p = p + dt * v
+        estimates.append(fc.external_force)
+        errors.append(np.linalg.norm(p - target))
+    return np.array(estimates), np.array(errors)
+
+
+def test_the_force_observer_finds_a_constant_push_at_its_bandwidth():
+    """df_e/dt = K (f - f_e): the estimate of a constant push reaches 1 - 1/e of it after
+    about 1/K (one tick of discretization either side) and all of it within 1 % by 6/K; with
+    it, the position error left after 2 s is a fraction of the integral-only controller's."""
+    force = np.array([1.5, -0.8, 0.6])  # N (wind on a 1.2 kg body)
+    K = 3.0
+    est, err = _push_point_mass({"observer_bandwidth_rad_s": K, "observer_lag_s": 0.0}, force)
+    share = est @ force / (force @ force)
+    tick = int(np.argmax(share >= 1 - np.exp(-1)))
+    assert abs(tick * 0.01 - 1 / K) <= 0.02
+    np.testing.assert_allclose(est[int(6 / K / 0.01)], force, rtol=0.01, atol=0.02)
+    _, err_off = _push_point_mass({"observer_bandwidth_rad_s": 0.0}, force)
+    assert err[200:].max() < 0.25 * err_off[200:].max()
+
+
+def test_the_force_observer_is_not_fooled_by_the_vehicle_s_own_acceleration():
+    """No push, a 0.3 m step in the reference: the body accelerates under its own command, the
+    model explains the motion and the estimate stays at zero while the step is flown."""
+    est, err = _push_point_mass(
+        {"observer_lag_s": 0.0}, np.zeros(3), seconds=2.0, target=(0.3, 0.0, -0.2)
+    )
+    assert err[0] > 0.3 and err[-1] < 0.05  # it flew the step
+    assert np.abs(est).max() < 1e-9
+
+
+def test_motion_capture_samples_are_the_truth_with_its_noise(rng):
+    """The compiled motion-capture sample is the body's position, velocity and rate plus their
+    noise, and its attitude R exp([n]x) (Rodrigues' formula against Pinocchio's exp3), also
+    for a vanishing rotation."""
+    import pinocchio as pin
+
+    from uamkit.sim.loop import _mocap_sample
+
+    xmat = np.zeros((3, 9))
+    for n_rot in (rng.normal(0, 0.3, 3), np.zeros(3), np.full(3, 1e-14)):
+        R0 = pin.exp3(rng.normal(size=3))
+        xmat[1] = R0.ravel()
+        xpos, qvel = rng.normal(size=(3, 3)), rng.normal(size=10)
+        n = np.r_[rng.normal(0, 0.01, 3), n_rot, rng.normal(0, 0.1, 6)]
+        p, R, v, w = _mocap_sample(xpos, xmat, qvel, 1, 2, n)
+        np.testing.assert_allclose(R, R0 @ pin.exp3(n[3:6]), atol=1e-14)
+        np.testing.assert_allclose(p, xpos[1] + n[:3], atol=1e-15)
+        np.testing.assert_allclose(v, qvel[2:5] + n[6:9], atol=1e-15)
+        np.testing.assert_allclose(w, qvel[5:8] + n[9:12], atol=1e-15)

@@ -126,16 +126,20 @@ def test_predicted_loss_is_zero_in_hover_and_positive_when_generators_stack():
     stacked = np.tile([3.0, 0.0, 0.0], 4)
     lost = aero.predicted_loss(c, stacked, *args)
     assert 0.5 < lost < 6.0
-    g = aero.predicted_loss_gradient(c, stacked, *args)
-    eps = 1e-4
-    for k in (0, 1, 6, 8):
-        f = stacked.copy()
-        f[k] += eps
-        fd = (
-            aero.predicted_loss(c, f, *args)
-            - aero.predicted_loss(c, stacked - np.eye(12)[k] * eps, *args)
-        ) / (2 * eps)
-        assert g[k] == pytest.approx(fd, rel=1e-3, abs=1e-6)
+    # the gradient (forward differences, reusing all but the moved group's jets) against
+    # central differences of the loss itself, there and at tilted forces nearby; abs: the
+    # forward differences' truncation, half their 10 uN step times a curvature of up to ~10
+    rng = np.random.default_rng(7)
+    for forces in [stacked] + [stacked + rng.normal(0, 0.4, 12) for _ in range(5)]:
+        g = aero.predicted_loss_gradient(c, forces, *args)
+        eps = 1e-4
+        for k in (0, 1, 6, 8) if forces is stacked else range(12):
+            e = np.eye(12)[k] * eps
+            fd = (
+                aero.predicted_loss(c, forces + e, *args)
+                - aero.predicted_loss(c, forces - e, *args)
+            ) / (2 * eps)
+            assert g[k] == pytest.approx(fd, rel=1e-3, abs=1e-4)
 
 
 def test_box_drag_is_half_rho_cd_area_speed_squared():

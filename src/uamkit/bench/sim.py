@@ -87,6 +87,8 @@ def run_sim_benchmark(
         "real_time_factor_max": max(factors),
         "physics_only_s": statistics.median(physics),
         "overhead_ratio": statistics.median(ratios),
+        "overhead_ratio_min": min(ratios),
+        "overhead_ratio_max": max(ratios),
         "position_rmse_m": sim["position_rmse_m"],
         "attitude_rmse_deg": sim["attitude_rmse_deg"],
         "deterministic": all(r["position_rmse_m"] == sim["position_rmse_m"] for r in runs),
@@ -94,7 +96,9 @@ def run_sim_benchmark(
         "allocator_us_per_call": allocator_cost(),
         "loop_s_per_s_disturbances_on": statistics.median(t_on),
         "loop_s_per_s_disturbances_off": statistics.median(t_off),
-        "disturbance_cost": statistics.median(t_on) / statistics.median(t_off) - 1.0,
+        # each disturbed run against the undisturbed one beside it (drift cancels)
+        "disturbance_cost": statistics.median(a / b for a, b in zip(t_on, t_off, strict=True))
+        - 1.0,
     }
 
 
@@ -133,7 +137,8 @@ def format_sim_benchmark(r: dict[str, Any]) -> str:
         f"  simulated {r['duration_s']:.1f} s in {r['loop_time_s']:.2f} s: {r['real_time_factor']:.1f}x real time"
         f" (median of {r['runs']}; {r['real_time_factor_min']:.1f}-{r['real_time_factor_max']:.1f}x)",
         f"  physics alone (the same strides and inputs, no control): {r['physics_only_s']:.2f} s;"
-        f" loop / physics = {r['overhead_ratio']:.2f}",
+        f" loop / physics = {r['overhead_ratio']:.2f} ({r['overhead_ratio_min']:.2f}-"
+        f"{r['overhead_ratio_max']:.2f})",
         f"  every disturbance on (the moderate world) costs {100 * r['disturbance_cost']:+.0f} %"
         f" over all off",
         f"  tracking: position RMSE {1000 * r['position_rmse_m']:.1f} mm, attitude RMSE {r['attitude_rmse_deg']:.2f} deg;"

@@ -64,15 +64,19 @@ class ArmController:
             f(q, float),
             f(qd, float),
         )
-        qdd = _desired_acceleration(q_r, qd_r, qdd_r, q, qd, self.integral, self._gains, float(dt))
+        qdd = np.empty_like(q)
+        desired_acceleration_into(
+            q_r, qd_r, qdd_r, q, qd, self.integral, self._gains, float(dt), qdd
+        )
         tau = self.dynamics.inverse_dynamics(q, qd, qdd, R_WB)  # M qdd + C + G, eq. (15)
-        return np.minimum(np.maximum(tau[: len(self.effort)], -self.effort), self.effort)
+        return np.clip(tau[: len(self.effort)], -self.effort, self.effort)
 
 
 @numba.njit(
-    "f8[::1](f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8)", cache=True
+    "void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8[::1])",
+    cache=True,
 )
-def _desired_acceleration(
+def desired_acceleration_into(
     q_r: np.ndarray,
     qd_r: np.ndarray,
     qdd_r: np.ndarray,
@@ -81,12 +85,13 @@ def _desired_acceleration(
     integral: np.ndarray,
     gains: np.ndarray,
     dt: float,
-) -> np.ndarray:
-    """Eq. (16) (advances the integral in place). ``gains`` = [K_M1, K_M2, K_M3, limit]."""
-    qdd = qdd_r.copy()
+    qdd: np.ndarray,
+) -> None:
+    """Eq. (16) into ``qdd`` (advances the integral in place). ``gains`` = [K_M1, K_M2, K_M3,
+    limit]."""
     lim = gains[3]
     for i in range(q.shape[0]):
+        qdd[i] = qdd_r[i]
         e = q_r[i] - q[i]
         integral[i] = min(max(integral[i] + e * dt, -lim), lim)
         qdd[i] += gains[0] * e + gains[1] * (qd_r[i] - qd[i]) + gains[2] * integral[i]
-    return qdd

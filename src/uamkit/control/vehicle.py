@@ -7,6 +7,20 @@
 with e_p = p_r - p, e_v = v_r - v, e_th = 1/2 [R^T R_r - R_r^T R]_v, e_w = R^T R_r w_r - w.
 The error dynamics are the stable third-order systems of eq. (14). (The paper prints
 u_v - g z with z pointing down; with z up, as here, the weight is compensated by + g z.)
+
+Beyond the paper: an external-force observer (the momentum observer of aerial manipulation,
+e.g. Ruggiero et al., ICRA 2014, on the translational dynamics only). Its estimate f_e of the
+force that the model does not explain (wind, a payload, the plant's mass and thrust errors)
+follows the true one through a first-order filter,
+
+    f_e = K_o ( m v - m v_0 - int (R f_a - m g z_W + f_e) dt ),   so  df_e/dt = K_o (f - f_e),
+
+with f_a the commanded body force as the platform applies it (the command through a first-order
+lag standing for the link delay and the motors), and u_v is reduced by f_e / m. The integral of
+eq. (11) only cancels a constant force, slowly (its pole is at -0.54 rad/s); the observer
+cancels a gusting one within its bandwidth (default 3 rad/s), which is what wind is to a hovering
+platform (the Dryden spectrum of a 2 m/s wind has its corner below 1 rad/s). Off with
+``observer_bandwidth_rad_s = 0``.
 """
 
 from __future__ import annotations
@@ -35,6 +49,11 @@ class FlightGains:
     k_w2: float = 40.0
     k_w3: float = 40.0
     integral_limit: float = 0.5  # clamp of each integral (m s or rad s)
+    # the external-force observer (module docstring): bandwidth (0: off), the lag it assumes
+    # from command to force (the 20 ms link delay and the motors), its clamp (share of weight)
+    observer_bandwidth_rad_s: float = 3.0
+    observer_lag_s: float = 0.03
+    observer_limit_weight: float = 0.4
 
 
 @dataclass(frozen=True)
@@ -59,12 +78,41 @@ class FlightController:
         self.int_p = np.zeros(3)
         self.int_th = np.zeros(3)
         k = self.gains
-        self._gains = np.array([k.k_v1, k.k_v2, k.k_v3, k.k_w1, k.k_w2, k.k_w3, k.integral_limit])
+        self._gains = np.array(
+            [
+                k.k_v1,
+                k.k_v2,
+                k.k_v3,
+                k.k_w1,
+                k.k_w2,
+                k.k_w3,
+                k.integral_limit,
+                k.observer_bandwidth_rad_s,
+                k.observer_lag_s,
+                k.observer_limit_weight,
+            ]
+        )
+        # the observer's state: [f_e (3), momentum integral (3), applied force (3, F_B),
+        # commanded force (3, F_B)] and whether it has started
+        self.observer = np.zeros(12)
+        self._observing = False
+
+    @property
+    def external_force(self) -> np.ndarray:
+        """The observer's estimate of the external force (N, world frame)."""
+        return self.observer[:3].copy()
 
     def reset(self) -> None:
-        """Clear the integrators."""
+        """Clear the integrators and the observer."""
         self.int_p[:] = 0.0
         self.int_th[:] = 0.0
+        self.observer[:] = 0.0
+        self._observing = False
+
+    def commanded(self, force_B: np.ndarray) -> None:
+        """The body force the allocation commanded after the last :meth:`update` (its
+        ``wrench[:3]``, saturation included): what the observer expects the platform to apply."""
+        self.observer[9:12] = force_B
 
     def update(
         self,
@@ -77,33 +125,49 @@ class FlightController:
         dt: float,
     ) -> np.ndarray:
         """Desired body wrench u_d = [force (N); torque (N m)] in F_B."""
-        props = self.dynamics.mass_properties(q_M)
         f = np.ascontiguousarray
+        return self.update_arrays(
+            f(ref.p, float), f(ref.v, float), f(ref.a, float), f(ref.R, float),
+            f(ref.w, float), f(ref.dw, float), f(p, float), f(v, float), f(R, float),
+            f(w, float), f(q_M, float), dt,
+        )  # fmt: skip
+
+    def update_arrays(
+        self,
+        p_r: np.ndarray,
+        v_r: np.ndarray,
+        a_r: np.ndarray,
+        R_r: np.ndarray,
+        w_r: np.ndarray,
+        dw_r: np.ndarray,
+        p: np.ndarray,
+        v: np.ndarray,
+        R: np.ndarray,
+        w: np.ndarray,
+        q_M: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
+        """:meth:`update` on the reference's arrays, every one C-contiguous float64 already
+        (the closed loop's form: no conversions)."""
+        mass, com, J = self.dynamics.mass_properties_tuple(q_M)
+        if self.gains.observer_bandwidth_rad_s > 0:
+            if not self._observing:  # the momentum's origin; hovering, until commanded
+                self.observer[3:6] = mass * v
+                hover = mass * self.g * R[2]  # R^T m g z_W
+                self.observer[6:9] = hover
+                if not self.observer[9:12].any():
+                    self.observer[9:12] = hover
+                self._observing = True
+            _observe(self.observer, v, R, mass, self.g, self._gains, float(dt))
         return _feedback_linearization(
-            f(ref.p, float),
-            f(ref.v, float),
-            f(ref.a, float),
-            f(ref.R, float),
-            f(ref.w, float),
-            f(ref.dw, float),
-            f(p, float),
-            f(v, float),
-            f(R, float),
-            f(w, float),
-            self.int_p,
-            self.int_th,
-            self._gains,
-            float(dt),
-            props.mass_kg,
-            props.com_B_m,
-            props.inertia_B_kgm2,
-            self.g,
-        )
+            p_r, v_r, a_r, R_r, w_r, dw_r, p, v, R, w, self.int_p, self.int_th, self.observer,
+            self._gains, float(dt), mass, com, J, self.g,
+        )  # fmt: skip
 
 
 @numba.njit(
     "f8[::1](f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1],"
-    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
+    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
     cache=True,
 )
 def _feedback_linearization(
@@ -119,6 +183,7 @@ def _feedback_linearization(
     w: np.ndarray,
     int_p: np.ndarray,
     int_th: np.ndarray,
+    observer: np.ndarray,
     gains: np.ndarray,
     dt: float,
     mass: float,
@@ -126,19 +191,23 @@ def _feedback_linearization(
     J: np.ndarray,
     g: float,
 ) -> np.ndarray:
-    """Eqs. (11)-(13) (see the module docstring); advances the integrals in place.
-    ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2, k_w3, integral limit]."""
+    """Eqs. (11)-(13) (see the module docstring), less the observed external force
+    ``observer[:3]``; advances the integrals in place. ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2,
+    k_w3, integral limit, observer bandwidth, lag, limit]."""
     lim = gains[6]
     E = R.T @ R_r  # R^T R_r
     e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
     e_w = E @ w_r - w
     u_v = np.empty(3)
     u_w = np.empty(3)
+    # the observer's estimate is used in full up to 45 deg of tilt and fades out by 90 deg
+    fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
     for k in range(3):
         e_p = p_r[k] - p[k]
         int_p[k] = min(max(int_p[k] + e_p * dt, -lim), lim)
         int_th[k] = min(max(int_th[k] + e_th[k] * dt, -lim), lim)
         u_v[k] = a_r[k] + gains[0] * (v_r[k] - v[k]) + gains[1] * e_p + gains[2] * int_p[k]
+        u_v[k] -= fade * observer[k] / mass
         u_w[k] = dw_r[k] + gains[3] * e_w[k] + gains[4] * e_th[k] + gains[5] * int_th[k]
     u_v[2] += g
     out = np.empty(6)
@@ -151,3 +220,33 @@ def _feedback_linearization(
     out[4] = Ju[1] - (com[2] * f_g[0] - com[0] * f_g[2]) + (w[2] * Jw[0] - w[0] * Jw[2])
     out[5] = Ju[2] - (com[0] * f_g[1] - com[1] * f_g[0]) + (w[0] * Jw[1] - w[1] * Jw[0])
     return out
+
+
+@numba.njit("void(f8[::1], f8[::1], f8[:, ::1], f8, f8, f8[::1], f8)", cache=True)
+def _observe(
+    obs: np.ndarray,
+    v: np.ndarray,
+    R: np.ndarray,
+    mass: float,
+    g: float,
+    gains: np.ndarray,
+    dt: float,
+) -> None:
+    """One step of the external-force observer (module docstring) on ``obs`` = [f_e, the
+    momentum integral, the applied and the commanded body force]."""
+    K, lag, lim = gains[7], gains[8], gains[9] * mass * g
+    a = dt / (lag + dt) if lag > 0 else 1.0
+    for k in range(3):  # the command reaching the platform
+        obs[6 + k] += a * (obs[9 + k] - obs[6 + k])
+    f_a = R @ obs[6:9]
+    norm = 0.0
+    for k in range(3):
+        f_model = f_a[k] - (mass * g if k == 2 else 0.0)
+        obs[3 + k] += (f_model + obs[k]) * dt
+        obs[k] = K * (mass * v[k] - obs[3 + k])
+        norm += obs[k] * obs[k]
+    norm = np.sqrt(norm)
+    if norm > lim:  # clamped; the integral follows so that the estimate does not wind up
+        for k in range(3):
+            obs[k] *= lim / norm
+            obs[3 + k] = mass * v[k] - obs[k] / K

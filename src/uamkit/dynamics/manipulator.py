@@ -30,7 +30,7 @@ class ManipulatorDynamics:
         self.data = self.model.createData()
         self.tcp_frame_id = self.model.getFrameId(TCP_FRAME)
         self.gravity_m_s2 = self.platform.params.gravity_m_s2
-        self._gravity = self.model.gravity  # a reference into the model
+        self._gravity = self.model.gravity.linear  # a view into the model's gravity
         self._g_level = np.array([0.0, 0.0, -self.gravity_m_s2])
         self._lower = np.tril_indices(self.model.nv, -1)
         names = [self.model.names[self.model.joints[i].id] for i in range(1, self.model.njoints)]
@@ -50,8 +50,10 @@ class ManipulatorDynamics:
 
     def _set_gravity(self, R_WB: np.ndarray | None) -> None:
         # gravity in F_B: -g times the world z axis seen from the body (R_WB's last row)
-        g = -self.gravity_m_s2
-        self._gravity.linear = self._g_level if R_WB is None else g * np.asarray(R_WB)[2]
+        if R_WB is None:
+            self._gravity[:] = self._g_level
+        else:
+            np.multiply(np.asarray(R_WB)[2], -self.gravity_m_s2, out=self._gravity)
 
     def set_payload(self, inertia: pin.Inertia | None) -> None:
         """Hold ``inertia`` (a carried object, in the frame of the palm link: the child of the
@@ -76,7 +78,7 @@ class ManipulatorDynamics:
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C_M(q, v): Coriolis and centrifugal torques."""
-        self.model.gravity.linear = np.zeros(3)
+        self._gravity[:] = 0.0
         return np.array(
             pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(v, float))
         )
@@ -88,6 +90,15 @@ class ManipulatorDynamics:
         self._set_gravity(R_WB)
         f = np.ascontiguousarray
         return np.array(pin.rnea(self.model, self.data, f(q, float), f(v, float), f(a, float)))
+
+    def inverse_dynamics_into(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, gravity_B: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`inverse_dynamics` for gravity ``gravity_B`` (m/s^2, in F_B), every array
+        C-contiguous float64 already (the closed loop's form). Returns Pinocchio's own torque
+        buffer: read it before the next call."""
+        self._gravity[:] = gravity_B
+        return pin.rnea(self.model, self.data, q, v, a)
 
     def external_jacobian(self, q: np.ndarray) -> np.ndarray:
         """J_ext (n x 6): joint torques from a wrench [force; torque] at the TCP, in F_B axes."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -36,7 +37,17 @@ class MassProperties:
         return self.inertia_B_kgm2 - self.mass_kg * (float(c @ c) * np.eye(3) - np.outer(c, c))
 
 
-_LOWER = np.tril_indices(3, -1)
+@numba.njit("Tuple((f8, f8[::1], f8[:, ::1]))(f8[:, ::1])", cache=True)
+def _composite(M: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, CoM and inertia about the origin from the base block of CRBA's upper triangle
+    (its linear-angular block is m [c]x^T)."""
+    m = M[0, 0]
+    com = np.array([M[1, 5], M[2, 3], M[0, 4]]) / m
+    J = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            J[i, j] = M[3 + min(i, j), 3 + max(i, j)]
+    return m, com, J
 
 
 class VehicleDynamics:
@@ -44,9 +55,17 @@ class VehicleDynamics:
 
     def __init__(self, platform: PlatformModel | None = None):
         self.platform = platform or default_platform()
-        # the floating-base model: the base block of its joint-space inertia (CRBA) is the
-        # composite spatial inertia of the whole platform in F_B
-        self._model = self.platform.floating
+        # the floating-base model with the gimbals locked at zero: the base block of its
+        # joint-space inertia (CRBA) is the composite spatial inertia of the whole platform in
+        # F_B (the locked joints' bodies merge into their parents; fewer joints, a faster CRBA)
+        full = self.platform.floating
+        arm = set(self.platform.arm_joint_names)
+        lock = [
+            j
+            for j in range(1, full.njoints)
+            if full.names[j] not in arm and 0 < full.nqs[j] < 7  # not the free flyer
+        ]
+        self._model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
         self._data = self._model.createData()
         self._q = pin.neutral(self._model)
         self._arm = self.platform.arm_q_indices(self._model)
@@ -55,14 +74,13 @@ class VehicleDynamics:
 
     def mass_properties(self, q_M: np.ndarray) -> MassProperties:
         """Composite mass properties at arm configuration ``q_M`` (gimbals at zero)."""
+        return MassProperties(*self.mass_properties_tuple(q_M))
+
+    def mass_properties_tuple(self, q_M: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """:meth:`mass_properties` as (mass, CoM, inertia), for the closed loop."""
         self._q[self._arm] = q_M
         M = pin.crba(self._model, self._data, self._q)  # upper triangle is what CRBA fills
-        m = float(M[0, 0])
-        # the linear-angular block is m [c]x^T
-        com = np.array([M[1, 5], M[2, 3], M[0, 4]]) / m
-        J = np.array(M[3:6, 3:6])
-        J[_LOWER] = J.T[_LOWER]
-        return MassProperties(m, com, J)
+        return _composite(M)
 
     def inertia(self, q_M: np.ndarray) -> np.ndarray:
         """J(q_M): 3x3 inertia about the body origin in F_B (kg m^2)."""

@@ -207,6 +207,45 @@ def predicted_loss(
     return _loss(points, forces, radius, rho, loss_per_speed, spacing, body_weight, axes, u_h, T, v)
 
 
+@numba.njit(cache=True)
+def _group(forces, i, rho_area, T, axes, u_h):
+    """Group ``i``'s thrust, thrust axis and induced speed from its force."""
+    f0, f1, f2 = forces[3 * i], forces[3 * i + 1], forces[3 * i + 2]
+    T[i] = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    u_h[i] = 0.0
+    if T[i] > 1e-9:
+        axes[i, 0], axes[i, 1], axes[i, 2] = f0 / T[i], f1 / T[i], f2 / T[i]
+        u_h[i] = math.sqrt(T[i] / rho_area)
+
+
+@numba.njit(cache=True)
+def _jets_from(points, i, spacing, axes, u_h, V):
+    """V[i, j]: group ``i``'s jet at every other point j (the groups', then the frame's)."""
+    for j in range(points.shape[0]):
+        V[i, j, 0] = V[i, j, 1] = V[i, j, 2] = 0.0
+        if j != i and u_h[i] > 0.0:
+            add_jet_velocity(points[i], axes[i], u_h[i], spacing, points[j], V[i, j])
+
+
+@numba.njit(cache=True)
+def _loss_of_pairs(V, T, axes, loss_per_speed, body_weight):
+    """The predicted loss from the pairwise jet velocities ``V`` (n, n + 1, 3)."""
+    n = T.shape[0]
+    total = 0.0
+    for j in range(n + 1):
+        v0 = v1 = v2 = 0.0
+        for i in range(n):
+            v0 += V[i, j, 0]
+            v1 += V[i, j, 1]
+            v2 += V[i, j, 2]
+        if j < n:
+            inflow = -(v0 * axes[j, 0] + v1 * axes[j, 1] + v2 * axes[j, 2])
+            total += T[j] * min(max(loss_per_speed * inflow, 0.0), 1.0)
+        else:
+            total += body_weight * (v0 * v0 + v1 * v1 + v2 * v2)
+    return total
+
+
 @numba.njit("f8[::1](f8[:, ::1], f8[::1], f8, f8, f8, f8, f8)", cache=True)
 def predicted_loss_gradient(
     centres: np.ndarray,
@@ -217,19 +256,42 @@ def predicted_loss_gradient(
     spacing: float,
     body_weight: float,
 ) -> np.ndarray:
-    """d predicted_loss / d forces (3n,) by central differences (1 mN)."""
-    points, axes, u_h, T, v = _work(centres)
-    eps = 1e-3
-    g = np.zeros(forces.shape[0])
+    """d predicted_loss / d forces (3n,) by forward differences (10 uN: the truncation error,
+    about half the step times the curvature, is far below what the allocation resolves). A
+    change of group i's force changes only its own jet and its own inflow, so each difference
+    recomputes group i's jets at the n other points and reuses the rest (n jet evaluations,
+    not n^2)."""
+    n = forces.shape[0] // 3
+    points = np.zeros((n + 1, 3))
+    points[:n] = centres
+    rho_area = 2.0 * rho * 4.0 * math.pi * radius * radius
+    T, u_h, axes = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    V = np.zeros((n, n + 1, 3))
+    for i in range(n):
+        _group(forces, i, rho_area, T, axes, u_h)
+    for i in range(n):
+        _jets_from(points, i, spacing, axes, u_h, V)
+    eps = 1e-5
+    base = _loss_of_pairs(V, T, axes, loss_per_speed, body_weight)
+    g = np.zeros(3 * n)
     f = forces.copy()
-    args = (radius, rho, loss_per_speed, spacing, body_weight)
-    for k in range(forces.shape[0]):
-        f[k] = forces[k] + eps
-        hi = _loss(points, f, *args, axes, u_h, T, v)
-        f[k] = forces[k] - eps
-        lo = _loss(points, f, *args, axes, u_h, T, v)
-        f[k] = forces[k]
-        g[k] = (hi - lo) / (2.0 * eps)
+    keep_V = np.zeros((n + 1, 3))
+    keep_axis = np.zeros(3)
+    for i in range(n):
+        keep_V[:] = V[i]
+        keep_T, keep_u = T[i], u_h[i]
+        keep_axis[:] = axes[i]
+        for r in range(3):
+            k = 3 * i + r
+            f[k] = forces[k] + eps
+            _group(f, i, rho_area, T, axes, u_h)
+            _jets_from(points, i, spacing, axes, u_h, V)
+            hi = _loss_of_pairs(V, T, axes, loss_per_speed, body_weight)
+            f[k] = forces[k]
+            g[k] = (hi - base) / eps
+        V[i] = keep_V
+        T[i], u_h[i] = keep_T, keep_u
+        axes[i] = keep_axis
     return g
 
 
@@ -249,6 +311,39 @@ def twist_pull(forces: np.ndarray, tangents: np.ndarray, weight: float, soft: fl
         mu = min(weight * (abs(beta) / soft) ** 4, cap)
         for r in range(3):
             out[3 * i + r] = -mu * lx * tangents[i, r]
+    return out
+
+
+@numba.njit(
+    "f8[::1](f8[:, ::1], f8[::1], f8, f8, f8, f8, f8, f8, f8, f8[:, ::1], f8, f8, f8)",
+    cache=True,
+)
+def downwash_shift(
+    centres: np.ndarray,
+    forces: np.ndarray,
+    radius: float,
+    rho: float,
+    loss_per_speed: float,
+    spacing: float,
+    body_weight: float,
+    step: float,
+    max_shift: float,
+    tangents: np.ndarray,
+    twist_weight: float,
+    twist_soft: float,
+    twist_cap: float,
+) -> np.ndarray:
+    """The downwash-aware allocation's move of its force target (3n,): ``-step`` times the
+    predicted loss's gradient, each group's move at most ``max_shift`` (N), plus the twist pull
+    (:func:`twist_pull`); one call per control tick."""
+    g = predicted_loss_gradient(centres, forces, radius, rho, loss_per_speed, spacing, body_weight)
+    n = forces.shape[0] // 3
+    out = twist_pull(forces, tangents, twist_weight, twist_soft, twist_cap)
+    for i in range(n):
+        norm = math.sqrt(g[3 * i] ** 2 + g[3 * i + 1] ** 2 + g[3 * i + 2] ** 2) * step
+        scale = step * min(1.0, max_shift / max(norm, 1e-12))
+        for r in range(3):
+            out[3 * i + r] -= scale * g[3 * i + r]
     return out
 
 

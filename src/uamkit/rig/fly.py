@@ -240,7 +240,9 @@ class Flight:
         self.estimator.update(pose)
         e = self.estimator
         u = self.flight.update(ref, pose.p, e.v, pose.R, e.w, q_M, self.dt)
-        cmd = self.allocator.allocate(u, self.dt).command
+        alloc = self.allocator.allocate(u, self.dt)
+        cmd = alloc.command
+        self.flight.commanded(alloc.wrench[:3])
         rolls, pitches, thrusts = [], [], []
         for i in range(len(self.Rz)):
             roll, pitch, _ = roll_pitch_yaw(

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 
 from uamkit.control.allocation.base import GeneratorCommand
@@ -37,29 +38,31 @@ class SimLog:
     wind: np.ndarray  # (K, 3) m/s, the wind (world frame) at the platform
 
 
+# the raw row of one remote-PC tick (LogBuffer.raw): name, width
+_RAW = (
+    ("t", 1), ("p", 3), ("R", 9), ("arm", 0), ("position_error", 1), ("thrust_cmd", 4),
+    ("alpha_cmd", 4), ("beta_cmd", 4), ("gimbal", 8), ("rotor_thrust", 16),
+    ("rotor_saturated", 16), ("interference_loss", 4), ("interference_share", 1), ("wind", 3),
+)  # fmt: skip
+
+
 class LogBuffer:
-    """The :class:`SimLog` columns, preallocated for every remote-PC tick."""
+    """The :class:`SimLog` columns of every remote-PC tick. A tick records what it measured
+    into one raw row (one compiled call); what follows from it (roll-pitch-yaw, attitude error)
+    and what the reference already holds (its joints and segments) are filled in at
+    :meth:`finish`, all rows at once."""
 
     def __init__(self, rows: int, n_joints: int):
-        z = np.zeros
-        self.cols: dict[str, np.ndarray] = {
-            "t": z(rows),
-            "reference": z((rows, n_joints)),
-            "state": z((rows, n_joints)),
-            "position_error": z(rows),
-            "attitude_error": z(rows),
-            "thrust_cmd": z((rows, 4)),
-            "alpha_cmd": z((rows, 4)),
-            "beta_cmd": z((rows, 4)),
-            "alpha": z((rows, 4)),
-            "beta": z((rows, 4)),
-            "rotor_thrust": z((rows, 16)),
-            "rotor_saturated": z((rows, 16), dtype=bool),
-            "segment": z(rows, dtype=int),
-            "interference_loss": z((rows, 4)),
-            "interference_share": z(rows),
-            "wind": z((rows, 3)),
-        }
+        self.n_joints = n_joints
+        n_arm = n_joints - len(VIRTUAL_BASE_JOINTS)
+        self.slices: dict[str, slice] = {}
+        at = 0
+        for name, width in _RAW:
+            width = n_arm if name == "arm" else width
+            self.slices[name] = slice(at, at + width)
+            at += width
+        self.raw = np.zeros((rows, at))
+        self.refs: FlightSamples | None = None
         self.rows = 0
 
     def record(
@@ -68,53 +71,120 @@ class LogBuffer:
         t: float,
         refs: FlightSamples,
         d: mujoco.MjData,
+        m: mujoco.MjModel,
         base: int,
-        R_true: np.ndarray,
-        arm_q: slice | np.ndarray,
+        arm_q: np.ndarray,
         cmd: GeneratorCommand,
-        gimbal_q: slice | np.ndarray,
-        rotor_ctrl: slice | np.ndarray,
+        gimbal_q: np.ndarray,
+        rotors: np.ndarray,
         clipped: np.ndarray,
+        loss: np.ndarray,
+        wind: np.ndarray,
     ) -> float:
-        """Row ``k``: the reference and the true state; returns the position error (m)."""
-        c = self.cols
-        p = d.xpos[base]
-        c["t"][k] = t
-        c["reference"][k] = refs.q[k]
-        row = c["state"][k]
-        row[:3] = p
-        row[3:6] = matrix_to_xyz_intrinsic(R_true)
-        row[len(VIRTUAL_BASE_JOINTS) :] = d.qpos[arm_q]
-        err = float(np.linalg.norm(refs.p[k] - p))
-        c["position_error"][k] = err
-        E = refs.R[k].T @ R_true
-        c["attitude_error"][k] = math.acos(
-            min(max((E[0, 0] + E[1, 1] + E[2, 2] - 1) / 2, -1.0), 1.0)
-        )
-        c["thrust_cmd"][k] = cmd.thrust
-        c["alpha_cmd"][k] = cmd.alpha
-        c["beta_cmd"][k] = cmd.beta
-        gim = d.qpos[gimbal_q]
-        c["alpha"][k] = gim[0::2]
-        c["beta"][k] = gim[1::2]
-        c["rotor_thrust"][k] = d.actuator_force[rotor_ctrl]
-        c["rotor_saturated"][k] = clipped.ravel()
-        c["segment"][k] = refs.segment[k]
+        """Row ``k``: the true state (body ``base``, the joints at ``arm_q`` and ``gimbal_q``),
+        the commands, the rotors' thrusts (actuators ``rotors``, scaled by their effectiveness:
+        mismatch, faults, downwash) and which were clipped, the downwash losses (per generator,
+        then lost and total thrust) and the wind; returns the position error (m)."""
+        self.refs = refs
         self.rows = k + 1
-        return err
-
-    def record_environment(
-        self, k: int, loss: np.ndarray, wind: np.ndarray, rotor_gain: np.ndarray
-    ) -> None:
-        """Row ``k``'s downwash losses (per generator, then lost and total thrust) and wind;
-        the rotors' thrusts scaled by their effectiveness (mismatch, faults, downwash)."""
-        c = self.cols
-        c["rotor_thrust"][k] *= rotor_gain
-        n = len(loss) - 2
-        c["interference_loss"][k] = loss[:n]
-        c["interference_share"][k] = loss[n] / loss[n + 1] if loss[n + 1] > 1e-9 else 0.0
-        c["wind"][k] = wind
+        return _record_row(
+            self.raw[k], t, d.xpos, d.xmat, d.qpos, d.actuator_force, m.actuator_gear, base,
+            arm_q, gimbal_q, rotors, cmd.thrust, cmd.alpha, cmd.beta, clipped.ravel(), loss,
+            wind, refs.p[k],
+        )  # fmt: skip
 
     def finish(self) -> SimLog:
         """The log of the rows recorded."""
-        return SimLog(**{name: col[: self.rows].copy() for name, col in self.cols.items()})
+        n, sl = self.rows, self.slices
+        raw = self.raw[:n]
+
+        def col(name: str) -> np.ndarray:
+            c = raw[:, sl[name]]
+            return c[:, 0].copy() if c.shape[1] == 1 else c.copy()
+
+        R = raw[:, sl["R"]].reshape(n, 3, 3)
+        state = np.zeros((n, self.n_joints))
+        state[:, :3] = raw[:, sl["p"]]
+        state[:, 3:6] = _xyz_intrinsic(R)
+        state[:, len(VIRTUAL_BASE_JOINTS) :] = raw[:, sl["arm"]]
+        if self.refs is not None and n:
+            reference, segment = self.refs.q[:n].copy(), self.refs.segment[:n].copy()
+            # the angle of R_r^T R: acos((trace - 1) / 2)
+            trace = np.einsum("kij,kij->k", self.refs.R[:n], R)
+            attitude = np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+        else:
+            reference, segment, attitude = np.zeros_like(state), np.zeros(n, int), np.zeros(n)
+        gimbal = raw[:, sl["gimbal"]]
+        return SimLog(
+            t=col("t"),
+            reference=reference,
+            state=state,
+            position_error=col("position_error"),
+            attitude_error=attitude,
+            thrust_cmd=col("thrust_cmd"),
+            alpha_cmd=col("alpha_cmd"),
+            beta_cmd=col("beta_cmd"),
+            alpha=gimbal[:, 0::2].copy(),
+            beta=gimbal[:, 1::2].copy(),
+            rotor_thrust=col("rotor_thrust"),
+            rotor_saturated=col("rotor_saturated") > 0.5,
+            segment=segment.astype(int),
+            interference_loss=col("interference_loss"),
+            interference_share=col("interference_share"),
+            wind=col("wind"),
+        )
+
+
+_F1, _F2, _I1 = "f8[::1]", "f8[:, ::1]", "i8[::1]"
+
+
+@numba.njit(
+    f"f8({_F1}, f8, {_F2}, {_F2}, {_F1}, {_F1}, {_F2}, i8, {_I1}, {_I1}, {_I1}, {_F1}, {_F1},"
+    f" {_F1}, b1[::1], {_F1}, {_F1}, {_F1})",
+    cache=True,
+)
+def _record_row(
+    row, t, xpos, xmat, qpos, act_force, gear, base, arm_q, gimbal_q, rotors, thrust, alpha,
+    beta, clipped, loss, wind, ref_p,
+):  # fmt: skip
+    """One raw row in :data:`_RAW`'s order; returns the position error."""
+    row[0] = t
+    err = 0.0
+    for i in range(3):
+        row[1 + i] = xpos[base, i]
+        err += (ref_p[i] - xpos[base, i]) ** 2
+    for i in range(9):
+        row[4 + i] = xmat[base, i]
+    at = 13
+    for i in range(arm_q.shape[0]):
+        row[at + i] = qpos[arm_q[i]]
+    at += arm_q.shape[0]
+    err = math.sqrt(err)
+    row[at] = err
+    at += 1
+    for vec in (thrust, alpha, beta):
+        for i in range(vec.shape[0]):
+            row[at + i] = vec[i]
+        at += vec.shape[0]
+    for i in range(gimbal_q.shape[0]):
+        row[at + i] = qpos[gimbal_q[i]]
+    at += gimbal_q.shape[0]
+    for i in range(rotors.shape[0]):  # the force after the motor lag, times the rotor's gain
+        row[at + i] = act_force[rotors[i]] * gear[rotors[i], 2]
+    at += rotors.shape[0]
+    for i in range(clipped.shape[0]):
+        row[at + i] = 1.0 if clipped[i] else 0.0
+    at += clipped.shape[0]
+    n = loss.shape[0] - 2
+    for i in range(n):
+        row[at + i] = loss[i]
+    at += n
+    row[at] = loss[n] / loss[n + 1] if loss[n + 1] > 1e-9 else 0.0
+    for i in range(3):
+        row[at + 1 + i] = wind[i]
+    return err
+
+
+def _xyz_intrinsic(R: np.ndarray) -> np.ndarray:
+    """:func:`uamkit.spatial.matrix_to_xyz_intrinsic` of every rotation in ``R`` (K, 3, 3)."""
+    return np.array([matrix_to_xyz_intrinsic(r) for r in R]).reshape(len(R), 3)

@@ -20,12 +20,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
+import numba
 import numpy as np
-import pinocchio as pin
 
 from uamkit.control.allocation import ALLOCATORS
-from uamkit.control.arm import ArmController
-from uamkit.control.onboard import GimbalControllers
+from uamkit.control.arm import ArmController, desired_acceleration_into
+from uamkit.control.onboard import GimbalControllers, gimbal_step
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
@@ -114,23 +114,41 @@ class _Handles:
     arm_ctrl: slice | np.ndarray
     grip_act: int
     n_arm: int
+    # the same places as index arrays, for the compiled low-level step
+    gimbal_q_idx: np.ndarray
+    gimbal_v_idx: np.ndarray
+    rotor_idx: np.ndarray
+    arm_q_idx: np.ndarray
+    arm_v_idx: np.ndarray
+    arm_ctrl_idx: np.ndarray
 
     @classmethod
     def of(cls, m: mujoco.MjModel, platform: PlatformModel) -> _Handles:
         rotors = [m.actuator(rotor_actuator_name(i, k)).id for i in range(4) for k in range(4)]
         gimbals = [m.joint(n) for i in range(4) for n in gimbal_joint_names(i)]
         arm = [m.joint(n) for n in (*platform.arm_joint_names[:3], "gripper")]
+        gq = np.array([j.qposadr[0] for j in gimbals], dtype=np.int64)
+        gv = np.array([j.dofadr[0] for j in gimbals], dtype=np.int64)
+        aq = np.array([j.qposadr[0] for j in arm], dtype=np.int64)
+        av = np.array([j.dofadr[0] for j in arm], dtype=np.int64)
+        ac = np.array([m.actuator(n).id for n in platform.arm_joint_names[:3]], dtype=np.int64)
         return cls(
             base=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link"),
             free_v=int(m.joint("base_link_free").dofadr[0]),
             rotor_ctrl=_span(np.array(rotors)),
-            gimbal_q=_span(np.array([j.qposadr[0] for j in gimbals])),
-            gimbal_v=_span(np.array([j.dofadr[0] for j in gimbals])),
-            arm_q=_span(np.array([j.qposadr[0] for j in arm])),
-            arm_v=_span(np.array([j.dofadr[0] for j in arm])),
-            arm_ctrl=_span(np.array([m.actuator(n).id for n in platform.arm_joint_names[:3]])),
+            gimbal_q=_span(gq),
+            gimbal_v=_span(gv),
+            arm_q=_span(aq),
+            arm_v=_span(av),
+            arm_ctrl=_span(ac),
             grip_act=m.actuator("gripper").id,
             n_arm=len(arm) - 1,
+            gimbal_q_idx=gq,
+            gimbal_v_idx=gv,
+            rotor_idx=np.array(rotors, dtype=np.int64),
+            arm_q_idx=aq,
+            arm_v_idx=av,
+            arm_ctrl_idx=ac,
         )
 
 
@@ -173,7 +191,20 @@ class _Run:
         self.gripper_target = self.q0[-1]
         self.log = LogBuffer(len(self.refs), self.refs.q.shape[1])
         self.clipped = np.zeros((4, 4), dtype=bool)
-        self.clip_sum, self.clip_count = 0.0, 0
+        self.rotor_cmd = np.zeros((4, 4))
+        self.gimbal_meas = (np.zeros((4, 2)), np.zeros((4, 2)))
+        self.arm_meas = (*(np.zeros(h.n_arm + 1) for _ in range(3)), np.zeros(3))
+        self.g = params.gravity_m_s2
+        # the low-level step's fixed arguments, packed (see _low_level_step)
+        self.low_idx = np.concatenate(
+            [h.gimbal_q_idx, h.gimbal_v_idx, h.rotor_idx, h.arm_q_idx, h.arm_v_idx]
+        )
+        mx = self.gimbals.mixer
+        self.onboard_consts = np.array(
+            [self.dt["onboard_hz"], mx.t_min, mx.t_max, *self.gimbals._authority]
+        )
+        self.arm_consts = np.array([self.dt["arm_hz"], self.g, float(h.base)])
+        self.clip_sum, self.clip_count = 0, 0
         self.frames: list[tuple[float, np.ndarray]] = []
         self.frame_every = cfg.physics_hz // FRAME_HZ
         self.stable = True
@@ -217,12 +248,7 @@ class _Run:
                 p, R, v, om = self.mocap_sample
                 self.mocap_sample = (p + v * self.dt["mocap_hz"], R, v, om)
                 return
-        self.mocap_sample = (
-            d.xpos[h.base] + n[0:3],
-            d.xmat[h.base].reshape(3, 3) @ pin.exp3(n[3:6]),
-            d.qvel[h.free_v : h.free_v + 3] + n[6:9],
-            d.qvel[h.free_v + 3 : h.free_v + 6] + n[9:12],
-        )
+        self.mocap_sample = _mocap_sample(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
 
     def remote(self, tick: int, t: float) -> bool:
         """The remote PC on the latest motion-capture sample: control, allocation, the command
@@ -232,22 +258,28 @@ class _Run:
         p, R, v, om = self.mocap_sample
         q_M = d.qpos[h.arm_q].copy()
         q_M[h.n_arm] = self.gripper_target
-        u = self.flight.update(refs.flight(k), p, v, R, om, q_M, self.dt["remote_hz"])
+        u = self.flight.update_arrays(
+            refs.p[k], refs.v[k], refs.a[k], refs.R[k], refs.w[k], refs.dw[k], p, v, R, om, q_M,
+            self.dt["remote_hz"],
+        )  # fmt: skip
         t_alloc = time.perf_counter()
-        cmd = self.allocator.allocate(u, self.dt["remote_hz"]).command
+        alloc = self.allocator.allocate(u, self.dt["remote_hz"])
+        cmd = alloc.command
+        self.flight.commanded(alloc.wrench[:3])
         self.alloc_s += time.perf_counter() - t_alloc
         self.alloc_calls += 1
         n = self.noise.command()
-        angles = np.column_stack([cmd.alpha, cmd.beta]) + n[4:12].reshape(4, 2)
+        angles = n[4:12].reshape(4, 2).copy()
+        angles[:, 0] += cmd.alpha
+        angles[:, 1] += cmd.beta
         self.downlink.send(
             tick, (cmd.thrust + n[0:4], angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
-        R_true = d.xmat[h.base].reshape(3, 3)
-        args = (d, h.base, R_true, h.arm_q, cmd, h.gimbal_q, h.rotor_ctrl, self.clipped)
-        pos_err = self.log.record(k, t, refs, *args)
-        gain = self.m.actuator_gear[self.env.rotors, 2]
-        self.log.record_environment(k, self.env.loss, self.env.wind_now, gain)
-        if pos_err > self.cfg.stop_error_m or not np.all(np.isfinite(d.qpos)):
+        pos_err = self.log.record(
+            k, t, refs, d, self.m, h.base, h.arm_q_idx, cmd, h.gimbal_q_idx, h.rotor_idx,
+            self.clipped, self.env.loss, self.env.wind_now,
+        )  # fmt: skip
+        if pos_err > self.cfg.stop_error_m or not math.isfinite(d.qpos.sum()):
             return False
         if tick % self.frame_every == 0:
             self.frames.append((t, d.qpos.copy()))
@@ -255,28 +287,48 @@ class _Run:
 
     def onboard(self, thrust: np.ndarray, angles: np.ndarray) -> None:
         """Each quadcopter: gimbal PID on noisy estimates, mixing, rotor thrusts clipped."""
-        d, h, n = self.d, self.h, self.noise.onboard()
-        rotor_cmd, self.clipped = self.gimbals.update(
-            thrust,
-            angles,
-            d.qpos[h.gimbal_q].reshape(4, 2) + n[:8].reshape(4, 2),
-            d.qvel[h.gimbal_v].reshape(4, 2) + n[8:].reshape(4, 2),
-            self.dt["onboard_hz"],
-        )
-        d.ctrl[h.rotor_ctrl] = rotor_cmd.ravel()
-        self.clip_sum += np.count_nonzero(self.clipped) / self.clipped.size
+        g, h, mx = self.gimbals, self.h, self.gimbals.mixer
+        self.clip_sum += _onboard_step(
+            self.d.qpos, self.d.qvel, self.d.ctrl, self.noise.onboard(), h.gimbal_q_idx,
+            h.gimbal_v_idx, h.rotor_idx, thrust, angles, g.integral, g._gains,
+            self.dt["onboard_hz"], g._authority, mx.M_inv, mx.t_min, mx.t_max, self.rotor_cmd,
+            self.clipped, self.gimbal_meas,
+        )  # fmt: skip
         self.clip_count += 1
 
     def arm_step(self, q_r: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> None:
         """The arm's computed torque on noisy encoders; the gripper servo's target."""
-        d, h = self.d, self.h
-        qa = d.qpos[h.arm_q].copy()
-        qa[: h.n_arm] += self.noise.arm()
-        R = d.xmat[h.base].reshape(3, 3)
-        d.ctrl[h.arm_ctrl] = self.arm.update(
-            q_r, qd_r, qdd_r, qa, d.qvel[h.arm_v], R, self.dt["arm_hz"]
-        )
-        d.ctrl[h.grip_act] = self.gripper_target
+        d, h, arm = self.d, self.h, self.arm
+        qa, qda, qdd, grav = self.arm_meas
+        _arm_measure(
+            d.qpos, d.qvel, d.xmat, h.base, self.g, self.noise.arm(), h.arm_q_idx, h.arm_v_idx,
+            q_r, qd_r, qdd_r, arm.integral, arm._gains, self.dt["arm_hz"], qa, qda, qdd, grav,
+        )  # fmt: skip
+        tau = arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
+        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.gripper_target)
+
+    def low_level(
+        self,
+        thrust: np.ndarray,
+        angles: np.ndarray,
+        q_r: np.ndarray,
+        qd_r: np.ndarray,
+        qdd_r: np.ndarray,
+    ) -> None:
+        """:meth:`onboard` and :meth:`arm_step` together (the same maths in fewer calls), for
+        the strides where both loops run."""
+        d, g, arm = self.d, self.gimbals, self.arm
+        qa, qda, qdd, grav = self.arm_meas
+        self.clip_sum += _low_level_step(
+            d.qpos, d.qvel, d.ctrl, d.xmat, self.noise.onboard(), self.noise.arm(),
+            self.low_idx, thrust, angles, g.integral, g._gains, self.onboard_consts,
+            g.mixer.M_inv, self.rotor_cmd, self.clipped, self.gimbal_meas, q_r, qd_r, qdd_r,
+            arm.integral, arm._gains, self.arm_consts, qa, qda, qdd, grav,
+        )  # fmt: skip
+        self.clip_count += 1
+        tau = arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
+        h = self.h
+        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.gripper_target)
 
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments
@@ -293,7 +345,7 @@ class _Run:
             self.d.qpos.copy(),
             sim.world,
             self.stable,
-            self.clip_sum / self.clip_count if self.clip_count else 0.0,
+            self.clip_sum / (self.clip_count * self.clipped.size) if self.clip_count else 0.0,
             tuple(self.frames),
             tuple(s.t0 + s.duration + s.hold for s in segs),
             tuple(s.step for s in segs),
@@ -349,10 +401,14 @@ class Simulator:
         if record_inputs:
             run.recorded = []
         m, d = run.m, run.d
+        # the loop's names bound once (it runs thousands of strides a simulated second)
+        stride, hz, events, recorded = run.stride, cfg.physics_hz, run.events, run.recorded
+        receive, step, low_level = run.downlink.receive, mujoco.mj_step, run.low_level
         next_report, t_wall = 0.0, time.perf_counter()
-        for tick in range(0, run.n_ticks, run.stride):
-            t = tick / cfg.physics_hz
-            run.gripper_events(t)
+        for tick in range(0, run.n_ticks, stride):
+            t = tick / hz
+            if events and events[0][0] <= t:
+                run.gripper_events(t)
             if tick % mocap_every == 0:
                 run.mocap()
             if tick % remote_every == 0:
@@ -363,14 +419,17 @@ class Simulator:
                 if progress is not None and t >= next_report:
                     progress(f"simulating: {t:5.1f} / {self.reference.duration:.1f} s")
                     next_report += 5.0
-            thrust, angles, q_r, qd_r, qdd_r = run.downlink.receive(tick)
-            if tick % onboard_every == 0:
+            thrust, angles, q_r, qd_r, qdd_r = receive(tick)
+            onboard, arm = tick % onboard_every == 0, tick % arm_every == 0
+            if onboard and arm:
+                low_level(thrust, angles, q_r, qd_r, qdd_r)
+            elif onboard:
                 run.onboard(thrust, angles)
-            if tick % arm_every == 0:
+            elif arm:
                 run.arm_step(q_r, qd_r, qdd_r)
-            if run.recorded is not None:
-                run.recorded.append(d.ctrl.copy())
-            mujoco.mj_step(m, d, run.stride)
+            if recorded is not None:
+                recorded.append(d.ctrl.copy())
+            step(m, d, stride)
         return run.result(time.perf_counter() - t_wall)
 
 
@@ -395,6 +454,132 @@ def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndar
         d.ctrl[:] = ctrl[k]
         mujoco.mj_step(m, d, stride)
     return time.perf_counter() - t0, d.qpos.copy()
+
+
+_F1, _F2, _I1 = "f8[::1]", "f8[:, ::1]", "i8[::1]"
+
+
+@numba.njit(
+    f"i8({_F1}, {_F1}, {_F1}, {_F1}, {_I1}, {_I1}, {_I1}, {_F1}, {_F2}, {_F2}, {_F1}, f8, {_F1},"
+    f" {_F2}, f8, f8, {_F2}, b1[:, ::1], UniTuple({_F2}, 2))",
+    cache=True,
+)
+def _onboard_step(
+    qpos, qvel, ctrl, noise, gq, gv, rotor_idx, thrust, angles, integral, gains, dt, authority,
+    M_inv, t_min, t_max, rotor, clipped, meas,
+):  # fmt: skip
+    """The quadcopters' onboard period on MuJoCo's arrays: the gimbal angles and rates as
+    estimated (true plus ``noise``), :func:`uamkit.control.onboard.gimbal_step`, the rotor
+    thrusts written into ``ctrl``; returns how many rotors were clipped."""
+    angle, rate = meas
+    n = angle.shape[0]
+    for k in range(2 * n):
+        angle[k // 2, k % 2] = qpos[gq[k]] + noise[k]
+        rate[k // 2, k % 2] = qvel[gv[k]] + noise[2 * n + k]
+    gimbal_step(
+        thrust, angles, angle, rate, integral, gains, dt, authority, M_inv, t_min, t_max,
+        rotor, clipped,
+    )  # fmt: skip
+    count = 0
+    for i in range(n):
+        for r in range(rotor.shape[1]):
+            ctrl[rotor_idx[i * rotor.shape[1] + r]] = rotor[i, r]
+            count += clipped[i, r]
+    return count
+
+
+@numba.njit(
+    f"void({_F1}, {_F1}, {_F2}, i8, f8, {_F1}, {_I1}, {_I1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1},"
+    f" f8, {_F1}, {_F1}, {_F1}, {_F1})",
+    cache=True,
+)
+def _arm_measure(
+    qpos, qvel, xmat, base, g, noise, aq, av, q_r, qd_r, qdd_r, integral, gains, dt, q, qd, qdd,
+    gravity,
+):  # fmt: skip
+    """The arm's encoders (true plus ``noise`` on the revolute joints; the gripper as is), eq.
+    (16)'s desired acceleration on them (:func:`uamkit.control.arm.desired_acceleration_into`)
+    and gravity in the body frame (-g times the world's z axis seen from the body, R^T z)."""
+    for k in range(aq.shape[0]):
+        q[k] = qpos[aq[k]] + (noise[k] if k < noise.shape[0] else 0.0)
+        qd[k] = qvel[av[k]]
+    desired_acceleration_into(q_r, qd_r, qdd_r, q, qd, integral, gains, dt, qdd)
+    for i in range(3):
+        gravity[i] = -g * xmat[base, 6 + i]
+
+
+@numba.njit(
+    f"i8({_F1}, {_F1}, {_F1}, {_F2}, {_F1}, {_F1}, {_I1}, {_F1}, {_F2}, {_F2}, {_F1}, {_F1},"
+    f" {_F2}, {_F2}, b1[:, ::1], UniTuple({_F2}, 2), {_F1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1},"
+    f" {_F1}, {_F1}, {_F1}, {_F1})",
+    cache=True,
+)
+def _low_level_step(
+    qpos, qvel, ctrl, xmat, noise_onboard, noise_arm, idx, thrust, angles, g_integral, g_gains,
+    g_consts, M_inv, rotor, clipped, meas, q_r, qd_r, qdd_r, a_integral, a_gains, a_consts, q,
+    qd, qdd, gravity,
+):  # fmt: skip
+    """:func:`_onboard_step` and :func:`_arm_measure` in one call (when both loops run in the
+    same stride), their fixed arguments packed: ``idx`` = [gimbal q, gimbal v, rotor actuators,
+    arm q, arm v] (the arm's two of equal length), ``g_consts`` = [dt, t_min, t_max, authority
+    (2)], ``a_consts`` = [dt, g, base body]. Returns how many rotors were clipped."""
+    n2 = 2 * rotor.shape[0]
+    nr = rotor.shape[0] * rotor.shape[1]
+    na = (idx.shape[0] - 2 * n2 - nr) // 2
+    a0 = 2 * n2 + nr
+    count = _onboard_step(
+        qpos, qvel, ctrl, noise_onboard, idx[:n2], idx[n2 : 2 * n2], idx[2 * n2 : a0], thrust,
+        angles, g_integral, g_gains, g_consts[0], g_consts[3:5], M_inv, g_consts[1],
+        g_consts[2], rotor, clipped, meas,
+    )  # fmt: skip
+    _arm_measure(
+        qpos, qvel, xmat, int(a_consts[2]), a_consts[1], noise_arm, idx[a0 : a0 + na],
+        idx[a0 + na :], q_r, qd_r, qdd_r, a_integral, a_gains, a_consts[0], q, qd, qdd,
+        gravity,
+    )  # fmt: skip
+    return count
+
+
+@numba.njit(f"Tuple(({_F1}, {_F2}, {_F1}, {_F1}))({_F2}, {_F2}, {_F1}, i8, i8, {_F1})", cache=True)
+def _mocap_sample(xpos, xmat, qvel, base, free_v, n):
+    """A motion-capture sample (position, attitude, velocity, body rate) of body ``base``:
+    the truth with the noise ``n`` added (the attitude's as a rotation vector, turned into a
+    rotation by Rodrigues' formula and applied in the body frame: R exp([n]x))."""
+    p = np.empty(3)
+    v = np.empty(3)
+    w = np.empty(3)
+    for i in range(3):
+        p[i] = xpos[base, i] + n[i]
+        v[i] = qvel[free_v + i] + n[6 + i]
+        w[i] = qvel[free_v + 3 + i] + n[9 + i]
+    x, y, z = n[3], n[4], n[5]
+    th = math.sqrt(x * x + y * y + z * z)
+    if th > 1e-12:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
+    else:
+        a, b = 1.0, 0.5
+    E = np.array(
+        [
+            [1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
+            [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
+            [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)],
+        ]
+    )
+    R = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                R[i, j] += xmat[base, 3 * i + k] * E[k, j]
+    return p, R, v, w
+
+
+@numba.njit(f"void({_F1}, {_F1}, {_F1}, {_I1}, i8, f8)", cache=True)
+def _arm_apply(tau, effort, ctrl, arm_ctrl, grip, grip_target):
+    """The arm's torques saturated at the motors' limits, and the gripper servo's target,
+    written into ``ctrl``."""
+    for k in range(arm_ctrl.shape[0]):
+        ctrl[arm_ctrl[k]] = min(max(tau[k], -effort[k]), effort[k])
+    ctrl[grip] = grip_target
 
 
 def _span(idx: np.ndarray) -> slice | np.ndarray:

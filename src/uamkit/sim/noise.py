@@ -4,6 +4,7 @@ communication delay."""
 from __future__ import annotations
 
 import collections
+import math
 from typing import Any
 
 import numpy as np
@@ -88,12 +89,14 @@ class Delay:
         self.sent = -1
         self.jitter_steps = jitter // step if rng is not None else 0
         self.step, self.rng = step, rng
+        self.first_arrival = math.inf  # the earliest arrival still queued (with jitter)
 
     def send(self, tick: int, value: Any) -> None:
         """Send ``value`` at ``tick``."""
         arrival = tick + self.ticks
         if self.jitter_steps:
             arrival += self.step * int(self.rng.integers(0, self.jitter_steps + 1))  # type: ignore[union-attr]
+            self.first_arrival = min(self.first_arrival, arrival)
         self.queue.append((arrival, tick, value))
 
     def receive(self, tick: int) -> Any:
@@ -102,8 +105,11 @@ class Delay:
             while self.queue and self.queue[0][0] <= tick:
                 self.current = self.queue.popleft()[2]
             return self.current
+        if tick < self.first_arrival:  # nothing has arrived yet (most strides)
+            return self.current
         for item in [q for q in self.queue if q[0] <= tick]:
             self.queue.remove(item)
             if item[1] > self.sent:
                 self.sent, self.current = item[1], item[2]
+        self.first_arrival = min((q[0] for q in self.queue), default=math.inf)
         return self.current

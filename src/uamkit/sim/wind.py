@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.linalg import expm, solve_discrete_lyapunov
 
@@ -93,7 +94,7 @@ def _channel(sigma: float, L: float, V: float, dt: float, longitudinal: bool):
     Phi = E[n:, n:].T
     Q = Phi @ E[:n, n:]
     Q = 0.5 * (Q + Q.T) + 1e-18 * np.eye(n)
-    return Phi, np.linalg.cholesky(Q), C
+    return np.ascontiguousarray(Phi), np.ascontiguousarray(np.linalg.cholesky(Q)), C
 
 
 class DrydenTurbulence:
@@ -121,10 +122,26 @@ class DrydenTurbulence:
         """The next ``n`` gust velocities, (n, 3)."""
         out = np.empty((n, 3))
         for c, (Phi, Lq, C) in enumerate(self.channels):
-            x = self.state[c]
-            w = self.rng.standard_normal((n, len(x)))
-            for k in range(n):
-                x = Phi @ x + Lq @ w[k]
-                out[k, c] = float(C[0] @ x)
-            self.state[c] = x
+            w = self.rng.standard_normal((n, len(self.state[c])))
+            out[:, c] = _propagate(Phi, Lq, np.ascontiguousarray(C[0]), self.state[c], w)
         return out
+
+
+@numba.njit("f8[::1](f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[:, ::1])", cache=True)
+def _propagate(Phi, Lq, C, x, w):
+    """y_k = C x_k for x_k = Phi x_(k-1) + Lq w_k (``x`` advanced in place)."""
+    n, m = w.shape[0], x.shape[0]
+    out = np.empty(n)
+    nxt = np.empty(m)
+    for k in range(n):
+        for i in range(m):
+            s = 0.0
+            for j in range(m):
+                s += Phi[i, j] * x[j] + Lq[i, j] * w[k, j]
+            nxt[i] = s
+        y = 0.0
+        for i in range(m):
+            x[i] = nxt[i]
+            y += C[i] * x[i]
+        out[k] = y
+    return out

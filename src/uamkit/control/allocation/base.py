@@ -108,6 +108,16 @@ class AllocatorBase(abc.ABC):
     def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
         """Command for wrench ``u``; each method implements it."""
 
+    @property
+    def previous(self) -> GeneratorCommand:
+        """The last command (the next call's starting point)."""
+        return self._previous
+
+    @previous.setter
+    def previous(self, cmd: GeneratorCommand) -> None:
+        self._previous = cmd
+        self._x = cmd.as_vector()  # [T_1, a_1, b_1, ...], what the compiled steps start from
+
     def reset(self, command: GeneratorCommand | None = None) -> None:
         """Start from ``command`` (default: hover, gimbals at zero)."""
         hover = self.params.total_mass_kg * self.params.gravity_m_s2 / self.n

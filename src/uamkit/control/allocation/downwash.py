@@ -66,6 +66,14 @@ class DownwashAwareAllocator(NullspaceAllocator):
             a.rotor_radius_m, a.air_density_kg_m3, a.loss_per_speed_s_m, self.spacing,
             self.body_weight,
         )  # fmt: skip
+        # the compiled step shifts its target the same way (target_shift)
+        self._compiled_shift = type(self).target_shift is DownwashAwareAllocator.target_shift
+        self._downwash = self._compiled_shift
+        self._jets = (self.centres, self.tangents, np.array(self._jet_args))
+        self._params[8:] = [
+            self.loss_weight / (2.0 * self.force_weight), self.max_shift_n, TWIST_WEIGHT,
+            TWIST_SOFT_RAD, TWIST_WEIGHT_MAX,
+        ]  # fmt: skip
 
     def predicted_loss(self, forces: np.ndarray) -> float:
         """L(F): thrust lost to the other generators' jets plus the frame's push (N)."""
@@ -73,14 +81,14 @@ class DownwashAwareAllocator(NullspaceAllocator):
             self.centres, np.ascontiguousarray(forces, dtype=float).ravel(), *self._jet_args
         )
 
-    def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
-        g = aero.predicted_loss_gradient(
-            self.centres, np.ascontiguousarray(F0, dtype=float), *self._jet_args
-        ).reshape(-1, 3)
-        shift = -self.loss_weight / (2.0 * self.force_weight) * g
-        norms = np.linalg.norm(shift, axis=1, keepdims=True)
-        shift *= np.minimum(1.0, self.max_shift_n / np.maximum(norms, 1e-12))
-        return self.W_pinv @ u + shift.ravel() + self.twist_shift(F0)
+    def target_shift(self, F0: np.ndarray) -> np.ndarray:
+        """-(w / 2 lam) grad L(F0), each generator's at most ``max_shift_n``, plus
+        :meth:`twist_shift` (one compiled call)."""
+        return aero.downwash_shift(
+            self.centres, F0, *self._jet_args,
+            self.loss_weight / (2.0 * self.force_weight), self.max_shift_n,
+            self.tangents, TWIST_WEIGHT, TWIST_SOFT_RAD, TWIST_WEIGHT_MAX,
+        )  # fmt: skip
 
     def twist_shift(self, F0: np.ndarray) -> np.ndarray:
         """A pull of each generator's force off its twisting direction that grows as the twist

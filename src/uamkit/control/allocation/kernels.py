@@ -9,6 +9,8 @@ import math
 import numba
 import numpy as np
 
+from uamkit.models import aero
+
 # explicit signatures: compiled (or loaded from numba's cache) on import, never inside a timed
 # loop; C-contiguous float64 arrays only
 F1, F2, F3 = "f8[::1]", "f8[:, ::1]", "f8[:, :, ::1]"
@@ -95,6 +97,37 @@ def force_jacobian(
     return J
 
 
+@numba.njit(f"{F1}({F2}, {F1})", cache=True)
+def _spd_solve(K: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """K^-1 b for a symmetric positive definite K (Cholesky; LAPACK's call overhead is most of
+    the cost at this size). The step weights keep K's diagonal away from zero."""
+    n = K.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = K[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = K[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
 @numba.njit(
     f"Tuple(({F1}, {F1}, b1))({F2}, {F2}, {F1}, {F1}, {F1}, {F1}, f8, f8, {F1}, {F1})",
     cache=True,
@@ -118,22 +151,54 @@ def relaxed_step(
     i.e. (H + lam J'J + rho (WJ)'(WJ)) d = lam J'(F* - F0) + rho (WJ)'(u - W F0), s = W (F0 + J d) - u,
     and whether it satisfies the bounds lo <= d <= hi: there it is the QP's solution (the
     problem is convex)."""
-    WJ = W @ J
-    b = u - W @ F0
-    K = force_weight * (J.T @ J) + slack_weight * (WJ.T @ WJ)
-    for k in range(K.shape[0]):
-        K[k, k] += step_weight[k]
-    rhs = force_weight * (J.T @ (F_star - F0)) + slack_weight * (WJ.T @ b)
-    d = np.linalg.solve(K, rhs)
+    # J is block diagonal (3 x 3 per generator): the products are written out block by block
+    # (BLAS's call overhead would be most of the cost at this size)
+    nz, nw = J.shape[0], W.shape[0]
+    WJ = np.zeros((nw, nz))
+    for r in range(nw):
+        for c in range(nz):
+            g = 3 * (c // 3)
+            WJ[r, c] = W[r, g] * J[g, c] + W[r, g + 1] * J[g + 1, c] + W[r, g + 2] * J[g + 2, c]
+    b = u.copy()
+    for r in range(nw):
+        for c in range(nz):
+            b[r] -= W[r, c] * F0[c]
+    K = np.empty((nz, nz))
+    rhs = np.zeros(nz)
+    for i in range(nz):
+        gi = 3 * (i // 3)
+        for j in range(nz):
+            s = 0.0
+            for r in range(nw):
+                s += WJ[r, i] * WJ[r, j]
+            s *= slack_weight
+            if 3 * (j // 3) == gi:  # J'J: within the generator's block only
+                s += force_weight * (
+                    J[gi, i] * J[gi, j] + J[gi + 1, i] * J[gi + 1, j] + J[gi + 2, i] * J[gi + 2, j]
+                )
+            K[i, j] = s
+        K[i, i] += step_weight[i]
+        for r in range(3):
+            rhs[i] += force_weight * J[gi + r, i] * (F_star[gi + r] - F0[gi + r])
+        for r in range(nw):
+            rhs[i] += slack_weight * WJ[r, i] * b[r]
+    d = _spd_solve(K, rhs)
     tol = 1e-12
     inside = True
     for k in range(d.shape[0]):
         if d[k] < lo[k] - tol or d[k] > hi[k] + tol:
             inside = False
-    return d, WJ @ d - b, inside
+    slack = -b
+    for r in range(nw):
+        for c in range(nz):
+            slack[r] += WJ[r, c] * d[c]
+    return d, slack, inside
 
 
-@numba.njit(f"Tuple(({F1}, b1))({F1}, {F1}, {F1}, {F1}, {F1}, {F1}, {F2}, {F2}, {F3})", cache=True)
+@numba.njit(
+    f"Tuple(({F1}, b1, {F2}, {F1}))({F1}, {F1}, {F1}, {F1}, {F1}, {F1}, {F2}, {F2}, {F3})",
+    cache=True,
+)
 def finish_step(
     x0: np.ndarray,
     d: np.ndarray,
@@ -144,32 +209,33 @@ def finish_step(
     W: np.ndarray,
     W_pinv: np.ndarray,
     Rz: np.ndarray,
-) -> tuple[np.ndarray, bool]:
+) -> tuple[np.ndarray, bool, np.ndarray, np.ndarray]:
     """The command [T_1, a_1, b_1, ...] after the step ``d`` from ``x0``, and whether the
     wrench ``u`` is met exactly. The step is clipped to the hard limits (the QP meets them only
     to its tolerance); where the wrench slack vanished, the forces are projected onto W F = u
     (F <- F + W^+ (u - W F): the linearization error vanishes) and turned back into angles next
     to the step's; the projection must not undo the limits: where it would, the request was not
-    reachable in this step and the limited command is reported as not exact."""
+    reachable in this step and the limited command is reported as not exact. Also returns the
+    command's forces (n, 3) and the wrench W F they make."""
     n3 = x0.shape[0]
     n = n3 // 3
     x = np.empty(n3)
     for k in range(n3):
         x[k] = min(max(x0[k] + d[k], x0[k] + lo[k]), x0[k] + hi[k])
-    if math.sqrt(np.sum(slack * slack)) >= 1e-6 * max(1.0, math.sqrt(np.sum(u * u))):
-        return x, False
-    T, a, b = x[0::3].copy(), x[1::3].copy(), x[2::3].copy()
-    F = generator_forces(T, a, b, Rz).ravel()
-    F = F + W_pinv @ (u - W @ F)
-    Te, ae, be = generator_commands(F.reshape(n, 3), Rz, a, b)
-    exact = True
-    for i in range(n):
-        for k, v in ((3 * i, Te[i]), (3 * i + 1, ae[i]), (3 * i + 2, be[i])):
-            c = min(max(v, x0[k] + lo[k]), x0[k] + hi[k])
-            if abs(c - v) > 1e-12:
-                exact = False
-            x[k] = c
-    return x, exact
+    exact = math.sqrt(np.sum(slack * slack)) < 1e-6 * max(1.0, math.sqrt(np.sum(u * u)))
+    if exact:
+        T, a, b = x[0::3].copy(), x[1::3].copy(), x[2::3].copy()
+        F = generator_forces(T, a, b, Rz).ravel()
+        F = F + W_pinv @ (u - W @ F)
+        Te, ae, be = generator_commands(F.reshape(n, 3), Rz, a, b)
+        for i in range(n):
+            for k, v in ((3 * i, Te[i]), (3 * i + 1, ae[i]), (3 * i + 2, be[i])):
+                c = min(max(v, x0[k] + lo[k]), x0[k] + hi[k])
+                if abs(c - v) > 1e-12:
+                    exact = False
+                x[k] = c
+    forces = generator_forces(x[0::3].copy(), x[1::3].copy(), x[2::3].copy(), Rz)
+    return x, exact, forces, W @ forces.ravel()
 
 
 @numba.njit(f"Tuple(({F1}, {F1}))({F1}, {F1}, {F1}, f8, f8, f8, f8, f8, f8)", cache=True)
@@ -202,3 +268,106 @@ def step_bounds(
         for k in range(3 * i, 3 * i + 3):  # outside the range already: no step
             lo[k] = min(lo[k], hi[k])
     return lo, hi
+
+
+# allocation_step's scalar settings, in order (``params``)
+STEP_PARAMS = (
+    "force_weight", "slack_weight", "thrust_min", "thrust_max", "step", "gimbal_range",
+    "twist_range", "tilt_rate_floor", "shift_step", "max_shift", "twist_weight", "twist_soft",
+    "twist_cap",
+)  # fmt: skip
+
+
+@numba.njit(
+    f"Tuple(({F1}, b1, {F2}, {F1}, b1))({F1}, {F1}, {F2}, {F2}, {F3}, {F1}, {F1}, {F1}, b1, {F2},"
+    f" {F2}, {F1}, {F1}, {F1}, {F2}, {F1}, {F1}, {F1}, {F1})",
+    cache=True,
+)
+def allocation_step(
+    x0: np.ndarray,
+    u: np.ndarray,
+    W: np.ndarray,
+    W_pinv: np.ndarray,
+    Rz: np.ndarray,
+    step_weight: np.ndarray,
+    params: np.ndarray,
+    shift: np.ndarray,
+    downwash: bool,
+    centres: np.ndarray,
+    tangents: np.ndarray,
+    jet: np.ndarray,
+    d: np.ndarray,
+    slack: np.ndarray,
+    J: np.ndarray,
+    F0: np.ndarray,
+    F_star: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, bool, np.ndarray, np.ndarray, bool]:
+    """One whole allocation call from the command ``x0`` in one compiled call (the closed
+    loop's form of :func:`nullspace_step` and :func:`finish_step`): the forces F0 of ``x0``,
+    the target F* = W^+ u + ``shift`` plus, with ``downwash``, the jets' and the twist's shift
+    (:func:`uamkit.models.aero.downwash_shift` with the jet constants ``jet`` = [radius, rho,
+    loss per speed, spacing, frame weight]), the relaxed step and, where it is inside its
+    bounds, the finished command. Returns (x, exact, forces, wrench, inside); where not inside,
+    ``J``, ``F0``, ``F_star``, ``lo`` and ``hi`` hold what the QP needs, and x is ``x0``.
+    ``params``: :data:`STEP_PARAMS`."""
+    n = x0.shape[0] // 3
+    T, a, b = x0[0::3].copy(), x0[1::3].copy(), x0[2::3].copy()
+    F0[:] = generator_forces(T, a, b, Rz).ravel()
+    F_star[:] = W_pinv @ u + shift
+    if downwash:
+        F_star += aero.downwash_shift(
+            centres, F0, jet[0], jet[1], jet[2], jet[3], jet[4], params[8], params[9],
+            tangents, params[10], params[11], params[12],
+        )  # fmt: skip
+    J[:] = force_jacobian(T, a, b, Rz)
+    lo_, hi_ = step_bounds(
+        T, a, b, params[2], params[3], params[4], params[5], params[6], params[7]
+    )
+    lo[:], hi[:] = lo_, hi_
+    d_, s_, inside = relaxed_step(J, W, F0, F_star, u, step_weight, params[0], params[1], lo, hi)
+    d[:], slack[:] = d_, s_
+    if not inside:
+        return x0.copy(), False, np.zeros((n, 3)), np.zeros(W.shape[0]), False
+    x, exact, forces, wrench = finish_step(x0, d, slack, lo, hi, u, W, W_pinv, Rz)
+    return x, exact, forces, wrench, True
+
+
+@numba.njit(
+    f"Tuple(({F1}, {F1}, b1, {F2}, {F1}, {F1}, {F1}))"
+    f"({F1}, {F1}, {F1}, {F1}, {F2}, {F2}, {F3}, {F1}, f8, f8, f8, f8, f8, f8, f8, f8)",
+    cache=True,
+)
+def nullspace_step(
+    x0: np.ndarray,
+    F0: np.ndarray,
+    shift: np.ndarray,
+    u: np.ndarray,
+    W: np.ndarray,
+    W_pinv: np.ndarray,
+    Rz: np.ndarray,
+    step_weight: np.ndarray,
+    force_weight: float,
+    slack_weight: float,
+    thrust_min: float,
+    thrust_max: float,
+    step: float,
+    gimbal_range: float,
+    twist_range: float,
+    tilt_rate_floor: float,
+) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One nullspace allocation step from the command ``x0`` (forces ``F0``, 3n) toward the
+    forces F* = W^+ u + ``shift``: the linearization J, the step bounds and the relaxed step
+    (:func:`relaxed_step`) in one call. Returns (d, slack, inside, J, F*, lo, hi): where the
+    relaxed step is not inside its bounds, the caller solves the QP with J, F*, lo, hi."""
+    T, a, b = x0[0::3].copy(), x0[1::3].copy(), x0[2::3].copy()
+    J = force_jacobian(T, a, b, Rz)
+    F_star = W_pinv @ u + shift
+    lo, hi = step_bounds(
+        T, a, b, thrust_min, thrust_max, step, gimbal_range, twist_range, tilt_rate_floor
+    )
+    d, slack, inside = relaxed_step(
+        J, W, F0, F_star, u, step_weight, force_weight, slack_weight, lo, hi
+    )
+    return d, slack, inside, J, F_star, lo, hi

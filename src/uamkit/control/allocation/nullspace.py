@@ -16,6 +16,8 @@ met as closely as the limits allow (the slack takes the rest) and reported as sa
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import piqp
 
@@ -53,10 +55,32 @@ class NullspaceAllocator(AllocatorBase):
         P[:n3, :n3] = np.diag(2 * self._step_weights)
         P[n3:, n3:] = 2 * self.slack_weight * np.eye(6)
         self._P = P
+        self._no_shift = np.zeros(n3)
+        # the compiled step's settings (kernels.STEP_PARAMS; the step is set per call), its
+        # shift (none here: the jets' constants are placeholders) and its work arrays
+        lim = self.limits
+        self._params = np.zeros(len(kernels.STEP_PARAMS))
+        self._params[:8] = [
+            self.force_weight, self.slack_weight, lim.thrust_min_n, lim.thrust_max_n, 0.0,
+            lim.gimbal_range_rad, min(lim.gimbal_range_rad, lim.twist_limit_rad),
+            TILT_RATE_FLOOR,
+        ]  # fmt: skip
+        self._downwash = False
+        # the shift of this class's target_shift is compiled into the step (none here, the
+        # jets' in the downwash-aware allocation); a subclass's own runs in Python
+        self._compiled_shift = type(self).target_shift is NullspaceAllocator.target_shift
+        self._jets = (np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros(5))
+        z = np.zeros
+        self._work = (z(n3), z(6), z((n3, n3)), z(n3), z(n3), z(n3), z(n3))
+
+    def target_shift(self, F0: np.ndarray) -> np.ndarray:
+        """How far from the least-norm forces W^+ u the allocation is pulled (3n,), given the
+        previous command's forces ``F0``: nowhere here (a subclass moves it)."""
+        return self._no_shift
 
     def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
-        """The forces the allocation is pulled toward: the least-norm W^+ u here."""
-        return self.W_pinv @ u
+        """The forces the allocation is pulled toward: W^+ u plus :meth:`target_shift`."""
+        return self.W_pinv @ u + self.target_shift(np.ascontiguousarray(F0, dtype=float))
 
     def force_jacobian(self, cmd: GeneratorCommand) -> np.ndarray:
         """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
@@ -99,44 +123,34 @@ class NullspaceAllocator(AllocatorBase):
         return solver.result.x[:n3].copy(), solver.result.x[n3 : n3 + 6].copy()
 
     def allocate(self, u: np.ndarray, dt: float) -> AllocationResult:
-        """Allocate ``u`` from the previous command, ``dt`` seconds later."""
+        """Allocate ``u`` from the previous command, ``dt`` seconds later: the forces are pulled
+        toward the least-norm solution W^+ u (efficient, smooth; a subclass may shift it) and
+        the nullspace is spent only where the limits require it. Most of the time no limit
+        binds: the minimizer without them is the QP's solution, and the whole call is one
+        compiled step; otherwise the QP is solved."""
         u = np.ascontiguousarray(u, dtype=float)
-        cmd0 = self.previous
-        x0 = cmd0.as_vector()
-        F0 = self.forces_of(cmd0).ravel()
-        J = self.force_jacobian(cmd0)
-        # pull the forces toward the least-norm solution W^+ u (efficient, smooth); the
-        # nullspace is then spent only where the limits (or a subclass's target) require it
-        F_star = self.force_target(u, F0)
-        lim = self.limits
-        lo, hi = kernels.step_bounds(
-            cmd0.thrust,
-            cmd0.alpha,
-            cmd0.beta,
-            lim.thrust_min_n,
-            lim.thrust_max_n,
-            lim.gimbal_rate_rad_s * max(dt, 1e-4),
-            lim.gimbal_range_rad,
-            min(lim.gimbal_range_rad, lim.twist_limit_rad),
-            TILT_RATE_FLOOR,
-        )
-        # most of the time no limit binds: the minimizer without them is the QP's solution
-        d, slack, inside = kernels.relaxed_step(
-            J,
-            self.W,
-            F0,
-            F_star,
-            u,
-            self._step_weights,
-            self.force_weight,
-            self.slack_weight,
-            lo,
-            hi,
-        )
+        x0 = self._x
+        p, w = self._params, self._work
+        p[4] = self.limits.gimbal_rate_rad_s * max(dt, 1e-4)
+        shift = self._no_shift
+        if not self._compiled_shift:  # a subclass's own target_shift, in Python
+            cmd0 = self.previous
+            F0 = kernels.generator_forces(cmd0.thrust, cmd0.alpha, cmd0.beta, self.Rz)
+            shift = np.ascontiguousarray(self.target_shift(F0.ravel()), dtype=float)
+        x, exact, forces, wrench, inside = kernels.allocation_step(
+            x0, u, self.W, self.W_pinv, self.Rz, self._step_weights, p, shift,
+            self._downwash, *self._jets, *w,
+        )  # fmt: skip
         if not inside:
+            d, slack, J, F0, F_star, lo, hi = w
             d, slack = self._solve_qp(J, F0, F_star, u, lo, hi)
-        x, exact = kernels.finish_step(x0, d, slack, lo, hi, u, self.W, self.W_pinv, self.Rz)
-        return self.result(_command(x), u, saturated=not exact)
+            x, exact, forces, wrench = kernels.finish_step(
+                x0, d, slack, lo, hi, u, self.W, self.W_pinv, self.Rz
+            )
+        cmd = _command(x)
+        self._previous, self._x = cmd, x  # (the previous setter, without re-packing x)
+        residual = math.hypot(*(wrench - u))
+        return AllocationResult(cmd, forces, wrench, residual, not exact)
 
 
 def _command(x: np.ndarray) -> GeneratorCommand:
