@@ -86,7 +86,11 @@ def run_sim_benchmark(
         "real_time_factor_min": min(factors),
         "real_time_factor_max": max(factors),
         "physics_only_s": statistics.median(physics),
-        "overhead_ratio": statistics.median(ratios),
+        # the fastest loop over the fastest physics: on a shared machine the noise only adds
+        # time, so each one's minimum is the best estimate of its cost (as Python's timeit
+        # advises); the paired ratios' median and range are given beside it
+        "overhead_ratio": min(loops) / min(physics),
+        "overhead_ratio_median": statistics.median(ratios),
         "overhead_ratio_min": min(ratios),
         "overhead_ratio_max": max(ratios),
         "position_rmse_m": sim["position_rmse_m"],
@@ -137,7 +141,8 @@ def format_sim_benchmark(r: dict[str, Any]) -> str:
         f"  simulated {r['duration_s']:.1f} s in {r['loop_time_s']:.2f} s: {r['real_time_factor']:.1f}x real time"
         f" (median of {r['runs']}; {r['real_time_factor_min']:.1f}-{r['real_time_factor_max']:.1f}x)",
         f"  physics alone (the same strides and inputs, no control): {r['physics_only_s']:.2f} s;"
-        f" loop / physics = {r['overhead_ratio']:.2f} ({r['overhead_ratio_min']:.2f}-"
+        f" loop / physics = {r['overhead_ratio']:.2f} (fastest of each; paired runs: median"
+        f" {r['overhead_ratio_median']:.2f}, {r['overhead_ratio_min']:.2f}-"
         f"{r['overhead_ratio_max']:.2f})",
         f"  every disturbance on (the moderate world) costs {100 * r['disturbance_cost']:+.0f} %"
         f" over all off",

@@ -204,6 +204,17 @@ class _Run:
             [self.dt["onboard_hz"], mx.t_min, mx.t_max, *self.gimbals._authority]
         )
         self.arm_consts = np.array([self.dt["arm_hz"], self.g, float(h.base)])
+        # ... and its arguments, bound once: those before the noise, the gimbals', the arm's
+        d, g, arm = self.d, self.gimbals, self.arm
+        self.low_args = (
+            (d.qpos, d.qvel, d.ctrl, d.xmat, self.low_idx),
+            (
+                *(g.integral, g._gains, self.onboard_consts, mx.M_inv),
+                *(self.rotor_cmd, self.clipped, self.gimbal_meas),
+            ),
+            (arm.integral, arm._gains, self.arm_consts, *self.arm_meas),
+        )
+        self.apply_args = (arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act)
         self.clip_sum, self.clip_count = 0, 0
         self.frames: list[tuple[float, np.ndarray]] = []
         self.frame_every = cfg.physics_hz // FRAME_HZ
@@ -317,18 +328,14 @@ class _Run:
     ) -> None:
         """:meth:`onboard` and :meth:`arm_step` together (the same maths in fewer calls), for
         the strides where both loops run."""
-        d, g, arm = self.d, self.gimbals, self.arm
-        qa, qda, qdd, grav = self.arm_meas
+        noise, (pre, gim, post) = self.noise, self.low_args
         self.clip_sum += _low_level_step(
-            d.qpos, d.qvel, d.ctrl, d.xmat, self.noise.onboard(), self.noise.arm(),
-            self.low_idx, thrust, angles, g.integral, g._gains, self.onboard_consts,
-            g.mixer.M_inv, self.rotor_cmd, self.clipped, self.gimbal_meas, q_r, qd_r, qdd_r,
-            arm.integral, arm._gains, self.arm_consts, qa, qda, qdd, grav,
-        )  # fmt: skip
+            *pre, noise.onboard(), noise.arm(), thrust, angles, *gim, q_r, qd_r, qdd_r, *post
+        )
         self.clip_count += 1
-        tau = arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
-        h = self.h
-        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.gripper_target)
+        qa, qda, qdd, grav = self.arm_meas
+        tau = self.arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
+        _arm_apply(tau, *self.apply_args, self.gripper_target)
 
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments
@@ -509,13 +516,13 @@ def _arm_measure(
 
 
 @numba.njit(
-    f"i8({_F1}, {_F1}, {_F1}, {_F2}, {_F1}, {_F1}, {_I1}, {_F1}, {_F2}, {_F2}, {_F1}, {_F1},"
+    f"i8({_F1}, {_F1}, {_F1}, {_F2}, {_I1}, {_F1}, {_F1}, {_F1}, {_F2}, {_F2}, {_F1}, {_F1},"
     f" {_F2}, {_F2}, b1[:, ::1], UniTuple({_F2}, 2), {_F1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1},"
     f" {_F1}, {_F1}, {_F1}, {_F1})",
     cache=True,
 )
 def _low_level_step(
-    qpos, qvel, ctrl, xmat, noise_onboard, noise_arm, idx, thrust, angles, g_integral, g_gains,
+    qpos, qvel, ctrl, xmat, idx, noise_onboard, noise_arm, thrust, angles, g_integral, g_gains,
     g_consts, M_inv, rotor, clipped, meas, q_r, qd_r, qdd_r, a_integral, a_gains, a_consts, q,
     qd, qdd, gravity,
 ):  # fmt: skip

@@ -70,6 +70,7 @@ class NullspaceAllocator(AllocatorBase):
         # jets' in the downwash-aware allocation); a subclass's own runs in Python
         self._compiled_shift = type(self).target_shift is NullspaceAllocator.target_shift
         self._jets = (np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros(5))
+        self._bound: tuple[tuple, tuple] | None = None
         z = np.zeros
         self._work = (z(n3), z(6), z((n3, n3)), z(n3), z(n3), z(n3), z(n3))
 
@@ -137,10 +138,13 @@ class NullspaceAllocator(AllocatorBase):
             cmd0 = self.previous
             F0 = kernels.generator_forces(cmd0.thrust, cmd0.alpha, cmd0.beta, self.Rz)
             shift = np.ascontiguousarray(self.target_shift(F0.ravel()), dtype=float)
-        x, exact, forces, wrench, inside = kernels.allocation_step(
-            x0, u, self.W, self.W_pinv, self.Rz, self._step_weights, p, shift,
-            self._downwash, *self._jets, *w,
-        )  # fmt: skip
+        if self._bound is None:  # the step's fixed arguments, bound once
+            self._bound = (
+                (self.W, self.W_pinv, self.Rz, self._step_weights, p),
+                (self._downwash, *self._jets, *w),
+            )
+        head, tail = self._bound
+        x, exact, forces, wrench, inside = kernels.allocation_step(x0, u, *head, shift, *tail)
         if not inside:
             d, slack, J, F0, F_star, lo, hi = w
             d, slack = self._solve_qp(J, F0, F_star, u, lo, hi)
