@@ -158,68 +158,10 @@ class FlightController:
                 if not self.observer[9:12].any():
                     self.observer[9:12] = hover
                 self._observing = True
-            _observe(self.observer, v, R, mass, self.g, self._gains, float(dt))
         return _feedback_linearization(
             p_r, v_r, a_r, R_r, w_r, dw_r, p, v, R, w, self.int_p, self.int_th, self.observer,
             self._gains, float(dt), mass, com, J, self.g,
         )  # fmt: skip
-
-
-@numba.njit(
-    "f8[::1](f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1],"
-    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
-    cache=True,
-)
-def _feedback_linearization(
-    p_r: np.ndarray,
-    v_r: np.ndarray,
-    a_r: np.ndarray,
-    R_r: np.ndarray,
-    w_r: np.ndarray,
-    dw_r: np.ndarray,
-    p: np.ndarray,
-    v: np.ndarray,
-    R: np.ndarray,
-    w: np.ndarray,
-    int_p: np.ndarray,
-    int_th: np.ndarray,
-    observer: np.ndarray,
-    gains: np.ndarray,
-    dt: float,
-    mass: float,
-    com: np.ndarray,
-    J: np.ndarray,
-    g: float,
-) -> np.ndarray:
-    """Eqs. (11)-(13) (see the module docstring), less the observed external force
-    ``observer[:3]``; advances the integrals in place. ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2,
-    k_w3, integral limit, observer bandwidth, lag, limit]."""
-    lim = gains[6]
-    E = R.T @ R_r  # R^T R_r
-    e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    e_w = E @ w_r - w
-    u_v = np.empty(3)
-    u_w = np.empty(3)
-    # the observer's estimate is used in full up to 45 deg of tilt and fades out by 90 deg
-    fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
-    for k in range(3):
-        e_p = p_r[k] - p[k]
-        int_p[k] = min(max(int_p[k] + e_p * dt, -lim), lim)
-        int_th[k] = min(max(int_th[k] + e_th[k] * dt, -lim), lim)
-        u_v[k] = a_r[k] + gains[0] * (v_r[k] - v[k]) + gains[1] * e_p + gains[2] * int_p[k]
-        u_v[k] -= fade * observer[k] / mass
-        u_w[k] = dw_r[k] + gains[3] * e_w[k] + gains[4] * e_th[k] + gains[5] * int_th[k]
-    u_v[2] += g
-    out = np.empty(6)
-    out[:3] = mass * (R.T @ u_v)
-    # tau_g = c x (R^T (-m g z_W)) and the gyroscopic term w x J w
-    f_g = -mass * g * R[2]
-    Jw = J @ w
-    Ju = J @ u_w
-    out[3] = Ju[0] - (com[1] * f_g[2] - com[2] * f_g[1]) + (w[1] * Jw[2] - w[2] * Jw[1])
-    out[4] = Ju[1] - (com[2] * f_g[0] - com[0] * f_g[2]) + (w[2] * Jw[0] - w[0] * Jw[2])
-    out[5] = Ju[2] - (com[0] * f_g[1] - com[1] * f_g[0]) + (w[0] * Jw[1] - w[1] * Jw[0])
-    return out
 
 
 @numba.njit("void(f8[::1], f8[::1], f8[:, ::1], f8, f8, f8[::1], f8)", cache=True)
@@ -250,3 +192,62 @@ def _observe(
         for k in range(3):
             obs[k] *= lim / norm
             obs[3 + k] = mass * v[k] - obs[k] / K
+
+
+@numba.njit(
+    "f8[::1](f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1],"
+    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
+    cache=True,
+)
+def _feedback_linearization(
+    p_r: np.ndarray,
+    v_r: np.ndarray,
+    a_r: np.ndarray,
+    R_r: np.ndarray,
+    w_r: np.ndarray,
+    dw_r: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    R: np.ndarray,
+    w: np.ndarray,
+    int_p: np.ndarray,
+    int_th: np.ndarray,
+    observer: np.ndarray,
+    gains: np.ndarray,
+    dt: float,
+    mass: float,
+    com: np.ndarray,
+    J: np.ndarray,
+    g: float,
+) -> np.ndarray:
+    """Eqs. (11)-(13) (see the module docstring), less the observed external force
+    ``observer[:3]`` (the observer stepped first, when on); advances the integrals in place. ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2,
+    k_w3, integral limit, observer bandwidth, lag, limit]."""
+    if gains[7] > 0:
+        _observe(observer, v, R, mass, g, gains, dt)
+    lim = gains[6]
+    E = R.T @ R_r  # R^T R_r
+    e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    e_w = E @ w_r - w
+    u_v = np.empty(3)
+    u_w = np.empty(3)
+    # the observer's estimate is used in full up to 45 deg of tilt and fades out by 90 deg
+    fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
+    for k in range(3):
+        e_p = p_r[k] - p[k]
+        int_p[k] = min(max(int_p[k] + e_p * dt, -lim), lim)
+        int_th[k] = min(max(int_th[k] + e_th[k] * dt, -lim), lim)
+        u_v[k] = a_r[k] + gains[0] * (v_r[k] - v[k]) + gains[1] * e_p + gains[2] * int_p[k]
+        u_v[k] -= fade * observer[k] / mass
+        u_w[k] = dw_r[k] + gains[3] * e_w[k] + gains[4] * e_th[k] + gains[5] * int_th[k]
+    u_v[2] += g
+    out = np.empty(6)
+    out[:3] = mass * (R.T @ u_v)
+    # tau_g = c x (R^T (-m g z_W)) and the gyroscopic term w x J w
+    f_g = -mass * g * R[2]
+    Jw = J @ w
+    Ju = J @ u_w
+    out[3] = Ju[0] - (com[1] * f_g[2] - com[2] * f_g[1]) + (w[1] * Jw[2] - w[2] * Jw[1])
+    out[4] = Ju[1] - (com[2] * f_g[0] - com[0] * f_g[2]) + (w[2] * Jw[0] - w[0] * Jw[2])
+    out[5] = Ju[2] - (com[0] * f_g[1] - com[1] * f_g[0]) + (w[0] * Jw[1] - w[1] * Jw[0])
+    return out

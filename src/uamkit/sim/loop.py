@@ -279,12 +279,9 @@ class _Run:
         self.flight.commanded(alloc.wrench[:3])
         self.alloc_s += time.perf_counter() - t_alloc
         self.alloc_calls += 1
-        n = self.noise.command()
-        angles = n[4:12].reshape(4, 2).copy()
-        angles[:, 0] += cmd.alpha
-        angles[:, 1] += cmd.beta
+        thrust, angles = _noisy_command(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
         self.downlink.send(
-            tick, (cmd.thrust + n[0:4], angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
+            tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
         pos_err = self.log.record(
             k, t, refs, d, self.m, h.base, h.arm_q_idx, cmd, h.gimbal_q_idx, h.rotor_idx,
@@ -578,6 +575,20 @@ def _mocap_sample(xpos, xmat, qvel, base, free_v, n):
             for k in range(3):
                 R[i, j] += xmat[base, 3 * i + k] * E[k, j]
     return p, R, v, w
+
+
+@numba.njit(f"Tuple(({_F1}, {_F2}))({_F1}, {_F1}, {_F1}, {_F1})", cache=True)
+def _noisy_command(thrust, alpha, beta, n):
+    """The generator commands as they reach the platform: thrusts (n,) and angles (n, 2) with
+    the communication noise ``n`` = [thrusts (n), angles (2n, alpha and beta by generator)]."""
+    k = thrust.shape[0]
+    out_t = np.empty(k)
+    out_a = np.empty((k, 2))
+    for i in range(k):
+        out_t[i] = thrust[i] + n[i]
+        out_a[i, 0] = alpha[i] + n[k + 2 * i]
+        out_a[i, 1] = beta[i] + n[k + 2 * i + 1]
+    return out_t, out_a
 
 
 @numba.njit(f"void({_F1}, {_F1}, {_F1}, {_I1}, i8, f8)", cache=True)
