@@ -384,15 +384,17 @@ def test_attitude_terms_match_finite_differences(rng):
 
 def test_a_tilted_start_funnels_into_the_tilt_limit():
     """A segment that starts tilted beyond its limit (as after reaching into a shelf) comes
-    upright: the bound closes linearly from the start tilt to the limit over the first half of
-    the waypoints, planner and verifier alike; staying tilted is caught after the start."""
-    from uamkit.planning.gimbal import FUNNEL_FRACTION, funnel
+    upright: the bound holds the start tilt (plus a slack) for the first quarter of the
+    waypoints, then closes linearly to the limit by three quarters, planner and verifier
+    alike; staying tilted is caught after the start."""
+    from uamkit.planning.gimbal import FUNNEL_FRACTION, FUNNEL_SLACK_RAD, funnel
 
     limit = 0.4
     start_tilt = np.array([1.2])
-    np.testing.assert_allclose(funnel(limit, start_tilt, 0.0, 31), [1.2])
-    np.testing.assert_allclose(funnel(limit, start_tilt, 7.5, 31), [0.8])
-    np.testing.assert_allclose(funnel(limit, start_tilt, [15.0, 30.0], 31), [[0.4], [0.4]])
+    top = 1.2 + FUNNEL_SLACK_RAD
+    np.testing.assert_allclose(funnel(limit, start_tilt, [0.0, 7.5], 31), [[top], [top]])
+    np.testing.assert_allclose(funnel(limit, start_tilt, 15.0, 31), [0.4 + 0.5 * (top - 0.4)])
+    np.testing.assert_allclose(funnel(limit, start_tilt, [22.5, 30.0], 31), [[0.4], [0.4]])
     np.testing.assert_allclose(funnel(limit, np.array([0.1]), 0.0, 31), [0.4])  # already inside
 
     options = PlannerOptions(restarts=1, max_tilt_rad=limit)
@@ -430,7 +432,10 @@ def test_a_tilted_start_funnels_into_the_tilt_limit():
 )
 def test_generator_limits_funnel_in_too(limit, roll):
     """Started rolled beyond a generator limit, a plan comes within it (the verifier passes
-    it); holding the start still is caught right after the start, by that term."""
+    it); holding the start still is caught by that term once the funnel's hold is over, before
+    it has closed."""
+    from uamkit.planning.gimbal import FUNNEL_FRACTION, FUNNEL_HOLD
+
     options = PlannerOptions(restarts=1, **{limit: 0.5 if "twist" in limit else 2.0})
     vkc = _free_problem(()).vkc
     start = vkc.state({"base_z": 1.0, "base_roll": roll, "gripper": 0.00975})
@@ -442,7 +447,8 @@ def test_generator_limits_funnel_in_too(limit, roll):
     report = verify_trajectory(vkc, still, (), 0.02, **{limit: getattr(options, limit)})
     kind = "twist" if "twist" in limit else "tilting"
     assert report.violations and {v.kind for v in report.violations} == {kind}
-    assert min(v.waypoint for v in report.violations) == pytest.approx(0.5)
+    first = min(v.waypoint for v in report.violations)
+    assert FUNNEL_HOLD * (problem.T - 1) < first <= FUNNEL_FRACTION * (problem.T - 1)
 
 
 def test_plans_keep_within_the_attitude_limits():

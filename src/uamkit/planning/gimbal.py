@@ -33,18 +33,29 @@ from uamkit.models.platform import BASE_LINK
 from uamkit.vkc.chain import VirtualKinematicChain
 
 E_Z = np.array([0.0, 0.0, 1.0])
-FUNNEL_FRACTION = 0.5  # a segment starting beyond a limit is within it after this share of it
+# a segment that starts beyond a limit: its start value (plus the slack) holds for the first
+# FUNNEL_HOLD of it, and it is within the limit after FUNNEL_FRACTION of it. Measured on the
+# cabinet family's re-grasp after the shelf (the body on its side, the gripper in the shelf):
+# closing from the first waypoint to the limit by half the segment (the earlier funnel)
+# planned 2 of 7 failed trials, this 5 of 7, a slack of 0.2 rad no more
+FUNNEL_FRACTION = 0.75
+FUNNEL_HOLD = 0.25
+FUNNEL_SLACK_RAD = 0.1
 
 
 def funnel(limit: float, start: np.ndarray, where: np.ndarray | float, T: int) -> np.ndarray:
     """The bound on an angle at waypoint position ``where`` (0 .. T - 1, fractions between
     waypoints) of a T-waypoint segment whose angles start at ``start`` (n,): ``limit``, or for
-    an angle that starts beyond it, a bound closing linearly from the start value to ``limit``
-    by position FUNNEL_FRACTION (T - 1). Returns (len(where), n), or (n,) for a scalar."""
+    an angle that starts beyond it, the start value (plus FUNNEL_SLACK_RAD) held for the first
+    FUNNEL_HOLD of the segment, then closing linearly to ``limit`` by FUNNEL_FRACTION of it (a
+    segment that starts deep in a container tilted beyond the limit gets out before it turns).
+    Returns (len(where), n), or (n,) for a scalar."""
     span = max(1.0, FUNNEL_FRACTION * (T - 1))
+    hold = FUNNEL_HOLD * (T - 1)
     w = np.asarray(where, dtype=float)
-    share = np.clip(1.0 - w / span, 0.0, 1.0)[..., None]
-    return limit + np.maximum(np.asarray(start, dtype=float) - limit, 0.0) * share
+    share = np.clip(1.0 - (w - hold) / max(span - hold, 1.0), 0.0, 1.0)[..., None]
+    excess = np.asarray(start, dtype=float) - limit
+    return limit + np.where(excess > 0, excess + FUNNEL_SLACK_RAD, 0.0) * share
 
 
 def _frame(model: pin.Model, name: str) -> int | None:

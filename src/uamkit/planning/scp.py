@@ -124,7 +124,9 @@ class SequentialConvexSolver:
         beyond them; the optimizer keeps a little inside what the verifier checks exactly."""
         p, o, T = self.p, self.p.options, self.T
         vkc, buf = p.vkc, ATTITUDE_BUFFER_RAD
-        where = np.arange(T)
+        # each waypoint held to the funnel half a waypoint on (it only closes), so that the
+        # points the verifier checks between waypoints are inside it too
+        where = np.minimum(np.arange(T) + 0.5, T - 1)
         data = vkc.model.createData()
         pin.framesForwardKinematics(vkc.model, data, p.start)
         terms: list[tuple[AxisHeights | TiltingRoom, np.ndarray, np.ndarray]] = []

@@ -14,7 +14,8 @@ from uamkit.planning.goals import AxisGoal, PoseGoal, PositionGoal
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
-from uamkit.spatial import matrix_to_xyz_intrinsic
+from uamkit.planning.gimbal import FUNNEL_FRACTION
+from uamkit.spatial import matrix_to_xyz_intrinsic, rot_x, rot_y, rot_z
 
 
 def _interpolate(start: np.ndarray, goal: np.ndarray, T: int) -> np.ndarray:
@@ -88,7 +89,39 @@ def _seeds(
             via = _within_steps(p, p.start, np.clip(via, lo, hi), half)
             end = _within_steps(p, via, qg, p.T - 1 - half)
             seeds.append((f"via{d}", _via(p.start, via, end, p.T)))
+        seeds += _upright_first(solver, qg)
     return [(name, _project_on_chain(solver, X)) for name, X in seeds]
+
+
+UPRIGHT_LIFTS_M = (0.0, 0.3)
+
+
+def _upright_first(solver: SequentialConvexSolver, qg: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Where the start is tilted beyond the step's ``max_tilt_rad`` (it must come back within
+    it by the funnel's end): seeds that first turn to the goal's attitude and arm near where
+    they start (in place, or lifted by ``UPRIGHT_LIFTS_M``), then fly to the goal. The straight
+    and detour seeds turn along the whole way, and where the start is deep in a container the
+    funnel then asks for the turn where the container is."""
+    p = solver.p
+    o = p.options
+    if o.max_tilt_rad is None or p.vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS:
+        return []
+    a = p.start[3:6]
+    R = rot_x(a[0]) @ rot_y(a[1]) @ rot_z(a[2])  # the virtual base's R_x R_y R_z
+    tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+    if tilt <= o.max_tilt_rad:
+        return []
+    lo, hi = solver.lo[: p.n], solver.hi[: p.n]
+    k = max(1, int(round(FUNNEL_FRACTION * (p.T - 1))))
+    out = []
+    for lift in UPRIGHT_LIFTS_M:
+        via = qg.copy()
+        via[:3] = p.start[:3] + (0.0, 0.0, lift)
+        via = _within_steps(p, p.start, np.clip(via, lo, hi), k)
+        end = _within_steps(p, via, qg, p.T - 1 - k)
+        first = _interpolate(p.start, via, k + 1)[:-1]
+        out.append((f"upright{lift}", np.vstack([first, _interpolate(via, end, p.T - k)])))
+    return out
 
 
 def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
@@ -245,6 +278,43 @@ def ordered_seeds(
             scored = sorted(seeds, key=lambda s: solver.violation(s[1]))
     solver.stats.seed_s = time.perf_counter() - t0
     return goal_states, scored
+
+
+DISTINCT_GOAL_RAD = 0.2  # another goal state: at least this far (joint space, max norm)
+OTHER_GOALS = 3  # goal states of the second round
+
+
+def other_goal_seeds(
+    solver: SequentialConvexSolver, tried: list[IKResult]
+) -> list[tuple[str, np.ndarray]]:
+    """Seeds to goal states other than those ``tried``: the goal sampler's candidates
+    (:func:`goal_candidates`, drawn with the next seed), polished by IK, kept where they
+    converge clear of collision and differ from every state tried, a straight line (and the
+    upright-first seeds where they apply) to each of up to OTHER_GOALS. For the second round
+    of :func:`uamkit.planning.solver.plan`: when every first attempt ends at the same blocked
+    state, the trouble is the goal state, not the path."""
+    p = solver.p
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(p.options.seed + 1)
+    goals: list[np.ndarray] = []
+    for q0 in goal_candidates(solver, rng):
+        ik = solve_ik(solver.ev, q0, q_rest=q0)
+        if not (ik.converged and ik.min_distance_margin >= 0):
+            continue
+        known = [g.q for g in tried] + goals
+        if any(np.max(np.abs(ik.q - q)) < DISTINCT_GOAL_RAD for q in known):
+            continue
+        goals.append(ik.q)
+        if len(goals) == OTHER_GOALS:
+            break
+    solver.stats.ik_s += time.perf_counter() - t0
+    seeds = []
+    for k, qg in enumerate(goals):
+        seeds.append(
+            (f"goal{k}", _interpolate(p.start, _within_steps(p, p.start, qg, p.T - 1), p.T))
+        )
+        seeds += [(f"goal{k}-{name}", X) for name, X in _upright_first(solver, qg)]
+    return [(name, _project_on_chain(solver, X)) for name, X in seeds]
 
 
 def initial_trajectory(problem: TrajOptProblem) -> np.ndarray:

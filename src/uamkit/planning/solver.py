@@ -18,7 +18,7 @@ from uamkit.planning.ik import IKResult
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.scp import NEARLY_FEASIBLE, SequentialConvexSolver
-from uamkit.planning.seeding import initial_trajectory, ordered_seeds
+from uamkit.planning.seeding import initial_trajectory, ordered_seeds, other_goal_seeds
 from uamkit.planning.verify import verify_trajectory
 
 __all__ = ["initial_trajectory", "plan", "verify_problem"]
@@ -146,6 +146,13 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         attempts.append(_attempt(solver, seed))
         if attempts[-1].report.ok:
             break
+    if attempts and not attempts[-1].report.ok and problem.options.restarts > 0:
+        # a second round toward other goal states (a goal state the first round's seeds all
+        # share can be the trouble: reachable alone, blocked at the end of any path)
+        for _name, seed in other_goal_seeds(solver, goal_states)[: 1 + problem.options.restarts]:
+            attempts.append(_attempt(solver, seed))
+            if attempts[-1].report.ok:
+                break
     if not attempts:
         raise PlanningError(f"planning '{problem.name}': no seed trajectory", problem=problem)
     best = min(attempts, key=lambda a: a.score)  # the first of equals

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -12,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import PlanningError, ScenarioError
-from uamkit.models.platform import TCP_FRAME, PlatformModel
+from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.models.scene import object_link
 from uamkit.plan import (
     ArticulatedAttachment,
@@ -127,6 +128,28 @@ def start_state(vkc: VirtualKinematicChain, scene: Scene) -> np.ndarray:
     return q
 
 
+def away_from_gimbal_lock(vkc: VirtualKinematicChain, q: np.ndarray) -> np.ndarray:
+    """``q`` with the virtual base's attitude written as the equivalent angles whose pitch is
+    within +-pi/2: R_x(a) R_y(b) R_z(c) = R_x(a + pi) R_y(+-pi - b) R_z(c + pi). The angles are
+    singular at a pitch of +-pi/2 (roll and yaw turn about the same axis there); a segment that
+    starts beyond it (a previous one turned the body past 90 degrees about its pitch axis)
+    and has to come back upright would otherwise cross the singularity, where the optimizer's
+    linearization loses a direction and the tilt stalls at 90 degrees. The rotation, and so
+    the pose, is the same; the segments' reference and control work on rotations."""
+    names = VIRTUAL_BASE_JOINTS[3:]
+    if not all(n in vkc.joint_names for n in names):
+        return q
+    i, j, k = (vkc.index(n) for n in names)
+    a, b, c = q[i], q[j], q[k]
+    if abs(b) <= math.pi / 2:
+        return q
+    out = q.copy()
+    out[i] = a - math.pi if a > 0 else a + math.pi
+    out[j] = (math.pi if b > 0 else -math.pi) - b
+    out[k] = c - math.pi if c > 0 else c + math.pi
+    return out
+
+
 def near_contact_safety(
     vkc: VirtualKinematicChain,
     q: np.ndarray,
@@ -165,7 +188,7 @@ def plan_segment(
     """Plan one motion from the scene to ``goals``; the scene after it (robot moved, grasped
     object's joints at their new values)."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
-    q0 = start_state(vkc, scene)
+    q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
     safety = near_contact_safety(vkc, q0, ctx.options.safety_distance_m, pair_safety)
     problem = TrajOptProblem(
         vkc, q0, tuple(goals), ctx.options, fixed_joints=("gripper",), pair_safety=safety, name=name
