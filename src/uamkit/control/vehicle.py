@@ -150,14 +150,14 @@ class FlightController:
         """:meth:`update` on the reference's arrays, every one C-contiguous float64 already
         (the closed loop's form: no conversions)."""
         mass, com, J = self.dynamics.mass_properties_tuple(q_M)
-        if self.gains.observer_bandwidth_rad_s > 0:
-            if not self._observing:  # the momentum's origin; hovering, until commanded
-                self.observer[3:6] = mass * v
-                hover = mass * self.g * R[2]  # R^T m g z_W
-                self.observer[6:9] = hover
-                if not self.observer[9:12].any():
-                    self.observer[9:12] = hover
-                self._observing = True
+        if self.gains.observer_bandwidth_rad_s > 0 and not self._observing:
+            # the momentum's origin; the force applied taken as hovering until commanded
+            self.observer[3:6] = mass * v
+            hover = mass * self.g * R[2]  # R^T m g z_W
+            self.observer[6:9] = hover
+            if not self.observer[9:12].any():
+                self.observer[9:12] = hover
+            self._observing = True
         return _feedback_linearization(
             p_r, v_r, a_r, R_r, w_r, dw_r, p, v, R, w, self.int_p, self.int_th, self.observer,
             self._gains, float(dt), mass, com, J, self.g,

@@ -10,11 +10,11 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
+from uamkit.planning.gimbal import FUNNEL_FRACTION
 from uamkit.planning.goals import AxisGoal, PoseGoal, PositionGoal
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
-from uamkit.planning.gimbal import FUNNEL_FRACTION
 from uamkit.spatial import matrix_to_xyz_intrinsic, rot_x, rot_y, rot_z
 
 
@@ -112,11 +112,11 @@ def _upright_first(solver: SequentialConvexSolver, qg: np.ndarray) -> list[tuple
     if tilt <= o.max_tilt_rad:
         return []
     lo, hi = solver.lo[: p.n], solver.hi[: p.n]
-    k = max(1, int(round(FUNNEL_FRACTION * (p.T - 1))))
+    k = max(1, round(FUNNEL_FRACTION * (p.T - 1)))
     out = []
     for lift in UPRIGHT_LIFTS_M:
         via = qg.copy()
-        via[:3] = p.start[:3] + (0.0, 0.0, lift)
+        via[:3] = p.start[:3] + np.array([0.0, 0.0, lift])
         via = _within_steps(p, p.start, np.clip(via, lo, hi), k)
         end = _within_steps(p, via, qg, p.T - 1 - k)
         first = _interpolate(p.start, via, k + 1)[:-1]

@@ -144,7 +144,8 @@ class NullspaceAllocator(AllocatorBase):
                 (self._downwash, *self._jets, *w),
             )
         head, tail = self._bound
-        x, exact, forces, wrench, inside = kernels.allocation_step(x0, u, *head, shift, *tail)
+        step = kernels.allocation_step
+        x, exact, forces, wrench, inside = step(x0, u, *head, shift, *tail)  # type: ignore[call-arg]
         if not inside:
             d, slack, J, F0, F_star, lo, hi = w
             d, slack = self._solve_qp(J, F0, F_star, u, lo, hi)
