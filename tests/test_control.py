@@ -350,3 +350,26 @@ def test_motion_capture_samples_are_the_truth_with_its_noise(rng):
         np.testing.assert_allclose(p, xpos[1] + n[:3], atol=1e-15)
         np.testing.assert_allclose(v, qvel[2:5] + n[6:9], atol=1e-15)
         np.testing.assert_allclose(w, qvel[5:8] + n[9:12], atol=1e-15)
+
+
+def test_the_fused_low_level_step_is_the_onboard_and_arm_loops(monkeypatch):
+    """Where the onboard and arm loops run in the same stride the loop makes one compiled call
+    for both; flown instead through the two loops' own methods, the run is the same to the bit.
+    With the arm at 250 Hz (the loops apart) it still holds its move."""
+    from uamkit.sim.loop import _Run
+
+    plan = _plan(6, 0.8)
+    fused = _fly(plan, hold_s=0.5, seed=2)
+
+    def apart(self, thrust, angles, q_r, qd_r, qdd_r):
+        self.onboard(thrust, angles)
+        self.arm_step(q_r, qd_r, qdd_r)
+
+    monkeypatch.setattr(_Run, "low_level", apart)
+    separate = _fly(plan, hold_s=0.5, seed=2)
+    np.testing.assert_array_equal(fused.final_qpos, separate.final_qpos)
+    monkeypatch.undo()
+    slow_arm = _fly(plan, hold_s=2.0, arm_hz=250)
+    assert slow_arm.stable and np.max(slow_arm.log.position_error) < 0.03
+    end = slow_arm.log.t > slow_arm.log.t[-1] - 0.5
+    np.testing.assert_allclose(slow_arm.log.state[end][:, 6], 0.8, atol=0.03)

@@ -155,27 +155,10 @@ class GimbalControllers:
         rotors = self.mixer.M.shape[1]
         rotor = np.empty((self.n, rotors))
         clipped = np.empty((self.n, rotors), dtype=np.bool_)
-        f = np.ascontiguousarray
-        self.update_into(
-            f(thrust, float), f(cmd_angles, float), f(angles, float), f(rates, float), dt,
-            rotor, clipped,
+        mx, f = self.mixer, np.ascontiguousarray
+        gimbal_step(
+            f(thrust, float), f(cmd_angles, float), f(angles, float), f(rates, float),
+            self.integral, self._gains, float(dt), self._authority, mx.M_inv, mx.t_min,
+            mx.t_max, rotor, clipped,
         )  # fmt: skip
         return rotor, clipped
-
-    def update_into(
-        self,
-        thrust: np.ndarray,
-        cmd_angles: np.ndarray,
-        angles: np.ndarray,
-        rates: np.ndarray,
-        dt: float,
-        rotor: np.ndarray,
-        clipped: np.ndarray,
-    ) -> None:
-        """:meth:`update` writing into ``rotor`` (n, 4) and ``clipped`` (n, 4, bool), every
-        array C-contiguous float64 already (the closed loop's form: no conversions)."""
-        mx = self.mixer
-        gimbal_step(
-            thrust, cmd_angles, angles, rates, self.integral, self._gains, float(dt),
-            self._authority, mx.M_inv, mx.t_min, mx.t_max, rotor, clipped,
-        )  # fmt: skip
