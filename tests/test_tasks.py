@@ -561,3 +561,26 @@ def test_the_physics_alone_replays_a_run_exactly(plans):
     seconds, qpos = physics_only(Simulator(platform, scenario.world, plan), result.inputs)
     np.testing.assert_array_equal(qpos, result.final_qpos)
     assert seconds > 0
+
+
+def test_a_segment_starts_with_its_attitude_away_from_the_gimbal_lock(rng):
+    """A start whose virtual-base pitch is beyond +-pi/2 is written as the equivalent angles
+    with the pitch inside: every frame of the robot is where it was (the same rotation), and
+    a start already inside is left alone."""
+    from uamkit.models.platform import default_platform
+    from uamkit.tasks.actions.base import away_from_gimbal_lock
+    from uamkit.vkc.chain import build_vkc
+
+    vkc = build_vkc(default_platform())
+    pitch = vkc.index("base_pitch")
+    for b in (2.52, -2.52, -1.7, 3.0):
+        q = vkc.state({"base_z": 1.0, "gripper": 0.00975})
+        q[3:6] = [rng.uniform(-3, 3), b, rng.uniform(-6, 6)]
+        q[6:9] = rng.uniform(-1, 1, 3)
+        out = away_from_gimbal_lock(vkc, q)
+        assert abs(out[pitch]) <= np.pi / 2
+        for frame in ("base_link", "gripper_tcp", "generator_2_gimbal"):
+            a, c = vkc.frame_pose(q, frame), vkc.frame_pose(out, frame)
+            np.testing.assert_allclose(c.homogeneous, a.homogeneous, atol=1e-12)
+    inside = vkc.state({"base_pitch": 1.2, "base_roll": 2.0})
+    np.testing.assert_array_equal(away_from_gimbal_lock(vkc, inside), inside)
