@@ -19,7 +19,9 @@ with f_a the commanded body force as the platform applies it (the command throug
 lag standing for the link delay and the motors), and u_v is reduced by f_e / m. The integral of
 eq. (11) only cancels a constant force, slowly (its pole is at -0.54 rad/s); the observer
 cancels a gusting one within its bandwidth (default 3 rad/s), which is what wind is to a hovering
-platform (the Dryden spectrum of a 2 m/s wind has its corner below 1 rad/s). Off with
+platform (the Dryden spectrum of a 2 m/s wind has its corner below 1 rad/s). It acts in full
+up to 30 degrees of tilt and is faded out by 60 (in the flips the gimbals' slew makes the
+applied force lag the command, which the lag above does not model). Off with
 ``observer_bandwidth_rad_s = 0``.
 """
 
@@ -231,7 +233,9 @@ def _feedback_linearization(
     e_w = E @ w_r - w
     u_v = np.empty(3)
     u_w = np.empty(3)
-    # the observer's estimate is used in full up to 45 deg of tilt and fades out by 90 deg
+    # the observer's estimate is used in full up to 30 deg of tilt (cos 0.866) and fades out by
+    # 60 deg (cos 0.5): its model of the applied force ignores the gimbals' slew, which in the
+    # flips lags the command (README, "Control and closed-loop simulation")
     fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
     for k in range(3):
         e_p = p_r[k] - p[k]

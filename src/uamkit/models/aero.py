@@ -155,59 +155,6 @@ def jet_velocity(
 
 
 @numba.njit(cache=True)
-def _loss(centres, forces, radius, rho, loss_per_speed, spacing, body_weight, axes, u_h, T, v):
-    """predicted_loss with its work arrays given (no allocation: it runs 25 times a call);
-    ``centres`` (n + 1, 3): the groups', then the frame's."""
-    n = forces.shape[0] // 3
-    area = 4.0 * math.pi * radius * radius
-    for i in range(n):
-        f0, f1, f2 = forces[3 * i], forces[3 * i + 1], forces[3 * i + 2]
-        T[i] = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-        u_h[i] = 0.0
-        if T[i] > 1e-9:
-            axes[i, 0], axes[i, 1], axes[i, 2] = f0 / T[i], f1 / T[i], f2 / T[i]
-            u_h[i] = math.sqrt(T[i] / (2.0 * rho * area))
-    total = 0.0
-    for j in range(n + 1):
-        v[0] = v[1] = v[2] = 0.0
-        x = centres[j] if j < n else centres[n]  # the last row: the frame's centre
-        for i in range(n):
-            if i != j and u_h[i] > 0.0:
-                add_jet_velocity(centres[i], axes[i], u_h[i], spacing, x, v)
-        if j < n:
-            inflow = -(v[0] * axes[j, 0] + v[1] * axes[j, 1] + v[2] * axes[j, 2])
-            total += T[j] * min(max(loss_per_speed * inflow, 0.0), 1.0)
-        else:
-            total += body_weight * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    return total
-
-
-@numba.njit(cache=True)
-def _work(centres):
-    n = centres.shape[0]
-    points = np.zeros((n + 1, 3))
-    points[:n] = centres
-    return points, np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(3)
-
-
-@numba.njit("f8(f8[:, ::1], f8[::1], f8, f8, f8, f8, f8)", cache=True)
-def predicted_loss(
-    centres: np.ndarray,
-    forces: np.ndarray,
-    radius: float,
-    rho: float,
-    loss_per_speed: float,
-    spacing: float,
-    body_weight: float,
-) -> float:
-    """The thrust (N) the groups at ``centres`` (n, 3) giving ``forces`` (3n,) lose in each
-    other's jets, plus ``body_weight`` times the jets' speed squared at the origin (the frame):
-    what a downwash-aware allocation keeps small. Any frame (the allocation's body frame)."""
-    points, axes, u_h, T, v = _work(centres)
-    return _loss(points, forces, radius, rho, loss_per_speed, spacing, body_weight, axes, u_h, T, v)
-
-
-@numba.njit(cache=True)
 def _group(forces, i, rho_area, T, axes, u_h):
     """Group ``i``'s thrust, thrust axis and induced speed from its force."""
     f0, f1, f2 = forces[3 * i], forces[3 * i + 1], forces[3 * i + 2]
@@ -246,6 +193,40 @@ def _loss_of_pairs(V, T, axes, loss_per_speed, body_weight):
     return total
 
 
+@numba.njit(cache=True)
+def _pairs(centres, forces, radius, rho, spacing):
+    """The groups' thrusts, axes and induced speeds and every jet at every other point:
+    (points (n + 1, 3): the groups', then the frame's at the origin; T; axes; u_h; V)."""
+    n = forces.shape[0] // 3
+    points = np.zeros((n + 1, 3))
+    points[:n] = centres
+    rho_area = 2.0 * rho * 4.0 * math.pi * radius * radius
+    T, u_h, axes = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    V = np.zeros((n, n + 1, 3))
+    for i in range(n):
+        _group(forces, i, rho_area, T, axes, u_h)
+    for i in range(n):
+        _jets_from(points, i, spacing, axes, u_h, V)
+    return points, T, axes, u_h, V
+
+
+@numba.njit("f8(f8[:, ::1], f8[::1], f8, f8, f8, f8, f8)", cache=True)
+def predicted_loss(
+    centres: np.ndarray,
+    forces: np.ndarray,
+    radius: float,
+    rho: float,
+    loss_per_speed: float,
+    spacing: float,
+    body_weight: float,
+) -> float:
+    """The thrust (N) the groups at ``centres`` (n, 3) giving ``forces`` (3n,) lose in each
+    other's jets, plus ``body_weight`` times the jets' speed squared at the origin (the frame):
+    what a downwash-aware allocation keeps small. Any frame (the allocation's body frame)."""
+    _, T, axes, _, V = _pairs(centres, forces, radius, rho, spacing)
+    return _loss_of_pairs(V, T, axes, loss_per_speed, body_weight)
+
+
 @numba.njit("f8[::1](f8[:, ::1], f8[::1], f8, f8, f8, f8, f8)", cache=True)
 def predicted_loss_gradient(
     centres: np.ndarray,
@@ -262,15 +243,8 @@ def predicted_loss_gradient(
     recomputes group i's jets at the n other points and reuses the rest (n jet evaluations,
     not n^2)."""
     n = forces.shape[0] // 3
-    points = np.zeros((n + 1, 3))
-    points[:n] = centres
     rho_area = 2.0 * rho * 4.0 * math.pi * radius * radius
-    T, u_h, axes = np.zeros(n), np.zeros(n), np.zeros((n, 3))
-    V = np.zeros((n, n + 1, 3))
-    for i in range(n):
-        _group(forces, i, rho_area, T, axes, u_h)
-    for i in range(n):
-        _jets_from(points, i, spacing, axes, u_h, V)
+    points, T, axes, u_h, V = _pairs(centres, forces, radius, rho, spacing)
     eps = 1e-5
     base = _loss_of_pairs(V, T, axes, loss_per_speed, body_weight)
     g = np.zeros(3 * n)

@@ -82,24 +82,14 @@ class DownwashAwareAllocator(NullspaceAllocator):
         )
 
     def target_shift(self, F0: np.ndarray) -> np.ndarray:
-        """-(w / 2 lam) grad L(F0), each generator's at most ``max_shift_n``, plus
-        :meth:`twist_shift` (one compiled call)."""
+        """-(w / 2 lam) grad L(F0), each generator's at most ``max_shift_n``, plus a pull of each
+        generator's force off its twisting direction that grows as the twist nears its limit:
+        -mu_i e_i (e_i . f_i), e_i the generator's tangential axis, mu_i = TWIST_WEIGHT
+        (|beta_i| / TWIST_SOFT_RAD)^4, at most TWIST_WEIGHT_MAX (so the nullspace is spent on
+        keeping the twists away from the gimbal singularity before the hard limit binds). The
+        compiled allocation step computes the same with the same settings (``_params``)."""
+        p = self._params
         return aero.downwash_shift(
-            self.centres, F0, *self._jet_args,
-            self.loss_weight / (2.0 * self.force_weight), self.max_shift_n,
-            self.tangents, TWIST_WEIGHT, TWIST_SOFT_RAD, TWIST_WEIGHT_MAX,
+            self.centres, np.ascontiguousarray(F0, dtype=float), *self._jet_args, p[8], p[9],
+            self.tangents, p[10], p[11], p[12],
         )  # fmt: skip
-
-    def twist_shift(self, F0: np.ndarray) -> np.ndarray:
-        """A pull of each generator's force off its twisting direction that grows as the twist
-        nears its limit: -mu_i e_i (e_i . f_i), e_i the generator's tangential axis,
-        mu_i = TWIST_WEIGHT (|beta_i| / TWIST_SOFT_RAD)^4, at most TWIST_WEIGHT_MAX (so the
-        nullspace is spent on keeping the twists away from the gimbal singularity before the
-        hard limit binds)."""
-        return aero.twist_pull(
-            np.ascontiguousarray(F0, dtype=float).ravel(),
-            self.tangents,
-            TWIST_WEIGHT,
-            TWIST_SOFT_RAD,
-            TWIST_WEIGHT_MAX,
-        )

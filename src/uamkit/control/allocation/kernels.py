@@ -305,7 +305,7 @@ def allocation_step(
     hi: np.ndarray,
 ) -> tuple[np.ndarray, bool, np.ndarray, np.ndarray, bool]:
     """One whole allocation call from the command ``x0`` in one compiled call (the closed
-    loop's form of :func:`nullspace_step` and :func:`finish_step`): the forces F0 of ``x0``,
+    loop's form of the nullspace allocation): the forces F0 of ``x0``,
     the target F* = W^+ u + ``shift`` plus, with ``downwash``, the jets' and the twist's shift
     (:func:`uamkit.models.aero.downwash_shift` with the jet constants ``jet`` = [radius, rho,
     loss per speed, spacing, frame weight]), the relaxed step and, where it is inside its
@@ -332,42 +332,3 @@ def allocation_step(
         return x0.copy(), False, np.zeros((n, 3)), np.zeros(W.shape[0]), False
     x, exact, forces, wrench = finish_step(x0, d, slack, lo, hi, u, W, W_pinv, Rz)
     return x, exact, forces, wrench, True
-
-
-@numba.njit(
-    f"Tuple(({F1}, {F1}, b1, {F2}, {F1}, {F1}, {F1}))"
-    f"({F1}, {F1}, {F1}, {F1}, {F2}, {F2}, {F3}, {F1}, f8, f8, f8, f8, f8, f8, f8, f8)",
-    cache=True,
-)
-def nullspace_step(
-    x0: np.ndarray,
-    F0: np.ndarray,
-    shift: np.ndarray,
-    u: np.ndarray,
-    W: np.ndarray,
-    W_pinv: np.ndarray,
-    Rz: np.ndarray,
-    step_weight: np.ndarray,
-    force_weight: float,
-    slack_weight: float,
-    thrust_min: float,
-    thrust_max: float,
-    step: float,
-    gimbal_range: float,
-    twist_range: float,
-    tilt_rate_floor: float,
-) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One nullspace allocation step from the command ``x0`` (forces ``F0``, 3n) toward the
-    forces F* = W^+ u + ``shift``: the linearization J, the step bounds and the relaxed step
-    (:func:`relaxed_step`) in one call. Returns (d, slack, inside, J, F*, lo, hi): where the
-    relaxed step is not inside its bounds, the caller solves the QP with J, F*, lo, hi."""
-    T, a, b = x0[0::3].copy(), x0[1::3].copy(), x0[2::3].copy()
-    J = force_jacobian(T, a, b, Rz)
-    F_star = W_pinv @ u + shift
-    lo, hi = step_bounds(
-        T, a, b, thrust_min, thrust_max, step, gimbal_range, twist_range, tilt_rate_floor
-    )
-    d, slack, inside = relaxed_step(
-        J, W, F0, F_star, u, step_weight, force_weight, slack_weight, lo, hi
-    )
-    return d, slack, inside, J, F_star, lo, hi

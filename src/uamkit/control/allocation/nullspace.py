@@ -79,10 +79,6 @@ class NullspaceAllocator(AllocatorBase):
         previous command's forces ``F0``: nowhere here (a subclass moves it)."""
         return self._no_shift
 
-    def force_target(self, u: np.ndarray, F0: np.ndarray) -> np.ndarray:
-        """The forces the allocation is pulled toward: W^+ u plus :meth:`target_shift`."""
-        return self.W_pinv @ u + self.target_shift(np.ascontiguousarray(F0, dtype=float))
-
     def force_jacobian(self, cmd: GeneratorCommand) -> np.ndarray:
         """(3n, 3n) block-diagonal d f_i / d (T_i, alpha_i, beta_i)."""
         return kernels.force_jacobian(cmd.thrust, cmd.alpha, cmd.beta, self.Rz)
