@@ -373,3 +373,57 @@ def test_the_fused_low_level_step_is_the_onboard_and_arm_loops(monkeypatch):
     assert slow_arm.stable and np.max(slow_arm.log.position_error) < 0.03
     end = slow_arm.log.t > slow_arm.log.t[-1] - 0.5
     np.testing.assert_allclose(slow_arm.log.state[end][:, 6], 0.8, atol=0.03)
+
+
+def _turning_reference(platform, seconds: float = 6.0, hz: int = 100):
+    """A reference sampled at ``hz`` that hovers while yawing at 0.3 rad/s, the arm still."""
+    from types import SimpleNamespace
+
+    from uamkit.sim.reference import base_rotation
+
+    t = np.arange(0.0, seconds, 1.0 / hz)
+    q = np.zeros((len(t), len(platform.robot_joint_names)))
+    q[:, 2], q[:, 5] = 1.0, 0.3 * t
+    q[:, 6:] = 0.2  # the arm bent a little, so that the TCP is off the body's axes
+    return SimpleNamespace(
+        t=t,
+        p=q[:, :3].copy(),
+        v=np.zeros((len(t), 3)),
+        a=np.zeros((len(t), 3)),
+        R=base_rotation(q[:, 3:6]),
+        q=q,
+    )
+
+
+def test_grasp_offset_is_carried_with_the_tcp_and_faded_after_the_release():
+    """A gripper that closes 8 mm off its reference holds the handle 8 mm off: the reference is
+    shifted from then on by that offset fixed in the TCP frame (turning with it), its velocity
+    by the rotation's derivative of it (w x offset), and back to the plan after the release."""
+    from uamkit.control.grasp import FADE_S, MAX_OFFSET_M, RAMP_S, GraspCompensation
+
+    platform = default_platform()
+    refs = _turning_reference(platform)
+    p0, v0 = refs.p.copy(), refs.v.copy()
+    comp = GraspCompensation(platform, refs, open_times=[4.0])
+    t_c, k_c = 1.0, 100
+    e = np.array([0.006, -0.004, 0.003])  # the body off its reference as the gripper closes
+    delta = comp.closed(t_c, refs.p[k_c] + e, refs.R[k_c], refs.q[k_c, 6:])
+    R_tcp = refs.R[k_c] @ comp.tcp_in_body(refs.q[k_c, 6:]).rotation
+    np.testing.assert_allclose(R_tcp @ delta, e, atol=1e-12)
+    shift = refs.p - p0
+    assert np.all(shift[:k_c] == 0.0)  # nothing before the closing
+    for t in (t_c + RAMP_S + 0.1, 2.5, 3.9):  # held: the offset turned with the body's yaw
+        k = round(t * 100)
+        c, s = np.cos(0.3 * (t - t_c)), np.sin(0.3 * (t - t_c))
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        np.testing.assert_allclose(shift[k], Rz @ e, atol=1e-9)
+        np.testing.assert_allclose(refs.v[k] - v0[k], np.cross([0, 0, 0.3], Rz @ e), atol=2e-5)
+    assert np.all(shift[int((4.0 + FADE_S) * 100) + 1 :] == 0.0)  # back on the plan
+    assert np.max(np.abs(np.diff(shift, axis=0))) < 1e-3  # no jump at the ramps
+    # no offset: nothing moves; one too large to be a grasp error: left alone
+    refs2 = _turning_reference(platform)
+    comp2 = GraspCompensation(platform, refs2, open_times=[])
+    assert not np.any(comp2.closed(t_c, refs2.p[k_c], refs2.R[k_c], refs2.q[k_c, 6:]))
+    far = refs2.p[k_c] + [2 * MAX_OFFSET_M, 0.0, 0.0]
+    assert not np.any(comp2.closed(t_c, far, refs2.R[k_c], refs2.q[k_c, 6:]))
+    np.testing.assert_array_equal(refs2.p, _turning_reference(platform).p)

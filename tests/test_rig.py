@@ -298,6 +298,10 @@ def test_the_flight_log_opens_with_mcap_and_holds_every_channel(twin_flight):
     assert len(log["/mocap/pose"]) > 2000 and len(log["/setpoints"]) > 2000
     assert log["/battery"][0]["volts"][0] > 3.5 and log["/console"]
     assert {e["event"] for e in log["/watchdog"]} >= {"plan done", "motors cut"}
+    # each closing's grasp offset, measured from motion capture and the encoders, a few mm
+    grasps = log["/grasp"]
+    assert grasps and grasps[0]["object"] == "cabinet"
+    assert all(np.linalg.norm(g["offset_tcp_m"]) < 0.05 for g in grasps)
 
 
 @pytest.mark.slow

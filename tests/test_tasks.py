@@ -133,6 +133,25 @@ def test_cabinet_task_succeeds_in_closed_loop(plans):
     assert tilt.max() > 90 and tilt[closing].max() < np.degrees(0.8) + 10
 
 
+def test_the_grasp_offset_carried_with_the_tcp_puts_the_toy_nearer_its_place(plans):
+    """The drawer task flown twice on the same seed: with the offset measured as the gripper
+    closes carried through each grasp (the default), the toy ends nearer where the plan put it
+    than with the plan flown as it is (12 and 16 mm here), and both flights succeed."""
+    import dataclasses
+
+    from uamkit.pipeline import simulate_plan
+
+    scenario = load_scenario(SCENARIOS["drawer"])
+    errors = {}
+    for on in (True, False):
+        cfg = dataclasses.replace(scenario.sim, grasp_compensation=on)
+        flight = simulate_plan(plans["drawer"], scenario, cfg)
+        assert flight.success
+        toy = next(c for c in flight.summary["task_checks"] if c["name"] == "toy in place")
+        errors[on] = toy["value"]
+    assert errors[True] < 0.8 * errors[False], errors
+
+
 def test_socket_holds_only_a_bulb_let_go_in_its_funnel(plans):
     """Let go far from the socket (at the start), the bulb is not captured."""
     import mujoco

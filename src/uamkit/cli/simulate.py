@@ -133,7 +133,7 @@ def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
     if args.world is not None:
         preset = SimConfig.preset(args.world)
         keep = {"physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz", "allocator"}
-        keep |= {"hold_s", "stop_error_m", "seed"}
+        keep |= {"hold_s", "stop_error_m", "seed", "grasp_compensation"}
         cfg = dataclasses.replace(preset, **{k: getattr(cfg, k) for k in keep})
     wind = cfg.wind
     if args.wind is not None:

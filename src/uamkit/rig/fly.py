@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.control.allocation import ALLOCATORS
+from uamkit.control.grasp import GraspCompensation
 from uamkit.control.vehicle import FlightController, FlightReference
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
@@ -96,6 +97,10 @@ class Flight:
         times = np.arange(0.0, self.reference.duration + 1e-9, self.dt)
         self.refs = self.reference.sample(times)
         self.events = schedule(self.reference)
+        # the grasp offset measured as the gripper closes, carried with the TCP (as in the sim)
+        self.grasp = GraspCompensation(
+            platform, self.refs, [t for t, e in self.events if e.action == "open"]
+        )
         self.flight = FlightController(platform)
         self.allocator = ALLOCATORS[allocator](platform.params)
         self.Rz = self.allocator.Rz
@@ -338,6 +343,11 @@ class Flight:
                 if ev.action == "close"
                 else float(self.refs.q[0, -1])
             )
+            if ev.action == "close" and pose is not None:
+                present = self.servos.read()
+                q_arm = present[0] if present else self.q_arm
+                delta = self.grasp.closed(t_plan, pose.p, pose.R, np.r_[q_arm, self.grip])
+                self.log.write("/grasp", {"t": now, "object": ev.object, "offset_tcp_m": delta})
         if self.mode == "plan" and k >= len(self.refs.p) - 1:
             self._trip("plan done", f"{t_plan:.1f} s", "land", now)
         if self.mode == "blind":

@@ -26,6 +26,7 @@ CHANNELS: dict[str, dict[str, str]] = {
     "/allocation": {"t": "number", "wrench": "array", "thrust_n": "array", "alpha": "array", "beta": "array"},
     "/setpoints": {"t": "number", "roll_deg": "array", "pitch_deg": "array", "thrust": "array"},
     "/servos": {"t": "number", "goal": "array", "present": "array", "gripper_goal_m": "number"},
+    "/grasp": {"t": "number", "object": "string", "offset_tcp_m": "array"},
     "/battery": {"t": "number", "volts": "array"},
     "/console": {"t": "number", "quadcopter": "number", "text": "string"},
     "/watchdog": {"t": "number", "event": "string", "detail": "string", "mode": "string"},

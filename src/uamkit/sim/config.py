@@ -37,6 +37,8 @@ class SimConfig:
     allocator: str = "downwash"  # the downwash-aware allocation (README: it wins)
     hold_s: float = 0.6  # pause at the end of each segment (gripper closing or opening)
     stop_error_m: float = 0.5  # the run stops as unstable once the position error exceeds this
+    # carry the offset measured when the gripper closes with the grasp (uamkit.control.grasp)
+    grasp_compensation: bool = True
     seed: int = 0
     interaction: Interaction = field(default_factory=Interaction)
     mismatch: Mismatch = field(default_factory=Mismatch)

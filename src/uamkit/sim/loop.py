@@ -25,6 +25,7 @@ import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
 from uamkit.control.arm import ArmController, desired_acceleration_into
+from uamkit.control.grasp import GraspCompensation
 from uamkit.control.onboard import GimbalControllers, gimbal_step
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
@@ -186,6 +187,13 @@ class _Run:
         self.dropout_left, self.frames_lost = 0, 0
         self.alloc_s, self.alloc_calls = 0.0, 0
         self.events = schedule(sim.reference)
+        self.grasp = (
+            GraspCompensation(
+                sim.platform, self.refs, [t for t, e in self.events if e.action == "open"]
+            )
+            if cfg.grasp_compensation
+            else None
+        )
         self.gripper = Gripper(w, sim.spec, sim.plan)
         self.grip_closed = 0.5 * params.arm.gripper.opening_min_m
         self.gripper_target = self.q0[-1]
@@ -241,6 +249,9 @@ class _Run:
                 self.recorded_events.append((len(self.recorded), event))
             self.gripper.apply(event)
             self.gripper_target = self.grip_closed if event.action == "close" else self.q0[-1]
+            if event.action == "close" and self.grasp is not None and self.mocap_sample:
+                p, R, _, _ = self.mocap_sample  # what the platform measures as it closes
+                self.grasp.closed(t, p, R, self.arm_meas[0])
             self.arm.set_payload(self.gripper.payload())
 
     def mocap(self) -> None:
