@@ -547,3 +547,17 @@ def test_a_heading_across_the_yaw_cut_is_reached_the_short_way():
     yaw = result.trajectory[:, vkc.index("base_yaw")]
     assert abs(yaw[-1] - yaw[0]) == pytest.approx(2 * np.pi - 6.0, abs=0.05)
     assert np.max(np.abs(yaw - yaw[0])) < 0.4
+
+
+def test_a_problem_told_to_avoid_its_end_state_ends_elsewhere_and_verifies():
+    """``avoid_goals``: the planner goes only to the goal sampler's other goal states, at least
+    DISTINCT_GOAL_RAD from each state to avoid, and the plan still passes the verifier."""
+    from uamkit.planning.seeding import DISTINCT_GOAL_RAD
+
+    problem = reach_problem()
+    first = plan(problem)
+    again = plan(dataclasses.replace(problem, avoid_goals=(first.trajectory[-1],)))
+    assert first.success and again.success and again.verification.ok
+    assert np.max(np.abs(again.trajectory[-1] - first.trajectory[-1])) >= DISTINCT_GOAL_RAD
+    with pytest.raises(PlanningError, match="end state to avoid has shape"):
+        dataclasses.replace(problem, avoid_goals=(np.zeros(3),))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -603,3 +604,57 @@ def test_a_segment_starts_with_its_attitude_away_from_the_gimbal_lock(rng):
             np.testing.assert_allclose(c.homogeneous, a.homogeneous, atol=1e-12)
     inside = vkc.state({"base_pitch": 1.2, "base_roll": 2.0})
     np.testing.assert_array_equal(away_from_gimbal_lock(vkc, inside), inside)
+
+
+def _two_gotos() -> Any:
+    return parse_scenario(
+        {
+            "name": "two moves",
+            "robot": {"start": {"base_x": 0.0, "base_z": 1.0}},
+            "steps": [
+                {"name": "first", "action": "goto", "base": {"position": [0.5, 0.0, 1.2]}},
+                {"name": "second", "action": "goto", "base": {"position": [1.0, 0.0, 1.2]}},
+            ],
+        }
+    ).task
+
+
+def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch):
+    """The second step fails (a collision) from the first step's own end state and plans from
+    any other: the first step is planned again toward another end state (away from the one
+    it had), the second then plans from there, and the plan holds the new first step, with a
+    note on the second; a failure no other start can cure (goal blocked) does not backtrack."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    real = runner.ACTIONS["goto"]
+    calls: list[tuple[str, dict]] = []
+    first_end: list[np.ndarray] = []
+
+    def goto(ctx, scene, step, category="collision"):
+        calls.append((step.name, dict(ctx.avoid)))
+        if step.name == "second" and first_end and np.allclose(scene.q, first_end[0]):
+            raise PlanningError("blocked from there", category=category)
+        out = real(ctx, scene, step)
+        if step.name == "first" and not first_end:
+            first_end.append(out.scene.q.copy())
+        return out
+
+    monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    result = runner.plan_task(_two_gotos())
+    assert result.success, result.failed_step
+    assert [c[0] for c in calls] == ["first", "second", "first", "second"]
+    avoided = calls[2][1]["first"]
+    np.testing.assert_array_equal(avoided[0][: len(first_end[0])], first_end[0])
+    assert not np.allclose(result.scenes[1].q, first_end[0])
+    np.testing.assert_allclose(result.steps[0].segments[-1].robot_waypoints[-1], result.scenes[1].q)
+    np.testing.assert_allclose(result.steps[1].segments[0].robot_waypoints[0], result.scenes[1].q)
+    assert any("planned again" in n for n in result.steps[1].notes)
+
+    calls.clear(), first_end.clear()
+    monkeypatch.setitem(
+        runner.ACTIONS, "goto", lambda c, s, st: goto(c, s, st, category="goal blocked")
+    )
+    blocked = runner.plan_task(_two_gotos())
+    assert not blocked.success and blocked.failed_step.failure == "goal blocked"
+    assert [c[0] for c in calls] == ["first", "second"]

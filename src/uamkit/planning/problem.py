@@ -91,8 +91,16 @@ class TrajOptProblem:
     fixed_joints: tuple[str, ...] = ()  # held at their start values (e.g. the gripper)
     pair_safety: dict[frozenset[str], float] = field(default_factory=dict)
     name: str = "action"
+    # end states to plan away from: a sequence planner that found the next step impossible
+    # from where this one ended asks for another end state (see uamkit.tasks.runner)
+    avoid_goals: tuple[np.ndarray, ...] = ()
 
     def __post_init__(self) -> None:
+        for q in self.avoid_goals:
+            if np.shape(q) != (self.vkc.nq,):
+                raise PlanningError(
+                    f"an end state to avoid has shape {np.shape(q)}, the chain has {self.vkc.nq} DoF"
+                )
         start = np.asarray(self.start, dtype=float)
         if start.shape != (self.vkc.nq,):
             raise PlanningError(

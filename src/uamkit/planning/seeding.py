@@ -5,6 +5,7 @@ over or around obstacles for free flight; every seed projected on the chain mani
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -284,15 +285,12 @@ DISTINCT_GOAL_RAD = 0.2  # another goal state: at least this far (joint space, m
 OTHER_GOALS = 3  # goal states of the second round
 
 
-def other_goal_seeds(
-    solver: SequentialConvexSolver, tried: list[IKResult]
-) -> list[tuple[str, np.ndarray]]:
-    """Seeds to goal states other than those ``tried``: the goal sampler's candidates
-    (:func:`goal_candidates`, drawn with the next seed), polished by IK, kept where they
-    converge clear of collision and differ from every state tried, a straight line (and the
-    upright-first seeds where they apply) to each of up to OTHER_GOALS. For the second round
-    of :func:`uamkit.planning.solver.plan`: when every first attempt ends at the same blocked
-    state, the trouble is the goal state, not the path."""
+def other_goals(
+    solver: SequentialConvexSolver, tried: list[IKResult], avoid: Sequence[np.ndarray]
+) -> list[np.ndarray]:
+    """Up to OTHER_GOALS goal states other than those ``tried`` and ``avoid``: the goal
+    sampler's candidates (:func:`goal_candidates`, drawn with the next seed), polished by IK,
+    kept where they converge clear of collision and differ from every state known."""
     p = solver.p
     t0 = time.perf_counter()
     rng = np.random.default_rng(p.options.seed + 1)
@@ -301,15 +299,26 @@ def other_goal_seeds(
         ik = solve_ik(solver.ev, q0, q_rest=q0)
         if not (ik.converged and ik.min_distance_margin >= 0):
             continue
-        known = [g.q for g in tried] + goals
+        known = [g.q for g in tried] + list(avoid) + goals
         if any(np.max(np.abs(ik.q - q)) < DISTINCT_GOAL_RAD for q in known):
             continue
         goals.append(ik.q)
         if len(goals) == OTHER_GOALS:
             break
     solver.stats.ik_s += time.perf_counter() - t0
+    return goals
+
+
+def other_goal_seeds(
+    solver: SequentialConvexSolver, tried: list[IKResult]
+) -> list[tuple[str, np.ndarray]]:
+    """Seeds to goal states other than those ``tried`` (:func:`other_goals`): a straight line
+    (and the upright-first seeds where they apply) to each. For the second round of
+    :func:`uamkit.planning.solver.plan`: when every first attempt ends at the same blocked
+    state, the trouble is the goal state, not the path."""
+    p = solver.p
     seeds = []
-    for k, qg in enumerate(goals):
+    for k, qg in enumerate(other_goals(solver, tried, ())):
         seeds.append(
             (f"goal{k}", _interpolate(p.start, _within_steps(p, p.start, qg, p.T - 1), p.T))
         )

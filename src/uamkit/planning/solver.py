@@ -14,11 +14,17 @@ import time
 import numpy as np
 
 from uamkit.errors import PlanningError
+from uamkit.planning.goals import JointGoal
 from uamkit.planning.ik import IKResult
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.scp import NEARLY_FEASIBLE, SequentialConvexSolver
-from uamkit.planning.seeding import initial_trajectory, ordered_seeds, other_goal_seeds
+from uamkit.planning.seeding import (
+    initial_trajectory,
+    ordered_seeds,
+    other_goal_seeds,
+    other_goals,
+)
 from uamkit.planning.verify import verify_trajectory
 
 __all__ = ["initial_trajectory", "plan", "verify_problem"]
@@ -138,6 +144,8 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     is tried first unless it is badly in collision, in which case the seeds are tried in order
     of their initial violation (detours first), up to ``1 + options.restarts`` attempts.
     """
+    if problem.avoid_goals:
+        return _plan_elsewhere(problem)
     t_start = time.perf_counter()
     solver = SequentialConvexSolver(problem)
     goal_states, scored = ordered_seeds(solver)
@@ -185,3 +193,37 @@ def plan(problem: TrajOptProblem) -> PlanResult:
             category=category or failure_category(report),
         )
     return result
+
+
+AVOID_PIN = 0.05  # rad or m: how near each joint ends to another goal state chosen for it
+
+
+def _plan_elsewhere(problem: TrajOptProblem) -> PlanResult:
+    """``problem`` toward an end state away from each of its ``avoid_goals``: the goal
+    sampler's other goal states (at least ``DISTINCT_GOAL_RAD`` from those and from the IK's
+    own), each in turn held as one more goal (every joint within :data:`AVOID_PIN` of it) and
+    planned as usual; the first that verifies. The optimizer alone would slide back to the
+    end state it found before, which is where the next step failed from."""
+    solver = SequentialConvexSolver(problem)
+    goal_states, _ = ordered_seeds(solver)
+    others = other_goals(solver, goal_states, problem.avoid_goals)
+    if not others:
+        raise PlanningError(
+            f"planning '{problem.name}': no goal state other than the "
+            f"{len(problem.avoid_goals)} to avoid and the IK's own",
+            problem=problem,
+            category="goal",
+        )
+    free = [j for j in problem.vkc.joint_names if j not in problem.fixed_joints]
+    failures: list[PlanningError] = []
+    for qg in others:
+        there = JointGoal(
+            {j: float(qg[problem.vkc.index(j)]) for j in free}, AVOID_PIN, "another end state"
+        )
+        sub = dataclasses.replace(problem, goals=(*problem.goals, there), avoid_goals=())
+        try:
+            return plan(sub)
+        except PlanningError as exc:
+            failures.append(exc)
+    err = failures[0]  # the first other goal state's, as the sampler ranked them
+    raise err

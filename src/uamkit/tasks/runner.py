@@ -11,6 +11,7 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import pinocchio as pin
 
@@ -208,52 +209,143 @@ def _attach_loose(results: list[StepResult], events: tuple[GripperEvent, ...]) -
     raise ScenarioError(f"a gripper event ({events[0].action}) comes before any motion")
 
 
+BACKTRACKS = 2  # other end states of the step before, when a step fails from where it began
+# failures another start can cure: the path's, and a goal the IK did not reach from this start
+# (a closed chain's reachable set depends on it); a step that cannot apply, or a goal every
+# sampled collision-free configuration misses ("goal blocked"), cannot be
+_PATH_FAILURES = (
+    "goal",
+    "goal unreachable",
+    "collision",
+    "chain",
+    "attitude",
+    "limit",
+    "step",
+    "planning",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class _Planned:
+    """One step's planning: its result, the scene after it and its loose gripper events."""
+
+    result: StepResult
+    scene: Scene | None = None
+    loose: tuple[GripperEvent, ...] = ()
+    exc: UamkitError | None = None
+
+
+def _plan_step(
+    task: TaskSpec,
+    platform: PlatformModel,
+    scene: Scene,
+    step: Step,
+    avoid: dict[str, tuple[Any, ...]],
+) -> _Planned:
+    options = dataclasses.replace(step.planner, seed=task.seed + step.index)
+    ctx = ActionContext(platform, options, avoid)
+    t0 = time.perf_counter()
+    try:
+        outcome = ACTIONS[step.action](ctx, scene, step)
+    except UamkitError as exc:  # a planning failure, or a step that cannot apply here
+        failure = exc.category if isinstance(exc, PlanningError) else "step precondition"
+        dt = time.perf_counter() - t0
+        res = StepResult(
+            step.index, step.name, step.action, False, (), dt, error=str(exc), failure=failure
+        )
+        return _Planned(res, exc=exc)
+    dt = time.perf_counter() - t0
+    res = StepResult(step.index, step.name, step.action, True, outcome.segments, dt, outcome.notes)
+    return _Planned(res, outcome.scene, outcome.loose_events)
+
+
+def _defining_segment(result: StepResult) -> PlannedSegment:
+    """The motion that decides where a step leaves the robot: the one the gripper acts at the
+    end of (the approach it closes after, the carry it lets go after), else the last."""
+    for seg in result.segments:
+        if any(e.at == "end" for e in seg.events):
+            return seg
+    return result.segments[-1]
+
+
 def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
-    """Plan every step in order; a failed step stops the task (and is reported, not raised)."""
+    """Plan every step in order; a failed step stops the task (and is reported, not raised).
+
+    A step that fails in a way another start could cure (its path, not its goal) has the step
+    before it planned again toward another end state (the goal sampler's others, away from
+    each it ended at), up to :data:`BACKTRACKS` times, and is tried again from there."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
     scene = check_task(task, platform)
     scenes = [scene]
     results: list[StepResult] = []
+    before: list[list[StepResult]] = []  # the results as they were before each step
     t_all = time.perf_counter()
     n = len(task.steps)
-    for step in task.steps:
+    for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
-        options = dataclasses.replace(step.planner, seed=task.seed + step.index)
-        ctx = ActionContext(platform, options)
-        t0 = time.perf_counter()
-        try:
-            outcome = ACTIONS[step.action](ctx, scene, step)
-        except UamkitError as exc:  # a planning failure, or a step that cannot apply here
-            dt = time.perf_counter() - t0
-            failure = exc.category if isinstance(exc, PlanningError) else "step precondition"
-            results.append(
-                StepResult(
-                    step.index,
-                    step.name,
-                    step.action,
-                    False,
-                    (),
-                    dt,
-                    error=str(exc),
-                    failure=failure,
-                )
-            )
-            say(f"  step {step.index + 1} failed: {exc}")
+        done = _plan_step(task, platform, scenes[k], step, {})
+        if not done.result.success and k > 0 and done.result.failure in _PATH_FAILURES:
+            done = _backtrack(task, platform, scenes, results, before, k, done, say)
+        if not done.result.success:
+            results.append(done.result)
+            say(f"  step {step.index + 1} failed: {done.result.error}")
             break
-        scene = outcome.scene
-        scenes.append(scene)
-        dt = time.perf_counter() - t0
-        if outcome.loose_events:
-            _attach_loose(results, outcome.loose_events)
-        results.append(
-            StepResult(
-                step.index, step.name, step.action, True, outcome.segments, dt, outcome.notes
-            )
+        before.append(list(results))
+        if done.loose:
+            _attach_loose(results, done.loose)
+        results.append(done.result)
+        scenes.append(done.scene)  # type: ignore[arg-type]
+        say(
+            f"  done in {done.result.planning_time_s:.2f} s, "
+            f"min clearance {results[-1].min_clearance_m * 1000:.1f} mm"
         )
-        say(f"  done in {dt:.2f} s, min clearance {results[-1].min_clearance_m * 1000:.1f} mm")
     ok = len(results) == n and all(r.success for r in results)
     return TaskPlan(task, platform, tuple(results), tuple(scenes), time.perf_counter() - t_all, ok)
+
+
+def _backtrack(
+    task: TaskSpec,
+    platform: PlatformModel,
+    scenes: list[Scene],
+    results: list[StepResult],
+    before: list[list[StepResult]],
+    k: int,
+    failed: _Planned,
+    say: Progress,
+) -> _Planned:
+    """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again
+    toward other end states and step ``k`` from each. On success ``results`` and ``scenes``
+    hold the new step ``k - 1``; otherwise they are as they were and the first failure, with
+    what was tried, is returned."""
+    prev, step = task.steps[k - 1], task.steps[k]
+    seg = _defining_segment(results[k - 1])
+    ends = [seg.waypoints[-1].copy()]
+    spent = failed.result.planning_time_s
+    for attempt in range(1, BACKTRACKS + 1):
+        say(f"  step {k + 1} failed from there; planning step {k} toward another end state")
+        again = _plan_step(task, platform, scenes[k - 1], prev, {seg.name: tuple(ends)})
+        spent += again.result.planning_time_s
+        if not again.result.success:
+            break  # no other end state to try
+        new_results = list(before[k - 1])
+        if again.loose:
+            _attach_loose(new_results, again.loose)
+        new_results.append(again.result)
+        done = _plan_step(task, platform, again.scene, step, {})  # type: ignore[arg-type]
+        spent += done.result.planning_time_s
+        if done.result.success:
+            results[:] = new_results
+            scenes[k] = again.scene  # type: ignore[assignment]
+            note = f"planned after step {k} was planned again toward another end state ({attempt})"
+            res = dataclasses.replace(done.result, notes=(*done.result.notes, note))
+            return dataclasses.replace(done, result=res)
+        ends.append(_defining_segment(again.result).waypoints[-1].copy())
+    tried = f" (step {k} was planned again toward other end states; step {k + 1} still failed)"
+    res = dataclasses.replace(
+        failed.result, error=(failed.result.error or "") + tried, planning_time_s=spent
+    )
+    return dataclasses.replace(failed, result=res)
 
 
 __all__ = ["StepResult", "TaskPlan", "check_task", "plan_task", "robot_platform"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +43,9 @@ class ActionContext:
 
     platform: PlatformModel
     options: PlannerOptions
+    # segment name -> end states its motion must not end at again (a later step failed from
+    # there; the sequence planner backtracks, see uamkit.tasks.runner)
+    avoid: Mapping[str, tuple[np.ndarray, ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,7 +194,14 @@ def plan_segment(
     q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
     safety = near_contact_safety(vkc, q0, ctx.options.safety_distance_m, pair_safety)
     problem = TrajOptProblem(
-        vkc, q0, tuple(goals), ctx.options, fixed_joints=("gripper",), pair_safety=safety, name=name
+        vkc,
+        q0,
+        tuple(goals),
+        ctx.options,
+        fixed_joints=("gripper",),
+        pair_safety=safety,
+        name=name,
+        avoid_goals=ctx.avoid.get(name, ()),
     )
     result = plan(problem)
     X = result.trajectory
