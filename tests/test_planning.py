@@ -561,3 +561,20 @@ def test_a_problem_told_to_avoid_its_end_state_ends_elsewhere_and_verifies():
     assert np.max(np.abs(again.trajectory[-1] - first.trajectory[-1])) >= DISTINCT_GOAL_RAD
     with pytest.raises(PlanningError, match="end state to avoid has shape"):
         dataclasses.replace(problem, avoid_goals=(np.zeros(3),))
+
+
+def test_a_goal_met_with_the_chain_open_is_not_called_out_of_reach():
+    """The failure hint tells a goal no configuration meets (how far the closest is) from one
+    the IK meets with the chain left open (the closure error), both 'goal unreachable'."""
+    from uamkit.planning.ik import IKResult
+    from uamkit.planning.scp import SequentialConvexSolver
+    from uamkit.planning.solver import _failure_hint
+
+    solver = SequentialConvexSolver(door_problem())
+    q = solver.p.start
+    open_chain, category = _failure_hint(solver, IKResult(q, 0.01, 0.004, 0.0, 10))
+    assert category == "goal unreachable"
+    assert "cannot close the chain" in open_chain and "4.0 mm" in open_chain
+    far, category = _failure_hint(solver, IKResult(q, 3.5, 0.0, 0.0, 10))
+    assert category == "goal unreachable" and "3.5 x its tolerance" in far
+    assert _failure_hint(solver, IKResult(q, 0.5, 0.0, 0.0, 10)) == ("", None)

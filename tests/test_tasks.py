@@ -131,7 +131,8 @@ def test_cabinet_task_succeeds_in_closed_loop(plans):
     log = result.log
     tilt = np.degrees(np.arccos(np.cos(log.state[:, 3]) * np.cos(log.state[:, 4])))
     closing = log.segment == len(result.segments) - 1
-    assert tilt.max() > 90 and tilt[closing].max() < np.degrees(0.8) + 10
+    limit = scenario.task.steps[-1].planner.max_tilt_rad
+    assert tilt.max() > 90 and tilt[closing].max() < np.degrees(limit) + 10
 
 
 def test_the_grasp_offset_carried_with_the_tcp_puts_the_toy_nearer_its_place(plans):

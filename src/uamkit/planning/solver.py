@@ -110,6 +110,13 @@ def _failure_hint(solver: SequentialConvexSolver, ik: IKResult) -> tuple[str, st
             + "; something is in the way.",
             "goal blocked",
         )
+    if problem.goals and not ik.converged and ik.goal_error <= 1.0:
+        names = ", ".join(g.name for g in problem.goals)
+        return (
+            f" The IK meets the goal ({names}) but cannot close the chain there (closure error "
+            f"{1000 * ik.chain_error:.1f} mm): from this grasp the object does not reach it.",
+            "goal unreachable",
+        )
     if problem.goals and not ik.converged:
         names = ", ".join(g.name for g in problem.goals)
         return (
