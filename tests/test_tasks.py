@@ -651,6 +651,7 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     np.testing.assert_allclose(result.steps[0].segments[-1].robot_waypoints[-1], result.scenes[1].q)
     np.testing.assert_allclose(result.steps[1].segments[0].robot_waypoints[0], result.scenes[1].q)
     assert any("planned again" in n for n in result.steps[1].notes)
+    assert result.steps[1].backtracks == 1 and result.backtracks == 1
 
     calls.clear(), first_end.clear()
     monkeypatch.setitem(

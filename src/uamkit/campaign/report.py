@@ -123,7 +123,8 @@ def write_report(
         f"<h1>Campaign {e(spec.name)}</h1>",
         f"<p>{summary['trials']} trials, mode <b>{e(spec.mode)}</b>, seed {spec.seed}"
         + (f", family <b>{e(spec.family)}</b>" if spec.family else "")
-        + f"; {summary['redraws']} instances drawn again (not sensible).</p>",
+        + f"; {summary['redraws']} instances drawn again (not sensible); "
+        + f"{summary.get('planned_after_backtrack', 0)} planned after backtracking.</p>",
         "<table><tr><th>rate</th><th>value</th></tr>",
         f"<tr><td>success</td><td>{_rate(summary['success'])}</td></tr>",
         f"<tr><td>planning</td><td>{_rate(summary['planning'])}</td></tr>",

@@ -55,6 +55,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "max_position_error_m": None,
         "saturation_fraction": None,
         "planning_time_s": None,
+        "backtracks": None,
         "flight_wall_s": None,
         "error": None,
     }
@@ -98,6 +99,7 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
         task_plan = plan_task(scenario)
         row["planning_time_s"] = time.perf_counter() - t0
         row["plan_success"] = task_plan.success
+        row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step
         if failed is not None:
             row.update(

@@ -50,6 +50,7 @@ class StepResult:
     notes: tuple[str, ...] = ()
     error: str | None = None
     failure: str | None = None  # the failure's category (PlanningError.category)
+    backtracks: int = 0  # how often the step before was planned again before this one planned
 
     @property
     def min_clearance_m(self) -> float:
@@ -86,6 +87,11 @@ class TaskPlan:
     def failed_step(self) -> StepResult | None:
         """The step that stopped the task, if any."""
         return next((s for s in self.steps if not s.success), None)
+
+    @property
+    def backtracks(self) -> int:
+        """How often a step before another was planned again so that the other could plan."""
+        return sum(s.backtracks for s in self.steps)
 
     @property
     def plan(self) -> Plan:
@@ -338,7 +344,9 @@ def _backtrack(
             results[:] = new_results
             scenes[k] = again.scene  # type: ignore[assignment]
             note = f"planned after step {k} was planned again toward another end state ({attempt})"
-            res = dataclasses.replace(done.result, notes=(*done.result.notes, note))
+            res = dataclasses.replace(
+                done.result, notes=(*done.result.notes, note), backtracks=attempt
+            )
             return dataclasses.replace(done, result=res)
         ends.append(_defining_segment(again.result).waypoints[-1].copy())
     tried = f" (step {k} was planned again toward other end states; step {k + 1} still failed)"
