@@ -578,3 +578,20 @@ def test_a_goal_met_with_the_chain_open_is_not_called_out_of_reach():
     far, category = _failure_hint(solver, IKResult(q, 3.5, 0.0, 0.0, 10))
     assert category == "goal unreachable" and "3.5 x its tolerance" in far
     assert _failure_hint(solver, IKResult(q, 0.5, 0.0, 0.0, 10)) == ("", None)
+
+
+def test_a_small_safety_distance_keeps_room_where_there_is_room(monkeypatch):
+    """At a 5 mm safety distance the reach over the wall is planned first keeping
+    ROOMY_MARGIN_M (it has the room: its clearance is that of the 20 mm plan, not 5 mm) and
+    verified at 5 mm; where the room is not there (a margin nothing can keep), the planner
+    falls back to the distance asked for and still plans."""
+    from uamkit.planning import solver as solver_module
+
+    small = dataclasses.replace(PlannerOptions(), safety_distance_m=0.005)
+    roomy = plan(reach_problem(small))
+    assert roomy.success and roomy.verification.ok
+    assert roomy.min_clearance_m > 0.015
+    monkeypatch.setattr(solver_module, "ROOMY_MARGIN_M", 0.5)
+    tight = plan(reach_problem(small))
+    assert tight.success and tight.attempts >= 2
+    assert tight.min_clearance_m >= 0.005

@@ -25,7 +25,8 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
+from uamkit.dynamics.manipulator import ManipulatorDynamics
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
 
 FADE_S = 1.0  # after the release, the offset goes to zero over this long
 RAMP_S = 0.5  # after the closing, the offset comes in over this long
@@ -65,12 +66,9 @@ class GraspCompensation:
     def __init__(
         self, platform: PlatformModel, refs: SampledReference, open_times: Sequence[float]
     ):
-        full = platform.model
-        arm = set(platform.arm_joint_names)
-        lock = [j for j in range(1, full.njoints) if full.names[j] not in arm and full.nqs[j] > 0]
-        self.model = pin.buildReducedModel(full, lock, pin.neutral(full))
-        self.data = self.model.createData()
-        self.tcp = self.model.getFrameId(TCP_FRAME)
+        arm = ManipulatorDynamics(platform)  # the arm on the body frame, as the controller has it
+        self.model, self.tcp = arm.model, arm.tcp_frame_id
+        self.data = self.model.createData()  # its own: the controller's stays untouched
         self.refs = refs
         self.p_plan = np.array(refs.p)
         self.t = np.asarray(refs.t)

@@ -38,14 +38,20 @@ class ChainEvaluator:
         self.data = self.model.createData()
         o = problem.options
         self.collision = CollisionModel(self.vkc, o.safety_distance_m, problem.pair_safety)
-        # the optimizer keeps a buffer beyond each pair's required distance, so that the dense
-        # check between its samples passes; pairs whose requirement was lowered (near contact at
-        # the start, placing, inserting) get a smaller one that their start state still meets
-        req = self.collision.safety
-        buffer = np.minimum(o.planning_buffer_m, 0.5 * req + RELAXED_BUFFER_M)
-        self.bound = req + np.where(req < o.safety_distance_m, buffer, o.planning_buffer_m)
-        self.margin = o.planning_buffer_m + o.active_distance_m
+        self.set_buffer(o.planning_buffer_m)
         self.n_chain = 6 * len(self.vkc.chain_constraints)
+
+    def set_buffer(self, buffer_m: float) -> None:
+        """Keep ``buffer_m`` beyond each pair's required distance (the options' planning buffer
+        unless a solver asks for more room), so that the dense check between the optimizer's
+        samples passes; pairs whose requirement was lowered (near contact at the start,
+        placing, inserting) get a smaller one that their start state still meets."""
+        o = self.problem.options
+        req = self.collision.safety
+        lowered = np.minimum(buffer_m, 0.5 * req + RELAXED_BUFFER_M)
+        self.bound = req + np.where(req < o.safety_distance_m, lowered, buffer_m)
+        # rows enter this far beyond their bound, whatever the buffer (the options' own)
+        self.margin = o.planning_buffer_m + o.active_distance_m
 
     def at(self, q: np.ndarray, jacobians: bool) -> None:
         """Compute kinematics (and joint Jacobians) and place the geometries for ``q``."""

@@ -133,6 +133,10 @@ def _failure_hint(solver: SequentialConvexSolver, ik: IKResult) -> tuple[str, st
 
 
 _KIND_ORDER = ("goal", "collision", "chain", "limit", "step")
+# below this safety distance plus buffer, the first attempt keeps this much where it can: a
+# flying robot tracks its plan to some millimetres, and near an edge the optimizer's last
+# millimetres of violation take it many iterations
+ROOMY_MARGIN_M = 0.025
 
 
 def failure_category(report: VerificationReport) -> str:
@@ -157,6 +161,15 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     solver = SequentialConvexSolver(problem)
     goal_states, scored = ordered_seeds(solver)
     attempts: list[_Attempt] = []
+    o = problem.options
+    if scored and o.safety_distance_m + o.planning_buffer_m < ROOMY_MARGIN_M - 1e-9:
+        # a small safety distance: first the same seed with the optimizer keeping
+        # ROOMY_MARGIN_M where it can (verified at the distance asked for)
+        solver.ev.set_buffer(ROOMY_MARGIN_M - o.safety_distance_m)
+        attempts.append(_attempt(solver, scored[0][1]))
+        solver.ev.set_buffer(o.planning_buffer_m)
+        if attempts[-1].report.ok:
+            scored = []
     for _name, seed in scored[: 1 + problem.options.restarts]:
         attempts.append(_attempt(solver, seed))
         if attempts[-1].report.ok:

@@ -180,8 +180,9 @@ class Radios:
                 errors.setdefault(uri, f"no answer within {self.cfg.connect_timeout_s:g} s")
         if errors:
             self.close()
-            uri, msg = next(iter(errors.items()))
-            raise RigError(f"radio link {uri} could not be opened: {msg}")
+            # the first in the rig's order (the links fail in whatever order their threads run)
+            uri = next(u for u in self.cfg.uris if u in errors)
+            raise RigError(f"radio link {uri} could not be opened: {errors[uri]}")
         for i, cf in enumerate(self.cfs):
             self._log_battery(i, cf)
 
