@@ -277,7 +277,7 @@ def ordered_seeds(
         first_violation = solver.violation(seeds[0][1])
         if first_violation > 0.05 * problem.T:
             scored = sorted(seeds, key=lambda s: solver.violation(s[1]))
-    solver.stats.seed_s = time.perf_counter() - t0
+    solver.stats.seed_s += time.perf_counter() - t0
     return goal_states, scored
 
 

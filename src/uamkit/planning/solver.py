@@ -159,17 +159,20 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         return _plan_elsewhere(problem)
     t_start = time.perf_counter()
     solver = SequentialConvexSolver(problem)
-    goal_states, scored = ordered_seeds(solver)
     attempts: list[_Attempt] = []
     o = problem.options
-    if scored and o.safety_distance_m + o.planning_buffer_m < ROOMY_MARGIN_M - 1e-9:
-        # a small safety distance: first the same seed with the optimizer keeping
-        # ROOMY_MARGIN_M where it can (verified at the distance asked for)
+    if o.safety_distance_m + o.planning_buffer_m < ROOMY_MARGIN_M - 1e-9:
+        # a small safety distance: first an attempt (goal state, seed and optimizer) keeping
+        # ROOMY_MARGIN_M where it can, verified at the distance asked for
         solver.ev.set_buffer(ROOMY_MARGIN_M - o.safety_distance_m)
-        attempts.append(_attempt(solver, scored[0][1]))
+        _, roomy = ordered_seeds(solver)
+        if roomy:
+            attempts.append(_attempt(solver, roomy[0][1]))
         solver.ev.set_buffer(o.planning_buffer_m)
-        if attempts[-1].report.ok:
-            scored = []
+    goal_states: list[IKResult] = []
+    scored: list[tuple[str, np.ndarray]] = []
+    if not (attempts and attempts[-1].report.ok):
+        goal_states, scored = ordered_seeds(solver)
     for _name, seed in scored[: 1 + problem.options.restarts]:
         attempts.append(_attempt(solver, seed))
         if attempts[-1].report.ok:
