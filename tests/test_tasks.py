@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from uamkit.cli.main import main
+from uamkit.errors import ScenarioError
 from uamkit.pipeline import plan_task
 from uamkit.planning.verify import verify_trajectory
 from uamkit.scenario import load_scenario, parse_scenario, scenario_path
@@ -297,7 +298,12 @@ def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_pa
         {
             "name": "x",
             "seed": 7,
-            "sim": {"delay_s": 0.03, "allocator": "downwash", "mocap_hz": 50},
+            "sim": {
+                "delay_s": 0.03,
+                "allocator": "downwash",
+                "mocap_hz": 50,
+                "grasp_compensation": False,
+            },
             "steps": [{"action": "goto", "base": {"position": [0, 0, 1]}}],
         }
     )
@@ -307,6 +313,9 @@ def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_pa
         50,
         7,
     )
+    assert sc.sim.grasp_compensation is False
+    with pytest.raises(ScenarioError, match=r"sim.grasp_compensation: expected true or false"):
+        parse_scenario({"name": "x", "sim": {"grasp_compensation": 1}, "steps": []})
     assert sc.sim.imu_angle_noise_rad == SimConfig().imu_angle_noise_rad
     none = argparse.Namespace(allocator=None, delay=None, seed=None, no_noise=False)
     assert sim_config(none, sc) == sc.sim

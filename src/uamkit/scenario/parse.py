@@ -177,6 +177,11 @@ class _Ctx:
             raise self.fail(where, f"expected an integer >= {low}, got {value}")
         return value
 
+    def boolean(self, value: Any, where: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(where, f"expected true or false, got {value!r}")
+        return value
+
     def string(self, value: Any, where: str) -> str:
         if not isinstance(value, str) or not value:
             raise self.fail(where, f"expected a non-empty string, got {value!r}")
@@ -242,9 +247,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
             raise ctx.fail(
                 f"{where}.joints.{jn}", f"{v} is outside the joint's limits [{j.lower}, {j.upper}]"
             )
-    movable = t.get("movable", source in FREE_MODELS)
-    if not isinstance(movable, bool):
-        raise ctx.fail(f"{where}.movable", f"expected true or false, got {movable!r}")
+    movable = ctx.boolean(t.get("movable", source in FREE_MODELS), f"{where}.movable")
     return SceneObject(name, tree, X_W, joints, movable, source)
 
 
@@ -322,6 +325,8 @@ def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
                 kw[name] = ctx.string(value, where)
             elif kind == "int":
                 kw[name] = ctx.integer(value, where)
+            elif kind == "bool":
+                kw[name] = ctx.boolean(value, where)
             else:
                 kw[name] = ctx.number(value, where)
         return dataclasses.replace(base, **kw)

@@ -11,8 +11,8 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
+import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import PlanningError, ScenarioError, UamkitError
@@ -238,7 +238,6 @@ class _Planned:
     result: StepResult
     scene: Scene | None = None
     loose: tuple[GripperEvent, ...] = ()
-    exc: UamkitError | None = None
 
 
 def _plan_step(
@@ -246,7 +245,7 @@ def _plan_step(
     platform: PlatformModel,
     scene: Scene,
     step: Step,
-    avoid: dict[str, tuple[Any, ...]],
+    avoid: dict[str, tuple[np.ndarray, ...]],
 ) -> _Planned:
     options = dataclasses.replace(step.planner, seed=task.seed + step.index)
     ctx = ActionContext(platform, options, avoid)
@@ -259,7 +258,7 @@ def _plan_step(
         res = StepResult(
             step.index, step.name, step.action, False, (), dt, error=str(exc), failure=failure
         )
-        return _Planned(res, exc=exc)
+        return _Planned(res)
     dt = time.perf_counter() - t0
     res = StepResult(step.index, step.name, step.action, True, outcome.segments, dt, outcome.notes)
     return _Planned(res, outcome.scene, outcome.loose_events)
