@@ -324,7 +324,10 @@ def test_motion_capture_cut_mid_flight_lands_the_platform(tmp_path, drawer_plan)
     s = raw["safety"]
     assert cut["t"] - lost["t"] == pytest.approx(s["blind_land_s"], abs=0.1)
     twin_summary = json.loads((tmp_path / "twin" / "twin_summary.json").read_text())
-    assert twin_summary["landed"] and twin_summary["floor_contact"], twin_summary
+    down = ("landed", "floor_contact", "final_base_position_m", "final_base_speed_m_s")
+    assert twin_summary["landed"] and twin_summary["floor_contact"], {
+        k: twin_summary[k] for k in (*down, "simulated_s", "max_lag_s")
+    }
 
 
 @pytest.mark.slow

@@ -302,12 +302,13 @@ class Twin:
         return any(floor in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
 
     def _on_floor(self) -> bool:
-        """The platform down on the floor: touching it and no longer falling (the passive
-        gimbals may still rock it a little)."""
+        """The platform down on the floor: touching it and no longer falling. Only the vertical
+        speed counts: a platform that came down drifting may still roll on its passive gimbals
+        or slide for a few seconds after the motors are cut (seen at 0.3 m/s 3 s later)."""
         d = self.sim.world.data
         touching = self._touching_floor()
-        speed = float(np.linalg.norm(d.qvel[self.h.free_v : self.h.free_v + 3]))
-        return bool(touching and speed < 0.5)
+        falling = float(d.qvel[self.h.free_v + 2])
+        return bool(touching and abs(falling) < 0.5)
 
     def close(self) -> None:
         for cf in self.cfs:
