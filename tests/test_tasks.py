@@ -3,6 +3,7 @@ own URDF works, and bad scenario files are refused with a clear message."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -406,6 +407,11 @@ position = [1.0, 0.0, 0.6]
             "sim.imu_noise: unknown key; valid keys are: allocator, arm_hz",
         ),
         (
+            BASE
+            + "[[steps]]\naction = 'grasp'\nobject = 'cabinet'\nlink = 'handle_grasp'\nhalf_turn = 'yes'",
+            "steps[0].half_turn: expected true or false, got 'yes'",
+        ),
+        (
             BASE + "[[steps]]\naction = 'release'\nplanner = { max_tilt_rad = -1 }",
             "steps[0].planner.max_tilt_rad: must be in [0, 3.14) rad",
         ),
@@ -669,3 +675,106 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     blocked = runner.plan_task(_two_gotos())
     assert not blocked.success and blocked.failed_step.failure == "goal blocked"
     assert [c[0] for c in calls] == ["first", "second"]
+
+
+def _pick_then_goto(half_turn: bool = True) -> Any:
+    return parse_scenario(
+        {
+            "name": "pick and carry",
+            "robot": {"start": {"base_x": 0.3, "base_z": 1.2}},
+            "objects": [
+                {"name": "table", "model": "table", "position": [1.0, 0.0, 0.0]},
+                {"name": "toy", "model": "toy", "position": [1.0, 0.0, 0.70]},
+            ],
+            "steps": [
+                {
+                    "name": "pick",
+                    "action": "grasp",
+                    "object": "toy",
+                    "link": "grasp",
+                    "half_turn": half_turn,
+                },
+                {"name": "carry", "action": "goto", "base": {"position": [0.6, 0.0, 1.4]}},
+            ],
+        }
+    ).task
+
+
+def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(monkeypatch):
+    """The next step's goal is blocked while the toy is held as its grasp frame says: the pick
+    is planned again with the gripper turned half a turn about its approach axis (TCP z), the
+    TCP ends on that turned frame (same approach axis, fingers swapped), the toy is held that
+    way, and the next step plans; with ``half_turn = false`` nothing is tried again."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+    from uamkit.tasks.actions.grasp import HALF_TURN
+
+    real_goto, real_grasp = runner.ACTIONS["goto"], runner.ACTIONS["grasp"]
+    calls: list[tuple[str, int | None]] = []
+
+    def grasp(ctx, scene, step):
+        calls.append((step.name, ctx.way))
+        return real_grasp(ctx, scene, step)
+
+    def goto(ctx, scene, step):
+        calls.append((step.name, ctx.way))
+        X_toy_tcp = scene.held.X_tcp_root.inverse()  # the TCP in the toy's frame
+        as_given = scene.held.obj.tree.link_poses({})["grasp"]
+        if np.allclose(X_toy_tcp.rotation, as_given.rotation, atol=0.1):
+            raise PlanningError("held that way the goal is blocked", category="goal blocked")
+        return real_goto(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
+    monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    result = runner.plan_task(_pick_then_goto())
+    assert result.success, result.failed_step
+    assert calls == [("pick", 0), ("carry", 0), ("pick", 1), ("carry", 0)]
+    pick = result.steps[0]
+    assert (pick.way, pick.ways) == (1, 2) and result.steps[1].backtracks == 1
+    assert any("another way" in n for n in result.steps[1].notes)
+    toy = result.scenes[0].objects["toy"]
+    X_goal = toy.link_poses()["grasp"] * HALF_TURN
+    X_tcp = result.scenes[1].held.X_tcp_root.inverse()
+    X_tcp = toy.X_W_root * X_tcp  # where the TCP closed, in the world
+    np.testing.assert_allclose(X_tcp.translation, X_goal.translation, atol=0.004)
+    np.testing.assert_allclose(X_tcp.rotation[:, 2], X_goal.rotation[:, 2], atol=0.04)
+    np.testing.assert_allclose(X_tcp.rotation[:, 0], X_goal.rotation[:, 0], atol=0.04)
+    np.testing.assert_allclose(
+        X_tcp.rotation[:, 0], -toy.link_poses()["grasp"].rotation[:, 0], atol=0.04
+    )
+
+    calls.clear()
+    fixed = runner.plan_task(_pick_then_goto(half_turn=False))
+    assert not fixed.success and fixed.failed_step.failure == "goal blocked"
+    assert calls == [("pick", 0), ("carry", 0)] and fixed.steps[0].ways == 1
+
+
+def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
+    """A grasp whose frame as given cannot be reached is planned turned half a turn from the
+    same scene, with a note; one that fails both ways reports the first failure and the other."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    real_grasp = runner.ACTIONS["grasp"]
+    calls: list[int] = []
+
+    def grasp(ctx, scene, step, fail_turned=False):
+        calls.append(ctx.way)
+        if ctx.way == 0 or fail_turned:
+            raise PlanningError(
+                "cannot reach it", category="goal unreachable" if ctx.way else "collision"
+            )
+        return real_grasp(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
+    task = _pick_then_goto()
+    one = dataclasses.replace(task, steps=task.steps[:1])
+    result = runner.plan_task(one)
+    assert result.success and calls == [0, 1] and result.steps[0].way == 1
+    assert any("as given it failed: collision" in n for n in result.steps[0].notes)
+    calls.clear()
+    monkeypatch.setitem(runner.ACTIONS, "grasp", lambda c, s, st: grasp(c, s, st, True))
+    both = runner.plan_task(one)
+    assert not both.success and calls == [0, 1]
+    assert both.failed_step.failure == "collision"
+    assert "planned another way too: goal unreachable" in both.failed_step.error

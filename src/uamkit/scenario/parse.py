@@ -383,7 +383,7 @@ class _StepReader:
 
     KEYS: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
         "goto": ({"tcp", "base", "held", "relative_to"}, set()),
-        "grasp": ({"object", "link"}, {"object", "link"}),
+        "grasp": ({"object", "link", "half_turn"}, {"object", "link"}),
         "release": ({"retreat"}, set()),
         "articulate": ({"object", "joint", "value"}, {"object", "joint", "value"}),
         "place": (
@@ -458,7 +458,8 @@ class _StepReader:
 
     def _grasp(self, k: int, name: str, planner: PlannerOptions) -> GraspStep:
         o = self.object("object")
-        return GraspStep(k, name, o.name, self.link(o, "link"), planner=planner)
+        half_turn = self.ctx.boolean(self.t.get("half_turn", True), f"{self.where}.half_turn")
+        return GraspStep(k, name, o.name, self.link(o, "link"), half_turn, planner=planner)
 
     def _release(self, k: int, name: str, planner: PlannerOptions) -> ReleaseStep:
         return ReleaseStep(k, name, self.retreat(), planner=planner)

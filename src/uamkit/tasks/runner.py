@@ -20,7 +20,7 @@ from uamkit.models.params import load_params
 from uamkit.models.platform import PlatformModel, build_platform, default_platform
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
 from uamkit.planning.collision import CollisionModel
-from uamkit.tasks.actions import ACTIONS, ActionContext, PlannedSegment
+from uamkit.tasks.actions import ACTIONS, ActionContext, PlannedSegment, ways
 from uamkit.tasks.scene import Scene, initial_scene
 from uamkit.tasks.steps import (
     ArticulateStep,
@@ -51,6 +51,8 @@ class StepResult:
     error: str | None = None
     failure: str | None = None  # the failure's category (PlanningError.category)
     backtracks: int = 0  # how often the step before was planned again before this one planned
+    way: int = 0  # which of the step's ways it was done (a grasp as given, or turned)
+    ways: int = 1  # how many ways the step has
 
     @property
     def min_clearance_m(self) -> float:
@@ -218,7 +220,8 @@ def _attach_loose(results: list[StepResult], events: tuple[GripperEvent, ...]) -
 BACKTRACKS = 2  # other end states of the step before, when a step fails from where it began
 # failures another start can cure: the path's, and a goal the IK did not reach from this start
 # (a closed chain's reachable set depends on it); a step that cannot apply, or a goal every
-# sampled collision-free configuration misses ("goal blocked"), cannot be
+# sampled collision-free configuration misses ("goal blocked"), cannot be -- unless the step
+# before is done another way (a grasp turned half a turn: what is held is held differently)
 _PATH_FAILURES = (
     "goal",
     "goal unreachable",
@@ -229,6 +232,10 @@ _PATH_FAILURES = (
     "step",
     "planning",
 )
+
+
+OTHER_WAY = "another way"
+OTHER_END = "toward another end state"
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,9 +253,10 @@ def _plan_step(
     scene: Scene,
     step: Step,
     avoid: dict[str, tuple[np.ndarray, ...]],
+    way: int = 0,
 ) -> _Planned:
     options = dataclasses.replace(step.planner, seed=task.seed + step.index)
-    ctx = ActionContext(platform, options, avoid)
+    ctx = ActionContext(platform, options, avoid, way)
     t0 = time.perf_counter()
     try:
         outcome = ACTIONS[step.action](ctx, scene, step)
@@ -260,7 +268,17 @@ def _plan_step(
         )
         return _Planned(res)
     dt = time.perf_counter() - t0
-    res = StepResult(step.index, step.name, step.action, True, outcome.segments, dt, outcome.notes)
+    res = StepResult(
+        step.index,
+        step.name,
+        step.action,
+        True,
+        outcome.segments,
+        dt,
+        outcome.notes,
+        way=outcome.way,
+        ways=outcome.ways,
+    )
     return _Planned(res, outcome.scene, outcome.loose_events)
 
 
@@ -276,9 +294,13 @@ def _defining_segment(result: StepResult) -> PlannedSegment:
 def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     """Plan every step in order; a failed step stops the task (and is reported, not raised).
 
-    A step that fails in a way another start could cure (its path, not its goal) has the step
-    before it planned again toward another end state (the goal sampler's others, away from
-    each it ended at), up to :data:`BACKTRACKS` times, and is tried again from there."""
+    A step that fails in a way another start could cure has the step before it planned again
+    and is tried again from there: for a failure on its path, toward other end states (the
+    goal sampler's others, away from each it ended at), up to :data:`BACKTRACKS` times; then
+    the other ways of doing that step (a grasp turned half a turn, which also cures a goal
+    blocked by how the object is held). A step that still fails is planned its own other
+    ways from where it began. Each cure comes after those there were before it, so what
+    planned without it plans the same."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
     scene = check_task(task, platform)
@@ -290,8 +312,10 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
         done = _plan_step(task, platform, scenes[k], step, {})
-        if not done.result.success and k > 0 and done.result.failure in _PATH_FAILURES:
+        if not done.result.success and k > 0 and _curable(done.result, results[k - 1]):
             done = _backtrack(task, platform, scenes, results, before, k, done, say)
+        if not done.result.success and done.result.failure != "step precondition":
+            done = _other_ways(task, platform, scenes[k], step, done, say)
         if not done.result.success:
             results.append(done.result)
             say(f"  step {step.index + 1} failed: {done.result.error}")
@@ -309,6 +333,48 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     return TaskPlan(task, platform, tuple(results), tuple(scenes), time.perf_counter() - t_all, ok)
 
 
+def _other_ways(
+    task: TaskSpec,
+    platform: PlatformModel,
+    scene: Scene,
+    step: Step,
+    failed: _Planned,
+    say: Progress,
+) -> _Planned:
+    """Step ``step`` failed the way it was planned (as given): plan it its other ways (a grasp
+    turned half a turn) from the same scene; the first that plans, else ``failed`` with what
+    was tried."""
+    spent = failed.result.planning_time_s
+    for way in range(1, ways(step)):
+        say(f"  step {step.index + 1} failed as given; planning it another way")
+        again = _plan_step(task, platform, scene, step, {}, way)
+        spent += again.result.planning_time_s
+        if again.result.success:
+            note = f"planned another way (as given it failed: {failed.result.failure})"
+            res = dataclasses.replace(
+                again.result, notes=(*again.result.notes, note), planning_time_s=spent
+            )
+            return dataclasses.replace(again, result=res)
+        failed = dataclasses.replace(
+            failed,
+            result=dataclasses.replace(
+                failed.result,
+                error=f"{failed.result.error} (planned another way too: {again.result.failure})",
+            ),
+        )
+    return dataclasses.replace(
+        failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
+    )
+
+
+def _curable(failed: StepResult, before: StepResult) -> bool:
+    """Whether planning the step before again (another way, or toward another end state) may
+    let ``failed`` plan."""
+    return failed.failure in _PATH_FAILURES or (
+        failed.failure == "goal blocked" and before.ways > 1
+    )
+
+
 def _backtrack(
     task: TaskSpec,
     platform: PlatformModel,
@@ -319,20 +385,36 @@ def _backtrack(
     failed: _Planned,
     say: Progress,
 ) -> _Planned:
-    """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again
-    toward other end states and step ``k`` from each. On success ``results`` and ``scenes``
-    hold the new step ``k - 1``; otherwise they are as they were and the first failure, with
-    what was tried, is returned."""
-    prev, step = task.steps[k - 1], task.steps[k]
-    seg = _defining_segment(results[k - 1])
+    """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again,
+    first (for a failure on the path) toward other end states, then its other ways (a grasp
+    turned), and step ``k`` from each. On success ``results`` and ``scenes`` hold the new step
+    ``k - 1``; otherwise they are as they were and the first failure, with what was tried, is
+    returned."""
+    prev, step, was = task.steps[k - 1], task.steps[k], results[k - 1]
+    seg = _defining_segment(was)
     ends = [seg.waypoints[-1].copy()]
     spent = failed.result.planning_time_s
-    for attempt in range(1, BACKTRACKS + 1):
-        say(f"  step {k + 1} failed from there; planning step {k} toward another end state")
-        again = _plan_step(task, platform, scenes[k - 1], prev, {seg.name: tuple(ends)})
+    # (how, the way, whether away from the end states known): other end states first, as
+    # done the same way (what planned before other ways were tried still plans the same)
+    tries = (
+        [(OTHER_END, was.way, True)] * BACKTRACKS if failed.result.failure in _PATH_FAILURES else []
+    )
+    tries += [(OTHER_WAY, w, False) for w in range(was.ways) if w != was.way]
+    done_how: set[str] = set()
+    no_other_end = False
+    attempt = 0
+    for how, way, away in tries:
+        if away and no_other_end:
+            continue
+        attempt += 1
+        say(f"  step {k + 1} failed from there; planning step {k} {how}")
+        avoid = {seg.name: tuple(ends)} if away else {}
+        again = _plan_step(task, platform, scenes[k - 1], prev, avoid, way)
         spent += again.result.planning_time_s
+        done_how.add(how)
         if not again.result.success:
-            break  # no other end state to try
+            no_other_end = no_other_end or away  # no other end state to try
+            continue
         new_results = list(before[k - 1])
         if again.loose:
             _attach_loose(new_results, again.loose)
@@ -342,13 +424,15 @@ def _backtrack(
         if done.result.success:
             results[:] = new_results
             scenes[k] = again.scene  # type: ignore[assignment]
-            note = f"planned after step {k} was planned again toward another end state ({attempt})"
+            note = f"planned after step {k} was planned again {how} ({attempt})"
             res = dataclasses.replace(
                 done.result, notes=(*done.result.notes, note), backtracks=attempt
             )
             return dataclasses.replace(done, result=res)
-        ends.append(_defining_segment(again.result).waypoints[-1].copy())
-    tried = f" (step {k} was planned again toward other end states; step {k + 1} still failed)"
+        if away:
+            ends.append(_defining_segment(again.result).waypoints[-1].copy())
+    hows = " and ".join(h for h in (OTHER_END, OTHER_WAY) if h in done_how)
+    tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
     res = dataclasses.replace(
         failed.result, error=(failed.result.error or "") + tried, planning_time_s=spent
     )

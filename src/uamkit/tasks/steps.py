@@ -66,6 +66,9 @@ class GraspStep(Step):
     action: ClassVar[str] = "grasp"
     object: str
     link: str
+    # the gripper may close on the frame turned half a turn about its approach axis (the
+    # two-finger parallel gripper is symmetric under it): the first way that plans is kept
+    half_turn: bool = True
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,7 +7,7 @@ from typing import Any
 from uamkit.tasks.actions.articulate import articulate
 from uamkit.tasks.actions.base import ActionContext, PlannedSegment, StepOutcome
 from uamkit.tasks.actions.goto import goto
-from uamkit.tasks.actions.grasp import grasp
+from uamkit.tasks.actions.grasp import grasp, grasp_ways
 from uamkit.tasks.actions.insert import insert
 from uamkit.tasks.actions.place import place
 from uamkit.tasks.actions.release import release
@@ -22,4 +22,11 @@ ACTIONS: dict[str, Callable[[ActionContext, Scene, Any], StepOutcome]] = {
     "insert": insert,
 }
 
-__all__ = ["ACTIONS", "ActionContext", "PlannedSegment", "StepOutcome"]
+
+def ways(step: Any) -> int:
+    """How many ways a step can be done (:attr:`ActionContext.way`): a grasp's two, as given
+    and turned half a turn (unless ``half_turn = false``); one for every other action."""
+    return grasp_ways(step) if step.action == "grasp" else 1
+
+
+__all__ = ["ACTIONS", "ActionContext", "PlannedSegment", "StepOutcome", "ways"]

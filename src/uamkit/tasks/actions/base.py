@@ -46,6 +46,8 @@ class ActionContext:
     # segment name -> end states its motion must not end at again (a later step failed from
     # there; the sequence planner backtracks, see uamkit.tasks.runner)
     avoid: Mapping[str, tuple[np.ndarray, ...]] = field(default_factory=dict)
+    # which of the step's ways to do it (a grasp's: 0 as given, 1 turned half a turn)
+    way: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +105,8 @@ class StepOutcome:
     scene: Scene
     notes: tuple[str, ...] = ()  # e.g. "gripper closed on cabinet/handle_grasp"
     loose_events: tuple[GripperEvent, ...] = ()
+    way: int = 0  # which of the step's ways it was done (see ActionContext.way)
+    ways: int = 1  # how many ways the step has
 
 
 def step_vkc(

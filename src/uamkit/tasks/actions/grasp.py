@@ -3,11 +3,22 @@
 On a free object (``movable``) the gripper then carries it; on an articulated object (a drawer
 or door handle) the next steps plan on the VKC with the object inverted at that link. If the
 gripper holds something, it first releases it and backs off.
+
+The two-finger parallel gripper is symmetric under a half turn about its approach axis (the
+TCP's z; the fingers swap), so it holds a grasp frame as well turned that way: the platform and
+arm then stand elsewhere, which can decide whether a later step (a placement deep in a shelf, a
+door's closing) plans. The action plans the way :attr:`ActionContext.way` says (0: as given);
+the sequence planner tries the other way when the step fails, or when the next one fails from
+where it left the robot (``half_turn = false``: only as given).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+
+import numpy as np
+import pinocchio as pin
 
 from uamkit.errors import ScenarioError
 from uamkit.models.platform import TCP_FRAME
@@ -27,6 +38,13 @@ from uamkit.vkc.chain import Grasp, Held
 
 GRASP_POSITION_TOLERANCE_M = 0.003
 GRASP_ROTATION_TOLERANCE_RAD = 0.03
+HALF_TURN = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))  # about the TCP's z
+WAYS = ("as given", "turned half a turn about the approach axis")
+
+
+def grasp_ways(step: GraspStep) -> int:
+    """How many ways the gripper may close on the step's frame (see the module)."""
+    return 2 if step.half_turn else 1
 
 
 def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
@@ -45,14 +63,16 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
     X_goal = obj.link_poses()[step.link]
     goal = PoseGoal(
         TCP_FRAME,
-        X_goal,
+        X_goal if ctx.way == 0 else X_goal * HALF_TURN,
         GRASP_POSITION_TOLERANCE_M,
         GRASP_ROTATION_TOLERANCE_RAD,
-        name=f"TCP on {obj.name}/{step.link}",
+        name=f"TCP on {obj.name}/{step.link}" + ("" if ctx.way == 0 else " (turned)"),
     )
     segment, scene = plan_segment(
         ctx, scene, [goal], name=f"{step.name}: approach", touch=[(obj.name, step.link)]
     )
+    if ctx.way:
+        notes.append(f"gripper {WAYS[ctx.way]}")
     closing = GripperEvent("close", "end", obj.name, step.link)
     segments.append(segment.with_events(*(() if opening is None else (opening,)), closing))
     X_tcp = tcp_pose(ctx, scene)
@@ -67,4 +87,4 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
             )
         scene = dataclasses.replace(scene, grasp=Grasp(obj, step.link, X_tcp.actInv(X_goal)))
     notes.append(f"gripper closed on {obj.name}/{step.link}")
-    return StepOutcome(tuple(segments), scene, tuple(notes))
+    return StepOutcome(tuple(segments), scene, tuple(notes), way=ctx.way, ways=grasp_ways(step))
