@@ -730,7 +730,7 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
     assert result.success, result.failed_step
     assert calls == [("pick", 0), ("carry", 0), ("pick", 1), ("carry", 0)]
     pick = result.steps[0]
-    assert (pick.way, pick.ways) == (1, 2) and result.steps[1].backtracks == 1
+    assert pick.way == 1 and result.steps[1].backtracks == 1
     assert any("another way" in n for n in result.steps[1].notes)
     toy = result.scenes[0].objects["toy"]
     X_goal = toy.link_poses()["grasp"] * HALF_TURN
@@ -746,7 +746,7 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
     calls.clear()
     fixed = runner.plan_task(_pick_then_goto(half_turn=False))
     assert not fixed.success and fixed.failed_step.failure == "goal blocked"
-    assert calls == [("pick", 0), ("carry", 0)] and fixed.steps[0].ways == 1
+    assert calls == [("pick", 0), ("carry", 0)] and fixed.steps[0].way == 0
 
 
 def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):

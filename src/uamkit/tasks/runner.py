@@ -52,7 +52,6 @@ class StepResult:
     failure: str | None = None  # the failure's category (PlanningError.category)
     backtracks: int = 0  # how often the step before was planned again before this one planned
     way: int = 0  # which of the step's ways it was done (a grasp as given, or turned)
-    ways: int = 1  # how many ways the step has
 
     @property
     def min_clearance_m(self) -> float:
@@ -276,8 +275,7 @@ def _plan_step(
         outcome.segments,
         dt,
         outcome.notes,
-        way=outcome.way,
-        ways=outcome.ways,
+        way=way,
     )
     return _Planned(res, outcome.scene, outcome.loose_events)
 
@@ -312,7 +310,7 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
         done = _plan_step(task, platform, scenes[k], step, {})
-        if not done.result.success and k > 0 and _curable(done.result, results[k - 1]):
+        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1]):
             done = _backtrack(task, platform, scenes, results, before, k, done, say)
         if not done.result.success and done.result.failure != "step precondition":
             done = _other_ways(task, platform, scenes[k], step, done, say)
@@ -367,11 +365,11 @@ def _other_ways(
     )
 
 
-def _curable(failed: StepResult, before: StepResult) -> bool:
-    """Whether planning the step before again (another way, or toward another end state) may
-    let ``failed`` plan."""
+def _curable(failed: StepResult, before: Step) -> bool:
+    """Whether planning the step ``before`` again (another way, or toward another end state)
+    may let ``failed`` plan."""
     return failed.failure in _PATH_FAILURES or (
-        failed.failure == "goal blocked" and before.ways > 1
+        failed.failure == "goal blocked" and ways(before) > 1
     )
 
 
@@ -399,7 +397,7 @@ def _backtrack(
     tries = (
         [(OTHER_END, was.way, True)] * BACKTRACKS if failed.result.failure in _PATH_FAILURES else []
     )
-    tries += [(OTHER_WAY, w, False) for w in range(was.ways) if w != was.way]
+    tries += [(OTHER_WAY, w, False) for w in range(ways(prev)) if w != was.way]
     done_how: set[str] = set()
     no_other_end = False
     attempt = 0

@@ -105,8 +105,6 @@ class StepOutcome:
     scene: Scene
     notes: tuple[str, ...] = ()  # e.g. "gripper closed on cabinet/handle_grasp"
     loose_events: tuple[GripperEvent, ...] = ()
-    way: int = 0  # which of the step's ways it was done (see ActionContext.way)
-    ways: int = 1  # how many ways the step has
 
 
 def step_vkc(

@@ -87,4 +87,4 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
             )
         scene = dataclasses.replace(scene, grasp=Grasp(obj, step.link, X_tcp.actInv(X_goal)))
     notes.append(f"gripper closed on {obj.name}/{step.link}")
-    return StepOutcome(tuple(segments), scene, tuple(notes), way=ctx.way, ways=grasp_ways(step))
+    return StepOutcome(tuple(segments), scene, tuple(notes))
