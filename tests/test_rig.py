@@ -83,9 +83,10 @@ def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_pat
         ("servos", "ids", [1, 1, 2], "servos.ids"),
         ("safety", "on_stop", "panic", "safety.on_stop"),
         ("safety", "speed", 3, "safety.speed"),
+        (None, "grasp_compensation", 1, "grasp_compensation"),
     ):
         bad = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
-        bad[table][key] = value
+        (bad if table is None else bad[table])[key] = value
         with pytest.raises(RigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
             parse_rig(bad, "bad.toml")
     path = tmp_path / "bad.toml"
@@ -231,6 +232,28 @@ def test_a_refused_radio_link_refuses_to_arm_with_the_uri(tmp_path, drawer_plan,
     assert summary["armed"] is False
     assert [c["passed"] for c in summary["preflight"]] == [True, False]
     assert (out / "flight.mcap").is_file()
+
+
+def test_the_rig_file_turns_the_grasp_compensation_off(tmp_path, drawer_plan):
+    """`grasp_compensation = false` in the rig file: the flight carries no grasp offset (as
+    the simulator's `[sim] grasp_compensation = false`); true (the twin rig's) carries it."""
+    from uamkit.control.grasp import GraspCompensation
+    from uamkit.models.platform import default_platform
+    from uamkit.pipeline import load_plan_and_scenario
+    from uamkit.rig.fly import Flight
+
+    plan, _, _ = load_plan_and_scenario(drawer_plan)
+    for value, kind in ((None, GraspCompensation), (False, type(None))):
+        path, raw = _rig(tmp_path)
+        if value is not None:
+            raw["grasp_compensation"] = value
+        rig = parse_rig(raw, str(path))
+        assert rig.grasp_compensation is (value is None)
+        flight = Flight(default_platform(), plan, rig, tmp_path / f"out_{value}")
+        try:
+            assert isinstance(flight.grasp, kind)
+        finally:
+            flight.log.close()
 
 
 def _start_twin(plan: Path, rig: Path, out: Path, *extra: str) -> subprocess.Popen:

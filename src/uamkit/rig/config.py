@@ -191,6 +191,9 @@ class RigConfig:
     servos: ServoConfig
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     rate_hz: int = 100  # the remote PC's control loop
+    # carry the grasp offset measured as the gripper closes (uamkit.control.grasp), as the
+    # simulator's [sim] grasp_compensation does
+    grasp_compensation: bool = True
     source: str = ""
 
     def __post_init__(self) -> None:

@@ -98,8 +98,12 @@ class Flight:
         self.refs = self.reference.sample(times)
         self.events = schedule(self.reference)
         # the grasp offset measured as the gripper closes, carried with the TCP (as in the sim)
-        self.grasp = GraspCompensation(
-            platform, self.refs, [t for t, e in self.events if e.action == "open"]
+        self.grasp = (
+            GraspCompensation(
+                platform, self.refs, [t for t, e in self.events if e.action == "open"]
+            )
+            if rig.grasp_compensation
+            else None
         )
         self.flight = FlightController(platform)
         self.allocator = ALLOCATORS[allocator](platform.params)
@@ -343,7 +347,7 @@ class Flight:
                 if ev.action == "close"
                 else float(self.refs.q[0, -1])
             )
-            if ev.action == "close" and pose is not None:
+            if ev.action == "close" and pose is not None and self.grasp is not None:
                 present = self.servos.read()
                 q_arm = present[0] if present else self.q_arm
                 delta = self.grasp.closed(t_plan, pose.p, pose.R, np.r_[q_arm, self.grip])
@@ -360,7 +364,11 @@ class Flight:
     def fly(self) -> dict[str, Any]:
         """Pre-flight, then fly until landed or cut; the summary."""
         checks = self.preflight()
-        summary: dict[str, Any] = {"rig": self.rig.name, "preflight": [c.as_dict() for c in checks]}
+        summary: dict[str, Any] = {
+            "rig": self.rig.name,
+            "grasp_compensation": self.rig.grasp_compensation,
+            "preflight": [c.as_dict() for c in checks],
+        }
         failed = [c for c in checks if not c.passed]
         if failed:
             summary |= {"armed": False, "success": False}
