@@ -288,3 +288,30 @@ def test_extra_obstacles_keep_out_of_the_task_and_vary_per_trial():
         assert min(np.linalg.norm(xy - q) for q in objects) >= CLUTTER_KEEP_OUT_M - 1e-9
     assert spec.instance(1)[0].params != p
     assert plan_task(parse_scenario(inst.raw)).success
+
+
+def test_without_a_terminal_progress_comes_as_timed_lines():
+    """Not on a terminal (a log file, CI): a line at the start, then at most one per interval,
+    and one when the last trial is in; the ETA counts only the trials run now (a resumed
+    campaign's earlier ones took no time here)."""
+    import io
+
+    from uamkit.campaign.run import line_progress
+
+    now = [100.0]
+    out = io.StringIO()
+    update = line_progress(out, every_s=30.0, clock=lambda: now[0])
+    update(10, 50, 9)  # resumed: 10 trials already there
+    for done in range(11, 51):
+        now[0] += 2.0  # a trial every 2 s
+        update(done, 50, done - 1)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "trials 10/50, success 90.0 %, 0 s so far"
+    # then every 30 s (15 trials), and the last one
+    assert [line.split(",")[0] for line in lines[1:]] == [
+        "trials 25/50",
+        "trials 40/50",
+        "trials 50/50",
+    ]
+    assert lines[1] == "trials 25/50, success 96.0 %, 30 s so far, ETA 50 s"
+    assert lines[-1] == "trials 50/50, success 98.0 %, 1 min 20 s so far"

@@ -8,13 +8,14 @@ and resume; a worker that dies mid-trial has its trial run again by Dask on anot
 from __future__ import annotations
 
 import logging
+import math
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from uamkit.campaign.families import FAMILIES, describe
 from uamkit.campaign.report import write_report
@@ -164,10 +165,52 @@ def finish(store: CampaignStore) -> dict[str, Any]:
     return summary
 
 
+LINE_EVERY_S = 30.0  # without a terminal: a progress line at most this often
+
+
+def line_progress(
+    stream: TextIO,
+    every_s: float = LINE_EVERY_S,
+    clock: Callable[[], float] = time.monotonic,
+) -> Progress:
+    """Progress as plain lines (for a log file, CI or ``nohup``): trials done, success so far,
+    elapsed and ETA, at most every ``every_s`` seconds and when the last trial is in."""
+    start = clock()
+    last = [-math.inf]
+    first_done = [-1]
+
+    def update(done: int, total: int, successes: int) -> None:
+        now = clock()
+        if first_done[0] < 0:
+            first_done[0] = done  # trials a resumed campaign already had
+        if now - last[0] < every_s and done < total:
+            return
+        last[0] = now
+        ran = done - first_done[0]
+        elapsed = now - start
+        rate = f"{100 * successes / done:.1f} %" if done else "-"
+        eta = (
+            f", ETA {_minutes(elapsed / ran * (total - done))}" if ran > 0 and done < total else ""
+        )
+        print(
+            f"trials {done}/{total}, success {rate}, {_minutes(elapsed)} so far{eta}",
+            file=stream,
+            flush=True,
+        )
+
+    return update
+
+
+def _minutes(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s:02d} s" if m else f"{s} s"
+
+
 def terminal_progress() -> tuple[Progress, Callable[[], None]]:
-    """A progress bar (trials done, success so far, ETA) on a terminal; quiet otherwise."""
+    """A progress bar (trials done, success so far, ETA) on a terminal; plain lines every
+    :data:`LINE_EVERY_S` otherwise (:func:`line_progress`)."""
     if not sys.stderr.isatty():
-        return (lambda *_: None), (lambda: None)
+        return line_progress(sys.stderr), (lambda: None)
     from rich.console import Console
     from rich.progress import (
         BarColumn,
