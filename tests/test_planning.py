@@ -478,8 +478,14 @@ def test_plans_keep_within_the_attitude_limits():
         0.05,
         name="tilted base",
     )
-    with pytest.raises(PlanningError, match="tilt"):
+    with pytest.raises(PlanningError, match="tilt") as info:
         plan(_free_problem((tilted,), options=options))
+    # the goal state itself is clear: the error says the limits, not an obstacle, keep it away
+    assert info.value.category == "goal beyond attitude limits"
+    assert (
+        "clear of obstacles but outside the attitude limits (max_generator_twist_rad 0.25, "
+        "max_tilt_rad 0.25" in str(info.value)
+    )
     with pytest.raises(PlanningError, match="max_tilt_rad"):
         PlannerOptions(max_tilt_rad=4.0)
     # upside down about the x axis, the generators tilting about it need alpha near pi

@@ -234,6 +234,30 @@ def test_a_refused_radio_link_refuses_to_arm_with_the_uri(tmp_path, drawer_plan,
     assert (out / "flight.mcap").is_file()
 
 
+def test_radio_links_stop_their_latency_pings_before_closing():
+    """cflib pings each link from a thread of its own; a ping on a socket already closed makes
+    that thread's error callback join the thread itself (a RuntimeError traceback at every
+    landing, seen once in the Ctrl-C test). The links stop the pings first, then close."""
+    from uamkit.rig.links import Radios
+
+    calls = []
+
+    class Stats:
+        def stop(self):
+            calls.append("stop pings")
+
+    class Link:
+        link_statistics = Stats()
+
+        def close_link(self):
+            calls.append("close")
+
+    radios = Radios(RadioConfig(uris=("udp://127.0.0.1:1",) * 2))
+    radios.cfs = [Link(), Link()]
+    radios.close()
+    assert calls == ["stop pings", "close"] * 2 and radios.cfs == []
+
+
 def test_the_rig_file_turns_the_grasp_compensation_off(tmp_path, drawer_plan):
     """`grasp_compensation = false` in the rig file: the flight carries no grasp offset (as
     the simulator's `[sim] grasp_compensation = false`); true (the twin rig's) carries it."""

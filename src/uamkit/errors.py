@@ -35,8 +35,9 @@ class ScenarioError(UamkitError, ValueError):
 class PlanningError(UamkitError):
     """A planning problem could not be solved; carries the problem, the last result and a
     ``category`` of the failure (what campaigns count): ``goal unreachable`` (no configuration
-    meets it), ``goal blocked`` (configurations meet it, none clear of obstacles), ``goal in
-    collision``, ``start in collision``, or the kind of constraint left violated (``goal``,
+    meets it), ``goal blocked`` (configurations meet it, none clear of obstacles), ``goal
+    beyond attitude limits`` (one is clear, outside the attitude limits the plan keeps),
+    ``goal in collision``, ``start in collision``, or the kind of constraint left violated (``goal``,
     ``collision``, ``chain``, ``limit``, ``step``, ``attitude``), else ``planning``."""
 
     def __init__(

@@ -95,8 +95,38 @@ def _attempt(solver: SequentialConvexSolver, seed: np.ndarray) -> _Attempt:
     return _Attempt(X, total, float(viol), report)
 
 
-def _failure_hint(solver: SequentialConvexSolver, ik: IKResult) -> tuple[str, str | None]:
-    """What the goal's IK says about a failure: a hint and, where it decides, the category."""
+def _attitude_hint(solver: SequentialConvexSolver, ik: IKResult) -> str:
+    """Where the IK's goal state, clear of obstacles, is outside the attitude limits the path
+    must keep (the IK does not see them): the hint, else ''."""
+    if not solver.attitude:
+        return ""
+    solver.ev.at(ik.q, jacobians=False)
+    excess = solver.attitude_violation(solver.ev.data, solver.T - 1)
+    if excess <= 1e-6:
+        return ""
+    o = solver.p.options
+    limits = ", ".join(
+        f"{name} {value:g}"
+        for name, value in (
+            ("max_generator_twist_rad", o.max_generator_twist_rad),
+            ("max_tilt_rad", o.max_tilt_rad),
+            ("max_generator_tilting_rad", o.max_generator_tilting_rad),
+        )
+        if value is not None
+    )
+    return (
+        f" The goal state found is clear of obstacles but outside the attitude limits ({limits}; "
+        f"{excess:.2f} beyond them in their terms): the plan stops where the limits let it, "
+        "short of the goal."
+    )
+
+
+def _failure_hint(
+    solver: SequentialConvexSolver, ik: IKResult, report: VerificationReport | None = None
+) -> tuple[str, str | None]:
+    """What the goal's IK says about a failure (and, for a ``report`` ending short of the
+    goal, the attitude limits at the IK's goal state): a hint and, where it decides, the
+    category."""
     problem = solver.p
     if problem.goals and not ik.converged and solver.goal_blockers:
         a, b, depth = solver.goal_blockers[0]
@@ -129,6 +159,10 @@ def _failure_hint(solver: SequentialConvexSolver, ik: IKResult) -> tuple[str, st
             " Every configuration found for the goal is in collision (is the goal inside an obstacle?).",
             "goal in collision",
         )
+    if report is not None and problem.goals and any(v.kind == "goal" for v in report.violations):
+        hint = _attitude_hint(solver, ik)
+        if hint:
+            return hint, "goal beyond attitude limits"
     return "", None
 
 
@@ -205,7 +239,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
         stats=dataclasses.replace(solver.stats),
     )
     if not report.ok:
-        hint, category = _failure_hint(solver, goal_states[0])
+        hint, category = _failure_hint(solver, goal_states[0], report)
         raise PlanningError(
             f"planning '{problem.name}' failed after {len(attempts)} attempt(s), {total_it} iterations: "
             + report.summary().rstrip(".")

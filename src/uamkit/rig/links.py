@@ -214,6 +214,12 @@ class Radios:
         for cf in self.cfs:
             # closing a link that failed must not mask why it failed
             with contextlib.suppress(Exception):
+                # cflib's latency pings run on a thread of their own: stopped first, a ping
+                # cannot hit the closed socket, whose error callback would then make that
+                # thread join itself (a RuntimeError traceback on stderr at every landing)
+                stats = getattr(cf, "link_statistics", None)
+                if stats is not None:
+                    stats.stop()
                 cf.close_link()
         self.cfs = []
 

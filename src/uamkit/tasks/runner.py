@@ -223,6 +223,7 @@ BACKTRACKS = 2  # other end states of the step before, when a step fails from wh
 # before is done another way (a grasp turned half a turn: what is held is held differently)
 _PATH_FAILURES = (
     "goal",
+    "goal beyond attitude limits",
     "goal unreachable",
     "collision",
     "chain",
