@@ -184,6 +184,7 @@ class Radios:
             uri = next(u for u in self.cfg.uris if u in errors)
             raise RigError(f"radio link {uri} could not be opened: {errors[uri]}")
         for i, cf in enumerate(self.cfs):
+            _stop_pings(cf)
             self._log_battery(i, cf)
 
     def _log_battery(self, i: int, cf: Any) -> None:
@@ -214,14 +215,19 @@ class Radios:
         for cf in self.cfs:
             # closing a link that failed must not mask why it failed
             with contextlib.suppress(Exception):
-                # cflib's latency pings run on a thread of their own: stopped first, a ping
-                # cannot hit the closed socket, whose error callback would then make that
-                # thread join itself (a RuntimeError traceback on stderr at every landing)
-                stats = getattr(cf, "link_statistics", None)
-                if stats is not None:
-                    stats.stop()
+                _stop_pings(cf)  # (a link that failed to open still has them)
                 cf.close_link()
         self.cfs = []
+
+
+def _stop_pings(cf: Any) -> None:
+    """Stop cflib's latency pings (10 a second per link, on a thread of their own, started
+    when the link connects). The loop does not use them; on a shared radio they take room from
+    the setpoints; and a ping that meets a closed socket makes cflib's error callback join the
+    ping thread from itself (a RuntimeError traceback on stderr at landing)."""
+    stats = getattr(cf, "link_statistics", None)
+    if stats is not None:
+        stats.stop()
 
 
 class Servos:
