@@ -117,7 +117,8 @@ def _attitude_hint(solver: SequentialConvexSolver, ik: IKResult) -> str:
     return (
         f" The goal state found is clear of obstacles but outside the attitude limits ({limits}; "
         f"{excess:.2f} beyond them in their terms): the plan stops where the limits let it, "
-        "short of the goal."
+        "short of the goal. A goal nearer the platform's reach, or larger limits in [planner] "
+        "where the platform flies them, may plan."
     )
 
 
