@@ -215,7 +215,7 @@ class Radios:
         for cf in self.cfs:
             # closing a link that failed must not mask why it failed
             with contextlib.suppress(Exception):
-                _stop_pings(cf)  # (a link that failed to open still has them)
+                _stop_pings(cf)  # (the links that opened before another failed still ping)
                 cf.close_link()
         self.cfs = []
 
