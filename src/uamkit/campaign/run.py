@@ -176,17 +176,18 @@ def line_progress(
     """Progress as plain lines (for a log file, CI or ``nohup``): trials done, success so far,
     elapsed and ETA, at most every ``every_s`` seconds and when the last trial is in."""
     start = clock()
-    last = [-math.inf]
-    first_done = [-1]
+    last = -math.inf
+    had: int | None = None  # trials a resumed campaign already had
 
     def update(done: int, total: int, successes: int) -> None:
+        nonlocal last, had
         now = clock()
-        if first_done[0] < 0:
-            first_done[0] = done  # trials a resumed campaign already had
-        if now - last[0] < every_s and done < total:
+        if had is None:
+            had = done
+        if now - last < every_s and done < total:
             return
-        last[0] = now
-        ran = done - first_done[0]
+        last = now
+        ran = done - had
         elapsed = now - start
         rate = f"{100 * successes / done:.1f} %" if done else "-"
         eta = (
