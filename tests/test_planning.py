@@ -315,7 +315,8 @@ def test_verifier_verdict_matches_every_pair_distance(rng):
 
 def test_broad_phase_never_drops_a_close_pair(rng):
     """The batched broad phase keeps every pair whose exact distance is below the cutoff, over
-    many configurations at once, and drops most of the far ones."""
+    many configurations at once, and drops most of the far ones; one configuration at a time
+    (after an update) it keeps the same pairs."""
     problem = reach_problem()
     ev = ChainEvaluator(problem)
     col = ev.collision
@@ -335,6 +336,7 @@ def test_broad_phase_never_drops_a_close_pair(rng):
     for s, q in enumerate(qs):
         pin.forwardKinematics(ev.model, ev.data, q)
         col.update(ev.data)
+        assert np.array_equal(col.candidates(cutoff), np.flatnonzero(mask[s]))
         for k in range(col.n_pairs):
             d = col.distance_value(k)
             if d < cutoff[k]:

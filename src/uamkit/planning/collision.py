@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -38,6 +39,50 @@ def bounding_radius(geom: pin.GeometryObject) -> float:
         ]
     )
     return float(np.max(np.linalg.norm(corners, axis=1)))
+
+
+@numba.njit(
+    "b1[:, ::1](f8[:, :, :, ::1], i8[::1], f8[:, :, ::1], f8[:, ::1], f8[:, :, ::1], f8[:, ::1],"
+    " i8[::1], i8[::1], f8[:, ::1], f8[::1], f8[::1])",
+    cache=True,
+)
+def _broad_phase(H, geom_col, M_R, c_joint, static_R, static_c, big, small, obb_h, radius, cutoff):
+    """(S, P) mask of the pairs whose lower bound is below ``cutoff``, for S configurations given
+    by the placements ``H`` (S, J, 4, 4) of the joints carrying moving geometries: each
+    geometry's box (``obb_h`` half extents about its centre) placed by its joint (column
+    ``geom_col``, -1: static, ``static_R`` and ``static_c``), and a pair's bound the distance
+    from the ``small`` one's sphere (``radius``) to the ``big`` one's box."""
+    S, G, P = H.shape[0], geom_col.shape[0], big.shape[0]
+    mask = np.zeros((S, P), dtype=np.bool_)
+    R = np.empty((G, 3, 3))
+    c = np.empty((G, 3))
+    for s in range(S):
+        for g in range(G):
+            j = geom_col[g]
+            if j < 0:
+                R[g] = static_R[g]
+                c[g] = static_c[g]
+                continue
+            for a in range(3):
+                c[g, a] = H[s, j, a, 3]
+                for b in range(3):
+                    c[g, a] += H[s, j, a, b] * c_joint[g, b]
+                    r = 0.0
+                    for k in range(3):
+                        r += H[s, j, a, k] * M_R[g, k, b]
+                    R[g, a, b] = r
+        for p in range(P):
+            gb, gs = big[p], small[p]
+            gap2 = 0.0
+            for a in range(3):  # the small one's centre in the big one's box frame
+                local = 0.0
+                for k in range(3):
+                    local += R[gb, k, a] * (c[gs, k] - c[gb, k])
+                out = abs(local) - obb_h[gb, a]
+                if out > 0.0:
+                    gap2 += out * out
+            mask[s, p] = np.sqrt(gap2) - radius[gs] < cutoff[p]
+    return mask
 
 
 @dataclass(frozen=True)
@@ -66,7 +111,6 @@ class _Shapes:
         self.pair_links = [(self.links[a], self.links[b]) for a, b in pairs]
         # broad phase: every geometry has an oriented box (its local AABB) and a bounding sphere;
         # a pair's lower bound is the distance from the smaller one's sphere to the larger one's box
-        self.moving_idx = [int(k) for k in np.flatnonzero(self.geom_joint != 0)]
         self.centre_local = np.zeros((gm.ngeoms, 3))
         self.centre = np.zeros((gm.ngeoms, 3))  # at the neutral configuration (static ones: always)
         self.obb_R = np.tile(np.eye(3), (gm.ngeoms, 1, 1))
@@ -84,16 +128,14 @@ class _Shapes:
         big_a = self.radius[self.pair_a] >= self.radius[self.pair_b]
         self.big = np.where(big_a, self.pair_a, self.pair_b)
         self.small = np.where(big_a, self.pair_b, self.pair_a)
-        # batched broad phase over many configurations: moving geometries from joint placements
-        self.moving_joints = sorted({int(self.geom_joint[k]) for k in self.moving_idx})
+        # moving geometries placed from their joints' placements (static ones: as at neutral)
+        self.moving_joints = sorted({int(j) for j in self.geom_joint if j != 0})
         col = {j: c for c, j in enumerate(self.moving_joints)}
-        self.geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint])
+        self.geom_col = np.array([col.get(int(j), -1) for j in self.geom_joint], dtype=np.int64)
         M_jg = np.array([g.placement.homogeneous for g in gm.geometryObjects])
         self.M_R = M_jg[:, :3, :3].copy()  # geometry frames in their joints' frames
-        # box centres in their joints' frames, and the radius of the sphere around each box
+        # box centres in their joints' frames
         self.c_joint = np.einsum("gij,gj->gi", self.M_R, self.centre_local) + M_jg[:, :3, 3]
-        self.box_radius = np.linalg.norm(self.obb_h, axis=1)
-        self.mov = np.array(self.moving_idx, dtype=int)
 
 
 class CollisionModel:
@@ -119,15 +161,20 @@ class CollisionModel:
         self.safety = np.array(
             [overrides.get(frozenset(pl), safety_distance) for pl in self.pair_links]
         )
-        self.moving_idx = sh.moving_idx
-        self._centre_local, self._obb_h = sh.centre_local, sh.obb_h
-        self._centre, self._obb_R = sh.centre.copy(), sh.obb_R.copy()  # moving ones: updated
-        self._big, self._small = sh.big, sh.small
         self.moving_joints = sh.moving_joints
-        self._geom_col, self._M_R, self._c_joint = sh.geom_col, sh.M_R, sh.c_joint
-        self._box_radius, self._mov = sh.box_radius, sh.mov
+        self._kernel_args = (
+            sh.geom_col,
+            np.ascontiguousarray(sh.M_R),
+            np.ascontiguousarray(sh.c_joint),
+            np.ascontiguousarray(sh.obb_R),
+            np.ascontiguousarray(sh.centre),
+            sh.big.astype(np.int64),
+            sh.small.astype(np.int64),
+            np.ascontiguousarray(sh.obb_h),
+            np.ascontiguousarray(sh.radius, dtype=float),
+        )
         self._jacobians: dict[int, np.ndarray] = {}
-        self._static_R, self._static_c = sh.obb_R, sh.centre
+        self._placed: pin.Data | None = None  # the kinematics of the last update
 
     @property
     def n_pairs(self) -> int:
@@ -137,59 +184,30 @@ class CollisionModel:
     def update(self, data: pin.Data) -> None:
         """Place the geometries for the kinematics already in ``data``."""
         self._jacobians.clear()
+        self._placed = data
         pin.updateGeometryPlacements(self.model, data, self.geom_model, self.geom_data)
 
     def candidates(self, cutoff: np.ndarray | float) -> np.ndarray:
-        """Pairs whose bounding spheres come closer than ``cutoff`` (after :meth:`update`)."""
-        centres, R = self._centre, self._obb_R
-        oMg = self.geom_data.oMg
-        for k in self.moving_idx:
-            M = oMg[k]
-            R[k] = M.rotation
-            centres[k] = M.translation + R[k] @ self._centre_local[k]
-        big, small = self._big, self._small
-        local = np.einsum("kji,kj->ki", R[big], centres[small] - centres[big])
-        outside = np.maximum(np.abs(local) - self._obb_h[big], 0.0)
-        gap = np.sqrt(np.einsum("ki,ki->k", outside, outside)) - self.radius[small]
-        return np.flatnonzero(gap < cutoff)
+        """Pairs whose lower bound (:meth:`candidates_batch`) is below ``cutoff`` (after
+        :meth:`update`)."""
+        H = self.joint_placements(self._placed)[None]
+        return np.flatnonzero(self.candidates_batch(H, cutoff)[0])
 
     def joint_placements(self, data: pin.Data) -> np.ndarray:
         """(J, 4, 4) world placements of the joints carrying moving geometries (after FK)."""
+        if not self.moving_joints:
+            return np.zeros((0, 4, 4))
         placements = data.oMi.tolist()  # one call for all (indexing them one by one is slower)
         return np.array([placements[j].homogeneous for j in self.moving_joints])
 
-    def candidates_batch(self, H: np.ndarray, cutoff: np.ndarray) -> np.ndarray:
+    def candidates_batch(self, H: np.ndarray, cutoff: np.ndarray | float) -> np.ndarray:
         """(S, P) mask of pairs that may be closer than ``cutoff``, for S configurations given by
-        their joint placements ``H`` (S, J, 4, 4) from :meth:`joint_placements`.
-
-        Sphere against sphere first (cheap, over every pair), then the smaller geometry's sphere
-        against the larger one's oriented box for the pairs that pass."""
-        S = H.shape[0]
-        mov = self._mov
-        c = np.broadcast_to(self._static_c, (S, len(self._geom_col), 3)).copy()
-        if mov.size:
-            Hj = H[:, self._geom_col[mov]]  # (S, M, 4, 4) placements of the carrying joints
-            c[:, mov] = (Hj[..., :3, :3] @ self._c_joint[mov][..., None])[..., 0] + Hj[..., :3, 3]
-        big, small = self._big, self._small
-        d = c[:, small] - c[:, big]  # (S, P, 3)
-        reach = self._box_radius[big] + self.radius[small]
-        near = np.einsum("spi,spi->sp", d, d) < np.square(np.maximum(cutoff + reach, 0.0))
-        si, pi = np.nonzero(near)
-        mask = np.zeros((S, len(big)), dtype=bool)
-        if si.size == 0:
-            return mask
-        gb = big[pi]
-        R = np.broadcast_to(self._static_R[gb], (len(si), 3, 3)).copy()
-        moving = self._geom_col[gb] >= 0
-        if np.any(moving):
-            Hm = H[si[moving], self._geom_col[gb[moving]]]
-            R[moving] = Hm[:, :3, :3] @ self._M_R[gb[moving]]
-        local = np.einsum("kji,kj->ki", R, d[si, pi])
-        outside = np.maximum(np.abs(local) - self._obb_h[gb], 0.0)
-        gap = np.sqrt(np.einsum("ki,ki->k", outside, outside)) - self.radius[small[pi]]
-        keep = gap < cutoff[pi]
-        mask[si[keep], pi[keep]] = True
-        return mask
+        their joint placements ``H`` (S, J, 4, 4) from :meth:`joint_placements`: the distance
+        from the smaller geometry's bounding sphere to the larger one's oriented box (a lower
+        bound on the pair's distance), one compiled pass."""
+        cut = np.empty(self.n_pairs)
+        cut[:] = cutoff
+        return _broad_phase(np.ascontiguousarray(H, dtype=float), *self._kernel_args, cut)
 
     def distance_value(self, pair: int) -> float:
         """Exact signed distance of ``pair`` only (after :meth:`update`)."""

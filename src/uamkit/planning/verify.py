@@ -13,6 +13,7 @@ A plan counts as a success only when this verifier agrees.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -143,10 +144,12 @@ class _MotionBound:
 @dataclass(frozen=True, eq=False)
 class _Samples:
     """Where a trajectory is checked: ``substeps`` points per interval and the end, as
-    fractional waypoint indices, and the state at any such point (straight in joint space)."""
+    fractional waypoint indices, the states there (``Q``), and the state at any fraction
+    (straight in joint space)."""
 
     X: np.ndarray
     wheres: tuple[float, ...]
+    Q: np.ndarray  # (len(wheres), n) the states at the samples
 
     @classmethod
     def of(cls, X: np.ndarray, substeps: int) -> _Samples:
@@ -157,7 +160,14 @@ class _Samples:
             if t == T - 2:
                 fractions = np.append(fractions, 1.0)
             wheres.extend(t + float(f) for f in fractions)
-        return cls(X, tuple(wheres))
+        w = np.array(wheres)
+        if T == 1:
+            Q = X[np.zeros(len(w), dtype=int)]
+        else:
+            t = np.minimum(np.floor(w).astype(int), T - 2)
+            s = (w - t)[:, None]
+            Q = (1 - s) * X[t] + s * X[t + 1]
+        return cls(X, tuple(wheres), Q)
 
     def at(self, where: float) -> np.ndarray:
         T = len(self.X)
@@ -196,10 +206,10 @@ def _chain_violations(
     """Chain closure (eq. 5) at the placements in ``data``; the violations and the largest
     position error."""
     out, worst = [], 0.0
-    for fid, X_target in vkc.chain_constraints:
-        err = X_target.inverse() * data.oMf[fid]
-        e_p = float(np.linalg.norm(err.translation))
-        e_r = float(np.linalg.norm(pin.log3(err.rotation)))
+    for fid, X_target_inv in _CHAIN_TARGETS(vkc):
+        err = X_target_inv * data.oMf[fid]
+        t, w = err.translation, pin.log3(err.rotation)
+        e_p, e_r = math.sqrt(t @ t), math.sqrt(w @ w)
         worst = max(worst, e_p)
         if e_p > CHAIN_TOLERANCE_M or e_r > CHAIN_TOLERANCE_RAD:
             out.append(
@@ -292,7 +302,7 @@ class _Clearance:
         if row is None:
             m, gm, gd = self.model, self.gm, self.gd
             if not placed:
-                pin.forwardKinematics(m, self.data, self.samples.at(self.samples.wheres[i]))
+                pin.forwardKinematics(m, self.data, self.samples.Q[i])
                 pin.updateGeometryPlacements(m, self.data, gm, gd)
                 pin.computeDistances(gm, gd)
             row = np.fromiter((r.min_distance for r in gd.distanceResults), float, len(self.links))
@@ -321,11 +331,11 @@ class _Clearance:
         below its bound."""
         if self.motion is None:
             return []
-        motion, at, wheres = self.motion, self.samples.at, self.samples.wheres
+        motion, at, wheres, Q = self.motion, self.samples.at, self.samples.wheres, self.samples.Q
         out = []
         for i in range(len(wheres) - 1):
             wa, wb = wheres[i], wheres[i + 1]
-            delta = motion.displacement(at(wa), at(wb))
+            delta = motion.displacement(Q[i], Q[i + 1])
             moves = delta[motion.pair_a] + delta[motion.pair_b]
             bound = 0.5 * (self.dmin[i] + self.dmin[i + 1] - np.max(moves))
             if bound >= self.req_max - CONTINUOUS_TOLERANCE_M:
@@ -389,7 +399,7 @@ def verify_trajectory(
     clearance = _Clearance(vkc, data, samples, safety_distance_m, pair_safety)
     max_chain = 0.0
     for i, where in enumerate(samples.wheres):
-        pin.framesForwardKinematics(vkc.model, data, samples.at(where))
+        pin.framesForwardKinematics(vkc.model, data, samples.Q[i])
         chain, err = _chain_violations(vkc, data, where)
         max_chain = max(max_chain, err)
         violations += chain + attitude.violations(data, where, i == 0) + clearance.at_sample(i)
@@ -408,5 +418,6 @@ def verify_trajectory(
 
 
 _PAIR_LINKS = PerChain(_pair_links)
+_CHAIN_TARGETS = PerChain(lambda vkc: [(f, X.inverse()) for f, X in vkc.chain_constraints])
 _PAIR_NAMES = PerChain(_pair_names)
 _MOTION = PerChain(lambda vkc: _MotionBound(vkc.model, vkc.collision))
