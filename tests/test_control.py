@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from uamkit.control.onboard import Mixer
-from uamkit.control.vehicle import FlightController, FlightReference
+from uamkit.control.vehicle import FlightController, FlightGains, FlightReference
 from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
 from uamkit.models.platform import default_platform
@@ -66,6 +66,39 @@ def test_feedback_linearization_holds_hover():
     q_M = platform.neutral_arm()
     u = fc.update(ref, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), q_M, 0.01)
     np.testing.assert_allclose(u, [0, 0, 1.21 * 9.81, 0, 0, 0], atol=1e-9)
+
+
+def test_a_held_payload_is_fed_forward_over_its_ramp():
+    """Holding a point mass, the hover wrench comes to carry its weight and the torque of its
+    offset (smoothly, over PAYLOAD_RAMP_S) and goes back when it is let go; J is the
+    platform's own (see FlightController.set_payload)."""
+    import pinocchio as pin
+
+    from uamkit.control.vehicle import PAYLOAD_RAMP_S
+    from uamkit.dynamics.vehicle import VehicleDynamics
+    from uamkit.models.platform import default_platform
+
+    platform = default_platform()
+    zero = np.zeros(3)
+    ref = FlightReference(zero, zero, zero, np.eye(3), zero, zero)
+    q_M = platform.neutral_arm()
+    m_p, p = 0.05, np.array([0.0, 0.0, -0.05])
+    held = VehicleDynamics(platform)
+    held.set_payload(pin.Inertia(m_p, p, np.zeros((3, 3))))
+    mass, com, _ = held.mass_properties_tuple(q_M)
+    fc = FlightController(platform, FlightGains(observer_bandwidth_rad_s=0.0))  # no plant here
+    fc.set_payload(pin.Inertia(m_p, p, np.zeros((3, 3))))
+    dt, forces = 0.01, []
+    for _ in range(int(1.5 * PAYLOAD_RAMP_S / dt)):
+        u = fc.update(ref, zero, zero, np.eye(3), zero, q_M, dt)
+        forces.append(u[2])
+    np.testing.assert_allclose(u[:3], [0, 0, mass * 9.81], atol=1e-9)
+    np.testing.assert_allclose(u[3:], -np.cross(com, [0, 0, -mass * 9.81]), atol=1e-9)
+    assert np.all(np.diff(forces) >= -1e-12) and forces[0] < mass * 9.81 - 0.1  # it ramps up
+    fc.set_payload(None)
+    for _ in range(int(1.5 * PAYLOAD_RAMP_S / dt)):
+        u = fc.update(ref, zero, zero, np.eye(3), zero, q_M, dt)
+    np.testing.assert_allclose(u[2], 1.21 * 9.81, atol=1e-9)
 
 
 def _plan(column: int | None = None, value: float = 0.0, n: int = 20):

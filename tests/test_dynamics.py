@@ -219,3 +219,33 @@ def test_a_payload_adds_its_weight_to_the_arm_torques(platform, rng):
         J_p = R_j @ (J[:3] - pin.skew(p) @ J[3:])
         g_B = -md.gravity_m_s2 * R[2]
         np.testing.assert_allclose(held - bare, -J_p.T @ (m * g_B), atol=1e-10)
+
+
+def test_a_payload_joins_the_platforms_mass_properties(platform, rng):
+    """A point mass held in the palm link's frame (where the gripper's weld holds a carried
+    object) adds its mass, moves the CoM toward it and adds m (|r|^2 I - r r^T) to J about
+    the body origin, r its position in F_B; dropping it restores the bare platform."""
+    vd = VehicleDynamics(platform)
+    model = platform.model
+    data = model.createData()
+    palm = model.getJointId(platform.arm_joint_names[2])  # the last revolute joint's link
+    m, p = 0.05, np.array([0.01, -0.02, -0.12])
+    for _ in range(5):
+        q_M = random_arm(platform, rng)
+        bare = vd.mass_properties(q_M)
+        vd.set_payload(pin.Inertia(m, p, np.zeros((3, 3))))
+        held = vd.mass_properties(q_M)
+        vd.set_payload(None)
+        again = vd.mass_properties(q_M)
+        pin.forwardKinematics(model, data, platform.configuration(q_M))
+        r = data.oMi[palm].act(p)  # the point in F_B (the fixed-base model's root is F_B)
+        assert held.mass_kg == pytest.approx(bare.mass_kg + m, abs=1e-12)
+        np.testing.assert_allclose(
+            held.com_B_m, (bare.mass_kg * bare.com_B_m + m * r) / (bare.mass_kg + m), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            held.inertia_B_kgm2 - bare.inertia_B_kgm2,
+            m * (float(r @ r) * np.eye(3) - np.outer(r, r)),
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(again.inertia_B_kgm2, bare.inertia_B_kgm2, atol=0)

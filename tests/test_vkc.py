@@ -199,6 +199,23 @@ def test_collision_pairs_follow_the_rules(platform):
     assert frozenset(("generator_1", "cab__drawer")) in pairs
 
 
+def test_the_gripper_may_touch_the_handle_not_the_drawer_behind_it(platform):
+    """Approaching a grasp, the gripper's links may touch the shapes of the link the grasp
+    frame is on (the handle), and only those: the drawer's front, rigid with the handle, stays
+    an obstacle to the fingers (it is to the rest of the platform too)."""
+    obj = SceneObject("cab", _drawer(), pin.SE3(np.eye(3), np.array([1, 0, 0])))
+    vkc = build_vkc(platform, objects=[obj], touch=[("cab", "handle_grasp")])
+    geoms = [vkc.model.frames[g.parentFrame].name for g in vkc.collision.geometryObjects]
+    pairs = {frozenset((geoms[p.first], geoms[p.second])) for p in vkc.collision.collisionPairs}
+    handle = [g for g in set(geoms) if g.startswith("cab__handle_")]
+    front = [g for g in set(geoms) if g.startswith("cab__drawer_")]
+    assert len(handle) == 3 and len(front) == 5  # the bar and its posts; the drawer's boxes
+    for finger in ("gripper_finger_left", "gripper_finger_right", "arm_link_3"):
+        assert not any(frozenset((finger, h)) in pairs for h in handle)
+        assert all(frozenset((finger, f)) in pairs for f in front)
+    assert all(frozenset(("generator_0", h)) in pairs for h in handle)
+
+
 def test_exported_urdf_and_srdf_describe_the_same_chain(platform, tmp_path):
     """The URDF export loads into Pinocchio with the same joints; the SRDF names the groups."""
     obj = SceneObject("cab", _door(), pin.SE3(np.eye(3), np.array([1, 0, 0])))

@@ -30,7 +30,8 @@ from uamkit.planning.goals import JointGoal, PoseGoal
 from uamkit.planning.ik import solve_ik
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.spatial import se3
-from uamkit.vkc.chain import Grasp, build_vkc
+from uamkit.tasks.actions.base import GRASP_NEIGHBOUR_SAFETY_M
+from uamkit.vkc.chain import Grasp, build_vkc, touch_neighbour_pairs
 
 GRIPPER_HALF_OPEN = 0.00975
 
@@ -52,8 +53,15 @@ def grasp_state(
     free = build_vkc(platform, objects=[obj], obstacles=obstacles, touch=[(obj.name, link)])
     X_goal = obj.link_poses()[link]
     start = free.state(guess)
+    near = {
+        pair: GRASP_NEIGHBOUR_SAFETY_M for pair in touch_neighbour_pairs(obj.name, obj.tree, link)
+    }
     problem = TrajOptProblem(
-        free, start, (PoseGoal(TCP_FRAME, X_goal, 1e-3, 1e-3),), fixed_joints=("gripper",)
+        free,
+        start,
+        (PoseGoal(TCP_FRAME, X_goal, 1e-3, 1e-3),),
+        fixed_joints=("gripper",),
+        pair_safety=near,
     )
     ik = solve_ik(ChainEvaluator(problem), start, max_iterations=400)
     if not ik.converged or ik.min_distance_margin < 0:

@@ -73,13 +73,14 @@ def _errors(rows: list[dict[str, Any]], out: Path) -> Path | None:
     flown = [r for r in rows if r.get("position_rmse_m") is not None]
     if not flown:
         return None
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3))
     for ax, key, scale, label in (
         (axes[0], "position_rmse_m", 1000, "position RMSE (mm)"),
         (axes[1], "attitude_rmse_deg", 1, "attitude RMSE (deg)"),
         (axes[2], "max_position_error_m", 1000, "largest position error (mm)"),
+        (axes[3], "min_clearance_m", 1000, "closest approach to the scene (mm)"),
     ):
-        v = np.array([r[key] * scale for r in flown if r[key] is not None])
+        v = np.array([r[key] * scale for r in flown if r.get(key) is not None])
         ax.hist(v[np.isfinite(v)], bins=20)
         ax.set_xlabel(label)
         ax.set_ylabel("trials")

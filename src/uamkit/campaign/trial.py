@@ -53,6 +53,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "position_rmse_m": None,
         "attitude_rmse_deg": None,
         "max_position_error_m": None,
+        "min_clearance_m": None,
         "saturation_fraction": None,
         "planning_time_s": None,
         "backtracks": None,
@@ -71,6 +72,7 @@ def _fly(row: dict[str, Any], scenario: Any, task_plan: Any) -> None:
         position_rmse_m=m["position_rmse_m"],
         attitude_rmse_deg=m["attitude_rmse_deg"],
         max_position_error_m=m["max_position_error_m"],
+        min_clearance_m=m["clearance"]["min_m"],
         saturation_fraction=m["saturation_fraction"],
         flight_wall_s=time.perf_counter() - t0,
     )

@@ -31,9 +31,12 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import pinocchio as pin
 
 from uamkit.dynamics.vehicle import VehicleDynamics
 from uamkit.models.platform import PlatformModel
+
+PAYLOAD_RAMP_S = 0.3  # a held object's share of the model comes in (and goes out) over this
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,13 @@ class FlightController:
         # commanded force (3, F_B)] and whether it has started
         self.observer = np.zeros(12)
         self._observing = False
+        # what the gripper holds, as the model has it now, and its ramp (set_payload); the
+        # platform's model with it (its mass and CoM are used while something is held)
+        self._held: VehicleDynamics | None = None
+        self._payload_now: pin.Inertia | None = None
+        self._payload_from: pin.Inertia | None = None
+        self._payload_to: pin.Inertia | None = None
+        self._payload_s: float | None = None
 
     @property
     def external_force(self) -> np.ndarray:
@@ -110,6 +120,39 @@ class FlightController:
         self.int_th[:] = 0.0
         self.observer[:] = 0.0
         self._observing = False
+
+    def set_payload(self, inertia: pin.Inertia | None) -> None:
+        """A carried object's inertia in the palm link's frame (None: nothing held). Its mass
+        and its share of the CoM enter eq. (12), so its weight and the torque of its offset
+        are fed forward instead of being left to the integrators and the observer (a 50 g toy
+        then sank the platform by 18 mm and tilted it 6 deg). J keeps the platform's own
+        inertia: with the object's in it too (about 5 % more at arm's length; J scales the
+        attitude loop's feedback), 8 of 189 cabinet flights oscillated at 6-7 Hz with the body
+        on its side at the shelf (90-100 deg of tilt, where the gimbals' slew and the link
+        delay leave the loop little margin) and diverged at the release; the 3 examined fly
+        without it. The share comes in and goes out over PAYLOAD_RAMP_S (a smoothstep in the
+        controller's own time)."""
+        if inertia is not None and self._held is None:
+            self._held = VehicleDynamics(self.dynamics.platform)
+        self._payload_from = self._payload_now
+        self._payload_to = None if inertia is None else pin.Inertia(inertia)
+        self._payload_s = 0.0
+
+    def _ramp_payload(self, dt: float) -> None:
+        """Advance the payload's ramp by ``dt`` and put its share in the held model."""
+        if self._payload_s is None or self._held is None:
+            return
+        self._payload_s += dt
+        a = min(self._payload_s / PAYLOAD_RAMP_S, 1.0)
+        a = a * a * (3.0 - 2.0 * a)
+        total = pin.Inertia.Zero()
+        for I, w in ((self._payload_from, 1.0 - a), (self._payload_to, a)):
+            if I is not None and w > 0.0:
+                total += pin.Inertia(w * I.mass, I.lever, w * I.inertia)
+        self._payload_now = total if total.mass > 0.0 else None
+        self._held.set_payload(self._payload_now)
+        if a >= 1.0:
+            self._payload_s = None
 
     def commanded(self, force_B: np.ndarray) -> None:
         """The body force the allocation commanded after the last :meth:`update` (its
@@ -151,7 +194,10 @@ class FlightController:
     ) -> np.ndarray:
         """:meth:`update` on the reference's arrays, every one C-contiguous float64 already
         (the closed loop's form: no conversions)."""
+        self._ramp_payload(dt)
         mass, com, J = self.dynamics.mass_properties_tuple(q_M)
+        if self._payload_now is not None and self._held is not None:
+            mass, com, _ = self._held.mass_properties_tuple(q_M)
         if self.gains.observer_bandwidth_rad_s > 0 and not self._observing:
             # the momentum's origin; the force applied taken as hovering until commanded
             self.observer[3:6] = mass * v

@@ -14,6 +14,26 @@ from uamkit.errors import ModelError
 from uamkit.models.platform import TCP_FRAME, PlatformModel, default_platform
 
 
+class PalmPayload:
+    """A carried object on the palm link (the child of the last revolute arm joint) of a
+    Pinocchio model of the platform: added to, or dropped from, that link's inertia."""
+
+    def __init__(self, platform: PlatformModel, model: pin.Model):
+        revolute = [
+            n for n in platform.arm_joint_names if platform.tree.joint(n).type == "revolute"
+        ]
+        self.model = model
+        self.joint = model.getJointId(revolute[-1])
+        self._bare = pin.Inertia(model.inertias[self.joint])
+
+    def set(self, inertia: pin.Inertia | None) -> None:
+        """The link's own inertia plus ``inertia`` (in the link's frame; None: its own)."""
+        total = pin.Inertia(self._bare)
+        if inertia is not None:
+            total += inertia
+        self.model.inertias[self.joint] = total
+
+
 class ManipulatorDynamics:
     """M_M, C_M, G_M and J_ext of the arm, through Pinocchio."""
 
@@ -40,13 +60,8 @@ class ManipulatorDynamics:
                 f"the model has {names}"
             )
         # a held payload rides on the last revolute joint's link (the gripper's palm)
-        revolute = [
-            n
-            for n in self.platform.arm_joint_names
-            if self.platform.tree.joint(n).type == "revolute"
-        ]
-        self.payload_joint = self.model.getJointId(revolute[-1])
-        self._bare_inertia = pin.Inertia(self.model.inertias[self.payload_joint])
+        self._payload = PalmPayload(self.platform, self.model)
+        self.payload_joint = self._payload.joint
 
     def _set_gravity(self, R_WB: np.ndarray | None) -> None:
         # gravity in F_B: -g times the world z axis seen from the body (R_WB's last row)
@@ -58,10 +73,7 @@ class ManipulatorDynamics:
     def set_payload(self, inertia: pin.Inertia | None) -> None:
         """Hold ``inertia`` (a carried object, in the frame of the palm link: the child of the
         last revolute joint) as part of that link in every later M_M, C_M, G_M; None drops it."""
-        total = pin.Inertia(self._bare_inertia)
-        if inertia is not None:
-            total += inertia
-        self.model.inertias[self.payload_joint] = total
+        self._payload.set(inertia)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M_M(q), symmetric positive definite (n x n)."""

@@ -18,6 +18,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from uamkit.dynamics.manipulator import PalmPayload
 from uamkit.models.platform import PlatformModel, default_platform
 from uamkit.spatial import cross3
 
@@ -71,6 +72,12 @@ class VehicleDynamics:
         self._arm = self.platform.arm_q_indices(self._model)
         self.gravity_m_s2 = self.platform.params.gravity_m_s2
         self.mass_kg = self.platform.params.total_mass_kg
+        self._payload = PalmPayload(self.platform, self._model)  # a carried object
+
+    def set_payload(self, inertia: pin.Inertia | None) -> None:
+        """Hold ``inertia`` (a carried object, in the palm link's frame, as the arm's model
+        takes it) as part of the platform in every later m, CoM and J; None drops it."""
+        self._payload.set(inertia)
 
     def mass_properties(self, q_M: np.ndarray) -> MassProperties:
         """Composite mass properties at arm configuration ``q_M`` (gimbals at zero)."""

@@ -70,6 +70,8 @@ class SimResult:
     # the disturbances as realized: the plant's drawn mismatch, motion-capture frames lost
     realized: dict = field(default_factory=dict)
     allocator_us_per_call: float = 0.0  # the run's mean wall time per allocation
+    # the world's state (MuJoCo qpos) at every log row, for the flown clearance
+    qpos: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def real_time_factor(self) -> float:
@@ -198,6 +200,7 @@ class _Run:
         self.grip_closed = 0.5 * params.arm.gripper.opening_min_m
         self.gripper_target = self.q0[-1]
         self.log = LogBuffer(len(self.refs), self.refs.q.shape[1])
+        self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
         self.clipped = np.zeros((4, 4), dtype=bool)
         self.rotor_cmd = np.zeros((4, 4))
         self.gimbal_meas = (np.zeros((4, 2)), np.zeros((4, 2)))
@@ -252,7 +255,9 @@ class _Run:
             if event.action == "close" and self.grasp is not None and self.mocap_sample:
                 p, R, _, _ = self.mocap_sample  # what the platform measures as it closes
                 self.grasp.closed(t, p, R, self.arm_meas[0])
-            self.arm.set_payload(self.gripper.payload())
+            payload = self.gripper.payload()
+            self.arm.set_payload(payload)
+            self.flight.set_payload(payload)
 
     def mocap(self) -> None:
         """Motion capture: the body's pose and twist, noisy; a frame lost in a dropout leaves
@@ -298,6 +303,7 @@ class _Run:
             k, t, refs, d, self.m, h.base, h.arm_q_idx, cmd, h.gimbal_q_idx, h.rotor_idx,
             self.clipped, self.env.loss, self.env.wind_now,
         )  # fmt: skip
+        self.qpos[k] = d.qpos
         if pos_err > self.cfg.stop_error_m or not math.isfinite(d.qpos.sum()):
             return False
         if tick % self.frame_every == 0:
@@ -369,6 +375,7 @@ class _Run:
             inputs,
             {"mismatch": sim.plant.drawn, "mocap_frames_lost": self.frames_lost},
             1e6 * self.alloc_s / max(self.alloc_calls, 1),
+            self.qpos[: len(log.t)].copy(),
         )
 
 

@@ -11,6 +11,7 @@ import pinocchio as pin
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.models.scene import WorldSpec, object_link
 from uamkit.plan import Plan
+from uamkit.sim.clearance import Clearance, flight_clearance
 from uamkit.sim.events import CAPTURE_RADIUS_M, object_pose
 from uamkit.sim.loop import SimResult
 
@@ -27,7 +28,8 @@ class TaskCheck:
     passed: bool
     value: float
     tolerance: float
-    kind: str = ""  # "joint" (an articulated joint), "placement" (a free object), "seat"
+    # "joint" (an articulated joint), "placement" (a free object), "seat", "clearance"
+    kind: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -109,13 +111,31 @@ def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskChe
     return checks
 
 
-def task_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
-    """Did the world end as planned? Articulated joints, carried objects, bulbs in sockets."""
-    return (
+def clearance_check(clearance: Clearance) -> TaskCheck:
+    """The platform's shapes never overlapped the scene's in flight (:mod:`uamkit.sim.clearance`)."""
+    where = f" (closest: {clearance.robot} / {clearance.scene})" if clearance.robot else ""
+    return TaskCheck(
+        "platform clear of the scene" + where, clearance.min_m >= 0.0, clearance.min_m, 0.0,
+        "clearance",
+    )  # fmt: skip
+
+
+def task_checks(
+    result: SimResult, spec: WorldSpec, plan: Plan, clearance: Clearance | None = None
+) -> list[TaskCheck]:
+    """Did the world end as planned? Articulated joints, carried objects, bulbs in sockets,
+    and (with the flight's ``clearance``) the platform clear of the scene all the way."""
+    checks = (
         _joint_checks(result, spec, plan)
         + _object_checks(result, spec, plan)
         + _seat_checks(result, spec, plan)
     )
+    return checks + ([clearance_check(clearance)] if clearance is not None else [])
+
+
+def measured_clearance(result: SimResult) -> Clearance:
+    """The flight's closest approach of the platform to the scene, over its log rows."""
+    return flight_clearance(result.world, result.log.t, result.qpos)
 
 
 def _link_world(

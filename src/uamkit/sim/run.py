@@ -27,7 +27,7 @@ from uamkit.models.scene import WorldSpec
 from uamkit.plan import Plan
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Progress, SimResult, Simulator
-from uamkit.sim.metrics import task_checks, tracking_metrics
+from uamkit.sim.metrics import measured_clearance, task_checks, tracking_metrics
 
 
 def fly_plan(
@@ -40,7 +40,8 @@ def fly_plan(
     """Fly ``plan`` in ``world``; the result and the ``sim`` entry of ``summary.json``."""
     t0 = time.perf_counter()
     result = Simulator(platform, world, plan, config).run(progress)
-    checks = task_checks(result, world, plan) if result.stable else []
+    clearance = measured_clearance(result)
+    checks = task_checks(result, world, plan, clearance) if result.stable else []
     metrics = tracking_metrics(result)
     L = result.log
     success = result.stable and bool(checks) and all(c.passed for c in checks)
@@ -50,6 +51,7 @@ def fly_plan(
         "wall_time_s": time.perf_counter() - t0,
         "real_time_factor": result.real_time_factor,
         **metrics,
+        "clearance": clearance.as_dict(),
         "task_checks": [c.as_dict() for c in checks],
         "stable": result.stable,
         "allocator": config.allocator,

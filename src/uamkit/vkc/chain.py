@@ -357,8 +357,46 @@ def _attach_held(parts: _ChainParts, held: Held) -> None:
     parts.tip = htree.root
 
 
+def _touched_link(tree: KinematicTree, link: str) -> str:
+    """The link whose shapes a grasp at ``link`` touches: ``link`` itself, or (a bare grasp
+    frame) the nearest link above it through fixed joints that has collision shapes."""
+    cur = link
+    while not tree.link(cur).collisions:
+        j = tree.parent_joint(cur)
+        if j is None or j.is_moving:
+            return link
+        cur = j.parent
+    return cur
+
+
+def touch_neighbours(tree: KinematicTree, link: str) -> tuple[str, ...]:
+    """The links with shapes rigid with the one a grasp at ``link`` touches (the drawer's
+    front behind its handle), that one left out: obstacles to the fingers as to the rest."""
+    touched = _touched_link(tree, link)
+    rigid = _rigid_bodies(tree)
+    return tuple(
+        l.name
+        for l in tree.links
+        if l.collisions and l.name != touched and rigid[l.name] == rigid[touched]
+    )
+
+
+def touch_neighbour_pairs(obj_name: str, tree: KinematicTree, link: str) -> list[frozenset[str]]:
+    """The pairs (a gripper link, a shape of :func:`touch_neighbours`) of object ``obj_name``
+    touched at ``link``, named as a chain names a static object's shapes: the pairs a caller
+    may give a smaller safety distance than the rest (they must come near to grasp)."""
+    return [
+        frozenset((g, f"{object_link(obj_name, l)}_{k}"))
+        for l in touch_neighbours(tree, link)
+        for k in range(len(tree.link(l).collisions))
+        for g in GRIPPER_GROUP
+    ]
+
+
 def _allow_touch(parts: _ChainParts, touch: Sequence[tuple[str, str]], name: str) -> None:
-    """The gripper may touch the rigid body of each (object, link) in ``touch``."""
+    """The gripper may touch the shapes of each (object, link) in ``touch``: the link the
+    grasp frame is on (a handle, a free object's body), not the rest of its rigid body (the
+    drawer's front behind its handle stays an obstacle to the fingers)."""
     for obj_name, link in touch:
         matches = [o for o in parts.static_objects if o.name == obj_name]
         if not matches:
@@ -367,13 +405,11 @@ def _allow_touch(parts: _ChainParts, touch: Sequence[tuple[str, str]], name: str
             )
         otree = matches[0].tree
         otree.link(link)
-        rigid = _rigid_bodies(otree)
-        for olink in otree.links:
-            if rigid[olink.name] == rigid[link]:
-                for k in range(len(olink.collisions)):
-                    parts.extra_disabled += [
-                        (g, f"{object_link(obj_name, olink.name)}_{k}") for g in GRIPPER_GROUP
-                    ]
+        olink = otree.link(_touched_link(otree, link))
+        for k in range(len(olink.collisions)):
+            parts.extra_disabled += [
+                (g, f"{object_link(obj_name, olink.name)}_{k}") for g in GRIPPER_GROUP
+            ]
 
 
 def _add_static_world(

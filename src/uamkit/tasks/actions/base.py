@@ -30,11 +30,15 @@ from uamkit.planning.result import PlanResult
 from uamkit.planning.solver import plan
 from uamkit.tasks.scene import Scene
 from uamkit.trajectory import time_path
-from uamkit.vkc.chain import VirtualKinematicChain, build_vkc
+from uamkit.vkc.chain import VirtualKinematicChain, build_vkc, touch_neighbour_pairs
 
 NEAR_CONTACT_MARGIN_M = (
     1e-3  # pairs closer than the safety distance at a step's start keep this much
 )
+# the gripper's links keep this from the rest of the rigid body whose handle (or body) they
+# are about to close on or have just let go (the door behind its handle): they must come near
+# it to grasp, so less than the safety distance elsewhere (the handle itself may be touched)
+GRASP_NEIGHBOUR_SAFETY_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -181,6 +185,16 @@ def near_contact_safety(
     return out
 
 
+def _grasp_neighbours(scene: Scene, touch: Sequence[tuple[str, str]]) -> list[frozenset[str]]:
+    """The pairs (a gripper link, a shape rigid with what it may touch) that keep
+    GRASP_NEIGHBOUR_SAFETY_M."""
+    return [
+        pair
+        for obj_name, link in touch
+        for pair in touch_neighbour_pairs(obj_name, scene.objects[obj_name].tree, link)
+    ]
+
+
 def plan_segment(
     ctx: ActionContext,
     scene: Scene,
@@ -194,6 +208,9 @@ def plan_segment(
     object's joints at their new values)."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
     q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
+    pair_safety = dict(pair_safety or {})
+    for key in _grasp_neighbours(scene, touch):
+        pair_safety[key] = min(pair_safety.get(key, math.inf), GRASP_NEIGHBOUR_SAFETY_M)
     safety = near_contact_safety(vkc, q0, ctx.options.safety_distance_m, pair_safety)
     problem = TrajOptProblem(
         vkc,
