@@ -38,7 +38,7 @@ class Clearance:
     min_m: float
     robot: str  # the platform's shape (geom name) and the scene's, at the closest approach
     scene: str
-    t_s: float  # when (s)
+    t_s: float | None  # when (s; None when nothing came that near)
     samples: int  # log rows measured
 
     def as_dict(self) -> dict[str, object]:
@@ -85,11 +85,12 @@ def flight_clearance(world: World, t: np.ndarray, qpos: np.ndarray) -> Clearance
     d = mujoco.MjData(m)  # the run's own data stays as the flight left it
     ra, sb = checked_pairs(world)
     if not len(ra) or not len(t):
-        return Clearance(float("inf"), "", "", float("nan"), 0)
+        return Clearance(REPORT_WITHIN_M, "", "", None, len(t))
     rbound = m.geom_rbound
     reach = rbound[ra] + rbound[sb] + REPORT_WITHIN_M
     fromto = np.zeros(6)
-    best, at = REPORT_WITHIN_M, (-1, -1, float("nan"))
+    best = REPORT_WITHIN_M
+    at: tuple[int, int, float | None] = (-1, -1, None)
     for k in range(len(t)):
         d.qpos[:] = qpos[k]
         mujoco.mj_kinematics(m, d)
