@@ -409,3 +409,33 @@ def test_ctrl_c_lands_and_logs_it(tmp_path, drawer_plan):
     assert summary["flight"]["landed"] and not summary["flight"]["completed_plan"]
     log = read_log(tmp_path / "fly" / "flight.mcap")
     assert [w["event"] for w in log["/watchdog"]] == events
+
+
+def test_the_rig_feeds_forward_what_the_simulator_weighs(drawer_plan, monkeypatch):
+    """What `uamkit fly` tells the flight controller the gripper carries at each closing (from
+    the plan's attachment and the object's model) is what the simulator hands it from the weld
+    (the object's bodies seen from the palm as the gripper closes): the same mass, the CoM
+    within the few millimetres the flight is off its plan there; None for the handle."""
+    from uamkit.control.vehicle import FlightController
+    from uamkit.pipeline import load_plan_and_scenario, simulate_plan
+    from uamkit.rig.fly import carried_payloads
+    from uamkit.tasks.runner import robot_platform
+
+    plan, scenario, _ = load_plan_and_scenario(drawer_plan)
+    planned = carried_payloads(robot_platform(scenario.task), plan, scenario.world)
+    assert [p is None for p in planned] == [True, False, True]  # handle, toy, handle
+    seen = []
+    original = FlightController.set_payload
+
+    def record(self, inertia):
+        seen.append(inertia)
+        original(self, inertia)
+
+    monkeypatch.setattr(FlightController, "set_payload", record)
+    simulate_plan(plan, scenario)
+    closes = [s for s in seen if s is not None]
+    assert len(closes) == 1
+    a, b = planned[1], closes[0]
+    assert a.mass == pytest.approx(b.mass, abs=1e-12) and a.mass > 0.0
+    np.testing.assert_allclose(a.lever, b.lever, atol=0.01)
+    np.testing.assert_allclose(a.inertia, b.inertia, atol=2e-6)  # about the CoM (3e-5 scale)

@@ -72,7 +72,13 @@ def fly(args: argparse.Namespace) -> int:
     plan, scenario, _ = load_plan_and_scenario(args.plan)
     prepare_out(args.out)
     summary = fly_plan(
-        robot_platform(scenario.task), plan, rig, args.out, args.allocator, _progress
+        robot_platform(scenario.task),
+        plan,
+        rig,
+        args.out,
+        args.allocator,
+        _progress,
+        world=scenario.world,
     )
     f = summary["flight"]
     print(

@@ -30,8 +30,9 @@ from uamkit.control.allocation import ALLOCATORS
 from uamkit.control.grasp import GraspCompensation
 from uamkit.control.vehicle import FlightController, FlightReference
 from uamkit.io import write_json_atomic
-from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
-from uamkit.plan import Plan
+from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
+from uamkit.models.scene import WorldSpec
+from uamkit.plan import CarriedAttachment, Plan
 from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
 from uamkit.rig.record import FlightLog
@@ -89,6 +90,7 @@ class Flight:
         out: Path,
         allocator: str = "downwash",
         progress: Progress | None = None,
+        world: WorldSpec | None = None,
     ):
         self.platform, self.plan, self.rig, self.out = platform, plan, rig, out
         self.progress = progress or (lambda _m: None)
@@ -106,6 +108,8 @@ class Flight:
             else None
         )
         self.flight = FlightController(platform)
+        # what each closing of the gripper carries, fed forward as the simulator does
+        self.payloads = carried_payloads(platform, plan, world) if world is not None else []
         self.allocator = ALLOCATORS[allocator](platform.params)
         self.Rz = self.allocator.Rz
         self.weight = platform.params.total_mass_kg * platform.params.gravity_m_s2
@@ -347,6 +351,10 @@ class Flight:
                 if ev.action == "close"
                 else float(self.refs.q[0, -1])
             )
+            if ev.action == "close":
+                self.flight.set_payload(self.payloads.pop(0) if self.payloads else None)
+            else:
+                self.flight.set_payload(None)
             if ev.action == "close" and pose is not None and self.grasp is not None:
                 present = self.servos.read()
                 q_arm = present[0] if present else self.q_arm
@@ -503,6 +511,47 @@ class Flight:
         write_json_atomic(self.out / "summary.json", summary)
 
 
+def carried_payloads(
+    platform: PlatformModel, plan: Plan, world: WorldSpec
+) -> list[pin.Inertia | None]:
+    """For each closing of the gripper in ``plan``, in order: the inertia of what it then
+    carries, in the palm link's frame (the child of the last revolute arm joint), as the
+    flight controller takes it (:meth:`~uamkit.control.vehicle.FlightController.set_payload`),
+    from the object's model and the plan's attachment (``X_tcp_root``) of the first carry of
+    that object after the closing; None where it closes on what stays (a handle). The real
+    rig's counterpart of what the simulator measures at the weld."""
+    tree = platform.tree
+    revolute = [n for n in platform.arm_joint_names if tree.joint(n).type == "revolute"]
+    poses = tree.link_poses()
+    X_palm_tcp = poses[tree.joint(revolute[-1]).child].actInv(poses[TCP_FRAME])
+    segments = list(plan.segments())
+    out: list[pin.Inertia | None] = []
+    for i, seg in enumerate(segments):
+        for event in seg.events:
+            if event.action != "close":
+                continue
+            carry = next(
+                (
+                    s.attachment
+                    for s in segments[i:]
+                    if isinstance(s.attachment, CarriedAttachment)
+                    and s.attachment.object == event.object
+                ),
+                None,
+            )
+            obj = world.object(event.object)
+            if carry is None or not obj.movable:
+                out.append(None)
+                continue
+            links = obj.tree.link_poses(obj.q)
+            I_root = pin.Inertia.Zero()
+            for link in obj.tree.links:
+                if link.inertial is not None:
+                    I_root += links[link.name].act(link.inertial.as_pinocchio())
+            out.append((X_palm_tcp * carry.X_tcp_root).act(I_root))
+    return out
+
+
 def fly_plan(
     platform: PlatformModel,
     plan: Plan,
@@ -510,6 +559,9 @@ def fly_plan(
     out: Path,
     allocator: str = "downwash",
     progress: Progress | None = None,
+    world: WorldSpec | None = None,
 ) -> dict[str, Any]:
-    """Fly ``plan`` on ``rig``; ``out`` gets ``flight.mcap``, ``summary.json`` and the plots."""
-    return Flight(platform, plan, rig, out, allocator, progress).fly()
+    """Fly ``plan`` on ``rig``; ``out`` gets ``flight.mcap``, ``summary.json`` and the plots.
+    With the scenario's ``world``, what the gripper carries is fed forward to the flight
+    controller (:func:`carried_payloads`)."""
+    return Flight(platform, plan, rig, out, allocator, progress, world).fly()
