@@ -19,11 +19,8 @@ class PalmPayload:
     Pinocchio model of the platform: added to, or dropped from, that link's inertia."""
 
     def __init__(self, platform: PlatformModel, model: pin.Model):
-        revolute = [
-            n for n in platform.arm_joint_names if platform.tree.joint(n).type == "revolute"
-        ]
         self.model = model
-        self.joint = model.getJointId(revolute[-1])
+        self.joint = model.getJointId(platform.palm_joint)
         self._bare = pin.Inertia(model.inertias[self.joint])
 
     def set(self, inertia: pin.Inertia | None) -> None:

@@ -248,6 +248,12 @@ class PlatformModel:
         return self.params.arm.joint_names
 
     @property
+    def palm_joint(self) -> str:
+        """The last revolute arm joint: its child (the palm link) is where the gripper holds
+        what it carries."""
+        return [n for n in self.arm_joint_names if self.tree.joint(n).type == "revolute"][-1]
+
+    @property
     def robot_joint_names(self) -> tuple[str, ...]:
         """The robot's planning joints: the virtual base, then q_M (the paper's 6 + 4)."""
         return (*VIRTUAL_BASE_JOINTS, *self.arm_joint_names)

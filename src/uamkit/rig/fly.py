@@ -520,10 +520,8 @@ def carried_payloads(
     from the object's model and the plan's attachment (``X_tcp_root``) of the first carry of
     that object after the closing; None where it closes on what stays (a handle). The real
     rig's counterpart of what the simulator measures at the weld."""
-    tree = platform.tree
-    revolute = [n for n in platform.arm_joint_names if tree.joint(n).type == "revolute"]
-    poses = tree.link_poses()
-    X_palm_tcp = poses[tree.joint(revolute[-1]).child].actInv(poses[TCP_FRAME])
+    poses = platform.tree.link_poses()
+    X_palm_tcp = poses[platform.tree.joint(platform.palm_joint).child].actInv(poses[TCP_FRAME])
     segments = list(plan.segments())
     out: list[pin.Inertia | None] = []
     for i, seg in enumerate(segments):
