@@ -16,7 +16,7 @@ measurement at the log's samples, not a certificate like the planner's verifier.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
@@ -43,13 +43,7 @@ class Clearance:
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready."""
-        return {
-            "min_m": self.min_m,
-            "robot": self.robot,
-            "scene": self.scene,
-            "t_s": self.t_s,
-            "samples": self.samples,
-        }
+        return asdict(self)
 
 
 def checked_pairs(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -99,5 +93,8 @@ def flight_clearance(world: World, t: np.ndarray, qpos: np.ndarray) -> Clearance
             dist = mujoco.mj_geomDistance(m, d, int(ra[i]), int(sb[i]), REPORT_WITHIN_M, fromto)
             if dist < best:
                 best, at = dist, (int(ra[i]), int(sb[i]), float(t[k]))
-    name = lambda g: (m.geom(g).name or f"geom {g}") if g >= 0 else ""  # noqa: E731
+
+    def name(g: int) -> str:
+        return (m.geom(g).name or f"geom {g}") if g >= 0 else ""
+
     return Clearance(float(best), name(at[0]), name(at[1]), at[2], len(t))
