@@ -315,3 +315,56 @@ def test_without_a_terminal_progress_comes_as_timed_lines():
     ]
     assert lines[1] == "trials 25/50, success 96.0 %, 30 s so far, ETA 50 s"
     assert lines[-1] == "trials 50/50, success 98.0 %, 1 min 20 s so far"
+
+
+WALLED = """
+name = "walled"
+[robot]
+start = { base_z = 1.0 }
+[[obstacles]]
+name = "block"
+box = [0.6, 0.6, 0.6]
+position = [1.0, 0.0, 1.0]
+[[steps]]
+name = "fly over"
+action = "goto"
+base = { position = [1.0, 0.0, 1.0] }
+"""
+
+
+def test_an_instance_out_of_reach_is_drawn_again_counted_and_kept(tmp_path, monkeypatch):
+    """A goto whose target lands inside a block in some draws: those instances are out of
+    reach (the reach search finds no goal state), drawn again and counted, and each is kept
+    as a scenario file that fails to plan; a trial of a reachable target never is. With
+    ``redraw_out_of_reach = false`` the same trials fail instead."""
+    import uamkit.planning.reach as reach
+
+    monkeypatch.setattr(reach, "REACH_SAMPLES", 400)
+    (tmp_path / "walled.toml").write_text(WALLED)
+    vary = '"steps.fly over.base.position" = { uniform = [[0.0, 0.0, 1.0], [1.6, 0.0, 1.0]] }'
+    for redraw in ("true", "false"):
+        spec = tmp_path / f"spec_{redraw}.toml"
+        spec.write_text(
+            f'[campaign]\nscenario = "walled.toml"\ntrials = 6\nmode = "plan"\nseed = 1\n'
+            f"redraw_out_of_reach = {redraw}\n[vary]\n{vary}\n"
+        )
+        out = tmp_path / f"out_{redraw}"
+        assert main(["campaign", str(spec), "--out", str(out), "--workers", "0"]) == 0
+        rows = pq.read_table(out / "trials.parquet").to_pylist()
+        report = json.loads((out / "campaign.json").read_text())
+        x = "p:steps.fly over.base.position[0]"
+        inside = [r for r in rows if abs(r[x] - 1.0) < 0.3]
+        if redraw == "false":
+            assert inside and all(not r["plan_success"] for r in inside)
+            assert report["out_of_reach"]["instances"] == 0
+            continue
+        assert not inside and all(r["plan_success"] for r in rows)
+        dropped = [r for r in rows if r["out_of_reach"]]
+        assert dropped and all("no goal state is clear" in r["out_of_reach_why"] for r in dropped)
+        n = sum(r["out_of_reach"] for r in rows)
+        assert report["out_of_reach"]["instances"] == n
+        assert report["out_of_reach"]["planning_of_all_drawn"]["trials"] == len(rows) + n
+        files = sorted((out / "out_of_reach").glob("*.toml"))
+        assert len(files) == n == len(report["out_of_reach_files"])
+        again = tmp_path / "again"
+        assert main(["plan", str(files[0]), "--out", str(again)]) == 1

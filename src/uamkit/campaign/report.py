@@ -163,5 +163,24 @@ def write_report(
             lines.append(
                 f"<li><a href='{name}'>trial {int(r['trial'])}</a>: {e(str(why))}{step}</li>"
             )
-    lines.append("</ul></body></html>")
+    lines.append("</ul>")
+    reach = summary.get("out_of_reach") or {}
+    if reach.get("instances"):
+        lines.append(
+            f"<h2>Instances out of reach, drawn again</h2><p>{reach['instances']} instance(s) for "
+            f"{reach['trials']} trial(s): a step failed and the reach search found no goal state "
+            "for it (clear of obstacles, within the attitude limits). Counted as failures, the "
+            f"planning rate would be {_rate(reach['planning_of_all_drawn'])}. Each file is a "
+            "plain scenario of the instance.</p><ul>"
+        )
+        for r in rows:
+            reasons = (r.get("out_of_reach_why") or "").split(" | ")
+            for k in range(int(r.get("out_of_reach") or 0)):
+                name = f"out_of_reach/trial_{int(r['trial']):04d}_draw_{k}.toml"
+                why = reasons[k] if k < len(reasons) else ""
+                lines.append(
+                    f"<li><a href='{name}'>trial {int(r['trial'])}, instance {k + 1}</a>: {e(why)}</li>"
+                )
+        lines.append("</ul>")
+    lines.append("</body></html>")
     return write_text_atomic(out / "report.html", "\n".join(lines) + "\n")

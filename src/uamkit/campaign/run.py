@@ -149,6 +149,7 @@ def finish(store: CampaignStore) -> dict[str, Any]:
     rows = store.rows()
     store.write_parquet(rows)
     failures = store.write_failures(rows)
+    dropped = store.write_out_of_reach(rows)
     summary = {
         "campaign": spec.name,
         "mode": spec.mode,
@@ -159,6 +160,7 @@ def finish(store: CampaignStore) -> dict[str, Any]:
         "ranges": describe(FAMILIES[spec.family]) if spec.family else None,
         "vary": [{"path": d.path, "kind": d.kind, "args": list(d.args)} for d in spec.vary],
         "failure_files": [str(p.relative_to(store.out)) for p in failures],
+        "out_of_reach_files": [str(p.relative_to(store.out)) for p in dropped],
     }
     write_json_atomic(store.out / "campaign.json", summary)
     write_report(store.out, spec, rows, summary)

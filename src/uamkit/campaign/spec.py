@@ -8,6 +8,8 @@
     trials = 200
     mode = "fly"               # "plan": planning only; "fly": plan, then fly in the closed loop
     seed = 0                   # with the trial number, it draws every trial's instance and noise
+    redraw_out_of_reach = true # an instance whose failed step's goal no goal state reaches
+                               # (uamkit.planning.reach) is drawn again, counted per trial
 
     [conditions]               # the closed loop's conditions (mode "fly")
     world = "paper"            # a named world: ideal, paper, moderate, severe (uamkit.sim.disturbances)
@@ -80,6 +82,7 @@ class CampaignSpec:
     base: Raw | None = None  # the scenario made a family (paths absolute)
     vary: tuple[Dist, ...] = ()
     doc: dict[str, Any] = field(default_factory=dict)  # the spec as given, for workers
+    redraw_out_of_reach: bool = True
 
     @property
     def fingerprint(self) -> str:
@@ -87,14 +90,16 @@ class CampaignSpec:
         d = {k: v for k, v in self.doc.items() if k != "trials"}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
-    def instance(self, trial: int) -> tuple[Instance, dict[str, Any], int]:
+    def instance(self, trial: int, skip: int = 0) -> tuple[Instance, dict[str, Any], int]:
         """Trial ``trial``'s instance, its conditions and its noise seed (all from the
-        campaign's seed and the trial number)."""
+        campaign's seed and the trial number); ``skip``: after that many instances drawn
+        before it (each out of reach, see :mod:`uamkit.campaign.trial`)."""
         rng = np.random.default_rng([self.seed, trial])
-        if self.family is not None:
-            inst = family(self.family).sample(rng, self.obstacles)
-        else:
-            inst = _vary_instance(self.base or {}, self.vary, rng)
+        for _ in range(skip + 1):
+            if self.family is not None:
+                inst = family(self.family).sample(rng, self.obstacles)
+            else:
+                inst = _vary_instance(self.base or {}, self.vary, rng)
         conditions = self.conditions.draw(rng)
         noise_seed = int(np.random.SeedSequence([self.seed, trial, 1]).generate_state(1)[0] >> 1)
         return inst, conditions, noise_seed
@@ -166,7 +171,16 @@ def spec_from_doc(
     c = doc.get("campaign")
     if not isinstance(c, dict):
         raise _fail(source, "campaign", "missing the [campaign] table")
-    keys = {"family", "scenario", "trials", "mode", "seed", "name", "obstacles"}
+    keys = {
+        "family",
+        "scenario",
+        "trials",
+        "mode",
+        "seed",
+        "name",
+        "obstacles",
+        "redraw_out_of_reach",
+    }
     bad = sorted(set(c) - keys)
     if bad:
         raise _fail(
@@ -184,6 +198,11 @@ def spec_from_doc(
     trials = _integer(c, "trials", 200, 1, source)
     seed = _integer(c, "seed", 0, 0, source)
     conditions = _conditions(doc.get("conditions", {}), source)
+    redraw = c.get("redraw_out_of_reach", True)
+    if not isinstance(redraw, bool):
+        raise _fail(
+            source, "campaign.redraw_out_of_reach", f"expected true or false, got {redraw!r}"
+        )
     if "family" in c:
         if c["family"] not in FAMILIES:
             raise _fail(
@@ -198,7 +217,15 @@ def spec_from_doc(
         name = str(c.get("name", c["family"]))
         obstacles = _integer(c, "obstacles", 0, 0, source)
         return CampaignSpec(
-            name, trials, mode, seed, conditions, family=c["family"], obstacles=obstacles, doc=doc
+            name,
+            trials,
+            mode,
+            seed,
+            conditions,
+            family=c["family"],
+            obstacles=obstacles,
+            doc=doc,
+            redraw_out_of_reach=redraw,
         )
     if "obstacles" in c:
         raise _fail(
@@ -210,7 +237,17 @@ def spec_from_doc(
         **doc,
         "campaign": {**c, "scenario": str(scenario_path_of(c["scenario"], base_dir))},
     }
-    return CampaignSpec(name, trials, mode, seed, conditions, base=base, vary=vary, doc=resolved)
+    return CampaignSpec(
+        name,
+        trials,
+        mode,
+        seed,
+        conditions,
+        base=base,
+        vary=vary,
+        doc=resolved,
+        redraw_out_of_reach=redraw,
+    )
 
 
 def scenario_path_of(value: Any, base_dir: Path | None) -> Path:

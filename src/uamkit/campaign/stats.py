@@ -46,6 +46,14 @@ def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
             1 for r in rows if r["plan_success"] and (r.get("backtracks") or 0) > 0
         ),
     }
+    # instances drawn again because a failed step's goal was out of reach (uamkit.campaign.trial)
+    dropped = sum(r.get("out_of_reach") or 0 for r in rows)
+    out["out_of_reach"] = {
+        "instances": dropped,
+        "trials": sum(1 for r in rows if (r.get("out_of_reach") or 0) > 0),
+        # the planning rate had they been kept, as failures: every instance drawn
+        "planning_of_all_drawn": rate(planned, n + dropped),
+    }
     if mode == "fly":
         flown = [r for r in rows if r["flown"]]
         out["flight_given_plan"] = rate(sum(1 for r in flown if r["flight_success"]), len(flown))

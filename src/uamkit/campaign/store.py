@@ -10,6 +10,7 @@ the tables and pictures are made from the records.
     DIR/campaign.json         success rates with Wilson 95 % intervals
     DIR/report.html           the pictures and tables
     DIR/failures/trial_NNNN.toml  each failed trial as a plain scenario (``uamkit run`` / ``plan``)
+    DIR/out_of_reach/trial_NNNN_draw_K.toml  each instance drawn again (its goal out of reach)
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -94,25 +96,51 @@ class CampaignStore:
 
     def write_failures(self, rows: list[dict[str, Any]]) -> list[Path]:
         """Each failed trial as a plain scenario file that reproduces it."""
-        folder = self.out / "failures"
-        folder.mkdir(exist_ok=True)
         command = "uamkit run" if self.spec.mode == "fly" else "uamkit plan"
         out = []
         for r in rows:
             if r["success"] or r["noise_seed"] is None:  # no instance was drawn: nothing to rerun
                 continue
-            inst, conditions, seed = self.spec.instance(int(r["trial"]))
-            raw = instance_scenario(inst, conditions, seed)
-            raw["name"] = f"{self.spec.name}_trial_{int(r['trial']):04d}"
             why = r["plan_failure"] or r["flight_failure"] or "error"
-            head = (
-                f"# trial {int(r['trial'])} of campaign '{self.spec.name}' ({why}); reproduce it:\n"
-                f"#   {command} {folder.name}/trial_{int(r['trial']):04d}.toml --out DIR\n"
-            )
-            path = folder / f"trial_{int(r['trial']):04d}.toml"
-            write_text_atomic(path, head + tomli_w.dumps(raw))
-            out.append(path)
+            skip = int(r.get("out_of_reach") or 0)
+            out.append(self._scenario_file("failures", int(r["trial"]), skip, why, command))
         return out
+
+    def write_out_of_reach(self, rows: list[dict[str, Any]]) -> list[Path]:
+        """Each instance drawn again because its goal was out of reach, as a scenario file
+        (``uamkit plan`` shows the failure)."""
+        out = []
+        for r in rows:
+            reasons = (r.get("out_of_reach_why") or "").split(" | ")
+            for k in range(int(r.get("out_of_reach") or 0)):
+                why = f"out of reach: {reasons[k] if k < len(reasons) else ''}"
+                out.append(
+                    self._scenario_file("out_of_reach", int(r["trial"]), k, why, "uamkit plan", k)
+                )
+        return out
+
+    def _scenario_file(
+        self,
+        folder_name: str,
+        trial: int,
+        skip: int,
+        why: str,
+        command: str,
+        draw: int | None = None,
+    ) -> Path:
+        folder = self.out / folder_name
+        folder.mkdir(exist_ok=True)
+        inst, conditions, seed = self.spec.instance(trial, skip)
+        raw = instance_scenario(inst, conditions, seed)
+        stem = f"trial_{trial:04d}" + ("" if draw is None else f"_draw_{draw}")
+        raw["name"] = f"{self.spec.name}_{stem}"
+        which = f"trial {trial}" + ("" if draw is None else f", instance {draw + 1} drawn for it")
+        lines = textwrap.wrap(f"{which} of campaign '{self.spec.name}' ({why}); reproduce it:", 96)
+        head = "".join(f"# {line}\n" for line in lines)
+        head += f"#   {command} {folder.name}/{stem}.toml --out DIR\n"
+        path = folder / f"{stem}.toml"
+        write_text_atomic(path, head + tomli_w.dumps(raw))
+        return path
 
 
 def _column_order(key: str) -> tuple[int, str]:

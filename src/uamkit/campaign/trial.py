@@ -1,6 +1,15 @@
 """One trial: draw its instance, plan it, fly it (mode ``fly``), and say what happened as one
 flat record (a row of ``trials.parquet``). A trial never raises: whatever goes wrong is
-recorded, with a category, as the trial's outcome."""
+recorded, with a category, as the trial's outcome.
+
+An instance the platform cannot do is not a trial of the planner: where planning fails and the
+reach search (:func:`uamkit.planning.reach.goal_reach`) finds no goal state for the failed
+step from any of the starts and ways it was tried (none clear of obstacles and within the
+attitude limits among many thousands sampled), the instance is drawn again (``[campaign]
+redraw_out_of_reach``, on by default), at most :data:`MAX_OUT_OF_REACH` times. The record
+counts them (``out_of_reach``) and says why (``out_of_reach_why``); ``out_of_reach/`` in the
+campaign's folder holds each as a scenario file. A failure whose goal the search does reach
+stays a failure: only a search that finds nothing redraws."""
 
 from __future__ import annotations
 
@@ -12,10 +21,12 @@ from uamkit.campaign.families import Instance
 from uamkit.campaign.spec import spec_from_doc
 from uamkit.errors import UamkitError
 from uamkit.pipeline import plan_task, simulate_plan
+from uamkit.planning.reach import GoalReach, goal_reach
 from uamkit.scenario import parse_scenario
 from uamkit.sim.config import SimConfig
 
 QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
+MAX_OUT_OF_REACH = 5  # instances drawn again for one trial at most
 
 
 def instance_scenario(
@@ -58,6 +69,9 @@ def _empty(trial: int) -> dict[str, Any]:
         "planning_time_s": None,
         "backtracks": None,
         "flight_wall_s": None,
+        "out_of_reach": None,
+        "out_of_reach_why": None,
+        "out_of_reach_s": None,
         "error": None,
     }
 
@@ -87,19 +101,53 @@ def _fly(row: dict[str, Any], scenario: Any, task_plan: Any) -> None:
     row["success"] = flight.success
 
 
+def out_of_reach(task_plan: Any) -> list[GoalReach] | None:
+    """Where the failed step's goal is out of reach from every try (each problem it failed
+    on, see :attr:`uamkit.tasks.runner.StepResult.problems`): the verdicts; else None (it
+    planned, the search reaches a goal state from some try, or it does not apply)."""
+    failed = task_plan.failed_step
+    if failed is None or not failed.problems:
+        return None
+    verdicts = []
+    for problem in failed.problems:
+        verdict = goal_reach(problem)
+        if verdict.reachable is not False:
+            return None
+        verdicts.append(verdict)
+    return verdicts
+
+
+def _why(task_plan: Any, verdicts: list[GoalReach]) -> str:
+    failed = task_plan.failed_step
+    tries = f", {len(verdicts)} tries" if len(verdicts) > 1 else ""
+    return f"step {failed.index + 1} ('{failed.name}'{tries}): {verdicts[0].summary()}"
+
+
 def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
     """Trial ``trial`` of the campaign whose spec document is ``doc``: its record."""
     row = _empty(trial)
     try:
         spec = spec_from_doc(doc)
-        inst, conditions, noise_seed = spec.instance(trial)
-        row.update(noise_seed=noise_seed, redraws=inst.redraws)
-        row.update({f"p:{k}": v for k, v in inst.params.items()})
-        row.update({f"c:{k}": v for k, v in conditions.items()})
-        scenario = parse_scenario(instance_scenario(inst, conditions, noise_seed))
-        t0 = time.perf_counter()
-        task_plan = plan_task(scenario)
-        row["planning_time_s"] = time.perf_counter() - t0
+        dropped: list[str] = []
+        t_dropped = time.perf_counter()
+        for skip in range(MAX_OUT_OF_REACH + 1):
+            inst, conditions, noise_seed = spec.instance(trial, skip)
+            row.update(noise_seed=noise_seed, redraws=inst.redraws)
+            row.update({f"p:{k}": v for k, v in inst.params.items()})
+            row.update({f"c:{k}": v for k, v in conditions.items()})
+            scenario = parse_scenario(instance_scenario(inst, conditions, noise_seed))
+            if skip:
+                row["out_of_reach_s"] = time.perf_counter() - t_dropped
+            t0 = time.perf_counter()
+            task_plan = plan_task(scenario)
+            row["planning_time_s"] = time.perf_counter() - t0
+            verdicts = None
+            if spec.redraw_out_of_reach and skip < MAX_OUT_OF_REACH:
+                verdicts = out_of_reach(task_plan)
+            if verdicts is None:
+                break
+            dropped.append(_why(task_plan, verdicts))
+        row.update(out_of_reach=len(dropped), out_of_reach_why=" | ".join(dropped) or None)
         row["plan_success"] = task_plan.success
         row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step
@@ -122,4 +170,4 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
     return row
 
 
-__all__ = ["instance_scenario", "run_trial"]
+__all__ = ["MAX_OUT_OF_REACH", "instance_scenario", "out_of_reach", "run_trial"]

@@ -80,6 +80,13 @@ def run(args: argparse.Namespace) -> int:
     )
     for name, r in list(s["failures"].items())[:6]:
         print(f"  {r['successes']:4d} x {name}")
+    reach = s.get("out_of_reach") or {}
+    if reach.get("instances"):
+        all_drawn = reach["planning_of_all_drawn"]
+        print(
+            f"  {reach['instances']} instance(s) out of reach drawn again "
+            f"(see out_of_reach/; planning {100 * all_drawn['rate']:.1f} % counting them)"
+        )
     print(f"results: {result.out / 'trials.parquet'}, {result.out / 'campaign.json'}")
     print(f"report: {result.out / 'report.html'}")
     return 0

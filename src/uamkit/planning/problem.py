@@ -57,6 +57,8 @@ class PlannerOptions:
     max_tilt_rad: float | None = None  # the body's tilt from upright at a waypoint (None: off)
     # the tilting angle each generator needs to push straight up stays within this (None: off)
     max_generator_tilting_rad: float | None = None
+    attitude_buffer_rad: float = 0.02  # the optimizer keeps this inside those attitude limits
+    attitude_end_buffer_rad: float | None = None  # and this at the last waypoint (None: the same)
     verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
     # the QP back end (PIQP): tolerances and iteration cap of each sub-problem
     qp_eps_abs: float = 1e-7

@@ -36,7 +36,6 @@ from uamkit.planning.qp import Linearization, QPBackend
 from uamkit.planning.result import SolverStats
 
 TRUST_SHRINK = 0.3
-ATTITUDE_BUFFER_RAD = 0.02  # the optimizer keeps this inside the twist and tilt limits
 ATTITUDE_ACTIVE = 0.3  # attitude rows enter the QP this close (in sin / cos) to their bound
 # largest joint motion between the optimizer's collision samples at a joint's step limit
 SAMPLE_SPACING_M = 0.05
@@ -118,12 +117,20 @@ class SequentialConvexSolver:
         # more than SAMPLE_SPACING between samples at its step limit, plus refinements
         self.fractions: list[list[float]] = self.initial_fractions()
 
-    def attitude_terms(self) -> list[tuple[AxisHeights | TiltingRoom, np.ndarray, np.ndarray]]:
+    def attitude_terms(
+        self, buffer_rad: float | None = None
+    ) -> list[tuple[AxisHeights | TiltingRoom, np.ndarray, np.ndarray]]:
         """The attitude terms (uamkit.planning.gimbal), each as (axes, lower, upper) on the axes'
         world heights, bounds (T, n) per waypoint: the limits, funnelled where the start is
-        beyond them; the optimizer keeps a little inside what the verifier checks exactly."""
+        beyond them; the optimizer keeps ``buffer_rad`` inside what the verifier checks exactly
+        (default: the options' ``attitude_buffer_rad``, at the last waypoint their
+        ``attitude_end_buffer_rad`` where they give one)."""
         p, o, T = self.p, self.p.options, self.T
-        vkc, buf = p.vkc, ATTITUDE_BUFFER_RAD
+        vkc = p.vkc
+        buf: float | np.ndarray = buffer_rad if buffer_rad is not None else o.attitude_buffer_rad
+        if buffer_rad is None and o.attitude_end_buffer_rad is not None:
+            buf = np.full((T, 1), o.attitude_buffer_rad)
+            buf[-1] = o.attitude_end_buffer_rad
         # each waypoint held to the funnel half a waypoint on (it only closes), so that the
         # points the verifier checks between waypoints are inside it too
         where = np.minimum(np.arange(T) + 0.5, T - 1)
@@ -156,6 +163,26 @@ class SequentialConvexSolver:
             h = axes.values(data, t)
             v += float(np.sum(np.maximum(lo[t] - h, 0.0) + np.maximum(h - hi[t], 0.0)))
         return v
+
+    def attitude_excess(
+        self, data: pin.Data, t: int, jacobians: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The attitude terms beyond their bounds at waypoint ``t`` (placements, and with
+        ``jacobians`` the frame Jacobians, in ``data``): each excess (> 0) and its gradient
+        (rows, n), for the goal IK (:func:`uamkit.planning.ik.solve_ik`) to push out of."""
+        r: list[np.ndarray] = []
+        J: list[np.ndarray] = []
+        for axes, lo, hi in self.attitude:
+            h = axes.values(data, t)
+            for sign, limit in ((1.0, lo[t]), (-1.0, -hi[t])):  # sign h >= limit
+                out = np.flatnonzero(sign * h < limit)
+                if out.size:
+                    r.append(limit[out] - sign * h[out])
+                    if jacobians:
+                        J.append(-sign * axes.jacobian(data, t)[out])
+        if not r:
+            return np.zeros(0), np.zeros((0, self.n))
+        return np.concatenate(r), (np.vstack(J) if jacobians else np.zeros((0, self.n)))
 
     def initial_fractions(self, X: np.ndarray | None = None) -> list[list[float]]:
         """Evenly spaced in-between samples for each interval: enough for no joint to move more

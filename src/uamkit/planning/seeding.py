@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.planning.gimbal import FUNNEL_FRACTION
-from uamkit.planning.goals import AxisGoal, PoseGoal, PositionGoal
+from uamkit.planning.goals import AxisGoal, JointGoal, PoseGoal, PositionGoal
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
@@ -166,45 +167,108 @@ def _goal_rotations(
     return [(pos.frame, np.asarray(pos.p_W_goal, dtype=float), rotations)]
 
 
-def goal_candidates(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[np.ndarray]:
-    """Goal configurations of a free-flying chain built from sampled arm configurations: for
-    each, the virtual base that puts the goal frame exactly on its target (the base is free in
-    6 DoF, so every arm configuration has one), ranked by collision, the attitude limits and
-    the distance from the start. IK then only polishes the best few."""
+@dataclass(frozen=True, eq=False)
+class FrameTargets:
+    """What a goal state must put where (:func:`frame_targets`)."""
+
+    frame: str
+    position: np.ndarray  # (3,) world
+    rotations: np.ndarray  # (k, 3, 3): any of them
+    values: dict[int, float]  # joint (column) -> value
+    tolerance: np.ndarray  # (6,) of the frame's pose residual log6(X_target^-1 X)
+    value_tolerance: dict[int, float]
+
+
+def frame_targets(problem: TrajOptProblem) -> FrameTargets | None:
+    """What a goal state must put where. Free flight: the first frame goal's target (see
+    :func:`_goal_rotations`). A closed chain (an articulated object held): its one closure
+    frame at its original pose, with the object's joints at the values the step's joint goals
+    give. None where the chain has several closures, or no frame goal."""
+    vkc = problem.vkc
+    if vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS or not problem.goals:
+        return None
+    if not vkc.chain_constraints:
+        if not any(isinstance(g, PoseGoal | PositionGoal) for g in problem.goals):
+            return None
+        targets = _goal_rotations(problem, vkc.frame_pose(problem.start, _first_frame(problem)))
+        if not targets:
+            return None
+        frame, p, rotations = targets[0]
+        goal = next(g for g in problem.goals if isinstance(g, PoseGoal | PositionGoal))
+        tol = np.zeros(6)
+        tol[:3] = goal.tolerance()[:3]
+        if isinstance(goal, PoseGoal):
+            tol[3:] = goal.rotation_tolerance_rad
+        return FrameTargets(frame, p, rotations, {}, tol, {})
+    if len(vkc.chain_constraints) != 1 or not all(isinstance(g, JointGoal) for g in problem.goals):
+        return None
+    fid, X = vkc.chain_constraints[0]
+    joint_goals = [g for g in problem.goals if isinstance(g, JointGoal)]
+    values = {vkc.index(j): v for g in joint_goals for j, v in g.values.items()}
+    tols = {vkc.index(j): g.tolerance_value for g in joint_goals for j in g.values}
+    name = vkc.model.frames[fid].name
+    return FrameTargets(name, X.translation, X.rotation[None], values, np.zeros(6), tols)
+
+
+def exact_goal_states(
+    solver: SequentialConvexSolver, rng: np.random.Generator, samples: int, slack: float = 0.0
+) -> list[np.ndarray]:
+    """Configurations that meet the goal exactly, built from ``samples`` sampled joint values
+    (the first: the start's): for each, the virtual base that puts the goal's frame on its
+    target (the base is free in 6 DoF, so every sample has one, per target rotation); those
+    within the joint limits. For a closed chain the frame is its closure, so the chain is
+    closed by construction. ``slack`` (a fraction of the goal's tolerances): each sample's
+    target moved at random within that much of them instead. Empty where
+    :func:`frame_targets` has none."""
     p = solver.p
     vkc = p.vkc
-    if vkc.chain_constraints or vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS or not p.goals:
+    targets = frame_targets(p)
+    if targets is None:
         return []
-    targets = _goal_rotations(p, vkc.frame_pose(p.start, _first_frame(p)))
-    if not targets:
-        return []
-    frame, p_goal, rotations = targets[0]
     lo, hi = solver.lo[: p.n], solver.hi[: p.n]
-    fixed = {vkc.index(j) for j in p.fixed_joints if j in vkc.joint_names}
-    arm = [k for k in range(6, p.n) if k not in fixed and hi[k] > lo[k]]
-    samples = [p.start[arm]] + [rng.uniform(lo[arm], hi[arm]) for _ in range(ARM_SAMPLES - 1)]
-    scored: list[tuple[float, np.ndarray]] = []
-    for q_arm in samples:
+    values = targets.values
+    fixed = {vkc.index(j) for j in p.fixed_joints if j in vkc.joint_names} | set(values)
+    free = [k for k in range(6, p.n) if k not in fixed and hi[k] > lo[k]]
+    set_at, set_to = list(values), np.array(list(values.values()))
+    set_tol = np.array([targets.value_tolerance.get(k, 0.0) for k in set_at])
+    draws = [p.start[free]] + [rng.uniform(lo[free], hi[free]) for _ in range(samples - 1)]
+    out: list[np.ndarray] = []
+    for q_free in draws:
         q = p.start.copy()
         q[:6] = 0.0  # the base at the world origin: the frame's pose is then X_BF
-        q[arm] = q_arm
-        X_BF = vkc.frame_pose(q, frame)
-        for R in rotations:
-            X_WB = pin.SE3(R, p_goal) * X_BF.inverse()
+        q[free] = q_free
+        q[set_at] = set_to
+        moved = pin.SE3.Identity()
+        if slack > 0.0:
+            q[set_at] += rng.uniform(-1.0, 1.0, len(set_at)) * slack * set_tol
+            moved = pin.exp6(rng.uniform(-1.0, 1.0, 6) * slack * targets.tolerance)
+        X_BF = vkc.frame_pose(q, targets.frame)
+        for R in targets.rotations:
+            X_WB = pin.SE3(R, targets.position) * moved * X_BF.inverse()
             q[:3] = X_WB.translation
             q[3:6] = matrix_to_xyz_intrinsic(X_WB.rotation)
             q[5] += 2 * np.pi * np.round((p.start[5] - q[5]) / (2 * np.pi))  # the nearest turn
             if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
                 continue
-            scored.append((_candidate_cost(solver, q), q.copy()))
+            out.append(q.copy())
+    return out
+
+
+def goal_candidates(solver: SequentialConvexSolver, rng: np.random.Generator) -> list[np.ndarray]:
+    """Goal configurations of a free-flying chain built from sampled arm configurations
+    (:func:`exact_goal_states`), ranked by collision, the attitude limits and the distance
+    from the start. IK then only polishes the best few."""
+    if solver.p.vkc.chain_constraints:
+        return []
+    scored = [(_candidate_cost(solver, q), q) for q in exact_goal_states(solver, rng, ARM_SAMPLES)]
     scored.sort(key=lambda c: c[0])
     solver.goal_samples = len(scored)
     if scored:
-        solver.goal_blockers = _blockers(solver, scored[0][1])
+        solver.goal_blockers = blocking_pairs(solver, scored[0][1])
     return [q for _, q in scored[:GOAL_CANDIDATES]]
 
 
-def _blockers(solver: SequentialConvexSolver, q: np.ndarray) -> list[tuple[str, str, float]]:
+def blocking_pairs(solver: SequentialConvexSolver, q: np.ndarray) -> list[tuple[str, str, float]]:
     """The pairs closer than their bound at ``q``, deepest first: (link, link, shortfall m)."""
     ev = solver.ev
     ev.at(q, jacobians=False)

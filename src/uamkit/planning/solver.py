@@ -17,6 +17,7 @@ from uamkit.errors import PlanningError
 from uamkit.planning.goals import JointGoal
 from uamkit.planning.ik import IKResult
 from uamkit.planning.problem import TrajOptProblem
+from uamkit.planning.reach import GoalReach, goal_reach
 from uamkit.planning.result import PlanResult, VerificationReport
 from uamkit.planning.scp import NEARLY_FEASIBLE, SequentialConvexSolver
 from uamkit.planning.seeding import (
@@ -183,12 +184,67 @@ def failure_category(report: VerificationReport) -> str:
     return "attitude" if kinds & {"twist", "tilting", "tilt"} else "planning"
 
 
-def plan(problem: TrajOptProblem) -> PlanResult:
+def _short_of_goal(attempt: _Attempt) -> bool:
+    """Whether an attempt ends off its goal (the verifier's goal check)."""
+    return any(v.kind == "goal" for v in attempt.report.violations)
+
+
+REACHED_BUFFER_M = 0.001  # the optimizer's buffers toward a goal state the reach search found
+REACHED_ATTITUDE_BUFFER_RAD = 0.002
+
+
+def _reach_hint(verdict: GoalReach | None) -> str:
+    """What the third round's reach search said, for the error (where it ran)."""
+    if verdict is None or verdict.reachable is None:
+        return ""
+    if verdict.reachable:
+        return (
+            " (The reach search found a goal state clear of obstacles and within the attitude "
+            "limits, but no path to it verified.)"
+        )
+    said = verdict.summary().split(": ", 1)[-1]
+    return f" The reach search finds none either: {said}."
+
+
+def _clear_goal_state(goal_states: list[IKResult]) -> bool:
+    """Whether the IK found a goal state clear of collision (they come that one first)."""
+    return (
+        bool(goal_states) and goal_states[0].converged and goal_states[0].min_distance_margin >= 0
+    )
+
+
+def _plan_to_state(problem: TrajOptProblem, q: np.ndarray) -> PlanResult:
+    """``problem`` with its end held near ``q`` (every free joint within :data:`AVOID_PIN`)
+    as one more goal, planned without a further reach round. ``q`` meets the verifier's
+    bounds, not the optimizer's buffers inside them: the optimizer keeps smaller ones there
+    (its attitude buffer at the last waypoint only, where no in-between sample follows)."""
+    free = [j for j in problem.vkc.joint_names if j not in problem.fixed_joints]
+    there = JointGoal(
+        {j: float(q[problem.vkc.index(j)]) for j in free}, AVOID_PIN, "a goal state reached"
+    )
+    options = dataclasses.replace(
+        problem.options,
+        planning_buffer_m=min(problem.options.planning_buffer_m, REACHED_BUFFER_M),
+        attitude_end_buffer_rad=min(
+            problem.options.attitude_buffer_rad, REACHED_ATTITUDE_BUFFER_RAD
+        ),
+    )
+    sub = dataclasses.replace(
+        problem, goals=(*problem.goals, there), avoid_goals=(), options=options
+    )
+    result = plan(sub, reach=False)
+    return dataclasses.replace(result, name=problem.name)
+
+
+def plan(problem: TrajOptProblem, *, reach: bool = True) -> PlanResult:
     """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies.
 
     The goal state comes from IK (see :mod:`uamkit.planning.seeding`); the straight-line seed
     is tried first unless it is badly in collision, in which case the seeds are tried in order
-    of their initial violation (detours first), up to ``1 + options.restarts`` attempts.
+    of their initial violation (detours first), up to ``1 + options.restarts`` attempts;
+    then toward other goal states of the goal sampler; then, where every attempt ends short
+    of the goal and ``reach``, toward a goal state the reach search finds
+    (:func:`uamkit.planning.reach.goal_reach`).
     """
     if problem.avoid_goals:
         return _plan_elsewhere(problem)
@@ -222,6 +278,22 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     if not attempts:
         raise PlanningError(f"planning '{problem.name}': no seed trajectory", problem=problem)
     best = min(attempts, key=lambda a: a.score)  # the first of equals
+    verdict: GoalReach | None = None
+    if (
+        reach
+        and not best.report.ok
+        and problem.options.restarts > 0
+        and (_short_of_goal(best) or not _clear_goal_state(goal_states))
+    ):
+        # a third round: the goal states of the first two all blocked, or all beyond the
+        # attitude limits; the reach search looks among many thousands for one that is not
+        verdict = goal_reach(problem)
+        if verdict.reachable and verdict.state is not None:
+            try:
+                result = _plan_to_state(problem, verdict.state)
+                return dataclasses.replace(result, solve_time_s=time.perf_counter() - t_start)
+            except PlanningError:
+                pass
     total_it = sum(a.iterations for a in attempts)
     report = best.report
     result = PlanResult(
@@ -241,6 +313,7 @@ def plan(problem: TrajOptProblem) -> PlanResult:
     )
     if not report.ok:
         hint, category = _failure_hint(solver, goal_states[0], report)
+        hint += _reach_hint(verdict)
         raise PlanningError(
             f"planning '{problem.name}' failed after {len(attempts)} attempt(s), {total_it} iterations: "
             + report.summary().rstrip(".")
@@ -280,8 +353,9 @@ def _plan_elsewhere(problem: TrajOptProblem) -> PlanResult:
         )
         sub = dataclasses.replace(problem, goals=(*problem.goals, there), avoid_goals=())
         try:
-            return plan(sub)
+            return plan(sub, reach=False)
         except PlanningError as exc:
             failures.append(exc)
     err = failures[0]  # the first other goal state's, as the sampler ranked them
-    raise err
+    # with the problem as posed (the end state pinned was this function's choice)
+    raise PlanningError(str(err), problem=problem, result=err.result, category=err.category)

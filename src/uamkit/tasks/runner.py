@@ -20,6 +20,7 @@ from uamkit.models.params import load_params
 from uamkit.models.platform import PlatformModel, build_platform, default_platform
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
 from uamkit.planning.collision import CollisionModel
+from uamkit.planning.problem import TrajOptProblem
 from uamkit.tasks.actions import ACTIONS, ActionContext, PlannedSegment, ways
 from uamkit.tasks.scene import Scene, initial_scene
 from uamkit.tasks.steps import (
@@ -52,6 +53,9 @@ class StepResult:
     failure: str | None = None  # the failure's category (PlanningError.category)
     backtracks: int = 0  # how often the step before was planned again before this one planned
     way: int = 0  # which of the step's ways it was done (a grasp as given, or turned)
+    # a failed step: the problem each of its tries failed on (from every start and way tried),
+    # for asking whether its goal is within reach at all (uamkit.planning.reach)
+    problems: tuple[TrajOptProblem, ...] = ()
 
     @property
     def min_clearance_m(self) -> float:
@@ -262,9 +266,18 @@ def _plan_step(
         outcome = ACTIONS[step.action](ctx, scene, step)
     except UamkitError as exc:  # a planning failure, or a step that cannot apply here
         failure = exc.category if isinstance(exc, PlanningError) else "step precondition"
+        problem = exc.problem if isinstance(exc, PlanningError) else None
         dt = time.perf_counter() - t0
         res = StepResult(
-            step.index, step.name, step.action, False, (), dt, error=str(exc), failure=failure
+            step.index,
+            step.name,
+            step.action,
+            False,
+            (),
+            dt,
+            error=str(exc),
+            failure=failure,
+            problems=() if problem is None else (problem,),
         )
         return _Planned(res)
     dt = time.perf_counter() - t0
@@ -359,6 +372,7 @@ def _other_ways(
             result=dataclasses.replace(
                 failed.result,
                 error=f"{failed.result.error} (planned another way too: {again.result.failure})",
+                problems=failed.result.problems + again.result.problems,
             ),
         )
     return dataclasses.replace(
@@ -400,6 +414,7 @@ def _backtrack(
     )
     tries += [(OTHER_WAY, w, False) for w in range(ways(prev)) if w != was.way]
     done_how: set[str] = set()
+    problems = failed.result.problems
     no_other_end = False
     attempt = 0
     for how, way, away in tries:
@@ -428,12 +443,16 @@ def _backtrack(
                 done.result, notes=(*done.result.notes, note), backtracks=attempt
             )
             return dataclasses.replace(done, result=res)
+        problems += done.result.problems
         if away:
             ends.append(_defining_segment(again.result).waypoints[-1].copy())
     hows = " and ".join(h for h in (OTHER_END, OTHER_WAY) if h in done_how)
     tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
     res = dataclasses.replace(
-        failed.result, error=(failed.result.error or "") + tried, planning_time_s=spent
+        failed.result,
+        error=(failed.result.error or "") + tried,
+        planning_time_s=spent,
+        problems=problems,
     )
     return dataclasses.replace(failed, result=res)
 
