@@ -368,3 +368,35 @@ def test_an_instance_out_of_reach_is_drawn_again_counted_and_kept(tmp_path, monk
         assert len(files) == n == len(report["out_of_reach_files"])
         again = tmp_path / "again"
         assert main(["plan", str(files[0]), "--out", str(again)]) == 1
+
+
+def test_a_redraw_setting_that_is_not_a_boolean_is_refused(tmp_path, capsys):
+    spec = _spec(tmp_path, '"robot.start.base_z" = { uniform = [1, 2] }')
+    spec.write_text(
+        spec.read_text().replace("seed = 3\n", 'seed = 3\nredraw_out_of_reach = "yes"\n')
+    )
+    code = main(["campaign", str(spec), "--out", str(tmp_path / "out"), "--workers", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "campaign.redraw_out_of_reach: expected true or false" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_retreat_out_of_reach_is_no_verdict_on_the_instance(monkeypatch):
+    """A retreat's goal is made from where the motion before it ended (a choice of the
+    planner's): that none reaches it does not make the instance out of reach."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    import uamkit.campaign.trial as trial_module
+    from uamkit.bench.problems import PROBLEMS
+    from uamkit.planning.reach import GoalReach
+
+    monkeypatch.setattr(trial_module, "goal_reach", lambda p: GoalReach(p.name, False, 10, 3))
+    problem = PROBLEMS["reach_over_wall"](None)
+    retreat = dataclasses.replace(problem, goals_from_start=True)
+
+    def plan_of(*problems):
+        return SimpleNamespace(failed_step=SimpleNamespace(problems=problems, index=0, name="x"))
+
+    assert trial_module.out_of_reach(plan_of(problem)) is not None
+    assert trial_module.out_of_reach(plan_of(problem, retreat)) is None

@@ -104,9 +104,12 @@ def _fly(row: dict[str, Any], scenario: Any, task_plan: Any) -> None:
 def out_of_reach(task_plan: Any) -> list[GoalReach] | None:
     """Where the failed step's goal is out of reach from every try (each problem it failed
     on, see :attr:`uamkit.tasks.runner.StepResult.problems`): the verdicts; else None (it
-    planned, the search reaches a goal state from some try, or it does not apply)."""
+    planned, the search reaches a goal state from some try, or it does not apply: a try whose
+    goals were made from where the robot was, as a retreat's, is no verdict on the task)."""
     failed = task_plan.failed_step
     if failed is None or not failed.problems:
+        return None
+    if any(p.goals_from_start for p in failed.problems):  # a retreat: its goal was a choice
         return None
     verdicts = []
     for problem in failed.problems:

@@ -96,6 +96,10 @@ class TrajOptProblem:
     # end states to plan away from: a sequence planner that found the next step impossible
     # from where this one ended asks for another end state (see uamkit.tasks.runner)
     avoid_goals: tuple[np.ndarray, ...] = ()
+    # the goals follow from where the motion starts (a retreat backs off from where the last
+    # motion ended), not from the task alone: that no goal state reaches them then says
+    # nothing of whether the task can be done (see uamkit.campaign.trial)
+    goals_from_start: bool = False
 
     def __post_init__(self) -> None:
         for q in self.avoid_goals:

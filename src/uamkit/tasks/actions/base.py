@@ -203,9 +203,11 @@ def plan_segment(
     name: str,
     touch: Sequence[tuple[str, str]] = (),
     pair_safety: dict[frozenset[str], float] | None = None,
+    goals_from_start: bool = False,
 ) -> tuple[PlannedSegment, Scene]:
     """Plan one motion from the scene to ``goals``; the scene after it (robot moved, grasped
-    object's joints at their new values)."""
+    object's joints at their new values). ``goals_from_start``: the goals were made from where
+    the robot is (see :attr:`TrajOptProblem.goals_from_start`)."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
     q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
     pair_safety = dict(pair_safety or {})
@@ -221,6 +223,7 @@ def plan_segment(
         pair_safety=safety,
         name=name,
         avoid_goals=ctx.avoid.get(name, ()),
+        goals_from_start=goals_from_start,
     )
     result = plan(problem)
     X = result.trajectory

@@ -47,7 +47,9 @@ def release_segment(
     event = GripperEvent("open", "start", holding, seat=seat)
     X_back = X_tcp * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, -retreat_m]))
     goal = PoseGoal(TCP_FRAME, X_back, 0.005, 0.05, name=f"back off {retreat_m * 100:.0f} cm")
-    segment, scene = plan_segment(ctx, scene, [goal], name=f"{name}: retreat", touch=touch)
+    segment, scene = plan_segment(
+        ctx, scene, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
+    )
     return segment.with_events(event), scene, note, event
 
 
