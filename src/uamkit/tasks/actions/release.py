@@ -1,14 +1,16 @@
-"""release: open the gripper and back off along the TCP axis."""
+"""release: open the gripper and back off along the TCP axis (turned by up to
+:data:`RETREAT_TURNED_RAD` where straight back is out of reach)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import ScenarioError
+from uamkit.errors import PlanningError, ScenarioError
 from uamkit.models.platform import TCP_FRAME
 from uamkit.plan import GripperEvent, Seat
 from uamkit.planning.goals import PoseGoal
+from uamkit.planning.reach import goal_reach
 from uamkit.tasks.actions.base import (
     ActionContext,
     PlannedSegment,
@@ -18,6 +20,11 @@ from uamkit.tasks.actions.base import (
 )
 from uamkit.tasks.scene import Scene, released
 from uamkit.tasks.steps import ReleaseStep
+
+
+RETREAT_ROTATION_RAD = 0.05  # the TCP's orientation as it backs off, within this
+# where no goal state backs off straight (uamkit.planning.reach), the retreat may turn this much
+RETREAT_TURNED_RAD = 0.2
 
 
 def release_segment(
@@ -46,10 +53,25 @@ def release_segment(
         return None, scene, note, GripperEvent("open", "end", holding, seat=seat)
     event = GripperEvent("open", "start", holding, seat=seat)
     X_back = X_tcp * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, -retreat_m]))
-    goal = PoseGoal(TCP_FRAME, X_back, 0.005, 0.05, name=f"back off {retreat_m * 100:.0f} cm")
-    segment, scene = plan_segment(
-        ctx, scene, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
-    )
+    label = f"back off {retreat_m * 100:.0f} cm"
+    before = scene
+    try:
+        goal = PoseGoal(TCP_FRAME, X_back, 0.005, RETREAT_ROTATION_RAD, name=label)
+        segment, scene = plan_segment(
+            ctx, scene, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
+        )
+    except PlanningError as exc:
+        # straight back out of reach from where the gripper let go (deep in a shelf, the
+        # platform at the safety distance of the door): back off turned a little more
+        if exc.problem is None or goal_reach(exc.problem).reachable is not False:
+            raise
+        goal = PoseGoal(TCP_FRAME, X_back, 0.005, RETREAT_TURNED_RAD, name=f"{label}, turned")
+        segment, scene = plan_segment(
+            ctx, before, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
+        )
+        note += (
+            f" (backed off turned up to {RETREAT_TURNED_RAD} rad: straight back was out of reach)"
+        )
     return segment.with_events(event), scene, note, event
 
 
