@@ -21,7 +21,6 @@ from uamkit.tasks.actions.base import (
 from uamkit.tasks.scene import Scene, released
 from uamkit.tasks.steps import ReleaseStep
 
-
 RETREAT_ROTATION_RAD = 0.05  # the TCP's orientation as it backs off, within this
 # where no goal state backs off straight (uamkit.planning.reach), the retreat may turn this much
 RETREAT_TURNED_RAD = 0.2
