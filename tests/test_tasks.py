@@ -4,6 +4,7 @@ own URDF works, and bad scenario files are refused with a clear message."""
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 from pathlib import Path
 from typing import Any
@@ -778,3 +779,50 @@ def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
     assert not both.success and calls == [0, 1]
     assert both.failed_step.failure == "collision"
     assert "planned another way too: goal unreachable" in both.failed_step.error
+
+
+def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
+    """Where the straight retreat fails and the reach search finds no goal state for it, the
+    retreat is planned again with the TCP free to turn RETREAT_TURNED_RAD (noted); where the
+    search does find one, the failure stands (it is the planner's, not the geometry's)."""
+    from uamkit.errors import PlanningError
+    from uamkit.planning.reach import GoalReach
+    from uamkit.tasks import runner
+
+    release = importlib.import_module("uamkit.tasks.actions.release")  # the module
+    real = release.plan_segment
+    posed: list[float] = []
+
+    def plan_segment(ctx, scene, goals, **kw):
+        posed.append(goals[0].rotation_tolerance_rad)
+        if goals[0].rotation_tolerance_rad == release.RETREAT_ROTATION_RAD:
+            raise PlanningError(
+                "straight back is blocked", problem=object(), category="goal blocked"
+            )
+        return real(ctx, scene, goals, **kw)
+
+    monkeypatch.setattr(release, "plan_segment", plan_segment)
+    raw = {
+        "name": "pick and let go",
+        "robot": {"start": {"base_x": 0.3, "base_z": 1.2}},
+        "objects": [
+            {"name": "table", "model": "table", "position": [1.0, 0.0, 0.0]},
+            {"name": "toy", "model": "toy", "position": [1.0, 0.0, 0.70]},
+        ],
+        "steps": [
+            {"name": "pick", "action": "grasp", "object": "toy", "link": "grasp"},
+            {"name": "let go", "action": "release"},
+        ],
+    }
+    task = parse_scenario(raw).task
+    for reachable, planned in ((False, True), (True, False)):
+        posed.clear()
+        monkeypatch.setattr(release, "goal_reach", lambda p, r=reachable: GoalReach("x", r))
+        result = runner.plan_task(task)
+        assert result.success is planned
+        if planned:
+            assert posed == [release.RETREAT_ROTATION_RAD, release.RETREAT_TURNED_RAD]
+            assert any("backed off turned up to 0.2 rad" in n for n in result.steps[1].notes)
+        else:
+            assert posed and release.RETREAT_TURNED_RAD not in posed  # (tried from each start)
+            assert "straight back is blocked" in result.failed_step.error
