@@ -645,11 +645,11 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     from uamkit.tasks import runner
 
     real = runner.ACTIONS["goto"]
-    calls: list[tuple[str, dict]] = []
+    calls: list[tuple[str, dict, bool]] = []
     first_end: list[np.ndarray] = []
 
     def goto(ctx, scene, step, category="collision"):
-        calls.append((step.name, dict(ctx.avoid)))
+        calls.append((step.name, dict(ctx.avoid), ctx.reach))
         if step.name == "second" and first_end and np.allclose(scene.q, first_end[0]):
             raise PlanningError("blocked from there", category=category)
         out = real(ctx, scene, step)
@@ -675,7 +675,8 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     )
     blocked = runner.plan_task(_two_gotos())
     assert not blocked.success and blocked.failed_step.failure == "goal blocked"
-    assert [c[0] for c in calls] == ["first", "second"]
+    # no backtrack: the second step alone, then once more as the last cure, with the reach search
+    assert [(c[0], c[2]) for c in calls] == [("first", False), ("second", False), ("second", True)]
 
 
 def _pick_then_goto(half_turn: bool = True) -> Any:
@@ -747,7 +748,8 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
     calls.clear()
     fixed = runner.plan_task(_pick_then_goto(half_turn=False))
     assert not fixed.success and fixed.failed_step.failure == "goal blocked"
-    assert calls == [("pick", 0), ("carry", 0)] and fixed.steps[0].way == 0
+    # no pick again: the carry alone, then once more with the reach search (the last cure)
+    assert calls == [("pick", 0), ("carry", 0), ("carry", 0)] and fixed.steps[0].way == 0
 
 
 def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
@@ -776,15 +778,16 @@ def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
     calls.clear()
     monkeypatch.setitem(runner.ACTIONS, "grasp", lambda c, s, st: grasp(c, s, st, True))
     both = runner.plan_task(one)
-    assert not both.success and calls == [0, 1]
+    assert not both.success and calls == [0, 1, 0, 1]  # then each way with the reach search
     assert both.failed_step.failure == "collision"
     assert "planned another way too: goal unreachable" in both.failed_step.error
 
 
 def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
-    """Where the straight retreat fails and the reach search finds no goal state for it, the
-    retreat is planned again with the TCP free to turn RETREAT_TURNED_RAD (noted); where the
-    search does find one, the failure stands (it is the planner's, not the geometry's)."""
+    """Where the straight retreat fails from every start the sequence planner tries and the
+    reach search finds no goal state for it, the retreat is planned again with the TCP free to
+    turn RETREAT_TURNED_RAD (noted); where the search does find one, the failure stands (it is
+    the planner's, not the geometry's)."""
     from uamkit.errors import PlanningError
     from uamkit.planning.reach import GoalReach
     from uamkit.tasks import runner
@@ -820,9 +823,11 @@ def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
         monkeypatch.setattr(release, "goal_reach", lambda p, r=reachable: GoalReach("x", r))
         result = runner.plan_task(task)
         assert result.success is planned
-        if planned:
-            assert posed == [release.RETREAT_ROTATION_RAD, release.RETREAT_TURNED_RAD]
+        if planned:  # turned only as the last cure, after the straight retreat from each start
+            assert posed[-1] == release.RETREAT_TURNED_RAD and len(posed) > 1
+            assert set(posed[:-1]) == {release.RETREAT_ROTATION_RAD}
             assert any("backed off turned up to 0.2 rad" in n for n in result.steps[1].notes)
+            assert any("planned with the reach search" in n for n in result.steps[1].notes)
         else:
             assert posed and release.RETREAT_TURNED_RAD not in posed  # (tried from each start)
             assert "straight back is blocked" in result.failed_step.error

@@ -258,9 +258,10 @@ def _plan_step(
     step: Step,
     avoid: dict[str, tuple[np.ndarray, ...]],
     way: int = 0,
+    reach: bool = False,
 ) -> _Planned:
     options = dataclasses.replace(step.planner, seed=task.seed + step.index)
-    ctx = ActionContext(platform, options, avoid, way)
+    ctx = ActionContext(platform, options, avoid, way, reach)
     t0 = time.perf_counter()
     try:
         outcome = ACTIONS[step.action](ctx, scene, step)
@@ -311,7 +312,8 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     goal sampler's others, away from each it ended at), up to :data:`BACKTRACKS` times; then
     the other ways of doing that step (a grasp turned half a turn, which also cures a goal
     blocked by how the object is held). A step that still fails is planned its own other
-    ways from where it began. Each cure comes after those there were before it, so what
+    ways from where it began, and then, each way again, with the reach search
+    (:func:`_with_reach`). Each cure comes after those there were before it, so what
     planned without it plans the same."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
@@ -328,6 +330,8 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
             done = _backtrack(task, platform, scenes, results, before, k, done, say)
         if not done.result.success and done.result.failure != "step precondition":
             done = _other_ways(task, platform, scenes[k], step, done, say)
+        if not done.result.success and done.result.failure != "step precondition":
+            done = _with_reach(task, platform, scenes[k], step, done, say)
         if not done.result.success:
             results.append(done.result)
             say(f"  step {step.index + 1} failed: {done.result.error}")
@@ -378,6 +382,41 @@ def _other_ways(
     return dataclasses.replace(
         failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
     )
+
+
+def _with_reach(
+    task: TaskSpec,
+    platform: PlatformModel,
+    scene: Scene,
+    step: Step,
+    failed: _Planned,
+    say: Progress,
+) -> _Planned:
+    """The last cure: step ``step``, which failed every other way, planned again from the same
+    scene (each of its ways) letting a failing motion use the reach search
+    (:mod:`uamkit.planning.reach`: toward a goal state it finds among many thousands, and a
+    retreat turned where straight back is out of reach); the first that plans, else ``failed``
+    with the problems these tries failed on added."""
+    spent = failed.result.planning_time_s
+    problems = failed.result.problems
+    for way in range(ways(step)):
+        say(f"  step {step.index + 1} failed; planning it with the reach search")
+        again = _plan_step(task, platform, scene, step, {}, way, reach=True)
+        spent += again.result.planning_time_s
+        if again.result.success:
+            note = f"planned with the reach search (before it: {failed.result.failure})"
+            res = dataclasses.replace(
+                again.result, notes=(*again.result.notes, note), planning_time_s=spent
+            )
+            return dataclasses.replace(again, result=res)
+        problems += again.result.problems
+    res = dataclasses.replace(
+        failed.result,
+        error=f"{failed.result.error} (planned with the reach search too: {again.result.failure})",
+        planning_time_s=spent,
+        problems=problems,
+    )
+    return dataclasses.replace(failed, result=res)
 
 
 def _curable(failed: StepResult, before: Step) -> bool:

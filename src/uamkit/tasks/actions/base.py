@@ -52,6 +52,10 @@ class ActionContext:
     avoid: Mapping[str, tuple[np.ndarray, ...]] = field(default_factory=dict)
     # which of the step's ways to do it (a grasp's: 0 as given, 1 turned half a turn)
     way: int = 0
+    # whether a motion that fails may use the reach search (the planner's third round, a
+    # retreat turned where straight back is out of reach): the sequence planner asks for it
+    # only after its other cures, so that what plans without it plans the same
+    reach: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,7 +229,7 @@ def plan_segment(
         avoid_goals=ctx.avoid.get(name, ()),
         goals_from_start=goals_from_start,
     )
-    result = plan(problem)
+    result = plan(problem, reach=ctx.reach)
     X = result.trajectory
     n_robot = len(scene.joint_names)
     after = dataclasses.replace(scene, q=X[-1, :n_robot].copy())

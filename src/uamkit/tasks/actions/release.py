@@ -62,7 +62,7 @@ def release_segment(
     except PlanningError as exc:
         # straight back out of reach from where the gripper let go (deep in a shelf, the
         # platform at the safety distance of the door): back off turned a little more
-        if exc.problem is None or goal_reach(exc.problem).reachable is not False:
+        if not ctx.reach or exc.problem is None or goal_reach(exc.problem).reachable is not False:
             raise
         goal = PoseGoal(TCP_FRAME, X_back, 0.005, RETREAT_TURNED_RAD, name=f"{label}, turned")
         segment, scene = plan_segment(
