@@ -479,7 +479,10 @@ def _backtrack(
             scenes[k] = again.scene  # type: ignore[assignment]
             note = f"planned after step {k} was planned again {how} ({attempt})"
             res = dataclasses.replace(
-                done.result, notes=(*done.result.notes, note), backtracks=attempt
+                done.result,
+                notes=(*done.result.notes, note),
+                backtracks=attempt,
+                planning_time_s=spent,  # with the tries that failed, as the other cures count
             )
             return dataclasses.replace(done, result=res)
         problems += done.result.problems
