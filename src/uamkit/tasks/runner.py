@@ -313,8 +313,9 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     the other ways of doing that step (a grasp turned half a turn, which also cures a goal
     blocked by how the object is held). A step that still fails is planned its own other
     ways from where it began, and then, each way again, with the reach search
-    (:func:`_with_reach`). Each cure comes after those there were before it, so what
-    planned without it plans the same."""
+    (:func:`_with_reach`), and last from the step before planned again as above, with the
+    reach search. Each cure comes after those there were before it, so what planned without
+    it plans the same."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
     scene = check_task(task, platform)
@@ -332,6 +333,8 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
             done = _other_ways(task, platform, scenes[k], step, done, say)
         if not done.result.success and done.result.failure != "step precondition":
             done = _with_reach(task, platform, scenes[k], step, done, say)
+        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1]):
+            done = _backtrack(task, platform, scenes, results, before, k, done, say, reach=True)
         if not done.result.success:
             results.append(done.result)
             say(f"  step {step.index + 1} failed: {done.result.error}")
@@ -436,6 +439,7 @@ def _backtrack(
     k: int,
     failed: _Planned,
     say: Progress,
+    reach: bool = False,
 ) -> _Planned:
     """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again,
     first (for a failure on the path) toward other end states, then its other ways (a grasp
@@ -472,12 +476,14 @@ def _backtrack(
         if again.loose:
             _attach_loose(new_results, again.loose)
         new_results.append(again.result)
-        done = _plan_step(task, platform, again.scene, step, {})  # type: ignore[arg-type]
+        done = _plan_step(task, platform, again.scene, step, {}, reach=reach)  # type: ignore[arg-type]
         spent += done.result.planning_time_s
         if done.result.success:
             results[:] = new_results
             scenes[k] = again.scene  # type: ignore[assignment]
-            note = f"planned after step {k} was planned again {how} ({attempt})"
+            note = f"planned after step {k} was planned again {how} ({attempt})" + (
+                ", with the reach search" if reach else ""
+            )
             res = dataclasses.replace(
                 done.result,
                 notes=(*done.result.notes, note),
