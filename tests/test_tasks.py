@@ -831,3 +831,30 @@ def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
         else:
             assert posed and release.RETREAT_TURNED_RAD not in posed  # (tried from each start)
             assert "straight back is blocked" in result.failed_step.error
+
+
+def test_the_last_cure_backtracks_with_the_reach_search(monkeypatch):
+    """A step that plans only with the toy held turned and with the reach search: as given it
+    fails, the backtrack (pick turned) and the last cure from where it began (held as given)
+    fail too, and the last cure's backtrack plans it, the pick turned."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    real_goto = runner.ACTIONS["goto"]
+    calls: list[tuple[str, bool]] = []
+
+    def goto(ctx, scene, step):
+        calls.append((step.name, ctx.reach))
+        X_toy_tcp = scene.held.X_tcp_root.inverse()
+        as_given = scene.held.obj.tree.link_poses({})["grasp"]
+        turned = not np.allclose(X_toy_tcp.rotation, as_given.rotation, atol=0.1)
+        if not (turned and ctx.reach):
+            raise PlanningError("blocked", category="goal blocked")
+        return real_goto(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    result = runner.plan_task(_pick_then_goto())
+    assert result.success, result.failed_step
+    assert calls == [("carry", False), ("carry", False), ("carry", True), ("carry", True)]
+    assert result.steps[0].way == 1
+    assert any("with the reach search" in n for n in result.steps[1].notes)
