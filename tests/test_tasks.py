@@ -679,7 +679,11 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     assert [(c[0], c[2]) for c in calls] == [("first", False), ("second", False), ("second", True)]
 
 
-def _pick_then_goto(half_turn: bool = True) -> Any:
+CARRY = {"name": "carry", "action": "goto", "base": {"position": [0.6, 0.0, 1.4]}}
+
+
+def _pick_then_goto(half_turn: bool = True, then: dict | None = None) -> Any:
+    """Pick the toy from the table (from above), then ``then`` (default: fly with it)."""
     return parse_scenario(
         {
             "name": "pick and carry",
@@ -696,7 +700,7 @@ def _pick_then_goto(half_turn: bool = True) -> Any:
                     "link": "grasp",
                     "half_turn": half_turn,
                 },
-                {"name": "carry", "action": "goto", "base": {"position": [0.6, 0.0, 1.4]}},
+                then or CARRY,
             ],
         }
     ).task
@@ -805,19 +809,7 @@ def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
         return real(ctx, scene, goals, **kw)
 
     monkeypatch.setattr(release, "plan_segment", plan_segment)
-    raw = {
-        "name": "pick and let go",
-        "robot": {"start": {"base_x": 0.3, "base_z": 1.2}},
-        "objects": [
-            {"name": "table", "model": "table", "position": [1.0, 0.0, 0.0]},
-            {"name": "toy", "model": "toy", "position": [1.0, 0.0, 0.70]},
-        ],
-        "steps": [
-            {"name": "pick", "action": "grasp", "object": "toy", "link": "grasp"},
-            {"name": "let go", "action": "release"},
-        ],
-    }
-    task = parse_scenario(raw).task
+    task = _pick_then_goto(then={"name": "let go", "action": "release"})
     for reachable, planned in ((False, True), (True, False)):
         posed.clear()
         monkeypatch.setattr(release, "goal_reach", lambda p, r=reachable: GoalReach("x", r))

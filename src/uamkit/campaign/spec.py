@@ -203,6 +203,13 @@ def spec_from_doc(
         raise _fail(
             source, "campaign.redraw_out_of_reach", f"expected true or false, got {redraw!r}"
         )
+    common: dict[str, Any] = {
+        "trials": trials,
+        "mode": mode,
+        "seed": seed,
+        "conditions": conditions,
+        "redraw_out_of_reach": redraw,
+    }
     if "family" in c:
         if c["family"] not in FAMILIES:
             raise _fail(
@@ -218,14 +225,10 @@ def spec_from_doc(
         obstacles = _integer(c, "obstacles", 0, 0, source)
         return CampaignSpec(
             name,
-            trials,
-            mode,
-            seed,
-            conditions,
             family=c["family"],
             obstacles=obstacles,
             doc=doc,
-            redraw_out_of_reach=redraw,
+            **common,
         )
     if "obstacles" in c:
         raise _fail(
@@ -237,17 +240,7 @@ def spec_from_doc(
         **doc,
         "campaign": {**c, "scenario": str(scenario_path_of(c["scenario"], base_dir))},
     }
-    return CampaignSpec(
-        name,
-        trials,
-        mode,
-        seed,
-        conditions,
-        base=base,
-        vary=vary,
-        doc=resolved,
-        redraw_out_of_reach=redraw,
-    )
+    return CampaignSpec(name, base=base, vary=vary, doc=resolved, **common)
 
 
 def scenario_path_of(value: Any, base_dir: Path | None) -> Path:

@@ -132,15 +132,13 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
     try:
         spec = spec_from_doc(doc)
         dropped: list[str] = []
-        t_dropped = time.perf_counter()
+        t_first = time.perf_counter()
         for skip in range(MAX_OUT_OF_REACH + 1):
             inst, conditions, noise_seed = spec.instance(trial, skip)
             row.update(noise_seed=noise_seed, redraws=inst.redraws)
             row.update({f"p:{k}": v for k, v in inst.params.items()})
             row.update({f"c:{k}": v for k, v in conditions.items()})
             scenario = parse_scenario(instance_scenario(inst, conditions, noise_seed))
-            if skip:
-                row["out_of_reach_s"] = time.perf_counter() - t_dropped
             t0 = time.perf_counter()
             task_plan = plan_task(scenario)
             row["planning_time_s"] = time.perf_counter() - t0
@@ -151,6 +149,8 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
                 break
             dropped.append(_why(task_plan, verdicts))
         row.update(out_of_reach=len(dropped), out_of_reach_why=" | ".join(dropped) or None)
+        if dropped:  # the instances drawn again: their planning and reach searches
+            row["out_of_reach_s"] = t0 - t_first
         row["plan_success"] = task_plan.success
         row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step

@@ -313,7 +313,7 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     the other ways of doing that step (a grasp turned half a turn, which also cures a goal
     blocked by how the object is held). A step that still fails is planned its own other
     ways from where it began, and then, each way again, with the reach search
-    (:func:`_with_reach`), and last from the step before planned again as above, with the
+    (:func:`_other_ways` with ``reach``), and last from the step before planned again as above, with the
     reach search. Each cure comes after those there were before it, so what planned without
     it plans the same."""
     say = progress or (lambda _m: None)
@@ -332,7 +332,7 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
         if not done.result.success and done.result.failure != "step precondition":
             done = _other_ways(task, platform, scenes[k], step, done, say)
         if not done.result.success and done.result.failure != "step precondition":
-            done = _with_reach(task, platform, scenes[k], step, done, say)
+            done = _other_ways(task, platform, scenes[k], step, done, say, reach=True)
         if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1]):
             done = _backtrack(task, platform, scenes, results, before, k, done, say, reach=True)
         if not done.result.success:
@@ -359,17 +359,23 @@ def _other_ways(
     step: Step,
     failed: _Planned,
     say: Progress,
+    reach: bool = False,
 ) -> _Planned:
     """Step ``step`` failed the way it was planned (as given): plan it its other ways (a grasp
-    turned half a turn) from the same scene; the first that plans, else ``failed`` with what
-    was tried."""
+    turned half a turn) from the same scene; with ``reach`` (the last cure, after every other)
+    each of its ways again, a failing motion allowed the reach search
+    (:mod:`uamkit.planning.reach`: toward a goal state it finds among many thousands, and a
+    retreat turned where straight back is out of reach). The first that plans, else
+    ``failed`` with what was tried and the problems those tries failed on."""
+    how = "with the reach search" if reach else "another way"
+    before = "before it" if reach else "as given it failed"
     spent = failed.result.planning_time_s
-    for way in range(1, ways(step)):
-        say(f"  step {step.index + 1} failed as given; planning it another way")
-        again = _plan_step(task, platform, scene, step, {}, way)
+    for way in range(0 if reach else 1, ways(step)):
+        say(f"  step {step.index + 1} failed; planning it {how}")
+        again = _plan_step(task, platform, scene, step, {}, way, reach=reach)
         spent += again.result.planning_time_s
         if again.result.success:
-            note = f"planned another way (as given it failed: {failed.result.failure})"
+            note = f"planned {how} ({before}: {failed.result.failure})"
             res = dataclasses.replace(
                 again.result, notes=(*again.result.notes, note), planning_time_s=spent
             )
@@ -378,48 +384,13 @@ def _other_ways(
             failed,
             result=dataclasses.replace(
                 failed.result,
-                error=f"{failed.result.error} (planned another way too: {again.result.failure})",
+                error=f"{failed.result.error} (planned {how} too: {again.result.failure})",
                 problems=failed.result.problems + again.result.problems,
             ),
         )
     return dataclasses.replace(
         failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
     )
-
-
-def _with_reach(
-    task: TaskSpec,
-    platform: PlatformModel,
-    scene: Scene,
-    step: Step,
-    failed: _Planned,
-    say: Progress,
-) -> _Planned:
-    """The last cure: step ``step``, which failed every other way, planned again from the same
-    scene (each of its ways) letting a failing motion use the reach search
-    (:mod:`uamkit.planning.reach`: toward a goal state it finds among many thousands, and a
-    retreat turned where straight back is out of reach); the first that plans, else ``failed``
-    with the problems these tries failed on added."""
-    spent = failed.result.planning_time_s
-    problems = failed.result.problems
-    for way in range(ways(step)):
-        say(f"  step {step.index + 1} failed; planning it with the reach search")
-        again = _plan_step(task, platform, scene, step, {}, way, reach=True)
-        spent += again.result.planning_time_s
-        if again.result.success:
-            note = f"planned with the reach search (before it: {failed.result.failure})"
-            res = dataclasses.replace(
-                again.result, notes=(*again.result.notes, note), planning_time_s=spent
-            )
-            return dataclasses.replace(again, result=res)
-        problems += again.result.problems
-    res = dataclasses.replace(
-        failed.result,
-        error=f"{failed.result.error} (planned with the reach search too: {again.result.failure})",
-        planning_time_s=spent,
-        problems=problems,
-    )
-    return dataclasses.replace(failed, result=res)
 
 
 def _curable(failed: StepResult, before: Step) -> bool:
