@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import pinocchio as pin
 
 from uamkit.errors import ModelError, unknown_name
+from uamkit.models.affordances import NONE, Affordances
 from uamkit.models.tree import Geometry, KinematicTree
 
 SEP = "__"
@@ -38,7 +39,8 @@ class SceneObject:
 
     ``movable``: a free object the gripper can carry (a toy, a bulb); otherwise its root is
     fixed to the world and only its joints move. ``source`` says where the model came from (a
-    built-in model's name or a URDF path)."""
+    built-in model's name or a URDF path); ``affordances``, how it may be grasped and where
+    things may be put on it (:mod:`uamkit.models.affordances`)."""
 
     name: str
     tree: KinematicTree
@@ -46,6 +48,7 @@ class SceneObject:
     q: dict[str, float] = field(default_factory=dict)
     movable: bool = False
     source: str = ""
+    affordances: Affordances = NONE
 
     def __post_init__(self) -> None:
         known = {j.name for j in self.tree.moving_joints}

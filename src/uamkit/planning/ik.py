@@ -13,6 +13,9 @@ from uamkit.planning.evaluate import ChainEvaluator
 
 STALL_WINDOW = 10  # iterations
 STALL_IMPROVEMENT = 0.01
+# a region goal's coordinates need only come within this share of its half-widths (the optimizer
+# keeps 0.9 of its tolerances)
+REGION_FILL = 0.8
 ATTITUDE_MARGIN = 0.01  # an attitude term beyond its bound is pushed this far inside (sin / cos)  # stop when the residual fell by less than this fraction over the window
 
 
@@ -47,16 +50,26 @@ Rows = list[np.ndarray]
 
 
 def _goal_rows(
-    ev: ChainEvaluator, q: np.ndarray, tol: np.ndarray, slack: float, r_out: Rows, J_out: Rows
+    ev: ChainEvaluator,
+    q: np.ndarray,
+    tol: np.ndarray,
+    slack: float,
+    r_out: Rows,
+    J_out: Rows,
+    region: np.ndarray | None = None,
 ) -> bool:
     """The goal rows (all of them, or with ``slack`` those beyond the band, by how far);
-    whether the goals are met."""
+    whether the goals are met. ``region``: the goals' bands (a region goal's half-widths),
+    of which the IK need only come within :data:`REGION_FILL` (a point goal's band is 0)."""
     r = ev.goals(q)
-    if slack <= 0.0:
+    if slack <= 0.0 and region is None:
         r_out.append(r)
         J_out.append(ev.goals_jacobian(q))
         return bool(np.all(np.abs(r) <= 0.1 * tol))
-    band = slack * tol
+    if slack > 0.0 or region is None:
+        band = slack * tol
+    else:  # a point component still goes to a tenth of its tolerance
+        band = np.where(region > 0.0, REGION_FILL * region, 0.1 * tol)
     out = np.abs(r) > band
     r_out.append((r - np.clip(r, -band, band))[out])
     J_out.append(ev.goals_jacobian(q)[out])
@@ -135,6 +148,8 @@ def solve_ik(
     q = np.clip(np.array(q0, dtype=float), lo, hi)
     rest = q.copy() if q_rest is None else np.asarray(q_rest, dtype=float)
     tol = ev.problem.goal_tolerance()
+    band = ev.problem.goal_band()
+    region = band if band.size and np.any(band > 0.0) else None
     it = 0
     history: list[float] = []
     polish = 30  # final iterations without the rest-pose pull, so it cannot bias the goal
@@ -145,7 +160,7 @@ def solve_ik(
         blocks_r, blocks_J = [h], [ev.chain_jacobian()]
         done = h.size == 0 or float(np.max(np.abs(h))) < 1e-5
         if include_goals and ev.problem.goals:
-            done = _goal_rows(ev, q, tol, goal_slack, blocks_r, blocks_J) and done
+            done = _goal_rows(ev, q, tol, goal_slack, blocks_r, blocks_J, region) and done
         done = _hinge_rows(ev, collision, attitude, push_out, blocks_r, blocks_J) and done
         if done:
             break

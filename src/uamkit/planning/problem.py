@@ -198,6 +198,12 @@ class TrajOptProblem:
             return np.zeros(0)
         return np.concatenate([g.tolerance() for g in self.goals])
 
+    def goal_band(self) -> np.ndarray:
+        """All goals' bands (how far from zero a residual is as good as zero), stacked."""
+        if not self.goals:
+            return np.zeros(0)
+        return np.concatenate([g.band() for g in self.goals])
+
     def xi_goal(self) -> float:
         """xi_goal of eq. (6) implied by the component tolerances."""
         return float(np.sum(self.goal_tolerance() ** 2))

@@ -13,7 +13,7 @@ import pinocchio as pin
 
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.planning.gimbal import FUNNEL_FRACTION
-from uamkit.planning.goals import AxisGoal, JointGoal, PoseGoal, PositionGoal
+from uamkit.planning.goals import AxisGoal, JointGoal, PoseGoal, PositionGoal, RegionGoal
 from uamkit.planning.ik import IKResult, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
@@ -126,16 +126,37 @@ def _upright_first(solver: SequentialConvexSolver, qg: np.ndarray) -> list[tuple
     return out
 
 
+def region_point(goal: RegionGoal, X_WF: pin.SE3) -> pin.SE3:
+    """The pose in ``goal``'s regions nearest to ``X_WF`` (in the region nearest to it, each
+    coordinate clipped to its interval)."""
+    region = goal.nearest_region(X_WF)
+    return region.pose(region.nearest(X_WF))
+
+
+def _region_target(
+    goal: RegionGoal, rng: np.random.Generator, slack: float, tolerance: np.ndarray
+) -> pin.SE3:
+    """A target pose drawn in one of ``goal``'s regions (uniformly; with ``slack``, each
+    coordinate narrower than its tolerance moved within that share of it)."""
+    region = goal.regions[int(rng.integers(len(goal.regions)))]
+    spread = np.maximum(region.half_width, slack * tolerance)
+    c = rng.uniform(region.centre - spread, region.centre + spread)
+    c[3:] = np.where(region.free[3:], rng.uniform(-np.pi, np.pi, 3), c[3:])
+    return region.pose(c)
+
+
 def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
     """The start state with the virtual base moved so that the first pose goal's frame lands on
     its goal with the arm unchanged, turned only halfway from the start attitude."""
-    goal = next((g for g in problem.goals if isinstance(g, PoseGoal)), None)
+    goal = next((g for g in problem.goals if isinstance(g, PoseGoal | RegionGoal)), None)
     vkc = problem.vkc
     if goal is None or vkc.chain_constraints or vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS:
         return None
     X_WB = vkc.frame_pose(problem.start, "base_link")
-    X_BF = X_WB.actInv(vkc.frame_pose(problem.start, goal.frame))
-    X_WB_goal = goal.X_W_goal * X_BF.inverse()
+    X_WF = vkc.frame_pose(problem.start, goal.frame)
+    X_BF = X_WB.actInv(X_WF)
+    X_W_goal = goal.X_W_goal if isinstance(goal, PoseGoal) else region_point(goal, X_WF)
+    X_WB_goal = X_W_goal * X_BF.inverse()
     R_half = X_WB.rotation @ pin.exp3(0.5 * pin.log3(X_WB.rotation.T @ X_WB_goal.rotation))
     q = problem.start.copy()
     q[:3] = X_WB_goal.translation
@@ -177,6 +198,9 @@ class FrameTargets:
     values: dict[int, float]  # joint (column) -> value
     tolerance: np.ndarray  # (6,) of the frame's pose residual log6(X_target^-1 X)
     value_tolerance: dict[int, float]
+    # a region goal: targets are drawn in its regions (the first: ``position`` and
+    # ``rotations[0]``, the point nearest to where the frame starts)
+    region: RegionGoal | None = None
 
 
 def frame_targets(problem: TrajOptProblem) -> FrameTargets | None:
@@ -188,9 +212,16 @@ def frame_targets(problem: TrajOptProblem) -> FrameTargets | None:
     if vkc.joint_names[:6] != VIRTUAL_BASE_JOINTS or not problem.goals:
         return None
     if not vkc.chain_constraints:
-        if not any(isinstance(g, PoseGoal | PositionGoal) for g in problem.goals):
+        if not any(isinstance(g, FRAME_GOALS) for g in problem.goals):
             return None
-        targets = _goal_rotations(problem, vkc.frame_pose(problem.start, _first_frame(problem)))
+        X_start = vkc.frame_pose(problem.start, _first_frame(problem))
+        first = next(g for g in problem.goals if isinstance(g, FRAME_GOALS))
+        if isinstance(first, RegionGoal):
+            X = region_point(first, X_start)
+            point = np.array([first.position_tolerance_m] * 3 + [first.rotation_tolerance_rad] * 3)
+            tol = np.maximum(first.regions[0].half_width, point)
+            return FrameTargets(first.frame, X.translation, X.rotation[None], {}, tol, {}, first)
+        targets = _goal_rotations(problem, X_start)
         if not targets:
             return None
         frame, p, rotations = targets[0]
@@ -233,18 +264,27 @@ def exact_goal_states(
     set_tol = np.array([targets.value_tolerance.get(k, 0.0) for k in set_at])
     draws = [p.start[free]] + [rng.uniform(lo[free], hi[free]) for _ in range(samples - 1)]
     out: list[np.ndarray] = []
-    for q_free in draws:
+    region = targets.region
+    for i, q_free in enumerate(draws):
         q = p.start.copy()
         q[:6] = 0.0  # the base at the world origin: the frame's pose is then X_BF
         q[free] = q_free
         q[set_at] = set_to
         moved = pin.SE3.Identity()
-        if slack > 0.0:
-            q[set_at] += rng.uniform(-1.0, 1.0, len(set_at)) * slack * set_tol
-            moved = pin.exp6(rng.uniform(-1.0, 1.0, 6) * slack * targets.tolerance)
+        if region is not None:  # drawn in the region (the first: nearest to the start)
+            aims = [
+                pin.SE3(targets.rotations[0], targets.position)
+                if i == 0
+                else _region_target(region, rng, slack, targets.tolerance)
+            ]
+        else:
+            if slack > 0.0:
+                q[set_at] += rng.uniform(-1.0, 1.0, len(set_at)) * slack * set_tol
+                moved = pin.exp6(rng.uniform(-1.0, 1.0, 6) * slack * targets.tolerance)
+            aims = [pin.SE3(R, targets.position) for R in targets.rotations]
         X_BF = vkc.frame_pose(q, targets.frame)
-        for R in targets.rotations:
-            X_WB = pin.SE3(R, targets.position) * moved * X_BF.inverse()
+        for aim in aims:
+            X_WB = aim * moved * X_BF.inverse()
             q[:3] = X_WB.translation
             q[3:6] = matrix_to_xyz_intrinsic(X_WB.rotation)
             q[5] += 2 * np.pi * np.round((p.start[5] - q[5]) / (2 * np.pi))  # the nearest turn
@@ -277,8 +317,11 @@ def blocking_pairs(solver: SequentialConvexSolver, q: np.ndarray) -> list[tuple[
     return [(*ev.collision.pair_links[r.pair], float(r.bound - r.distance)) for r in rows]
 
 
+FRAME_GOALS = (PoseGoal, PositionGoal, RegionGoal)
+
+
 def _first_frame(problem: TrajOptProblem) -> str:
-    return next(g.frame for g in problem.goals if isinstance(g, PoseGoal | PositionGoal))
+    return next(g.frame for g in problem.goals if isinstance(g, FRAME_GOALS))
 
 
 def _candidate_cost(solver: SequentialConvexSolver, q: np.ndarray) -> float:

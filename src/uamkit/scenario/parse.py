@@ -39,6 +39,7 @@ from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, PlanningError, ScenarioError
 from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
 from uamkit.models.tree import Geometry
+from uamkit.models.affordances import load_affordances
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
 from uamkit.sim.config import SimConfig
@@ -228,6 +229,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
         source = str(path)
     try:
         tree = load_urdf(path)
+        affordances = load_affordances(path, tree)
     except ModelError as exc:
         raise ctx.fail(f"{where}.urdf", str(exc)) from None
     X_W = se3(
@@ -248,7 +250,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
                 f"{where}.joints.{jn}", f"{v} is outside the joint's limits [{j.lower}, {j.upper}]"
             )
     movable = ctx.boolean(t.get("movable", source in FREE_MODELS), f"{where}.movable")
-    return SceneObject(name, tree, X_W, joints, movable, source)
+    return SceneObject(name, tree, X_W, joints, movable, source, affordances)
 
 
 def _obstacle(ctx: _Ctx, raw: Any, k: int) -> Obstacle:
