@@ -37,9 +37,9 @@ import numpy as np
 
 from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, PlanningError, ScenarioError
+from uamkit.models.affordances import load_affordances
 from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
 from uamkit.models.tree import Geometry
-from uamkit.models.affordances import load_affordances
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
 from uamkit.sim.config import SimConfig
