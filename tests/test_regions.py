@@ -95,9 +95,9 @@ def test_verifier_accepts_inside_and_refuses_a_millimetre_outside(k):
     problem = _problem([goal])
     for sign in (1.0, -1.0):
         for inside, expect in ((-0.001, True), (0.001, False)):
-            c = region.centre.copy()
-            c[k] += sign * (region.half_width[k] + inside)
-            q = _state_with_frame_at(problem, region.pose(c))
+            d = np.zeros(6)
+            d[k] = sign * (region.half_width[k] + inside)
+            q = _state_with_frame_at(problem, region.pose(d))
             report = verify_trajectory(problem.vkc, q[None], (goal,), 0.02)
             goal_ok = not any(v.kind == "goal" for v in report.violations)
             assert goal_ok == expect, (COORDINATES[k], sign, inside)
@@ -119,11 +119,11 @@ def test_a_free_angle_is_free():
 
 
 def test_bad_regions_are_refused():
-    with pytest.raises(ValueError, match="upper bound is below"):
+    with pytest.raises(PlanningError, match="upper bound is below"):
         Region(pin.SE3.Identity(), np.zeros(6), np.array([0, 0, -1, 0, 0, 0.0]))
-    with pytest.raises(ValueError, match="pitch"):
-        Region(pin.SE3.Identity(), np.array([0, 0, 0, 0, -2, 0.0]), np.zeros(6))
-    with pytest.raises(ValueError, match="6 numbers"):
+    with pytest.raises(PlanningError, match="only the yaw may be free"):
+        Region(pin.SE3.Identity(), np.array([0, 0, 0, -4, 0, 0.0]), np.array([0, 0, 0, 4, 0, 0.0]))
+    with pytest.raises(PlanningError, match="6 numbers"):
         Region(pin.SE3.Identity(), np.zeros(5), np.zeros(5))
 
 
@@ -135,7 +135,7 @@ def test_a_set_of_regions_is_met_in_any_of_them():
     goal = RegionGoal(TCP_FRAME, (a, b), 0.001, 0.001)
     problem = _problem([goal])
     for region, ok in ((a, True), (b, True)):
-        q = _state_with_frame_at(problem, region.pose(region.centre))
+        q = _state_with_frame_at(problem, region.pose(np.zeros(6)))
         assert verify_trajectory(problem.vkc, q[None], (goal,), 0.02).ok == ok
     between = a.X_W * se3((0, 0, 0), (0, 0, np.pi / 4))
     q = _state_with_frame_at(problem, between)

@@ -18,10 +18,12 @@ They are read from a sidecar TOML next to the URDF, ``<stem>.uamkit.toml`` (``mo
     height = 0.26                          # its z in the link frame
 
 A grasp region says where the grasp frame may be instead of its one pose: the frame's pose in
-``about`` at zero coordinates is where the URDF puts it, and the coordinates
-(x, y, z, roll, pitch, yaw; R = R_z(yaw) R_y(pitch) R_x(roll)) move it within the bounds
-(Task Space Regions, Berenson et al., IJRR 2011). An angle interval of 2 pi or more leaves that
-angle free (a bulb held at any yaw about its axis). ``copies`` repeats the region turned about
+``about`` at zero coordinates is where the URDF puts it, and the coordinates move it within the
+bounds: x, y, z (m) and the rotation about x, y and z (rad) of ``about``'s frame (a Task Space
+Region, Berenson et al., IJRR 2011; :class:`uamkit.planning.goals.Region` says exactly how the
+rotation is measured). A yaw interval of 2 pi or more leaves the yaw free (a bulb held at any
+yaw about its axis). Each copy is a way the grasp step may take, tried in turn where a later
+step fails from the one taken. ``copies`` repeats the region turned about
 ``about``'s z by 2 pi / copies (a square block from each of its four sides). A frame without
 a region is grasped at its one pose, as the URDF has it.
 """
@@ -53,14 +55,13 @@ class GraspRegion:
         for k, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
             if hi < lo:
                 raise ParameterError(f"upper[{k}]", hi, f"a number >= lower[{k}] = {lo}")
-        pitch = (self.lower[4], self.upper[4])
-        if (
-            pitch[1] - pitch[0] < 2 * math.pi
-            and not -math.pi / 2 < pitch[0] <= pitch[1] < math.pi / 2
-        ):
-            raise ParameterError(
-                "lower[4]", list(pitch), "pitch bounds inside (-pi/2, pi/2) or the whole circle"
-            )
+        for k in (3, 4):
+            if self.upper[k] - self.lower[k] >= 2 * math.pi:
+                raise ParameterError(
+                    f"upper[{k}]",
+                    self.upper[k],
+                    "an interval narrower than the whole circle (only the yaw may be free)",
+                )
         if self.copies < 1:
             raise ParameterError("copies", self.copies, "an integer >= 1")
 

@@ -114,3 +114,10 @@ def _decompose(mesh):  # -> list[trimesh.Trimesh]
     coacd.set_log_level("error")
     parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), **COACD_OPTIONS)
     return [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+
+
+def mesh_bounds(path: str | Path, scale: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The axis-aligned bounds of a mesh file, scaled, in its own frame."""
+    mesh = _load(Path(path), scale, str(path))
+    lo, hi = mesh.bounds
+    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)

@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
+from uamkit.errors import PlanningError
 from uamkit.vkc.chain import VirtualKinematicChain
 
 
@@ -166,21 +167,28 @@ class AxisGoal:
 
 
 TWO_PI = 2.0 * np.pi
+COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
+E_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [e_z]x
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % TWO_PI - np.pi
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 @dataclass(frozen=True, eq=False)
 class Region:
-    """A Task Space Region (Berenson, Srinivasa and Kuffner, IJRR 2011): a frame is in it when
-    E = X_W_region^-1 X_WF X_offset^-1 has coordinates (x, y, z, roll, pitch, yaw) within
-    ``lower`` .. ``upper`` (m, rad; the rotation R_E = R_z(yaw) R_y(pitch) R_x(roll)).
-    ``X_offset`` is the frame's pose in the region frame at zero coordinates (Berenson's
-    T_w^e). An angle interval of 2 pi or more is the whole circle: that angle is free. Pitch
-    bounds must lie inside (-pi/2, pi/2), where the angles are regular."""
+    """A Task Space Region (Berenson, Srinivasa and Kuffner, IJRR 2011): a frame F is in it
+    when E = X_W^-1 X_WF X_offset^-1 (``X_offset``: the frame's pose in the region frame at
+    the region's middle, Berenson's T_w^e) lies within ``lower`` .. ``upper`` in each of
+    x, y, z (m) and roll, pitch, yaw (rad).
+
+    The rotation is measured from the middle of the angle intervals, R_mid =
+    R_z(yaw) R_y(pitch) R_x(roll) at their centres: R_E = R_mid exp(delta), each component
+    of the rotation vector delta (about x, y, z) within its interval's half-width. For an arc
+    about one axis (a handle approached from either side of straight on) that is the angle
+    itself, and the measure has no singular orientation but the half turn. A yaw interval of
+    2 pi or more leaves the yaw free (a bulb held at any yaw about its axis): then the frame's
+    tilt from R_mid about x and y (of the region's z axis seen from E) is what is bounded."""
 
     X_W: pin.SE3
     lower: np.ndarray
@@ -191,29 +199,35 @@ class Region:
         lo = np.asarray(self.lower, dtype=float).reshape(-1)
         hi = np.asarray(self.upper, dtype=float).reshape(-1)
         if lo.shape != (6,) or hi.shape != (6,):
-            raise ValueError(
+            raise PlanningError(
                 f"a region's bounds are 6 numbers each (x, y, z, roll, pitch, yaw), got "
                 f"{lo.size} and {hi.size}"
             )
         if np.any(hi < lo):
             k = int(np.flatnonzero(hi < lo)[0])
-            raise ValueError(
+            raise PlanningError(
                 f"a region's upper bound is below its lower one in {COORDINATES[k]}: "
                 f"{hi[k]:g} < {lo[k]:g}"
             )
-        if not (hi[4] - lo[4] >= TWO_PI or (lo[4] > -np.pi / 2 and hi[4] < np.pi / 2)):
-            raise ValueError(
-                f"a region's pitch bounds must lie inside (-pi/2, pi/2) or span the whole "
-                f"circle, got [{lo[4]:g}, {hi[4]:g}]"
-            )
+        for k in (3, 4):
+            if hi[k] - lo[k] >= TWO_PI - 1e-9:
+                raise PlanningError(
+                    f"a region's {COORDINATES[k]} interval must be narrower than the whole "
+                    f"circle (only the yaw may be free), got [{lo[k]:g}, {hi[k]:g}]"
+                )
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
 
     @property
+    def free_yaw(self) -> bool:
+        """Whether the yaw interval is the whole circle."""
+        return bool(self.upper[5] - self.lower[5] >= TWO_PI - 1e-9)
+
+    @property
     def free(self) -> np.ndarray:
-        """Which coordinates are free (angles whose interval is the whole circle)."""
+        """Which coordinates are free (the yaw, where its interval is the whole circle)."""
         out = np.zeros(6, dtype=bool)
-        out[3:] = self.upper[3:] - self.lower[3:] >= TWO_PI - 1e-9
+        out[5] = self.free_yaw
         return out
 
     @property
@@ -226,47 +240,90 @@ class Region:
         """Half of every interval."""
         return 0.5 * (self.upper - self.lower)
 
-    def coordinates(self, X_WF: pin.SE3) -> np.ndarray:
-        """(x, y, z, roll, pitch, yaw) of ``X_WF`` in the region (angles as matrixToRpy)."""
-        E = self.X_W.actInv(X_WF * self.X_offset.inverse())
-        return np.concatenate([E.translation, pin.rpy.matrixToRpy(E.rotation)])
+    @property
+    def R_mid(self) -> np.ndarray:
+        """The rotation at the middle of the angle intervals (no yaw where it is free)."""
+        c = self.centre
+        return np.asarray(pin.rpy.rpyToMatrix(c[3], c[4], 0.0 if self.free_yaw else c[5]))
+
+    def _E(self, X_WF: pin.SE3) -> pin.SE3:
+        return self.X_W.actInv(X_WF * self.X_offset.inverse())
 
     def offsets(self, X_WF: pin.SE3) -> np.ndarray:
-        """Coordinates less the centre (angles wrapped about it)."""
-        d = self.coordinates(X_WF) - self.centre
-        d[3:] = _wrap(d[3:])
+        """Where ``X_WF`` is from the region's middle: the translation less its centre, and
+        the rotation vector from R_mid (with the yaw free: the tilt about x and y, and 0)."""
+        E = self._E(X_WF)
+        d = np.zeros(6)
+        d[:3] = E.translation - self.centre[:3]
+        if self.free_yaw:
+            a = E.rotation.T[:, 2] - self.R_mid.T[:, 2]  # the region's z seen from E
+            d[3], d[4] = a[1], -a[0]
+        else:
+            d[3:] = pin.log3(self.R_mid.T @ E.rotation)
         return d
 
-    def pose(self, coordinates: np.ndarray) -> pin.SE3:
-        """The frame's world pose at ``coordinates`` of the region."""
-        c = np.asarray(coordinates, dtype=float)
-        E = pin.SE3(pin.rpy.rpyToMatrix(*c[3:]), c[:3].copy())
+    def offsets_jacobian(self, X_WF: pin.SE3, J_W: np.ndarray) -> np.ndarray:
+        """d offsets / dq from the frame's LOCAL_WORLD_ALIGNED Jacobian ``J_W`` (6 x n)."""
+        E = self._E(X_WF)
+        R_reg = self.X_W.rotation
+        # the point X_WF X_offset^-1 moves with the frame: v = v_F + w x (p - p_F)
+        lever = (X_WF * self.X_offset.inverse()).translation - X_WF.translation
+        w_reg = R_reg.T @ J_W[3:]  # the angular velocity in the region frame
+        out = np.zeros((6, J_W.shape[1]))
+        out[:3] = R_reg.T @ (J_W[:3] - _skew(lever) @ J_W[3:])
+        if self.free_yaw:
+            J_a = E.rotation.T @ E_Z @ w_reg
+            out[3], out[4] = J_a[1], -J_a[0]
+        else:
+            out[3:] = pin.Jlog3(self.R_mid.T @ E.rotation) @ (E.rotation.T @ w_reg)
+        return out
+
+    def pose(self, offsets: np.ndarray) -> pin.SE3:
+        """The frame's world pose at ``offsets`` from the region's middle (as :meth:`offsets`
+        gives them; with the yaw free, ``offsets[5]`` is the yaw)."""
+        d = np.asarray(offsets, dtype=float)
+        if self.free_yaw:
+            R = (
+                pin.rpy.rpyToMatrix(0.0, 0.0, d[5])
+                @ self.R_mid
+                @ pin.exp3(np.array([d[3], d[4], 0.0]))
+            )
+        else:
+            R = self.R_mid @ pin.exp3(d[3:])
+        E = pin.SE3(np.asarray(R), self.centre[:3] + d[:3])
         return self.X_W * E * self.X_offset
 
     def nearest(self, X_WF: pin.SE3) -> np.ndarray:
-        """The coordinates in the region nearest to those of ``X_WF`` (each one clipped)."""
+        """The offsets of the point of the region nearest to ``X_WF`` (each one clipped;
+        with the yaw free, its yaw kept)."""
         d = self.offsets(X_WF)
         h = self.half_width
-        d = np.where(self.free, d, np.clip(d, -h, h))
-        return self.centre + d
+        d[:5] = np.clip(d[:5], -h[:5], h[:5])
+        if self.free_yaw:
+            d[5] = float(pin.rpy.matrixToRpy(self._E(X_WF).rotation)[2])
+        else:
+            d[5] = float(np.clip(d[5], -h[5], h[5]))
+        return d
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
-        """Coordinates drawn uniformly in the region."""
-        return rng.uniform(self.lower, self.upper)
-
-
-COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
+    def sample(self, rng: np.random.Generator, spread: np.ndarray | None = None) -> np.ndarray:
+        """Offsets drawn uniformly in the region (within ``spread`` of its middle, if given;
+        a free yaw over the whole circle)."""
+        h = self.half_width if spread is None else spread
+        d = rng.uniform(-h, h)
+        if self.free_yaw:
+            d[5] = rng.uniform(-np.pi, np.pi)
+        return d
 
 
 @dataclass(frozen=True, eq=False)
 class RegionGoal:
     """A frame anywhere in one of ``regions`` (a set of Task Space Regions: a grasp from any
-    of a box's sides, say). The residual is each constrained coordinate's offset from the
-    centre of the region nearest to the frame's pose; its tolerance is that coordinate's
-    half-width, or the point tolerance where the region is narrower (a region of zero size is
-    a point goal with those tolerances). The optimizer chooses where in the region to end, with
-    the path; the verifier checks membership (every coordinate within its interval). The
-    regions must leave the same angles free."""
+    of a box's sides, say). The residual is the frame's offsets (:meth:`Region.offsets`) from
+    the middle of the region nearest to it; its tolerance is each coordinate's half-width, or
+    the point tolerance where the region is narrower (a region of zero size is a point goal
+    with those tolerances). The optimizer chooses where in the region to end, with the path;
+    the verifier checks membership. The regions of one goal have one size and leave the same
+    angles free."""
 
     frame: str
     regions: tuple[Region, ...]
@@ -276,25 +333,27 @@ class RegionGoal:
 
     def __post_init__(self) -> None:
         if not self.regions:
-            raise ValueError("a region goal needs at least one region")
-        if any(not np.array_equal(r.free, self.regions[0].free) for r in self.regions):
-            raise ValueError("the regions of one goal must leave the same angles free")
+            raise PlanningError("a region goal needs at least one region")
+        first = self.regions[0]
         for r in self.regions[1:]:
-            if not np.allclose(r.half_width, self.regions[0].half_width):
-                raise ValueError("the regions of one goal must have the same size")
+            if r.free_yaw != first.free_yaw or not np.allclose(r.half_width, first.half_width):
+                raise PlanningError("the regions of one goal must have one size and free angles")
 
     @property
     def rows(self) -> np.ndarray:
-        """The coordinates the goal constrains (not the free angles)."""
+        """The coordinates the goal constrains (not a free yaw)."""
         return np.flatnonzero(~self.regions[0].free)
+
+    def point_tolerance(self) -> np.ndarray:
+        """The six coordinates' point tolerances."""
+        return np.array([self.position_tolerance_m] * 3 + [self.rotation_tolerance_rad] * 3)
 
     def tolerance(self) -> np.ndarray:
         """Per-component bound on |r|: the half-width, at least the point tolerance."""
-        point = np.array([self.position_tolerance_m] * 3 + [self.rotation_tolerance_rad] * 3)
-        return np.maximum(self.regions[0].half_width, point)[self.rows]
+        return np.maximum(self.regions[0].half_width, self.point_tolerance())[self.rows]
 
     def band(self) -> np.ndarray:
-        """Per component, how far from the centre the goal is as good as at it (the region's
+        """Per component, how far from the middle the goal is as good as at it (the region's
         half-width; zero for a point)."""
         return self.regions[0].half_width[self.rows]
 
@@ -317,15 +376,5 @@ class RegionGoal:
     def jacobian(self, vkc: VirtualKinematicChain, data: pin.Data, q: np.ndarray) -> np.ndarray:
         fid = vkc.frame_id(self.frame)
         X = data.oMf[fid]
-        region = self.nearest_region(X)
         J = pin.getFrameJacobian(vkc.model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        R_reg = region.X_W.rotation
-        # the point X_WF X_offset^-1 moves with the frame: v = v_F + w x (p - p_F)
-        lever = (X * region.X_offset.inverse()).translation - X.translation
-        skew = np.array(
-            [[0.0, -lever[2], lever[1]], [lever[2], 0.0, -lever[0]], [-lever[1], lever[0], 0.0]]
-        )
-        J_lin = R_reg.T @ (J[:3] - skew @ J[3:])
-        rpy = region.coordinates(X)[3:]
-        J_ang = pin.rpy.computeRpyJacobianInverse(rpy, pin.WORLD) @ (R_reg.T @ J[3:])
-        return np.vstack([J_lin, J_ang])[self.rows]
+        return self.nearest_region(X).offsets_jacobian(X, J)[self.rows]

@@ -139,10 +139,7 @@ def _region_target(
     """A target pose drawn in one of ``goal``'s regions (uniformly; with ``slack``, each
     coordinate narrower than its tolerance moved within that share of it)."""
     region = goal.regions[int(rng.integers(len(goal.regions)))]
-    spread = np.maximum(region.half_width, slack * tolerance)
-    c = rng.uniform(region.centre - spread, region.centre + spread)
-    c[3:] = np.where(region.free[3:], rng.uniform(-np.pi, np.pi, 3), c[3:])
-    return region.pose(c)
+    return region.pose(region.sample(rng, np.maximum(region.half_width, slack * tolerance)))
 
 
 def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
@@ -218,8 +215,7 @@ def frame_targets(problem: TrajOptProblem) -> FrameTargets | None:
         first = next(g for g in problem.goals if isinstance(g, FRAME_GOALS))
         if isinstance(first, RegionGoal):
             X = region_point(first, X_start)
-            point = np.array([first.position_tolerance_m] * 3 + [first.rotation_tolerance_rad] * 3)
-            tol = np.maximum(first.regions[0].half_width, point)
+            tol = np.maximum(first.regions[0].half_width, first.point_tolerance())
             return FrameTargets(first.frame, X.translation, X.rotation[None], {}, tol, {}, first)
         targets = _goal_rotations(problem, X_start)
         if not targets:

@@ -45,6 +45,7 @@ from uamkit.planning.problem import PlannerOptions
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.spatial import se3
+from uamkit.tasks.actions.place import surface_region
 from uamkit.tasks.steps import (
     INSERT_DEPTH_M,
     RETREAT_M,
@@ -53,6 +54,7 @@ from uamkit.tasks.steps import (
     GotoStep,
     GraspStep,
     InsertStep,
+    PlaceRegion,
     PlaceStep,
     PoseTarget,
     ReleaseStep,
@@ -385,12 +387,12 @@ class _StepReader:
 
     KEYS: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
         "goto": ({"tcp", "base", "held", "relative_to"}, set()),
-        "grasp": ({"object", "link", "half_turn"}, {"object", "link"}),
+        "grasp": ({"object", "link", "half_turn", "region"}, {"object", "link"}),
         "release": ({"retreat"}, set()),
         "articulate": ({"object", "joint", "value"}, {"object", "joint", "value"}),
         "place": (
-            {"object", "position", "rpy", "into", "link", "retreat"},
-            {"object", "position"},
+            {"object", "position", "rpy", "into", "link", "retreat", "region", "on"},
+            {"object"},
         ),
         "insert": (
             {"object", "into", "link", "receptacle", "depth", "retreat"},
@@ -461,7 +463,43 @@ class _StepReader:
     def _grasp(self, k: int, name: str, planner: PlannerOptions) -> GraspStep:
         o = self.object("object")
         half_turn = self.ctx.boolean(self.t.get("half_turn", True), f"{self.where}.half_turn")
-        return GraspStep(k, name, o.name, self.link(o, "link"), half_turn, planner=planner)
+        link = self.link(o, "link")
+        region, exact = self.grasp_region(o, link)
+        return GraspStep(k, name, o.name, link, half_turn, region, exact, planner=planner)
+
+    def grasp_region(
+        self, o: SceneObject, link: str
+    ) -> tuple[tuple[tuple[float, ...], tuple[float, ...]] | None, bool]:
+        """A grasp's ``region``: false (the frame itself), or bounds within the object's
+        grasp region for the frame (narrowing it)."""
+        ctx, at = self.ctx, f"{self.where}.region"
+        if "region" not in self.t:
+            return None, False
+        raw = self.t["region"]
+        if raw is False:
+            return None, True
+        declared = o.affordances.grasps.get(link)
+        if declared is None:
+            raise ctx.fail(
+                at,
+                f"'{o.name}' declares no grasp region for '{link}' to narrow (its grasp "
+                f"regions: {', '.join(o.affordances.grasps) or 'none'}); give region = false "
+                "for the frame itself, or declare one (see uamkit.models.affordances)",
+            )
+        t = ctx.table(raw, at)
+        ctx.keys(t, at, {"lower", "upper"}, {"lower", "upper"})
+        lower = ctx.vector(t["lower"], f"{at}.lower", 6)
+        upper = ctx.vector(t["upper"], f"{at}.upper", 6)
+        for i in range(6):
+            lo, hi = declared.lower[i], declared.upper[i]
+            if not lo - 1e-9 <= lower[i] <= upper[i] <= hi + 1e-9:
+                raise ctx.fail(
+                    at,
+                    f"coordinate {i} ({['x', 'y', 'z', 'roll', 'pitch', 'yaw'][i]}) must narrow the "
+                    f"declared [{lo:g}, {hi:g}] (lower <= upper within it), got "
+                    f"[{lower[i]:g}, {upper[i]:g}]",
+                )
+        return (tuple(lower.tolist()), tuple(upper.tolist())), False
 
     def _release(self, k: int, name: str, planner: PlannerOptions) -> ReleaseStep:
         return ReleaseStep(k, name, self.retreat(), planner=planner)
@@ -491,18 +529,63 @@ class _StepReader:
         return ArticulateStep(k, name, o.name, jn, v, planner=planner)
 
     def _place(self, k: int, name: str, planner: PlannerOptions) -> PlaceStep:
-        t, where = self.t, self.where
+        t, where, ctx = self.t, self.where, self.ctx
         o = self.object("object")
-        target = _pose(self.ctx, {key: t[key] for key in ("position", "rpy") if key in t}, where)
+        given = [key for key in ("position", "region", "on") if key in t]
+        if len(given) != 1:
+            raise ctx.fail(
+                where,
+                "a placement needs exactly one of 'position' (with 'rpy' or not), 'region' = "
+                "{ lower = [x, y, z], upper = [x, y, z], yaw = [lo, hi] } or 'on' = "
+                f'"object/surface"; got {", ".join(given) or "none"}',
+            )
+        if "rpy" in t and "position" not in t:
+            raise ctx.fail(f"{where}.rpy", "'rpy' goes with 'position'")
+        if "on" in t:
+            for key in ("into", "link"):
+                if key in t:
+                    raise ctx.fail(f"{where}.{key}", "'on' names the object and surface already")
+            into, region = self.surface(o)
+            return PlaceStep(
+                k, name, o.name, None, into, region[0], self.retreat(), region[1], planner=planner
+            )
         into = self.object("into").name if "into" in t else None
         into_link = None
         if "link" in t:
             if into is None:
-                raise self.ctx.fail(
-                    f"{where}.link", "'link' names a link of 'into'; give 'into' too"
-                )
+                raise ctx.fail(f"{where}.link", "'link' names a link of 'into'; give 'into' too")
             into_link = self.link(self.objects[into], "link")
+        if "region" in t:
+            placed = self.place_region()
+            return PlaceStep(
+                k, name, o.name, None, into, into_link, self.retreat(), placed, planner=planner
+            )
+        target = _pose(ctx, {key: t[key] for key in ("position", "rpy") if key in t}, where)
         return PlaceStep(k, name, o.name, target, into, into_link, self.retreat(), planner=planner)
+
+    def place_region(self) -> PlaceRegion:
+        """A placement's ``region`` table."""
+        ctx, at = self.ctx, f"{self.where}.region"
+        t = ctx.table(self.t["region"], at)
+        ctx.keys(t, at, {"lower", "upper", "yaw"}, {"lower", "upper"})
+        lower = tuple(ctx.vector(t["lower"], f"{at}.lower").tolist())
+        upper = tuple(ctx.vector(t["upper"], f"{at}.upper").tolist())
+        yaw = tuple(ctx.vector(t["yaw"], f"{at}.yaw", 2).tolist()) if "yaw" in t else None
+        try:
+            return PlaceRegion(lower, upper, yaw)  # type: ignore[arg-type]
+        except ScenarioError as exc:
+            raise ctx.fail(at, str(exc)) from None
+
+    def surface(self, o: SceneObject) -> tuple[str, tuple[str, PlaceRegion]]:
+        """A placement's ``on = "object/surface"``: the object and the surface's region."""
+        ctx, at = self.ctx, f"{self.where}.on"
+        value = ctx.string(self.t["on"], at)
+        obj_name, _, surface = value.partition("/")
+        into = self.object_named(obj_name, at)
+        try:
+            return into.name, surface_region(into, surface, o.tree, self.t.get("name", ""))
+        except ScenarioError as exc:
+            raise ctx.fail(at, str(exc)) from None
 
     def _insert(self, k: int, name: str, planner: PlannerOptions) -> InsertStep:
         o, into = self.object("object"), self.object("into")

@@ -327,13 +327,13 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
         done = _plan_step(task, platform, scenes[k], step, {})
-        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1]):
+        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
             done = _backtrack(task, platform, scenes, results, before, k, done, say)
         if not done.result.success and done.result.failure != "step precondition":
             done = _other_ways(task, platform, scenes[k], step, done, say)
         if not done.result.success and done.result.failure != "step precondition":
             done = _other_ways(task, platform, scenes[k], step, done, say, reach=True)
-        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1]):
+        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
             done = _backtrack(task, platform, scenes, results, before, k, done, say, reach=True)
         if not done.result.success:
             results.append(done.result)
@@ -370,7 +370,7 @@ def _other_ways(
     how = "with the reach search" if reach else "another way"
     before = "before it" if reach else "as given it failed"
     spent = failed.result.planning_time_s
-    for way in range(0 if reach else 1, ways(step)):
+    for way in range(0 if reach else 1, ways(step, task)):
         say(f"  step {step.index + 1} failed; planning it {how}")
         again = _plan_step(task, platform, scene, step, {}, way, reach=reach)
         spent += again.result.planning_time_s
@@ -393,11 +393,11 @@ def _other_ways(
     )
 
 
-def _curable(failed: StepResult, before: Step) -> bool:
+def _curable(failed: StepResult, before: Step, task: TaskSpec) -> bool:
     """Whether planning the step ``before`` again (another way, or toward another end state)
     may let ``failed`` plan."""
     return failed.failure in _PATH_FAILURES or (
-        failed.failure == "goal blocked" and ways(before) > 1
+        failed.failure == "goal blocked" and ways(before, task) > 1
     )
 
 
@@ -426,7 +426,7 @@ def _backtrack(
     tries = (
         [(OTHER_END, was.way, True)] * BACKTRACKS if failed.result.failure in _PATH_FAILURES else []
     )
-    tries += [(OTHER_WAY, w, False) for w in range(ways(prev)) if w != was.way]
+    tries += [(OTHER_WAY, w, False) for w in range(ways(prev, task)) if w != was.way]
     done_how: set[str] = set()
     problems = failed.result.problems
     no_other_end = False

@@ -69,6 +69,10 @@ class GraspStep(Step):
     # the gripper may close on the frame turned half a turn about its approach axis (the
     # two-finger parallel gripper is symmetric under it): the first way that plans is kept
     half_turn: bool = True
+    # the object's grasp region for the frame narrowed to these bounds (lower, upper: x, y, z,
+    # roll, pitch, yaw in the region's frame; None: as declared)
+    region: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    exact: bool = False  # the frame itself, not its grasp region
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,16 +94,44 @@ class ArticulateStep(Step):
 
 
 @dataclass(frozen=True, eq=False)
+class PlaceRegion:
+    """Where a placed object's root may end: within ``lower`` .. ``upper`` (x, y, z m), upright,
+    its yaw within ``yaw`` (rad; None: any)."""
+
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+    yaw: tuple[float, float] | None = None
+    label: str = ""  # what it is, for messages (e.g. "on cabinet/shelf")
+
+    def __post_init__(self) -> None:
+        for k in range(3):
+            if self.upper[k] < self.lower[k]:
+                raise ScenarioError(
+                    f"a placement region's upper bound is below its lower one in "
+                    f"{'xyz'[k]}: {self.upper[k]:g} < {self.lower[k]:g}"
+                )
+        if self.yaw is not None and not self.yaw[0] <= self.yaw[1]:
+            raise ScenarioError(f"a placement region's yaw interval is empty: {list(self.yaw)}")
+
+
+@dataclass(frozen=True, eq=False)
 class PlaceStep(Step):
     """Put the carried ``object`` at ``target`` (its root; in ``into``'s ``into_link`` if
-    given), let go and back off."""
+    given), or anywhere in ``region`` (in the same frame), let go and back off."""
 
     action: ClassVar[str] = "place"
     object: str
-    target: PoseTarget
+    target: PoseTarget | None
     into: str | None = None
     into_link: str | None = None
     retreat_m: float = RETREAT_M
+    region: PlaceRegion | None = None
+
+    def __post_init__(self) -> None:
+        if (self.target is None) == (self.region is None):
+            raise ScenarioError(
+                f"step '{self.name}': a placement takes exactly one of a target pose or a region"
+            )
 
 
 @dataclass(frozen=True, eq=False)

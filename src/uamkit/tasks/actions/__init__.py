@@ -12,6 +12,7 @@ from uamkit.tasks.actions.insert import insert
 from uamkit.tasks.actions.place import place
 from uamkit.tasks.actions.release import release
 from uamkit.tasks.scene import Scene
+from uamkit.tasks.steps import TaskSpec
 
 ACTIONS: dict[str, Callable[[ActionContext, Scene, Any], StepOutcome]] = {
     "goto": goto,
@@ -23,10 +24,11 @@ ACTIONS: dict[str, Callable[[ActionContext, Scene, Any], StepOutcome]] = {
 }
 
 
-def ways(step: Any) -> int:
-    """How many ways a step can be done (:attr:`ActionContext.way`): a grasp's two, as given
-    and turned half a turn (unless ``half_turn = false``); one for every other action."""
-    return grasp_ways(step) if step.action == "grasp" else 1
+def ways(step: Any, task: TaskSpec) -> int:
+    """How many ways a step of ``task`` can be done (:attr:`ActionContext.way`): a grasp's,
+    each copy of its grasp region (a block's sides) as given and turned half a turn (unless
+    ``half_turn = false``); one for every other action."""
+    return grasp_ways(step, task.object(step.object)) if step.action == "grasp" else 1
 
 
 __all__ = ["ACTIONS", "ActionContext", "PlannedSegment", "StepOutcome", "ways"]

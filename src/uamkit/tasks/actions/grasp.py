@@ -1,6 +1,9 @@
 """grasp: fly to a grasp frame and close the gripper on it.
 
-On a free object (``movable``) the gripper then carries it; on an articulated object (a drawer
+Where the object declares a grasp region for the frame (:mod:`uamkit.models.affordances`: a
+bar handle anywhere along it, a block from any of its sides), the TCP may end anywhere in it,
+and the optimizer chooses where, with the path; the step may narrow the region (``region``) or
+ask for the frame itself (``exact``). On a free object (``movable``) the gripper then carries it; on an articulated object (a drawer
 or door handle) the next steps plan on the VKC with the object inverted at that link. If the
 gripper holds something, it first releases it and backs off.
 
@@ -21,9 +24,12 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ScenarioError
+from uamkit.models.affordances import GraspRegion
 from uamkit.models.platform import TCP_FRAME
+from uamkit.models.scene import SceneObject
 from uamkit.plan import GripperEvent
-from uamkit.planning.goals import PoseGoal
+from uamkit.planning.goals import Goal, PoseGoal, Region, RegionGoal
+from uamkit.spatial import se3
 from uamkit.tasks.actions.base import (
     ActionContext,
     PlannedSegment,
@@ -39,12 +45,64 @@ from uamkit.vkc.chain import Grasp, Held
 GRASP_POSITION_TOLERANCE_M = 0.003
 GRASP_ROTATION_TOLERANCE_RAD = 0.03
 HALF_TURN = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))  # about the TCP's z
-WAYS = ("as given", "turned half a turn about the approach axis")
 
 
-def grasp_ways(step: GraspStep) -> int:
-    """How many ways the gripper may close on the step's frame (see the module)."""
-    return 2 if step.half_turn else 1
+def _declared(obj: SceneObject, step: GraspStep) -> GraspRegion | None:
+    """The grasp region the step uses (None: the frame itself)."""
+    return None if step.exact else obj.affordances.grasps.get(step.link)
+
+
+def grasp_ways(step: GraspStep, obj: SceneObject) -> int:
+    """How many ways the gripper may close on the step's frame: each copy of its grasp region
+    (a block's sides), each as given and, unless ``half_turn`` is false, turned half a turn
+    (see the module)."""
+    declared = _declared(obj, step)
+    return (declared.copies if declared else 1) * (2 if step.half_turn else 1)
+
+
+def way_name(step: GraspStep, obj: SceneObject, way: int) -> str:
+    """The way ``way`` in words ('' for the first: as given)."""
+    turns = 2 if step.half_turn else 1
+    copy, turned = divmod(way, turns)
+    declared = _declared(obj, step)
+    out = []
+    if copy and declared is not None:
+        out.append(f"from the side turned {360 * copy / declared.copies:g} deg")
+    if turned:
+        out.append("turned half a turn about the approach axis")
+    return ", ".join(out)
+
+
+def grasp_goal(obj: SceneObject, step: GraspStep, way: int) -> Goal:
+    """Where the TCP must end to close on ``step.link`` of ``obj`` the way ``way`` says (see
+    :func:`grasp_ways`): anywhere in that copy of the frame's grasp region where the object
+    declares one (:mod:`uamkit.models.affordances`; the step may narrow it, or ask for the
+    exact frame), else the frame itself."""
+    poses = obj.link_poses()
+    X_goal = poses[step.link]
+    copy, turned = divmod(way, 2 if step.half_turn else 1)
+    turn = HALF_TURN if turned else pin.SE3.Identity()
+    name = f"TCP on {obj.name}/{step.link}" + (f" ({way_name(step, obj, way)})" if way else "")
+    declared = _declared(obj, step)
+    if declared is None:
+        return PoseGoal(
+            TCP_FRAME,
+            X_goal * turn,
+            GRASP_POSITION_TOLERANCE_M,
+            GRASP_ROTATION_TOLERANCE_RAD,
+            name=name,
+        )
+    X_about = poses[declared.about] if declared.about else X_goal
+    X_side = X_about * se3(rpy=(0.0, 0.0, 2 * math.pi * copy / declared.copies))
+    lower, upper = step.region or (declared.lower, declared.upper)
+    region = Region(X_side, np.array(lower), np.array(upper), X_about.actInv(X_goal) * turn)
+    return RegionGoal(
+        TCP_FRAME,
+        (region,),
+        GRASP_POSITION_TOLERANCE_M,
+        GRASP_ROTATION_TOLERANCE_RAD,
+        name=name + " (in its grasp region)",
+    )
 
 
 def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
@@ -61,18 +119,12 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
             opening = dataclasses.replace(event, at="start")
     obj = scene.objects[step.object]
     X_goal = obj.link_poses()[step.link]
-    goal = PoseGoal(
-        TCP_FRAME,
-        X_goal if ctx.way == 0 else X_goal * HALF_TURN,
-        GRASP_POSITION_TOLERANCE_M,
-        GRASP_ROTATION_TOLERANCE_RAD,
-        name=f"TCP on {obj.name}/{step.link}" + ("" if ctx.way == 0 else " (turned)"),
-    )
+    goal = grasp_goal(obj, step, ctx.way)
     segment, scene = plan_segment(
         ctx, scene, [goal], name=f"{step.name}: approach", touch=[(obj.name, step.link)]
     )
     if ctx.way:
-        notes.append(f"gripper {WAYS[ctx.way]}")
+        notes.append(f"gripper {way_name(step, obj, ctx.way)}")
     closing = GripperEvent("close", "end", obj.name, step.link)
     segments.append(segment.with_events(*(() if opening is None else (opening,)), closing))
     X_tcp = tcp_pose(ctx, scene)

@@ -1,19 +1,31 @@
 """place: put the carried object at a pose (on a surface or inside a container), let go, back off.
 
 The pose is of the object's root frame (where it stands), in the world or in a link of the
-receiving object (``into`` and ``link``); without ``rpy`` the object ends upright at any yaw. The object may come within 2 mm of the receiving
-object, never into it.
+receiving object (``into`` and ``link``); without ``rpy`` the object ends upright at any yaw.
+Instead of one pose, a ``region`` (a box for the root, and a yaw interval or any yaw) lets the
+optimizer choose where, with the path; ``on`` a surface the receiving object declares
+(:mod:`uamkit.models.affordances`) is the region of that surface where the object's footprint
+fits. The object may come within 2 mm of the receiving object, never into it; everything else
+keeps the safety distance, objects already put there included (the verifier checks both).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
 from uamkit.errors import ScenarioError
-from uamkit.models.scene import object_link
-from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal
+from uamkit.models.meshes import mesh_bounds
+from uamkit.models.scene import SceneObject, object_link
+from uamkit.models.tree import Geometry, KinematicTree
+from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal, Region, RegionGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
 from uamkit.tasks.actions.release import let_go
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import PlaceStep
+from uamkit.tasks.steps import PlaceRegion, PlaceStep
 
 PLACE_CLEARANCE_M = 0.002
 
@@ -39,20 +51,119 @@ def place(ctx: ActionContext, scene: Scene, step: PlaceStep) -> StepOutcome:
                         PLACE_CLEARANCE_M
                     )
     frame = held_frame(scene, obj.tree.root, step.name)
-    goals: list[Goal]
-    if step.target.rpy is None:  # upright, any yaw
-        p = step.target.position if X_ref is None else X_ref.act(step.target.position)
-        goals = [
-            PositionGoal(frame, p, 0.005, name=f"{obj.name} at {p.round(3).tolist()}"),
-            AxisGoal(frame, name=f"{obj.name} upright"),
-        ]
-    else:
-        X = step.target.se3() if X_ref is None else X_ref * step.target.se3()
-        goals = [
-            PoseGoal(frame, X, 0.005, 0.05, name=f"{obj.name} at {X.translation.round(3).tolist()}")
-        ]
+    goals = _place_goals(step, obj, frame, X_ref)
     segment, scene = plan_segment(
         ctx, scene, goals, name=f"{step.name}: carry", pair_safety=pair_safety
     )
     on = (step.into, step.into_link) if step.into and step.into_link else None
     return let_go(ctx, scene, (segment,), step.retreat_m, step.name, on)
+
+
+PLACE_TOLERANCE_M = 0.005
+PLACE_ROTATION_TOLERANCE_RAD = 0.05
+UPRIGHT_TOLERANCE_RAD = 0.03
+
+
+def _place_goals(
+    step: PlaceStep, obj: SceneObject, frame: str, X_ref: pin.SE3 | None
+) -> list[Goal]:
+    """The carried object's root at the step's target: a pose, a point (upright, any yaw)
+    or anywhere in a region (upright, the yaw within its interval or free)."""
+    label = obj.name
+    if step.region is not None:
+        r = step.region
+        lo_yaw, hi_yaw = r.yaw if r.yaw is not None else (-math.pi, math.pi)
+        lower = np.array([*r.lower, 0.0, 0.0, lo_yaw])
+        upper = np.array([*r.upper, 0.0, 0.0, hi_yaw])
+        region = Region(pin.SE3.Identity() if X_ref is None else X_ref, lower, upper)
+        where = f" {r.label}" if r.label else ""
+        return [
+            RegionGoal(
+                frame,
+                (region,),
+                PLACE_TOLERANCE_M,
+                UPRIGHT_TOLERANCE_RAD,
+                name=f"{label} anywhere{where} in [{_fmt(r.lower)}, {_fmt(r.upper)}]",
+            )
+        ]
+    target = step.target
+    if target is None:
+        raise ScenarioError(f"step '{step.name}': a placement needs a target pose or a region")
+    if target.rpy is None:  # upright, any yaw
+        p = target.position if X_ref is None else X_ref.act(target.position)
+        return [
+            PositionGoal(frame, p, PLACE_TOLERANCE_M, name=f"{label} at {p.round(3).tolist()}"),
+            AxisGoal(frame, name=f"{label} upright"),
+        ]
+    X = target.se3() if X_ref is None else X_ref * target.se3()
+    return [
+        PoseGoal(
+            frame,
+            X,
+            PLACE_TOLERANCE_M,
+            PLACE_ROTATION_TOLERANCE_RAD,
+            name=f"{label} at {X.translation.round(3).tolist()}",
+        )
+    ]
+
+
+def _fmt(v: Sequence[float]) -> str:
+    return ", ".join(f"{x:.3g}" for x in v)
+
+
+def footprint_radius(tree: KinematicTree) -> float:
+    """How far the object's collision shapes reach horizontally from its root's z axis, at any
+    yaw (a box's corners, a sphere's or cylinder's rim; a mesh's bounding box)."""
+    poses = tree.link_poses({}, pin.SE3.Identity())
+    reach = 0.0
+    for link in tree.links:
+        for g in link.collisions:
+            X = poses[link.name] * g.origin
+            for corner in _corners(g):
+                p = X.act(corner)
+                reach = max(reach, float(np.hypot(p[0], p[1])))
+    return reach
+
+
+def _corners(g: Geometry) -> np.ndarray:
+    """The corners of a shape's bounding box in its own frame."""
+    if g.kind == "box":
+        h = 0.5 * np.asarray(g.size)
+    elif g.kind == "sphere":
+        h = np.full(3, g.size[0])
+    elif g.kind == "cylinder":
+        h = np.array([g.size[0], g.size[0], 0.5 * g.size[1]])
+    else:
+        lo, hi = mesh_bounds(g.mesh_path or "", g.size)
+        return np.array(
+            [[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])]
+        )
+    return np.array(
+        [[a, b, c] for a in (-h[0], h[0]) for b in (-h[1], h[1]) for c in (-h[2], h[2])]
+    )
+
+
+def surface_region(
+    into: SceneObject, surface: str, held: KinematicTree, step: str
+) -> tuple[str, PlaceRegion]:
+    """``into``'s surface ``surface`` as a placement region for ``held``'s root: its extent
+    less the held object's footprint and the placement clearance, just above its height;
+    and the link it is in. Raises where the object has no such surface or the footprint does
+    not fit on it."""
+    surfaces = into.affordances.surfaces
+    if surface not in surfaces:
+        raise ScenarioError(
+            f"step '{step}': '{into.name}' declares no surface '{surface}'; its surfaces: "
+            f"{', '.join(surfaces) or '(none: declare them in the model sidecar, see uamkit.models.affordances)'}"
+        )
+    s = surfaces[surface]
+    r = footprint_radius(held) + PLACE_CLEARANCE_M
+    lower = (s.lower[0] + r, s.lower[1] + r, s.height + 0.5 * PLACE_TOLERANCE_M)
+    upper = (s.upper[0] - r, s.upper[1] - r, s.height + 1.5 * PLACE_TOLERANCE_M)
+    if lower[0] > upper[0] or lower[1] > upper[1]:
+        raise ScenarioError(
+            f"step '{step}': '{held.name}' ({2 * r * 1000:.0f} mm across at any yaw, with "
+            f"clearance) does not fit on {into.name}/{surface} "
+            f"({(s.upper[0] - s.lower[0]) * 1000:.0f} x {(s.upper[1] - s.lower[1]) * 1000:.0f} mm)"
+        )
+    return s.link, PlaceRegion(lower, upper, None, f"on {into.name}/{surface}")

@@ -1,5 +1,6 @@
-"""release: open the gripper and back off along the TCP axis (turned by up to
-:data:`RETREAT_TURNED_RAD` where straight back is out of reach)."""
+"""release: open the gripper and back off along the TCP axis: anywhere at least the retreat
+distance back (:func:`retreat_goal`, a region), turned by up to :data:`RETREAT_TURNED_RAD`
+where no goal state backs off within the first one."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pinocchio as pin
 from uamkit.errors import PlanningError, ScenarioError
 from uamkit.models.platform import TCP_FRAME
 from uamkit.plan import GripperEvent, Seat
-from uamkit.planning.goals import PoseGoal
+from uamkit.planning.goals import Region, RegionGoal
 from uamkit.planning.reach import goal_reach
 from uamkit.tasks.actions.base import (
     ActionContext,
@@ -24,6 +25,18 @@ from uamkit.tasks.steps import ReleaseStep
 RETREAT_ROTATION_RAD = 0.05  # the TCP's orientation as it backs off, within this
 # where no goal state backs off straight (uamkit.planning.reach), the retreat may turn this much
 RETREAT_TURNED_RAD = 0.2
+RETREAT_FURTHER_M = 0.04  # a retreat may back off this much further than asked
+RETREAT_SIDEWAYS_M = 0.02  # and this far sideways
+
+
+def retreat_goal(X_tcp: pin.SE3, retreat_m: float, turn_rad: float, name: str) -> RegionGoal:
+    """Where the TCP may end backing off from ``X_tcp``: at least ``retreat_m`` back along
+    its axis (up to :data:`RETREAT_FURTHER_M` more), within :data:`RETREAT_SIDEWAYS_M`
+    sideways, turned at most ``turn_rad`` about each axis."""
+    s = RETREAT_SIDEWAYS_M
+    lower = np.array([-s, -s, -retreat_m - RETREAT_FURTHER_M, -turn_rad, -turn_rad, -turn_rad])
+    upper = np.array([s, s, -retreat_m, turn_rad, turn_rad, turn_rad])
+    return RegionGoal(TCP_FRAME, (Region(X_tcp, lower, upper),), 0.005, turn_rad, name=name)
 
 
 def release_segment(
@@ -51,11 +64,10 @@ def release_segment(
     if retreat_m <= 0.0:
         return None, scene, note, GripperEvent("open", "end", holding, seat=seat)
     event = GripperEvent("open", "start", holding, seat=seat)
-    X_back = X_tcp * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, -retreat_m]))
-    label = f"back off {retreat_m * 100:.0f} cm"
+    label = f"back off at least {retreat_m * 100:.0f} cm"
     before = scene
     try:
-        goal = PoseGoal(TCP_FRAME, X_back, 0.005, RETREAT_ROTATION_RAD, name=label)
+        goal = retreat_goal(X_tcp, retreat_m, RETREAT_ROTATION_RAD, label)
         segment, scene = plan_segment(
             ctx, scene, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
         )
@@ -64,7 +76,7 @@ def release_segment(
         # platform at the safety distance of the door): back off turned a little more
         if not ctx.reach or exc.problem is None or goal_reach(exc.problem).reachable is not False:
             raise
-        goal = PoseGoal(TCP_FRAME, X_back, 0.005, RETREAT_TURNED_RAD, name=f"{label}, turned")
+        goal = retreat_goal(X_tcp, retreat_m, RETREAT_TURNED_RAD, f"{label}, turned")
         segment, scene = plan_segment(
             ctx, before, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
         )
