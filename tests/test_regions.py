@@ -4,6 +4,8 @@ the region to end where the region's centre is blocked."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -184,3 +186,299 @@ def test_the_optimizer_ends_inside_a_region_whose_centre_is_blocked():
     d = region.offsets(X_end)
     assert np.all(np.abs(d) <= region.half_width + 1e-9)
     assert abs(d[1]) > 0.04  # beside the post, not at the centre
+
+
+def _shipped(model, name, X_W=None, q=None, movable=False):
+    from uamkit.assets import ASSET_ROOT
+    from uamkit.models.affordances import load_affordances
+    from uamkit.models.scene import SceneObject
+    from uamkit.models.urdf import load_urdf
+
+    path = ASSET_ROOT / "objects" / model / "model.urdf"
+    tree = load_urdf(path)
+    return SceneObject(
+        name,
+        tree,
+        se3((1.0, 0.0, 0.5)) if X_W is None else X_W,
+        q or {},
+        movable,
+        model,
+        load_affordances(path, tree),
+    )
+
+
+def _distance(gm, gd, a, b):
+    import coal
+
+    def shape(k):
+        M = gd.oMg[k]
+        return gm.geometryObjects[k].geometry, coal.Transform3s(M.rotation, M.translation)
+
+    (ga, Ta), (gb, Tb) = shape(a), shape(b)
+    return coal.distance(ga, Ta, gb, Tb, coal.DistanceRequest(), coal.DistanceResult())
+
+
+def _extent_along(gm, gd, index, X_tcp, axis):
+    """How far from the TCP the shape ``index`` reaches along the TCP's ``axis``, each way:
+    where a probe point leaves it (0 where the TCP is outside it)."""
+    import coal
+
+    probe = coal.Sphere(1e-5)
+    shape = gm.geometryObjects[index].geometry
+    M = gd.oMg[index]
+    T_shape = coal.Transform3s(M.rotation, M.translation)
+    out = []
+    for sign in (1.0, -1.0):
+        for s in np.arange(0.0, 0.05, 0.0005):
+            p = X_tcp.translation + sign * s * X_tcp.rotation[:, axis]
+            req, res = coal.DistanceRequest(), coal.DistanceResult()
+            d = coal.distance(shape, T_shape, probe, coal.Transform3s(np.eye(3), p), req, res)
+            if d > 0:
+                out.append(s)
+                break
+        else:
+            out.append(0.05)
+    return tuple(out)
+
+
+SHIPPED_GRASPS = [
+    ("door_cabinet", "handle_grasp", "handle", {"door_joint": 0.0}),
+    ("door_cabinet", "handle_grasp", "handle", {"door_joint": -1.57}),
+    ("drawer_cabinet", "handle_grasp", "handle", {"drawer_joint": 0.2}),
+    ("toy", "grasp_side", "body", {}),
+    ("toy", "grasp", "body", {}),
+    ("light_bulb", "grasp", "body", {}),
+]
+
+
+@pytest.mark.parametrize(("model", "link", "part", "q"), SHIPPED_GRASPS)
+def test_shipped_grasp_regions_hold_the_part_between_open_fingers(model, link, part, q, rng):
+    """Every sampled grasp of the shipped objects' regions (each way the grasp step takes):
+    the TCP inside the part it grasps, the part narrower along the finger motion than the
+    gripper opens and wider than it closes, and the open fingers clear of the whole object."""
+    from uamkit.models.scene import object_link
+    from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
+    from uamkit.tasks.steps import GraspStep
+
+    obj = _shipped(model, "obj", q=q)
+    assert link in obj.affordances.grasps
+    platform = default_platform()
+    gripper = platform.params.arm.gripper
+    vkc = build_vkc(platform, objects=(obj,))
+    problem = TrajOptProblem(vkc, vkc.state({"base_z": 1.0, "gripper": 0.01}), ())
+    gm = vkc.collision
+    gd = pin.GeometryData(gm)
+    data = vkc.model.createData()
+    names = [g.name for g in gm.geometryObjects]
+    # the open fingers and the arm behind them
+    hand = [
+        names.index(f"{n}_0")
+        for n in ("gripper_finger_left", "gripper_finger_right", "arm_link_3", "arm_link_2")
+    ]
+    prefix = object_link("obj", "")
+    shapes = [k for k, n in enumerate(names) if n.startswith(prefix)]
+    parts = [k for k in shapes if names[k].startswith(object_link("obj", part) + "_")]
+    step = GraspStep(0, "grasp", "obj", link)
+    checked = 0
+    for way in range(grasp_ways(step, obj)):
+        goal = grasp_goal(obj, step, way)
+        assert isinstance(goal, RegionGoal)
+        (region,) = goal.regions
+        # the region's corners (every ranged coordinate at either bound), then random points
+        ranged = [k for k in range(6) if region.half_width[k] > 0 and not region.free[k]]
+        corners = []
+        for signs in itertools.product((-1.0, 1.0), repeat=len(ranged)):
+            d = np.zeros(6)
+            d[ranged] = np.array(signs) * region.half_width[ranged]
+            corners.append(d)
+        for d in corners + [region.sample(rng) for _ in range(4)]:
+            X = region.pose(d)
+            qs = _state_with_frame_at(problem, X)
+            qs[vkc.index("gripper")] = 0.5 * gripper.opening_max_m
+            pin.framesForwardKinematics(vkc.model, data, qs)
+            pin.updateGeometryPlacements(vkc.model, data, gm, gd, qs)
+            X_tcp = vkc.frame_pose(qs, TCP_FRAME)
+            inside = [k for k in parts if min(_extent_along(gm, gd, k, X_tcp, 1)) > 0.0]
+            assert inside, f"the TCP is in no shape of {part} ({way=})"
+            width = max(sum(_extent_along(gm, gd, k, X_tcp, 1)) for k in inside)
+            assert gripper.opening_min_m < width < gripper.opening_max_m
+            # the part spans the fingers' width (along the TCP's x) on either side
+            span = max(min(_extent_along(gm, gd, k, X_tcp, 0)) for k in inside)
+            assert span >= 0.5 * gripper.finger_size_m[0], (span, way)
+            for f in hand:
+                for k in shapes:
+                    d = _distance(gm, gd, f, k)
+                    assert d > 0.0, (names[f], names[k], d, way)
+            checked += 1
+    assert checked >= 8
+
+
+PLACE_SCENARIO = """
+name = "put it on the other table"
+[robot]
+start = {{ base_x = 0.3, base_z = 1.2 }}
+[[objects]]
+name = "table"
+model = "table"
+position = [1.0, -0.5, 0.0]
+[[objects]]
+name = "table2"
+model = "table"
+position = [1.0, 0.6, 0.0]
+[[objects]]
+name = "toy"
+model = "toy"
+position = [1.0, -0.5, 0.70]
+[[steps]]
+name = "pick"
+action = "grasp"
+object = "toy"
+link = "grasp"
+[[steps]]
+name = "put"
+action = "place"
+object = "toy"
+{where}
+"""
+
+
+@pytest.mark.parametrize(
+    "where",
+    [
+        'on = "table2/top"',
+        'into = "table2"\nlink = "top"\nregion = { lower = [-0.2, -0.1, 0.003], upper = [0.0, 0.1, 0.01], yaw = [-0.5, 0.5] }',
+    ],
+)
+def test_a_placement_on_a_surface_or_in_a_region_plans_and_flies(tmp_path, capsys, where):
+    """``on`` a declared surface and ``region`` in a link's frame: the toy ends inside the
+    region in the plan (the verifier's verdict) and in flight (the simulator's checks)."""
+    import json
+
+    from uamkit.cli.main import main
+
+    path = tmp_path / "place.toml"
+    path.write_text(PLACE_SCENARIO.format(where=where))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plan"]["success"]
+    checks = {c["name"].split(" ")[0]: c for c in summary["sim"]["task_checks"]}
+    assert checks["toy"]["passed"], checks
+
+
+def _user_object(tmp_path, sidecar):
+    """A copy of the shipped toy as a user's URDF, with ``sidecar`` beside it."""
+    from uamkit.assets import ASSET_ROOT
+
+    (tmp_path / "block.urdf").write_text(
+        (ASSET_ROOT / "objects" / "toy" / "model.urdf").read_text()
+    )
+    if sidecar is not None:
+        (tmp_path / "block.uamkit.toml").write_text(sidecar)
+    return tmp_path / "block.urdf"
+
+
+@pytest.mark.parametrize(
+    ("sidecar", "message"),
+    [
+        (
+            "[grasps.handle]\nlower = [0,0,0,0,0,0]\nupper = [0,0,0,0,0,0]",
+            "names the link 'handle'",
+        ),
+        ("[grasps.grasp]\nabout = 'nope'\nlower = [0,0,0,0,0,0]\nupper = [0,0,0,0,0,0]", "'nope'"),
+        ("[grasps.grasp]\nlower = [0,0,0,0,0,0]\nupper = [0,0,-1,0,0,0]", "upper\\[2\\]"),
+        ("[grasps.grasp]\nlower = [0,0,0]\nupper = [0,0,0,0,0,0]", "grasps.grasp.lower"),
+        (
+            "[grasps.grasp]\nlower = [0,0,0,-4,0,0]\nupper = [0,0,0,4,0,0]",
+            "only the yaw may be free",
+        ),
+        (
+            "[surfaces.top]\nlink = 'body'\nlower = [0.1, 0]\nupper = [0.0, 1]\nheight = 0",
+            "upper\\[0\\]",
+        ),
+        ("[grasps.grasp\n", "not valid TOML"),
+        ("[grip.grasp]\n", "grip"),
+    ],
+)
+def test_a_bad_affordance_sidecar_is_refused_with_the_file_and_key_named(
+    tmp_path, sidecar, message
+):
+    from uamkit.errors import ModelError
+    from uamkit.models.affordances import load_affordances
+    from uamkit.models.urdf import load_urdf
+
+    path = _user_object(tmp_path, sidecar)
+    with pytest.raises(ModelError, match=message) as info:
+        load_affordances(path, load_urdf(path))
+    assert "block.uamkit.toml" in str(info.value)
+
+
+def test_a_user_urdf_takes_its_sidecar_and_a_step_narrows_the_region(tmp_path):
+    """A user's URDF with a sidecar beside it: the scenario's object has its grasp regions; a
+    step narrows one (the goal's region is the narrowed one), asks for the frame itself (a
+    point goal), or is refused where it widens the declared region."""
+    from uamkit.errors import ScenarioError
+    from uamkit.scenario import parse_scenario
+    from uamkit.tasks.actions.grasp import grasp_goal
+
+    path = _user_object(
+        tmp_path,
+        "[grasps.grasp]\nabout = 'body'\nlower = [0,0,-0.01,0,0,-0.5]\nupper = [0,0,0.01,0,0,0.5]\n",
+    )
+
+    def scenario(region):
+        step = {"name": "pick", "action": "grasp", "object": "block", "link": "grasp"}
+        if region is not None:
+            step["region"] = region
+        return parse_scenario(
+            {
+                "name": "t",
+                "objects": [
+                    {"name": "block", "urdf": str(path), "position": [1, 0, 0.5], "movable": True}
+                ],
+                "steps": [step],
+            }
+        ).task
+
+    task = scenario(None)
+    obj = task.object("block")
+    assert obj.affordances.grasps["grasp"].upper[5] == 0.5
+    goal = grasp_goal(obj, task.steps[0], 0)
+    assert isinstance(goal, RegionGoal)
+    np.testing.assert_allclose(goal.regions[0].half_width[[2, 5]], [0.01, 0.5])
+    narrow = scenario({"lower": [0, 0, 0, 0, 0, -0.1], "upper": [0, 0, 0.01, 0, 0, 0.1]})
+    goal = grasp_goal(obj, narrow.steps[0], 0)
+    np.testing.assert_allclose(goal.regions[0].half_width[[2, 5]], [0.005, 0.1])
+    assert isinstance(grasp_goal(obj, scenario(False).steps[0], 0), PoseGoal)
+    with pytest.raises(ScenarioError, match="must narrow the declared"):
+        scenario({"lower": [0, 0, 0, 0, 0, -1.0], "upper": [0, 0, 0, 0, 0, 0.1]})
+
+
+def test_a_surface_too_small_for_the_object_and_an_unknown_one_are_refused(tmp_path):
+    from uamkit.errors import ScenarioError
+    from uamkit.scenario import parse_scenario
+
+    path = _user_object(
+        tmp_path,
+        "[surfaces.tiny]\nlink = 'body'\nlower = [0, 0]\nupper = [0.03, 0.03]\nheight = 0.08\n",
+    )
+
+    def scenario(on):
+        return parse_scenario(
+            {
+                "name": "t",
+                "objects": [
+                    {"name": "stand", "urdf": str(path), "position": [1, 0, 0.5]},
+                    {"name": "toy", "model": "toy", "position": [0.5, 0, 0.5]},
+                ],
+                "steps": [
+                    {"name": "pick", "action": "grasp", "object": "toy", "link": "grasp"},
+                    {"name": "put", "action": "place", "object": "toy", "on": on},
+                ],
+            }
+        )
+
+    with pytest.raises(ScenarioError, match="does not fit on stand/tiny"):
+        scenario("stand/tiny")
+    with pytest.raises(ScenarioError, match="declares no surface 'top'; its surfaces: tiny"):
+        scenario("stand/top")

@@ -682,8 +682,9 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
 CARRY = {"name": "carry", "action": "goto", "base": {"position": [0.6, 0.0, 1.4]}}
 
 
-def _pick_then_goto(half_turn: bool = True, then: dict | None = None) -> Any:
-    """Pick the toy from the table (from above), then ``then`` (default: fly with it)."""
+def _pick_then_goto(half_turn: bool = True, then: dict | None = None, exact: bool = True) -> Any:
+    """Pick the toy from the table (from above; ``exact``: at its grasp frame, not anywhere in
+    its grasp region), then ``then`` (default: fly with it)."""
     return parse_scenario(
         {
             "name": "pick and carry",
@@ -699,7 +700,8 @@ def _pick_then_goto(half_turn: bool = True, then: dict | None = None) -> Any:
                     "object": "toy",
                     "link": "grasp",
                     "half_turn": half_turn,
-                },
+                }
+                | ({"region": False} if exact else {}),
                 then or CARRY,
             ],
         }
@@ -850,3 +852,65 @@ def test_the_last_cure_backtracks_with_the_reach_search(monkeypatch):
     assert calls == [("carry", False), ("carry", False), ("carry", True), ("carry", True)]
     assert result.steps[0].way == 1
     assert any("with the reach search" in n for n in result.steps[1].notes)
+
+
+def test_a_later_step_blocked_by_the_side_held_is_cured_by_another_copy_of_the_region(
+    monkeypatch,
+):
+    """The toy's grasp from above is a region with two copies (the fingers across either pair
+    of faces), each a way of the pick as given and turned. The carry is blocked unless the
+    fingers close across the second pair: the pick is planned again each other way in turn
+    until the carry plans, and the TCP ends inside that copy's region."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+    from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
+
+    real_goto, real_grasp = runner.ACTIONS["goto"], runner.ACTIONS["grasp"]
+    calls: list[tuple[str, int | None]] = []
+
+    def grasp(ctx, scene, step):
+        calls.append((step.name, ctx.way))
+        return real_grasp(ctx, scene, step)
+
+    def goto(ctx, scene, step):
+        calls.append((step.name, ctx.way))
+        X_toy_tcp = scene.held.X_tcp_root.inverse()  # the TCP in the toy's frame
+        if abs(X_toy_tcp.rotation[1, 0]) < 0.9:  # the TCP's x not along the toy's y
+            raise PlanningError("held that way the goal is blocked", category="goal blocked")
+        return real_goto(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
+    monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    task = _pick_then_goto(exact=False)
+    pick_step = task.steps[0]
+    assert grasp_ways(pick_step, task.object("toy")) == 4
+    result = runner.plan_task(task)
+    assert result.success, result.failed_step
+    assert calls == [
+        ("pick", 0),
+        ("carry", 0),
+        ("pick", 1),
+        ("carry", 0),
+        ("pick", 2),
+        ("carry", 0),
+    ]
+    assert result.steps[0].way == 2
+    toy = result.scenes[0].objects["toy"]
+    X_tcp = toy.X_W_root * result.scenes[1].held.X_tcp_root.inverse()
+    goal = grasp_goal(toy, pick_step, 2)
+    (region,) = goal.regions
+    d = region.offsets(X_tcp)
+    assert np.all(np.abs(d) <= np.maximum(region.half_width, goal.point_tolerance()) + 1e-9)
+
+
+def test_the_task_benchmark_gives_each_time_over_the_drawer_tasks():
+    """``uamkit bench task`` plans the shipped drawer task as the reference where it is not
+    asked for, and gives each scenario's median over the drawer's."""
+    from uamkit.bench.task import format_task_benchmark, run_task_benchmark
+
+    report = run_task_benchmark(["lightbulb"], repeats=1)
+    (row,) = report["scenarios"]
+    assert row["scenario"] == "lightbulb" and row["success"]
+    assert row["over_drawer"] == pytest.approx(row["median_s"] / report["drawer_median_s"])
+    text = format_task_benchmark(report)
+    assert "x drawer" in text and f"{row['over_drawer']:.2f}" in text

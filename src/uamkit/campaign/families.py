@@ -111,6 +111,12 @@ DRAWER = {
 }
 
 
+# the toy put anywhere on the open drawer's floor
+DRAWER_ANYWHERE = {
+    k: r for k, r in DRAWER.items() if k not in ("toy_target_x_frac", "toy_target_y_m")
+}
+
+
 def _drawer(p: dict[str, float]) -> Raw:
     raw = _shipped("drawer")
     h = p["cabinet_height_m"]
@@ -118,9 +124,14 @@ def _drawer(p: dict[str, float]) -> Raw:
     _stand(raw, h, 1.0, -0.04, p["cabinet_yaw_rad"])
     o = p["drawer_opening_m"]
     named(raw["steps"], "open the drawer", "step", "family")["value"] = o
-    x = -0.05 - p["toy_target_x_frac"] * (o - 0.12)  # the part of the drawer outside the chest
     place = named(raw["steps"], "drop the toy into the drawer", "step", "family")
-    place["position"] = [x, p["toy_target_y_m"], place["position"][2]]
+    if "toy_target_x_frac" in p:
+        x = -0.05 - p["toy_target_x_frac"] * (o - 0.12)  # the drawer's part outside the chest
+        place["position"] = [x, p["toy_target_y_m"], place["position"][2]]
+    else:
+        for key in ("position", "rpy", "into", "link"):
+            place.pop(key, None)
+        place["on"] = "cabinet/drawer"
     _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
     tx, ty = _on_table(p, "table", "toy_dx_m", "toy_dy_m")
     _put(raw, "toy", [tx, ty, 0.70], p["table_yaw_rad"] + p["toy_yaw_rad"])
@@ -136,49 +147,63 @@ CABINET = {
     "door_angle_rad": Range(
         -1.57, -1.25, "rad", "the door open 72-90 deg: wide enough to reach the shelf past it"
     ),
-    # the part of the shelf this platform reaches, as measured by the first cabinet campaign
-    # (docs/campaigns/after_goal_sampler/cabinet.json: 200 trials over x 0.03-0.15, y -0.15-0.10)
-    "shelf_x_m": Range(
-        0.07,
-        0.15,
-        "m",
-        "5-13 cm in from the carcass front; deeper, the tilted platform's "
-        "generators meet the carcass (17 of 21 placements blocked below 7 cm)",
+    "table_side": Range(
+        -1.0,
+        1.0,
+        "",
+        "the side of the cabinet the table stands on: the far side (< 0) or the door's swing "
+        "side (>= 0), beyond the open door's sweep (it reaches 0.74 m out)",
     ),
-    "shelf_y_m": Range(
-        -0.15,
-        -0.08,
-        "m",
-        "the side away from the door's hinge; toward it the open door stands "
-        "where the generators must be (79 of 81 blocked at y >= 0)",
-    ),
-    "shelf_yaw_rad": Range(-0.4, 0.4, "rad", "the toy standing up to 23 deg turned"),
     "table_x_m": Range(1.7, 2.3, "m", "the table beside the cabinet, never overlapping it"),
-    "table_y_m": Range(-1.4, -0.8, "m", "the table beside the cabinet, never overlapping it"),
+    "table_y_m": Range(0.8, 1.4, "m", "the table's distance to that side, clear of the door"),
     "table_yaw_rad": Range(-0.6, 0.6, "rad", "the table's long edge roughly toward the robot"),
     "toy_dx_m": Range(0.28, 0.36, "m", "at the table's +x edge: the toy is grasped from its side"),
     "toy_dy_m": Range(-0.2, 0.2, "m", "along that edge"),
     "toy_yaw_rad": Range(-0.3, 0.3, "rad", "its grasp side facing off the table, within 17 deg"),
-    "start_x_m": Range(1.8, 2.8, "m", "in front of the cabinet and the table, as shipped"),
-    "start_y_m": Range(-0.5, 0.5, "m", "in front of the cabinet and the table, as shipped"),
+    "start_x_m": Range(1.8, 2.8, "m", "in front of the cabinet and the table"),
+    "start_y_m": Range(-0.8, 0.8, "m", "anywhere in front (clear of the tables: drawn again)"),
     "start_z_m": Range(0.9, 1.5, "m", "hovering 0.9-1.5 m up"),
+}
+# the toy put at one point of the shelf, drawn over all of it
+CABINET_POINTS = {
+    **CABINET,
+    "shelf_x_m": Range(0.03, 0.17, "m", "3-17 cm in from the carcass front (the shelf's depth)"),
+    "shelf_y_m": Range(
+        -0.207, 0.207, "m", "the shelf's whole inner width less the toy's footprint"
+    ),
+    "shelf_yaw_rad": Range(-0.4, 0.4, "rad", "the toy standing up to 23 deg turned"),
 }
 
 
 def _cabinet(p: dict[str, float]) -> Raw:
+    """The cabinet task, the toy put anywhere on the shelf (``on``) or, where ``p`` draws
+    one, at a point of it."""
     raw = _shipped("cabinet")
     h = p["cabinet_height_m"]
     _put(raw, "cabinet", [1.0, 0.0, h])
     _stand(raw, h, 1.0, -0.04)
     named(raw["steps"], "open the door", "step", "family")["value"] = p["door_angle_rad"]
     place = named(raw["steps"], "put the toy into the cabinet", "step", "family")
-    place["position"] = [p["shelf_x_m"], p["shelf_y_m"], place["position"][2]]
-    place["rpy"] = [0.0, 0.0, p["shelf_yaw_rad"]]
-    _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
-    tx, ty = _on_table(p, "table", "toy_dx_m", "toy_dy_m")
+    for key in ("position", "rpy", "into", "link"):
+        place.pop(key, None)
+    if "shelf_x_m" in p:
+        place |= {
+            "into": "cabinet",
+            "link": "carcass",
+            "position": [p["shelf_x_m"], p["shelf_y_m"], SHELF_TARGET_Z_M],
+            "rpy": [0.0, 0.0, p["shelf_yaw_rad"]],
+        }
+    else:
+        place["on"] = "cabinet/shelf"
+    side = 1.0 if p["table_side"] >= 0.0 else -1.0
+    _put(raw, "table", [p["table_x_m"], side * p["table_y_m"], 0.0], p["table_yaw_rad"])
+    tx, ty = _on_table(p | {"table_y_m": side * p["table_y_m"]}, "table", "toy_dx_m", "toy_dy_m")
     _put(raw, "toy", [tx, ty, 0.70], p["table_yaw_rad"] + p["toy_yaw_rad"])
     _start(raw, p)
     return raw
+
+
+SHELF_TARGET_Z_M = 0.265  # a point target's height: 5 mm above the shelf (its top at 0.26)
 
 
 LIGHTBULB = {
@@ -300,8 +325,23 @@ FAMILIES: dict[str, Family] = {
     "drawer": Family(
         "drawer", "open a drawer, put a toy from the table into it, close it", DRAWER, _drawer
     ),
+    "drawer_anywhere": Family(
+        "drawer_anywhere",
+        "open a drawer, put a toy from the table anywhere in it, close it",
+        DRAWER_ANYWHERE,
+        _drawer,
+    ),
     "cabinet": Family(
-        "cabinet", "open a cabinet door, put a toy on its shelf, close the door", CABINET, _cabinet
+        "cabinet",
+        "open a cabinet door, put a toy anywhere on its shelf, close the door",
+        CABINET,
+        _cabinet,
+    ),
+    "cabinet_points": Family(
+        "cabinet_points",
+        "open a cabinet door, put a toy at a point of its shelf, close the door",
+        CABINET_POINTS,
+        _cabinet,
     ),
     "lightbulb": Family(
         "lightbulb",

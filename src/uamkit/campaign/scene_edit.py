@@ -73,6 +73,18 @@ def move_scene(raw: Raw, yaw: float, shift: tuple[float, float]) -> Raw:
             for frame in ("tcp", "base", "held"):
                 if frame in step:
                     _move_pose(step[frame], R, t, yaw, oriented=False)
-        elif step.get("action") == "place" and "into" not in step:
-            _move_pose(step, R, t, yaw, oriented=False)
+        elif step.get("action") == "place" and "into" not in step and "on" not in step:
+            if "region" in step and yaw:
+                raise ScenarioError(
+                    f"step '{step.get('name', '?')}': a placement region in the world frame "
+                    "cannot be turned with the scene (it is a box along the world's axes); "
+                    "give it in a link of an object ('into' and 'link') to vary the scene"
+                )
+            if "region" in step:
+                for key in ("lower", "upper"):
+                    step["region"][key] = [
+                        a + b for a, b in zip(step["region"][key], t, strict=False)
+                    ]
+            else:
+                _move_pose(step, R, t, yaw, oriented=False)
     return out

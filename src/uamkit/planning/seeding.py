@@ -162,6 +162,9 @@ def _rigid_guess(problem: TrajOptProblem) -> np.ndarray | None:
 
 
 ARM_SAMPLES = 40  # arm configurations tried per goal orientation by the goal sampler
+# for a region goal, each with its own point of the region: a region (a shelf, a handle's
+# length) holds many more goal states than a point, and most of them may be out of reach
+REGION_SAMPLES = 400
 FREE_YAWS = 8  # headings tried about the vertical where the goal leaves the yaw free
 GOAL_CANDIDATES = 6  # the sampler's best candidates that IK then polishes
 
@@ -296,7 +299,9 @@ def goal_candidates(solver: SequentialConvexSolver, rng: np.random.Generator) ->
     from the start. IK then only polishes the best few."""
     if solver.p.vkc.chain_constraints:
         return []
-    scored = [(_candidate_cost(solver, q), q) for q in exact_goal_states(solver, rng, ARM_SAMPLES)]
+    region = any(isinstance(g, RegionGoal) for g in solver.p.goals)
+    n = REGION_SAMPLES if region else ARM_SAMPLES
+    scored = [(_candidate_cost(solver, q), q) for q in exact_goal_states(solver, rng, n)]
     scored.sort(key=lambda c: c[0])
     solver.goal_samples = len(scored)
     if scored:

@@ -55,15 +55,40 @@ def _declared(obj: SceneObject, step: GraspStep) -> GraspRegion | None:
 def grasp_ways(step: GraspStep, obj: SceneObject) -> int:
     """How many ways the gripper may close on the step's frame: each copy of its grasp region
     (a block's sides), each as given and, unless ``half_turn`` is false, turned half a turn
-    (see the module)."""
+    (see the module); a way that comes to the same as one before it (a copy about the
+    approach axis a half turn away) counted once."""
+    return len(_ways(step, obj))
+
+
+def _ways(step: GraspStep, obj: SceneObject) -> list[tuple[int, bool]]:
+    """(copy, turned) of each distinct way, in order."""
     declared = _declared(obj, step)
-    return (declared.copies if declared else 1) * (2 if step.half_turn else 1)
+    copies = declared.copies if declared else 1
+    X_goal = obj.link_poses()[step.link]
+    X_about = obj.link_poses()[declared.about] if declared and declared.about else X_goal
+    out: list[tuple[int, bool]] = []
+    seen: list[pin.SE3] = []
+    for copy in range(copies):
+        for turned in (False, True) if step.half_turn else (False,):
+            X = _copy_frame(X_about, copy, copies) * X_about.actInv(X_goal) * _turn(turned)
+            if any(X.isApprox(Y, 1e-9) for Y in seen):
+                continue
+            seen.append(X)
+            out.append((copy, turned))
+    return out
+
+
+def _copy_frame(X_about: pin.SE3, copy: int, copies: int) -> pin.SE3:
+    return X_about * se3(rpy=(0.0, 0.0, 2 * math.pi * copy / copies))
+
+
+def _turn(turned: bool) -> pin.SE3:
+    return HALF_TURN if turned else pin.SE3.Identity()
 
 
 def way_name(step: GraspStep, obj: SceneObject, way: int) -> str:
     """The way ``way`` in words ('' for the first: as given)."""
-    turns = 2 if step.half_turn else 1
-    copy, turned = divmod(way, turns)
+    copy, turned = _ways(step, obj)[way]
     declared = _declared(obj, step)
     out = []
     if copy and declared is not None:
@@ -80,8 +105,8 @@ def grasp_goal(obj: SceneObject, step: GraspStep, way: int) -> Goal:
     exact frame), else the frame itself."""
     poses = obj.link_poses()
     X_goal = poses[step.link]
-    copy, turned = divmod(way, 2 if step.half_turn else 1)
-    turn = HALF_TURN if turned else pin.SE3.Identity()
+    copy, turned = _ways(step, obj)[way]
+    turn = _turn(turned)
     name = f"TCP on {obj.name}/{step.link}" + (f" ({way_name(step, obj, way)})" if way else "")
     declared = _declared(obj, step)
     if declared is None:
@@ -93,7 +118,7 @@ def grasp_goal(obj: SceneObject, step: GraspStep, way: int) -> Goal:
             name=name,
         )
     X_about = poses[declared.about] if declared.about else X_goal
-    X_side = X_about * se3(rpy=(0.0, 0.0, 2 * math.pi * copy / declared.copies))
+    X_side = _copy_frame(X_about, copy, declared.copies)
     lower, upper = step.region or (declared.lower, declared.upper)
     region = Region(X_side, np.array(lower), np.array(upper), X_about.actInv(X_goal) * turn)
     return RegionGoal(
