@@ -914,3 +914,15 @@ def test_the_task_benchmark_gives_each_time_over_the_drawer_tasks():
     assert row["over_drawer"] == pytest.approx(row["median_s"] / report["drawer_median_s"])
     text = format_task_benchmark(report)
     assert "x drawer" in text and f"{row['over_drawer']:.2f}" in text
+
+
+@pytest.mark.parametrize(
+    "command", ["plan", "run", "simulate", "campaign", "fly", "twin", "bench", "demo", "model"]
+)
+def test_every_command_prints_its_help(command, capsys):
+    """``uamkit COMMAND --help`` prints its usage and exits 0 (a '%' in a help text, the
+    worlds' descriptions say "+-10 %", would make argparse fail instead)."""
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"])
+    assert info.value.code == 0
+    assert "usage: uamkit" in capsys.readouterr().out

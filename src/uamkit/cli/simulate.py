@@ -50,7 +50,8 @@ def _sim_args(p: argparse.ArgumentParser) -> None:
         choices=tuple(PRESETS),
         default=None,
         help="a named world's noise, delay and disturbances: "
-        + "; ".join(f"{k}: {v}" for k, v in PRESET_DESCRIPTIONS.items()),
+        # argparse formats help with %: the descriptions' percentages are escaped
+        + "; ".join(f"{k}: {v}" for k, v in PRESET_DESCRIPTIONS.items()).replace("%", "%%"),
     )
     w.add_argument("--wind", default=None, metavar="VX,VY,VZ", help="mean wind (m/s, world frame)")
     w.add_argument(
