@@ -4,11 +4,11 @@ held (a grasp region) and where things may be put down on it (surfaces).
 They are read from a sidecar TOML next to the URDF, ``<stem>.uamkit.toml`` (``model.urdf`` ->
 ``model.uamkit.toml``), so that a URDF stays as its authors published it::
 
-    # a vertical bar handle: anywhere along 6 cm of it, approached within 0.8 rad about it
+    # a vertical bar handle: anywhere along 7 cm of it, approached within 0.5 rad about it
     [grasps.handle_grasp]
     about = "handle"                       # the region's frame (default: the grasp frame)
-    lower = [0, 0, -0.03, 0, 0, -0.8]      # x, y, z (m), roll, pitch, yaw (rad) in `about`
-    upper = [0, 0, 0.03, 0, 0, 0.8]
+    lower = [0, 0, -0.035, 0, 0, -0.5]     # x, y, z (m), about x, y, z (rad) in `about`
+    upper = [0, 0, 0.035, 0, 0, 0.5]
     copies = 1                             # turned copies about `about`'s z (a box: 4)
 
     [surfaces.shelf]
