@@ -4,6 +4,7 @@ the region to end where the region's centre is blocked."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -482,3 +483,74 @@ def test_a_surface_too_small_for_the_object_and_an_unknown_one_are_refused(tmp_p
         scenario("stand/tiny")
     with pytest.raises(ScenarioError, match="declares no surface 'top'; its surfaces: tiny"):
         scenario("stand/top")
+
+
+def test_the_reach_search_samples_the_region_finding_it_where_only_an_edge_is_free():
+    """The reach search draws inside a region goal: a box whose middle and most of whose
+    extent lie inside a block is reachable at its free edge (the state found is in the region
+    and passes the verifier); shrunk to the blocked part, it is out of reach with the block
+    named."""
+    from uamkit.planning.reach import goal_reach
+    from uamkit.planning.solver import verify_problem
+
+    block = Obstacle("block", Geometry("box", (0.3, 0.3, 0.3)), se3((1.2, 0.0, 1.0)))
+    X_W = se3((1.2, 0.0, 1.0))
+    wide = Region(
+        X_W,
+        np.array([-0.05, -0.05, -0.05, -0.1, -0.1, -0.1]),
+        np.array([0.05, 0.4, 0.05, 0.1, 0.1, 0.1]),
+    )
+    problem = _problem([RegionGoal(TCP_FRAME, (wide,), name="edge free")], (block,))
+    verdict = goal_reach(problem, samples=3000)
+    assert verdict.reachable is True
+    d = wide.offsets(problem.vkc.frame_pose(verdict.state, TCP_FRAME))
+    assert np.all(np.abs(d) <= wide.half_width + 1e-9) and d[1] > 0.15
+    start = dataclasses.replace(problem, start=verdict.state.copy())
+    assert verify_problem(start, np.vstack([verdict.state, verdict.state])).ok
+    inside = Region(
+        X_W,
+        np.array([-0.05, -0.05, -0.05, -0.1, -0.1, -0.1]),
+        np.array([0.05, 0.05, 0.05, 0.1, 0.1, 0.1]),
+    )
+    blocked = _problem([RegionGoal(TCP_FRAME, (inside,), name="inside")], (block,))
+    verdict = goal_reach(blocked, samples=3000)
+    assert verdict.reachable is False
+    assert verdict.blocked_by is not None and "block" in verdict.blocked_by[1]
+    assert "block" in verdict.summary()
+
+
+def test_a_placement_on_a_surface_keeps_clear_of_an_object_already_there_and_of_the_edge():
+    """A toy put ``on`` a table whose middle a second toy already stands on: it ends inside
+    the surface less its footprint, clear of the other toy by the safety distance, and the
+    plan passes the verifier (which checks both)."""
+    from uamkit.scenario import parse_scenario
+    from uamkit.tasks.actions.place import footprint_radius
+    from uamkit.tasks.runner import plan_task
+
+    task = parse_scenario(
+        {
+            "name": "second on the table",
+            "robot": {"start": {"base_x": 0.3, "base_z": 1.2}},
+            "objects": [
+                {"name": "table", "model": "table", "position": [1.0, -0.5, 0.0]},
+                {"name": "small", "model": "table", "position": [1.0, 0.6, 0.0]},
+                {"name": "toy", "model": "toy", "position": [1.0, -0.5, 0.70]},
+                {"name": "other", "model": "toy", "position": [1.0, 0.6, 0.70]},
+            ],
+            "steps": [
+                {"name": "pick", "action": "grasp", "object": "toy", "link": "grasp"},
+                {"name": "put", "action": "place", "object": "toy", "on": "small/top"},
+            ],
+        }
+    ).task
+    result = plan_task(task)
+    assert result.success, result.failed_step
+    placed = result.scenes[-1].objects["toy"].X_W_root.translation
+    other = np.array([1.0, 0.6, 0.70])
+    r = footprint_radius(task.object("toy").tree)
+    assert r == pytest.approx(np.hypot(0.015, 0.015))
+    # apart by the safety distance at least (their boxes' nearest faces)
+    assert np.max(np.abs(placed[:2] - other[:2])) >= 0.03 + 0.02 - 1e-3
+    # on the top, its footprint within the top's extent
+    assert abs(placed[0] - 1.0) <= 0.4 - r and abs(placed[1] - 0.6) <= 0.3 - r
+    assert 0.70 < placed[2] < 0.71
