@@ -495,11 +495,12 @@ def test_the_reach_search_samples_the_region_finding_it_where_only_an_edge_is_fr
 
     block = Obstacle("block", Geometry("box", (0.3, 0.3, 0.3)), se3((1.2, 0.0, 1.0)))
     X_W = se3((1.2, 0.0, 1.0))
-    wide = Region(
-        X_W,
-        np.array([-0.05, -0.05, -0.05, -0.1, -0.1, -0.1]),
-        np.array([0.05, 0.4, 0.05, 0.1, 0.1, 0.1]),
-    )
+
+    def box(y_max):
+        lower = np.array([-0.05, -0.05, -0.05, -0.1, -0.1, -0.1])
+        return Region(X_W, lower, np.array([0.05, y_max, 0.05, 0.1, 0.1, 0.1]))
+
+    wide = box(0.4)
     problem = _problem([RegionGoal(TCP_FRAME, (wide,), name="edge free")], (block,))
     verdict = goal_reach(problem, samples=3000)
     assert verdict.reachable is True
@@ -507,11 +508,7 @@ def test_the_reach_search_samples_the_region_finding_it_where_only_an_edge_is_fr
     assert np.all(np.abs(d) <= wide.half_width + 1e-9) and d[1] > 0.15
     start = dataclasses.replace(problem, start=verdict.state.copy())
     assert verify_problem(start, np.vstack([verdict.state, verdict.state])).ok
-    inside = Region(
-        X_W,
-        np.array([-0.05, -0.05, -0.05, -0.1, -0.1, -0.1]),
-        np.array([0.05, 0.05, 0.05, 0.1, 0.1, 0.1]),
-    )
+    inside = box(0.05)
     blocked = _problem([RegionGoal(TCP_FRAME, (inside,), name="inside")], (block,))
     verdict = goal_reach(blocked, samples=3000)
     assert verdict.reachable is False

@@ -708,14 +708,19 @@ def _pick_then_goto(half_turn: bool = True, then: dict | None = None, exact: boo
     ).task
 
 
-def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(monkeypatch):
-    """The next step's goal is blocked while the toy is held as its grasp frame says: the pick
-    is planned again with the gripper turned half a turn about its approach axis (TCP z), the
-    TCP ends on that turned frame (same approach axis, fingers swapped), the toy is held that
-    way, and the next step plans; with ``half_turn = false`` nothing is tried again."""
+def _toy_grasp_frame():
+    """The toy's grasp frame in its own frame."""
+    from uamkit.assets import ASSET_ROOT
+    from uamkit.models.urdf import load_urdf
+
+    return load_urdf(ASSET_ROOT / "objects" / "toy" / "model.urdf").link_poses({})["grasp"]
+
+
+def _blocked_unless(monkeypatch, held_ok) -> list[tuple[str, int | None]]:
+    """Record every grasp and goto the sequence planner makes (step, way), the goto failing as
+    "goal blocked" unless ``held_ok(X_toy_tcp)`` (the TCP in the held toy's frame)."""
     from uamkit.errors import PlanningError
     from uamkit.tasks import runner
-    from uamkit.tasks.actions.grasp import HALF_TURN
 
     real_goto, real_grasp = runner.ACTIONS["goto"], runner.ACTIONS["grasp"]
     calls: list[tuple[str, int | None]] = []
@@ -726,14 +731,28 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
 
     def goto(ctx, scene, step):
         calls.append((step.name, ctx.way))
-        X_toy_tcp = scene.held.X_tcp_root.inverse()  # the TCP in the toy's frame
-        as_given = scene.held.obj.tree.link_poses({})["grasp"]
-        if np.allclose(X_toy_tcp.rotation, as_given.rotation, atol=0.1):
+        if not held_ok(scene.held.X_tcp_root.inverse()):
             raise PlanningError("held that way the goal is blocked", category="goal blocked")
         return real_goto(ctx, scene, step)
 
     monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
     monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    return calls
+
+
+def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(monkeypatch):
+    """The next step's goal is blocked while the toy is held as its grasp frame says: the pick
+    is planned again with the gripper turned half a turn about its approach axis (TCP z), the
+    TCP ends on that turned frame (same approach axis, fingers swapped), the toy is held that
+    way, and the next step plans; with ``half_turn = false`` nothing is tried again."""
+    from uamkit.tasks import runner
+    from uamkit.tasks.actions.grasp import HALF_TURN
+
+    def held_ok(X_toy_tcp):
+        as_given = _toy_grasp_frame()
+        return not np.allclose(X_toy_tcp.rotation, as_given.rotation, atol=0.1)
+
+    calls = _blocked_unless(monkeypatch, held_ok)
     result = runner.plan_task(_pick_then_goto())
     assert result.success, result.failed_step
     assert calls == [("pick", 0), ("carry", 0), ("pick", 1), ("carry", 0)]
@@ -861,26 +880,11 @@ def test_a_later_step_blocked_by_the_side_held_is_cured_by_another_copy_of_the_r
     of faces), each a way of the pick as given and turned. The carry is blocked unless the
     fingers close across the second pair: the pick is planned again each other way in turn
     until the carry plans, and the TCP ends inside that copy's region."""
-    from uamkit.errors import PlanningError
     from uamkit.tasks import runner
     from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
 
-    real_goto, real_grasp = runner.ACTIONS["goto"], runner.ACTIONS["grasp"]
-    calls: list[tuple[str, int | None]] = []
-
-    def grasp(ctx, scene, step):
-        calls.append((step.name, ctx.way))
-        return real_grasp(ctx, scene, step)
-
-    def goto(ctx, scene, step):
-        calls.append((step.name, ctx.way))
-        X_toy_tcp = scene.held.X_tcp_root.inverse()  # the TCP in the toy's frame
-        if abs(X_toy_tcp.rotation[1, 0]) < 0.9:  # the TCP's x not along the toy's y
-            raise PlanningError("held that way the goal is blocked", category="goal blocked")
-        return real_goto(ctx, scene, step)
-
-    monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
-    monkeypatch.setitem(runner.ACTIONS, "goto", goto)
+    # the TCP's x along the toy's y: across the other pair of faces
+    calls = _blocked_unless(monkeypatch, lambda X: abs(X.rotation[1, 0]) >= 0.9)
     task = _pick_then_goto(exact=False)
     pick_step = task.steps[0]
     assert grasp_ways(pick_step, task.object("toy")) == 4
