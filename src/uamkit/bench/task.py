@@ -22,7 +22,7 @@ def run_task_benchmark(
     and the median over the shipped drawer task's (planned too where it is not among
     ``paths``: the reference every time is given against, so that machines compare)."""
     say = progress or (lambda _m: None)
-    rows = []
+    rows: list[dict[str, Any]] = []
     names = [load_scenario(p).name for p in paths]
     reference = [] if REFERENCE in names else [REFERENCE]
     for path in [*paths, *reference]:
@@ -48,9 +48,9 @@ def run_task_benchmark(
                 "max_s": max(times),
             }
         )
-    drawer = next(r for r in rows if r["scenario"] == REFERENCE)["median_s"]
+    drawer = float(next(r for r in rows if r["scenario"] == REFERENCE)["median_s"])
     for r in rows:
-        r["over_drawer"] = r["median_s"] / drawer
+        r["over_drawer"] = float(r["median_s"]) / drawer
     shown = [r for r in rows if not reference or r is not rows[-1]]
     return {"benchmark": "task", "scenarios": shown, "drawer_median_s": drawer}
 

@@ -545,16 +545,17 @@ class _StepReader:
             for key in ("into", "link"):
                 if key in t:
                     raise ctx.fail(f"{where}.{key}", "'on' names the object and surface already")
-            into, region = self.surface(o)
+            holder, (link, region) = self.surface(o)
             return PlaceStep(
-                k, name, o.name, None, into, region[0], self.retreat(), region[1], planner=planner
+                k, name, o.name, None, holder, link, self.retreat(), region, planner=planner
             )
-        into = self.object("into").name if "into" in t else None
+        into_name = self.object("into").name if "into" in t else None
         into_link = None
         if "link" in t:
-            if into is None:
+            if into_name is None:
                 raise ctx.fail(f"{where}.link", "'link' names a link of 'into'; give 'into' too")
-            into_link = self.link(self.objects[into], "link")
+            into_link = self.link(self.objects[into_name], "link")
+        into = into_name
         if "region" in t:
             placed = self.place_region()
             return PlaceStep(
@@ -568,11 +569,18 @@ class _StepReader:
         ctx, at = self.ctx, f"{self.where}.region"
         t = ctx.table(self.t["region"], at)
         ctx.keys(t, at, {"lower", "upper", "yaw"}, {"lower", "upper"})
-        lower = tuple(ctx.vector(t["lower"], f"{at}.lower").tolist())
-        upper = tuple(ctx.vector(t["upper"], f"{at}.upper").tolist())
-        yaw = tuple(ctx.vector(t["yaw"], f"{at}.yaw", 2).tolist()) if "yaw" in t else None
+        lo = ctx.vector(t["lower"], f"{at}.lower")
+        hi = ctx.vector(t["upper"], f"{at}.upper")
+        yaw = None
+        if "yaw" in t:
+            y = ctx.vector(t["yaw"], f"{at}.yaw", 2)
+            yaw = (float(y[0]), float(y[1]))
         try:
-            return PlaceRegion(lower, upper, yaw)  # type: ignore[arg-type]
+            return PlaceRegion(
+                (float(lo[0]), float(lo[1]), float(lo[2])),
+                (float(hi[0]), float(hi[1]), float(hi[2])),
+                yaw,
+            )
         except ScenarioError as exc:
             raise ctx.fail(at, str(exc)) from None
 
