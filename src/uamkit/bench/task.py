@@ -51,8 +51,7 @@ def run_task_benchmark(
     drawer = float(next(r for r in rows if r["scenario"] == REFERENCE)["median_s"])
     for r in rows:
         r["over_drawer"] = float(r["median_s"]) / drawer
-    shown = [r for r in rows if not reference or r is not rows[-1]]
-    return {"benchmark": "task", "scenarios": shown, "drawer_median_s": drawer}
+    return {"benchmark": "task", "scenarios": rows[: len(paths)], "drawer_median_s": drawer}
 
 
 def format_task_benchmark(report: dict[str, Any]) -> str:

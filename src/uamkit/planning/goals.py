@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import PlanningError
+from uamkit.spatial import skew
 from uamkit.vkc.chain import VirtualKinematicChain
 
 
@@ -168,11 +169,7 @@ class AxisGoal:
 
 TWO_PI = 2.0 * np.pi
 COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
-E_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [e_z]x
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+E_Z = skew((0.0, 0.0, 1.0))  # [e_z]x
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,7 +267,7 @@ class Region:
         lever = (X_WF * self.X_offset.inverse()).translation - X_WF.translation
         w_reg = R_reg.T @ J_W[3:]  # the angular velocity in the region frame
         out = np.zeros((6, J_W.shape[1]))
-        out[:3] = R_reg.T @ (J_W[:3] - _skew(lever) @ J_W[3:])
+        out[:3] = R_reg.T @ (J_W[:3] - skew(lever) @ J_W[3:])
         if self.free_yaw:
             J_a = E.rotation.T @ E_Z @ w_reg
             out[3], out[4] = J_a[1], -J_a[0]
