@@ -44,6 +44,10 @@ def test_wilson_interval_matches_its_formula():
     lo, hi = wilson(0, 20)
     assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
     assert wilson(0, 0) == (0.0, 1.0)
+    # none and all succeeding: the bound at the proportion is exact (no rounding past it, which
+    # the report's error bars would draw as a negative length)
+    for n in (3, 7, 12, 200):
+        assert wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0
 
 
 SCENARIO = """

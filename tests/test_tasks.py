@@ -910,14 +910,17 @@ def test_a_later_step_blocked_by_the_side_held_is_cured_by_another_copy_of_the_r
 def test_the_task_benchmark_gives_each_time_over_the_drawer_tasks():
     """``uamkit bench task`` plans the shipped drawer task as the reference where it is not
     asked for, and gives each scenario's median over the drawer's."""
-    from uamkit.bench.task import format_task_benchmark, run_task_benchmark
+    from uamkit.bench.task import OUT_OF_REACH, format_task_benchmark, run_task_benchmark
 
-    report = run_task_benchmark(["lightbulb"], repeats=1)
-    (row,) = report["scenarios"]
-    assert row["scenario"] == "lightbulb" and row["success"]
+    report = run_task_benchmark(["lightbulb", OUT_OF_REACH], repeats=1)
+    row, no = report["scenarios"]
+    assert row["scenario"] == "lightbulb" and row["success"] and row["outcome"] == "planned"
     assert row["over_drawer"] == pytest.approx(row["median_s"] / report["drawer_median_s"])
+    # the out-of-reach cabinet is as expected when it is answered so
+    assert no["outcome"] == no["expected"] == "out of reach" and no["success"]
     text = format_task_benchmark(report)
     assert "x drawer" in text and f"{row['over_drawer']:.2f}" in text
+    assert "out of reach" in text and "(!)" not in text.splitlines()[3]
 
 
 @pytest.mark.parametrize(

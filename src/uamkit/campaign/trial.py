@@ -9,7 +9,13 @@ attitude limits among many thousands sampled), the instance is drawn again (``[c
 redraw_out_of_reach``, on by default), at most :data:`MAX_OUT_OF_REACH` times. The record
 counts them (``out_of_reach``) and says why (``out_of_reach_why``); ``out_of_reach/`` in the
 campaign's folder holds each as a scenario file. A failure whose goal the search does reach
-stays a failure: only a search that finds nothing redraws."""
+stays a failure: only a search that finds nothing redraws.
+
+The sequence planner itself answers a step whose goal is out of reach however the steps before
+it are done ("out of reach", after a short search: :mod:`uamkit.tasks.reach`); the trial
+checks each such answer with the full search (``reach_confirmed``): one the full search
+refutes is recorded as ``out of reach, refuted`` (the planner's failure, not the platform's),
+and is never drawn again."""
 
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.planning.reach import GoalReach, goal_reach
 from uamkit.scenario import parse_scenario
 from uamkit.sim.config import SimConfig
+from uamkit.tasks.runner import OUT_OF_REACH
 
 QUIET = {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
 MAX_OUT_OF_REACH = 5  # instances drawn again for one trial at most
@@ -72,6 +79,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "out_of_reach": None,
         "out_of_reach_why": None,
         "out_of_reach_s": None,
+        "reach_confirmed": None,  # a planner's "out of reach": whether the full search agrees
         "error": None,
     }
 
@@ -120,6 +128,12 @@ def out_of_reach(task_plan: Any) -> list[GoalReach] | None:
     return verdicts
 
 
+def _said_out_of_reach(task_plan: Any) -> bool:
+    """Whether the sequence planner answered the failed step as out of reach."""
+    failed = task_plan.failed_step
+    return failed is not None and failed.failure == OUT_OF_REACH
+
+
 def _why(task_plan: Any, verdicts: list[GoalReach]) -> str:
     failed = task_plan.failed_step
     tries = f", {len(verdicts)} tries" if len(verdicts) > 1 else ""
@@ -143,9 +157,11 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
             task_plan = plan_task(scenario)
             row["planning_time_s"] = time.perf_counter() - t0
             verdicts = None
-            if spec.redraw_out_of_reach and skip < MAX_OUT_OF_REACH:
+            said_no = _said_out_of_reach(task_plan)
+            if said_no or (spec.redraw_out_of_reach and skip < MAX_OUT_OF_REACH):
                 verdicts = out_of_reach(task_plan)
-            if verdicts is None:
+            row["reach_confirmed"] = (verdicts is not None) if said_no else None
+            if verdicts is None or not spec.redraw_out_of_reach or skip >= MAX_OUT_OF_REACH:
                 break
             dropped.append(_why(task_plan, verdicts))
         row.update(out_of_reach=len(dropped), out_of_reach_why=" | ".join(dropped) or None)
@@ -155,10 +171,11 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
         row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step
         if failed is not None:
+            refuted = row["reach_confirmed"] is False
             row.update(
                 failed_step=failed.index,
                 failed_step_name=failed.name,
-                plan_failure=failed.failure,
+                plan_failure=f"{failed.failure}, refuted" if refuted else failed.failure,
                 plan_error=(failed.error or "")[:2000],
             )
         elif spec.mode == "fly":

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
 from uamkit.bench.problems import PROBLEMS
-from uamkit.bench.task import SHIPPED, format_task_benchmark, run_task_benchmark
+from uamkit.bench.task import DEFAULT, format_task_benchmark, run_task_benchmark
 from uamkit.peer.trajopt import COLLISION_EVALUATORS
 
 
@@ -63,7 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "scenarios",
         nargs="*",
         type=Path,
-        help="scenario files (default: drawer, cabinet, lightbulb)",
+        help="scenario files (default: drawer, cabinet, lightbulb and the shipped "
+        "cabinet_out_of_reach, which is to be answered 'out of reach')",
     )
     pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
     pt.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -173,12 +174,13 @@ def _run_peer(
 
 
 def run_task(args: argparse.Namespace) -> int:
-    """Run the task benchmark; exit 1 if any scenario failed to plan."""
+    """Run the task benchmark; exit 1 if any scenario's outcome is not the expected one (a
+    task that does not plan, an out-of-reach one not answered so)."""
     from uamkit.errors import ParameterError
 
     if args.repeats < 1:
         raise ParameterError("--repeats", args.repeats, "at least 1")
-    paths = args.scenarios or list(SHIPPED)
+    paths = args.scenarios or list(DEFAULT)
     report = run_task_benchmark(paths, args.repeats, _progress)
     print(json.dumps(report, indent=2) if args.json else format_task_benchmark(report))
     return 0 if all(r["success"] for r in report["scenarios"]) else 1

@@ -47,13 +47,17 @@ class GoalReach:
     clear_excess: float | None = None  # the clear state nearest the attitude limits: its excess
 
     def summary(self) -> str:
-        """One sentence: the verdict and, where unreachable, what is in the way."""
+        """One sentence: the problem, the verdict and, where unreachable, what is in the way."""
+        return f"'{self.problem}': {self.verdict()}"
+
+    def verdict(self) -> str:
+        """The verdict and, where unreachable, what is in the way (without the problem's name)."""
         if self.reachable is None:
-            return f"'{self.problem}': the reach search does not apply to this goal"
+            return "the reach search does not apply to this goal"
         if self.reachable:
-            return f"'{self.problem}': a goal state is within reach (of {self.samples} sampled)"
+            return f"a goal state is within reach (of {self.samples} sampled)"
         out = (
-            f"'{self.problem}': no goal state is clear of obstacles and within the attitude "
+            "no goal state is clear of obstacles and within the attitude "
             f"limits (of {self.samples} sampled on the goal, {self.polished} polished)"
         )
         if self.blocked_by is not None:

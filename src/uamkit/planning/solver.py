@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -202,7 +203,7 @@ def _reach_hint(verdict: GoalReach | None) -> str:
             " (The reach search found a goal state clear of obstacles and within the attitude "
             "limits, but no path to it verified.)"
         )
-    said = verdict.summary().split(": ", 1)[-1]
+    said = verdict.verdict()
     return f" The reach search finds none either: {said}."
 
 
@@ -236,20 +237,12 @@ def _plan_to_state(problem: TrajOptProblem, q: np.ndarray) -> PlanResult:
     return dataclasses.replace(result, name=problem.name)
 
 
-def plan(problem: TrajOptProblem, *, reach: bool = True) -> PlanResult:
-    """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies.
-
-    The goal state comes from IK (see :mod:`uamkit.planning.seeding`); the straight-line seed
-    is tried first unless it is badly in collision, in which case the seeds are tried in order
-    of their initial violation (detours first), up to ``1 + options.restarts`` attempts;
-    then toward other goal states of the goal sampler; then, where every attempt ends short
-    of the goal and ``reach``, toward a goal state the reach search finds
-    (:func:`uamkit.planning.reach.goal_reach`).
-    """
-    if problem.avoid_goals:
-        return _plan_elsewhere(problem)
-    t_start = time.perf_counter()
-    solver = SequentialConvexSolver(problem)
+def _two_rounds(
+    solver: SequentialConvexSolver, unreachable: Callable[[], PlanningError | None] | None
+) -> tuple[list[_Attempt], list[IKResult]]:
+    """:func:`plan`'s first two rounds: the attempts (the last verified where one did) and the
+    goal states of the first."""
+    problem = solver.p
     attempts: list[_Attempt] = []
     o = problem.options
     if o.safety_distance_m + o.planning_buffer_m < ROOMY_MARGIN_M - 1e-9:
@@ -264,17 +257,48 @@ def plan(problem: TrajOptProblem, *, reach: bool = True) -> PlanResult:
     scored: list[tuple[str, np.ndarray]] = []
     if not (attempts and attempts[-1].report.ok):
         goal_states, scored = ordered_seeds(solver)
-    for _name, seed in scored[: 1 + problem.options.restarts]:
+        if unreachable is not None and goal_states and not _clear_goal_state(goal_states):
+            error = unreachable()
+            if error is not None:
+                raise error
+    for _name, seed in scored[: 1 + o.restarts]:
         attempts.append(_attempt(solver, seed))
         if attempts[-1].report.ok:
             break
-    if attempts and not attempts[-1].report.ok and problem.options.restarts > 0:
+    if attempts and not attempts[-1].report.ok and o.restarts > 0:
         # a second round toward other goal states (a goal state the first round's seeds all
         # share can be the trouble: reachable alone, blocked at the end of any path)
-        for _name, seed in other_goal_seeds(solver, goal_states)[: 1 + problem.options.restarts]:
+        for _name, seed in other_goal_seeds(solver, goal_states)[: 1 + o.restarts]:
             attempts.append(_attempt(solver, seed))
             if attempts[-1].report.ok:
                 break
+    return attempts, goal_states
+
+
+def plan(
+    problem: TrajOptProblem,
+    *,
+    reach: bool = True,
+    unreachable: Callable[[], PlanningError | None] | None = None,
+) -> PlanResult:
+    """Solve and verify ``problem``; raises :class:`PlanningError` when no attempt verifies.
+
+    The goal state comes from IK (see :mod:`uamkit.planning.seeding`); the straight-line seed
+    is tried first unless it is badly in collision, in which case the seeds are tried in order
+    of their initial violation (detours first), up to ``1 + options.restarts`` attempts;
+    then toward other goal states of the goal sampler; then, where every attempt ends short
+    of the goal and ``reach``, toward a goal state the reach search finds
+    (:func:`uamkit.planning.reach.goal_reach`).
+
+    ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles,
+    before any attempt; an error it returns (the goal is out of reach, by a wider search than
+    this problem's) is raised at once instead of the attempts.
+    """
+    if problem.avoid_goals:
+        return _plan_elsewhere(problem)
+    t_start = time.perf_counter()
+    solver = SequentialConvexSolver(problem)
+    attempts, goal_states = _two_rounds(solver, unreachable)
     if not attempts:
         raise PlanningError(f"planning '{problem.name}': no seed trajectory", problem=problem)
     best = min(attempts, key=lambda a: a.score)  # the first of equals

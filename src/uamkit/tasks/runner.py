@@ -22,6 +22,7 @@ from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.tasks.actions import ACTIONS, ActionContext, PlannedSegment, ways
+from uamkit.tasks.reach import StepReach, step_reach
 from uamkit.tasks.scene import Scene, initial_scene
 from uamkit.tasks.steps import (
     ArticulateStep,
@@ -259,9 +260,11 @@ def _plan_step(
     avoid: dict[str, tuple[np.ndarray, ...]],
     way: int = 0,
     reach: bool = False,
+    verdicts: _Verdicts | None = None,
 ) -> _Planned:
     options = dataclasses.replace(step.planner, seed=task.seed + step.index)
-    ctx = ActionContext(platform, options, avoid, way, reach)
+    unreachable = None if verdicts is None else verdicts.asker(scene, step.index)
+    ctx = ActionContext(platform, options, avoid, way, reach, unreachable)
     t0 = time.perf_counter()
     try:
         outcome = ACTIONS[step.action](ctx, scene, step)
@@ -322,19 +325,24 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     scenes = [scene]
     results: list[StepResult] = []
     before: list[list[StepResult]] = []  # the results as they were before each step
+    verdicts = _Verdicts(task, platform)
     t_all = time.perf_counter()
     n = len(task.steps)
     for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
-        done = _plan_step(task, platform, scenes[k], step, {})
+        done = _plan_step(task, platform, scenes[k], step, {}, verdicts=verdicts)
+        if not done.result.success and done.result.failure not in FINAL:
+            done = _unless_out_of_reach(verdicts, scenes[k], k, done, say)
         if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
-            done = _backtrack(task, platform, scenes, results, before, k, done, say)
-        if not done.result.success and done.result.failure != "step precondition":
-            done = _other_ways(task, platform, scenes[k], step, done, say)
-        if not done.result.success and done.result.failure != "step precondition":
-            done = _other_ways(task, platform, scenes[k], step, done, say, reach=True)
+            done = _backtrack(task, platform, scenes, results, before, k, done, say, verdicts)
+        if not done.result.success and done.result.failure not in FINAL:
+            done = _other_ways(task, platform, scenes[k], step, done, say, verdicts)
+        if not done.result.success and done.result.failure not in FINAL:
+            done = _other_ways(task, platform, scenes[k], step, done, say, verdicts, reach=True)
         if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
-            done = _backtrack(task, platform, scenes, results, before, k, done, say, reach=True)
+            done = _backtrack(
+                task, platform, scenes, results, before, k, done, say, verdicts, reach=True
+            )
         if not done.result.success:
             results.append(done.result)
             say(f"  step {step.index + 1} failed: {done.result.error}")
@@ -352,6 +360,67 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     return TaskPlan(task, platform, tuple(results), tuple(scenes), time.perf_counter() - t_all, ok)
 
 
+OUT_OF_REACH = "out of reach"
+FINAL = ("step precondition", OUT_OF_REACH)  # failures no cure is tried for
+
+
+class _Verdicts:
+    """The short reach search's verdict on each step's goal (:func:`uamkit.tasks.reach.
+    step_reach`), made at most once a step: it does not depend on how the steps before are
+    done, which is all the cures change."""
+
+    def __init__(self, task: TaskSpec, platform: PlatformModel) -> None:
+        self.task, self.platform = task, platform
+        self.known: dict[int, StepReach | None] = {}
+
+    def get(self, scene: Scene, k: int) -> StepReach | None:
+        """Step ``k``'s verdict (from ``scene``, the scene before it, the first time)."""
+        if k not in self.known:
+            self.known[k] = step_reach(self.task, self.platform, scene, k)
+        return self.known[k]
+
+    def error(self, scene: Scene, k: int) -> PlanningError | None:
+        """Where step ``k`` is out of reach: the error saying so (its problem the relaxed
+        one, for a longer search to confirm), else None."""
+        reach = self.get(scene, k)
+        if reach is None or not reach.out_of_reach:
+            return None
+        return PlanningError(
+            f"step '{self.task.steps[k].name}' is out of reach however the steps before it "
+            f"are done: {reach.verdict.verdict()}",
+            problem=reach.problem,
+            category=OUT_OF_REACH,
+        )
+
+    def asker(self, scene: Scene, k: int) -> Callable[[], PlanningError | None]:
+        """:meth:`error` for step ``k`` from ``scene``, for :attr:`ActionContext.unreachable`."""
+        return lambda: self.error(scene, k)
+
+
+def _unless_out_of_reach(
+    verdicts: _Verdicts, scene: Scene, k: int, failed: _Planned, say: Progress
+) -> _Planned:
+    """Step ``k`` failed as given: whether its goal is within reach however the steps before
+    it are done (:class:`_Verdicts`). Where it is not, ``failed`` as :data:`OUT_OF_REACH`,
+    with the relaxed problem as the one failed on, and no cure is tried; else ``failed``."""
+    t0 = time.perf_counter()
+    error = verdicts.error(scene, k)
+    spent = failed.result.planning_time_s + time.perf_counter() - t0
+    if error is None:
+        return dataclasses.replace(
+            failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
+        )
+    say(f"  {error}")
+    res = dataclasses.replace(
+        failed.result,
+        error=f"{failed.result.error} {str(error)[0].upper()}{str(error)[1:]}.",
+        failure=OUT_OF_REACH,
+        planning_time_s=spent,
+        problems=(error.problem,),
+    )
+    return dataclasses.replace(failed, result=res)
+
+
 def _other_ways(
     task: TaskSpec,
     platform: PlatformModel,
@@ -359,6 +428,7 @@ def _other_ways(
     step: Step,
     failed: _Planned,
     say: Progress,
+    verdicts: _Verdicts,
     reach: bool = False,
 ) -> _Planned:
     """Step ``step`` failed the way it was planned (as given): plan it its other ways (a grasp
@@ -372,7 +442,7 @@ def _other_ways(
     spent = failed.result.planning_time_s
     for way in range(0 if reach else 1, ways(step, task)):
         say(f"  step {step.index + 1} failed; planning it {how}")
-        again = _plan_step(task, platform, scene, step, {}, way, reach=reach)
+        again = _plan_step(task, platform, scene, step, {}, way, reach=reach, verdicts=verdicts)
         spent += again.result.planning_time_s
         if again.result.success:
             note = f"planned {how} ({before}: {failed.result.failure})"
@@ -410,6 +480,7 @@ def _backtrack(
     k: int,
     failed: _Planned,
     say: Progress,
+    verdicts: _Verdicts,
     reach: bool = False,
 ) -> _Planned:
     """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again,
@@ -447,7 +518,15 @@ def _backtrack(
         if again.loose:
             _attach_loose(new_results, again.loose)
         new_results.append(again.result)
-        done = _plan_step(task, platform, again.scene, step, {}, reach=reach)  # type: ignore[arg-type]
+        done = _plan_step(
+            task,
+            platform,
+            again.scene,  # type: ignore[arg-type]
+            step,
+            {},
+            reach=reach,
+            verdicts=verdicts,
+        )
         spent += done.result.planning_time_s
         if done.result.success:
             results[:] = new_results

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,6 +56,10 @@ class ActionContext:
     # retreat turned where straight back is out of reach): the sequence planner asks for it
     # only after its other cures, so that what plans without it plans the same
     reach: bool = False
+    # asked where the step's goal motion finds no goal state clear of obstacles: an error
+    # saying the step's goal is out of reach however the steps before are done, or None
+    # (the sequence planner's, :mod:`uamkit.tasks.reach`)
+    unreachable: Callable[[], PlanningError | None] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,7 +203,7 @@ def _grasp_neighbours(scene: Scene, touch: Sequence[tuple[str, str]]) -> list[fr
     ]
 
 
-def plan_segment(
+def segment_problem(
     ctx: ActionContext,
     scene: Scene,
     goals: Sequence[Goal],
@@ -208,17 +212,17 @@ def plan_segment(
     touch: Sequence[tuple[str, str]] = (),
     pair_safety: dict[frozenset[str], float] | None = None,
     goals_from_start: bool = False,
-) -> tuple[PlannedSegment, Scene]:
-    """Plan one motion from the scene to ``goals``; the scene after it (robot moved, grasped
-    object's joints at their new values). ``goals_from_start``: the goals were made from where
-    the robot is (see :attr:`TrajOptProblem.goals_from_start`)."""
+) -> TrajOptProblem:
+    """The planning problem of one motion from the scene to ``goals`` (see :func:`plan_segment`):
+    the scene's chain, its start state, the safety distances of the pairs that start near and
+    of the gripper by what it may ``touch``."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
     q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
     pair_safety = dict(pair_safety or {})
     for key in _grasp_neighbours(scene, touch):
         pair_safety[key] = min(pair_safety.get(key, math.inf), GRASP_NEIGHBOUR_SAFETY_M)
     safety = near_contact_safety(vkc, q0, ctx.options.safety_distance_m, pair_safety)
-    problem = TrajOptProblem(
+    return TrajOptProblem(
         vkc,
         q0,
         tuple(goals),
@@ -229,7 +233,35 @@ def plan_segment(
         avoid_goals=ctx.avoid.get(name, ()),
         goals_from_start=goals_from_start,
     )
-    result = plan(problem, reach=ctx.reach)
+
+
+def plan_segment(
+    ctx: ActionContext,
+    scene: Scene,
+    goals: Sequence[Goal],
+    *,
+    name: str,
+    touch: Sequence[tuple[str, str]] = (),
+    pair_safety: dict[frozenset[str], float] | None = None,
+    goals_from_start: bool = False,
+    step_goal: bool = False,
+) -> tuple[PlannedSegment, Scene]:
+    """Plan one motion from the scene to ``goals``; the scene after it (robot moved, grasped
+    object's joints at their new values). ``goals_from_start``: the goals were made from where
+    the robot is (see :attr:`TrajOptProblem.goals_from_start`). ``step_goal``: the motion to
+    the step's own goal (an approach to grasp, a carry to place), which may be answered out of
+    reach at once (:attr:`ActionContext.unreachable`)."""
+    problem = segment_problem(
+        ctx,
+        scene,
+        goals,
+        name=name,
+        touch=touch,
+        pair_safety=pair_safety,
+        goals_from_start=goals_from_start,
+    )
+    vkc = problem.vkc
+    result = plan(problem, reach=ctx.reach, unreachable=ctx.unreachable if step_goal else None)
     X = result.trajectory
     n_robot = len(scene.joint_names)
     after = dataclasses.replace(scene, q=X[-1, :n_robot].copy())

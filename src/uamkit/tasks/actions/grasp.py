@@ -146,7 +146,12 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
     X_goal = obj.link_poses()[step.link]
     goal = grasp_goal(obj, step, ctx.way)
     segment, scene = plan_segment(
-        ctx, scene, [goal], name=f"{step.name}: approach", touch=[(obj.name, step.link)]
+        ctx,
+        scene,
+        [goal],
+        name=f"{step.name}: approach",
+        touch=[(obj.name, step.link)],
+        step_goal=True,
     )
     if ctx.way:
         notes.append(f"gripper {way_name(step, obj, ctx.way)}")

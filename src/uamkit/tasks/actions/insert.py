@@ -21,8 +21,8 @@ from uamkit.vkc.chain import GRIPPER_GROUP
 FINGER_CLEARANCE_M = 0.003  # the gripper may come this close to the receptacle while inserting
 
 
-def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
-    """Move ``step.link`` of the carried object to ``depth`` past the receptacle's opening."""
+def insert_goal(scene: Scene, step: InsertStep) -> PoseGoal:
+    """The carried object's ``step.link`` ``depth`` past the receptacle's opening, along its axis."""
     if scene.held is None or scene.held.obj.name != step.object:
         raise ScenarioError(
             f"step '{step.name}': inserting '{step.object}' needs it picked up first"
@@ -30,6 +30,23 @@ def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
     obj, into = scene.held.obj, scene.objects[step.into]
     X_open = into.link_poses()[step.receptacle]
     X_goal = X_open * pin.SE3(pin.SE3.Identity().rotation, np.array([0.0, 0.0, step.depth_m]))
+    return PoseGoal(
+        held_frame(scene, step.link, step.name),
+        X_goal,
+        0.002,
+        0.03,
+        name=f"{obj.name}/{step.link} {step.depth_m * 1000:.0f} mm into {into.name}",
+    )
+
+
+def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
+    """Move ``step.link`` of the carried object to ``depth`` past the receptacle's opening."""
+    if scene.held is None or scene.held.obj.name != step.object:
+        raise ScenarioError(
+            f"step '{step.name}': inserting '{step.object}' needs it picked up first"
+        )
+    obj, into = scene.held.obj, scene.objects[step.into]
+    goal = insert_goal(scene, step)
     pair_safety = {}
     for hl in obj.tree.links:
         if not hl.collisions:
@@ -48,15 +65,8 @@ def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
                 pair_safety[frozenset((g, f"{object_link(into.name, l.name)}_{k}"))] = (
                     FINGER_CLEARANCE_M
                 )
-    goal = PoseGoal(
-        held_frame(scene, step.link, step.name),
-        X_goal,
-        0.002,
-        0.03,
-        name=f"{obj.name}/{step.link} {step.depth_m * 1000:.0f} mm into {into.name}",
-    )
     segment, scene = plan_segment(
-        ctx, scene, [goal], name=f"{step.name}: insert", pair_safety=pair_safety
+        ctx, scene, [goal], name=f"{step.name}: insert", pair_safety=pair_safety, step_goal=True
     )
     seat = Seat(step.into, step.receptacle, step.link, step.depth_m)
     notes = (f"{obj.name} inserted into {into.name}",)

@@ -36,13 +36,11 @@ def place(ctx: ActionContext, scene: Scene, step: PlaceStep) -> StepOutcome:
         raise ScenarioError(
             f"step '{step.name}': placing '{step.object}' needs it picked up first (a grasp step)"
         )
+    goals = place_goals(scene, step)
     obj = scene.held.obj
-    X_ref = None
     pair_safety: dict[frozenset[str], float] = {}
     if step.into is not None:
         into = scene.objects[step.into]
-        if step.into_link is not None:
-            X_ref = into.link_poses()[step.into_link]
         held_links = [object_link(obj.name, l.name) for l in obj.tree.links if l.collisions]
         for l in into.tree.links:
             for k in range(len(l.collisions)):
@@ -50,10 +48,8 @@ def place(ctx: ActionContext, scene: Scene, step: PlaceStep) -> StepOutcome:
                     pair_safety[frozenset((h, f"{object_link(into.name, l.name)}_{k}"))] = (
                         PLACE_CLEARANCE_M
                     )
-    frame = held_frame(scene, obj.tree.root, step.name)
-    goals = _place_goals(step, obj, frame, X_ref)
     segment, scene = plan_segment(
-        ctx, scene, goals, name=f"{step.name}: carry", pair_safety=pair_safety
+        ctx, scene, goals, name=f"{step.name}: carry", pair_safety=pair_safety, step_goal=True
     )
     on = (step.into, step.into_link) if step.into and step.into_link else None
     return let_go(ctx, scene, (segment,), step.retreat_m, step.name, on)
@@ -64,11 +60,19 @@ PLACE_ROTATION_TOLERANCE_RAD = 0.05
 UPRIGHT_TOLERANCE_RAD = 0.03
 
 
-def _place_goals(
-    step: PlaceStep, obj: SceneObject, frame: str, X_ref: pin.SE3 | None
-) -> list[Goal]:
+def place_goals(scene: Scene, step: PlaceStep) -> list[Goal]:
     """The carried object's root at the step's target: a pose, a point (upright, any yaw)
-    or anywhere in a region (upright, the yaw within its interval or free)."""
+    or anywhere in a region (upright, the yaw within its interval or free); in the world or
+    in ``into``'s ``into_link``."""
+    if scene.held is None or scene.held.obj.name != step.object:
+        raise ScenarioError(
+            f"step '{step.name}': placing '{step.object}' needs it picked up first (a grasp step)"
+        )
+    obj = scene.held.obj
+    X_ref = None
+    if step.into is not None and step.into_link is not None:
+        X_ref = scene.objects[step.into].link_poses()[step.into_link]
+    frame = held_frame(scene, obj.tree.root, step.name)
     label = obj.name
     if step.region is not None:
         r = step.region

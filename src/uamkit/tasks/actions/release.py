@@ -39,6 +39,16 @@ def retreat_goal(X_tcp: pin.SE3, retreat_m: float, turn_rad: float, name: str) -
     return RegionGoal(TCP_FRAME, (Region(X_tcp, lower, upper),), 0.005, turn_rad, name=name)
 
 
+def release_touch(scene: Scene) -> list[tuple[str, str]]:
+    """What the gripper may touch as it lets go of what it holds: the handle of an articulated
+    object, every link of a carried one."""
+    if scene.grasp is not None:
+        return [(scene.grasp.obj.name, scene.grasp.link)]
+    if scene.held is not None:
+        return [(scene.held.obj.name, link) for link in scene.held.obj.tree.link_names]
+    return []
+
+
 def release_segment(
     ctx: ActionContext,
     scene: Scene,
@@ -55,10 +65,7 @@ def release_segment(
     if holding is None:
         raise ScenarioError(f"step '{name}': the gripper holds nothing to release")
     X_tcp = tcp_pose(ctx, scene)
-    if scene.grasp is not None:
-        touch = [(holding, scene.grasp.link)]
-    elif scene.held is not None:
-        touch = [(holding, link) for link in scene.held.obj.tree.link_names]
+    touch = release_touch(scene)
     scene = released(scene, X_tcp, on)
     note = f"gripper opened, released {holding}"
     if retreat_m <= 0.0:

@@ -1,0 +1,266 @@
+"""Is a step's goal within the platform's reach however the steps before it are done?
+
+A step that fails could be cured by doing the step before it another way (the sequence
+planner's backtracking, :mod:`uamkit.tasks.runner`): a grasp turned or from another side holds
+the object differently, so its placement puts the platform elsewhere; another end state of the
+step before starts it elsewhere. Those cures take many plans each. Where the step's goal is out
+of reach whatever they change, none of them can work, and the sequence planner says so at once.
+
+:func:`step_reach` asks the reach search (:func:`uamkit.planning.reach.goal_reach`) about a
+*relaxed* goal problem of the step, which keeps nothing a cure could change:
+
+- a **grasp**: the TCP anywhere in any of the step's ways (each copy of the grasp region, as
+  given and turned) at once, with what the gripper holds let go first;
+- a **place** or an **insert**: the TCP anywhere the carried object's goal puts it under *any*
+  hold the grasp that picked it up could give (each of its ways, anywhere in its grasp region:
+  exactly where the carried object's goal is one pose; where the goal is itself a region, on a
+  grid over the grasp region with points two goal tolerances apart), with the carried object
+  left out of the collision model (so that how it is held cannot matter);
+- for both, an object the step before put somewhere of its choosing (a placement in a region)
+  is left out too: a backtrack may put it elsewhere.
+
+Every state of the real problem, from any such cure, is a state of the relaxed one (within one
+goal tolerance more, for a hold between grid points; a hold's free yaw composed with a region
+goal is gridded :data:`GRID_MAX` headings apart). Where the relaxed goal is out of reach, so is
+the step's, and no start or other way of the step before can help.
+
+The search is a short one (:data:`FAST_SAMPLES`, :data:`FAST_POLISH`), made at most once a
+step: where the goal sampler of the step's own motion finds no goal state clear of obstacles
+(before the planner's attempts), or after the step first fails (before the cures). A campaign
+re-checks each "no" with the full search (:mod:`uamkit.campaign.trial`).
+Other actions (an articulation, whose hold on the handle decides its chain; a goto; a release)
+get no verdict here and go through the cures as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from uamkit.models.platform import TCP_FRAME, PlatformModel
+from uamkit.models.scene import SceneObject
+from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal, Region, RegionGoal
+from uamkit.planning.problem import TrajOptProblem
+from uamkit.planning.reach import GoalReach, goal_reach
+from uamkit.tasks.actions import ActionContext
+from uamkit.tasks.actions.base import segment_problem, tcp_pose
+from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
+from uamkit.tasks.actions.insert import insert_goal
+from uamkit.tasks.actions.place import place_goals
+from uamkit.tasks.actions.release import release_touch
+from uamkit.tasks.scene import Scene, released
+from uamkit.tasks.steps import GraspStep, InsertStep, PlaceStep, TaskSpec
+
+FAST_SAMPLES = 2000  # goal states sampled by the short search (the full one: 20000)
+FAST_POLISH = 12  # of which IK-polished (the full one: 40)
+FREE_YAW = (-np.pi, np.pi)
+
+
+@dataclass(frozen=True, eq=False)
+class StepReach:
+    """The verdict on a step's relaxed goal problem (see the module)."""
+
+    problem: TrajOptProblem
+    verdict: GoalReach
+
+    @property
+    def out_of_reach(self) -> bool:
+        """Whether no state of the relaxed goal was found (and so none of the step's)."""
+        return self.verdict.reachable is False
+
+
+def relaxed_problem(
+    task: TaskSpec, platform: PlatformModel, scene: Scene, index: int
+) -> TrajOptProblem | None:
+    """The relaxed goal problem of step ``index`` of ``task`` from ``scene`` (the scene before
+    it), see the module; None for an action it does not cover or a goal it cannot relax."""
+    step = task.steps[index]
+    ctx = ActionContext(platform, dataclasses.replace(step.planner, seed=task.seed + step.index))
+    scene = _without(scene, _movable_by_backtrack(task, index))
+    name = f"{step.name} (its goal, however the steps before are done)"
+    if isinstance(step, GraspStep):
+        touch = release_touch(scene)  # the start touches what it lets go of
+        if scene.holding is not None:
+            scene = released(scene, tcp_pose(ctx, scene))
+        obj = scene.objects[step.object]
+        goal = _union(
+            [grasp_goal(obj, step, w) for w in range(grasp_ways(step, obj))], f"{step.name}"
+        )
+        touch.append((obj.name, step.link))
+        return segment_problem(ctx, scene, [goal], name=name, touch=touch)
+    if isinstance(step, PlaceStep | InsertStep):
+        if scene.held is None or scene.held.obj.name != step.object:
+            return None
+        held = scene.held.obj
+        goals: list[Goal] = (
+            place_goals(scene, step) if isinstance(step, PlaceStep) else [insert_goal(scene, step)]
+        )
+        link = held.tree.root if isinstance(step, PlaceStep) else step.link
+        regions = _as_regions(goals)
+        if regions is None:
+            return None
+        goal_regions, pos_tol, rot_tol = regions
+        holds = _hold_regions(task, index, held, link)
+        if holds is None:
+            return None
+        spacing = 2.0 * np.array([pos_tol] * 3 + [rot_tol] * 3)
+        composed, lever = _compose(goal_regions, holds, spacing)
+        # the carried frame's own tolerance moves the TCP by its turn times the lever too
+        pos_tol += rot_tol * lever
+        goal = RegionGoal(
+            TCP_FRAME, composed, pos_tol, rot_tol, name=f"TCP where {goals[0].name} under any hold"
+        )
+        free = dataclasses.replace(scene, held=None, objects=_drop(scene.objects, held.name))
+        return segment_problem(ctx, free, [goal], name=name)
+    return None
+
+
+def step_reach(
+    task: TaskSpec, platform: PlatformModel, scene: Scene, index: int
+) -> StepReach | None:
+    """The short reach search on step ``index``'s relaxed goal problem (see the module), or
+    None where the step gets no verdict."""
+    problem = relaxed_problem(task, platform, scene, index)
+    if problem is None:
+        return None
+    verdict = goal_reach(problem, samples=FAST_SAMPLES, polish=FAST_POLISH)
+    if verdict.reachable is None:
+        return None
+    return StepReach(problem, verdict)
+
+
+def _movable_by_backtrack(task: TaskSpec, index: int) -> str | None:
+    """The object the step before put where it chose (a placement in a region), if any."""
+    if index == 0:
+        return None
+    before = task.steps[index - 1]
+    return before.object if isinstance(before, PlaceStep) and before.region is not None else None
+
+
+def _drop(objects: dict[str, SceneObject], name: str) -> dict[str, SceneObject]:
+    return {n: o for n, o in objects.items() if n != name}
+
+
+def _without(scene: Scene, name: str | None) -> Scene:
+    """The scene without the object ``name`` (not one the gripper holds)."""
+    if name is None or name == scene.holding or name not in scene.objects:
+        return scene
+    supports = {o: s for o, s in scene.supports.items() if o != name and s[0] != name}
+    return dataclasses.replace(scene, objects=_drop(scene.objects, name), supports=supports)
+
+
+def _union(goals: list[Goal], name: str) -> RegionGoal:
+    """One region goal holding each of ``goals`` (grasp goals of one step: region goals of one
+    size, or pose goals, each then a region of zero size)."""
+    regions: list[Region] = []
+    for g in goals:
+        if isinstance(g, RegionGoal):
+            regions += g.regions
+        elif isinstance(g, PoseGoal):
+            regions.append(Region(g.X_W_goal, np.zeros(6), np.zeros(6)))
+        else:
+            raise TypeError(f"a grasp goal is a pose or a region, got {type(g).__name__}")
+    first = goals[0]
+    assert isinstance(first, RegionGoal | PoseGoal)
+    tol = (first.position_tolerance_m, first.rotation_tolerance_rad)
+    return RegionGoal(TCP_FRAME, tuple(regions), *tol, name=f"TCP in any way of {name}")
+
+
+def _as_regions(goals: list[Goal]) -> tuple[tuple[Region, ...], float, float] | None:
+    """The carried object's goal as regions of its frame (a pose: one of zero size; a point kept
+    upright: one of zero size with the yaw free), with the tolerances; None for other goals."""
+    first = goals[0]
+    if len(goals) == 1 and isinstance(first, RegionGoal):
+        return first.regions, first.position_tolerance_m, first.rotation_tolerance_rad
+    if len(goals) == 1 and isinstance(first, PoseGoal):
+        region = Region(first.X_W_goal, np.zeros(6), np.zeros(6))
+        return (region,), first.position_tolerance_m, first.rotation_tolerance_rad
+    if len(goals) == 2 and isinstance(first, PositionGoal) and isinstance(goals[1], AxisGoal):
+        axis = goals[1]
+        if axis.axis_local != (0.0, 0.0, 1.0) or axis.direction_world != (0.0, 0.0, 1.0):
+            return None
+        lo = np.array([0.0, 0.0, 0.0, 0.0, 0.0, FREE_YAW[0]])
+        hi = np.array([0.0, 0.0, 0.0, 0.0, 0.0, FREE_YAW[1]])
+        region = Region(pin.SE3(np.eye(3), np.asarray(first.p_W_goal, dtype=float)), lo, hi)
+        return (region,), first.tolerance_m, axis.tolerance_value
+    return None
+
+
+def _hold_regions(task: TaskSpec, index: int, held: SceneObject, link: str) -> list[Region] | None:
+    """Where the TCP may be in ``link`` of the carried object under the holds the grasp that
+    picked it up could give: each way's grasp region (a pose: one of zero size), in the link's
+    frame."""
+    grasp = next(
+        (
+            s
+            for s in reversed(task.steps[:index])
+            if isinstance(s, GraspStep) and s.object == held.name
+        ),
+        None,
+    )
+    if grasp is None:
+        return None
+    X_W_link = held.link_poses()[link]
+    out: list[Region] = []
+    for way in range(grasp_ways(grasp, held)):
+        goal = grasp_goal(held, grasp, way)
+        if isinstance(goal, PoseGoal):
+            out.append(Region(X_W_link.actInv(goal.X_W_goal), np.zeros(6), np.zeros(6)))
+            continue
+        assert isinstance(goal, RegionGoal)
+        out += [Region(X_W_link.actInv(r.X_W), r.lower, r.upper, r.X_offset) for r in goal.regions]
+    return out
+
+
+def _compose(
+    goals: tuple[Region, ...], holds: list[Region], spacing: np.ndarray
+) -> tuple[tuple[Region, ...], float]:
+    """The TCP's regions where the carried frame is in one of ``goals`` and the TCP in one of
+    ``holds`` relative to it, and the lever (m) from the frame to the TCP where the regions
+    measure the TCP's position (0 where they measure it at the carried frame). A goal of one
+    pose (zero size, no free yaw) composes exactly: each hold region seen from that pose. Else
+    each hold region is gridded (:func:`_grid`) and each grid point's TCP pose composed with
+    each goal region."""
+    if all(not np.any(g.half_width) and not g.free_yaw for g in goals):
+        lever = max(
+            float(
+                np.linalg.norm(h.pose(np.zeros(6)).translation) + np.linalg.norm(h.half_width[:3])
+            )
+            for h in holds
+        )
+        regions = tuple(
+            Region(g.pose(np.zeros(6)) * h.X_W, h.lower, h.upper, h.X_offset)
+            for g in goals
+            for h in holds
+        )
+        return regions, lever
+    tcp = [h.pose(d) for h in holds for d in _grid(h, spacing)]
+    return tuple(Region(g.X_W, g.lower, g.upper, g.X_offset * H) for g in goals for H in tcp), 0.0
+
+
+def _grid(region: Region, spacing: np.ndarray) -> list[np.ndarray]:
+    """Offsets on a grid over the region: along each coordinate that has a width, points at
+    most ``spacing`` apart (two goal tolerances: every hold is then within one of a grid
+    point), both ends included, :data:`GRID_MAX` at most (a free yaw: the whole circle)."""
+    axes = []
+    for k in range(6):
+        if region.free[k]:
+            n = min(GRID_MAX, int(np.ceil(2 * np.pi / spacing[k])))
+            axes.append(np.linspace(-np.pi, np.pi, n, endpoint=False))
+        elif region.half_width[k] > 0.0:
+            h = region.half_width[k]
+            n = min(GRID_MAX, int(np.ceil(2 * h / spacing[k])) + 1)
+            axes.append(np.linspace(-h, h, n))
+        else:
+            axes.append(np.zeros(1))
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return list(np.stack([m.reshape(-1) for m in mesh], axis=1))
+
+
+GRID_MAX = 12  # grid points along one coordinate of a hold's grasp region
+
+
+__all__ = ["FAST_POLISH", "FAST_SAMPLES", "StepReach", "relaxed_problem", "step_reach"]

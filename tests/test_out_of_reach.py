@@ -1,0 +1,160 @@
+"""A step whose goal is out of reach however the steps before it are done is answered at once
+(the sequence planner's short reach search on a relaxed goal problem, uamkit.tasks.reach), and
+the relaxed problem keeps every state the real one could end at."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from uamkit.bench.task import OUT_OF_REACH
+from uamkit.campaign.trial import run_trial
+from uamkit.models.platform import TCP_FRAME
+from uamkit.pipeline import plan_task
+from uamkit.planning.goals import Region, RegionGoal
+from uamkit.planning.reach import goal_reach
+from uamkit.scenario import load_scenario
+from uamkit.spatial import se3
+from uamkit.tasks.actions import base
+from uamkit.tasks.reach import _compose, _grid, relaxed_problem, step_reach
+from uamkit.tasks.steps import GraspStep, InsertStep, PlaceStep
+
+BLOCKER = re.compile(r"[\w]+ / [\w]+ stay \d+ mm short of their clearance")
+
+
+def test_a_placement_out_of_reach_is_answered_at_once_naming_what_blocks_it(monkeypatch):
+    """The shipped out-of-reach cabinet (the toy by the hinge, the door 75 deg open): the
+    placement is answered "out of reach" with the pair in the way, after one planner call for
+    it (no cure tried: no other way of the grasp before, no other end state), and the full
+    reach search on the relaxed problem agrees."""
+    calls: list[str] = []
+    real = base.plan
+
+    def counting(problem, **kwargs):
+        calls.append(problem.name)
+        return real(problem, **kwargs)
+
+    monkeypatch.setattr(base, "plan", counting)
+    result = plan_task(load_scenario(OUT_OF_REACH))
+    failed = result.failed_step
+    assert failed is not None and failed.index == 3 and failed.failure == "out of reach"
+    assert "out of reach however the steps before it are done" in (failed.error or "")
+    assert BLOCKER.search(failed.error or ""), failed.error
+    assert calls.count("put the toy into the cabinet: carry") == 1
+    assert calls.count("ungrasp the handle and pick up the toy: approach") == 1  # no backtrack
+    (problem,) = failed.problems
+    (goal,) = problem.goals
+    assert isinstance(goal, RegionGoal) and goal.frame == TCP_FRAME
+    assert not any(f.name.startswith("toy__") for f in problem.vkc.model.frames)  # no toy
+    full = goal_reach(problem)  # 20000 samples, 40 polished
+    assert full.reachable is False and full.samples > 10000
+
+
+def _goal_segment(result, step):
+    suffix = {GraspStep: ": approach", PlaceStep: ": carry", InsertStep: ": insert"}[type(step)]
+    return next(s for s in result.segments if s.name.endswith(suffix))
+
+
+@pytest.mark.parametrize("name", ["drawer", "cabinet", "lightbulb"])
+def test_the_relaxed_goal_holds_where_each_shipped_step_ends(name):
+    """Each grasp, placement and insertion of the shipped tasks ends inside its relaxed goal
+    (the TCP anywhere under any way and hold: within the goal's tolerance, and one point
+    tolerance more for a hold between grid points), on a chain without the carried object."""
+    plan = plan_task(load_scenario(name))
+    assert plan.success
+    checked = 0
+    for k, step in enumerate(plan.task.steps):
+        problem = relaxed_problem(plan.task, plan.platform, plan.scenes[k], k)
+        if not isinstance(step, GraspStep | PlaceStep | InsertStep):
+            assert problem is None
+            continue
+        assert problem is not None
+        seg = _goal_segment(plan.steps[k], step)
+        n = seg.n_robot
+        q = problem.vkc.state(dict(zip(seg.joint_names[:n], seg.waypoints[-1, :n], strict=True)))
+        data = problem.vkc.model.createData()
+        pin.framesForwardKinematics(problem.vkc.model, data, q)
+        (goal,) = problem.goals
+        r = goal.residual(problem.vkc, data, q)
+        slack = goal.tolerance() + goal.point_tolerance()[goal.rows]
+        assert np.all(np.abs(r) <= slack), (step.name, r, slack)
+        checked += 1
+    assert checked >= 2
+
+
+def test_holds_compose_exactly_with_a_pose_goal():
+    """A carried frame at one pose and the TCP anywhere in a hold region relative to it: the
+    composed region holds exactly the TCP poses the holds give (offsets equal to the hold's)."""
+    rng = np.random.default_rng(3)
+    X_goal = se3((0.4, -0.2, 0.9), (0.1, -0.2, 1.3))
+    hold = Region(
+        se3((0.0, 0.01, 0.03), (0.0, 0.0, 0.5)),
+        np.array([0.0, 0.0, -0.015, 0.0, 0.0, -0.3]),
+        np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.3]),
+        se3((0.0, 0.0, 0.02), (np.pi, 0.0, 0.0)),
+    )
+    (composed,), lever = _compose((Region(X_goal, np.zeros(6), np.zeros(6)),), [hold], np.ones(6))
+    assert lever >= np.linalg.norm(hold.pose(np.zeros(6)).translation)
+    for _ in range(20):
+        d = hold.sample(rng)
+        X_tcp = X_goal * hold.pose(d)  # the hold's TCP pose in the carried frame, carried there
+        assert np.allclose(composed.offsets(X_tcp), d, atol=1e-9)
+
+
+def test_a_region_goal_composes_with_a_grid_of_holds():
+    """A carried frame anywhere in a region: each grid point of the hold, carried to any
+    point of the region, is in one of the composed regions; the grid keeps both ends and
+    points at most the spacing apart."""
+    hold = Region(
+        pin.SE3.Identity(),
+        np.array([0.0, 0.0, -0.015, 0.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0]),
+    )
+    points = _grid(hold, np.full(6, 0.01))
+    z = sorted(p[2] for p in points)
+    assert z[0] == pytest.approx(-0.0125) and z[-1] == pytest.approx(0.0125)
+    assert np.all(np.diff(z) <= 0.01 + 1e-12) and len(points) == 4
+    goal = Region(
+        se3((1.0, 0.0, 0.3)),
+        np.array([-0.1, -0.1, 0, 0, 0, -np.pi]),
+        np.array([0.1, 0.1, 0, 0, 0, np.pi]),
+    )
+    composed, lever = _compose((goal,), [hold], np.full(6, 0.01))
+    assert len(composed) == len(points) and lever == 0.0
+    rng = np.random.default_rng(0)
+    for region, p in zip(composed, points, strict=True):
+        X_frame = goal.pose(goal.sample(rng))
+        X_tcp = X_frame * hold.pose(p)
+        d = region.offsets(X_tcp)
+        assert np.all(np.abs(d[:5]) <= region.half_width[:5] + 1e-9)
+
+
+def test_a_campaign_checks_the_planners_out_of_reach_with_the_full_search():
+    """The cabinet family with points over the whole shelf: its first instance asks for a
+    point the platform cannot reach; the trial's record has the planner's "out of reach" and
+    the full search's confirmation."""
+    doc = {
+        "campaign": {
+            "family": "cabinet_points",
+            "trials": 1,
+            "mode": "plan",
+            "redraw_out_of_reach": False,
+        }
+    }
+    row = run_trial(doc, 0)
+    assert row["plan_failure"] == "out of reach", row["plan_error"]
+    assert row["reach_confirmed"] is True and row["out_of_reach"] == 0
+    assert BLOCKER.search(row["plan_error"])
+
+
+def test_a_goal_in_reach_gets_the_cures_as_before():
+    """Where the relaxed goal is within reach, the verdict says so (and the sequence planner
+    goes on to its cures): the shipped cabinet's placement."""
+    plan = plan_task(load_scenario("cabinet"))
+    verdict = step_reach(plan.task, plan.platform, plan.scenes[3], 3)
+    assert verdict is not None and not verdict.out_of_reach
+    (goal,) = verdict.problem.goals
+    assert isinstance(goal, RegionGoal) and goal.frame == TCP_FRAME
