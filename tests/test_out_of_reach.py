@@ -11,16 +11,19 @@ import pinocchio as pin
 import pytest
 
 from uamkit.bench.task import OUT_OF_REACH
+from uamkit.campaign.families import family
 from uamkit.campaign.trial import run_trial
 from uamkit.models.platform import TCP_FRAME
 from uamkit.pipeline import plan_task
 from uamkit.planning.goals import Region, RegionGoal
 from uamkit.planning.reach import goal_reach
-from uamkit.scenario import load_scenario
+from uamkit.scenario import load_scenario, parse_scenario
 from uamkit.spatial import se3
 from uamkit.tasks.actions import base
+from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
 from uamkit.tasks.reach import _compose, _grid, relaxed_problem, step_reach
-from uamkit.tasks.steps import GraspStep, InsertStep, PlaceStep
+from uamkit.tasks.runner import HELD_AS_NEEDED, _Verdicts
+from uamkit.tasks.steps import ArticulateStep, GraspStep, InsertStep, PlaceStep
 
 BLOCKER = re.compile(r"[\w]+ / [\w]+ stay \d+ mm short of their clearance")
 
@@ -54,24 +57,28 @@ def test_a_placement_out_of_reach_is_answered_at_once_naming_what_blocks_it(monk
 
 
 def _goal_segment(result, step):
+    if isinstance(step, ArticulateStep):
+        (segment,) = result.segments
+        return segment
     suffix = {GraspStep: ": approach", PlaceStep: ": carry", InsertStep: ": insert"}[type(step)]
     return next(s for s in result.segments if s.name.endswith(suffix))
 
 
 @pytest.mark.parametrize("name", ["drawer", "cabinet", "lightbulb"])
 def test_the_relaxed_goal_holds_where_each_shipped_step_ends(name):
-    """Each grasp, placement and insertion of the shipped tasks ends inside its relaxed goal
-    (the TCP anywhere under any way and hold: within the goal's tolerance, and one point
-    tolerance more for a hold between grid points), on a chain without the carried object."""
+    """Each grasp, articulation, placement and insertion of the shipped tasks ends inside its
+    relaxed goal (the TCP anywhere under any way and hold: within the goal's tolerance, and one
+    point tolerance more for a hold between grid points), on a chain without the carried or
+    articulated object's joints."""
     plan = plan_task(load_scenario(name))
     assert plan.success
     checked = 0
     for k, step in enumerate(plan.task.steps):
         problem = relaxed_problem(plan.task, plan.platform, plan.scenes[k], k)
-        if not isinstance(step, GraspStep | PlaceStep | InsertStep):
+        if not isinstance(step, GraspStep | PlaceStep | InsertStep | ArticulateStep):
             assert problem is None
             continue
-        assert problem is not None
+        assert problem is not None and not problem.vkc.chain_constraints  # free flight
         seg = _goal_segment(plan.steps[k], step)
         n = seg.n_robot
         q = problem.vkc.state(dict(zip(seg.joint_names[:n], seg.waypoints[-1, :n], strict=True)))
@@ -96,7 +103,9 @@ def test_holds_compose_exactly_with_a_pose_goal():
         np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.3]),
         se3((0.0, 0.0, 0.02), (np.pi, 0.0, 0.0)),
     )
-    (composed,), lever = _compose((Region(X_goal, np.zeros(6), np.zeros(6)),), [hold], np.ones(6))
+    (composed,), lever, _ = _compose(
+        (Region(X_goal, np.zeros(6), np.zeros(6)),), [hold], np.ones(6)
+    )
     assert lever >= np.linalg.norm(hold.pose(np.zeros(6)).translation)
     for _ in range(20):
         d = hold.sample(rng)
@@ -122,7 +131,7 @@ def test_a_region_goal_composes_with_a_grid_of_holds():
         np.array([-0.1, -0.1, 0, 0, 0, -np.pi]),
         np.array([0.1, 0.1, 0, 0, 0, np.pi]),
     )
-    composed, lever = _compose((goal,), [hold], np.full(6, 0.01))
+    composed, lever, _ = _compose((goal,), [hold], np.full(6, 0.01))
     assert len(composed) == len(points) and lever == 0.0
     rng = np.random.default_rng(0)
     for region, p in zip(composed, points, strict=True):
@@ -158,3 +167,40 @@ def test_a_goal_in_reach_gets_the_cures_as_before():
     assert verdict is not None and not verdict.out_of_reach
     (goal,) = verdict.problem.goals
     assert isinstance(goal, RegionGoal) and goal.frame == TCP_FRAME
+
+
+def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs():
+    """The cabinet family's instance (points over the shelf) whose closing of the door fails
+    from where the re-grasp took the handle ("goal unreachable": the chain does not close):
+    the short search's goal state for the closing says where on the handle to hold it, and
+    the re-grasp planned there lets the door close (the first cure tried)."""
+    inst = family("cabinet_points").sample(np.random.default_rng([0, 6]), 0)
+    plan = plan_task(parse_scenario(inst.raw))
+    assert plan.success, plan.failed_step and plan.failed_step.error
+    closing = plan.steps[5]
+    assert any(HELD_AS_NEEDED in note for note in closing.notes), closing.notes
+    assert closing.backtracks == 1
+
+
+def test_the_hold_a_closing_needs_is_a_grasp_of_the_handle():
+    """For the shipped cabinet's closing, the hold the short search's goal state needs, carried
+    to the handle as the re-grasp finds it, is inside the handle's grasp region (one of its
+    ways)."""
+    plan = plan_task(load_scenario("cabinet"))
+    task, k = plan.task, 5
+    verdicts = _Verdicts(task, plan.platform)
+    reach = verdicts.get(plan.scenes[k], k)
+    assert reach is not None and not reach.out_of_reach and reach.hold is not None
+    regrasp = task.steps[k - 1]
+    X_tcp = verdicts.hold_for(plan.scenes[k - 1], k, regrasp)
+    assert X_tcp is not None
+    assert verdicts.hold_for(plan.scenes[k - 1], k, task.steps[k - 2]) is None  # not a grasp
+    obj = plan.scenes[k - 1].objects["cabinet"]
+    ways = [grasp_goal(obj, regrasp, w) for w in range(grasp_ways(regrasp, obj))]
+    inside = []
+    for goal in ways:
+        (region,) = goal.regions
+        d = region.offsets(X_tcp)
+        tol = np.maximum(region.half_width, goal.point_tolerance()) + goal.point_tolerance()
+        inside.append(bool(np.all(np.abs(d) <= tol)))
+    assert any(inside)

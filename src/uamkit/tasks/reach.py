@@ -16,7 +16,10 @@ of reach whatever they change, none of them can work, and the sequence planner s
   exactly where the carried object's goal is one pose; where the goal is itself a region, on a
   grid over the grasp region with points two goal tolerances apart), with the carried object
   left out of the collision model (so that how it is held cannot matter);
-- for both, an object the step before put somewhere of its choosing (a placement in a region)
+- an **articulation**: the object at the goal value, standing still, and the TCP anywhere in
+  any way of the grasp that took its handle (the closed chain's goal state under any hold on
+  the handle), the goal's joint tolerance carried to the handle;
+- for all, an object the step before put somewhere of its choosing (a placement in a region)
   is left out too: a backtrack may put it elsewhere.
 
 Every state of the real problem, from any such cure, is a state of the relaxed one (within one
@@ -28,13 +31,13 @@ The search is a short one (:data:`FAST_SAMPLES`, :data:`FAST_POLISH`), made at m
 step: where the goal sampler of the step's own motion finds no goal state clear of obstacles
 (before the planner's attempts), or after the step first fails (before the cures). A campaign
 re-checks each "no" with the full search (:mod:`uamkit.campaign.trial`).
-Other actions (an articulation, whose hold on the handle decides its chain; a goto; a release)
-get no verdict here and go through the cures as before.
+A goto and a release get no verdict here and go through the cures as before.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,25 +49,34 @@ from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal, Region
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.reach import GoalReach, goal_reach
 from uamkit.tasks.actions import ActionContext
+from uamkit.tasks.actions.articulate import joint_tolerance
 from uamkit.tasks.actions.base import segment_problem, tcp_pose
 from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
 from uamkit.tasks.actions.insert import insert_goal
 from uamkit.tasks.actions.place import place_goals
 from uamkit.tasks.actions.release import release_touch
 from uamkit.tasks.scene import Scene, released
-from uamkit.tasks.steps import GraspStep, InsertStep, PlaceStep, TaskSpec
+from uamkit.tasks.steps import ArticulateStep, GraspStep, InsertStep, PlaceStep, TaskSpec
 
 FAST_SAMPLES = 2000  # goal states sampled by the short search (the full one: 20000)
 FAST_POLISH = 12  # of which IK-polished (the full one: 40)
 FREE_YAW = (-np.pi, np.pi)
 
 
+HoldOf = Callable[[pin.SE3], pin.SE3]  # the TCP's world pose at a goal state -> the hold
+
+
 @dataclass(frozen=True, eq=False)
 class StepReach:
-    """The verdict on a step's relaxed goal problem (see the module)."""
+    """The verdict on a step's relaxed goal problem (see the module) and, where it found a goal
+    state of a step that holds something (an articulation, a placement, an insertion), the hold
+    that state needs: the TCP's pose in ``link`` of ``obj``, for the grasp before to take."""
 
     problem: TrajOptProblem
     verdict: GoalReach
+    obj: str | None = None
+    link: str | None = None
+    hold: pin.SE3 | None = None
 
     @property
     def out_of_reach(self) -> bool:
@@ -72,11 +84,24 @@ class StepReach:
         return self.verdict.reachable is False
 
 
+@dataclass(frozen=True, eq=False)
+class _Relaxed:
+    problem: TrajOptProblem
+    obj: str | None = None  # what the step holds, and the link the hold is measured in
+    link: str | None = None
+    hold_of: HoldOf | None = None
+
+
 def relaxed_problem(
     task: TaskSpec, platform: PlatformModel, scene: Scene, index: int
 ) -> TrajOptProblem | None:
     """The relaxed goal problem of step ``index`` of ``task`` from ``scene`` (the scene before
     it), see the module; None for an action it does not cover or a goal it cannot relax."""
+    relaxed = _relaxed(task, platform, scene, index)
+    return None if relaxed is None else relaxed.problem
+
+
+def _relaxed(task: TaskSpec, platform: PlatformModel, scene: Scene, index: int) -> _Relaxed | None:
     step = task.steps[index]
     ctx = ActionContext(platform, dataclasses.replace(step.planner, seed=task.seed + step.index))
     scene = _without(scene, _movable_by_backtrack(task, index))
@@ -90,7 +115,9 @@ def relaxed_problem(
             [grasp_goal(obj, step, w) for w in range(grasp_ways(step, obj))], f"{step.name}"
         )
         touch.append((obj.name, step.link))
-        return segment_problem(ctx, scene, [goal], name=name, touch=touch)
+        return _Relaxed(segment_problem(ctx, scene, [goal], name=name, touch=touch))
+    if isinstance(step, ArticulateStep):
+        return _articulated(task, index, ctx, scene, step, name)
     if isinstance(step, PlaceStep | InsertStep):
         if scene.held is None or scene.held.obj.name != step.object:
             return None
@@ -107,15 +134,59 @@ def relaxed_problem(
         if holds is None:
             return None
         spacing = 2.0 * np.array([pos_tol] * 3 + [rot_tol] * 3)
-        composed, lever = _compose(goal_regions, holds, spacing)
+        composed, lever, rules = _compose(goal_regions, holds, spacing)
         # the carried frame's own tolerance moves the TCP by its turn times the lever too
         pos_tol += rot_tol * lever
         goal = RegionGoal(
             TCP_FRAME, composed, pos_tol, rot_tol, name=f"TCP where {goals[0].name} under any hold"
         )
         free = dataclasses.replace(scene, held=None, objects=_drop(scene.objects, held.name))
-        return segment_problem(ctx, free, [goal], name=name)
+
+        def hold_of(X_tcp: pin.SE3) -> pin.SE3:
+            region = goal.nearest_region(X_tcp)
+            return rules[next(i for i, r in enumerate(composed) if r is region)](X_tcp)
+
+        return _Relaxed(segment_problem(ctx, free, [goal], name=name), held.name, link, hold_of)
     return None
+
+
+def _articulated(
+    task: TaskSpec, index: int, ctx: ActionContext, scene: Scene, step: ArticulateStep, name: str
+) -> _Relaxed | None:
+    """An articulation's relaxed goal: the object at the goal value, standing still, and the
+    TCP anywhere in any way of the grasp that took its handle (the goal state of the closed
+    chain under any hold), within the goal's joint tolerance carried to the handle."""
+    if scene.grasp is None or scene.grasp.obj.name != step.object:
+        return None
+    obj = scene.grasp.obj
+    grasp = _last_grasp(task, index, obj.name)
+    if grasp is None:
+        return None
+    joint = obj.tree.joint(step.joint)
+    moved = dataclasses.replace(obj, q={**obj.q, step.joint: step.value})
+    there = dataclasses.replace(scene.with_object(moved), grasp=None).after_articulation()
+    goal = _union([grasp_goal(moved, grasp, w) for w in range(grasp_ways(grasp, moved))], step.name)
+    tol = joint_tolerance(joint, step.value)
+    poses = moved.link_poses()
+    turn = tol if joint.type in ("revolute", "continuous") else 0.0
+    lever = float(np.linalg.norm(poses[grasp.link].translation - poses[joint.child].translation))
+    goal = dataclasses.replace(
+        goal,
+        position_tolerance_m=goal.position_tolerance_m + (turn * lever if turn else tol),
+        rotation_tolerance_rad=goal.rotation_tolerance_rad + turn,
+    )
+    touch = [(obj.name, grasp.link)]
+    problem = segment_problem(ctx, there, [goal], name=name, touch=touch, lenient_start=True)
+    X_link = poses[grasp.link]  # the handle at the goal value
+    return _Relaxed(problem, obj.name, grasp.link, X_link.actInv)
+
+
+def _last_grasp(task: TaskSpec, index: int, obj: str) -> GraspStep | None:
+    """The last grasp of ``obj`` before step ``index``."""
+    return next(
+        (s for s in reversed(task.steps[:index]) if isinstance(s, GraspStep) and s.object == obj),
+        None,
+    )
 
 
 def step_reach(
@@ -123,13 +194,17 @@ def step_reach(
 ) -> StepReach | None:
     """The short reach search on step ``index``'s relaxed goal problem (see the module), or
     None where the step gets no verdict."""
-    problem = relaxed_problem(task, platform, scene, index)
-    if problem is None:
+    relaxed = _relaxed(task, platform, scene, index)
+    if relaxed is None:
         return None
+    problem = relaxed.problem
     verdict = goal_reach(problem, samples=FAST_SAMPLES, polish=FAST_POLISH)
     if verdict.reachable is None:
         return None
-    return StepReach(problem, verdict)
+    hold = None
+    if verdict.state is not None and relaxed.hold_of is not None:
+        hold = relaxed.hold_of(problem.vkc.frame_pose(verdict.state, TCP_FRAME))
+    return StepReach(problem, verdict, relaxed.obj, relaxed.link, hold)
 
 
 def _movable_by_backtrack(task: TaskSpec, index: int) -> str | None:
@@ -193,14 +268,7 @@ def _hold_regions(task: TaskSpec, index: int, held: SceneObject, link: str) -> l
     """Where the TCP may be in ``link`` of the carried object under the holds the grasp that
     picked it up could give: each way's grasp region (a pose: one of zero size), in the link's
     frame."""
-    grasp = next(
-        (
-            s
-            for s in reversed(task.steps[:index])
-            if isinstance(s, GraspStep) and s.object == held.name
-        ),
-        None,
-    )
+    grasp = _last_grasp(task, index, held.name)
     if grasp is None:
         return None
     X_W_link = held.link_poses()[link]
@@ -217,13 +285,13 @@ def _hold_regions(task: TaskSpec, index: int, held: SceneObject, link: str) -> l
 
 def _compose(
     goals: tuple[Region, ...], holds: list[Region], spacing: np.ndarray
-) -> tuple[tuple[Region, ...], float]:
+) -> tuple[tuple[Region, ...], float, list[HoldOf]]:
     """The TCP's regions where the carried frame is in one of ``goals`` and the TCP in one of
-    ``holds`` relative to it, and the lever (m) from the frame to the TCP where the regions
-    measure the TCP's position (0 where they measure it at the carried frame). A goal of one
-    pose (zero size, no free yaw) composes exactly: each hold region seen from that pose. Else
-    each hold region is gridded (:func:`_grid`) and each grid point's TCP pose composed with
-    each goal region."""
+    ``holds`` relative to it; the lever (m) from the frame to the TCP where the regions
+    measure the TCP's position (0 where they measure it at the carried frame); and, per region,
+    the hold a TCP pose in it is under. A goal of one pose (zero size, no free yaw) composes
+    exactly: each hold region seen from that pose. Else each hold region is gridded
+    (:func:`_grid`) and each grid point's TCP pose composed with each goal region."""
     if all(not np.any(g.half_width) and not g.free_yaw for g in goals):
         lever = max(
             float(
@@ -231,14 +299,19 @@ def _compose(
             )
             for h in holds
         )
+        frames = [g.pose(np.zeros(6)) for g in goals for _ in holds]
         regions = tuple(
-            Region(g.pose(np.zeros(6)) * h.X_W, h.lower, h.upper, h.X_offset)
-            for g in goals
-            for h in holds
+            Region(X * h.X_W, h.lower, h.upper, h.X_offset)
+            for X, h in zip(frames, [h for _ in goals for h in holds], strict=True)
         )
-        return regions, lever
+        return regions, lever, [X.actInv for X in frames]
     tcp = [h.pose(d) for h in holds for d in _grid(h, spacing)]
-    return tuple(Region(g.X_W, g.lower, g.upper, g.X_offset * H) for g in goals for H in tcp), 0.0
+    regions = tuple(Region(g.X_W, g.lower, g.upper, g.X_offset * H) for g in goals for H in tcp)
+    return regions, 0.0, [_constant(H) for _ in goals for H in tcp]
+
+
+def _constant(H: pin.SE3) -> HoldOf:
+    return lambda _X: H
 
 
 def _grid(region: Region, spacing: np.ndarray) -> list[np.ndarray]:

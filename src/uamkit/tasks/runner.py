@@ -241,6 +241,7 @@ _PATH_FAILURES = (
 
 OTHER_WAY = "another way"
 OTHER_END = "toward another end state"
+HELD_AS_NEEDED = "holding as a goal state of the next step needs"
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,10 +262,11 @@ def _plan_step(
     way: int = 0,
     reach: bool = False,
     verdicts: _Verdicts | None = None,
+    hold: pin.SE3 | None = None,
 ) -> _Planned:
     options = dataclasses.replace(step.planner, seed=task.seed + step.index)
     unreachable = None if verdicts is None else verdicts.asker(scene, step.index)
-    ctx = ActionContext(platform, options, avoid, way, reach, unreachable)
+    ctx = ActionContext(platform, options, avoid, way, reach, unreachable, hold)
     t0 = time.perf_counter()
     try:
         outcome = ACTIONS[step.action](ctx, scene, step)
@@ -392,6 +394,17 @@ class _Verdicts:
             category=OUT_OF_REACH,
         )
 
+    def hold_for(self, scene: Scene, k: int, before: Step) -> pin.SE3 | None:
+        """Where the grasp ``before`` step ``k`` (planned from ``scene``) should close for the
+        goal state the short search found for step ``k`` (the TCP's world pose), if it found
+        one that needs a hold and ``before`` is the grasp that takes it."""
+        reach = self.known.get(k)
+        if reach is None or reach.hold is None or reach.obj is None or reach.link is None:
+            return None
+        if not isinstance(before, GraspStep) or before.object != reach.obj:
+            return None
+        return scene.objects[reach.obj].link_poses()[reach.link] * reach.hold
+
     def asker(self, scene: Scene, k: int) -> Callable[[], PlanningError | None]:
         """:meth:`error` for step ``k`` from ``scene``, for :attr:`ActionContext.unreachable`."""
         return lambda: self.error(scene, k)
@@ -494,21 +507,24 @@ def _backtrack(
     spent = failed.result.planning_time_s
     # (how, the way, whether away from the end states known): other end states first, as
     # done the same way (what planned before other ways were tried still plans the same)
-    tries = (
-        [(OTHER_END, was.way, True)] * BACKTRACKS if failed.result.failure in _PATH_FAILURES else []
-    )
-    tries += [(OTHER_WAY, w, False) for w in range(ways(prev, task)) if w != was.way]
+    hold = None if reach else verdicts.hold_for(scenes[k - 1], k, prev)
+    tries: list[tuple[str, int, bool, pin.SE3 | None]] = []
+    if hold is not None:  # first, the grasp before held as a goal state of this step needs
+        tries.append((HELD_AS_NEEDED, was.way, False, hold))
+    if failed.result.failure in _PATH_FAILURES:
+        tries += [(OTHER_END, was.way, True, None)] * BACKTRACKS
+    tries += [(OTHER_WAY, w, False, None) for w in range(ways(prev, task)) if w != was.way]
     done_how: set[str] = set()
     problems = failed.result.problems
     no_other_end = False
     attempt = 0
-    for how, way, away in tries:
+    for how, way, away, at in tries:
         if away and no_other_end:
             continue
         attempt += 1
         say(f"  step {k + 1} failed from there; planning step {k} {how}")
         avoid = {seg.name: tuple(ends)} if away else {}
-        again = _plan_step(task, platform, scenes[k - 1], prev, avoid, way)
+        again = _plan_step(task, platform, scenes[k - 1], prev, avoid, way, hold=at)
         spent += again.result.planning_time_s
         done_how.add(how)
         if not again.result.success:
@@ -544,7 +560,7 @@ def _backtrack(
         problems += done.result.problems
         if away:
             ends.append(_defining_segment(again.result).waypoints[-1].copy())
-    hows = " and ".join(h for h in (OTHER_END, OTHER_WAY) if h in done_how)
+    hows = " and ".join(h for h in (HELD_AS_NEEDED, OTHER_END, OTHER_WAY) if h in done_how)
     tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
     res = dataclasses.replace(
         failed.result,

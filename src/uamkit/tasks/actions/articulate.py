@@ -43,6 +43,6 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         joint_tolerance(scene.grasp.obj.tree.joint(step.joint), step.value),
         name=f"{step.object}/{step.joint} = {step.value:g}",
     )
-    segment, scene = plan_segment(ctx, scene, [goal], name=step.name)
+    segment, scene = plan_segment(ctx, scene, [goal], name=step.name, step_goal=True)
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))

@@ -60,6 +60,9 @@ class ActionContext:
     # saying the step's goal is out of reach however the steps before are done, or None
     # (the sequence planner's, :mod:`uamkit.tasks.reach`)
     unreachable: Callable[[], PlanningError | None] | None = None
+    # a grasp: close at this TCP pose (world) rather than anywhere in the grasp region: the
+    # hold the next step's goal state needs (the sequence planner's, :mod:`uamkit.tasks.reach`)
+    hold: pin.SE3 | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,10 +175,12 @@ def near_contact_safety(
     q: np.ndarray,
     safety: float,
     extra: dict[frozenset[str], float] | None = None,
+    lenient: bool = False,
 ) -> dict[frozenset[str], float]:
     """Per-pair safety distances: pairs that start closer than ``safety`` (a step that starts
     where the last one ended, next to a handle or a shelf) keep their starting distance less a
-    millimetre, never less than zero. Raises if the start penetrates."""
+    millimetre, never less than zero. Raises if the start penetrates (``lenient``: such a
+    pair keeps no distance instead, for a problem whose start is no real one)."""
     out = dict(extra or {})
     col = CollisionModel(vkc, safety, out)
     data = vkc.model.createData()
@@ -183,7 +188,7 @@ def near_contact_safety(
     col.update(data)
     for pd in col.near(0.0):
         a, b = col.pair_links[pd.pair]
-        if pd.distance < -1e-4:
+        if pd.distance < -1e-4 and not lenient:
             raise PlanningError(
                 f"the step starts in collision: {a} / {b} penetrate by {-pd.distance * 1000:.1f} mm",
                 category="start in collision",
@@ -212,16 +217,20 @@ def segment_problem(
     touch: Sequence[tuple[str, str]] = (),
     pair_safety: dict[frozenset[str], float] | None = None,
     goals_from_start: bool = False,
+    lenient_start: bool = False,
 ) -> TrajOptProblem:
     """The planning problem of one motion from the scene to ``goals`` (see :func:`plan_segment`):
     the scene's chain, its start state, the safety distances of the pairs that start near and
-    of the gripper by what it may ``touch``."""
+    of the gripper by what it may ``touch``. ``lenient_start``: a start in collision is no
+    error (a problem asked only about its goal, :mod:`uamkit.tasks.reach`)."""
     vkc = step_vkc(ctx, scene, touch=touch, name=name)
     q0 = away_from_gimbal_lock(vkc, start_state(vkc, scene))
     pair_safety = dict(pair_safety or {})
     for key in _grasp_neighbours(scene, touch):
         pair_safety[key] = min(pair_safety.get(key, math.inf), GRASP_NEIGHBOUR_SAFETY_M)
-    safety = near_contact_safety(vkc, q0, ctx.options.safety_distance_m, pair_safety)
+    safety = near_contact_safety(
+        vkc, q0, ctx.options.safety_distance_m, pair_safety, lenient=lenient_start
+    )
     return TrajOptProblem(
         vkc,
         q0,

@@ -145,6 +145,14 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
     obj = scene.objects[step.object]
     X_goal = obj.link_poses()[step.link]
     goal = grasp_goal(obj, step, ctx.way)
+    if ctx.hold is not None:  # where the next step needs it (within the grasp region)
+        goal = PoseGoal(
+            TCP_FRAME,
+            ctx.hold,
+            GRASP_POSITION_TOLERANCE_M,
+            GRASP_ROTATION_TOLERANCE_RAD,
+            name=f"TCP on {obj.name}/{step.link} (held as the next step needs)",
+        )
     segment, scene = plan_segment(
         ctx,
         scene,
