@@ -551,3 +551,34 @@ def test_a_placement_on_a_surface_keeps_clear_of_an_object_already_there_and_of_
     # on the top, its footprint within the top's extent
     assert abs(placed[0] - 1.0) <= 0.4 - r and abs(placed[1] - 0.6) <= 0.3 - r
     assert 0.70 < placed[2] < 0.71
+
+
+def test_a_retreat_any_way_backs_off_back_up_or_sideways_not_ahead():
+    """The last cure's retreat region set: the TCP the retreat distance back, up (the world's
+    vertical) or along its x or y either way is in it (orientation unchanged); ahead, or not
+    far enough, is not; the straight retreat has the back region only."""
+    from uamkit.tasks.actions.release import retreat_directions, retreat_goal
+
+    X_tcp = se3((1.0, 0.2, 0.8), (0.0, np.pi / 2 + 0.6, 0.3))  # pointing down and forward
+    r = 0.06
+    straight = retreat_goal(X_tcp, r, 0.05, "back")
+    anyway = retreat_goal(X_tcp, r, 0.2, "any", any_way=True)
+    dirs = retreat_directions(X_tcp)
+    assert len(straight.regions) == 1 and len(anyway.regions) == len(dirs) == 6
+    up_in_tcp = X_tcp.rotation.T @ np.array([0.0, 0.0, 1.0])
+
+    def inside(goal, offset_tcp):
+        X = X_tcp * pin.SE3(np.eye(3), np.asarray(offset_tcp, dtype=float))
+        tol = goal.tolerance() + 1e-9
+        return any(np.all(np.abs(reg.offsets(X)[goal.rows]) <= tol) for reg in goal.regions)
+
+    for d in ([0, 0, -1], up_in_tcp, [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]):
+        d = np.asarray(d, dtype=float)
+        assert inside(anyway, (r + 0.01) * d), d
+        assert not inside(anyway, 0.5 * r * d), d  # not far enough
+    assert not inside(anyway, [0, 0, r + 0.01])  # ahead, into what it let go of
+    assert inside(straight, [0, 0, -r - 0.01]) and not inside(straight, [r + 0.01, 0, 0])
+    # pointing down, up is straight back; pointing level, up is along one of its sides: one
+    # region fewer
+    assert len(retreat_directions(se3(rpy=(np.pi, 0.0, 0.0)))) == 5
+    assert len(retreat_directions(se3(rpy=(0.0, np.pi / 2, 0.0)))) == 5

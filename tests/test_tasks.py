@@ -839,7 +839,10 @@ def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
         if planned:  # turned only as the last cure, after the straight retreat from each start
             assert posed[-1] == release.RETREAT_TURNED_RAD and len(posed) > 1
             assert set(posed[:-1]) == {release.RETREAT_ROTATION_RAD}
-            assert any("backed off turned up to 0.2 rad" in n for n in result.steps[1].notes)
+            assert any(
+                "backed off turned up to 0.2 rad, back, up or sideways" in n
+                for n in result.steps[1].notes
+            )
             assert any("planned with the reach search" in n for n in result.steps[1].notes)
         else:
             assert posed and release.RETREAT_TURNED_RAD not in posed  # (tried from each start)

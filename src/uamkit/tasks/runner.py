@@ -318,9 +318,16 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     the other ways of doing that step (a grasp turned half a turn, which also cures a goal
     blocked by how the object is held). A step that still fails is planned its own other
     ways from where it began, and then, each way again, with the reach search
-    (:func:`_other_ways` with ``reach``), and last from the step before planned again as above, with the
-    reach search. Each cure comes after those there were before it, so what planned without
-    it plans the same."""
+    (:func:`_other_ways` with ``reach``), and last from the step before planned again as
+    above, with the reach search. Each cure comes after those there were before it, so what
+    planned without it plans the same.
+
+    Before any cure, a failed step's goal is put to the short reach search relaxed to
+    everything the cures could change (:mod:`uamkit.tasks.reach`; also asked where the goal
+    sampler of the step's own motion finds no clear goal state, before its attempts): where it
+    finds no goal state the step fails at once as :data:`OUT_OF_REACH`; where it finds one
+    that needs a hold, the backtrack first plans the grasp before at that hold
+    (:data:`HELD_AS_NEEDED`)."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
     scene = check_task(task, platform)
@@ -497,10 +504,11 @@ def _backtrack(
     reach: bool = False,
 ) -> _Planned:
     """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again,
-    first (for a failure on the path) toward other end states, then its other ways (a grasp
-    turned), and step ``k`` from each. On success ``results`` and ``scenes`` hold the new step
-    ``k - 1``; otherwise they are as they were and the first failure, with what was tried, is
-    returned."""
+    first (a grasp, where the short reach search found a goal state of step ``k`` that needs a
+    hold; not with ``reach``) at that hold, then (for a failure on the path) toward other end
+    states, then its other ways (a grasp turned), and step ``k`` from each. On success
+    ``results`` and ``scenes`` hold the new step ``k - 1``; otherwise they are as they were and
+    the first failure, with what was tried, is returned."""
     prev, step, was = task.steps[k - 1], task.steps[k], results[k - 1]
     seg = _defining_segment(was)
     ends = [seg.waypoints[-1].copy()]

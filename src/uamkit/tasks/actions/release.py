@@ -1,8 +1,11 @@
 """release: open the gripper and back off along the TCP axis: anywhere at least the retreat
-distance back (:func:`retreat_goal`, a region), turned by up to :data:`RETREAT_TURNED_RAD`
-where no goal state backs off within the first one."""
+distance back (:func:`retreat_goal`, a region); where no goal state backs off within that
+one (the reach search's verdict, in the sequence planner's last cure), as far back, up or
+sideways (:func:`retreat_directions`), turned by up to :data:`RETREAT_TURNED_RAD`."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -29,14 +32,48 @@ RETREAT_FURTHER_M = 0.04  # a retreat may back off this much further than asked
 RETREAT_SIDEWAYS_M = 0.02  # and this far sideways
 
 
-def retreat_goal(X_tcp: pin.SE3, retreat_m: float, turn_rad: float, name: str) -> RegionGoal:
+def retreat_goal(
+    X_tcp: pin.SE3, retreat_m: float, turn_rad: float, name: str, any_way: bool = False
+) -> RegionGoal:
     """Where the TCP may end backing off from ``X_tcp``: at least ``retreat_m`` back along
     its axis (up to :data:`RETREAT_FURTHER_M` more), within :data:`RETREAT_SIDEWAYS_M`
-    sideways, turned at most ``turn_rad`` about each axis."""
+    sideways, turned at most ``turn_rad`` about each axis. ``any_way``: as far up (the world's
+    vertical) or sideways (along the TCP's x or y, either way) instead, each a region of the
+    same size (:func:`retreat_directions`)."""
     s = RETREAT_SIDEWAYS_M
     lower = np.array([-s, -s, -retreat_m - RETREAT_FURTHER_M, -turn_rad, -turn_rad, -turn_rad])
     upper = np.array([s, s, -retreat_m, turn_rad, turn_rad, turn_rad])
-    return RegionGoal(TCP_FRAME, (Region(X_tcp, lower, upper),), 0.005, turn_rad, name=name)
+    regions = []
+    for d in retreat_directions(X_tcp) if any_way else [np.array([0.0, 0.0, -1.0])]:
+        R = _with_z(-d)  # the region's -z along d: backing off along d
+        X = pin.SE3(R, np.zeros(3))
+        regions.append(Region(X_tcp * X, lower, upper, X.inverse()))
+    return RegionGoal(TCP_FRAME, tuple(regions), 0.005, turn_rad, name=name)
+
+
+def retreat_directions(X_tcp: pin.SE3) -> list[np.ndarray]:
+    """Unit directions (in the TCP's frame) a retreat may back off along: back along its axis,
+    up, and along its x and y either way; those within 25 deg of one before them (up when the
+    gripper points down) and those ahead of the TCP left out."""
+    up = X_tcp.rotation.T @ np.array([0.0, 0.0, 1.0])
+    out: list[np.ndarray] = []
+    for d in [np.array([0.0, 0.0, -1.0]), up, *np.eye(3)[:2], *-np.eye(3)[:2]]:
+        if d[2] > 0.5 or any(float(d @ e) > math.cos(math.radians(25)) for e in out):
+            continue
+        out.append(np.asarray(d, dtype=float))
+    return out
+
+
+def _with_z(z: np.ndarray) -> np.ndarray:
+    """A rotation whose z axis is ``z`` (a unit vector): the identity for the z axis itself."""
+    z = z / np.linalg.norm(z)
+    if np.allclose(z, [0.0, 0.0, 1.0]):
+        return np.eye(3)
+    if np.allclose(z, [0.0, 0.0, -1.0]):
+        return np.diag([1.0, -1.0, -1.0])
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
 
 
 def release_touch(scene: Scene) -> list[tuple[str, str]]:
@@ -83,12 +120,15 @@ def release_segment(
         # platform at the safety distance of the door): back off turned a little more
         if not ctx.reach or exc.problem is None or goal_reach(exc.problem).reachable is not False:
             raise
-        goal = retreat_goal(X_tcp, retreat_m, RETREAT_TURNED_RAD, f"{label}, turned")
+        goal = retreat_goal(
+            X_tcp, retreat_m, RETREAT_TURNED_RAD, f"{label}, turned, any way", any_way=True
+        )
         segment, scene = plan_segment(
             ctx, before, [goal], name=f"{name}: retreat", touch=touch, goals_from_start=True
         )
         note += (
-            f" (backed off turned up to {RETREAT_TURNED_RAD} rad: straight back was out of reach)"
+            f" (backed off turned up to {RETREAT_TURNED_RAD} rad, back, up or sideways: straight "
+            "back was out of reach)"
         )
     return segment.with_events(event), scene, note, event
 
