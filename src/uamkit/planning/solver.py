@@ -97,13 +97,18 @@ def _attempt(solver: SequentialConvexSolver, seed: np.ndarray) -> _Attempt:
     return _Attempt(X, total, float(viol), report)
 
 
+def _attitude_excess(solver: SequentialConvexSolver, ik: IKResult) -> float:
+    """How far the IK's goal state is beyond the attitude limits (their terms; 0 within)."""
+    if not solver.attitude:
+        return 0.0
+    solver.ev.at(ik.q, jacobians=False)
+    return float(solver.attitude_violation(solver.ev.data, solver.T - 1))
+
+
 def _attitude_hint(solver: SequentialConvexSolver, ik: IKResult) -> str:
     """Where the IK's goal state, clear of obstacles, is outside the attitude limits the path
     must keep (the IK does not see them): the hint, else ''."""
-    if not solver.attitude:
-        return ""
-    solver.ev.at(ik.q, jacobians=False)
-    excess = solver.attitude_violation(solver.ev.data, solver.T - 1)
+    excess = _attitude_excess(solver, ik)
     if excess <= 1e-6:
         return ""
     o = solver.p.options
@@ -237,6 +242,11 @@ def _plan_to_state(problem: TrajOptProblem, q: np.ndarray) -> PlanResult:
     return dataclasses.replace(result, name=problem.name)
 
 
+def _no_usable_goal_state(solver: SequentialConvexSolver, goal_states: list[IKResult]) -> bool:
+    """Whether the IK's goal state is in collision, or clear but beyond the attitude limits."""
+    return not _clear_goal_state(goal_states) or _attitude_excess(solver, goal_states[0]) > 1e-6
+
+
 def _two_rounds(
     solver: SequentialConvexSolver, unreachable: Callable[[], PlanningError | None] | None
 ) -> tuple[list[_Attempt], list[IKResult]]:
@@ -257,7 +267,7 @@ def _two_rounds(
     scored: list[tuple[str, np.ndarray]] = []
     if not (attempts and attempts[-1].report.ok):
         goal_states, scored = ordered_seeds(solver)
-        if unreachable is not None and goal_states and not _clear_goal_state(goal_states):
+        if unreachable is not None and goal_states and _no_usable_goal_state(solver, goal_states):
             error = unreachable()
             if error is not None:
                 raise error
@@ -290,8 +300,8 @@ def plan(
     of the goal and ``reach``, toward a goal state the reach search finds
     (:func:`uamkit.planning.reach.goal_reach`).
 
-    ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles,
-    before any attempt; an error it returns (the goal is out of reach, by a wider search than
+    ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles and
+    within the attitude limits, before any attempt; an error it returns (the goal is out of reach, by a wider search than
     this problem's) is raised at once instead of the attempts.
     """
     if problem.avoid_goals:

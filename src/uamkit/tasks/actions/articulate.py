@@ -9,6 +9,7 @@ from uamkit.models.scene import object_link
 from uamkit.models.tree import Joint
 from uamkit.planning.goals import JointGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
+from uamkit.tasks.actions.place import PLACE_CLEARANCE_M
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import ArticulateStep
 
@@ -24,6 +25,24 @@ def joint_tolerance(joint: Joint, value: float) -> float:
         and min(abs(value - joint.lower), abs(value - joint.upper)) < 1e-9
     )
     return AT_LIMIT_TOLERANCE[joint.type] if at_limit else JOINT_TOLERANCE
+
+
+def _resting_pairs(scene: Scene) -> dict[frozenset[str], float]:
+    """The grasped object's links keep the placement clearance (not the safety distance) from
+    what was put on or into it (a toy on the shelf of the cabinet whose door is closing): the
+    placement brought those within it of every link of the object, the door included."""
+    assert scene.grasp is not None
+    obj = scene.grasp.obj
+    out: dict[frozenset[str], float] = {}
+    for name, (support, _link, _X) in scene.supports.items():
+        if support != obj.name or name not in scene.objects:
+            continue
+        for rl in scene.objects[name].tree.links:
+            for k in range(len(rl.collisions)):
+                shape = f"{object_link(name, rl.name)}_{k}"
+                for l in obj.tree.links:
+                    out[frozenset((object_link(obj.name, l.name), shape))] = PLACE_CLEARANCE_M
+    return out
 
 
 def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOutcome:
@@ -43,6 +62,8 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         joint_tolerance(scene.grasp.obj.tree.joint(step.joint), step.value),
         name=f"{step.object}/{step.joint} = {step.value:g}",
     )
-    segment, scene = plan_segment(ctx, scene, [goal], name=step.name, step_goal=True)
+    segment, scene = plan_segment(
+        ctx, scene, [goal], name=step.name, pair_safety=_resting_pairs(scene), step_goal=True
+    )
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))
