@@ -936,3 +936,32 @@ def test_every_command_prints_its_help(command, capsys):
         main([command, "--help"])
     assert info.value.code == 0
     assert "usage: uamkit" in capsys.readouterr().out
+
+
+def test_a_closing_door_keeps_the_placement_clearance_from_what_was_put_inside():
+    """The cabinet family's instance with the toy put 3 cm in from the carcass's front: the
+    closing door passes nearer the toy than the safety distance (the placement clearance,
+    2 mm, as the placement kept it from every link of the cabinet, the door included), and the
+    plan's closing is verified with that pair at 2 mm and every other at its own."""
+    from uamkit.campaign.families import family
+    from uamkit.tasks.actions.articulate import _resting_pairs
+    from uamkit.tasks.actions.place import PLACE_CLEARANCE_M
+
+    inst = family("cabinet_points").sample(np.random.default_rng([0, 34]), 0)
+    assert inst.params["shelf_x_m"] < 0.05  # near the front of the shelf
+    plan = plan_task(parse_scenario(inst.raw))
+    assert plan.success, plan.failed_step and plan.failed_step.error
+    pairs = _resting_pairs(plan.scenes[5])  # before the closing: the handle grasped again
+    assert pairs[frozenset(("cabinet__door", "toy__body_0"))] == PLACE_CLEARANCE_M
+    (closing,) = plan.steps[5].segments
+    assert closing.problem.pair_safety[frozenset(("cabinet__door", "toy__body_0"))] <= 0.002
+    o = closing.problem.options
+    report = verify_trajectory(
+        closing.problem.vkc,
+        closing.waypoints,
+        closing.problem.goals,
+        o.safety_distance_m,
+        pair_safety=closing.problem.pair_safety,
+    )
+    assert report.ok
+    assert closing.result.min_clearance_m < o.safety_distance_m  # the door passes the toy near

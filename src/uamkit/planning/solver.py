@@ -242,11 +242,6 @@ def _plan_to_state(problem: TrajOptProblem, q: np.ndarray) -> PlanResult:
     return dataclasses.replace(result, name=problem.name)
 
 
-def _no_usable_goal_state(solver: SequentialConvexSolver, goal_states: list[IKResult]) -> bool:
-    """Whether the IK's goal state is in collision, or clear but beyond the attitude limits."""
-    return not _clear_goal_state(goal_states) or _attitude_excess(solver, goal_states[0]) > 1e-6
-
-
 def _two_rounds(
     solver: SequentialConvexSolver, unreachable: Callable[[], PlanningError | None] | None
 ) -> tuple[list[_Attempt], list[IKResult]]:
@@ -267,7 +262,7 @@ def _two_rounds(
     scored: list[tuple[str, np.ndarray]] = []
     if not (attempts and attempts[-1].report.ok):
         goal_states, scored = ordered_seeds(solver)
-        if unreachable is not None and goal_states and _no_usable_goal_state(solver, goal_states):
+        if unreachable is not None and goal_states and not _clear_goal_state(goal_states):
             error = unreachable()
             if error is not None:
                 raise error
@@ -300,8 +295,9 @@ def plan(
     of the goal and ``reach``, toward a goal state the reach search finds
     (:func:`uamkit.planning.reach.goal_reach`).
 
-    ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles and
-    within the attitude limits, before any attempt; an error it returns (the goal is out of reach, by a wider search than
+    ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles,
+    before any attempt (one clear but beyond the attitude limits is common in plans that
+    succeed: the goal sampler does not see the limits, the optimizer does); an error it returns (the goal is out of reach, by a wider search than
     this problem's) is raised at once instead of the attempts.
     """
     if problem.avoid_goals:

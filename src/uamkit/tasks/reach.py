@@ -29,8 +29,7 @@ the step's, and no start or other way of the step before can help.
 
 The search is a short one (:data:`FAST_SAMPLES`, :data:`FAST_POLISH`), made at most once a
 step: where the goal sampler of the step's own motion finds no goal state clear of obstacles
-and within the attitude limits (before the planner's attempts), or after the step first fails
-(before the cures). A campaign re-checks each "no" with the full search
+(before the planner's attempts), or after the step first fails (before the cures). A campaign re-checks each "no" with the full search
 (:mod:`uamkit.campaign.trial`).
 A goto and a release get no verdict here and go through the cures as before.
 """

@@ -324,8 +324,8 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
 
     Before any cure, a failed step's goal is put to the short reach search relaxed to
     everything the cures could change (:mod:`uamkit.tasks.reach`; also asked where the goal
-    sampler of the step's own motion finds no goal state clear of obstacles and within the
-    attitude limits, before its attempts): where it
+    sampler of the step's own motion finds no goal state clear of obstacles, before its
+    attempts): where it
     finds no goal state the step fails at once as :data:`OUT_OF_REACH`; where it finds one
     that needs a hold, the backtrack first plans the grasp before at that hold
     (:data:`HELD_AS_NEEDED`)."""

@@ -56,9 +56,9 @@ class ActionContext:
     # retreat turned where straight back is out of reach): the sequence planner asks for it
     # only after its other cures, so that what plans without it plans the same
     reach: bool = False
-    # asked where the step's goal motion finds no goal state clear of obstacles and within the
-    # attitude limits: an error saying the step's goal is out of reach however the steps
-    # before are done, or None (the sequence planner's, :mod:`uamkit.tasks.reach`)
+    # asked where the step's goal motion finds no goal state clear of obstacles: an error
+    # saying the step's goal is out of reach however the steps before are done, or None (the
+    # sequence planner's, :mod:`uamkit.tasks.reach`)
     unreachable: Callable[[], PlanningError | None] | None = None
     # a grasp: close at this TCP pose (world) rather than anywhere in the grasp region: the
     # hold the next step's goal state needs (the sequence planner's, :mod:`uamkit.tasks.reach`)
