@@ -11,13 +11,12 @@ import pinocchio as pin
 import pytest
 
 from uamkit.bench.task import OUT_OF_REACH
-from uamkit.campaign.families import family
 from uamkit.campaign.trial import run_trial
 from uamkit.models.platform import TCP_FRAME
 from uamkit.pipeline import plan_task
 from uamkit.planning.goals import Region, RegionGoal
 from uamkit.planning.reach import goal_reach
-from uamkit.scenario import load_scenario, parse_scenario
+from uamkit.scenario import load_scenario
 from uamkit.spatial import se3
 from uamkit.tasks.actions import base
 from uamkit.tasks.actions.grasp import grasp_goal, grasp_ways
@@ -169,17 +168,41 @@ def test_a_goal_in_reach_gets_the_cures_as_before():
     assert isinstance(goal, RegionGoal) and goal.frame == TCP_FRAME
 
 
-def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs():
-    """The cabinet family's instance (points over the shelf) whose closing of the door fails
-    from where the re-grasp took the handle ("goal unreachable": the chain does not close):
-    the short search's goal state for the closing says where on the handle to hold it, and
-    the re-grasp planned there lets the door close (the first cure tried)."""
-    inst = family("cabinet_points").sample(np.random.default_rng([0, 6]), 0)
-    plan = plan_task(parse_scenario(inst.raw))
+def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs(monkeypatch):
+    """The shipped drawer task with its closing made to fail ("goal unreachable") unless the
+    handle was grasped again where the short search's goal state for the closing holds it: the
+    first cure plans the re-grasp at that hold (noted), the closing then plans, and the
+    re-grasp's TCP ends on the hold."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    holds: list = []
+    grasp, articulate = runner.ACTIONS["grasp"], runner.ACTIONS["articulate"]
+
+    def recording_grasp(ctx, scene, step):
+        holds.append(ctx.hold)
+        return grasp(ctx, scene, step)
+
+    def picky_articulate(ctx, scene, step):
+        if step.index == closing_index and holds[-1] is None:
+            raise PlanningError("the chain does not close", category="goal unreachable")
+        return articulate(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", recording_grasp)
+    monkeypatch.setitem(runner.ACTIONS, "articulate", picky_articulate)
+    task = load_scenario("drawer").task
+    closing_index = max(s.index for s in task.steps if s.action == "articulate")
+    plan = runner.plan_task(task)
     assert plan.success, plan.failed_step and plan.failed_step.error
-    closing = plan.steps[5]
+    closing, regrasp = plan.steps[closing_index], plan.steps[closing_index - 1]
     assert any(HELD_AS_NEEDED in note for note in closing.notes), closing.notes
     assert closing.backtracks == 1
+    hold = holds[-1]
+    assert hold is not None
+    approach = next(s for s in regrasp.segments if s.name.endswith(": approach"))
+    vkc = approach.problem.vkc
+    X_end = vkc.frame_pose(approach.waypoints[-1], TCP_FRAME)
+    assert np.linalg.norm(X_end.translation - hold.translation) <= 0.003 * np.sqrt(3) + 1e-6
 
 
 def test_the_hold_a_closing_needs_is_a_grasp_of_the_handle():

@@ -939,7 +939,7 @@ def test_every_command_prints_its_help(command, capsys):
 
 
 def test_a_closing_door_keeps_the_placement_clearance_from_what_was_put_inside():
-    """The cabinet family's instance with the toy put 3 cm in from the carcass's front: the
+    """The cabinet family's instance with the toy put 4 cm in from the carcass's front: the
     closing door passes nearer the toy than the safety distance (the placement clearance,
     2 mm, as the placement kept it from every link of the cabinet, the door included), and the
     plan's closing is verified with that pair at 2 mm and every other at its own."""
@@ -948,10 +948,11 @@ def test_a_closing_door_keeps_the_placement_clearance_from_what_was_put_inside()
     from uamkit.tasks.actions.place import PLACE_CLEARANCE_M
 
     inst = family("cabinet_points").sample(np.random.default_rng([0, 34]), 0)
-    assert inst.params["shelf_x_m"] < 0.05  # near the front of the shelf
+    assert 0.20 - inst.params["shelf_x_m"] < 0.05  # within 5 cm of the front (at x = 0.20)
     plan = plan_task(parse_scenario(inst.raw))
     assert plan.success, plan.failed_step and plan.failed_step.error
-    pairs = _resting_pairs(plan.scenes[5])  # before the closing: the handle grasped again
+    before = plan.scenes[5]  # before the closing: the handle grasped again
+    pairs = _resting_pairs(before, before.grasp.obj)
     assert pairs[frozenset(("cabinet__door", "toy__body_0"))] == PLACE_CLEARANCE_M
     (closing,) = plan.steps[5].segments
     assert closing.problem.pair_safety[frozenset(("cabinet__door", "toy__body_0"))] <= 0.002

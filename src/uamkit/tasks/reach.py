@@ -227,19 +227,16 @@ def _without(scene: Scene, name: str | None) -> Scene:
     return dataclasses.replace(scene, objects=_drop(scene.objects, name), supports=supports)
 
 
-def _union(goals: list[Goal], name: str) -> RegionGoal:
+def _union(goals: list[PoseGoal | RegionGoal], name: str) -> RegionGoal:
     """One region goal holding each of ``goals`` (grasp goals of one step: region goals of one
     size, or pose goals, each then a region of zero size)."""
     regions: list[Region] = []
     for g in goals:
         if isinstance(g, RegionGoal):
             regions += g.regions
-        elif isinstance(g, PoseGoal):
-            regions.append(Region(g.X_W_goal, np.zeros(6), np.zeros(6)))
         else:
-            raise TypeError(f"a grasp goal is a pose or a region, got {type(g).__name__}")
+            regions.append(Region(g.X_W_goal, np.zeros(6), np.zeros(6)))
     first = goals[0]
-    assert isinstance(first, RegionGoal | PoseGoal)
     tol = (first.position_tolerance_m, first.rotation_tolerance_rad)
     return RegionGoal(TCP_FRAME, tuple(regions), *tol, name=f"TCP in any way of {name}")
 
@@ -277,9 +274,10 @@ def _hold_regions(task: TaskSpec, index: int, held: SceneObject, link: str) -> l
         goal = grasp_goal(held, grasp, way)
         if isinstance(goal, PoseGoal):
             out.append(Region(X_W_link.actInv(goal.X_W_goal), np.zeros(6), np.zeros(6)))
-            continue
-        assert isinstance(goal, RegionGoal)
-        out += [Region(X_W_link.actInv(r.X_W), r.lower, r.upper, r.X_offset) for r in goal.regions]
+        else:
+            out += [
+                Region(X_W_link.actInv(r.X_W), r.lower, r.upper, r.X_offset) for r in goal.regions
+            ]
     return out
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from uamkit.errors import ScenarioError
-from uamkit.models.scene import object_link
+from uamkit.models.scene import SceneObject, object_link
 from uamkit.models.tree import Joint
 from uamkit.planning.goals import JointGoal
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
@@ -27,12 +27,11 @@ def joint_tolerance(joint: Joint, value: float) -> float:
     return AT_LIMIT_TOLERANCE[joint.type] if at_limit else JOINT_TOLERANCE
 
 
-def _resting_pairs(scene: Scene) -> dict[frozenset[str], float]:
-    """The grasped object's links keep the placement clearance (not the safety distance) from
-    what was put on or into it (a toy on the shelf of the cabinet whose door is closing): the
-    placement brought those within it of every link of the object, the door included."""
-    assert scene.grasp is not None
-    obj = scene.grasp.obj
+def _resting_pairs(scene: Scene, obj: SceneObject) -> dict[frozenset[str], float]:
+    """The links of ``obj`` (the grasped object) keep the placement clearance (not the safety
+    distance) from what was put on or into it (a toy on the shelf of the cabinet whose door is
+    closing): the placement brought those within it of every link of the object, the door
+    included."""
     out: dict[frozenset[str], float] = {}
     for name, (support, _link, _X) in scene.supports.items():
         if support != obj.name or name not in scene.objects:
@@ -63,7 +62,12 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         name=f"{step.object}/{step.joint} = {step.value:g}",
     )
     segment, scene = plan_segment(
-        ctx, scene, [goal], name=step.name, pair_safety=_resting_pairs(scene), step_goal=True
+        ctx,
+        scene,
+        [goal],
+        name=step.name,
+        pair_safety=_resting_pairs(scene, scene.grasp.obj),
+        step_goal=True,
     )
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))

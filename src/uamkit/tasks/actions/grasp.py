@@ -98,7 +98,7 @@ def way_name(step: GraspStep, obj: SceneObject, way: int) -> str:
     return ", ".join(out)
 
 
-def grasp_goal(obj: SceneObject, step: GraspStep, way: int) -> Goal:
+def grasp_goal(obj: SceneObject, step: GraspStep, way: int) -> PoseGoal | RegionGoal:
     """Where the TCP must end to close on ``step.link`` of ``obj`` the way ``way`` says (see
     :func:`grasp_ways`): anywhere in that copy of the frame's grasp region where the object
     declares one (:mod:`uamkit.models.affordances`; the step may narrow it, or ask for the
@@ -144,7 +144,7 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
             opening = dataclasses.replace(event, at="start")
     obj = scene.objects[step.object]
     X_goal = obj.link_poses()[step.link]
-    goal = grasp_goal(obj, step, ctx.way)
+    goal: Goal = grasp_goal(obj, step, ctx.way)
     if ctx.hold is not None:  # where the next step needs it (within the grasp region)
         goal = PoseGoal(
             TCP_FRAME,
