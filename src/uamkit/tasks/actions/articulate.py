@@ -67,7 +67,6 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         [goal],
         name=step.name,
         pair_safety=_resting_pairs(scene, scene.grasp.obj),
-        step_goal=True,
     )
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))
