@@ -28,8 +28,9 @@ goal is gridded :data:`GRID_MAX` headings apart). Where the relaxed goal is out 
 the step's, and no start or other way of the step before can help.
 
 The search is a short one (:data:`FAST_SAMPLES`, :data:`FAST_POLISH`), made at most once a
-step: where the goal sampler of the step's own motion finds no goal state clear of obstacles
-(before the planner's attempts), or after the step first fails (before the cures). A campaign re-checks each "no" with the full search
+step: where the goal sampler of a grasp's approach, a placement's carry or an insertion finds
+no goal state clear of obstacles (before the planner's attempts), or after the step first fails
+(before the cures). A campaign re-checks each "no" with the full search
 (:mod:`uamkit.campaign.trial`).
 A goto and a release get no verdict here and go through the cures as before.
 """
