@@ -404,3 +404,28 @@ def test_a_retreat_out_of_reach_is_no_verdict_on_the_instance(monkeypatch):
 
     assert trial_module.out_of_reach(plan_of(problem)) is not None
     assert trial_module.out_of_reach(plan_of(problem, retreat)) is None
+
+
+def test_per_step_planning_counts_the_tasks_own_steps():
+    """A planned trial got past each of its task's steps and no more; a failed one up to the
+    step it failed at (which counts as a failure there)."""
+    from uamkit.campaign.stats import summarize
+    from uamkit.campaign.trial import _empty
+
+    def row(failed, steps=6):
+        return _empty(0) | {
+            "success": failed is None,
+            "plan_success": failed is None,
+            "failed_step": failed,
+            "failed_step_name": None if failed is None else f"step {failed}",
+            "plan_failure": None if failed is None else "goal blocked",
+            "steps": steps,
+        }
+
+    per_step = summarize([row(None), row(None), row(3)], "plan")["per_step_planning"]
+    assert sorted(per_step, key=int) == [str(k) for k in range(6)]
+    assert per_step["0"]["successes"] == 3 and per_step["3"]["successes"] == 2
+    assert per_step["3"]["trials"] == 3 and per_step["5"]["trials"] == 2
+    # records without the step count: as many steps as any trial failed at
+    old = [dict(row(None), steps=None), row(3)]
+    assert sorted(summarize(old, "plan")["per_step_planning"], key=int) == ["0", "1", "2", "3"]

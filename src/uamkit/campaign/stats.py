@@ -71,9 +71,13 @@ def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
     steps = Counter(r["failed_step_name"] for r in rows if r["failed_step_name"])
     out["failed_steps"] = {k: rate(v, n) for k, v in sorted(steps.items(), key=lambda kv: -kv[1])}
     reached: Counter[int] = Counter()
+    # a planned trial got past every step of its task (records before ``steps`` was kept:
+    # as many as any trial failed at)
+    known = 1 + max((r["failed_step"] for r in rows if r["failed_step"] is not None), default=-1)
     for r in rows:  # how many trials got past each step
-        last = r["failed_step"] if r["failed_step"] is not None else 10**6
-        for k in range(min(last, 64)):
+        steps = r.get("steps") or known
+        last = r["failed_step"] if r["failed_step"] is not None else steps
+        for k in range(last):
             reached[k] += 1
     out["per_step_planning"] = {
         str(k): rate(reached[k], reached[k] + sum(1 for r in rows if r["failed_step"] == k))

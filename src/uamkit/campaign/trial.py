@@ -80,6 +80,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "out_of_reach_why": None,
         "out_of_reach_s": None,
         "reach_confirmed": None,  # a planner's "out of reach": whether the full search agrees
+        "steps": None,  # the task's steps
         "error": None,
     }
 
@@ -168,6 +169,7 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
         if dropped:  # the instances drawn again: their planning and reach searches
             row["out_of_reach_s"] = t0 - t_first
         row["plan_success"] = task_plan.success
+        row["steps"] = len(scenario.task.steps)
         row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step
         if failed is not None:
