@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.uamkit-installed
 DEMO_OUT ?= results/demo
 
-.PHONY: setup peer demo test lint typecheck clean
+.PHONY: setup peer demo test lint typecheck golden clean
 
 setup: $(STAMP)
 
@@ -34,6 +34,10 @@ lint: setup
 
 typecheck: setup
 	$(BIN)/mypy
+
+# regenerate tests/golden/ (the shipped tasks' plans and flights) after a change meant to alter them
+golden: setup
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python tests/golden.py --write
 
 clean:
 	rm -rf $(VENV) results build *.egg-info src/*.egg-info

@@ -29,3 +29,12 @@ def random_arm(platform: PlatformModel, rng: np.random.Generator) -> np.ndarray:
     m = platform.model
     idx = platform.arm_q_indices()
     return rng.uniform(m.lowerPositionLimit[idx], m.upperPositionLimit[idx])
+
+
+@pytest.fixture(scope="session")
+def shipped() -> dict:
+    """Each shipped task planned and flown once (with its scenario's simulation settings):
+    task name -> (task plan, simulator result, the ``sim`` entry of summary.json)."""
+    from golden import TASKS, plan_and_fly
+
+    return {task: plan_and_fly(task) for task in TASKS}
