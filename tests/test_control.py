@@ -38,7 +38,7 @@ def test_delay_must_be_whole_ticks():
 
 def test_unknown_allocator_is_refused():
     """The allocator must be one of the implemented ones."""
-    with pytest.raises(ParameterError, match="nullspace, downwash, pseudoinverse"):
+    with pytest.raises(ParameterError, match="pseudoinverse, nullspace, downwash"):
         SimConfig(allocator="magic")
 
 

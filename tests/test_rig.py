@@ -275,7 +275,7 @@ def test_the_rig_file_turns_the_grasp_compensation_off(tmp_path, drawer_plan):
         assert rig.grasp_compensation is (value is None)
         flight = Flight(default_platform(), plan, rig, tmp_path / f"out_{value}")
         try:
-            assert isinstance(flight.grasp, kind)
+            assert isinstance(flight.core.grasp, kind)
         finally:
             flight.log.close()
 

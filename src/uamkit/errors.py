@@ -5,6 +5,7 @@ Messages name the bad value, where it came from (file, field) and what would be 
 
 from __future__ import annotations
 
+import enum
 from typing import Any
 
 
@@ -32,16 +33,37 @@ class ScenarioError(UamkitError, ValueError):
     """A scenario file is malformed, or names something that does not exist."""
 
 
+class Failure(enum.StrEnum):
+    """Why a step did not plan: what step results, summaries, campaign records and reports
+    name (each member is its text, so that it reads and serializes as one)."""
+
+    GOAL_UNREACHABLE = "goal unreachable"  # no configuration within the limits meets the goal
+    GOAL_BLOCKED = "goal blocked"  # configurations meet it, none clear of obstacles
+    GOAL_BEYOND_ATTITUDE = "goal beyond attitude limits"  # one is clear, past the attitude limits
+    GOAL_IN_COLLISION = "goal in collision"  # every configuration found for it collides
+    START_IN_COLLISION = "start in collision"
+    OUT_OF_REACH = "out of reach"  # no way of the steps before lets any goal state be reached
+    STEP_PRECONDITION = "step precondition"  # the step cannot apply here (nothing held, ...)
+    # the kind of constraint a failed plan leaves violated, the most telling first
+    GOAL = "goal"
+    COLLISION = "collision"
+    CHAIN = "chain"
+    LIMIT = "limit"
+    STEP = "step"
+    ATTITUDE = "attitude"
+    PLANNING = "planning"  # none of the above
+
+
 class PlanningError(UamkitError):
-    """A planning problem could not be solved; carries the problem, the last result and a
-    ``category`` of the failure (what campaigns count): ``goal unreachable`` (no configuration
-    meets it), ``goal blocked`` (configurations meet it, none clear of obstacles), ``goal
-    beyond attitude limits`` (one is clear, outside the attitude limits the plan keeps),
-    ``goal in collision``, ``start in collision``, or the kind of constraint left violated (``goal``,
-    ``collision``, ``chain``, ``limit``, ``step``, ``attitude``), else ``planning``."""
+    """A planning problem could not be solved; carries the problem, the last result and the
+    :class:`Failure` it is (what campaigns count)."""
 
     def __init__(
-        self, message: str, problem: Any = None, result: Any = None, category: str = "planning"
+        self,
+        message: str,
+        problem: Any = None,
+        result: Any = None,
+        category: Failure = Failure.PLANNING,
     ):
         super().__init__(message)
         self.problem = problem

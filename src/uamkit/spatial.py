@@ -98,3 +98,9 @@ def matrix_to_xyz_intrinsic(R: np.ndarray) -> np.ndarray:
         a = math.atan2(float(R[2, 1]), float(R[1, 1]))
         c = 0.0
     return np.array([a, b, c])
+
+
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """The angle of R_a^T R_b (rad) for rotations (..., 3, 3): acos((trace - 1) / 2)."""
+    trace = np.einsum("...ij,...ij->...", R_a, R_b)
+    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))

@@ -75,8 +75,8 @@ def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
     # as many as any trial failed at)
     known = 1 + max((r["failed_step"] for r in rows if r["failed_step"] is not None), default=-1)
     for r in rows:  # how many trials got past each step
-        steps = r.get("steps") or known
-        last = r["failed_step"] if r["failed_step"] is not None else steps
+        n_steps: int = r.get("steps") or known
+        last = r["failed_step"] if r["failed_step"] is not None else n_steps
         for k in range(last):
             reached[k] += 1
     out["per_step_planning"] = {

@@ -38,7 +38,8 @@ class ArmController:
         self.integral = np.zeros(self.n)
         self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
         k = self.gains
-        self._gains = np.array([k.k_m1, k.k_m2, k.k_m3, k.integral_limit])
+        # the compiled step's form: [k_m1, k_m2, k_m3, integral limit]
+        self.kernel_gains = np.array([k.k_m1, k.k_m2, k.k_m3, k.integral_limit])
 
     def set_payload(self, inertia: pin.Inertia | None) -> None:
         """A carried object's inertia in the palm link's frame (None: nothing held): with it in
@@ -66,7 +67,7 @@ class ArmController:
         )
         qdd = np.empty_like(q)
         desired_acceleration_into(
-            q_r, qd_r, qdd_r, q, qd, self.integral, self._gains, float(dt), qdd
+            q_r, qd_r, qdd_r, q, qd, self.integral, self.kernel_gains, float(dt), qdd
         )
         tau = self.dynamics.inverse_dynamics(q, qd, qdd, R_WB)  # M qdd + C + G, eq. (15)
         return np.clip(tau[: len(self.effort)], -self.effort, self.effort)

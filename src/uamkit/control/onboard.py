@@ -139,8 +139,9 @@ class GimbalControllers:
         self.integral = np.zeros((self.n, 2))
         self.mixer = Mixer(params)
         g = self.gains
-        self._gains = np.array([*self.kp, *self.kd, g.k_i, g.integral_limit_rad_s])
-        self._authority = np.array(self.mixer.authority)
+        # the compiled step's forms: [kp (2), kd (2), k_i, integral limit], [tilt, twist authority]
+        self.kernel_gains = np.array([*self.kp, *self.kd, g.k_i, g.integral_limit_rad_s])
+        self.authority = np.array(self.mixer.authority)
 
     def update(
         self,
@@ -158,7 +159,7 @@ class GimbalControllers:
         mx, f = self.mixer, np.ascontiguousarray
         gimbal_step(
             f(thrust, float), f(cmd_angles, float), f(angles, float), f(rates, float),
-            self.integral, self._gains, float(dt), self._authority, mx.M_inv, mx.t_min,
+            self.integral, self.kernel_gains, float(dt), self.authority, mx.M_inv, mx.t_min,
             mx.t_max, rotor, clipped,
         )  # fmt: skip
         return rotor, clipped

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from uamkit.errors import Failure
 from uamkit.io import write_json_atomic
 from uamkit.plan.types import (
     ArticulatedAttachment,
@@ -266,8 +267,17 @@ class _Reader:
             float(v.get("planning_time_s", 0.0)),
             tuple(str(n) for n in notes) if isinstance(notes, list) else (),
             v.get("error"),
-            v.get("failure"),
+            self.failure(v.get("failure"), f"{where}.failure"),
         )
+
+    def failure(self, v: Any, where: str) -> Failure | None:
+        if v is None:
+            return None
+        try:
+            return Failure(v)
+        except ValueError:
+            known = ", ".join(repr(f.value) for f in Failure)
+            raise self.fail(where, f"unknown failure {v!r}; failures are: {known}") from None
 
 
 def plan_from_dict(doc: Any, source: str = "<plan>") -> Plan:

@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import UamkitError
+from uamkit.errors import Failure, UamkitError
 
 
 class PlanContractError(UamkitError, ValueError):
@@ -147,7 +147,7 @@ class PlanStep:
     planning_time_s: float = 0.0
     notes: tuple[str, ...] = ()  # what happened, in words ("gripper closed on cabinet/handle")
     error: str | None = None
-    failure: str | None = None  # the failure's category (see PlanningError.category)
+    failure: Failure | None = None  # why it did not plan (see PlanningError.category)
 
     @property
     def iterations(self) -> int:

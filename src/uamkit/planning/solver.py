@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from uamkit.errors import PlanningError
+from uamkit.errors import Failure, PlanningError
 from uamkit.planning.goals import JointGoal
 from uamkit.planning.ik import IKResult
 from uamkit.planning.problem import TrajOptProblem
@@ -131,7 +131,7 @@ def _attitude_hint(solver: SequentialConvexSolver, ik: IKResult) -> str:
 
 def _failure_hint(
     solver: SequentialConvexSolver, ik: IKResult, report: VerificationReport | None = None
-) -> tuple[str, str | None]:
+) -> tuple[str, Failure | None]:
     """What the goal's IK says about a failure (and, for a ``report`` ending short of the
     goal, the attitude limits at the IK's goal state): a hint and, where it decides, the
     category."""
@@ -146,48 +146,49 @@ def _failure_hint(
             f"{1000 * depth:.0f} mm short of their clearance"
             + (f" (and {more} more pair(s))" if more else "")
             + "; something is in the way.",
-            "goal blocked",
+            Failure.GOAL_BLOCKED,
         )
     if problem.goals and not ik.converged and ik.goal_error <= 1.0:
         names = ", ".join(g.name for g in problem.goals)
         return (
             f" The IK meets the goal ({names}) but cannot close the chain there (closure error "
             f"{1000 * ik.chain_error:.1f} mm): from this grasp the object does not reach it.",
-            "goal unreachable",
+            Failure.GOAL_UNREACHABLE,
         )
     if problem.goals and not ik.converged:
         names = ", ".join(g.name for g in problem.goals)
         return (
             f" No configuration within the joint limits meets the goal ({names}): the closest is "
             f"{ik.goal_error:.3g} x its tolerance away.",
-            "goal unreachable",
+            Failure.GOAL_UNREACHABLE,
         )
     if problem.goals and ik.min_distance_margin < 0:
         return (
             " Every configuration found for the goal is in collision (is the goal inside an obstacle?).",
-            "goal in collision",
+            Failure.GOAL_IN_COLLISION,
         )
     if report is not None and problem.goals and any(v.kind == "goal" for v in report.violations):
         hint = _attitude_hint(solver, ik)
         if hint:
-            return hint, "goal beyond attitude limits"
+            return hint, Failure.GOAL_BEYOND_ATTITUDE
     return "", None
 
 
-_KIND_ORDER = ("goal", "collision", "chain", "limit", "step")
+# the verifier's kinds of violation, the most telling first
+_KIND_ORDER = (Failure.GOAL, Failure.COLLISION, Failure.CHAIN, Failure.LIMIT, Failure.STEP)
 # below this safety distance plus buffer, the first attempt keeps this much where it can: a
 # flying robot tracks its plan to some millimetres, and near an edge the optimizer's last
 # millimetres of violation take it many iterations
 ROOMY_MARGIN_M = 0.025
 
 
-def failure_category(report: VerificationReport) -> str:
+def failure_category(report: VerificationReport) -> Failure:
     """The kind of constraint a failed plan leaves violated, the most telling first."""
     kinds = {v.kind for v in report.violations}
     for kind in _KIND_ORDER:
-        if kind in kinds:
+        if kind.value in kinds:
             return kind
-    return "attitude" if kinds & {"twist", "tilting", "tilt"} else "planning"
+    return Failure.ATTITUDE if kinds & {"twist", "tilting", "tilt"} else Failure.PLANNING
 
 
 def _short_of_goal(attempt: _Attempt) -> bool:
@@ -373,7 +374,7 @@ def _plan_elsewhere(problem: TrajOptProblem) -> PlanResult:
             f"planning '{problem.name}': no goal state other than the "
             f"{len(problem.avoid_goals)} to avoid and the IK's own",
             problem=problem,
-            category="goal",
+            category=Failure.GOAL,
         )
     free = [j for j in problem.vkc.joint_names if j not in problem.fixed_joints]
     failures: list[PlanningError] = []

@@ -13,6 +13,7 @@ a simulated run.
 
 from __future__ import annotations
 
+import enum
 import gc
 import math
 import signal
@@ -26,9 +27,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from uamkit.control.allocation import ALLOCATORS
-from uamkit.control.grasp import GraspCompensation
-from uamkit.control.vehicle import FlightController, FlightReference
+from uamkit.control.vehicle import FlightReference
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.models.scene import WorldSpec
@@ -36,15 +35,25 @@ from uamkit.plan import CarriedAttachment, Plan
 from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
 from uamkit.rig.record import FlightLog
+from uamkit.rig.report import flight_metrics, plot_flight
 from uamkit.rig.setpoints import quad_attitude, roll_pitch_yaw, thrust_to_command
-from uamkit.sim.events import schedule
-from uamkit.sim.reference import Reference
-from uamkit.spatial import matrix_to_xyz_intrinsic, quat_wxyz
+from uamkit.sim.core import ControlCore
+from uamkit.sim.reference import HOLD_S, Reference
+from uamkit.spatial import matrix_to_xyz_intrinsic, quat_wxyz, rotation_angle
 
 NB = len(VIRTUAL_BASE_JOINTS)
 Progress = Callable[[str], None]
-HOLD_S = 0.6  # the simulator's pause at each segment's end
 RELEASE_S = 0.6  # landing: the gripper opens, the platform holds this long, then descends
+
+
+class Mode(enum.StrEnum):
+    """The flight's modes, in the order they can follow each other."""
+
+    IDLE = "idle"  # before the pre-flight checks passed
+    PLAN = "plan"  # flying the plan
+    LAND = "land"  # a controlled descent where the pose is tracked, the gripper open
+    BLIND = "blind"  # a timed descent at a share of the weight, without a pose
+    DONE = "done"  # the motors cut
 
 
 @dataclass
@@ -98,20 +107,13 @@ class Flight:
         self.dt = 1.0 / rig.rate_hz
         times = np.arange(0.0, self.reference.duration + 1e-9, self.dt)
         self.refs = self.reference.sample(times)
-        self.events = schedule(self.reference)
-        # the grasp offset measured as the gripper closes, carried with the TCP (as in the sim)
-        self.grasp = (
-            GraspCompensation(
-                platform, self.refs, [t for t, e in self.events if e.action == "open"]
-            )
-            if rig.grasp_compensation
-            else None
+        # the simulator's controllers: control, allocation, grasp offset, gripper events
+        self.core = ControlCore(
+            platform, self.reference, self.refs, allocator, rig.grasp_compensation
         )
-        self.flight = FlightController(platform)
         # what each closing of the gripper carries, fed forward as the simulator does
         self.payloads = carried_payloads(platform, plan, world) if world is not None else []
-        self.allocator = ALLOCATORS[allocator](platform.params)
-        self.Rz = self.allocator.Rz
+        self.Rz = self.core.allocator.Rz
         self.weight = platform.params.total_mass_kg * platform.params.gravity_m_s2
         out.mkdir(parents=True, exist_ok=True)
         self.log = FlightLog(out / "flight.mcap")
@@ -119,12 +121,13 @@ class Flight:
         self.radios = Radios(rig.radios, on_console=self._console)
         self.servos = Servos(rig.servos)
         self.estimator = Estimator()
-        self.mode = "idle"
+        self.mode = Mode.IDLE
         self.events_log: list[dict[str, Any]] = []
-        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "ref", "state", "cmd", "seg")}
+        self.rows: dict[str, list[Any]] = {
+            k: [] for k in ("t", "ref", "state", "cmd", "seg", "attitude_error")
+        }
         self.timing: list[tuple[float, float]] = []  # (late, work) per tick
         self.stop_requested = False
-        self.grip = float(self.refs.q[0, -1])
         self.q_arm = self.refs.q[0, NB:-1].copy()
         self.land_from: np.ndarray | None = None
         self.t_mode = 0.0
@@ -179,15 +182,15 @@ class Flight:
         return checks
 
     # --- the loop ---------------------------------------------------------------------------
-    def _trip(self, event: str, detail: str, mode: str, now: float) -> None:
-        if self.mode in ("blind", "done") or (self.mode == "land" and mode == "land"):
+    def _trip(self, event: str, detail: str, mode: Mode, now: float) -> None:
+        if self.mode in (Mode.BLIND, Mode.DONE) or (self.mode == Mode.LAND and mode == Mode.LAND):
             return
         self.mode, self.t_mode = mode, now
-        if mode in ("land", "blind"):
+        if mode in (Mode.LAND, Mode.BLIND):
             # let go of whatever is held first (a handle would hold the platform up, or be
             # dragged down with it): the gripper opens, the descent starts RELEASE_S later
-            self.grip = float(self.refs.q[0, -1])
-            self.servos.write(self.q_arm, self.grip)
+            self.core.gripper.abandon()
+            self.servos.write(self.q_arm, self.core.gripper.target)
         self.events_log.append({"t": now, "event": event, "detail": detail, "mode": mode})
         self.log.write("/watchdog", {"t": now, "event": event, "detail": detail, "mode": mode})
         t = now - self.t0 if self.t0 else 0.0
@@ -197,31 +200,31 @@ class Flight:
         s = self.rig.safety
         if pose is None or now - pose.t > s.mocap_timeout_s:
             age = "never" if pose is None else f"{now - pose.t:.2f} s ago"
-            self._trip("motion capture lost", f"last frame {age}", "blind", now)
+            self._trip("motion capture lost", f"last frame {age}", Mode.BLIND, now)
             return
         if self.radios.lost:
             uri, msg = next(iter(self.radios.lost.items()))
-            self._trip("radio link down", f"{uri}: {msg}", "land", now)
+            self._trip("radio link down", f"{uri}: {msg}", Mode.LAND, now)
         if self.servos.error:
-            self._trip("servo link lost", self.servos.error, "land", now)
+            self._trip("servo link lost", self.servos.error, Mode.LAND, now)
         recent = self.timing[-self.rig.rate_hz :]
         if len(recent) >= self.rig.rate_hz // 2:
             missed = sum(late > self.dt for late, _ in recent) / len(recent)
             missed += self.skipped_recent(now) / self.rig.rate_hz
             if missed > s.max_missed_deadlines:
                 self._trip(
-                    "deadlines missed", f"{100 * missed:.0f} % of the last ticks", "land", now
+                    "deadlines missed", f"{100 * missed:.0f} % of the last ticks", Mode.LAND, now
                 )
-        if self.mode == "plan":
+        if self.mode == Mode.PLAN:
             err = float(np.linalg.norm(self.refs.p[min(k, len(self.refs.p) - 1)] - pose.p))
             if err > s.max_position_error_m:
-                self._trip("tracking error", f"{err:.3f} m", "land", now)
+                self._trip("tracking error", f"{err:.3f} m", Mode.LAND, now)
         lo, hi = np.array(s.geofence_min_m), np.array(s.geofence_max_m)
         if np.any(pose.p < lo) or np.any(pose.p > hi):
-            self._trip("geofence", f"at {np.round(pose.p, 3).tolist()}", "land", now)
+            self._trip("geofence", f"at {np.round(pose.p, 3).tolist()}", Mode.LAND, now)
         tilt = math.acos(max(-1.0, min(1.0, float(pose.R[2, 2]))))
         if tilt > s.max_tilt_rad:
-            self._trip("attitude envelope", f"tilt {math.degrees(tilt):.0f} deg", "land", now)
+            self._trip("attitude envelope", f"tilt {math.degrees(tilt):.0f} deg", Mode.LAND, now)
 
     def skipped_recent(self, now: float) -> int:
         """Ticks skipped in the last second."""
@@ -229,7 +232,7 @@ class Flight:
 
     def _reference(self, k: int, pose: Pose, now: float) -> tuple[FlightReference, np.ndarray]:
         """The plan's reference at tick k, or the descent's from where landing began."""
-        if self.mode == "plan":
+        if self.mode == Mode.PLAN:
             return self.refs.flight(k), self.refs.q[k, NB:-1]
         if self.land_from is None:
             self.land_from = pose.p.copy()
@@ -249,13 +252,12 @@ class Flight:
         ref, q_arm = self._reference(k, pose, now)
         self.q_arm = np.array(q_arm, dtype=float)
         present = self.servos.read()
-        q_M = np.r_[present[0] if present else self.q_arm, self.grip]
+        q_present = present[0] if present else self.q_arm
+        q_M = np.r_[q_present, self.core.gripper.target]
         self.estimator.update(pose)
         e = self.estimator
-        u = self.flight.update(ref, pose.p, e.v, pose.R, e.w, q_M, self.dt)
-        alloc = self.allocator.allocate(u, self.dt)
+        u, alloc = self.core.command(ref, pose.p, e.v, pose.R, e.w, q_present, self.dt)
         cmd = alloc.command
-        self.flight.commanded(alloc.wrench[:3])
         rolls, pitches, thrusts = [], [], []
         for i in range(len(self.Rz)):
             roll, pitch, _ = roll_pitch_yaw(
@@ -266,7 +268,7 @@ class Flight:
             rolls.append(math.degrees(roll))
             pitches.append(math.degrees(pitch))
             thrusts.append(thrust)
-        self.servos.write(self.q_arm, self.grip)
+        self.servos.write(self.q_arm, self.core.gripper.target)
         t = now
         self.log.write(
             "/allocation",
@@ -281,15 +283,16 @@ class Flight:
         )
         self.log.write(
             "/servos",
-            {"t": t, "goal": self.q_arm, "present": q_M[:-1], "gripper_goal_m": self.grip},
+            {"t": t, "goal": self.q_arm, "present": q_M[:-1], "gripper_goal_m": q_M[-1]},
         )
-        if self.mode == "plan":
+        if self.mode == Mode.PLAN:
             state = np.r_[pose.p, matrix_to_xyz_intrinsic(pose.R), q_M]
             self.rows["t"].append(k * self.dt)
             self.rows["ref"].append(self.refs.q[k])
             self.rows["state"].append(state)
             self.rows["cmd"].append(np.r_[cmd.thrust, cmd.alpha, cmd.beta])
             self.rows["seg"].append(int(self.refs.segment[k]))
+            self.rows["attitude_error"].append(float(rotation_angle(ref.R, pose.R)))
 
     def _landed(self, now: float, pose: Pose) -> bool:
         """Down at the landing height, or resting on something: the descent's reference has
@@ -316,16 +319,30 @@ class Flight:
 
     def _finish(self, now: float, why: str) -> None:
         self.radios.cut()
-        if self.mode != "done":
-            self.events_log.append({"t": now, "event": "motors cut", "detail": why, "mode": "done"})
-            self.log.write(
-                "/watchdog", {"t": now, "event": "motors cut", "detail": why, "mode": "done"}
-            )
-        self.mode = "done"
+        if self.mode != Mode.DONE:
+            cut = {"t": now, "event": "motors cut", "detail": why, "mode": Mode.DONE.value}
+            self.events_log.append(cut)
+            self.log.write("/watchdog", cut)
+        self.mode = Mode.DONE
+
+    def _gripper_events(self, t_plan: float, now: float, pose: Pose | None) -> None:
+        """The plan's gripper events due by ``t_plan``: the payload each closing carries (from
+        the object's model) fed forward, the grasp offset measured where the pose is known."""
+        for ev in self.core.gripper.due(t_plan):
+            closing = ev.action == "close"
+            payload = self.payloads.pop(0) if closing and self.payloads else None
+            measured = None
+            if closing and pose is not None:
+                present = self.servos.read()
+                q_arm = present[0] if present else self.q_arm
+                measured = (pose.p, pose.R, np.r_[q_arm, self.core.gripper.target])
+            delta = self.core.on_gripper(ev, t_plan, payload, measured)
+            if delta is not None:
+                self.log.write("/grasp", {"t": now, "object": ev.object, "offset_tcp_m": delta})
 
     def _tick(self, k: int, now: float) -> None:
         pose = self.mocap.latest()
-        if pose is not None and self.mode != "blind":
+        if pose is not None and self.mode != Mode.BLIND:
             w, x, y, z = quat_wxyz(pose.R)
             self.log.write(
                 "/mocap/pose",
@@ -341,32 +358,18 @@ class Flight:
             if self.rig.safety.on_stop == "cut":
                 self._finish(now, "stop requested")
                 return
-            self._trip("stop requested", "Ctrl-C or SIGTERM", "land", now)
+            self._trip("stop requested", "Ctrl-C or SIGTERM", Mode.LAND, now)
         self._watch(now, pose, k)
         t_plan = k * self.dt
-        while self.events and self.events[0][0] <= t_plan and self.mode == "plan":
-            ev = self.events.pop(0)[1]
-            self.grip = (
-                0.5 * self.platform.params.arm.gripper.opening_min_m
-                if ev.action == "close"
-                else float(self.refs.q[0, -1])
-            )
-            if ev.action == "close":
-                self.flight.set_payload(self.payloads.pop(0) if self.payloads else None)
-            else:
-                self.flight.set_payload(None)
-            if ev.action == "close" and pose is not None and self.grasp is not None:
-                present = self.servos.read()
-                q_arm = present[0] if present else self.q_arm
-                delta = self.grasp.closed(t_plan, pose.p, pose.R, np.r_[q_arm, self.grip])
-                self.log.write("/grasp", {"t": now, "object": ev.object, "offset_tcp_m": delta})
-        if self.mode == "plan" and k >= len(self.refs.p) - 1:
-            self._trip("plan done", f"{t_plan:.1f} s", "land", now)
-        if self.mode == "blind":
+        if self.mode == Mode.PLAN:
+            self._gripper_events(t_plan, now, pose)
+        if self.mode == Mode.PLAN and k >= len(self.refs.p) - 1:
+            self._trip("plan done", f"{t_plan:.1f} s", Mode.LAND, now)
+        if self.mode == Mode.BLIND:
             self._blind(now)
-        elif self.mode in ("plan", "land") and pose is not None:
+        elif self.mode in (Mode.PLAN, Mode.LAND) and pose is not None:
             self._command(min(k, len(self.refs.p) - 1), now, pose)
-            if self.mode == "land" and self._landed(now, pose):
+            if self.mode == Mode.LAND and self._landed(now, pose):
                 self._finish(now, "landed")
 
     def fly(self) -> dict[str, Any]:
@@ -398,11 +401,11 @@ class Flight:
         switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        self.mode = "plan"
+        self.mode = Mode.PLAN
         t0 = self.t0 = time.monotonic()
         k = 0
         try:
-            while self.mode != "done":
+            while self.mode != Mode.DONE:
                 deadline = t0 + k * self.dt
                 start = time.monotonic()
                 self._tick(k, start)
@@ -446,62 +449,11 @@ class Flight:
         self.stop_requested = True
 
     def _metrics(self) -> dict[str, Any]:
-        late = np.array([t[0] for t in self.timing])
         rows = {k: np.array(v) for k, v in self.rows.items()}
-        completed = any(e["event"] == "plan done" for e in self.events_log)
-        tripped = [e for e in self.events_log if e["event"] not in ("plan done", "motors cut")]
-        flight: dict[str, Any] = {
-            "completed_plan": completed,
-            "landed": any(e["detail"] == "landed" for e in self.events_log),
-            "watchdog_events": self.events_log,
-            "ticks": len(late),
-            "deadline_miss_share": float(
-                (np.sum(late > self.dt) + len(self.skipped)) / max(len(late) + len(self.skipped), 1)
-            ),
-            "ticks_skipped": len(self.skipped),
-            "jitter_ms": float(1000 * np.std(late)) if len(late) else 0.0,
-            "max_late_ms": float(1000 * np.max(late)) if len(late) else 0.0,
-            "work_ms_mean": float(1000 * np.mean([t[1] for t in self.timing]))
-            if self.timing
-            else 0.0,
-        }
+        report = flight_metrics(rows, self.timing, len(self.skipped), self.events_log, self.dt)
         if len(rows["t"]):
-            err = np.linalg.norm(rows["ref"][:, :3] - rows["state"][:, :3], axis=1)
-            att = np.linalg.norm(
-                np.remainder(rows["ref"][:, 3:6] - rows["state"][:, 3:6] + np.pi, 2 * np.pi)
-                - np.pi,
-                axis=1,
-            )
-            flight |= {
-                "position_rmse_m": float(np.sqrt(np.mean(err**2))),
-                "max_position_error_m": float(np.max(err)),
-                "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(att**2)))),
-                "arm_rmse_rad": float(
-                    np.sqrt(np.mean((rows["ref"][:, NB:-1] - rows["state"][:, NB:-1]) ** 2))
-                ),
-            }
-            self._plots(rows, err, att)
-        success = completed and not tripped and flight["landed"]
-        return {"success": success, "flight": flight}
-
-    def _plots(self, rows: dict[str, np.ndarray], err: np.ndarray, att: np.ndarray) -> None:
-        from uamkit.viz.plots import plot_run
-
-        cmd = rows["cmd"]
-        ts = {
-            "t": rows["t"],
-            "reference": rows["ref"],
-            "state": rows["state"],
-            "position_error": err,
-            "attitude_error": att,
-            "thrust_cmd": cmd[:, 0:4],
-            "alpha_cmd": cmd[:, 4:8],
-            "beta_cmd": cmd[:, 8:12],
-            "alpha": cmd[:, 4:8],
-            "beta": cmd[:, 8:12],
-            "segment": rows["seg"],
-        }
-        plot_run(ts, self.out, title=f"{self.plan.scenario} on {self.rig.name}")
+            plot_flight(rows, self.out, f"{self.plan.scenario} on {self.rig.name}")
+        return report
 
     def _close(self, summary: dict[str, Any]) -> None:
         for link in (self.radios, self.servos, self.mocap):

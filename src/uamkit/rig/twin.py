@@ -36,7 +36,7 @@ from uamkit.rig.links import ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION, ADDR_TOR
 from uamkit.rig.setpoints import command_to_thrust, gimbal_angles, roll_pitch_yaw, thrust_axis
 from uamkit.rig.twin_links import CrazyflieServer, NatNetServer, ServoServer
 from uamkit.sim.config import SimConfig
-from uamkit.sim.events import schedule
+from uamkit.sim.core import GripperSchedule, GripperTargets
 from uamkit.sim.loop import Simulator
 from uamkit.sim.metrics import containment_checks, task_checks
 from uamkit.spatial import quat_wxyz
@@ -89,15 +89,15 @@ class Twin:
         self.h = h
         self.Rz = r.allocator.Rz
         self.gen_bodies = [int(m.site_bodyid[s]) for s in r.env.sites[::4]]
-        self.events = [e for _, e in schedule(self.sim.reference)]
+        # the plan's gripper events, taken as the gripper servo is sent closed or open: closed
+        # below the threshold midway between the remote PC's two targets, open above it
+        grip_open = float(self.sim.world.data.qpos[self.run.h.arm_q][-1])
+        self.schedule = GripperSchedule(self.sim.reference, GripperTargets.of(platform, grip_open))
+        self.grip_threshold = self.schedule.targets.threshold_m
         self.gripper_closed = False
         self.goal_ref: np.ndarray | None = None
         self.gripper_log: list[dict[str, Any]] = []
         self.held: str | None = None
-        # closed (half the smallest opening) below this, open above: midway to the plan's opening
-        grip_open = float(self.sim.world.data.qpos[self.run.h.arm_q][-1])
-        closed = 0.5 * platform.params.arm.gripper.opening_min_m
-        self.grip_threshold = 0.5 * (grip_open + closed)
         self.goal_rate = np.zeros(len(rig.servos.ids))
         self.sim_time = 0.0
         self.hold_qpos = self.sim.world.data.qpos.copy()
@@ -161,12 +161,7 @@ class Twin:
         if closing != self.gripper_closed:
             self.gripper_closed = closing
             want = "close" if closing else "open"
-            event = None
-            while self.events:
-                e = self.events.pop(0)
-                if e.action == want:
-                    event = e
-                    break
+            event = self.schedule.next_of(want)
             if event is None and want == "open" and self.held is not None:
                 # opened beyond the plan (before landing): it lets go of what it holds
                 event = GripperEvent("open", "end", self.held)

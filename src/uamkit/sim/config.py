@@ -9,10 +9,12 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from uamkit.control.allocation import ALLOCATORS
 from uamkit.errors import ParameterError
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
+from uamkit.sim.reference import HOLD_S
 
-ALLOCATOR_NAMES = ("nullspace", "downwash", "pseudoinverse")
+ALLOCATOR_NAMES = tuple(ALLOCATORS)  # the allocators by name, as registered
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,7 @@ class SimConfig:
     command_angle_noise_rad: float = 0.001
     joint_noise_rad: float = 0.0005  # arm encoders
     allocator: str = "downwash"  # the downwash-aware allocation (README: it wins)
-    hold_s: float = 0.6  # pause at the end of each segment (gripper closing or opening)
+    hold_s: float = HOLD_S  # pause at the end of each segment (gripper closing or opening)
     stop_error_m: float = 0.5  # the run stops as unstable once the position error exceeds this
     # carry the offset measured when the gripper closes with the grasp (uamkit.control.grasp)
     grasp_compensation: bool = True

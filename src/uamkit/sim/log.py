@@ -12,7 +12,7 @@ import numpy as np
 from uamkit.control.allocation.base import GeneratorCommand
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
 from uamkit.sim.reference import FlightSamples
-from uamkit.spatial import matrix_to_xyz_intrinsic
+from uamkit.spatial import matrix_to_xyz_intrinsic, rotation_angle
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,9 +109,7 @@ class LogBuffer:
         state[:, len(VIRTUAL_BASE_JOINTS) :] = raw[:, sl["arm"]]
         if self.refs is not None and n:
             reference, segment = self.refs.q[:n].copy(), self.refs.segment[:n].copy()
-            # the angle of R_r^T R: acos((trace - 1) / 2)
-            trace = np.einsum("kij,kij->k", self.refs.R[:n], R)
-            attitude = np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+            attitude = rotation_angle(self.refs.R[:n], R)
         else:
             reference, segment, attitude = np.zeros_like(state), np.zeros(n, int), np.zeros(n)
         gimbal = raw[:, sl["gimbal"]]

@@ -23,9 +23,8 @@ import mujoco
 import numba
 import numpy as np
 
-from uamkit.control.allocation import ALLOCATORS
+from uamkit.control.allocation import AllocatorBase
 from uamkit.control.arm import ArmController, desired_acceleration_into
-from uamkit.control.grasp import GraspCompensation
 from uamkit.control.onboard import GimbalControllers, gimbal_step
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
@@ -33,9 +32,10 @@ from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_jo
 from uamkit.models.scene import WorldSpec
 from uamkit.plan import GripperEvent, Plan
 from uamkit.sim.config import SimConfig
+from uamkit.sim.core import ControlCore
 from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
 from uamkit.sim.environment import Environment
-from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture, schedule
+from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture
 from uamkit.sim.log import LogBuffer, SimLog
 from uamkit.sim.noise import Delay, Noise
 from uamkit.sim.reference import Reference, base_rotation
@@ -167,11 +167,8 @@ class _Run:
         self.d.act[:] = 0.0
         self.d.act[h.rotor_ctrl] = params.total_mass_kg * params.gravity_m_s2 / 16.0  # hover
         mujoco.mj_forward(self.m, self.d)
-        self.flight = FlightController(sim.platform)
-        self.allocator = ALLOCATORS[cfg.allocator](params)
         self.gimbals = GimbalControllers(params)
         self.arm = ArmController(sim.platform)
-        hover = self.allocator.previous
         self.every = {
             hz: cfg.ticks(getattr(cfg, hz))
             for hz in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz")
@@ -181,24 +178,18 @@ class _Run:
         # the reference at every remote-PC tick, sampled at once
         remote = self.every["remote_hz"]
         self.refs = sim.reference.sample(np.arange(0, self.n_ticks, remote) / cfg.physics_hz)
+        # the remote PC's controllers, as the real-time remote PC has them
+        self.core = ControlCore(
+            sim.platform, sim.reference, self.refs, cfg.allocator, cfg.grasp_compensation
+        )
+        hover = self.core.allocator.previous
         self.noise = Noise(sim.rng, cfg)
         self.env = Environment(
             w, params, sim.plant, cfg, sim.reference.duration, sim.stream(STREAM_WIND)
         )
         self.dropout_rng = sim.stream(STREAM_DROPOUT)
         self.dropout_left, self.frames_lost = 0, 0
-        self.alloc_s, self.alloc_calls = 0.0, 0
-        self.events = schedule(sim.reference)
-        self.grasp = (
-            GraspCompensation(
-                sim.platform, self.refs, [t for t, e in self.events if e.action == "open"]
-            )
-            if cfg.grasp_compensation
-            else None
-        )
         self.gripper = Gripper(w, sim.spec, sim.plan)
-        self.grip_closed = 0.5 * params.arm.gripper.opening_min_m
-        self.gripper_target = self.q0[-1]
         self.log = LogBuffer(len(self.refs), self.refs.q.shape[1])
         self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
         self.clipped = np.zeros((4, 4), dtype=bool)
@@ -212,7 +203,7 @@ class _Run:
         )
         mx = self.gimbals.mixer
         self.onboard_consts = np.array(
-            [self.dt["onboard_hz"], mx.t_min, mx.t_max, *self.gimbals._authority]
+            [self.dt["onboard_hz"], mx.t_min, mx.t_max, *self.gimbals.authority]
         )
         self.arm_consts = np.array([self.dt["arm_hz"], self.g, float(h.base)])
         # ... and its arguments, bound once: those before the noise, the gimbals', the arm's
@@ -220,10 +211,10 @@ class _Run:
         self.low_args = (
             (d.qpos, d.qvel, d.ctrl, d.xmat, self.low_idx),
             (
-                *(g.integral, g._gains, self.onboard_consts, mx.M_inv),
+                *(g.integral, g.kernel_gains, self.onboard_consts, mx.M_inv),
                 *(self.rotor_cmd, self.clipped, self.gimbal_meas),
             ),
-            (arm.integral, arm._gains, self.arm_consts, *self.arm_meas),
+            (arm.integral, arm.kernel_gains, self.arm_consts, *self.arm_meas),
         )
         self.apply_args = (arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act)
         self.clip_sum, self.clip_count = 0, 0
@@ -244,20 +235,28 @@ class _Run:
         self.recorded: list[np.ndarray] | None = None
         self.recorded_events: list[tuple[int, GripperEvent]] = []
 
+    @property
+    def flight(self) -> FlightController:
+        return self.core.flight
+
+    @property
+    def allocator(self) -> AllocatorBase:
+        return self.core.allocator
+
     def gripper_events(self, t: float) -> None:
-        """Apply the gripper events due by ``t``; the arm's model carries what is held."""
-        while self.events and self.events[0][0] <= t:
-            _, event = self.events.pop(0)
+        """Apply the gripper events due by ``t`` at the weld; the arm's model and the flight
+        controller carry what the weld then holds."""
+        for event in self.core.gripper.due(t):
             if self.recorded is not None:
                 self.recorded_events.append((len(self.recorded), event))
             self.gripper.apply(event)
-            self.gripper_target = self.grip_closed if event.action == "close" else self.q0[-1]
-            if event.action == "close" and self.grasp is not None and self.mocap_sample:
-                p, R, _, _ = self.mocap_sample  # what the platform measures as it closes
-                self.grasp.closed(t, p, R, self.arm_meas[0])
+            measured = None  # what the platform measures as it closes: pose and encoders
+            if self.mocap_sample:
+                p, R, _, _ = self.mocap_sample
+                measured = (p, R, self.arm_meas[0])
             payload = self.gripper.payload()
+            self.core.on_gripper(event, t, payload, measured)
             self.arm.set_payload(payload)
-            self.flight.set_payload(payload)
 
     def mocap(self) -> None:
         """Motion capture: the body's pose and twist, noisy; a frame lost in a dropout leaves
@@ -283,18 +282,9 @@ class _Run:
         d, h, refs = self.d, self.h, self.refs
         k = tick // self.every["remote_hz"]
         p, R, v, om = self.mocap_sample
-        q_M = d.qpos[h.arm_q].copy()
-        q_M[h.n_arm] = self.gripper_target
-        u = self.flight.update_arrays(
-            refs.p[k], refs.v[k], refs.a[k], refs.R[k], refs.w[k], refs.dw[k], p, v, R, om, q_M,
-            self.dt["remote_hz"],
-        )  # fmt: skip
-        t_alloc = time.perf_counter()
-        alloc = self.allocator.allocate(u, self.dt["remote_hz"])
+        q_arm = d.qpos[h.arm_q][: h.n_arm]
+        _, alloc = self.core.command(k, p, v, R, om, q_arm, self.dt["remote_hz"])
         cmd = alloc.command
-        self.flight.commanded(alloc.wrench[:3])
-        self.alloc_s += time.perf_counter() - t_alloc
-        self.alloc_calls += 1
         thrust, angles = _noisy_command(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
         self.downlink.send(
             tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
@@ -315,8 +305,8 @@ class _Run:
         g, h, mx = self.gimbals, self.h, self.gimbals.mixer
         self.clip_sum += _onboard_step(
             self.d.qpos, self.d.qvel, self.d.ctrl, self.noise.onboard(), h.gimbal_q_idx,
-            h.gimbal_v_idx, h.rotor_idx, thrust, angles, g.integral, g._gains,
-            self.dt["onboard_hz"], g._authority, mx.M_inv, mx.t_min, mx.t_max, self.rotor_cmd,
+            h.gimbal_v_idx, h.rotor_idx, thrust, angles, g.integral, g.kernel_gains,
+            self.dt["onboard_hz"], g.authority, mx.M_inv, mx.t_min, mx.t_max, self.rotor_cmd,
             self.clipped, self.gimbal_meas,
         )  # fmt: skip
         self.clip_count += 1
@@ -327,10 +317,10 @@ class _Run:
         qa, qda, qdd, grav = self.arm_meas
         _arm_measure(
             d.qpos, d.qvel, d.xmat, h.base, self.g, self.noise.arm(), h.arm_q_idx, h.arm_v_idx,
-            q_r, qd_r, qdd_r, arm.integral, arm._gains, self.dt["arm_hz"], qa, qda, qdd, grav,
+            q_r, qd_r, qdd_r, arm.integral, arm.kernel_gains, self.dt["arm_hz"], qa, qda, qdd, grav,
         )  # fmt: skip
         tau = arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
-        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.gripper_target)
+        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.core.gripper.target)
 
     def low_level(
         self,
@@ -349,7 +339,7 @@ class _Run:
         self.clip_count += 1
         qa, qda, qdd, grav = self.arm_meas
         tau = self.arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
-        _arm_apply(tau, *self.apply_args, self.gripper_target)
+        _arm_apply(tau, *self.apply_args, self.core.gripper.target)
 
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments
@@ -359,23 +349,25 @@ class _Run:
             ctrl = np.array(self.recorded).reshape(len(self.recorded), -1)
             inputs = RecordedInputs(self.stride, ctrl, tuple(self.recorded_events))
         return SimResult(
-            log,
-            float(log.t[-1]) if len(log.t) else 0.0,
-            wall,
-            tuple(s.name for s in segs),
-            self.d.qpos.copy(),
-            sim.world,
-            self.stable,
-            self.clip_sum / (self.clip_count * self.clipped.size) if self.clip_count else 0.0,
-            tuple(self.frames),
-            tuple(s.t0 + s.duration + s.hold for s in segs),
-            tuple(s.step for s in segs),
-            self.gripper.capture,
-            sim.spec,
-            inputs,
-            {"mismatch": sim.plant.drawn, "mocap_frames_lost": self.frames_lost},
-            1e6 * self.alloc_s / max(self.alloc_calls, 1),
-            self.qpos[: len(log.t)].copy(),
+            log=log,
+            duration_s=float(log.t[-1]) if len(log.t) else 0.0,
+            wall_time_s=wall,
+            segments=tuple(s.name for s in segs),
+            final_qpos=self.d.qpos.copy(),
+            world=sim.world,
+            stable=self.stable,
+            saturation_fraction=(
+                self.clip_sum / (self.clip_count * self.clipped.size) if self.clip_count else 0.0
+            ),
+            frames=tuple(self.frames),
+            segment_ends=tuple(s.t0 + s.duration + s.hold for s in segs),
+            segment_steps=tuple(s.step for s in segs),
+            socket_capture=self.gripper.capture,
+            spec=sim.spec,
+            inputs=inputs,
+            realized={"mismatch": sim.plant.drawn, "mocap_frames_lost": self.frames_lost},
+            allocator_us_per_call=self.core.allocation_us_per_call,
+            qpos=self.qpos[: len(log.t)].copy(),
         )
 
 
@@ -424,12 +416,12 @@ class Simulator:
             run.recorded = []
         m, d = run.m, run.d
         # the loop's names bound once (it runs thousands of strides a simulated second)
-        stride, hz, events, recorded = run.stride, cfg.physics_hz, run.events, run.recorded
+        stride, hz, gripper, recorded = run.stride, cfg.physics_hz, run.core.gripper, run.recorded
         receive, step, low_level = run.downlink.receive, mujoco.mj_step, run.low_level
         next_report, t_wall = 0.0, time.perf_counter()
         for tick in range(0, run.n_ticks, stride):
             t = tick / hz
-            if events and events[0][0] <= t:
+            if t >= gripper.next_t:
                 run.gripper_events(t)
             if tick % mocap_every == 0:
                 run.mocap()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +21,15 @@ OBJECT_TOLERANCE_M = 0.03  # a carried object within this of where the plan put 
 SOCKET_TOLERANCE_M = 0.005  # the bulb's tip within this of its seat in the socket
 
 
+class CheckKind(enum.StrEnum):
+    """What a task check measures."""
+
+    JOINT = "joint"  # an articulated joint at its planned final value
+    PLACEMENT = "placement"  # a free object where the plan put it
+    SEAT = "seat"  # a bulb in its socket
+    CLEARANCE = "clearance"  # the flight kept clear of everything
+
+
 @dataclass(frozen=True)
 class TaskCheck:
     """One physical outcome measured in the simulator."""
@@ -28,40 +38,50 @@ class TaskCheck:
     passed: bool
     value: float
     tolerance: float
-    # "joint" (an articulated joint), "placement" (a free object), "seat", "clearance"
-    kind: str = ""
+    kind: CheckKind | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {
             "name": self.name,
-            "kind": self.kind,
+            "kind": self.kind or "",
             "passed": self.passed,
             "value": self.value,
             "tolerance": self.tolerance,
         }
 
 
-def tracking_metrics(result: SimResult) -> dict[str, float]:
-    """RMSE of position (m), attitude (deg) and arm joints (rad), max position error, saturation."""
-    L = result.log
-    if not len(L.t):
-        return {
-            "position_rmse_m": float("nan"),
-            "attitude_rmse_deg": float("nan"),
-            "arm_rmse_rad": float("nan"),
-            "max_position_error_m": float("nan"),
-            "saturation_fraction": float("nan"),
-        }
+def tracking_errors(
+    position_error: np.ndarray,
+    attitude_error: np.ndarray,
+    reference: np.ndarray,
+    state: np.ndarray,
+) -> dict[str, float]:
+    """RMSE of position (m), attitude (deg) and arm joints (rad) and the largest position error,
+    from each row's position error (m), attitude error (the angle of R_ref^T R, rad) and the
+    reference and measured planning joints (K x n, the virtual base first, the gripper last):
+    the simulator's summary and the real flight's report alike."""
+    if not len(position_error):
+        nan = float("nan")
+        return dict.fromkeys(
+            ("position_rmse_m", "attitude_rmse_deg", "arm_rmse_rad", "max_position_error_m"), nan
+        )
     arm = slice(len(VIRTUAL_BASE_JOINTS), -1)  # q_M without the gripper
-    arm_err = L.reference[:, arm] - L.state[:, arm]
+    arm_err = reference[:, arm] - state[:, arm]
     return {
-        "position_rmse_m": float(np.sqrt(np.mean(L.position_error**2))),
-        "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(L.attitude_error**2)))),
+        "position_rmse_m": float(np.sqrt(np.mean(position_error**2))),
+        "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(attitude_error**2)))),
         "arm_rmse_rad": float(np.sqrt(np.mean(arm_err**2))),
-        "max_position_error_m": float(np.max(L.position_error)),
-        "saturation_fraction": float(result.saturation_fraction),
+        "max_position_error_m": float(np.max(position_error)),
     }
+
+
+def tracking_metrics(result: SimResult) -> dict[str, float]:
+    """:func:`tracking_errors` of a run's log, and its share of rotor commands saturated."""
+    L = result.log
+    errors = tracking_errors(L.position_error, L.attitude_error, L.reference, L.state)
+    saturation = float(result.saturation_fraction) if len(L.t) else float("nan")
+    return {**errors, "saturation_fraction": saturation}
 
 
 def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
@@ -74,7 +94,7 @@ def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCh
         v = plan.objects_final[obj].joints[jn]
         q = float(d.joint(object_link(obj, jn)).qpos[0])
         ok = abs(q - v) <= JOINT_TOLERANCE
-        checks.append(TaskCheck(f"{obj}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, "joint"))
+        checks.append(TaskCheck(f"{obj}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, CheckKind.JOINT))
     return checks
 
 
@@ -87,7 +107,7 @@ def _object_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskC
             err = float(np.linalg.norm(p - plan.objects_final[obj.name].position))
             ok = err <= OBJECT_TOLERANCE_M
             checks.append(
-                TaskCheck(f"{obj.name} in place", ok, err, OBJECT_TOLERANCE_M, "placement")
+                TaskCheck(f"{obj.name} in place", ok, err, OBJECT_TOLERANCE_M, CheckKind.PLACEMENT)
             )
     return checks
 
@@ -103,10 +123,10 @@ def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskChe
         cap = result.socket_capture
         if cap is not None:
             name = f"{obj_name} let go within {seat.socket}'s funnel (off its axis)"
-            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M, "seat"))
+            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M, CheckKind.SEAT))
         ok = err <= SOCKET_TOLERANCE_M
         checks.append(
-            TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M, "seat")
+            TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M, CheckKind.SEAT)
         )
     return checks
 
@@ -114,10 +134,8 @@ def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskChe
 def clearance_check(clearance: Clearance) -> TaskCheck:
     """The platform's shapes never overlapped the scene's in flight (:mod:`uamkit.sim.clearance`)."""
     where = f" (closest: {clearance.robot} / {clearance.scene})" if clearance.robot else ""
-    return TaskCheck(
-        "platform clear of the scene" + where, clearance.min_m >= 0.0, clearance.min_m, 0.0,
-        "clearance",
-    )  # fmt: skip
+    name = "platform clear of the scene" + where
+    return TaskCheck(name, clearance.min_m >= 0.0, clearance.min_m, 0.0, CheckKind.CLEARANCE)
 
 
 def task_checks(
@@ -193,5 +211,5 @@ def containment_checks(
         lo, hi = box
         margin = float(min(np.min(local - lo), np.min(hi - local)))
         name = f"{obj_name} inside {into}/{link}"
-        checks.append(TaskCheck(name, margin >= 0.0, margin, 0.0, "placement"))
+        checks.append(TaskCheck(name, margin >= 0.0, margin, 0.0, CheckKind.PLACEMENT))
     return checks

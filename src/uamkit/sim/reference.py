@@ -12,6 +12,10 @@ from uamkit.control.vehicle import FlightReference
 from uamkit.plan import Attachment, GripperEvent, Plan
 from uamkit.trajectory import TimedPath, time_path
 
+# the pause at the end of each segment, for the gripper to close or open: the simulator's default
+# (``SimConfig.hold_s``) and the real-time remote PC's
+HOLD_S = 0.6
+
 
 def base_rotation(angles: np.ndarray) -> np.ndarray:
     """R_WB = R_x(a) R_y(b) R_z(c) of the virtual base angles (roll a, pitch b, yaw c);

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import PlanningError, ScenarioError, UamkitError
+from uamkit.errors import Failure, PlanningError, ScenarioError, UamkitError
 from uamkit.models.params import load_params
 from uamkit.models.platform import PlatformModel, build_platform, default_platform
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
@@ -51,7 +51,7 @@ class StepResult:
     planning_time_s: float = 0.0
     notes: tuple[str, ...] = ()
     error: str | None = None
-    failure: str | None = None  # the failure's category (PlanningError.category)
+    failure: Failure | None = None  # why it did not plan (PlanningError.category)
     backtracks: int = 0  # how often the step before was planned again before this one planned
     way: int = 0  # which of the step's ways it was done (a grasp as given, or turned)
     # a failed step: the problem each of its tries failed on (from every start and way tried),
@@ -226,16 +226,18 @@ BACKTRACKS = 2  # other end states of the step before, when a step fails from wh
 # (a closed chain's reachable set depends on it); a step that cannot apply, or a goal every
 # sampled collision-free configuration misses ("goal blocked"), cannot be -- unless the step
 # before is done another way (a grasp turned half a turn: what is held is held differently)
-_PATH_FAILURES = (
-    "goal",
-    "goal beyond attitude limits",
-    "goal unreachable",
-    "collision",
-    "chain",
-    "attitude",
-    "limit",
-    "step",
-    "planning",
+_PATH_FAILURES = frozenset(
+    {
+        Failure.GOAL,
+        Failure.GOAL_BEYOND_ATTITUDE,
+        Failure.GOAL_UNREACHABLE,
+        Failure.COLLISION,
+        Failure.CHAIN,
+        Failure.ATTITUDE,
+        Failure.LIMIT,
+        Failure.STEP,
+        Failure.PLANNING,
+    }
 )
 
 
@@ -271,7 +273,7 @@ def _plan_step(
     try:
         outcome = ACTIONS[step.action](ctx, scene, step)
     except UamkitError as exc:  # a planning failure, or a step that cannot apply here
-        failure = exc.category if isinstance(exc, PlanningError) else "step precondition"
+        failure = exc.category if isinstance(exc, PlanningError) else Failure.STEP_PRECONDITION
         problem = exc.problem if isinstance(exc, PlanningError) else None
         dt = time.perf_counter() - t0
         res = StepResult(
@@ -370,8 +372,8 @@ def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     return TaskPlan(task, platform, tuple(results), tuple(scenes), time.perf_counter() - t_all, ok)
 
 
-OUT_OF_REACH = "out of reach"
-FINAL = ("step precondition", OUT_OF_REACH)  # failures no cure is tried for
+OUT_OF_REACH = Failure.OUT_OF_REACH
+FINAL = (Failure.STEP_PRECONDITION, Failure.OUT_OF_REACH)  # failures no cure is tried for
 
 
 class _Verdicts:
@@ -488,7 +490,7 @@ def _curable(failed: StepResult, before: Step, task: TaskSpec) -> bool:
     """Whether planning the step ``before`` again (another way, or toward another end state)
     may let ``failed`` plan."""
     return failed.failure in _PATH_FAILURES or (
-        failed.failure == "goal blocked" and ways(before, task) > 1
+        failed.failure == Failure.GOAL_BLOCKED and ways(before, task) > 1
     )
 
 

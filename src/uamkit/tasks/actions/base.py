@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from uamkit.errors import PlanningError, ScenarioError
+from uamkit.errors import Failure, PlanningError, ScenarioError
 from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.models.scene import object_link
 from uamkit.plan import (
@@ -191,7 +191,7 @@ def near_contact_safety(
         if pd.distance < -1e-4 and not lenient:
             raise PlanningError(
                 f"the step starts in collision: {a} / {b} penetrate by {-pd.distance * 1000:.1f} mm",
-                category="start in collision",
+                category=Failure.START_IN_COLLISION,
             )
         key = frozenset((a, b))
         out[key] = min(out.get(key, safety), max(0.0, pd.distance - NEAR_CONTACT_MARGIN_M))
