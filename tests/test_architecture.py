@@ -192,7 +192,7 @@ def _error_classes() -> set[str]:
 
 # raised on purpose, and not errors of a uamkit call: the module attribute protocol, and
 # argparse's own type-conversion error (argparse turns it into a usage message and exit 2)
-NOT_UAMKIT_ERRORS = {"AttributeError": "uamkit/__init__.py", "ArgumentTypeError": "uamkit/cli"}
+NOT_UAMKIT_ERRORS = {"ArgumentTypeError": "uamkit/cli"}
 
 
 def test_every_error_raised_is_a_uamkit_error():
@@ -212,7 +212,17 @@ def test_every_error_raised_is_a_uamkit_error():
     bad = []
     for path, tree in trees.items():
         rel = str(path.relative_to(ROOT / "src"))
+        # a module's __getattr__ says "no such name" as Python asks: AttributeError
+        lookups = {
+            id(n)
+            for f in ast.walk(tree)
+            if isinstance(f, ast.FunctionDef) and f.name == "__getattr__"
+            for n in ast.walk(f)
+            if isinstance(n, ast.Raise)
+        }
         for node in ast.walk(tree):
+            if id(node) in lookups:
+                continue
             if isinstance(node, ast.Assert):
                 bad.append(f"{rel}:{node.lineno} assert")
             if not isinstance(node, ast.Raise) or node.exc is None:
@@ -243,3 +253,16 @@ def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
     monkeypatch.setenv("UAMKIT_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         main(["model"])
+
+
+@pytest.mark.parametrize(
+    ("old", "new"), [("Flight", "SimulatedFlight"), ("WorldSpec", "SceneSpec")]
+)
+def test_a_renamed_public_name_still_works_and_says_its_new_name(old, new):
+    """The names of 0.1 that were renamed load the new object for one more release, warning."""
+    import uamkit
+
+    with pytest.warns(DeprecationWarning, match=f"uamkit.{old} is now uamkit.{new}"):
+        value = getattr(uamkit, old)
+    assert value is getattr(uamkit, new)
+    assert old not in uamkit.__all__ and new in uamkit.__all__

@@ -10,7 +10,7 @@ import pytest
 
 from uamkit.assets import asset_path
 from uamkit.models.platform import default_platform
-from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep, Segment
@@ -32,7 +32,7 @@ def _plan(move_x: float = 0.0, events=(), objects=None) -> Plan:
     return Plan("t", JOINTS, (PlanStep(0, "move", "goto", True, (seg,)),), objects, objects, True)
 
 
-def _world(spec: WorldSpec, plan: Plan | None = None):
+def _world(spec: SceneSpec, plan: Plan | None = None):
     return Simulator(PLATFORM, spec, plan or _plan(), SimConfig()).world
 
 
@@ -53,13 +53,13 @@ def _wall(x: float) -> Obstacle:
 def test_flown_clearance_is_the_signed_distance_to_the_scene(gap):
     """Generator 0's sphere (the authors' 0.12 m) against a box set ``gap`` from it: the
     measured clearance is that signed distance, between those two shapes."""
-    world = _world(WorldSpec())
+    world = _world(SceneSpec())
     g = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "generator_0_collision_0")
     _hover_qpos(world)
     centre, radius = world.data.geom_xpos[g].copy(), float(world.model.geom_size[g][0])
     assert radius == pytest.approx(0.12)
     assert abs(centre[1]) < 1e-9 and centre[2] == pytest.approx(0.985)
-    world = _world(WorldSpec(obstacles=(_wall(centre[0] + radius + gap),)))
+    world = _world(SceneSpec(obstacles=(_wall(centre[0] + radius + gap),)))
     c = flight_clearance(world, np.zeros(1), _hover_qpos(world)[None])
     assert c.min_m == pytest.approx(gap, abs=1e-6)
     assert (c.robot, c.scene, c.samples) == ("generator_0_collision_0", "wall", 1)
@@ -71,7 +71,7 @@ def test_a_flight_into_an_obstacle_fails_its_clearance_check():
     plan = _plan(move_x=0.4)
     runs = {}
     for face in (0.5, 2.0):  # generator 0's sphere reaches x = 0.73 at the end of the move
-        _, summary = fly_plan(PLATFORM, WorldSpec(obstacles=(_wall(face),)), plan, SimConfig())
+        _, summary = fly_plan(PLATFORM, SceneSpec(obstacles=(_wall(face),)), plan, SimConfig())
         check = next(c for c in summary["task_checks"] if c["kind"] == "clearance")
         runs[face] = (summary, check)
     summary, check = runs[0.5]
@@ -88,7 +88,7 @@ def test_the_fingers_are_not_checked_against_what_they_close_on():
     against the drawer's front behind it, and the rest of the platform against the handle,
     they are checked."""
     X = pin.SE3(np.eye(3), np.r_[1.0, 0, 0.5])
-    spec = WorldSpec(
+    spec = SceneSpec(
         objects=(
             SceneObject("cab", load_urdf(asset_path("objects", "drawer_cabinet", "model.urdf")), X),
         )

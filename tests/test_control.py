@@ -11,7 +11,7 @@ from uamkit.control.vehicle import FlightController, FlightGains, FlightReferenc
 from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
 from uamkit.models.platform import default_platform
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan, PlanStep, Segment
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Simulator
@@ -117,7 +117,7 @@ def _plan_of(*segments: Segment) -> Plan:
 
 
 def _fly(plan, **kw):
-    return Simulator(default_platform(), WorldSpec(), plan, SimConfig(**kw)).run()
+    return Simulator(default_platform(), SceneSpec(), plan, SimConfig(**kw)).run()
 
 
 def test_hover_equilibrium_in_closed_loop():

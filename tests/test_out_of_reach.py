@@ -192,7 +192,7 @@ def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs
     monkeypatch.setitem(runner.ACTIONS, "articulate", picky_articulate)
     task = load_scenario("drawer").task
     closing_index = max(s.index for s in task.steps if s.action == "articulate")
-    plan = runner.plan_task(task)
+    plan = runner.plan_steps(task)
     assert plan.success, plan.failed_step and plan.failed_step.error
     closing, regrasp = plan.steps[closing_index], plan.steps[closing_index - 1]
     assert any(HELD_AS_NEEDED in note for note in closing.notes), closing.notes

@@ -522,7 +522,7 @@ def test_a_placement_on_a_surface_keeps_clear_of_an_object_already_there_and_of_
     plan passes the verifier (which checks both)."""
     from uamkit.scenario import parse_scenario
     from uamkit.tasks.actions.place import footprint_radius
-    from uamkit.tasks.runner import plan_task
+    from uamkit.tasks.runner import plan_steps
 
     task = parse_scenario(
         {
@@ -540,7 +540,7 @@ def test_a_placement_on_a_surface_keeps_clear_of_an_object_already_there_and_of_
             ],
         }
     ).task
-    result = plan_task(task)
+    result = plan_steps(task)
     assert result.success, result.failed_step
     placed = result.scenes[-1].objects["toy"].X_W_root.translation
     other = np.array([1.0, 0.6, 0.70])

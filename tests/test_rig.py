@@ -264,7 +264,7 @@ def test_the_rig_file_turns_the_grasp_compensation_off(tmp_path, drawer_plan):
     from uamkit.control.grasp import GraspCompensation
     from uamkit.models.platform import default_platform
     from uamkit.pipeline import load_plan_and_scenario
-    from uamkit.rig.fly import Flight
+    from uamkit.rig.fly import RigFlight
 
     plan, _, _ = load_plan_and_scenario(drawer_plan)
     for value, kind in ((None, GraspCompensation), (False, type(None))):
@@ -273,7 +273,7 @@ def test_the_rig_file_turns_the_grasp_compensation_off(tmp_path, drawer_plan):
             raw["grasp_compensation"] = value
         rig = parse_rig(raw, str(path))
         assert rig.grasp_compensation is (value is None)
-        flight = Flight(default_platform(), plan, rig, tmp_path / f"out_{value}")
+        flight = RigFlight(default_platform(), plan, rig, tmp_path / f"out_{value}")
         try:
             assert isinstance(flight.core.grasp, kind)
         finally:

@@ -653,7 +653,7 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
         return out
 
     monkeypatch.setitem(runner.ACTIONS, "goto", goto)
-    result = runner.plan_task(_two_gotos())
+    result = runner.plan_steps(_two_gotos())
     assert result.success, result.failed_step
     assert [c[0] for c in calls] == ["first", "second", "first", "second"]
     avoided = calls[2][1]["first"]
@@ -668,7 +668,7 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     monkeypatch.setitem(
         runner.ACTIONS, "goto", lambda c, s, st: goto(c, s, st, category="goal blocked")
     )
-    blocked = runner.plan_task(_two_gotos())
+    blocked = runner.plan_steps(_two_gotos())
     assert not blocked.success and blocked.failed_step.failure == "goal blocked"
     # no backtrack: the second step alone, then once more as the last cure, with the reach search
     assert [(c[0], c[2]) for c in calls] == [("first", False), ("second", False), ("second", True)]
@@ -748,7 +748,7 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
         return not np.allclose(X_toy_tcp.rotation, as_given.rotation, atol=0.1)
 
     calls = _blocked_unless(monkeypatch, held_ok)
-    result = runner.plan_task(_pick_then_goto())
+    result = runner.plan_steps(_pick_then_goto())
     assert result.success, result.failed_step
     assert calls == [("pick", 0), ("carry", 0), ("pick", 1), ("carry", 0)]
     pick = result.steps[0]
@@ -766,7 +766,7 @@ def test_a_grasp_turned_half_a_turn_cures_a_later_step_blocked_by_how_it_holds(m
     )
 
     calls.clear()
-    fixed = runner.plan_task(_pick_then_goto(half_turn=False))
+    fixed = runner.plan_steps(_pick_then_goto(half_turn=False))
     assert not fixed.success and fixed.failed_step.failure == "goal blocked"
     # no pick again: the carry alone, then once more with the reach search (the last cure)
     assert calls == [("pick", 0), ("carry", 0), ("carry", 0)] and fixed.steps[0].way == 0
@@ -792,12 +792,12 @@ def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
     monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
     task = _pick_then_goto()
     one = dataclasses.replace(task, steps=task.steps[:1])
-    result = runner.plan_task(one)
+    result = runner.plan_steps(one)
     assert result.success and calls == [0, 1] and result.steps[0].way == 1
     assert any("as given it failed: collision" in n for n in result.steps[0].notes)
     calls.clear()
     monkeypatch.setitem(runner.ACTIONS, "grasp", lambda c, s, st: grasp(c, s, st, True))
-    both = runner.plan_task(one)
+    both = runner.plan_steps(one)
     assert not both.success and calls == [0, 1, 0, 1]  # then each way with the reach search
     assert both.failed_step.failure == "collision"
     assert "planned another way too: goal unreachable" in both.failed_step.error
@@ -829,7 +829,7 @@ def test_a_retreat_straight_back_out_of_reach_backs_off_turned(monkeypatch):
     for reachable, planned in ((False, True), (True, False)):
         posed.clear()
         monkeypatch.setattr(release, "goal_reach", lambda p, r=reachable: GoalReach("x", r))
-        result = runner.plan_task(task)
+        result = runner.plan_steps(task)
         assert result.success is planned
         if planned:  # turned only as the last cure, after the straight retreat from each start
             assert posed[-1] == release.RETREAT_TURNED_RAD and len(posed) > 1
@@ -864,7 +864,7 @@ def test_the_last_cure_backtracks_with_the_reach_search(monkeypatch):
         return real_goto(ctx, scene, step)
 
     monkeypatch.setitem(runner.ACTIONS, "goto", goto)
-    result = runner.plan_task(_pick_then_goto())
+    result = runner.plan_steps(_pick_then_goto())
     assert result.success, result.failed_step
     assert calls == [("carry", False), ("carry", False), ("carry", True), ("carry", True)]
     assert result.steps[0].way == 1
@@ -886,7 +886,7 @@ def test_a_later_step_blocked_by_the_side_held_is_cured_by_another_copy_of_the_r
     task = _pick_then_goto(exact=False)
     pick_step = task.steps[0]
     assert grasp_ways(pick_step, task.object("toy")) == 4
-    result = runner.plan_task(task)
+    result = runner.plan_steps(task)
     assert result.success, result.failed_step
     assert calls == [
         ("pick", 0),

@@ -14,7 +14,7 @@ from uamkit.errors import ParameterError
 from uamkit.models import aero
 from uamkit.models.params import default_params
 from uamkit.models.platform import default_platform, gimbal_joint_names
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan, PlanStep, Segment
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import (
@@ -45,7 +45,7 @@ def _plan(duration_s: float = 1.0, move_x: float = 0.0) -> Plan:
 
 
 def _sim(plan: Plan | None = None, **kw) -> Simulator:
-    return Simulator(PLATFORM, WorldSpec(), plan or _plan(), SimConfig(**kw))
+    return Simulator(PLATFORM, SceneSpec(), plan or _plan(), SimConfig(**kw))
 
 
 def _pose_generators(sim: Simulator, R_WB: np.ndarray, force_world: np.ndarray) -> _Run:
@@ -158,7 +158,7 @@ def test_hovering_in_constant_wind_settles_at_the_tilt_the_drag_model_predicts()
     """5 m/s wind along x, no noise, no downwash: once settled the generators' total thrust
     leans into the wind by atan(drag / weight) within 10 %, and the platform holds its point."""
     cfg = dict(QUIET, interaction=Interaction(enabled=False), wind=Wind(mean_m_s=(5.0, 0, 0)))
-    r = Simulator(PLATFORM, WorldSpec(), _plan(), SimConfig(hold_s=6.0, **cfg)).run()
+    r = Simulator(PLATFORM, SceneSpec(), _plan(), SimConfig(hold_s=6.0, **cfg)).run()
     assert r.stable
     L = r.log
     end = L.t > L.t[-1] - 1.0
@@ -221,9 +221,9 @@ def test_same_seed_same_run_with_every_disturbance_on():
     """The severe world (mismatch, turbulence, a gust, a rotor fault, dropouts, jitter,
     downwash): the same seed gives the same log, another seed another."""
     plan = _plan(2.0, 0.3)
-    a = Simulator(PLATFORM, WorldSpec(), plan, SimConfig.preset("severe", seed=2)).run()
-    b = Simulator(PLATFORM, WorldSpec(), plan, SimConfig.preset("severe", seed=2)).run()
-    c = Simulator(PLATFORM, WorldSpec(), plan, SimConfig.preset("severe", seed=5)).run()
+    a = Simulator(PLATFORM, SceneSpec(), plan, SimConfig.preset("severe", seed=2)).run()
+    b = Simulator(PLATFORM, SceneSpec(), plan, SimConfig.preset("severe", seed=2)).run()
+    c = Simulator(PLATFORM, SceneSpec(), plan, SimConfig.preset("severe", seed=5)).run()
     for name in ("state", "rotor_thrust", "wind", "interference_loss"):
         np.testing.assert_array_equal(getattr(a.log, name), getattr(b.log, name))
     assert a.realized == b.realized

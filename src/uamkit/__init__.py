@@ -20,6 +20,7 @@ The layers, bottom to top (checked by import-linter, see ``pyproject.toml``): co
 from __future__ import annotations
 
 import importlib
+import warnings
 from typing import TYPE_CHECKING, Any
 
 from uamkit.errors import (
@@ -42,7 +43,7 @@ _API = {
     "simulate_plan": "uamkit.pipeline",
     "write_plan_results": "uamkit.pipeline",
     "write_flight_results": "uamkit.pipeline",
-    "Flight": "uamkit.pipeline",
+    "SimulatedFlight": "uamkit.pipeline",
     "TaskPlan": "uamkit.tasks.runner",
     "TaskSpec": "uamkit.tasks.steps",
     "Plan": "uamkit.plan",
@@ -60,17 +61,19 @@ _API = {
     "VirtualKinematicChain": "uamkit.vkc.chain",
     "SceneObject": "uamkit.models.scene",
     "Obstacle": "uamkit.models.scene",
-    "WorldSpec": "uamkit.models.scene",
+    "SceneSpec": "uamkit.models.scene",
     "PlatformModel": "uamkit.models.platform",
     "default_platform": "uamkit.models.platform",
 }
 _RENAMED = {"plan_problem": "plan"}  # public name -> the defining module's name
+# names of 0.1, kept for one release: old name -> the new one (it warns when used)
+_DEPRECATED = {"Flight": "SimulatedFlight", "WorldSpec": "SceneSpec"}
 
 if TYPE_CHECKING:
     from uamkit.models.platform import PlatformModel, default_platform
-    from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+    from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
     from uamkit.pipeline import (
-        Flight,
+        SimulatedFlight,
         plan_task,
         simulate_plan,
         write_flight_results,
@@ -89,6 +92,14 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
+    if name in _DEPRECATED:
+        new = _DEPRECATED[name]
+        warnings.warn(
+            f"uamkit.{name} is now uamkit.{new}; the old name goes in 0.3",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return __getattr__(new)
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'uamkit' has no attribute '{name}'")
@@ -102,7 +113,6 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
-    "Flight",
     "GripperEvent",
     "ModelError",
     "Obstacle",
@@ -116,15 +126,16 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SceneObject",
+    "SceneSpec",
     "Segment",
     "SimConfig",
     "SimResult",
+    "SimulatedFlight",
     "TaskPlan",
     "TaskSpec",
     "TrajOptProblem",
     "UamkitError",
     "VirtualKinematicChain",
-    "WorldSpec",
     "__version__",
     "build_vkc",
     "default_platform",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +25,12 @@ from typing import TYPE_CHECKING, Any
 from uamkit.errors import UamkitError
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import PlatformModel, default_platform
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan, read_plan, write_plan_json
 from uamkit.scenario import Scenario, load_scenario
 from uamkit.sim.config import SimConfig
 from uamkit.tasks.runner import TaskPlan, robot_platform
-from uamkit.tasks.runner import plan_task as _plan_steps
+from uamkit.tasks.runner import plan_steps as _plan_steps
 from uamkit.tasks.steps import TaskSpec
 
 if TYPE_CHECKING:  # the simulator (MuJoCo, compiled kernels) loads only to fly
@@ -124,8 +125,8 @@ def write_plan_results(plan: Plan | TaskPlan, out: str | Path) -> Path:
 
 
 @dataclass(frozen=True, eq=False)
-class Flight:
-    """A plan flown in the closed-loop simulator."""
+class SimulatedFlight:
+    """A plan flown in the closed-loop simulator (``Flight`` before 0.2)."""
 
     plan: Plan
     result: SimResult
@@ -140,12 +141,12 @@ class Flight:
 
 def simulate_plan(
     plan: Plan | TaskPlan,
-    scenario: Scenario | WorldSpec,
+    scenario: Scenario | SceneSpec,
     config: SimConfig | None = None,
     *,
     platform: PlatformModel | None = None,
     progress: Progress | None = None,
-) -> Flight:
+) -> SimulatedFlight:
     """Fly ``plan`` in the world of ``scenario`` (or a world description). ``config``: the
     closed loop's settings (default: the scenario's ``[sim]``, else the paper's)."""
     p = plan.plan if isinstance(plan, TaskPlan) else plan
@@ -160,7 +161,7 @@ def simulate_plan(
     from uamkit.sim.run import fly_plan
 
     result, summary = fly_plan(platform, world, p, cfg, progress)
-    return Flight(p, result, summary, cfg)
+    return SimulatedFlight(p, result, summary, cfg)
 
 
 def load_plan_and_scenario(path: str | Path) -> tuple[Plan, Scenario, dict[str, Any]]:
@@ -180,7 +181,7 @@ def load_plan_and_scenario(path: str | Path) -> tuple[Plan, Scenario, dict[str, 
 
 
 def write_flight_results(
-    out: str | Path, flight: Flight, summary: dict[str, Any], scenario: Scenario
+    out: str | Path, flight: SimulatedFlight, summary: dict[str, Any], scenario: Scenario
 ) -> tuple[dict[str, Any], Path]:
     """Write ``timeseries.npz``, ``summary.json`` (``summary`` with the ``sim`` entry) and the
     pictures and report; returns the full summary and the report's path."""
@@ -233,8 +234,8 @@ def write_visuals(
 
 
 __all__ = [
-    "Flight",
     "OutputError",
+    "SimulatedFlight",
     "load_plan_and_scenario",
     "plan_task",
     "prepare_out",
@@ -243,3 +244,14 @@ __all__ = [
     "write_flight_results",
     "write_plan_results",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Flight":  # the name before 0.2
+        warnings.warn(
+            "uamkit.pipeline.Flight is now SimulatedFlight; the old name goes in 0.3",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return SimulatedFlight
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

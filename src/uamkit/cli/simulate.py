@@ -12,7 +12,7 @@ from typing import Any
 from uamkit.cli.plan import progress
 from uamkit.errors import ParameterError, ScenarioError
 from uamkit.pipeline import (
-    Flight,
+    SimulatedFlight,
     load_plan_and_scenario,
     plan_task,
     prepare_out,
@@ -163,7 +163,7 @@ def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
     return dataclasses.replace(cfg, wind=wind, faults=faults, interaction=interaction)
 
 
-def print_flight(flight: Flight) -> None:
+def print_flight(flight: SimulatedFlight) -> None:
     """The flight's metrics and task checks, on standard output."""
     sim = flight.summary
     print(

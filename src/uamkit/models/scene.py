@@ -7,8 +7,10 @@ An object's links are named ``<object>__<link>`` wherever objects and the robot 
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import pinocchio as pin
 
@@ -75,8 +77,11 @@ class SceneObject:
 
 
 @dataclass(frozen=True, eq=False)
-class WorldSpec:
-    """What is in the world besides the robot: object models and static obstacles."""
+class SceneSpec:
+    """The scene: what is in the world besides the robot, object models and static obstacles
+    (``WorldSpec`` before 0.2; the simulated world built from it is
+    :class:`uamkit.sim.world.SimWorld`, the disturbances it is flown in are
+    :class:`uamkit.sim.config.SimConfig`'s presets)."""
 
     objects: tuple[SceneObject, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
@@ -88,3 +93,14 @@ class WorldSpec:
             if o.name == name:
                 return o
         raise ModelError(unknown_name("object", name, self.name, [o.name for o in self.objects]))
+
+
+def __getattr__(name: str) -> Any:
+    if name == "WorldSpec":  # the name before 0.2
+        warnings.warn(
+            "uamkit.models.scene.WorldSpec is now SceneSpec; the old name goes in 0.3",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return SceneSpec
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -30,7 +30,7 @@ import pinocchio as pin
 from uamkit.control.vehicle import FlightReference
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import CarriedAttachment, Plan
 from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
@@ -88,7 +88,7 @@ class Estimator:
         self.last = pose
 
 
-class Flight:
+class RigFlight:
     """One flight of a plan on a rig: links, checks, the loop and its log."""
 
     def __init__(
@@ -99,7 +99,7 @@ class Flight:
         out: Path,
         allocator: str = "downwash",
         progress: Progress | None = None,
-        world: WorldSpec | None = None,
+        world: SceneSpec | None = None,
     ):
         self.platform, self.plan, self.rig, self.out = platform, plan, rig, out
         self.progress = progress or (lambda _m: None)
@@ -464,7 +464,7 @@ class Flight:
 
 
 def carried_payloads(
-    platform: PlatformModel, plan: Plan, world: WorldSpec
+    platform: PlatformModel, plan: Plan, world: SceneSpec
 ) -> list[pin.Inertia | None]:
     """For each closing of the gripper in ``plan``, in order: the inertia of what it then
     carries, in the palm link's frame (the child of the last revolute arm joint), as the
@@ -509,9 +509,9 @@ def fly_plan(
     out: Path,
     allocator: str = "downwash",
     progress: Progress | None = None,
-    world: WorldSpec | None = None,
+    world: SceneSpec | None = None,
 ) -> dict[str, Any]:
     """Fly ``plan`` on ``rig``; ``out`` gets ``flight.mcap``, ``summary.json`` and the plots.
     With the scenario's ``world``, what the gripper carries is fed forward to the flight
     controller (:func:`carried_payloads`)."""
-    return Flight(platform, plan, rig, out, allocator, progress, world).fly()
+    return RigFlight(platform, plan, rig, out, allocator, progress, world).fly()

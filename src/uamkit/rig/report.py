@@ -2,7 +2,7 @@
 simulator's metrics, :func:`uamkit.sim.metrics.tracking_errors`), and the simulator's plots of
 the rows it logged while flying the plan.
 
-A flight's rows (:meth:`uamkit.rig.fly.Flight`): ``t`` (plan time, s), ``ref`` and ``state``
+A flight's rows (:meth:`uamkit.rig.fly.RigFlight`): ``t`` (plan time, s), ``ref`` and ``state``
 (K x n planning joints, the virtual base first, the gripper last; the body's attitude as
 intrinsic x-y-z angles), ``cmd`` (K x 12: the generators' thrusts, alpha, beta), ``seg`` (the
 segment index) and ``attitude_error`` (the angle of R_ref^T R, rad).

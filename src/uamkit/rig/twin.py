@@ -29,7 +29,7 @@ import numpy as np
 
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import PlatformModel
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
 from uamkit.rig.config import RigConfig, RigError
 from uamkit.rig.links import ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION, ADDR_TORQUE_ENABLE
@@ -58,7 +58,7 @@ class Twin:
     def __init__(
         self,
         platform: PlatformModel,
-        world: WorldSpec,
+        world: SceneSpec,
         plan: Plan,
         rig: RigConfig,
         config: SimConfig | None = None,
@@ -314,7 +314,7 @@ class Twin:
 
 def run_twin(
     platform: PlatformModel,
-    world: WorldSpec,
+    world: SceneSpec,
     plan: Plan,
     rig: RigConfig,
     out: Path,

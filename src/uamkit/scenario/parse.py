@@ -38,7 +38,7 @@ import numpy as np
 from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, PlanningError, ScenarioError
 from uamkit.models.affordances import load_affordances
-from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
@@ -123,7 +123,7 @@ class Scenario:
         return self.task.seed
 
     @property
-    def world(self) -> WorldSpec:
+    def world(self) -> SceneSpec:
         """What the simulator builds besides the robot."""
         return self.task.world
 

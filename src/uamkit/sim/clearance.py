@@ -23,7 +23,7 @@ import numpy as np
 
 from uamkit.models.mjcf import COLLISION_GROUP
 from uamkit.models.platform import BASE_LINK
-from uamkit.sim.world import World
+from uamkit.sim.world import SimWorld
 from uamkit.vkc.chain import GRIPPER_GROUP
 
 REPORT_WITHIN_M = 0.1  # distances are measured exactly up to this; farther pairs count as this
@@ -46,7 +46,7 @@ class Clearance:
         return asdict(self)
 
 
-def checked_pairs(world: World) -> tuple[np.ndarray, np.ndarray]:
+def checked_pairs(world: SimWorld) -> tuple[np.ndarray, np.ndarray]:
     """(robot geom ids, scene geom ids) of every pair the flight is checked on, as two arrays."""
     m = world.model
     base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, BASE_LINK)
@@ -73,7 +73,7 @@ def checked_pairs(world: World) -> tuple[np.ndarray, np.ndarray]:
     return arr[:, 0], arr[:, 1]
 
 
-def flight_clearance(world: World, t: np.ndarray, qpos: np.ndarray) -> Clearance:
+def flight_clearance(world: SimWorld, t: np.ndarray, qpos: np.ndarray) -> Clearance:
     """The closest approach over the flight's log rows (``t`` (K,), ``qpos`` (K, nq))."""
     m = world.model
     d = mujoco.MjData(m)  # the run's own data stays as the flight left it

@@ -21,7 +21,7 @@ from uamkit.models.params import PlatformParams
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import RealizedMismatch
 from uamkit.sim.wind import DrydenTurbulence
-from uamkit.sim.world import World
+from uamkit.sim.world import SimWorld
 
 WIND_HZ = 100  # turbulence samples per second (zero-order hold between them)
 MIN_AIRSPEED_M_S = 1.0  # Dryden's filters need an airspeed; hovering in still air uses this
@@ -120,7 +120,7 @@ class Environment:
 
     def __init__(
         self,
-        world: World,
+        world: SimWorld,
         nominal: PlatformParams,
         plant: RealizedMismatch,
         cfg: SimConfig,

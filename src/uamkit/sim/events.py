@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from uamkit.models.scene import WorldSpec, object_link
+from uamkit.models.scene import SceneSpec, object_link
 from uamkit.plan import GripperEvent, Plan, Seat
 from uamkit.sim.reference import Reference
-from uamkit.sim.world import GRIP_BODY, World, engage_weld, engage_weld_at, release_weld
+from uamkit.sim.world import GRIP_BODY, SimWorld, engage_weld, engage_weld_at, release_weld
 
 # the socket's funnel: a bulb released with its tip this close to the receptacle axis, and no
 # more than CAPTURE_DEPTH_M short of the opening, is drawn to its seat by the thread
@@ -41,7 +41,7 @@ def schedule(reference: Reference) -> list[tuple[float, GripperEvent]]:
     return sorted(events, key=lambda te: te[0])
 
 
-def object_pose(world: World, spec: WorldSpec, name: str) -> tuple[np.ndarray, np.ndarray]:
+def object_pose(world: SimWorld, spec: SceneSpec, name: str) -> tuple[np.ndarray, np.ndarray]:
     """World position and rotation of an object's root body in the simulation."""
     obj = spec.object(name)
     b = world.body(object_link(obj.name, obj.tree.root))
@@ -54,7 +54,7 @@ def _descends(m: mujoco.MjModel, b: int, ancestor: int) -> bool:
     return b == ancestor
 
 
-def payload_inertia(world: World, spec: WorldSpec, name: str) -> pin.Inertia:
+def payload_inertia(world: SimWorld, spec: SceneSpec, name: str) -> pin.Inertia:
     """The spatial inertia of object ``name`` (all its bodies) in the frame of the body the
     gripper welds it to, at the current state: the payload of the arm's computed torque."""
     m, d = world.model, world.data
@@ -76,7 +76,7 @@ def payload_inertia(world: World, spec: WorldSpec, name: str) -> pin.Inertia:
 class Gripper:
     """The gripper's side of the world: what it carries, and the welds its events move."""
 
-    def __init__(self, world: World, spec: WorldSpec, plan: Plan):
+    def __init__(self, world: SimWorld, spec: SceneSpec, plan: Plan):
         self.world, self.spec, self.plan = world, spec, plan
         self.carried: str | None = None
         self.capture: SocketCapture | None = None  # set when an object is let go into a seat

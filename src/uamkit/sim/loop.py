@@ -9,7 +9,7 @@ thrusts (clipped at 0..t_max; the motors then lag). Every ``arm_hz`` tick the ar
 applies computed torque. The plan's gripper events engage or release the welds.
 
 The simulator takes a :class:`~uamkit.plan.Plan` and a world description
-(:class:`~uamkit.models.scene.WorldSpec`); it returns a result object and never plots.
+(:class:`~uamkit.models.scene.SceneSpec`); it returns a result object and never plots.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from uamkit.control.onboard import GimbalControllers, gimbal_step
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
 from uamkit.sim.config import SimConfig
 from uamkit.sim.core import ControlCore
@@ -39,7 +39,7 @@ from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture
 from uamkit.sim.log import LogBuffer, SimLog
 from uamkit.sim.noise import Delay, Noise
 from uamkit.sim.reference import Reference, base_rotation
-from uamkit.sim.world import World, build_world
+from uamkit.sim.world import SimWorld, build_world
 
 Progress = Callable[[str], None]
 FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
@@ -56,14 +56,14 @@ class SimResult:
     wall_time_s: float
     segments: tuple[str, ...]
     final_qpos: np.ndarray
-    world: World
+    world: SimWorld
     stable: bool
     saturation_fraction: float = 0.0  # share of rotor commands clipped at 0 or t_max
     frames: tuple[tuple[float, np.ndarray], ...] = ()  # (t, qpos) at FRAME_HZ, for pictures
     segment_ends: tuple[float, ...] = ()  # when each segment's motion and hold ended (s)
     segment_steps: tuple[int, ...] = ()  # the plan step each segment belongs to
     socket_capture: SocketCapture | None = None  # the bulb against its socket when let go
-    spec: WorldSpec = field(default_factory=WorldSpec)  # what the world was built from
+    spec: SceneSpec = field(default_factory=SceneSpec)  # what the world was built from
     # with run(record_inputs=True): every physics stride's actuator inputs and the gripper
     # events by stride, to replay the physics without control (see physics_only)
     inputs: RecordedInputs | None = None
@@ -79,7 +79,7 @@ class SimResult:
         return self.duration_s / max(self.wall_time_s, 1e-9)
 
 
-def _set_robot_state(world: World, platform: PlatformModel, q: np.ndarray) -> None:
+def _set_robot_state(world: SimWorld, platform: PlatformModel, q: np.ndarray) -> None:
     d = world.data
     free = world.model.joint("base_link_free")
     adr = free.qposadr[0]
@@ -377,7 +377,7 @@ class Simulator:
     def __init__(
         self,
         platform: PlatformModel,
-        world: WorldSpec,
+        world: SceneSpec,
         plan: Plan,
         config: SimConfig | None = None,
         floor: bool = False,
@@ -391,7 +391,7 @@ class Simulator:
         self.plant: RealizedMismatch = realize_mismatch(
             platform.params, self.config.mismatch, self.stream(STREAM_MISMATCH)
         )
-        self.world: World = build_world(
+        self.world: SimWorld = build_world(
             self.plant.params, world, plan, self.config.physics_hz, floor=floor
         )
         self.reference = Reference(plan, self.config.hold_s)

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
-from uamkit.models.scene import WorldSpec, object_link
+from uamkit.models.scene import SceneSpec, object_link
 from uamkit.plan import Plan
 from uamkit.sim.clearance import Clearance, flight_clearance
 from uamkit.sim.events import CAPTURE_RADIUS_M, object_pose
@@ -84,7 +84,7 @@ def tracking_metrics(result: SimResult) -> dict[str, float]:
     return {**errors, "saturation_fraction": saturation}
 
 
-def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+def _joint_checks(result: SimResult, spec: SceneSpec, plan: Plan) -> list[TaskCheck]:
     """Each joint the plan drives (an articulation's goal) at its planned final value; joints
     that only follow (a knob spinning freely) are not the task."""
     d = result.world.data
@@ -94,11 +94,13 @@ def _joint_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCh
         v = plan.objects_final[obj].joints[jn]
         q = float(d.joint(object_link(obj, jn)).qpos[0])
         ok = abs(q - v) <= JOINT_TOLERANCE
-        checks.append(TaskCheck(f"{obj}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, CheckKind.JOINT))
+        checks.append(
+            TaskCheck(f"{obj}/{jn} at {v:.3g}", ok, abs(q - v), JOINT_TOLERANCE, CheckKind.JOINT)
+        )
     return checks
 
 
-def _object_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+def _object_checks(result: SimResult, spec: SceneSpec, plan: Plan) -> list[TaskCheck]:
     """Each free object where the plan put it."""
     checks = []
     for obj in spec.objects:
@@ -112,7 +114,7 @@ def _object_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskC
     return checks
 
 
-def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskCheck]:
+def _seat_checks(result: SimResult, spec: SceneSpec, plan: Plan) -> list[TaskCheck]:
     """Each object let go into a seat: caught by the socket's funnel, and seated."""
     checks = []
     for obj_name, seat in plan.seats():
@@ -123,10 +125,14 @@ def _seat_checks(result: SimResult, spec: WorldSpec, plan: Plan) -> list[TaskChe
         cap = result.socket_capture
         if cap is not None:
             name = f"{obj_name} let go within {seat.socket}'s funnel (off its axis)"
-            checks.append(TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M, CheckKind.SEAT))
+            checks.append(
+                TaskCheck(name, cap.captured, cap.lateral_m, CAPTURE_RADIUS_M, CheckKind.SEAT)
+            )
         ok = err <= SOCKET_TOLERANCE_M
         checks.append(
-            TaskCheck(f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M, CheckKind.SEAT)
+            TaskCheck(
+                f"{obj_name} seated in {seat.socket}", ok, err, SOCKET_TOLERANCE_M, CheckKind.SEAT
+            )
         )
     return checks
 
@@ -139,7 +145,7 @@ def clearance_check(clearance: Clearance) -> TaskCheck:
 
 
 def task_checks(
-    result: SimResult, spec: WorldSpec, plan: Plan, clearance: Clearance | None = None
+    result: SimResult, spec: SceneSpec, plan: Plan, clearance: Clearance | None = None
 ) -> list[TaskCheck]:
     """Did the world end as planned? Articulated joints, carried objects, bulbs in sockets,
     and (with the flight's ``clearance``) the platform clear of the scene all the way."""
@@ -157,7 +163,7 @@ def measured_clearance(result: SimResult) -> Clearance:
 
 
 def _link_world(
-    result: SimResult, spec: WorldSpec, obj_name: str, link: str
+    result: SimResult, spec: SceneSpec, obj_name: str, link: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """World pose of an object's link in the simulation (from its body and the tree)."""
     obj = spec.object(obj_name)
@@ -195,7 +201,7 @@ def _link_box(geoms: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def containment_checks(
-    result: Any, spec: WorldSpec, placements: list[tuple[str, str, str]]
+    result: Any, spec: SceneSpec, placements: list[tuple[str, str, str]]
 ) -> list[TaskCheck]:
     """Each object placed into a link (``(object, into, into_link)``): its root inside the
     box around that link's shapes (a toy in the drawer). The value is how far inside (m; the

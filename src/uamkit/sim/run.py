@@ -23,7 +23,7 @@ import numpy as np
 
 from uamkit.io import write_bytes_atomic
 from uamkit.models.platform import PlatformModel
-from uamkit.models.scene import WorldSpec
+from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Progress, SimResult, Simulator
@@ -32,7 +32,7 @@ from uamkit.sim.metrics import measured_clearance, task_checks, tracking_metrics
 
 def fly_plan(
     platform: PlatformModel,
-    world: WorldSpec,
+    world: SceneSpec,
     plan: Plan,
     config: SimConfig,
     progress: Progress | None = None,

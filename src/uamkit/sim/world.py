@@ -18,7 +18,7 @@ import pinocchio as pin
 from uamkit.errors import UamkitError, unknown_name
 from uamkit.models.mjcf import COLLISION_GROUP, add_platform, add_tree, new_spec
 from uamkit.models.params import PlatformParams
-from uamkit.models.scene import SEP, WorldSpec, object_link
+from uamkit.models.scene import SEP, SceneSpec, object_link
 from uamkit.models.tree import Geometry, KinematicTree
 from uamkit.plan import Plan
 from uamkit.spatial import quat_wxyz
@@ -31,7 +31,7 @@ class SimulationError(UamkitError):
 
 
 @dataclass
-class World:
+class SimWorld:
     """A compiled MuJoCo model with the names the simulator needs."""
 
     model: mujoco.MjModel
@@ -116,7 +116,7 @@ def _weld(
 FLOOR_BIT = 2  # a floor touches the robot's shapes, and nothing else
 
 
-def _set_contacts(spec: mujoco.MjSpec, world: WorldSpec, floor: bool = False) -> None:
+def _set_contacts(spec: mujoco.MjSpec, world: SceneSpec, floor: bool = False) -> None:
     """Robot shapes make no contacts (with a floor: only with it); objects do."""
     prefixes = tuple(o.name + SEP for o in world.objects)
     for g in spec.geoms:
@@ -129,7 +129,7 @@ def _set_contacts(spec: mujoco.MjSpec, world: WorldSpec, floor: bool = False) ->
         g.condim = 3
 
 
-def _weld_names(spec: mujoco.MjSpec, world: WorldSpec, plan: Plan) -> tuple[dict, dict]:
+def _weld_names(spec: mujoco.MjSpec, world: SceneSpec, plan: Plan) -> tuple[dict, dict]:
     """A weld for every (object, link) the gripper closes on, and one per seat (the socket's
     thread holding what is let go in it)."""
     grips: dict[tuple[str, str], str] = {}
@@ -154,8 +154,8 @@ def _weld_names(spec: mujoco.MjSpec, world: WorldSpec, plan: Plan) -> tuple[dict
 
 
 def build_world(
-    params: PlatformParams, world: WorldSpec, plan: Plan, physics_hz: int, floor: bool = False
-) -> World:
+    params: PlatformParams, world: SceneSpec, plan: Plan, physics_hz: int, floor: bool = False
+) -> SimWorld:
     """The MuJoCo world of a plan: the platform, ``world``'s objects at the plan's initial
     states, its obstacles, and the welds the plan's gripper events use (``floor``: a ground
     plane at z = 0 that the robot lands on, for the twin)."""
@@ -194,10 +194,10 @@ def build_world(
             data.joint(object_link(obj.name, jn)).qpos = v
     welds = {k: eq_id(n) for k, n in grips.items()}
     socket_ids = {o: eq_id(n) for o, n in sockets.items()}
-    return World(model, data, spec, welds, socket_ids, object_geoms)
+    return SimWorld(model, data, spec, welds, socket_ids, object_geoms)
 
 
-def engage_weld(world: World, eq_id: int) -> None:
+def engage_weld(world: SimWorld, eq_id: int) -> None:
     """Activate a weld at the bodies' current relative pose (the gripper closes on it)."""
     m, d = world.model, world.data
     b1, b2 = m.eq_obj1id[eq_id], m.eq_obj2id[eq_id]
@@ -207,7 +207,7 @@ def engage_weld(world: World, eq_id: int) -> None:
     engage_weld_at(world, eq_id, pin.SE3(R1.T @ R2, R1.T @ (p2 - p1)))
 
 
-def engage_weld_at(world: World, eq_id: int, X12: pin.SE3) -> None:
+def engage_weld_at(world: SimWorld, eq_id: int, X12: pin.SE3) -> None:
     """Activate a weld that holds body2 at pose ``X12`` in body1's frame; from elsewhere the
     weld's spring pulls it there (a socket drawing a bulb to its seat)."""
     m = world.model
@@ -219,6 +219,6 @@ def engage_weld_at(world: World, eq_id: int, X12: pin.SE3) -> None:
     world.data.eq_active[eq_id] = 1
 
 
-def release_weld(world: World, eq_id: int) -> None:
+def release_weld(world: SimWorld, eq_id: int) -> None:
     """Deactivate a weld (the gripper opens)."""
     world.data.eq_active[eq_id] = 0

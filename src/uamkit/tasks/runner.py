@@ -1,6 +1,6 @@
 """Plan a whole task step by step; the scene state carries over between steps.
 
-:func:`plan_task` returns a :class:`TaskPlan`: the plan contract (:attr:`TaskPlan.plan`, what
+:func:`plan_steps` returns a :class:`TaskPlan`: the plan contract (:attr:`TaskPlan.plan`, what
 the simulator flies and ``plan.json`` holds) together with what only the planner has (the
 scenes between the steps, each segment's problem and result, for re-checks).
 """
@@ -311,7 +311,7 @@ def _defining_segment(result: StepResult) -> PlannedSegment:
     return result.segments[-1]
 
 
-def plan_task(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
+def plan_steps(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     """Plan every step in order; a failed step stops the task (and is reported, not raised).
 
     A step that fails in a way another start could cure has the step before it planned again
@@ -582,4 +582,4 @@ def _backtrack(
     return dataclasses.replace(failed, result=res)
 
 
-__all__ = ["StepResult", "TaskPlan", "check_task", "plan_task", "robot_platform"]
+__all__ = ["StepResult", "TaskPlan", "check_task", "plan_steps", "robot_platform"]

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ScenarioError
-from uamkit.models.scene import Obstacle, SceneObject, WorldSpec
+from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.planning.problem import PlannerOptions
 from uamkit.spatial import se3
 
@@ -177,6 +177,6 @@ class TaskSpec:
         )
 
     @property
-    def world(self) -> WorldSpec:
+    def world(self) -> SceneSpec:
         """The world description the simulator builds."""
-        return WorldSpec(self.objects, self.obstacles, self.name)
+        return SceneSpec(self.objects, self.obstacles, self.name)
