@@ -663,6 +663,17 @@ def test_a_step_that_fails_from_where_the_last_one_ended_backtracks(monkeypatch)
     np.testing.assert_allclose(result.steps[1].segments[0].robot_waypoints[0], result.scenes[1].q)
     assert any("planned again" in n for n in result.steps[1].notes)
     assert result.steps[1].backtracks == 1 and result.backtracks == 1
+    # which strategy planned each step, in the result, the plan contract and the summary
+    assert [s.strategy for s in result.steps] == [
+        runner.Strategy.AS_GIVEN,
+        runner.Strategy.BACKTRACK,
+    ]
+    from uamkit.pipeline import summary_document
+
+    steps = summary_document(result.plan)["plan"]["steps"]
+    assert [s["strategy"] for s in steps] == ["as given", "the step before planned again"]
+    # the first step planned again toward another end state: the planner's round that did it
+    assert steps[0]["rounds"] == ["another end state"] and steps[1]["rounds"] == ["seeds"]
 
     calls.clear(), first_end.clear()
     monkeypatch.setitem(
@@ -795,6 +806,8 @@ def test_a_grasp_that_fails_as_given_plans_turned(monkeypatch):
     result = runner.plan_steps(one)
     assert result.success and calls == [0, 1] and result.steps[0].way == 1
     assert any("as given it failed: collision" in n for n in result.steps[0].notes)
+    assert result.steps[0].strategy == runner.Strategy.OTHER_WAY
+    assert result.plan.steps[0].strategy == "another way"
     calls.clear()
     monkeypatch.setitem(runner.ACTIONS, "grasp", lambda c, s, st: grasp(c, s, st, True))
     both = runner.plan_steps(one)

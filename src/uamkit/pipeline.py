@@ -83,6 +83,9 @@ def summary_document(plan: Plan) -> dict[str, Any]:
             "max_constraint_violation": s.max_violation,
             "segments": len(s.segments),
         }
+        if s.strategy:
+            out["strategy"] = s.strategy  # how it came to plan: as given, or the cure
+            out["rounds"] = [seg.stats.round for seg in s.segments]  # the planner's, per motion
         if s.error:
             out["error"] = s.error
         return out

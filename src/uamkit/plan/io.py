@@ -102,6 +102,7 @@ def _segment(seg: Segment) -> dict[str, Any]:
             "iterations": seg.stats.iterations,
             "min_clearance_m": _finite_or_none(seg.stats.min_clearance_m),
             "max_violation": seg.stats.max_violation,
+            "round": seg.stats.round,
         },
     }
 
@@ -122,6 +123,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             step["error"] = s.error
         if s.failure is not None:
             step["failure"] = s.failure
+        if s.strategy:
+            step["strategy"] = s.strategy
         steps.append(step)
     return {
         "format": PLAN_FORMAT,
@@ -239,6 +242,7 @@ class _Reader:
                 int(stats.get("iterations", 0)) if isinstance(stats, dict) else 0,
                 float(clear) if isinstance(clear, int | float) else float("inf"),
                 float(stats.get("max_violation", 0.0)) if isinstance(stats, dict) else 0.0,
+                str(stats.get("round", "")) if isinstance(stats, dict) else "",
             ),
             self.targets(v.get("targets", []), f"{where}.targets"),
         )
@@ -268,6 +272,7 @@ class _Reader:
             tuple(str(n) for n in notes) if isinstance(notes, list) else (),
             v.get("error"),
             self.failure(v.get("failure"), f"{where}.failure"),
+            str(v.get("strategy", "")),
         )
 
     def failure(self, v: Any, where: str) -> Failure | None:

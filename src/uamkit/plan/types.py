@@ -98,6 +98,7 @@ class SegmentStats:
     iterations: int = 0
     min_clearance_m: float = float("inf")
     max_violation: float = 0.0
+    round: str = ""  # the planner's round that verified it (uamkit.planning.result.Round)
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +149,7 @@ class PlanStep:
     notes: tuple[str, ...] = ()  # what happened, in words ("gripper closed on cabinet/handle")
     error: str | None = None
     failure: Failure | None = None  # why it did not plan (see PlanningError.category)
+    strategy: str = ""  # how it came to plan: "as given" or the cure (uamkit.tasks.runner)
 
     @property
     def iterations(self) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,17 @@ class VerificationReport:
         )
 
 
+class Round(enum.StrEnum):
+    """The planner's rounds on one motion (:func:`uamkit.planning.solver.plan`), in the order
+    they are tried; a plan records the one that verified it. The budgets are the options'."""
+
+    ROOMY = "roomy"  # one attempt keeping 25 mm where it can (small safety distances only)
+    SEEDS = "seeds"  # toward the IK's goal state, 1 + restarts seeds in order of violation
+    OTHER_GOALS = "other goal states"  # 1 + restarts attempts toward the goal sampler's others
+    REACH = "reach search"  # toward a goal state the reach search finds among thousands
+    ELSEWHERE = "another end state"  # asked to end away from given states: the sampler's others
+
+
 @dataclass
 class SolverStats:
     """Where a solve spent its time (s), and how many QPs it solved."""
@@ -80,6 +92,7 @@ class PlanResult:
     attempts: int
     verification: VerificationReport
     stats: SolverStats = field(default_factory=SolverStats)
+    round: Round = Round.SEEDS  # the round whose attempt this is
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready statistics (without the waypoints)."""
@@ -93,4 +106,5 @@ class PlanResult:
             "min_clearance_m": self.min_clearance_m,
             "planning_time_s": self.solve_time_s,
             "attempts": self.attempts,
+            "round": self.round.value,
         }

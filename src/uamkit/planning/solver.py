@@ -19,7 +19,7 @@ from uamkit.planning.goals import JointGoal
 from uamkit.planning.ik import IKResult
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.reach import GoalReach, goal_reach
-from uamkit.planning.result import PlanResult, VerificationReport
+from uamkit.planning.result import PlanResult, Round, VerificationReport
 from uamkit.planning.scp import NEARLY_FEASIBLE, SequentialConvexSolver
 from uamkit.planning.seeding import (
     initial_trajectory,
@@ -73,6 +73,7 @@ class _Attempt:
     iterations: int
     violation: float
     report: VerificationReport
+    round: Round = Round.SEEDS
 
     @property
     def score(self) -> float:
@@ -257,7 +258,7 @@ def _two_rounds(
         solver.ev.set_buffer(ROOMY_MARGIN_M - o.safety_distance_m)
         _, roomy = ordered_seeds(solver)
         if roomy:
-            attempts.append(_attempt(solver, roomy[0][1]))
+            attempts.append(dataclasses.replace(_attempt(solver, roomy[0][1]), round=Round.ROOMY))
         solver.ev.set_buffer(o.planning_buffer_m)
     goal_states: list[IKResult] = []
     scored: list[tuple[str, np.ndarray]] = []
@@ -275,7 +276,7 @@ def _two_rounds(
         # a second round toward other goal states (a goal state the first round's seeds all
         # share can be the trouble: reachable alone, blocked at the end of any path)
         for _name, seed in other_goal_seeds(solver, goal_states)[: 1 + o.restarts]:
-            attempts.append(_attempt(solver, seed))
+            attempts.append(dataclasses.replace(_attempt(solver, seed), round=Round.OTHER_GOALS))
             if attempts[-1].report.ok:
                 break
     return attempts, goal_states
@@ -322,7 +323,9 @@ def plan(
         if verdict.reachable and verdict.state is not None:
             try:
                 result = _plan_to_state(problem, verdict.state)
-                return dataclasses.replace(result, solve_time_s=time.perf_counter() - t_start)
+                return dataclasses.replace(
+                    result, solve_time_s=time.perf_counter() - t_start, round=Round.REACH
+                )
             except PlanningError:
                 pass
     total_it = sum(a.iterations for a in attempts)
@@ -341,6 +344,7 @@ def plan(
         attempts=len(attempts),
         verification=report,
         stats=dataclasses.replace(solver.stats),
+        round=best.round,
     )
     if not report.ok:
         hint, category = _failure_hint(solver, goal_states[0], report)
@@ -384,7 +388,7 @@ def _plan_elsewhere(problem: TrajOptProblem) -> PlanResult:
         )
         sub = dataclasses.replace(problem, goals=(*problem.goals, there), avoid_goals=())
         try:
-            return plan(sub, reach=False)
+            return dataclasses.replace(plan(sub, reach=False), round=Round.ELSEWHERE)
         except PlanningError as exc:
             failures.append(exc)
     err = failures[0]  # the first other goal state's, as the sampler ranked them

@@ -8,9 +8,11 @@ scenes between the steps, each segment's problem and result, for re-checks).
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -39,6 +41,19 @@ from uamkit.vkc.chain import build_vkc
 Progress = Callable[[str], None]
 
 
+class Strategy(enum.StrEnum):
+    """How a step came to plan: as given, or by one of the sequence planner's cures, tried in
+    this order (:data:`CURES`), each only after those before it failed, so that what planned
+    without a cure plans the same. Inside each motion the planner has rounds of its own
+    (:class:`uamkit.planning.result.Round`), recorded per segment."""
+
+    AS_GIVEN = "as given"
+    BACKTRACK = "the step before planned again"
+    OTHER_WAY = "another way"
+    REACH = "with the reach search"
+    BACKTRACK_REACH = "the step before planned again, with the reach search"
+
+
 @dataclass(frozen=True, eq=False)
 class StepResult:
     """One planned (or failed) step, with the planner's own records of its segments."""
@@ -54,6 +69,7 @@ class StepResult:
     failure: Failure | None = None  # why it did not plan (PlanningError.category)
     backtracks: int = 0  # how often the step before was planned again before this one planned
     way: int = 0  # which of the step's ways it was done (a grasp as given, or turned)
+    strategy: Strategy = Strategy.AS_GIVEN  # how it came to plan (a cure, or as given)
     # a failed step: the problem each of its tries failed on (from every start and way tried),
     # for asking whether its goal is within reach at all (uamkit.planning.reach)
     problems: tuple[TrajOptProblem, ...] = ()
@@ -75,6 +91,7 @@ class StepResult:
             self.notes,
             self.error,
             self.failure,
+            self.strategy.value if self.success else "",
         )
 
 
@@ -244,62 +261,76 @@ _PATH_FAILURES = frozenset(
 OTHER_WAY = "another way"
 OTHER_END = "toward another end state"
 HELD_AS_NEEDED = "holding as a goal state of the next step needs"
+OUT_OF_REACH = Failure.OUT_OF_REACH
+FINAL = (Failure.STEP_PRECONDITION, Failure.OUT_OF_REACH)  # failures no cure is tried for
+
+
+@dataclass(frozen=True)
+class Cure:
+    """One cure of a failed step: whether it plans the step before again (else the step
+    itself), whether each motion may use the reach search, and its budget in words."""
+
+    strategy: Strategy
+    backtrack: bool
+    reach: bool
+    budget: str
+
+
+# the cures, in order; a step that fails as given first has its goal put to the short reach
+# search (an "out of reach" answer ends it: no cure can change that), then these
+CURES = (
+    Cure(
+        Strategy.BACKTRACK,
+        backtrack=True,
+        reach=False,
+        budget=(
+            "the step before at the hold this step's goal needs (a grasp, where the short reach "
+            f"search found one), toward {BACKTRACKS} other end states (a failure on the path), "
+            "each other way of it (a grasp turned); this step from each"
+        ),
+    ),
+    Cure(Strategy.OTHER_WAY, backtrack=False, reach=False, budget="each other way of the step"),
+    Cure(
+        Strategy.REACH,
+        backtrack=False,
+        reach=True,
+        budget="each way of the step, its failing motions allowed the reach search",
+    ),
+    Cure(
+        Strategy.BACKTRACK_REACH,
+        backtrack=True,
+        reach=True,
+        budget="the step before as in the first cure (no hold); this step with the reach search",
+    ),
+)
 
 
 @dataclass(frozen=True, eq=False)
 class _Planned:
-    """One step's planning: its result, the scene after it and its loose gripper events."""
+    """One step's planning: its result, the scene after it and its loose gripper events; a
+    backtrack's also the results before the step and the scene it starts from, as planned
+    again."""
 
     result: StepResult
     scene: Scene | None = None
     loose: tuple[GripperEvent, ...] = ()
+    before: tuple[StepResult, ...] | None = None
+    start: Scene | None = None
 
-
-def _plan_step(
-    task: TaskSpec,
-    platform: PlatformModel,
-    scene: Scene,
-    step: Step,
-    avoid: dict[str, tuple[np.ndarray, ...]],
-    way: int = 0,
-    reach: bool = False,
-    verdicts: _Verdicts | None = None,
-    hold: pin.SE3 | None = None,
-) -> _Planned:
-    options = dataclasses.replace(step.planner, seed=task.seed + step.index)
-    unreachable = None if verdicts is None else verdicts.asker(scene, step.index)
-    ctx = ActionContext(platform, options, avoid, way, reach, unreachable, hold)
-    t0 = time.perf_counter()
-    try:
-        outcome = ACTIONS[step.action](ctx, scene, step)
-    except UamkitError as exc:  # a planning failure, or a step that cannot apply here
-        failure = exc.category if isinstance(exc, PlanningError) else Failure.STEP_PRECONDITION
-        problem = exc.problem if isinstance(exc, PlanningError) else None
-        dt = time.perf_counter() - t0
-        res = StepResult(
-            step.index,
-            step.name,
-            step.action,
-            False,
-            (),
-            dt,
-            error=str(exc),
-            failure=failure,
-            problems=() if problem is None else (problem,),
+    def failed_too(self, how: str, other: _Planned) -> _Planned:
+        """This failure, with ``other`` (a cure's try) failed too."""
+        r = self.result
+        res = dataclasses.replace(
+            r,
+            error=f"{r.error} (planned {how} too: {other.result.failure})",
+            problems=r.problems + other.result.problems,
         )
-        return _Planned(res)
-    dt = time.perf_counter() - t0
-    res = StepResult(
-        step.index,
-        step.name,
-        step.action,
-        True,
-        outcome.segments,
-        dt,
-        outcome.notes,
-        way=way,
-    )
-    return _Planned(res, outcome.scene, outcome.loose_events)
+        return dataclasses.replace(self, result=res)
+
+    def timed(self, spent: float, **changes: Any) -> _Planned:
+        """With ``spent`` s of planning (every try's) and ``changes`` to its result."""
+        res = dataclasses.replace(self.result, planning_time_s=spent, **changes)
+        return dataclasses.replace(self, result=res)
 
 
 def _defining_segment(result: StepResult) -> PlannedSegment:
@@ -311,69 +342,235 @@ def _defining_segment(result: StepResult) -> PlannedSegment:
     return result.segments[-1]
 
 
+def _curable(failed: StepResult, before: Step, task: TaskSpec) -> bool:
+    """Whether planning the step ``before`` again (another way, or toward another end state)
+    may let ``failed`` plan."""
+    return failed.failure in _PATH_FAILURES or (
+        failed.failure == Failure.GOAL_BLOCKED and ways(before, task) > 1
+    )
+
+
+class _Sequence:
+    """One task planned step by step: the steps planned so far, the scene before each, what
+    the results were before each step, and the short reach search's verdicts."""
+
+    def __init__(self, task: TaskSpec, platform: PlatformModel, say: Progress):
+        self.task, self.platform, self.say = task, platform, say
+        self.scenes = [check_task(task, platform)]
+        self.results: list[StepResult] = []
+        self.before: list[tuple[StepResult, ...]] = []  # the results as they were before each
+        self.verdicts = _Verdicts(task, platform)
+
+    def plan_step(
+        self,
+        scene: Scene,
+        step: Step,
+        avoid: dict[str, tuple[np.ndarray, ...]] | None = None,
+        way: int = 0,
+        reach: bool = False,
+        hold: pin.SE3 | None = None,
+        ask: bool = True,
+    ) -> _Planned:
+        """``step`` from ``scene``, its way ``way``, away from the end states ``avoid`` (by
+        segment), its motions allowed the reach search (``reach``), a grasp closing at
+        ``hold``; ``ask``: its motions may ask the out-of-reach verdict before their attempts."""
+        task = self.task
+        options = dataclasses.replace(step.planner, seed=task.seed + step.index)
+        unreachable = self.verdicts.asker(scene, step.index) if ask else None
+        ctx = ActionContext(self.platform, options, avoid or {}, way, reach, unreachable, hold)
+        t0 = time.perf_counter()
+        try:
+            outcome = ACTIONS[step.action](ctx, scene, step)
+        except UamkitError as exc:  # a planning failure, or a step that cannot apply here
+            failure = exc.category if isinstance(exc, PlanningError) else Failure.STEP_PRECONDITION
+            problem = exc.problem if isinstance(exc, PlanningError) else None
+            res = StepResult(
+                step.index,
+                step.name,
+                step.action,
+                False,
+                (),
+                time.perf_counter() - t0,
+                error=str(exc),
+                failure=failure,
+                problems=() if problem is None else (problem,),
+            )
+            return _Planned(res)
+        dt = time.perf_counter() - t0
+        res = StepResult(
+            step.index, step.name, step.action, True, outcome.segments, dt, outcome.notes, way=way
+        )
+        return _Planned(res, outcome.scene, outcome.loose_events)
+
+    def plan(self, k: int) -> _Planned:
+        """Step ``k`` as given, then, while it fails in a way a cure can change, the cures."""
+        step = self.task.steps[k]
+        done = self.plan_step(self.scenes[k], step)
+        if not done.result.success and done.result.failure not in FINAL:
+            done = self.unless_out_of_reach(k, done)
+        for cure in CURES:
+            if done.result.success or done.result.failure in FINAL:
+                break
+            if not cure.backtrack:
+                done = self.other_ways(k, done, cure)
+            elif k > 0 and _curable(done.result, self.task.steps[k - 1], self.task):
+                done = self.backtrack(k, done, cure)
+        return done
+
+    def accept(self, done: _Planned) -> None:
+        """Step ``len(results)`` planned as ``done``: its result and scene kept (with the step
+        before as a backtrack planned it again)."""
+        k = len(self.results)
+        if done.before is not None:
+            self.results = list(done.before)
+            self.scenes[k] = done.start  # type: ignore[assignment]
+        self.before.append(tuple(self.results))
+        if done.loose:
+            _attach_loose(self.results, done.loose)
+        self.results.append(done.result)
+        self.scenes.append(done.scene)  # type: ignore[arg-type]
+
+    def unless_out_of_reach(self, k: int, failed: _Planned) -> _Planned:
+        """Step ``k`` failed as given: whether its goal is within reach however the steps
+        before it are done (:class:`_Verdicts`). Where it is not, ``failed`` as
+        :data:`OUT_OF_REACH`, with the relaxed problem as the one failed on, and no cure is
+        tried; else ``failed``."""
+        t0 = time.perf_counter()
+        error = self.verdicts.error(self.scenes[k], k)
+        spent = failed.result.planning_time_s + time.perf_counter() - t0
+        if error is None:
+            return failed.timed(spent)
+        self.say(f"  {error}")
+        text = str(error)
+        return failed.timed(
+            spent,
+            error=f"{failed.result.error} {text[0].upper()}{text[1:]}.",
+            failure=OUT_OF_REACH,
+            problems=(error.problem,),
+        )
+
+    def other_ways(self, k: int, failed: _Planned, cure: Cure) -> _Planned:
+        """Step ``k`` failed the way it was planned (as given): plan it its other ways (a
+        grasp turned half a turn) from the same scene; with the reach search (the last but
+        one cure) each of its ways again, a failing motion allowed the reach search
+        (:mod:`uamkit.planning.reach`: toward a goal state it finds among many thousands, and
+        a retreat turned where straight back is out of reach). The first that plans, else
+        ``failed`` with what was tried and the problems those tries failed on."""
+        step, reach = self.task.steps[k], cure.reach
+        how = "with the reach search" if reach else "another way"
+        before = "before it" if reach else "as given it failed"
+        spent = failed.result.planning_time_s
+        for way in range(0 if reach else 1, ways(step, self.task)):
+            self.say(f"  step {step.index + 1} failed; planning it {how}")
+            again = self.plan_step(self.scenes[k], step, way=way, reach=reach)
+            spent += again.result.planning_time_s
+            if again.result.success:
+                note = f"planned {how} ({before}: {failed.result.failure})"
+                return again.timed(spent, notes=(*again.result.notes, note), strategy=cure.strategy)
+            failed = failed.failed_too(how, again)
+        return failed.timed(spent)
+
+    def backtrack(self, k: int, failed: _Planned, cure: Cure) -> _Planned:
+        """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1``
+        again, first (a grasp, where the short reach search found a goal state of step ``k``
+        that needs a hold; not with the reach search) at that hold, then (for a failure on
+        the path) toward other end states, then its other ways (a grasp turned), and step
+        ``k`` from each. The first that plans (with the results before step ``k`` and the
+        scene it starts from, as planned again), else ``failed`` with what was tried."""
+        task, reach = self.task, cure.reach
+        prev, step, was = task.steps[k - 1], task.steps[k], self.results[k - 1]
+        seg = _defining_segment(was)
+        ends = [seg.waypoints[-1].copy()]
+        spent = failed.result.planning_time_s
+        # (how, the way, whether away from the end states known, the hold): other end states
+        # first, done the same way (what planned before other ways were tried plans the same)
+        hold = None if reach else self.verdicts.hold_for(self.scenes[k - 1], k, prev)
+        tries: list[tuple[str, int, bool, pin.SE3 | None]] = []
+        if hold is not None:  # first, the grasp before held as a goal state of this step needs
+            tries.append((HELD_AS_NEEDED, was.way, False, hold))
+        if failed.result.failure in _PATH_FAILURES:
+            tries += [(OTHER_END, was.way, True, None)] * BACKTRACKS
+        tries += [(OTHER_WAY, w, False, None) for w in range(ways(prev, task)) if w != was.way]
+        done_how: set[str] = set()
+        problems = failed.result.problems
+        no_other_end = False
+        attempt = 0
+        for how, way, away, at in tries:
+            if away and no_other_end:
+                continue
+            attempt += 1
+            self.say(f"  step {k + 1} failed from there; planning step {k} {how}")
+            avoid = {seg.name: tuple(ends)} if away else {}
+            again = self.plan_step(self.scenes[k - 1], prev, avoid, way, hold=at, ask=False)
+            spent += again.result.planning_time_s
+            done_how.add(how)
+            if not again.result.success:
+                no_other_end = no_other_end or away  # no other end state to try
+                continue
+            new_results = list(self.before[k - 1])
+            if again.loose:
+                _attach_loose(new_results, again.loose)
+            new_results.append(again.result)
+            done = self.plan_step(again.scene, step, reach=reach)  # type: ignore[arg-type]
+            spent += done.result.planning_time_s
+            if done.result.success:
+                note = f"planned after step {k} was planned again {how} ({attempt})" + (
+                    ", with the reach search" if reach else ""
+                )
+                done = done.timed(  # with the tries that failed, as the other cures count
+                    spent,
+                    notes=(*done.result.notes, note),
+                    backtracks=attempt,
+                    strategy=cure.strategy,
+                )
+                return dataclasses.replace(done, before=tuple(new_results), start=again.scene)
+            problems += done.result.problems
+            if away:
+                ends.append(_defining_segment(again.result).waypoints[-1].copy())
+        hows = " and ".join(h for h in (HELD_AS_NEEDED, OTHER_END, OTHER_WAY) if h in done_how)
+        tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
+        return failed.timed(spent, error=(failed.result.error or "") + tried, problems=problems)
+
+
 def plan_steps(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     """Plan every step in order; a failed step stops the task (and is reported, not raised).
 
-    A step that fails in a way another start could cure has the step before it planned again
-    and is tried again from there: for a failure on its path, toward other end states (the
-    goal sampler's others, away from each it ended at), up to :data:`BACKTRACKS` times; then
-    the other ways of doing that step (a grasp turned half a turn, which also cures a goal
-    blocked by how the object is held). A step that still fails is planned its own other
-    ways from where it began, and then, each way again, with the reach search
-    (:func:`_other_ways` with ``reach``), and last from the step before planned again as
-    above, with the reach search. Each cure comes after those there were before it, so what
-    planned without it plans the same.
+    A step that fails in a way another start could cure is cured by :data:`CURES`, in order:
+    the step before planned again and this one from there (toward other end states of the
+    step before, up to :data:`BACKTRACKS` of them, then its other ways: a grasp turned half
+    a turn, which also cures a goal blocked by how the object is held); this step its own
+    other ways; each of its ways with the reach search; last the step before planned again
+    as before, this step with the reach search. Each cure comes after those before it, so
+    what planned without it plans the same; each step's result says which planned it
+    (:attr:`StepResult.strategy`).
 
     Before any cure, a failed step's goal is put to the short reach search relaxed to
     everything the cures could change (:mod:`uamkit.tasks.reach`; also asked where the goal
     sampler of the step's own motion finds no goal state clear of obstacles, before its
-    attempts): where it
-    finds no goal state the step fails at once as :data:`OUT_OF_REACH`; where it finds one
-    that needs a hold, the backtrack first plans the grasp before at that hold
-    (:data:`HELD_AS_NEEDED`)."""
+    attempts): where it finds no goal state the step fails at once as :data:`OUT_OF_REACH`;
+    where it finds one that needs a hold, the backtrack first plans the grasp before at that
+    hold (:data:`HELD_AS_NEEDED`)."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
-    scene = check_task(task, platform)
-    scenes = [scene]
-    results: list[StepResult] = []
-    before: list[list[StepResult]] = []  # the results as they were before each step
-    verdicts = _Verdicts(task, platform)
+    seq = _Sequence(task, platform, say)
     t_all = time.perf_counter()
     n = len(task.steps)
     for k, step in enumerate(task.steps):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
-        done = _plan_step(task, platform, scenes[k], step, {}, verdicts=verdicts)
-        if not done.result.success and done.result.failure not in FINAL:
-            done = _unless_out_of_reach(verdicts, scenes[k], k, done, say)
-        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
-            done = _backtrack(task, platform, scenes, results, before, k, done, say, verdicts)
-        if not done.result.success and done.result.failure not in FINAL:
-            done = _other_ways(task, platform, scenes[k], step, done, say, verdicts)
-        if not done.result.success and done.result.failure not in FINAL:
-            done = _other_ways(task, platform, scenes[k], step, done, say, verdicts, reach=True)
-        if not done.result.success and k > 0 and _curable(done.result, task.steps[k - 1], task):
-            done = _backtrack(
-                task, platform, scenes, results, before, k, done, say, verdicts, reach=True
-            )
+        done = seq.plan(k)
         if not done.result.success:
-            results.append(done.result)
+            seq.results.append(done.result)
             say(f"  step {step.index + 1} failed: {done.result.error}")
             break
-        before.append(list(results))
-        if done.loose:
-            _attach_loose(results, done.loose)
-        results.append(done.result)
-        scenes.append(done.scene)  # type: ignore[arg-type]
+        seq.accept(done)
         say(
             f"  done in {done.result.planning_time_s:.2f} s, "
-            f"min clearance {results[-1].min_clearance_m * 1000:.1f} mm"
+            f"min clearance {seq.results[-1].min_clearance_m * 1000:.1f} mm"
         )
+    results = tuple(seq.results)
     ok = len(results) == n and all(r.success for r in results)
-    return TaskPlan(task, platform, tuple(results), tuple(scenes), time.perf_counter() - t_all, ok)
-
-
-OUT_OF_REACH = Failure.OUT_OF_REACH
-FINAL = (Failure.STEP_PRECONDITION, Failure.OUT_OF_REACH)  # failures no cure is tried for
+    elapsed = time.perf_counter() - t_all
+    return TaskPlan(task, platform, results, tuple(seq.scenes), elapsed, ok)
 
 
 class _Verdicts:
@@ -418,168 +615,6 @@ class _Verdicts:
     def asker(self, scene: Scene, k: int) -> Callable[[], PlanningError | None]:
         """:meth:`error` for step ``k`` from ``scene``, for :attr:`ActionContext.unreachable`."""
         return lambda: self.error(scene, k)
-
-
-def _unless_out_of_reach(
-    verdicts: _Verdicts, scene: Scene, k: int, failed: _Planned, say: Progress
-) -> _Planned:
-    """Step ``k`` failed as given: whether its goal is within reach however the steps before
-    it are done (:class:`_Verdicts`). Where it is not, ``failed`` as :data:`OUT_OF_REACH`,
-    with the relaxed problem as the one failed on, and no cure is tried; else ``failed``."""
-    t0 = time.perf_counter()
-    error = verdicts.error(scene, k)
-    spent = failed.result.planning_time_s + time.perf_counter() - t0
-    if error is None:
-        return dataclasses.replace(
-            failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
-        )
-    say(f"  {error}")
-    res = dataclasses.replace(
-        failed.result,
-        error=f"{failed.result.error} {str(error)[0].upper()}{str(error)[1:]}.",
-        failure=OUT_OF_REACH,
-        planning_time_s=spent,
-        problems=(error.problem,),
-    )
-    return dataclasses.replace(failed, result=res)
-
-
-def _other_ways(
-    task: TaskSpec,
-    platform: PlatformModel,
-    scene: Scene,
-    step: Step,
-    failed: _Planned,
-    say: Progress,
-    verdicts: _Verdicts,
-    reach: bool = False,
-) -> _Planned:
-    """Step ``step`` failed the way it was planned (as given): plan it its other ways (a grasp
-    turned half a turn) from the same scene; with ``reach`` (the last cure, after every other)
-    each of its ways again, a failing motion allowed the reach search
-    (:mod:`uamkit.planning.reach`: toward a goal state it finds among many thousands, and a
-    retreat turned where straight back is out of reach). The first that plans, else
-    ``failed`` with what was tried and the problems those tries failed on."""
-    how = "with the reach search" if reach else "another way"
-    before = "before it" if reach else "as given it failed"
-    spent = failed.result.planning_time_s
-    for way in range(0 if reach else 1, ways(step, task)):
-        say(f"  step {step.index + 1} failed; planning it {how}")
-        again = _plan_step(task, platform, scene, step, {}, way, reach=reach, verdicts=verdicts)
-        spent += again.result.planning_time_s
-        if again.result.success:
-            note = f"planned {how} ({before}: {failed.result.failure})"
-            res = dataclasses.replace(
-                again.result, notes=(*again.result.notes, note), planning_time_s=spent
-            )
-            return dataclasses.replace(again, result=res)
-        failed = dataclasses.replace(
-            failed,
-            result=dataclasses.replace(
-                failed.result,
-                error=f"{failed.result.error} (planned {how} too: {again.result.failure})",
-                problems=failed.result.problems + again.result.problems,
-            ),
-        )
-    return dataclasses.replace(
-        failed, result=dataclasses.replace(failed.result, planning_time_s=spent)
-    )
-
-
-def _curable(failed: StepResult, before: Step, task: TaskSpec) -> bool:
-    """Whether planning the step ``before`` again (another way, or toward another end state)
-    may let ``failed`` plan."""
-    return failed.failure in _PATH_FAILURES or (
-        failed.failure == Failure.GOAL_BLOCKED and ways(before, task) > 1
-    )
-
-
-def _backtrack(
-    task: TaskSpec,
-    platform: PlatformModel,
-    scenes: list[Scene],
-    results: list[StepResult],
-    before: list[list[StepResult]],
-    k: int,
-    failed: _Planned,
-    say: Progress,
-    verdicts: _Verdicts,
-    reach: bool = False,
-) -> _Planned:
-    """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1`` again,
-    first (a grasp, where the short reach search found a goal state of step ``k`` that needs a
-    hold; not with ``reach``) at that hold, then (for a failure on the path) toward other end
-    states, then its other ways (a grasp turned), and step ``k`` from each. On success
-    ``results`` and ``scenes`` hold the new step ``k - 1``; otherwise they are as they were and
-    the first failure, with what was tried, is returned."""
-    prev, step, was = task.steps[k - 1], task.steps[k], results[k - 1]
-    seg = _defining_segment(was)
-    ends = [seg.waypoints[-1].copy()]
-    spent = failed.result.planning_time_s
-    # (how, the way, whether away from the end states known): other end states first, as
-    # done the same way (what planned before other ways were tried still plans the same)
-    hold = None if reach else verdicts.hold_for(scenes[k - 1], k, prev)
-    tries: list[tuple[str, int, bool, pin.SE3 | None]] = []
-    if hold is not None:  # first, the grasp before held as a goal state of this step needs
-        tries.append((HELD_AS_NEEDED, was.way, False, hold))
-    if failed.result.failure in _PATH_FAILURES:
-        tries += [(OTHER_END, was.way, True, None)] * BACKTRACKS
-    tries += [(OTHER_WAY, w, False, None) for w in range(ways(prev, task)) if w != was.way]
-    done_how: set[str] = set()
-    problems = failed.result.problems
-    no_other_end = False
-    attempt = 0
-    for how, way, away, at in tries:
-        if away and no_other_end:
-            continue
-        attempt += 1
-        say(f"  step {k + 1} failed from there; planning step {k} {how}")
-        avoid = {seg.name: tuple(ends)} if away else {}
-        again = _plan_step(task, platform, scenes[k - 1], prev, avoid, way, hold=at)
-        spent += again.result.planning_time_s
-        done_how.add(how)
-        if not again.result.success:
-            no_other_end = no_other_end or away  # no other end state to try
-            continue
-        new_results = list(before[k - 1])
-        if again.loose:
-            _attach_loose(new_results, again.loose)
-        new_results.append(again.result)
-        done = _plan_step(
-            task,
-            platform,
-            again.scene,  # type: ignore[arg-type]
-            step,
-            {},
-            reach=reach,
-            verdicts=verdicts,
-        )
-        spent += done.result.planning_time_s
-        if done.result.success:
-            results[:] = new_results
-            scenes[k] = again.scene  # type: ignore[assignment]
-            note = f"planned after step {k} was planned again {how} ({attempt})" + (
-                ", with the reach search" if reach else ""
-            )
-            res = dataclasses.replace(
-                done.result,
-                notes=(*done.result.notes, note),
-                backtracks=attempt,
-                planning_time_s=spent,  # with the tries that failed, as the other cures count
-            )
-            return dataclasses.replace(done, result=res)
-        problems += done.result.problems
-        if away:
-            ends.append(_defining_segment(again.result).waypoints[-1].copy())
-    hows = " and ".join(h for h in (HELD_AS_NEEDED, OTHER_END, OTHER_WAY) if h in done_how)
-    tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
-    res = dataclasses.replace(
-        failed.result,
-        error=(failed.result.error or "") + tried,
-        planning_time_s=spent,
-        problems=problems,
-    )
-    return dataclasses.replace(failed, result=res)
 
 
 __all__ = ["StepResult", "TaskPlan", "check_task", "plan_steps", "robot_platform"]

@@ -95,9 +95,8 @@ class PlannedSegment:
         times = time_path(self.waypoints[:, :n], self.joint_names[:n]).waypoint_times(
             len(self.waypoints)
         )
-        stats = SegmentStats(
-            self.result.iterations, self.result.min_clearance_m, self.result.max_violation
-        )
+        r = self.result
+        stats = SegmentStats(r.iterations, r.min_clearance_m, r.max_violation, r.round.value)
         return PlanSegment(
             self.name,
             self.joint_names,
