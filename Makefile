@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.uamkit-installed
 DEMO_OUT ?= results/demo
 
-.PHONY: setup peer demo test lint typecheck golden clean
+.PHONY: setup peer demo test lint typecheck golden reference clean
 
 setup: $(STAMP)
 
@@ -34,6 +34,10 @@ lint: setup
 
 typecheck: setup
 	$(BIN)/mypy
+
+# regenerate docs/reference/settings.md from the settings' definitions
+reference: setup
+	$(BIN)/python -m uamkit.cli.reference docs/reference/settings.md
 
 # regenerate tests/golden/ (the shipped tasks' plans and flights) after a change meant to alter them
 golden: setup

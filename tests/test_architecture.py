@@ -1,6 +1,7 @@
 """The architecture as tests: the import-linter contracts in pyproject.toml hold, no module
-import cycle exists anywhere in the package, no function is longer than 100 lines, the
-complexity rules are on without exceptions, and the public API is importable."""
+import cycle exists anywhere in the package, no function is longer than 80 lines or takes
+more than 8 parameters (the compiled kernels aside), the complexity rules are on without
+exceptions, and the public API is importable."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "uamkit"
-MAX_FUNCTION_LINES = 100
+MAX_FUNCTION_LINES = 80
+MAX_PARAMETERS = 8  # outside the compiled kernels (numba.njit), which take arrays by position
 
 
 def test_import_contracts_hold():
@@ -110,7 +112,7 @@ def _functions(path: Path):
             yield node.name, node.lineno, node.end_lineno - node.lineno + 1
 
 
-def test_no_function_is_longer_than_100_lines():
+def test_no_function_is_longer_than_80_lines():
     long = [
         f"{p.relative_to(ROOT)}:{line} {name} ({n} lines)"
         for p in sorted(PACKAGE.rglob("*.py"))
@@ -118,6 +120,31 @@ def test_no_function_is_longer_than_100_lines():
         if n > MAX_FUNCTION_LINES
     ]
     assert long == []
+
+
+def _compiled(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    """Whether a function is a numba kernel (decorated ``numba.njit`` or ``njit``)."""
+    for d in node.decorator_list:
+        target = d.func if isinstance(d, ast.Call) else d
+        if getattr(target, "attr", getattr(target, "id", "")) == "njit":
+            return True
+    return False
+
+
+def test_no_function_takes_more_than_8_parameters():
+    """Wider calls take a bundle (a dataclass or tuple of what belongs together)."""
+    wide = []
+    for p in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) or _compiled(node):
+                continue
+            a = node.args
+            names = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs)]
+            n = len([x for x in names if x not in ("self", "cls")])
+            n += (a.vararg is not None) + (a.kwarg is not None)
+            if n > MAX_PARAMETERS:
+                wide.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({n})")
+    assert wide == []
 
 
 def test_complexity_rules_are_on_without_exceptions():

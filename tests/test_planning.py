@@ -9,14 +9,14 @@ import pinocchio as pin
 import pytest
 
 from uamkit.bench.problems import door_problem, drawer_problem, reach_problem
-from uamkit.errors import PlanningError
+from uamkit.errors import ParameterError, PlanningError
 from uamkit.models.tree import Geometry
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.goals import JointGoal, PoseGoal, PositionGoal
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.planning.solver import plan
-from uamkit.planning.verify import CONTINUOUS_TOLERANCE_M, verify_trajectory
+from uamkit.planning.verify import CONTINUOUS_TOLERANCE_M, AttitudeLimits, verify_trajectory
 from uamkit.spatial import se3
 from uamkit.vkc import Obstacle, build_vkc
 
@@ -423,7 +423,9 @@ def test_a_tilted_start_funnels_into_the_tilt_limit():
             assert tilt <= limit + 1e-9
     # the start held throughout: fine at the start, a violation once the funnel has closed in
     still = np.repeat(X[:1], T, axis=0)
-    report = verify_trajectory(problem.vkc, still, (), 0.02, max_tilt_rad=limit)
+    report = verify_trajectory(
+        problem.vkc, still, (), 0.02, attitude=AttitudeLimits(max_tilt_rad=limit)
+    )
     tilts = [v for v in report.violations if v.kind == "tilt"]
     assert tilts and min(v.waypoint for v in tilts) > 0
     assert max(v.waypoint for v in tilts) == pytest.approx(T - 1)
@@ -446,7 +448,7 @@ def test_generator_limits_funnel_in_too(limit, roll):
     result = plan(problem)
     assert result.verification.ok
     still = np.repeat(result.trajectory[:1], problem.T, axis=0)
-    report = verify_trajectory(vkc, still, (), 0.02, **{limit: getattr(options, limit)})
+    report = verify_trajectory(vkc, still, (), 0.02, attitude=AttitudeLimits.of(options))
     kind = "twist" if "twist" in limit else "tilting"
     assert report.violations and {v.kind for v in report.violations} == {kind}
     first = min(v.waypoint for v in report.violations)
@@ -488,7 +490,7 @@ def test_plans_keep_within_the_attitude_limits():
         "clear of obstacles but outside the attitude limits (max_generator_twist_rad 0.25, "
         "max_tilt_rad 0.25" in str(info.value)
     )
-    with pytest.raises(PlanningError, match="max_tilt_rad"):
+    with pytest.raises(ParameterError, match=r"'max_tilt_rad'.*in \(0, 3.142\) rad"):
         PlannerOptions(max_tilt_rad=4.0)
     # upside down about the x axis, the generators tilting about it need alpha near pi
     flipped = PoseGoal(

@@ -14,7 +14,7 @@ from uamkit.bench.problems import PROBLEMS
 from uamkit.models.platform import TCP_FRAME
 from uamkit.planning.gimbal import generator_twist
 from uamkit.planning.goals import PoseGoal
-from uamkit.planning.ik import solve_ik
+from uamkit.planning.ik import IKSettings, solve_ik
 from uamkit.planning.problem import PlannerOptions
 from uamkit.planning.reach import goal_reach
 from uamkit.planning.scp import SequentialConvexSolver
@@ -131,7 +131,7 @@ def test_goal_slack_leaves_a_goal_inside_its_band_where_it_is():
     problem = dataclasses.replace(base, goals=(dataclasses.replace(goal, X_W_goal=shifted),))
     solver = SequentialConvexSolver(problem)
     tol = problem.goal_tolerance()
-    slack = solve_ik(solver.ev, q, q_rest=q, goal_slack=0.9, collision=False)
+    slack = solve_ik(solver.ev, q, q_rest=q, settings=IKSettings(goal_slack=0.9), collision=False)
     np.testing.assert_allclose(slack.q, q, atol=1e-12)
     tight = solve_ik(solver.ev, q, q_rest=q, collision=False)
     solver.ev.at(tight.q, jacobians=False)

@@ -311,12 +311,14 @@ def test_a_scenario_sets_the_simulation_and_the_command_line_overrides_it(tmp_pa
         7,
     )
     assert sc.sim.grasp_compensation is False
-    with pytest.raises(ScenarioError, match=r"sim.grasp_compensation: expected true or false"):
+    with pytest.raises(
+        ScenarioError, match=r"sim.grasp_compensation: got 1, expected true or false"
+    ):
         parse_scenario({"name": "x", "sim": {"grasp_compensation": 1}, "steps": []})
     assert sc.sim.imu_angle_noise_rad == SimConfig().imu_angle_noise_rad
-    none = argparse.Namespace(allocator=None, delay=None, seed=None, no_noise=False)
+    none = argparse.Namespace(allocator=None, delay_s=None, seed=None, no_noise=False)
     assert sim_config(none, sc) == sc.sim
-    flags = argparse.Namespace(allocator="nullspace", delay=0.0, seed=3, no_noise=True)
+    flags = argparse.Namespace(allocator="nullspace", delay_s=0.0, seed=3, no_noise=True)
     c = sim_config(flags, sc)
     assert (c.allocator, c.delay_s, c.seed, c.mocap_hz) == ("nullspace", 0.0, 3, 50)
     assert c.command_noise_n == 0.0 and c.mocap_position_noise_m == 0.0
@@ -375,15 +377,15 @@ position = [1.0, 0.0, 0.6]
         (BASE + "[[steps]]\naction = 'release'", "release, but the gripper holds nothing"),
         (
             BASE + "[planner]\nmax_tilt_rad = 4.0\n[[steps]]\naction = 'release'",
-            "planner.max_tilt_rad: must be in [0, 3.14) rad",
+            "planner.max_tilt_rad: must be a number in (0, 3.142) rad (0: no limit), got 4.0",
         ),
         (
             BASE + "[planner]\nmax_generator_twist_rad = 2\n[[steps]]\naction = 'release'",
-            "planner.max_generator_twist_rad: must be in [0, 1.5) rad",
+            "planner.max_generator_twist_rad: must be a number in (0, 1.571) rad (0: no limit), got 2",
         ),
         (
             BASE + "[planner]\nmax_generator_tilting_rad = 1.0\n[[steps]]\naction = 'release'",
-            "planner.max_generator_tilting_rad: must be in [1.58, 3.14) rad",
+            "planner.max_generator_tilting_rad: must be a number in (1.571, 3.142) rad (0: no limit)",
         ),
         (
             BASE
@@ -409,7 +411,7 @@ position = [1.0, 0.0, 0.6]
         ),
         (
             BASE + "[[steps]]\naction = 'release'\nplanner = { max_tilt_rad = -1 }",
-            "steps[0].planner.max_tilt_rad: must be in [0, 3.14) rad",
+            "steps[0].planner.max_tilt_rad: must be a number in (0, 3.142) rad (0: no limit), got -1",
         ),
         (
             BASE + "[[steps]]\naction = 'release'\nplanner = { tilt = 0.5 }",

@@ -1,12 +1,23 @@
-"""Build frozen dataclasses from TOML tables, with errors that name the field path.
+"""Settings defined once, and frozen dataclasses built from TOML tables with errors that name
+the field path.
 
-Used for the platform parameter file and, later, scenario files: unknown keys, missing keys
-and wrong types are refused with the dotted path of the field and the accepted keys.
+A setting is a dataclass field made by :func:`setting`: its default, type (the annotation),
+unit, bounds, what None means where it may be None, its group and a one-line doc. From that
+one definition come its validation (:func:`check_settings`, in the dataclass's
+``__post_init__``), the file parsers' key checks and messages (:func:`read_setting`), the
+command line's flags (:func:`add_setting_flags`) and the reference tables of the
+documentation (:func:`settings_markdown`).
+
+:func:`from_table` builds nested dataclasses (the platform parameters, the rig file, the
+simulation's tables): unknown keys, missing keys and wrong types are refused with the dotted
+path of the field and the accepted keys.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import math
 import types
 import typing
 from typing import Any, TypeVar, get_args, get_origin, get_type_hints
@@ -14,6 +25,183 @@ from typing import Any, TypeVar, get_args, get_origin, get_type_hints
 from uamkit.errors import ParameterError
 
 T = TypeVar("T")
+METADATA_KEY = "uamkit.setting"
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """What a setting is, besides its name, type and default (see :func:`setting`)."""
+
+    doc: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False  # (low, ...: the bound itself is not valid
+    high_open: bool = False
+    none_means: str = ""  # the setting may be None, meaning this
+    zero_is_none: bool = True  # with none_means: 0 stands for None in files (TOML has no null)
+    group: str = ""
+    key: str = ""  # its name in files and on the command line, where not the field's
+    flag: str = ""  # its command-line flag, where not --KEY
+    choices: tuple[str, ...] = ()  # the valid values of a string setting
+    in_files: bool = True  # files may set it (else it is set from elsewhere, as it says)
+
+    def bounds(self) -> str:
+        """The valid range in words ("in (0, 1.571)", ">= 3"), or ''."""
+        lo, hi = self.low, self.high
+        if lo is not None and hi is not None:
+            left, right = "(" if self.low_open else "[", ")" if self.high_open else "]"
+            return f"in {left}{lo:.4g}, {hi:.4g}{right}"
+        if lo is not None:
+            return f"{'>' if self.low_open else '>='} {lo:.4g}"
+        if hi is not None:
+            return f"{'<' if self.high_open else '<='} {hi:.4g}"
+        return ""
+
+    def expected(self, kind: str) -> str:
+        """What a valid value is, for messages ("a number in (0, 1.571) rad (0: no limit)")."""
+        if self.choices:
+            return f"one of {', '.join(self.choices)}"
+        text = " ".join(t for t in (kind, self.bounds(), self.unit if self.bounds() else "") if t)
+        if not self.none_means:
+            return text
+        return text + (
+            f" (0: {self.none_means})" if self.zero_is_none else f" (unset: {self.none_means})"
+        )
+
+    def holds(self, value: float) -> bool:
+        """Whether ``value`` is within the bounds."""
+        if math.isnan(value):
+            return False
+        lo, hi = self.low, self.high
+        if lo is not None and (value < lo or (self.low_open and value == lo)):
+            return False
+        return hi is None or not (value > hi or (self.high_open and value == hi))
+
+
+def setting(default: Any, doc: str, **kw: Any) -> Any:
+    """A dataclass field that is a setting: ``default``, a one-line ``doc`` and the rest of
+    :class:`Setting` (``unit``, ``low`` / ``high`` and whether they are open, ``none_means``,
+    ``group``, ``key``)."""
+    return dataclasses.field(default=default, metadata={METADATA_KEY: Setting(doc, **kw)})
+
+
+def settings_of(cls: Any) -> dict[str, tuple[dataclasses.Field[Any], Setting, Any]]:
+    """Field name -> (field, setting, type) of every setting of dataclass ``cls``."""
+    hints = get_type_hints(cls)
+    return {
+        f.name: (f, f.metadata[METADATA_KEY], hints[f.name])
+        for f in dataclasses.fields(cls)
+        if METADATA_KEY in f.metadata
+    }
+
+
+def _kind(tp: Any) -> type:
+    """The scalar type of a setting (``float | None`` is float)."""
+    if get_origin(tp) in (typing.Union, types.UnionType):
+        return next(a for a in get_args(tp) if a is not type(None))
+    return tp
+
+
+def _kind_words(tp: Any) -> str:
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
+        _kind(tp), _describe(tp)
+    )
+
+
+def check_settings(obj: Any) -> None:
+    """Raise :class:`ParameterError` for the first setting of ``obj`` outside its bounds (or
+    None where it may not be)."""
+    for name, (_f, s, tp) in settings_of(type(obj)).items():
+        value = getattr(obj, name)
+        if value is None:
+            if not s.none_means:
+                raise ParameterError(name, value, s.expected(_kind_words(tp)))
+            continue
+        kind = _kind(tp)
+        if kind in (float, int, bool, str):
+            try:
+                _scalar(kind, value, name, None)
+            except ParameterError:
+                raise ParameterError(name, value, s.expected(_kind_words(tp))) from None
+        if _kind(tp) in (int, float) and not s.holds(float(value)):
+            raise ParameterError(name, value, s.expected(_kind_words(tp)))
+        if s.choices and value not in s.choices:
+            raise ParameterError(name, value, s.expected(_kind_words(tp)))
+
+
+def setting_keys(cls: Any) -> dict[str, str]:
+    """The file keys of ``cls``'s settings -> their field names."""
+    return {(s.key or name): name for name, (_f, s, _tp) in settings_of(cls).items() if s.in_files}
+
+
+def read_setting(cls: Any, key: str, value: Any, where: str) -> Any:
+    """The value of file key ``key`` of ``cls`` (at ``where``, for messages): type-checked,
+    0 read as None where the setting may be None, within its bounds."""
+    name = setting_keys(cls)[key]
+    _f, s, tp = settings_of(cls)[name]
+    kind = _kind(tp)
+    try:
+        v = _scalar(kind, value, where, None) if kind in (float, int, bool, str) else value
+    except ParameterError:
+        raise ParameterError(where, value, s.expected(_kind_words(tp))) from None
+    if s.none_means and s.zero_is_none and kind in (int, float) and v == 0:
+        return None
+    if (kind in (int, float) and not s.holds(float(v))) or (s.choices and v not in s.choices):
+        raise ParameterError(where, value, s.expected(_kind_words(tp)))
+    return v
+
+
+def _metavar(s: Setting, kind: type) -> str:
+    named = {"s": "SECONDS", "m": "METRES", "rad": "RAD", "Hz": "HZ", "N": "NEWTONS"}
+    return named.get(s.unit, "N" if kind is int else "VALUE")
+
+
+def setting_flag(cls: Any, name: str) -> str:
+    """The command-line flag of ``cls``'s setting ``name``."""
+    s = settings_of(cls)[name][1]
+    return s.flag or "--" + (s.key or name).replace("_", "-")
+
+
+def add_setting_flags(
+    parser: argparse.ArgumentParser | Any, cls: Any, names: tuple[str, ...], what: str
+) -> None:
+    """A ``--key`` flag (dashes for underscores) for each of ``cls``'s settings ``names``:
+    typed, its help the setting's doc, unit and bounds, default None (``what``'s own)."""
+    table = settings_of(cls)
+    for name in names:
+        _f, s, tp = table[name]
+        flag = setting_flag(cls, name)
+        detail = ", ".join(t for t in (s.unit, s.bounds()) if t)
+        parser.add_argument(
+            flag,
+            dest=name,
+            type=_kind(tp),
+            default=None,
+            choices=s.choices or None,
+            metavar=None if s.choices else _metavar(s, _kind(tp)),
+            help=f"{s.doc} ({detail + '; ' if detail else ''}default: {what})",
+        )
+
+
+def settings_markdown(cls: Any, heading: str = "") -> str:
+    """The reference table of ``cls``'s settings, by group: key, default, unit, valid values
+    and doc (what the documentation shows; a test keeps it current)."""
+    out = [f"### {heading}", ""] if heading else []
+    groups: dict[str, list[str]] = {}
+    for name, (f, s, tp) in settings_of(cls).items():
+        if not s.in_files:
+            continue
+        default = "none" if f.default is None else repr(f.default)
+        valid = s.expected(_kind_words(tp))
+        doc = s.doc.replace("|", "\\|")
+        row = f"| `{s.key or name}` | {default} | {s.unit} | {valid} | {doc} |"
+        groups.setdefault(s.group, []).append(row)
+    for group, rows in groups.items():
+        if group:
+            out += [f"**{group}**", ""]
+        out += ["| key | default | unit | valid | what it is |", "|---|---|---|---|---|", *rows, ""]
+    return "\n".join(out)
 
 
 def _describe(tp: Any) -> str:

@@ -27,7 +27,7 @@ from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.evaluate import ChainEvaluator
 from uamkit.planning.goals import JointGoal, PoseGoal
-from uamkit.planning.ik import solve_ik
+from uamkit.planning.ik import IKSettings, solve_ik
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.spatial import se3
 from uamkit.tasks.actions.base import GRASP_NEIGHBOUR_SAFETY_M
@@ -63,7 +63,7 @@ def grasp_state(
         fixed_joints=("gripper",),
         pair_safety=near,
     )
-    ik = solve_ik(ChainEvaluator(problem), start, max_iterations=400)
+    ik = solve_ik(ChainEvaluator(problem), start, settings=IKSettings(max_iterations=400))
     if not ik.converged or ik.min_distance_margin < 0:
         raise PlanningError(
             f"no collision-free grasp of '{obj.name}/{link}' from {guess} (goal error "

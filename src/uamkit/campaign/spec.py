@@ -38,11 +38,12 @@ import numpy as np
 from uamkit.campaign.families import FAMILIES, Instance, family, first_sensible
 from uamkit.campaign.scene_edit import Raw, absolute_paths
 from uamkit.campaign.vary import Dist, apply, parse_vary
-from uamkit.errors import ScenarioError
+from uamkit.errors import ParameterError, ScenarioError
 from uamkit.scenario import parse_scenario, scenario_path
-from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
+from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS
 from uamkit.tasks.runner import check_task, robot_platform
+from uamkit.typed_config import read_setting, settings_of
 
 MODES = ("plan", "fly")
 
@@ -138,13 +139,7 @@ def _conditions(t: Any, source: str) -> Conditions:
     noise = t.get("noise", True)
     if not isinstance(noise, bool):
         raise _fail(source, "conditions.noise", f"expected true or false, got {noise!r}")
-    allocator = t.get("allocator", SimConfig.allocator)
-    if allocator not in ALLOCATOR_NAMES:
-        raise _fail(
-            source,
-            "conditions.allocator",
-            f"unknown allocator {allocator!r}; allocators are: {', '.join(ALLOCATOR_NAMES)}",
-        )
+    allocator = _sim_setting(t, "allocator", source)
     delay = t.get("delay_s")
     if delay is None:
         return Conditions(noise, None, allocator, world)
@@ -154,9 +149,38 @@ def _conditions(t: Any, source: str) -> Conditions:
         if any(not isinstance(x, int | float) or x < 0 for x in lows):
             raise _fail(source, "conditions.delay_s", "delays must be >= 0 s")
         return Conditions(noise, d, allocator, world)
-    if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0 <= delay < 1:
-        raise _fail(source, "conditions.delay_s", f"expected a delay in [0, 1) s, got {delay!r}")
-    return Conditions(noise, float(delay), allocator, world)
+    return Conditions(noise, _sim_setting(t, "delay_s", source), allocator, world)
+
+
+def _sim_setting(t: dict[str, Any], key: str, source: str) -> Any:
+    """``conditions.KEY``, one of the simulation's settings, checked as it defines (default:
+    its default)."""
+    if key not in t:
+        return settings_of(SimConfig)[key][0].default
+    try:
+        return read_setting(SimConfig, key, t[key], f"conditions.{key}")
+    except ParameterError as exc:
+        raise _fail(source, exc.field, f"expected {exc.expected}, got {exc.value!r}") from None
+
+
+def _common(doc: dict[str, Any], c: dict[str, Any], source: str) -> dict[str, Any]:
+    """What a family's and a scenario's campaign share: trials, mode, seed, conditions and
+    whether instances out of reach are drawn again."""
+    mode = c.get("mode", "fly")
+    if mode not in MODES:
+        raise _fail(source, "campaign.mode", f"expected 'plan' or 'fly', got {mode!r}")
+    redraw = c.get("redraw_out_of_reach", True)
+    if not isinstance(redraw, bool):
+        raise _fail(
+            source, "campaign.redraw_out_of_reach", f"expected true or false, got {redraw!r}"
+        )
+    return {
+        "trials": _integer(c, "trials", 200, 1, source),
+        "mode": mode,
+        "seed": _integer(c, "seed", 0, 0, source),
+        "conditions": _conditions(doc.get("conditions", {}), source),
+        "redraw_out_of_reach": redraw,
+    }
 
 
 def spec_from_doc(
@@ -192,24 +216,7 @@ def spec_from_doc(
             "campaign",
             "give exactly one of 'family' (a shipped family) or 'scenario' (a file)",
         )
-    mode = c.get("mode", "fly")
-    if mode not in MODES:
-        raise _fail(source, "campaign.mode", f"expected 'plan' or 'fly', got {mode!r}")
-    trials = _integer(c, "trials", 200, 1, source)
-    seed = _integer(c, "seed", 0, 0, source)
-    conditions = _conditions(doc.get("conditions", {}), source)
-    redraw = c.get("redraw_out_of_reach", True)
-    if not isinstance(redraw, bool):
-        raise _fail(
-            source, "campaign.redraw_out_of_reach", f"expected true or false, got {redraw!r}"
-        )
-    common: dict[str, Any] = {
-        "trials": trials,
-        "mode": mode,
-        "seed": seed,
-        "conditions": conditions,
-        "redraw_out_of_reach": redraw,
-    }
+    common = _common(doc, c, source)
     if "family" in c:
         if c["family"] not in FAMILIES:
             raise _fail(

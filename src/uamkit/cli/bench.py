@@ -22,6 +22,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("bench", help="run a shipped benchmark")
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
+    for add in (_planning, _task, _sim, _allocation, _campaign):
+        add(which)
+
+
+def _planning(which: argparse._SubParsersAction) -> None:
     pp = which.add_parser(
         "planning", help="VKC planner on the fixed drawer, door and reach problems"
     )
@@ -56,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="TrajOpt's collision term between waypoints (with --peer; default discrete_continuous)",
     )
     pp.set_defaults(func=run_planning)
+
+
+def _task(which: argparse._SubParsersAction) -> None:
     pt = which.add_parser(
         "task", help="whole-task planning time of scenarios (default: the shipped ones)"
     )
@@ -69,6 +77,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
     pt.add_argument("--json", action="store_true", help="print the results as JSON")
     pt.set_defaults(func=run_task)
+
+
+def _sim(which: argparse._SubParsersAction) -> None:
     ps = which.add_parser(
         "sim", help="real-time factor of the drawer run and the allocator cost per call"
     )
@@ -85,6 +96,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     ps.add_argument("--json", action="store_true", help="print the results as JSON")
     ps.set_defaults(func=run_sim)
+
+
+def _allocation(which: argparse._SubParsersAction) -> None:
     pa = which.add_parser(
         "allocation",
         help="every allocator on the three shipped tasks: successes, tracking, downwash loss",
@@ -103,6 +117,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     pa.add_argument("--json", action="store_true", help="print the results as JSON")
     pa.set_defaults(func=run_allocation_bench)
+
+
+def _campaign(which: argparse._SubParsersAction) -> None:
     pc = which.add_parser(
         "campaign", help="trials per minute of a small campaign on 1 and 2 local Dask workers"
     )

@@ -104,7 +104,7 @@ def twin(args: argparse.Namespace) -> int:
     """Serve the twin until stopped; print its task checks."""
     from uamkit.pipeline import prepare_out
     from uamkit.rig.config import load_rig
-    from uamkit.rig.twin import run_twin
+    from uamkit.rig.twin import Twin, run_twin
     from uamkit.sim.config import SimConfig
     from uamkit.sim.disturbances import PRESETS
     from uamkit.tasks.runner import robot_platform
@@ -127,10 +127,9 @@ def twin(args: argparse.Namespace) -> int:
         for st in scenario.task.steps
         if isinstance(st, PlaceStep) and st.into is not None and st.into_link is not None
     ]
-    summary = run_twin(
-        robot_platform(scenario.task), scenario.world, plan, rig, args.out, config,
-        args.duration, args.exit_after_idle, args.cut_mocap_at, ready, placements,
-    )  # fmt: skip
+    platform = robot_platform(scenario.task)
+    twin = Twin(platform, scenario.world, plan, rig, config, args.cut_mocap_at, placements)
+    summary = run_twin(twin, args.out, args.duration, args.exit_after_idle, ready)
     for c in summary["task_checks"]:
         print(f"  {'ok ' if c['passed'] else 'FAILED'} {c['name']}: {c['value']:.4f}")
     print(

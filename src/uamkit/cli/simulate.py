@@ -22,27 +22,18 @@ from uamkit.pipeline import (
 )
 from uamkit.plan import Plan
 from uamkit.scenario import Scenario, load_scenario
-from uamkit.sim.config import ALLOCATOR_NAMES, SimConfig
+from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESET_DESCRIPTIONS, PRESETS, TURBULENCE, RotorFault
+from uamkit.typed_config import add_setting_flags, setting_flag
+
+FLAGS = ("allocator", "seed", "delay_s")  # the [sim] settings the command line overrides
 
 
 def _sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument(
-        "--allocator",
-        choices=ALLOCATOR_NAMES,
-        default=None,
-        help="control allocation (default: the scenario's [sim] allocator, else downwash)",
-    )
-    p.add_argument("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
+    add_setting_flags(p, SimConfig, FLAGS, "the scenario's [sim], else the paper's")
     p.add_argument(
         "--no-noise", action="store_true", help="no measurement, IMU or communication noise"
-    )
-    p.add_argument(
-        "--delay",
-        type=float,
-        default=None,
-        help="communication delay (s; default: the scenario's [sim] delay_s, else 0.02)",
     )
     w = p.add_argument_group("the world (over the scenario's [sim] tables; README: the world)")
     w.add_argument(
@@ -93,13 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def sim_config(args: argparse.Namespace, scenario: Scenario) -> SimConfig:
     """The scenario's [sim] settings with the command line's over them."""
-    kw: dict[str, object] = {}
-    if args.allocator is not None:
-        kw["allocator"] = args.allocator
-    if args.delay is not None:
-        kw["delay_s"] = args.delay
-    if args.seed is not None:
-        kw["seed"] = args.seed
+    kw: dict[str, object] = {
+        name: getattr(args, name) for name in FLAGS if getattr(args, name, None) is not None
+    }
     if args.no_noise:
         kw |= {k: 0.0 for k in SimConfig.__dataclass_fields__ if "noise" in k}
     try:
@@ -107,8 +94,7 @@ def sim_config(args: argparse.Namespace, scenario: Scenario) -> SimConfig:
         return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
     except ParameterError as exc:
         flag = {
-            "delay_s": "--delay",
-            "allocator": "--allocator",
+            **{name: setting_flag(SimConfig, name) for name in FLAGS},
             "mean_m_s": "--wind",
             "mocap_dropout_rate": "--mocap-dropout",
         }.get(exc.field, exc.field)

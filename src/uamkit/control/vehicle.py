@@ -28,6 +28,7 @@ applied force lag the command, which the lag above does not model). Off with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -59,6 +60,25 @@ class FlightGains:
     observer_bandwidth_rad_s: float = 3.0
     observer_lag_s: float = 0.03
     observer_limit_weight: float = 0.4
+
+
+class SampledFlightReference(Protocol):
+    """A flight reference sampled at successive ticks: per row the body's position, velocity,
+    acceleration (K, 3), rotation (K, 3, 3), body rates and their derivative (K, 3)
+    (:class:`uamkit.sim.reference.FlightSamples`)."""
+
+    @property
+    def p(self) -> np.ndarray: ...
+    @property
+    def v(self) -> np.ndarray: ...
+    @property
+    def a(self) -> np.ndarray: ...
+    @property
+    def R(self) -> np.ndarray: ...
+    @property
+    def w(self) -> np.ndarray: ...
+    @property
+    def dw(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -171,20 +191,15 @@ class FlightController:
     ) -> np.ndarray:
         """Desired body wrench u_d = [force (N); torque (N m)] in F_B."""
         f = np.ascontiguousarray
-        return self.update_arrays(
-            f(ref.p, float), f(ref.v, float), f(ref.a, float), f(ref.R, float),
-            f(ref.w, float), f(ref.dw, float), f(p, float), f(v, float), f(R, float),
-            f(w, float), f(q_M, float), dt,
-        )  # fmt: skip
+        row = tuple(f(x, float) for x in (ref.p, ref.v, ref.a, ref.R, ref.w, ref.dw))
+        return self._update(
+            row, f(p, float), f(v, float), f(R, float), f(w, float), f(q_M, float), dt
+        )
 
-    def update_arrays(
+    def update_row(
         self,
-        p_r: np.ndarray,
-        v_r: np.ndarray,
-        a_r: np.ndarray,
-        R_r: np.ndarray,
-        w_r: np.ndarray,
-        dw_r: np.ndarray,
+        refs: SampledFlightReference,
+        k: int,
         p: np.ndarray,
         v: np.ndarray,
         R: np.ndarray,
@@ -192,8 +207,22 @@ class FlightController:
         q_M: np.ndarray,
         dt: float,
     ) -> np.ndarray:
-        """:meth:`update` on the reference's arrays, every one C-contiguous float64 already
-        (the closed loop's form: no conversions)."""
+        """:meth:`update` on row ``k`` of a sampled reference, whose arrays and the state's are
+        C-contiguous float64 already (the closed loop's form: no conversions)."""
+        row = (refs.p[k], refs.v[k], refs.a[k], refs.R[k], refs.w[k], refs.dw[k])
+        return self._update(row, p, v, R, w, q_M, dt)
+
+    def _update(
+        self,
+        ref: tuple[np.ndarray, ...],
+        p: np.ndarray,
+        v: np.ndarray,
+        R: np.ndarray,
+        w: np.ndarray,
+        q_M: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
+        p_r, v_r, a_r, R_r, w_r, dw_r = ref
         self._ramp_payload(dt)
         mass, com, J = self.dynamics.mass_properties_tuple(q_M)
         if self._payload_now is not None and self._held is not None:

@@ -121,27 +121,38 @@ def _step(
     return dq
 
 
+@dataclass(frozen=True)
+class IKSettings:
+    """How :func:`solve_ik` iterates. ``goal_slack`` (a fraction of each goal tolerance, < 1):
+    the goals only need to come within that much of their tolerance, leaving the rest of it
+    to the collision and attitude terms (else the goals are driven to a tenth of it).
+    ``push_out``: how far beyond their bounds the collision and attitude hinges push (m, and
+    sin / cos)."""
+
+    max_iterations: int = 150
+    damping: float = 1e-3
+    rest_gain: float = 0.05  # the pull toward the rest pose, in the rows' null space
+    goal_slack: float = 0.0
+    push_out: float = 0.01
+
+
 def solve_ik(
     ev: ChainEvaluator,
     q0: np.ndarray,
     *,
     q_rest: np.ndarray | None = None,
     include_goals: bool = True,
-    max_iterations: int = 150,
-    damping: float = 1e-3,
-    rest_gain: float = 0.05,
     collision: bool = True,
     attitude: AttitudeExcess | None = None,
-    goal_slack: float = 0.0,
-    push_out: float = 0.01,
+    settings: IKSettings = IKSettings(),
 ) -> IKResult:
     """Levenberg-Marquardt on [chain; goals / tol; collision hinges; attitude hinges], clamped
     to the limits. ``attitude`` (the attitude terms the path keeps, at its last waypoint) pushes
     the solution inside them: without it a goal state can be clear of obstacles and still one
-    the path cannot end at. ``goal_slack`` (a fraction of each goal tolerance, < 1): the goals
-    only need to come within that much of their tolerance, leaving the rest of it to the
-    collision and attitude terms (else the goals are driven to a tenth of it). ``push_out``:
-    how far beyond their bounds the collision and attitude hinges push (m, and sin / cos)."""
+    the path cannot end at."""
+    s = settings
+    max_iterations, damping, rest_gain = s.max_iterations, s.damping, s.rest_gain
+    goal_slack, push_out = s.goal_slack, s.push_out
     vkc = ev.vkc
     lo, hi = ev.problem.bounds()
     lo, hi = lo[: vkc.nq], hi[: vkc.nq]

@@ -22,64 +22,165 @@ import scipy.sparse as sp
 
 from uamkit.errors import PlanningError
 from uamkit.planning.goals import Goal
+from uamkit.typed_config import check_settings, setting
 from uamkit.vkc.chain import VirtualKinematicChain
+
+PROBLEM, SCP, QP = "the problem", "the sequential convex solver", "the QP back end (PIQP)"
+_HALF_PI = math.pi / 2
 
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    """Settings of the VKC planner (defaults follow the authors' UAM set-up where known)."""
+    """Settings of the VKC planner (defaults follow the authors' UAM set-up where known), in
+    three groups: the problem (eqs. (4)-(10) and the attitude limits), the sequential convex
+    solver and its QP back end. Each is one :func:`~uamkit.typed_config.setting`: the
+    scenario's ``[planner]`` keys, their checks and the documentation's table come from it."""
 
-    n_waypoints: int = 30
-    weight_velocity: float = 5.0  # W_v on every joint
-    weight_acceleration: float = 5.0  # W_a on every joint
-    safety_distance_m: float = 0.02  # dist_safe of eqs. (9)-(10), checked densely by the verifier
-    planning_buffer_m: float = 0.005  # extra clearance the optimizer keeps at its samples
-    active_distance_m: float = 0.025  # pairs farther than safety + this are not linearized
-    max_step_m: float = 0.15  # eq. (8): largest change of a prismatic joint between waypoints
-    max_step_rad: float = 0.3  # eq. (8): same for revolute joints
-    max_second_difference_ratio: float = (
-        0.5  # eq. (8): |x_{t+1} - 2x_t + x_{t-1}| <= ratio * max step
+    n_waypoints: int = setting(
+        30, "waypoints of a motion, the start included", low=3, group=PROBLEM, key="waypoints"
     )
-    chain_tolerance: float = 1e-4  # eq. (5) at the waypoints (m, rad)
-    max_iterations: int = 40  # sequential convex iterations per attempt
-    # once feasible, stop when a step improves the merit by less than this share
-    optimality_tolerance: float = 0.01
-    penalty_initial: float = 100.0
-    penalty_factor: float = 10.0
-    penalty_max: float = 1e5
-    trust_initial: float = 0.3
-    trust_min: float = 1e-4
-    trust_max: float = 1.0
-    restarts: int = 3  # further attempts from perturbed IK seeds when one fails verification
-    # attitude term: no generator needs more gimbal twist than this to push straight up at a
-    # waypoint (None: off; see uamkit.planning.gimbal)
-    max_generator_twist_rad: float | None = None
-    max_tilt_rad: float | None = None  # the body's tilt from upright at a waypoint (None: off)
-    # the tilting angle each generator needs to push straight up stays within this (None: off)
-    max_generator_tilting_rad: float | None = None
-    attitude_buffer_rad: float = 0.02  # the optimizer keeps this inside those attitude limits
-    attitude_end_buffer_rad: float | None = None  # and this at the last waypoint (None: the same)
-    verify_substeps: int = 2  # verifier samples per interval (certified in between, see verify)
-    # the QP back end (PIQP): tolerances and iteration cap of each sub-problem
-    qp_eps_abs: float = 1e-7
-    qp_eps_rel: float = 1e-7
-    qp_max_iter: int = 200
-    seed: int = 0
+    weight_velocity: float = setting(5.0, "W_v of eq. (4), on every joint", low=0, group=PROBLEM)
+    weight_acceleration: float = setting(
+        5.0, "W_a of eq. (4), on every joint", low=0, group=PROBLEM
+    )
+    safety_distance_m: float = setting(
+        0.02,
+        "dist_safe of eqs. (9)-(10), checked densely by the verifier",
+        unit="m",
+        low=0,
+        group=PROBLEM,
+    )
+    planning_buffer_m: float = setting(
+        0.005, "extra clearance the optimizer keeps at its samples", unit="m", low=0, group=PROBLEM
+    )
+    active_distance_m: float = setting(
+        0.025,
+        "pairs farther than the safety distance plus this are not linearized",
+        unit="m",
+        low=0,
+        group=PROBLEM,
+    )
+    max_step_m: float = setting(
+        0.15,
+        "eq. (8): largest change of a prismatic joint between waypoints",
+        unit="m",
+        low=0,
+        low_open=True,
+        group=PROBLEM,
+    )
+    max_step_rad: float = setting(
+        0.3,
+        "eq. (8): largest change of a revolute joint between waypoints",
+        unit="rad",
+        low=0,
+        low_open=True,
+        group=PROBLEM,
+    )
+    max_second_difference_ratio: float = setting(
+        0.5,
+        "eq. (8): |x_{t+1} - 2 x_t + x_{t-1}| at most this times the largest step",
+        low=0,
+        low_open=True,
+        group=PROBLEM,
+    )
+    chain_tolerance: float = setting(
+        1e-4, "eq. (5) at the waypoints", unit="m, rad", low=0, low_open=True, group=PROBLEM
+    )
+    max_generator_twist_rad: float | None = setting(
+        None,
+        "no generator needs more gimbal twist than this to push straight up at a waypoint",
+        unit="rad",
+        low=0,
+        high=_HALF_PI,
+        low_open=True,
+        high_open=True,
+        none_means="no limit",
+        group=PROBLEM,
+    )
+    max_tilt_rad: float | None = setting(
+        None,
+        "the body's tilt from upright at a waypoint",
+        unit="rad",
+        low=0,
+        high=math.pi,
+        low_open=True,
+        high_open=True,
+        none_means="no limit",
+        group=PROBLEM,
+    )
+    max_generator_tilting_rad: float | None = setting(
+        None,
+        "the tilting angle each generator needs to push straight up stays within this",
+        unit="rad",
+        low=_HALF_PI,
+        high=math.pi,
+        low_open=True,
+        high_open=True,
+        none_means="no limit",
+        group=PROBLEM,
+    )
+    attitude_buffer_rad: float = setting(
+        0.02,
+        "the optimizer keeps this inside the attitude limits",
+        unit="rad",
+        low=0,
+        group=PROBLEM,
+    )
+    attitude_end_buffer_rad: float | None = setting(
+        None,
+        "and this at the last waypoint",
+        unit="rad",
+        low=0,
+        none_means="the attitude buffer",
+        zero_is_none=False,
+        group=PROBLEM,
+    )
+    verify_substeps: int = setting(
+        2, "verifier samples per interval (certified in between)", low=1, group=PROBLEM
+    )
+    max_iterations: int = setting(40, "sequential convex iterations per attempt", low=1, group=SCP)
+    optimality_tolerance: float = setting(
+        0.01,
+        "once feasible, stop when a step improves the merit by less than this share",
+        low=0,
+        group=SCP,
+    )
+    penalty_initial: float = setting(
+        100.0, "the first constraint penalty", low=0, low_open=True, group=SCP
+    )
+    penalty_factor: float = setting(
+        10.0, "the penalty grows by this while infeasible", low=1, low_open=True, group=SCP
+    )
+    penalty_max: float = setting(1e5, "the largest penalty", low=0, low_open=True, group=SCP)
+    trust_initial: float = setting(
+        0.3, "the first trust region (joint units)", low=0, low_open=True, group=SCP
+    )
+    trust_min: float = setting(
+        1e-4, "the trust region below which an attempt stops", low=0, low_open=True, group=SCP
+    )
+    trust_max: float = setting(1.0, "the largest trust region", low=0, low_open=True, group=SCP)
+    restarts: int = setting(
+        3,
+        "further attempts from other seeds when one fails verification (each round)",
+        low=0,
+        group=SCP,
+    )
+    seed: int = setting(
+        0,
+        "the random stream of seeds and goal sampling (a task sets it from its seed)",
+        group=SCP,
+        in_files=False,
+    )
+    qp_eps_abs: float = setting(
+        1e-7, "absolute tolerance of each sub-problem", low=0, low_open=True, group=QP
+    )
+    qp_eps_rel: float = setting(
+        1e-7, "relative tolerance of each sub-problem", low=0, low_open=True, group=QP
+    )
+    qp_max_iter: int = setting(200, "iterations of each sub-problem at most", low=1, group=QP)
 
     def __post_init__(self) -> None:
-        if self.n_waypoints < 3:
-            raise PlanningError(f"n_waypoints must be at least 3, got {self.n_waypoints}")
-        t = self.max_generator_twist_rad
-        if t is not None and not 0.0 < t < math.pi / 2:
-            raise PlanningError(f"max_generator_twist_rad must be in (0, pi/2), got {t}")
-        t = self.max_generator_tilting_rad
-        if t is not None and not math.pi / 2 < t < math.pi:
-            raise PlanningError(f"max_generator_tilting_rad must be in (pi/2, pi), got {t}")
-        t = self.max_tilt_rad
-        if t is not None and not 0.0 < t < math.pi:
-            raise PlanningError(f"max_tilt_rad must be in (0, pi), got {t}")
-        if self.safety_distance_m < 0:
-            raise PlanningError(f"safety_distance_m must be >= 0, got {self.safety_distance_m}")
+        check_settings(self)
 
 
 @dataclass(frozen=True, eq=False)

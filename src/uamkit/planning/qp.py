@@ -35,17 +35,17 @@ class Linearization:
         v: np.ndarray,
         bound: np.ndarray,
         is_eq: np.ndarray,
-        ta: np.ndarray,
-        wa: np.ndarray,
-        tb: np.ndarray,
-        wb: np.ndarray,
+        a: tuple[np.ndarray, np.ndarray],
+        b: tuple[np.ndarray, np.ndarray],
         Xf: np.ndarray,
         n: int,
     ) -> Linearization:
+        """Rows with gradients ``G`` and values ``v`` at the states ``w_a x_ta + w_b x_tb``
+        (``a`` = (ta, wa), ``b`` = (tb, wb), per row) of the flat waypoints ``Xf``."""
         R = len(v)
         rows, cols, vals = [], [], []
         c = v.astype(float).copy()
-        for t, w in ((ta, wa), (tb, wb)):
+        for t, w in (a, b):
             use = (t > 0) & (w != 0.0)  # x_0 is fixed: its term is constant
             r = np.flatnonzero(use)
             c[r] -= w[r] * np.einsum("rj,rj->r", G[r], Xf[t[r]])

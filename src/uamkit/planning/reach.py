@@ -21,7 +21,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 import pinocchio as pin
 
-from uamkit.planning.ik import solve_ik
+from uamkit.planning.ik import IKSettings, solve_ik
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.scp import SequentialConvexSolver
 from uamkit.planning.seeding import blocking_pairs, exact_goal_states, frame_targets
@@ -138,8 +138,7 @@ def _search(problem: TrajOptProblem, samples: int | None, polish: int, seed: int
             states[k],
             q_rest=states[k],
             attitude=attitude if solver.attitude else None,
-            goal_slack=GOAL_SLACK,
-            push_out=PUSH_OUT,
+            settings=IKSettings(goal_slack=GOAL_SLACK, push_out=PUSH_OUT),
         )
         if ik.usable:
             return GoalReach(problem.name, True, n, m, ik.q)

@@ -86,10 +86,8 @@ class _Rows:
             np.array(self.value),
             np.array(self.bound),
             np.array(self.is_eq, dtype=bool),
-            np.array(self.ta, dtype=int),
-            np.array(self.wa),
-            np.array(self.tb, dtype=int),
-            np.array(self.wb),
+            (np.array(self.ta, dtype=int), np.array(self.wa)),
+            (np.array(self.tb, dtype=int), np.array(self.wb)),
             Xf,
             n,
         )

@@ -27,7 +27,7 @@ from uamkit.planning.seeding import (
     other_goal_seeds,
     other_goals,
 )
-from uamkit.planning.verify import verify_trajectory
+from uamkit.planning.verify import AttitudeLimits, verify_trajectory
 
 __all__ = ["initial_trajectory", "plan", "verify_problem"]
 
@@ -45,9 +45,7 @@ def verify_problem(problem: TrajOptProblem, X: np.ndarray) -> VerificationReport
         pair_safety=problem.pair_safety,
         substeps=o.verify_substeps,
         max_step=problem.max_step(),
-        max_generator_twist_rad=o.max_generator_twist_rad,
-        max_tilt_rad=o.max_tilt_rad,
-        max_generator_tilting_rad=o.max_generator_tilting_rad,
+        attitude=AttitudeLimits.of(o),
     )
 
 

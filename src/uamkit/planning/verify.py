@@ -24,6 +24,7 @@ from uamkit.models.platform import BASE_LINK
 from uamkit.planning.cache import PerChain
 from uamkit.planning.gimbal import funnel
 from uamkit.planning.goals import Goal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.planning.result import VerificationReport, Violation
 from uamkit.vkc.chain import VirtualKinematicChain, geometry_link
 
@@ -376,6 +377,24 @@ def _goal_violations(
     return out, worst
 
 
+@dataclass(frozen=True)
+class AttitudeLimits:
+    """The attitude limits a trajectory keeps at its waypoints (None: that one off), as
+    :class:`~uamkit.planning.problem.PlannerOptions` sets them."""
+
+    max_generator_twist_rad: float | None = None
+    max_tilt_rad: float | None = None
+    max_generator_tilting_rad: float | None = None
+
+    @classmethod
+    def of(cls, options: PlannerOptions) -> AttitudeLimits:
+        return cls(
+            options.max_generator_twist_rad,
+            options.max_tilt_rad,
+            options.max_generator_tilting_rad,
+        )
+
+
 def verify_trajectory(
     vkc: VirtualKinematicChain,
     trajectory: np.ndarray,
@@ -385,24 +404,29 @@ def verify_trajectory(
     pair_safety: dict[frozenset[str], float] | None = None,
     substeps: int = 2,
     max_step: np.ndarray | None = None,
-    max_generator_twist_rad: float | None = None,
-    max_tilt_rad: float | None = None,
-    max_generator_tilting_rad: float | None = None,
+    attitude: AttitudeLimits = AttitudeLimits(),
 ) -> VerificationReport:
-    """Check limits, chain closure, goals and clearance at ``substeps`` samples per interval."""
+    """Check limits, chain closure, goals and clearance at ``substeps`` samples per interval,
+    and the ``attitude`` limits at the waypoints."""
     X = np.asarray(trajectory, dtype=float)
     data = vkc.model.createData()
     samples = _Samples.of(X, substeps)
     violations = _limit_violations(vkc, X) + _step_violations(vkc, X, max_step)
-    limits = {"twist": max_generator_twist_rad, "tilting": max_generator_tilting_rad}
-    attitude = _Attitude(vkc.model, {**limits, "tilt": max_tilt_rad}, len(X))
+    limits = {
+        "twist": attitude.max_generator_twist_rad,
+        "tilting": attitude.max_generator_tilting_rad,
+        "tilt": attitude.max_tilt_rad,
+    }
+    attitude_check = _Attitude(vkc.model, limits, len(X))
     clearance = _Clearance(vkc, data, samples, safety_distance_m, pair_safety)
     max_chain = 0.0
     for i, where in enumerate(samples.wheres):
         pin.framesForwardKinematics(vkc.model, data, samples.Q[i])
         chain, err = _chain_violations(vkc, data, where)
         max_chain = max(max_chain, err)
-        violations += chain + attitude.violations(data, where, i == 0) + clearance.at_sample(i)
+        violations += (
+            chain + attitude_check.violations(data, where, i == 0) + clearance.at_sample(i)
+        )
     violations += clearance.between()
     goal, goal_ratio = _goal_violations(vkc, data, X, goals)
     violations += goal

@@ -313,20 +313,14 @@ class Twin:
 
 
 def run_twin(
-    platform: PlatformModel,
-    world: SceneSpec,
-    plan: Plan,
-    rig: RigConfig,
+    twin: Twin,
     out: Path,
-    config: SimConfig | None = None,
     duration_s: float | None = None,
     exit_after_idle_s: float | None = None,
-    cut_mocap_at_s: float | None = None,
     ready: Any = None,
-    placements: list[tuple[str, str, str]] | None = None,
 ) -> dict[str, Any]:
-    """Serve the twin until stopped; write ``twin_summary.json`` into ``out``."""
-    twin = Twin(platform, world, plan, rig, config, cut_mocap_at_s, placements)
+    """Serve ``twin`` until stopped (see :meth:`Twin.serve`), calling ``ready(twin)`` once it
+    listens; write ``twin_summary.json`` into ``out``. The twin is closed in any case."""
     try:
         if ready is not None:
             ready(twin)

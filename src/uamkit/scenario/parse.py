@@ -36,7 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from uamkit.assets import ASSET_ROOT
-from uamkit.errors import ModelError, ParameterError, PlanningError, ScenarioError
+from uamkit.errors import ModelError, ParameterError, ScenarioError
 from uamkit.models.affordances import load_affordances
 from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.models.tree import Geometry
@@ -61,7 +61,7 @@ from uamkit.tasks.steps import (
     Step,
     TaskSpec,
 )
-from uamkit.typed_config import from_table
+from uamkit.typed_config import from_table, read_setting, setting_keys
 
 ACTIONS = tuple(STEP_TYPES)
 FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
@@ -307,8 +307,8 @@ def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
     disturbance tables ``[sim.interaction]``, ``[sim.mismatch]``, ``[sim.wind]`` and
     ``[sim.faults]``, each over the preset's; the seed defaults to the scenario's."""
     t = ctx.table(raw, "sim")
-    fields = SimConfig.__dataclass_fields__
-    ctx.keys(t, "sim", (set(fields) | {"preset"}))
+    keys = setting_keys(SimConfig)
+    ctx.keys(t, "sim", (set(keys) | set(_SIM_TABLES) | {"preset"}))
     preset = ctx.string(t.get("preset", "paper"), "sim.preset")
     if preset not in PRESETS:
         raise ctx.fail("sim.preset", f"got {preset!r}, expected one of {', '.join(PRESETS)}")
@@ -324,62 +324,28 @@ def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
                 current = dataclasses.asdict(getattr(base, name))
                 kw[name] = from_table(_SIM_TABLES[name], {**current, **table}, where)
                 continue
-            kind = str(fields[name].type)
-            if kind == "str":
-                kw[name] = ctx.string(value, where)
-            elif kind == "int":
-                kw[name] = ctx.integer(value, where)
-            elif kind == "bool":
-                kw[name] = ctx.boolean(value, where)
-            else:
-                kw[name] = ctx.number(value, where)
+            kw[keys[name]] = read_setting(SimConfig, name, value, where)
         return dataclasses.replace(base, **kw)
     except ParameterError as exc:
         field_name = exc.field if exc.field.startswith("sim.") else f"sim.{exc.field}"
         raise ctx.fail(field_name, f"got {exc.value!r}, expected {exc.expected}") from None
 
 
-# the [planner] keys of a scenario: (PlannerOptions field, valid range; 0 turns a limit off)
-_PLANNER_KEYS: dict[str, tuple[str, str]] = {
-    "waypoints": ("n_waypoints", "an integer >= 3"),
-    "safety_distance_m": ("safety_distance_m", ">= 0"),
-    "restarts": ("restarts", "an integer >= 0"),
-    "max_generator_twist_rad": ("max_generator_twist_rad", "in [0, 1.5) rad (0: no limit)"),
-    "max_tilt_rad": ("max_tilt_rad", "in [0, 3.14) rad (0: no limit)"),
-    "max_generator_tilting_rad": (
-        "max_generator_tilting_rad",
-        "in [1.58, 3.14) rad (0: no limit)",
-    ),
-}
-_PLANNER_RANGES: dict[str, tuple[float, float]] = {
-    "safety_distance_m": (0.0, math.inf),
-    "max_generator_twist_rad": (0.0, 1.5),
-    "max_tilt_rad": (0.0, 3.14),
-    "max_generator_tilting_rad": (1.58, 3.14),
-}
-
-
 def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> PlannerOptions:
-    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``."""
+    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``:
+    every setting of :class:`~uamkit.planning.problem.PlannerOptions`, checked as it defines
+    (0 turns a limit off)."""
     pl = ctx.table(raw, where)
-    ctx.keys(pl, where, set(_PLANNER_KEYS))
+    keys = setting_keys(PlannerOptions)
+    ctx.keys(pl, where, set(keys))
     kw: dict[str, Any] = {}
     for key, value in pl.items():
-        name, valid = _PLANNER_KEYS[key]
         at = f"{where}.{key}"
-        if key in ("waypoints", "restarts"):
-            kw[name] = ctx.integer(value, at, 3 if key == "waypoints" else 0)
-            continue
-        v = ctx.number(value, at)
-        lo, hi = _PLANNER_RANGES[key]
-        off = v == 0.0 and key != "safety_distance_m"
-        if not off and not (lo <= v < hi):
-            raise ctx.fail(at, f"must be {valid}, got {v}")
-        kw[name] = None if off else v
-    try:
-        return dataclasses.replace(default, **kw)
-    except PlanningError as exc:
-        raise ctx.fail(where, str(exc)) from None
+        try:
+            kw[keys[key]] = read_setting(PlannerOptions, key, value, at)
+        except ParameterError as exc:
+            raise ctx.fail(at, f"must be {exc.expected}, got {value!r}") from None
+    return dataclasses.replace(default, **kw)
 
 
 class _StepReader:

@@ -13,35 +13,87 @@ from uamkit.control.allocation import ALLOCATORS
 from uamkit.errors import ParameterError
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.sim.reference import HOLD_S
+from uamkit.typed_config import check_settings, setting
 
 ALLOCATOR_NAMES = tuple(ALLOCATORS)  # the allocators by name, as registered
+RATES, NOISE, LOOP = "rates and delay", "noise (standard deviations)", "the loop"
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """Rates (Hz), delay (s), noise (standard deviations, SI units), seed and allocator."""
 
-    physics_hz: int = 1000
-    remote_hz: int = 100  # Table I: remote PC control rate
-    onboard_hz: int = 500  # Table I: quadcopter control rate
-    arm_hz: int = 500  # Table I: manipulator control rate
-    mocap_hz: int = 100  # Sec. VII: motion capture at 100 Hz
-    delay_s: float = 0.02  # Table I: communication delay
-    mocap_position_noise_m: float = 0.0005
-    mocap_attitude_noise_rad: float = 0.002
-    mocap_velocity_noise_m_s: float = 0.01
-    mocap_rate_noise_rad_s: float = 0.02
-    imu_angle_noise_rad: float = 0.003  # onboard estimate of the gimbal angles
-    imu_rate_noise_rad_s: float = 0.02
-    command_noise_n: float = 0.01  # communication noise on the thrust commands
-    command_angle_noise_rad: float = 0.001
-    joint_noise_rad: float = 0.0005  # arm encoders
-    allocator: str = "downwash"  # the downwash-aware allocation (README: it wins)
-    hold_s: float = HOLD_S  # pause at the end of each segment (gripper closing or opening)
-    stop_error_m: float = 0.5  # the run stops as unstable once the position error exceeds this
-    # carry the offset measured when the gripper closes with the grasp (uamkit.control.grasp)
-    grasp_compensation: bool = True
-    seed: int = 0
+    physics_hz: int = setting(1000, "MuJoCo's rate", unit="Hz", low=1, group=RATES)
+    remote_hz: int = setting(
+        100, "the remote PC's control rate (Table I)", unit="Hz", low=1, group=RATES
+    )
+    onboard_hz: int = setting(
+        500, "the quadcopters' control rate (Table I)", unit="Hz", low=1, group=RATES
+    )
+    arm_hz: int = setting(
+        500, "the manipulator's control rate (Table I)", unit="Hz", low=1, group=RATES
+    )
+    mocap_hz: int = setting(100, "motion capture (Sec. VII)", unit="Hz", low=1, group=RATES)
+    delay_s: float = setting(
+        0.02,
+        "the communication delay, a whole number of physics ticks (Table I)",
+        unit="s",
+        low=0,
+        group=RATES,
+        flag="--delay",
+    )
+    mocap_position_noise_m: float = setting(
+        0.0005, "motion capture: position", unit="m", low=0, group=NOISE
+    )
+    mocap_attitude_noise_rad: float = setting(
+        0.002, "motion capture: attitude", unit="rad", low=0, group=NOISE
+    )
+    mocap_velocity_noise_m_s: float = setting(
+        0.01, "motion capture: velocity", unit="m/s", low=0, group=NOISE
+    )
+    mocap_rate_noise_rad_s: float = setting(
+        0.02, "motion capture: body rates", unit="rad/s", low=0, group=NOISE
+    )
+    imu_angle_noise_rad: float = setting(
+        0.003, "the onboard estimate of the gimbal angles", unit="rad", low=0, group=NOISE
+    )
+    imu_rate_noise_rad_s: float = setting(
+        0.02, "the onboard estimate of the gimbal rates", unit="rad/s", low=0, group=NOISE
+    )
+    command_noise_n: float = setting(
+        0.01, "communication: the thrust commands", unit="N", low=0, group=NOISE
+    )
+    command_angle_noise_rad: float = setting(
+        0.001, "communication: the gimbal angle commands", unit="rad", low=0, group=NOISE
+    )
+    joint_noise_rad: float = setting(0.0005, "the arm's encoders", unit="rad", low=0, group=NOISE)
+    allocator: str = setting(
+        "downwash",
+        "the control allocation (the downwash-aware one wins: README)",
+        choices=ALLOCATOR_NAMES,
+        group=LOOP,
+    )
+    hold_s: float = setting(
+        HOLD_S,
+        "the pause at the end of each segment (the gripper closing or opening)",
+        unit="s",
+        low=0,
+        group=LOOP,
+    )
+    stop_error_m: float = setting(
+        0.5,
+        "the run stops as unstable once the position error exceeds this",
+        unit="m",
+        low=0,
+        low_open=True,
+        group=LOOP,
+    )
+    grasp_compensation: bool = setting(
+        True,
+        "carry the offset measured as the gripper closes with the grasp (uamkit.control.grasp)",
+        group=LOOP,
+    )
+    seed: int = setting(0, "the noise's and the disturbances' random streams", group=LOOP)
     interaction: Interaction = field(default_factory=Interaction)
     mismatch: Mismatch = field(default_factory=Mismatch)
     wind: Wind = field(default_factory=Wind)
@@ -59,10 +111,7 @@ class SimConfig:
         return dataclasses.asdict(self)
 
     def __post_init__(self) -> None:
-        for name in ("physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v <= 0:
-                raise ParameterError(name, v, "a positive integer rate in Hz")
+        check_settings(self)
         for name in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz"):
             v = getattr(self, name)
             if self.physics_hz % v:
@@ -73,22 +122,13 @@ class SimConfig:
                     f"({self.physics_hz} / {v} is not a whole number of ticks)",
                 )
         ticks = self.delay_s * self.physics_hz
-        if self.delay_s < 0 or abs(ticks - round(ticks)) > 1e-9:
+        if abs(ticks - round(ticks)) > 1e-9:
             raise ParameterError(
                 "delay_s",
                 self.delay_s,
                 f"a whole number of physics ticks (1 / {self.physics_hz} s); "
                 f"{self.delay_s} s is {ticks:g} ticks",
             )
-        if self.allocator not in ALLOCATOR_NAMES:
-            raise ParameterError(
-                "allocator", self.allocator, f"one of {', '.join(ALLOCATOR_NAMES)}"
-            )
-        for name in [f for f in self.__dataclass_fields__ if "noise" in f] + ["hold_s"]:
-            if getattr(self, name) < 0:
-                raise ParameterError(name, getattr(self, name), "a non-negative value")
-        if not self.stop_error_m > 0:
-            raise ParameterError("stop_error_m", self.stop_error_m, "a positive distance (m)")
 
     def ticks(self, hz: int) -> int:
         """Physics ticks per period of a loop running at ``hz``."""

@@ -142,10 +142,7 @@ class ControlCore:
         if isinstance(reference, FlightReference):
             u = self.flight.update(reference, p, v, R, w, q_M, dt)
         else:
-            r, k = self.refs, reference
-            u = self.flight.update_arrays(
-                r.p[k], r.v[k], r.a[k], r.R[k], r.w[k], r.dw[k], p, v, R, w, q_M, dt
-            )
+            u = self.flight.update_row(self.refs, reference, p, v, R, w, q_M, dt)
         t0 = time.perf_counter()
         alloc = self.allocator.allocate(u, dt)
         self.allocation_s += time.perf_counter() - t0

@@ -46,14 +46,27 @@ _RAW = (
 )  # fmt: skip
 
 
+@dataclass(frozen=True, eq=False)
+class LogSources:
+    """Where a log row is read in MuJoCo's arrays: the body, the arm's and the gimbals' qpos
+    addresses, the rotor actuators and the actuators' gears."""
+
+    base: int
+    arm_q: np.ndarray
+    gimbal_q: np.ndarray
+    rotors: np.ndarray
+    gear: np.ndarray
+
+
 class LogBuffer:
     """The :class:`SimLog` columns of every remote-PC tick. A tick records what it measured
     into one raw row (one compiled call); what follows from it (roll-pitch-yaw, attitude error)
     and what the reference already holds (its joints and segments) are filled in at
     :meth:`finish`, all rows at once."""
 
-    def __init__(self, rows: int, n_joints: int):
+    def __init__(self, rows: int, n_joints: int, sources: LogSources):
         self.n_joints = n_joints
+        self.sources = sources
         n_arm = n_joints - len(VIRTUAL_BASE_JOINTS)
         self.slices: dict[str, slice] = {}
         at = 0
@@ -71,26 +84,22 @@ class LogBuffer:
         t: float,
         refs: FlightSamples,
         d: mujoco.MjData,
-        m: mujoco.MjModel,
-        base: int,
-        arm_q: np.ndarray,
         cmd: GeneratorCommand,
-        gimbal_q: np.ndarray,
-        rotors: np.ndarray,
         clipped: np.ndarray,
         loss: np.ndarray,
         wind: np.ndarray,
     ) -> float:
-        """Row ``k``: the true state (body ``base``, the joints at ``arm_q`` and ``gimbal_q``),
-        the commands, the rotors' thrusts (actuators ``rotors``, scaled by their effectiveness:
-        mismatch, faults, downwash) and which were clipped, the downwash losses (per generator,
-        then lost and total thrust) and the wind; returns the position error (m)."""
+        """Row ``k``: the true state (the :class:`LogSources`' body and joints), the commands,
+        the rotors' thrusts (scaled by their effectiveness: mismatch, faults, downwash) and
+        which were ``clipped``, the downwash ``loss`` (per generator, then lost and total
+        thrust) and the ``wind``; returns the position error (m)."""
         self.refs = refs
         self.rows = k + 1
+        s = self.sources
         return _record_row(
-            self.raw[k], t, d.xpos, d.xmat, d.qpos, d.actuator_force, m.actuator_gear, base,
-            arm_q, gimbal_q, rotors, cmd.thrust, cmd.alpha, cmd.beta, clipped.ravel(), loss,
-            wind, refs.p[k],
+            self.raw[k], t, d.xpos, d.xmat, d.qpos, d.actuator_force, s.gear, s.base,
+            s.arm_q, s.gimbal_q, s.rotors, cmd.thrust, cmd.alpha, cmd.beta, clipped.ravel(),
+            loss, wind, refs.p[k],
         )  # fmt: skip
 
     def finish(self) -> SimLog:

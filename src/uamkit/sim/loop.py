@@ -36,7 +36,7 @@ from uamkit.sim.core import ControlCore
 from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
 from uamkit.sim.environment import Environment
 from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture
-from uamkit.sim.log import LogBuffer, SimLog
+from uamkit.sim.log import LogBuffer, LogSources, SimLog
 from uamkit.sim.noise import Delay, Noise
 from uamkit.sim.reference import Reference, base_rotation
 from uamkit.sim.world import SimWorld, build_world
@@ -190,7 +190,8 @@ class _Run:
         self.dropout_rng = sim.stream(STREAM_DROPOUT)
         self.dropout_left, self.frames_lost = 0, 0
         self.gripper = Gripper(w, sim.spec, sim.plan)
-        self.log = LogBuffer(len(self.refs), self.refs.q.shape[1])
+        sources = LogSources(h.base, h.arm_q_idx, h.gimbal_q_idx, h.rotor_idx, self.m.actuator_gear)
+        self.log = LogBuffer(len(self.refs), self.refs.q.shape[1], sources)
         self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
         self.clipped = np.zeros((4, 4), dtype=bool)
         self.rotor_cmd = np.zeros((4, 4))
@@ -290,9 +291,8 @@ class _Run:
             tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
         pos_err = self.log.record(
-            k, t, refs, d, self.m, h.base, h.arm_q_idx, cmd, h.gimbal_q_idx, h.rotor_idx,
-            self.clipped, self.env.loss, self.env.wind_now,
-        )  # fmt: skip
+            k, t, refs, d, cmd, self.clipped, self.env.loss, self.env.wind_now
+        )
         self.qpos[k] = d.qpos
         if pos_err > self.cfg.stop_error_m or not math.isfinite(d.qpos.sum()):
             return False

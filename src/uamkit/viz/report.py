@@ -32,54 +32,89 @@ def write_report(
 ) -> Path:
     """Write ``out/report.html`` from the summary and the files beside it."""
     e = html.escape
-    plan = summary.get("plan", {})
-    sim = summary.get("sim")
-    rows = []
-    for s in plan.get("steps", []):
-        clear = s.get("min_clearance_m")
-        rows.append(
-            f"<tr><td>{e(s['name'])}</td><td>{e(s['action'])}</td>"
-            f"<td class='{_cls(s['success'])}'>{'ok' if s['success'] else 'failed'}</td>"
-            f"<td>{s['planning_time_s']:.2f}</td><td>{s['iterations']}</td>"
-            f"<td>{'-' if clear is None else f'{1000 * max(clear, 0.0):.1f}'}</td></tr>"
-        )
     parts = [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         f"<title>uamkit report: {e(summary.get('scenario', ''))}</title><style>{_STYLE}</style></head><body>",
         f"<h1>{e(summary.get('scenario', ''))}</h1><p>{e(scenario_description)}</p>",
         f"<p>Overall: <span class='{_cls(bool(summary.get('success')))}'>"
         f"{'success' if summary.get('success') else 'failure'}</span></p>",
+        *_plan_section(summary.get("plan", {})),
+    ]
+    if summary.get("sim") is not None:
+        parts += _sim_section(summary["sim"])
+    parts += _media_section(figures, keyframes, animation, step_names, replay)
+    parts.append(
+        "<p>Data: <a href='summary.json'>summary.json</a>, <a href='plan.json'>plan.json</a>, "
+        "timeseries.npz</p></body></html>"
+    )
+    return write_text_atomic(out / "report.html", "\n".join(parts))
+
+
+def _plan_section(plan: dict[str, Any]) -> list[str]:
+    """The steps: status, how each came to plan, time, iterations, clearance."""
+    e = html.escape
+    rows = []
+    for s in plan.get("steps", []):
+        clear = s.get("min_clearance_m")
+        rows.append(
+            f"<tr><td>{e(s['name'])}</td><td>{e(s['action'])}</td>"
+            f"<td class='{_cls(s['success'])}'>{'ok' if s['success'] else 'failed'}</td>"
+            f"<td>{e(s.get('strategy', ''))}</td>"
+            f"<td>{s['planning_time_s']:.2f}</td><td>{s['iterations']}</td>"
+            f"<td>{'-' if clear is None else f'{1000 * max(clear, 0.0):.1f}'}</td></tr>"
+        )
+    parts = [
         "<h2>Plan</h2>",
         f"<p>planned in {plan.get('planning_time_s', 0.0):.2f} s</p>",
-        "<table><tr><th>step</th><th>action</th><th>status</th><th>planning time (s)</th>"
-        "<th>iterations</th><th>min clearance (mm)</th></tr>" + "".join(rows) + "</table>",
+        "<table><tr><th>step</th><th>action</th><th>status</th><th>planned</th>"
+        "<th>planning time (s)</th><th>iterations</th><th>min clearance (mm)</th></tr>"
+        + "".join(rows)
+        + "</table>",
     ]
     if "failed_step" in plan:
         parts.append(
             f"<p class='bad'>failed at step {plan['failed_step']['index'] + 1}: "
             f"{e(str(plan['failed_step']['error']))}</p>"
         )
-    if sim is not None:
-        parts += [
-            "<h2>Closed-loop simulation</h2>",
-            "<table><tr><th>simulated (s)</th><th>real-time factor</th><th>position RMSE (mm)</th>"
-            "<th>max position error (mm)</th><th>attitude RMSE (deg)</th><th>arm RMSE (rad)</th>"
-            "<th>rotors saturated (%)</th></tr>",
-            f"<tr><td>{sim['duration_s']:.1f}</td><td>{sim['real_time_factor']:.1f}</td>"
-            f"<td>{1000 * sim['position_rmse_m']:.1f}</td><td>{1000 * sim['max_position_error_m']:.1f}</td>"
-            f"<td>{sim['attitude_rmse_deg']:.2f}</td><td>{sim['arm_rmse_rad']:.3f}</td>"
-            f"<td>{100 * sim['saturation_fraction']:.1f}</td></tr></table>",
-            "<h3>Task checks (measured in the simulator)</h3><table><tr><th>check</th><th>passed</th>"
-            "<th>value</th><th>tolerance</th></tr>",
-        ]
-        for c in sim["task_checks"]:
-            parts.append(
-                f"<tr><td>{e(c['name'])}</td><td class='{_cls(c['passed'])}'>"
-                f"{'yes' if c['passed'] else 'no'}</td><td>{c['value']:.4f}</td><td>{c['tolerance']:g}</td></tr>"
-            )
-        parts.append("</table>")
-        if not sim.get("stable", True):
-            parts.append("<p class='bad'>The flight became unstable and was stopped.</p>")
+    return parts
+
+
+def _sim_section(sim: dict[str, Any]) -> list[str]:
+    """The flight's tracking and its task checks."""
+    e = html.escape
+    parts = [
+        "<h2>Closed-loop simulation</h2>",
+        "<table><tr><th>simulated (s)</th><th>real-time factor</th><th>position RMSE (mm)</th>"
+        "<th>max position error (mm)</th><th>attitude RMSE (deg)</th><th>arm RMSE (rad)</th>"
+        "<th>rotors saturated (%)</th></tr>",
+        f"<tr><td>{sim['duration_s']:.1f}</td><td>{sim['real_time_factor']:.1f}</td>"
+        f"<td>{1000 * sim['position_rmse_m']:.1f}</td><td>{1000 * sim['max_position_error_m']:.1f}</td>"
+        f"<td>{sim['attitude_rmse_deg']:.2f}</td><td>{sim['arm_rmse_rad']:.3f}</td>"
+        f"<td>{100 * sim['saturation_fraction']:.1f}</td></tr></table>",
+        "<h3>Task checks (measured in the simulator)</h3><table><tr><th>check</th><th>passed</th>"
+        "<th>value</th><th>tolerance</th></tr>",
+    ]
+    for c in sim["task_checks"]:
+        parts.append(
+            f"<tr><td>{e(c['name'])}</td><td class='{_cls(c['passed'])}'>"
+            f"{'yes' if c['passed'] else 'no'}</td><td>{c['value']:.4f}</td><td>{c['tolerance']:g}</td></tr>"
+        )
+    parts.append("</table>")
+    if not sim.get("stable", True):
+        parts.append("<p class='bad'>The flight became unstable and was stopped.</p>")
+    return parts
+
+
+def _media_section(
+    figures: list[Path],
+    keyframes: list[Path],
+    animation: Path | None,
+    step_names: list[str],
+    replay: Path | None,
+) -> list[str]:
+    """The replay's link, the keyframes, the animation and the plots."""
+    e = html.escape
+    parts = []
     if replay is not None:
         parts.append(
             f"<h2>3D replay</h2><p><a href='{e(replay.name)}'>Open the interactive 3D replay</a> "
@@ -103,8 +138,4 @@ def write_report(
             parts.append(
                 f"<p><a href='{e(p.with_suffix('.svg').name)}'><img src='{e(p.name)}' alt='{e(p.stem)}'></a></p>"
             )
-    parts.append(
-        "<p>Data: <a href='summary.json'>summary.json</a>, <a href='plan.json'>plan.json</a>, "
-        "timeseries.npz</p></body></html>"
-    )
-    return write_text_atomic(out / "report.html", "\n".join(parts))
+    return parts

@@ -58,21 +58,23 @@ class VirtualBaseLimits:
 
 
 @dataclass(frozen=True, eq=False)
-class Grasp:
-    """An articulated object held at ``link`` (its grasp frame) through the virtual joint."""
-
-    obj: SceneObject
-    link: str
-    X_tcp_link: pin.SE3 = field(default_factory=pin.SE3.Identity)
-
-
-@dataclass(frozen=True, eq=False)
 class Rider:
     """An object resting on ``link`` of another object, at X_link_root."""
 
     obj: SceneObject
     link: str
     X_link_root: pin.SE3
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """An articulated object held at ``link`` (its grasp frame) through the virtual joint;
+    ``riders`` rest on its moving links (a toy in a drawer) and move with them."""
+
+    obj: SceneObject
+    link: str
+    X_tcp_link: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    riders: tuple[Rider, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -504,21 +506,19 @@ def build_vkc(
     obstacles: Sequence[Obstacle] = (),
     base_limits: VirtualBaseLimits | None = None,
     touch: Sequence[tuple[str, str]] = (),
-    riders: Sequence[Rider] = (),
     name: str = "vkc",
 ) -> VirtualKinematicChain:
-    """Build the VKC for one action: ``grasp`` (articulated, inverted) or ``held`` (free object)
-    or neither; other ``objects`` and ``obstacles`` are static. ``touch`` lists (object, link)
-    whose rigid body the gripper may touch (the handle or object about to be grasped).
-    ``riders`` are objects resting on a moving link of the grasped object (a toy in a drawer):
-    they join the chain on that link."""
+    """Build the VKC for one action: ``grasp`` (articulated, inverted; its riders, objects
+    resting on a moving link of it, join the chain on that link) or ``held`` (free object) or
+    neither; other ``objects`` and ``obstacles`` are static. ``touch`` lists (object, link)
+    whose rigid body the gripper may touch (the handle or object about to be grasped)."""
     if grasp is not None and held is not None:
         raise ModelError(
             "a chain can hold one thing: an articulated object (grasp) or a free object (held)"
         )
     parts = _robot_parts(platform, base_limits or VirtualBaseLimits(), objects, name)
     if grasp is not None:
-        _attach_grasped(parts, grasp, riders)
+        _attach_grasped(parts, grasp, grasp.riders)
     if held is not None:
         _attach_held(parts, held)
     _add_static_world(parts, grasp, obstacles, name)

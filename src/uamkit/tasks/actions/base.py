@@ -125,14 +125,16 @@ def step_vkc(
     ctx: ActionContext, scene: Scene, *, touch: Sequence[tuple[str, str]] = (), name: str = "step"
 ) -> VirtualKinematicChain:
     """The chain of the scene as it is: holding what it holds, everything else static."""
+    grasp = scene.grasp
+    if grasp is not None:
+        grasp = dataclasses.replace(grasp, riders=tuple(scene.riders()))
     return build_vkc(
         ctx.platform,
-        grasp=scene.grasp,
+        grasp=grasp,
         held=scene.held,
         objects=scene.static_objects(),
         obstacles=scene.obstacles,
         touch=touch,
-        riders=scene.riders(),
         name=name,
     )
 

@@ -1,0 +1,91 @@
+"""Settings defined once: the dataclass, the scenario file and the documentation agree on what
+each setting is and what is valid, because all three are made from one definition."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from uamkit.errors import ParameterError, ScenarioError
+from uamkit.planning.problem import PlannerOptions
+from uamkit.scenario import parse_scenario
+from uamkit.sim.config import SimConfig
+from uamkit.typed_config import Setting, read_setting, setting_keys, settings_of
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLES = {PlannerOptions: "planner", SimConfig: "sim"}
+
+
+def _outside(s: Setting, kind: type) -> list[object]:
+    """Values just outside a setting's bounds (and of the wrong type)."""
+    out: list[object] = ["text"] if kind in (int, float) else [1.5]
+    if s.low is not None:
+        out.append(s.low if s.low_open else (s.low - 1 if kind is int else s.low - 1e-3))
+    if s.high is not None:
+        out.append(s.high if s.high_open else s.high + 1)
+    if s.choices:
+        out.append("nothing of the kind")
+    return [v for v in out if not (s.none_means and s.zero_is_none and v == 0)]
+
+
+def _cases():
+    for cls, table in TABLES.items():
+        for name, (_f, s, tp) in settings_of(cls).items():
+            if not s.in_files:
+                continue
+            kind = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
+            for value in _outside(s, kind):
+                yield pytest.param(cls, table, name, value, id=f"{table}.{name}={value!r}")
+
+
+@pytest.mark.parametrize(("cls", "table", "name", "value"), list(_cases()))
+def test_a_value_outside_a_setting_is_refused_alike_in_code_and_in_a_file(cls, table, name, value):
+    """The dataclass refuses it naming the setting; the scenario file refuses it naming the key
+    path; both say the same valid values, the setting's own."""
+    s = settings_of(cls)[name][1]
+    key = s.key or name
+    with pytest.raises(ParameterError) as in_code:
+        cls(**{name: value})
+    assert in_code.value.field == name
+    with pytest.raises(ScenarioError) as in_file:
+        parse_scenario({"name": "x", table: {key: value}, "steps": []})
+    message = str(in_file.value)
+    assert f"{table}.{key}" in message and in_code.value.expected in message, message
+
+
+def test_every_default_is_valid_and_every_file_key_reads_back():
+    """Each default passes its own checks, and reading it from a file gives it back (0 for a
+    limit that is off)."""
+    for cls, table in TABLES.items():
+        for key, name in setting_keys(cls).items():
+            f, s, _ = settings_of(cls)[name]
+            written = 0 if f.default is None and s.zero_is_none else f.default
+            if written is None:
+                continue
+            assert read_setting(cls, key, written, f"{table}.{key}") == f.default, key
+
+
+def test_the_planner_and_the_parser_agree_on_the_attitude_limits():
+    """The limits a scenario file accepts are the planner's own (they once differed: the file
+    refused a twist limit of 1.55 rad the planner takes), and 0 turns one off."""
+    goto = [{"action": "goto", "base": {"position": [0, 0, 1]}}]
+
+    def planner(**kw):
+        return parse_scenario({"name": "x", "planner": kw, "steps": goto}).task.steps[0].planner
+
+    assert planner(max_generator_twist_rad=1.55).max_generator_twist_rad == 1.55
+    assert PlannerOptions(max_generator_twist_rad=1.55).max_generator_twist_rad == 1.55
+    assert planner(max_tilt_rad=0).max_tilt_rad is None
+    with pytest.raises(ScenarioError, match=r"planner.max_tilt_rad: must be a number in \(0"):
+        planner(max_tilt_rad=3.15)
+    with pytest.raises(ParameterError, match="max_tilt_rad"):
+        PlannerOptions(max_tilt_rad=3.15)
+
+
+def test_the_settings_reference_is_current():
+    """docs/reference/settings.md is what `make reference` writes from the definitions."""
+    from uamkit.cli.reference import settings_reference
+
+    page = (ROOT / "docs" / "reference" / "settings.md").read_text()
+    assert page == settings_reference(), "run `make reference` and commit the page"
