@@ -293,3 +293,15 @@ def test_a_renamed_public_name_still_works_and_says_its_new_name(old, new):
         value = getattr(uamkit, old)
     assert value is getattr(uamkit, new)
     assert old not in uamkit.__all__ and new in uamkit.__all__
+
+
+def test_no_formatter_exceptions_in_the_package():
+    """No `# fmt: skip` in src/: the kernels take named bundles (uamkit.records), so no call is
+    long enough to need one."""
+    marked = [
+        f"{p.relative_to(ROOT)}:{k}"
+        for p in sorted(PACKAGE.rglob("*.py"))
+        for k, line in enumerate(p.read_text().splitlines(), start=1)
+        if "fmt: skip" in line or "fmt: off" in line
+    ]
+    assert marked == []

@@ -370,7 +370,7 @@ def test_motion_capture_samples_are_the_truth_with_its_noise(rng):
     for a vanishing rotation."""
     import pinocchio as pin
 
-    from uamkit.sim.loop import _mocap_sample
+    from uamkit.sim.kernels import mocap_sample as _mocap_sample
 
     xmat = np.zeros((3, 9))
     for n_rot in (rng.normal(0, 0.3, 3), np.zeros(3), np.full(3, 1e-14)):

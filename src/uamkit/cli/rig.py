@@ -118,9 +118,10 @@ def twin(args: argparse.Namespace) -> int:
     config = SimConfig.preset(args.world, seed=scenario.sim.seed)
 
     def ready(tw) -> None:
-        print(f"twin of '{plan.scenario}' ready: {', '.join(rig.radios.uris)}; "
-              f"servos on {rig.servos.port}; NatNet on {rig.mocap.host}:{rig.mocap.command_port}",
-              flush=True)  # fmt: skip
+        radios = ", ".join(rig.radios.uris)
+        natnet = f"{rig.mocap.host}:{rig.mocap.command_port}"
+        where = f"{radios}; servos on {rig.servos.port}; NatNet on {natnet}"
+        print(f"twin of '{plan.scenario}' ready: {where}", flush=True)
 
     placements = [
         (st.object, st.into, st.into_link)

@@ -8,6 +8,7 @@ Only the revolute joints are torque-driven; the gripper follows its position ser
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba
@@ -16,6 +17,7 @@ import pinocchio as pin
 
 from uamkit.dynamics.manipulator import ManipulatorDynamics
 from uamkit.models.platform import PlatformModel
+from uamkit.records import bundle, pack
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,11 @@ class ArmGains:
     integral_limit: float = 0.2
 
 
+# eq. (16)'s gains as the compiled step takes them: ArmGains' fields
+ARM_GAINS, ARM_GAINS_T = bundle(*(f.name for f in dataclasses.fields(ArmGains)))
+F1 = numba.float64[::1]
+
+
 class ArmController:
     """Eqs. (15)-(16) for the arm's revolute joints (the gripper keeps its reference)."""
 
@@ -38,8 +45,7 @@ class ArmController:
         self.integral = np.zeros(self.n)
         self.effort = np.array([j.effort_max_nm for j in platform.params.arm.joints])
         k = self.gains
-        # the compiled step's form: [k_m1, k_m2, k_m3, integral limit]
-        self.kernel_gains = np.array([k.k_m1, k.k_m2, k.k_m3, k.integral_limit])
+        self.kernel_gains = pack(ARM_GAINS, **dataclasses.asdict(k))  # the compiled step's
 
     def set_payload(self, inertia: pin.Inertia | None) -> None:
         """A carried object's inertia in the palm link's frame (None: nothing held): with it in
@@ -73,10 +79,7 @@ class ArmController:
         return np.clip(tau[: len(self.effort)], -self.effort, self.effort)
 
 
-@numba.njit(
-    "void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8[::1])",
-    cache=True,
-)
+@numba.njit(numba.void(F1, F1, F1, F1, F1, F1, ARM_GAINS_T, numba.float64, F1), cache=True)
 def desired_acceleration_into(
     q_r: np.ndarray,
     qd_r: np.ndarray,
@@ -88,11 +91,11 @@ def desired_acceleration_into(
     dt: float,
     qdd: np.ndarray,
 ) -> None:
-    """Eq. (16) into ``qdd`` (advances the integral in place). ``gains`` = [K_M1, K_M2, K_M3,
-    limit]."""
-    lim = gains[3]
+    """Eq. (16) into ``qdd`` (advances the integral in place; ``gains``: an ARM_GAINS)."""
+    k = gains[0]
+    lim = k.integral_limit
     for i in range(q.shape[0]):
         qdd[i] = qdd_r[i]
         e = q_r[i] - q[i]
         integral[i] = min(max(integral[i] + e * dt, -lim), lim)
-        qdd[i] += gains[0] * e + gains[1] * (qd_r[i] - qd[i]) + gains[2] * integral[i]
+        qdd[i] += k.k_m1 * e + k.k_m2 * (qd_r[i] - qd[i]) + k.k_m3 * integral[i]

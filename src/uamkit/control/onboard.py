@@ -17,6 +17,24 @@ import numpy as np
 
 from uamkit.models.params import PlatformParams
 from uamkit.models.platform import ROTOR_SPIN, rotor_positions_m
+from uamkit.records import bundle, pack
+
+# the onboard step's constants as the compiled step takes them: the gimbal PID's gains per
+# axis (tilting, twisting), its integral's gain and limit, the tilt torque's authority from
+# differential thrust and from drag, and the motors' thrust range
+GIMBAL_STEP, GIMBAL_STEP_T = bundle(
+    "kp_tilt",
+    "kp_twist",
+    "kd_tilt",
+    "kd_twist",
+    "k_i",
+    "integral_limit",
+    "authority_thrust",
+    "authority_drag",
+    "t_min",
+    "t_max",
+)
+F1, F2 = numba.float64[::1], numba.float64[:, ::1]
 
 
 @dataclass(frozen=True)
@@ -77,8 +95,7 @@ def _mix(
 
 
 @numba.njit(
-    "void(f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1],"
-    " f8[:, ::1], f8, f8, f8[:, ::1], b1[:, ::1])",
+    numba.void(F1, F2, F2, F2, F2, GIMBAL_STEP_T, numba.float64, F2, F2, numba.boolean[:, ::1]),
     cache=True,
 )
 def gimbal_step(
@@ -87,20 +104,20 @@ def gimbal_step(
     angles: np.ndarray,
     rates: np.ndarray,
     integral: np.ndarray,
-    gains: np.ndarray,
+    step: np.ndarray,
     dt: float,
-    authority: np.ndarray,
     M_inv: np.ndarray,
-    t_min: float,
-    t_max: float,
     rotor: np.ndarray,
     clipped: np.ndarray,
 ) -> None:
     """One onboard period of every generator (see :meth:`GimbalControllers.update`); writes the
     rotor thrusts and clipped flags, and advances the integrals in place.
-    ``gains`` = [kp_tilt, kp_twist, kd_tilt, kd_twist, k_i, integral limit]."""
-    ax, az = authority[0], authority[1]
-    lim = gains[5]
+    ``step``: a GIMBAL_STEP."""
+    c = step[0]
+    ax, az = c.authority_thrust, c.authority_drag
+    lim = c.integral_limit
+    kp_ = (c.kp_tilt, c.kp_twist)
+    kd_ = (c.kd_tilt, c.kd_twist)
     wrench = np.empty(4)
     for i in range(thrust.shape[0]):
         tau = np.empty(2)
@@ -109,8 +126,8 @@ def gimbal_step(
             if j == 0:  # the tilting angle wraps
                 e = (e + math.pi) % (2.0 * math.pi) - math.pi
             integral[i, j] = min(max(integral[i, j] + e * dt, -lim), lim)
-            kp = gains[j]
-            tau[j] = kp * e - gains[2 + j] * rates[i, j] + kp * gains[4] * integral[i, j]
+            kp = kp_[j]
+            tau[j] = kp * e - kd_[j] * rates[i, j] + kp * c.k_i * integral[i, j]
         # torque along the tilt axis a_t = (cos b, 0, sin b) and the twist axis e_y, in the
         # quadcopter's frame. The tilt torque tau_a = tau_x cos b + tau_z sin b can come from
         # differential thrust (tau_x) or from the rotors' much weaker drag (tau_z): split it
@@ -123,7 +140,7 @@ def gimbal_step(
         wrench[1] = share * ax * ax * cb
         wrench[2] = tau[1]
         wrench[3] = share * az * az * sb
-        _mix(wrench, M_inv, t_min, t_max, rotor[i], clipped[i])
+        _mix(wrench, M_inv, c.t_min, c.t_max, rotor[i], clipped[i])
 
 
 class GimbalControllers:
@@ -138,10 +155,20 @@ class GimbalControllers:
         self.n = len(params.generator.yaw_offsets_rad)
         self.integral = np.zeros((self.n, 2))
         self.mixer = Mixer(params)
-        g = self.gains
-        # the compiled step's forms: [kp (2), kd (2), k_i, integral limit], [tilt, twist authority]
-        self.kernel_gains = np.array([*self.kp, *self.kd, g.k_i, g.integral_limit_rad_s])
-        self.authority = np.array(self.mixer.authority)
+        g, mx = self.gains, self.mixer
+        self.step = pack(  # the compiled step's constants
+            GIMBAL_STEP,
+            kp_tilt=self.kp[0],
+            kp_twist=self.kp[1],
+            kd_tilt=self.kd[0],
+            kd_twist=self.kd[1],
+            k_i=g.k_i,
+            integral_limit=g.integral_limit_rad_s,
+            authority_thrust=mx.authority[0],
+            authority_drag=mx.authority[1],
+            t_min=mx.t_min,
+            t_max=mx.t_max,
+        )
 
     def update(
         self,
@@ -156,10 +183,9 @@ class GimbalControllers:
         rotors = self.mixer.M.shape[1]
         rotor = np.empty((self.n, rotors))
         clipped = np.empty((self.n, rotors), dtype=np.bool_)
-        mx, f = self.mixer, np.ascontiguousarray
+        f = np.ascontiguousarray
+        measured = (f(thrust, float), f(cmd_angles, float), f(angles, float), f(rates, float))
         gimbal_step(
-            f(thrust, float), f(cmd_angles, float), f(angles, float), f(rates, float),
-            self.integral, self.kernel_gains, float(dt), self.authority, mx.M_inv, mx.t_min,
-            mx.t_max, rotor, clipped,
-        )  # fmt: skip
+            *measured, self.integral, self.step, float(dt), self.mixer.M_inv, rotor, clipped
+        )
         return rotor, clipped

@@ -27,6 +27,7 @@ applied force lag the command, which the lag above does not model). Off with
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -36,6 +37,7 @@ import pinocchio as pin
 
 from uamkit.dynamics.vehicle import VehicleDynamics
 from uamkit.models.platform import PlatformModel
+from uamkit.records import bundle, pack
 
 PAYLOAD_RAMP_S = 0.3  # a held object's share of the model comes in (and goes out) over this
 
@@ -60,6 +62,14 @@ class FlightGains:
     observer_bandwidth_rad_s: float = 3.0
     observer_lag_s: float = 0.03
     observer_limit_weight: float = 0.4
+
+
+# eq. (12)'s gains and the observer's settings as the compiled step takes them: FlightGains'
+FLIGHT_GAINS, FLIGHT_GAINS_T = bundle(*(f.name for f in dataclasses.fields(FlightGains)))
+_F1, _F2 = numba.float64[::1], numba.float64[:, ::1]
+_REF_T = numba.types.Tuple((_F1, _F1, _F1, _F2, _F1, _F1))  # p, v, a, R, w, dw
+_STATE_T = numba.types.Tuple((_F1, _F1, _F2, _F1))  # p, v, R, w
+_KEPT_T = numba.types.UniTuple(_F1, 3)  # the position and attitude integrals, the observer
 
 
 class SampledFlightReference(Protocol):
@@ -102,21 +112,7 @@ class FlightController:
         self.g = platform.params.gravity_m_s2
         self.int_p = np.zeros(3)
         self.int_th = np.zeros(3)
-        k = self.gains
-        self._gains = np.array(
-            [
-                k.k_v1,
-                k.k_v2,
-                k.k_v3,
-                k.k_w1,
-                k.k_w2,
-                k.k_w3,
-                k.integral_limit,
-                k.observer_bandwidth_rad_s,
-                k.observer_lag_s,
-                k.observer_limit_weight,
-            ]
-        )
+        self.kernel_gains = pack(FLIGHT_GAINS, **dataclasses.asdict(self.gains))
         # the observer's state: [f_e (3), momentum integral (3), applied force (3, F_B),
         # commanded force (3, F_B)] and whether it has started
         self.observer = np.zeros(12)
@@ -222,7 +218,6 @@ class FlightController:
         q_M: np.ndarray,
         dt: float,
     ) -> np.ndarray:
-        p_r, v_r, a_r, R_r, w_r, dw_r = ref
         self._ramp_payload(dt)
         mass, com, J = self.dynamics.mass_properties_tuple(q_M)
         if self._payload_now is not None and self._held is not None:
@@ -235,13 +230,16 @@ class FlightController:
             if not self.observer[9:12].any():
                 self.observer[9:12] = hover
             self._observing = True
-        return _feedback_linearization(
-            p_r, v_r, a_r, R_r, w_r, dw_r, p, v, R, w, self.int_p, self.int_th, self.observer,
-            self._gains, float(dt), mass, com, J, self.g,
-        )  # fmt: skip
+        kept = (self.int_p, self.int_th, self.observer)
+        state = (p, v, R, w)
+        body = (float(mass), com, J, self.g)
+        return _feedback_linearization(ref, state, kept, self.kernel_gains, float(dt), body)
 
 
-@numba.njit("void(f8[::1], f8[::1], f8[:, ::1], f8, f8, f8[::1], f8)", cache=True)
+@numba.njit(
+    numba.void(_F1, _F1, _F2, numba.float64, numba.float64, FLIGHT_GAINS_T, numba.float64),
+    cache=True,
+)
 def _observe(
     obs: np.ndarray,
     v: np.ndarray,
@@ -253,7 +251,9 @@ def _observe(
 ) -> None:
     """One step of the external-force observer (module docstring) on ``obs`` = [f_e, the
     momentum integral, the applied and the commanded body force]."""
-    K, lag, lim = gains[7], gains[8], gains[9] * mass * g
+    k = gains[0]
+    K, lag = k.observer_bandwidth_rad_s, k.observer_lag_s
+    lim = k.observer_limit_weight * mass * g
     a = dt / (lag + dt) if lag > 0 else 1.0
     for k in range(3):  # the command reaching the platform
         obs[6 + k] += a * (obs[9 + k] - obs[6 + k])
@@ -272,37 +272,37 @@ def _observe(
 
 
 @numba.njit(
-    "f8[::1](f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1],"
-    " f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, f8[::1], f8[:, ::1], f8)",
+    _F1(
+        _REF_T,
+        _STATE_T,
+        _KEPT_T,
+        FLIGHT_GAINS_T,
+        numba.float64,
+        numba.types.Tuple((numba.float64, _F1, _F2, numba.float64)),
+    ),
     cache=True,
 )
 def _feedback_linearization(
-    p_r: np.ndarray,
-    v_r: np.ndarray,
-    a_r: np.ndarray,
-    R_r: np.ndarray,
-    w_r: np.ndarray,
-    dw_r: np.ndarray,
-    p: np.ndarray,
-    v: np.ndarray,
-    R: np.ndarray,
-    w: np.ndarray,
-    int_p: np.ndarray,
-    int_th: np.ndarray,
-    observer: np.ndarray,
+    ref: tuple,
+    state: tuple,
+    kept: tuple,
     gains: np.ndarray,
     dt: float,
-    mass: float,
-    com: np.ndarray,
-    J: np.ndarray,
-    g: float,
+    body: tuple,
 ) -> np.ndarray:
-    """Eqs. (11)-(13) (see the module docstring), less the observed external force
-    ``observer[:3]`` (the observer stepped first, when on); advances the integrals in place. ``gains`` = [k_v1, k_v2, k_v3, k_w1, k_w2,
-    k_w3, integral limit, observer bandwidth, lag, limit]."""
-    if gains[7] > 0:
+    """Eqs. (11)-(13) (see the module docstring) for the reference ``ref`` (p, v, a, R, w,
+    dw) and the measured ``state`` (p, v, R, w) of a ``body`` (mass, CoM, inertia, gravity),
+    less the observed external force ``observer[:3]`` (the observer stepped first, when on);
+    advances the integrals ``kept`` (position, attitude, the observer) in place; ``gains``: a
+    FLIGHT_GAINS."""
+    p_r, v_r, a_r, R_r, w_r, dw_r = ref
+    p, v, R, w = state
+    int_p, int_th, observer = kept
+    mass, com, J, g = body
+    k = gains[0]
+    if k.observer_bandwidth_rad_s > 0:
         _observe(observer, v, R, mass, g, gains, dt)
-    lim = gains[6]
+    lim = k.integral_limit
     E = R.T @ R_r  # R^T R_r
     e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
     e_w = E @ w_r - w
@@ -312,13 +312,13 @@ def _feedback_linearization(
     # 60 deg (cos 0.5): its model of the applied force ignores the gimbals' slew, which in the
     # flips lags the command (README, "Control and closed-loop simulation")
     fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
-    for k in range(3):
-        e_p = p_r[k] - p[k]
-        int_p[k] = min(max(int_p[k] + e_p * dt, -lim), lim)
-        int_th[k] = min(max(int_th[k] + e_th[k] * dt, -lim), lim)
-        u_v[k] = a_r[k] + gains[0] * (v_r[k] - v[k]) + gains[1] * e_p + gains[2] * int_p[k]
-        u_v[k] -= fade * observer[k] / mass
-        u_w[k] = dw_r[k] + gains[3] * e_w[k] + gains[4] * e_th[k] + gains[5] * int_th[k]
+    for i in range(3):
+        e_p = p_r[i] - p[i]
+        int_p[i] = min(max(int_p[i] + e_p * dt, -lim), lim)
+        int_th[i] = min(max(int_th[i] + e_th[i] * dt, -lim), lim)
+        u_v[i] = a_r[i] + k.k_v1 * (v_r[i] - v[i]) + k.k_v2 * e_p + k.k_v3 * int_p[i]
+        u_v[i] -= fade * observer[i] / mass
+        u_w[i] = dw_r[i] + k.k_w1 * e_w[i] + k.k_w2 * e_th[i] + k.k_w3 * int_th[i]
     u_v[2] += g
     out = np.empty(6)
     out[:3] = mass * (R.T @ u_v)

@@ -21,17 +21,34 @@ from uamkit.rig.links import require
 CHUNK_BYTES = 64 * 1024
 # channel -> the JSON schema of its messages (every field a number, a list of numbers or text)
 CHANNELS: dict[str, dict[str, str]] = {
-    "/mocap/pose": {"t": "number", "position": "array", "quaternion_wxyz": "array", "age_s": "number"},
+    "/mocap/pose": {
+        "t": "number",
+        "position": "array",
+        "quaternion_wxyz": "array",
+        "age_s": "number",
+    },
     "/reference": {"t": "number", "position": "array", "rpy": "array", "arm": "array"},
-    "/allocation": {"t": "number", "wrench": "array", "thrust_n": "array", "alpha": "array", "beta": "array"},
+    "/allocation": {
+        "t": "number",
+        "wrench": "array",
+        "thrust_n": "array",
+        "alpha": "array",
+        "beta": "array",
+    },
     "/setpoints": {"t": "number", "roll_deg": "array", "pitch_deg": "array", "thrust": "array"},
     "/servos": {"t": "number", "goal": "array", "present": "array", "gripper_goal_m": "number"},
     "/grasp": {"t": "number", "object": "string", "offset_tcp_m": "array"},
     "/battery": {"t": "number", "volts": "array"},
     "/console": {"t": "number", "quadcopter": "number", "text": "string"},
     "/watchdog": {"t": "number", "event": "string", "detail": "string", "mode": "string"},
-    "/timing": {"t": "number", "tick": "number", "late_s": "number", "period_s": "number", "work_s": "number"},
-}  # fmt: skip
+    "/timing": {
+        "t": "number",
+        "tick": "number",
+        "late_s": "number",
+        "period_s": "number",
+        "work_s": "number",
+    },
+}
 
 
 class FlightLog:

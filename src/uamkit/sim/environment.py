@@ -11,6 +11,7 @@ motion and the rotors' 30 ms lag, both slower than that; the turbulence is sampl
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -27,14 +28,60 @@ WIND_HZ = 100  # turbulence samples per second (zero-order hold between them)
 MIN_AIRSPEED_M_S = 1.0  # Dryden's filters need an airspeed; hovering in still air uses this
 
 
+class Rotors(NamedTuple):
+    """The plant's rotors in MuJoCo: each one's site and actuator, and its gear with the
+    mismatch drawn (16, 6)."""
+
+    sites: np.ndarray
+    actuators: np.ndarray
+    gear0: np.ndarray
+
+
+class AirModel(NamedTuple):
+    """The air: the rotors' radius (m) and the density (kg/m^3), whether the generators' jets
+    interact (and how much thrust a rotor loses per m/s of inflow), the rotors' spacing, drag in
+    the wind, the jets' forces on the frame and the arm, and the drag's factor (rho c_d / 2)."""
+
+    radius: float
+    rho: float
+    interaction: bool
+    loss_per_speed: float
+    spacing: float
+    drag: bool
+    jet_forces: bool
+    drag_k: float
+
+
+class DragBodies(NamedTuple):
+    """The bodies that feel the air: their ids, face areas (k, 3), whether the jets reach
+    them, the free joint's first velocity and the body frame's id."""
+
+    bodies: np.ndarray
+    areas: np.ndarray
+    in_jets: np.ndarray
+    free_v: int
+    base: int
+
+
+class Jets(NamedTuple):
+    """Each rotor group's centre, unit thrust axis and induced speed, now."""
+
+    centres: np.ndarray
+    axes: np.ndarray
+    u_h: np.ndarray
+
+
 @numba.njit(cache=True)
-def _jets(site_xpos, site_xmat, act_force, gear, sites, rotors, radius, rho):
-    """Each rotor group's centre, unit thrust axis and induced speed (from its thrust now)."""
+def _jets(mj, rot, air):
+    """:class:`Jets` from MuJoCo's ``mj`` = (site_xpos, site_xmat, actuator_force, gear): each
+    rotor group's centre, unit thrust axis and induced speed (from its thrust now)."""
+    site_xpos, site_xmat, act_force, gear = mj
+    sites, rotors = rot.sites, rot.actuators
     n_grp = sites.shape[0] // 4
     centres = np.zeros((n_grp, 3))
     axes = np.zeros((n_grp, 3))
     u_h = np.zeros(n_grp)
-    area = 4.0 * math.pi * radius * radius
+    area = 4.0 * math.pi * air.radius * air.radius
     for g in range(n_grp):
         T = 0.0
         for k in range(4):
@@ -44,18 +91,18 @@ def _jets(site_xpos, site_xmat, act_force, gear, sites, rotors, radius, rho):
             T += act_force[rotors[4 * g + k]] * gear[rotors[4 * g + k], 2]
         s = sites[4 * g]
         axes[g, 0], axes[g, 1], axes[g, 2] = site_xmat[s, 2], site_xmat[s, 5], site_xmat[s, 8]
-        u_h[g] = math.sqrt(max(T, 0.0) / (2.0 * rho * area))
+        u_h[g] = math.sqrt(max(T, 0.0) / (2.0 * air.rho * area))
     return centres, axes, u_h
 
 
 @numba.njit(cache=True)
-def _rotor_gains(
-    site_xpos, act_force, gear, sites, rotors, gear0, fault,
-    centres, axes, u_h, interaction, b_v, spacing, out_loss,
-):  # fmt: skip
-    """Each rotor's gear: mismatch x fault x the share kept in the other groups' jets;
-    ``out_loss`` (n_groups + 2): each group's share of thrust lost, then the lost and the
-    total thrust (N)."""
+def _rotor_gains(mj, rot, fault, jets, air, out_loss):
+    """Each rotor's gear (in ``mj``'s gear): mismatch x fault x the share kept in the other
+    groups' jets; ``out_loss`` (n_groups + 2): each group's share of thrust lost, then the
+    lost and the total thrust (N)."""
+    site_xpos, _, act_force, gear = mj
+    sites, rotors, gear0 = rot
+    centres, axes, u_h = jets
     n_grp = centres.shape[0]
     lost_total, thrust_total = 0.0, 0.0
     v = np.zeros(3)
@@ -64,15 +111,15 @@ def _rotor_gains(
         for k in range(4):
             r = 4 * g + k
             kept = 1.0
-            if interaction:
+            if air.interaction:
                 v[:] = 0.0
                 for i in range(n_grp):
                     if i != g:
                         aero.add_jet_velocity(
-                            centres[i], axes[i], u_h[i], spacing, site_xpos[sites[r]], v
+                            centres[i], axes[i], u_h[i], air.spacing, site_xpos[sites[r]], v
                         )
                 inflow = -(v[0] * axes[g, 0] + v[1] * axes[g, 1] + v[2] * axes[g, 2])
-                kept = 1.0 - min(max(b_v * inflow, 0.0), 1.0)
+                kept = 1.0 - min(max(air.loss_per_speed * inflow, 0.0), 1.0)
             for c in range(6):
                 gear[rotors[r], c] = gear0[r, c] * kept * fault[r]
             T_r = act_force[rotors[r]] * gear0[r, 2] * fault[r]
@@ -86,31 +133,32 @@ def _rotor_gains(
 
 
 @numba.njit(cache=True)
-def _body_forces(
-    qvel, xpos, xmat, xfrc, drag_bodies, drag_areas, jet_bodies, free_v, base,
-    wind, drag, jets, drag_k, centres, axes, u_h, spacing,
-):  # fmt: skip
-    """Drag in the air at each body: the wind relative to the body's motion (``drag``) plus,
-    on the frame and the arm (``jets``), the generators' jets; written to ``xfrc``."""
+def _body_forces(mj, bodies, wind, jets, air):
+    """Drag in the air at each body of ``mj`` = (qvel, xpos, xmat, xfrc_applied): the wind
+    relative to the body's motion (``air.drag``) plus, on the frame and the arm
+    (``air.jet_forces``), the generators' jets; written to ``xfrc_applied``."""
+    qvel, xpos, xmat, xfrc = mj
+    free_v, base = bodies.free_v, bodies.base
+    centres, axes, u_h = jets
     omega = np.zeros(3)
     for r in range(3):
         for c in range(3):
             omega[r] += xmat[base, 3 * r + c] * qvel[free_v + 3 + c]
-    air = np.zeros(3)
     rel = np.zeros(3)
-    for b in range(drag_bodies.shape[0]):
-        body = drag_bodies[b]
-        air[:] = 0.0
-        if drag:
+    flow = np.zeros(3)
+    for b in range(bodies.bodies.shape[0]):
+        body = bodies.bodies[b]
+        flow[:] = 0.0
+        if air.drag:
             for c in range(3):
                 rel[c] = xpos[body, c] - xpos[base, c]
-            air[0] = wind[0] - qvel[free_v] - (omega[1] * rel[2] - omega[2] * rel[1])
-            air[1] = wind[1] - qvel[free_v + 1] - (omega[2] * rel[0] - omega[0] * rel[2])
-            air[2] = wind[2] - qvel[free_v + 2] - (omega[0] * rel[1] - omega[1] * rel[0])
-        if jets and jet_bodies[b]:
+            flow[0] = wind[0] - qvel[free_v] - (omega[1] * rel[2] - omega[2] * rel[1])
+            flow[1] = wind[1] - qvel[free_v + 1] - (omega[2] * rel[0] - omega[0] * rel[2])
+            flow[2] = wind[2] - qvel[free_v + 2] - (omega[0] * rel[1] - omega[1] * rel[0])
+        if air.jet_forces and bodies.in_jets[b]:
             for i in range(centres.shape[0]):
-                aero.add_jet_velocity(centres[i], axes[i], u_h[i], spacing, xpos[body], air)
-        f = aero.box_drag(air, xmat[body].reshape(3, 3).copy(), drag_areas[b], drag_k)
+                aero.add_jet_velocity(centres[i], axes[i], u_h[i], air.spacing, xpos[body], flow)
+        f = aero.box_drag(flow, xmat[body].reshape(3, 3).copy(), bodies.areas[b], air.drag_k)
         for c in range(3):
             xfrc[body, c] = f[c]
 
@@ -155,6 +203,22 @@ class Environment:
         self.k_drag = 0.5 * air.air_density_kg_m3 * cfg.wind.drag_coefficient
         self.air = air
         self.spacing = aero.motor_spacing(g.rotor_arm_m)
+        # the compiled steps' bundles
+        self.rotor_bundle = Rotors(self.sites, self.rotors, self.gear0)
+        inter = cfg.interaction
+        self.air_model = AirModel(
+            float(air.rotor_radius_m),
+            float(air.air_density_kg_m3),
+            bool(inter.enabled),
+            float(air.loss_per_speed_s_m),
+            float(self.spacing),
+            bool(cfg.wind.drag),
+            bool(inter.enabled and inter.jet_forces),
+            float(self.k_drag),
+        )
+        self.drag = DragBodies(
+            self.drag_bodies, self.drag_areas, self.jet_bodies, self.free_v, self.base
+        )
         self.loss = np.zeros(nominal.n_generators + 2)
         self.wind_now = np.zeros(3)
         m.actuator_gear[self.rotors] = self.gear0  # the plant's own rotors
@@ -188,20 +252,9 @@ class Environment:
         for f in self.faults:
             if t >= f.start_s:
                 self.fault[4 * f.generator + f.rotor] = 1.0 - f.loss
-        c, a = self.cfg, self.air
-        m = self.m
-        centres, axes, u_h = _jets(
-            d.site_xpos, d.site_xmat, d.actuator_force, m.actuator_gear, self.sites,
-            self.rotors, a.rotor_radius_m, a.air_density_kg_m3,
-        )  # fmt: skip
-        _rotor_gains(
-            d.site_xpos, d.actuator_force, m.actuator_gear, self.sites, self.rotors, self.gear0,
-            self.fault, centres, axes, u_h, c.interaction.enabled, a.loss_per_speed_s_m,
-            self.spacing, self.loss,
-        )  # fmt: skip
-        _body_forces(
-            d.qvel, d.xpos, d.xmat, d.xfrc_applied, self.drag_bodies, self.drag_areas,
-            self.jet_bodies, self.free_v, self.base, self.wind_now, c.wind.drag,
-            c.interaction.enabled and c.interaction.jet_forces, self.k_drag, centres, axes, u_h,
-            self.spacing,
-        )  # fmt: skip
+        air, rotors = self.air_model, self.rotor_bundle
+        rotor_mj = (d.site_xpos, d.site_xmat, d.actuator_force, self.m.actuator_gear)
+        jets = _jets(rotor_mj, rotors, air)
+        _rotor_gains(rotor_mj, rotors, self.fault, jets, air, self.loss)
+        body_mj = (d.qvel, d.xpos, d.xmat, d.xfrc_applied)
+        _body_forces(body_mj, self.drag, self.wind_now, jets, air)

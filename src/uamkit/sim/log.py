@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -40,14 +41,24 @@ class SimLog:
 
 # the raw row of one remote-PC tick (LogBuffer.raw): name, width
 _RAW = (
-    ("t", 1), ("p", 3), ("R", 9), ("arm", 0), ("position_error", 1), ("thrust_cmd", 4),
-    ("alpha_cmd", 4), ("beta_cmd", 4), ("gimbal", 8), ("rotor_thrust", 16),
-    ("rotor_saturated", 16), ("interference_loss", 4), ("interference_share", 1), ("wind", 3),
-)  # fmt: skip
+    ("t", 1),
+    ("p", 3),
+    ("R", 9),
+    ("arm", 0),
+    ("position_error", 1),
+    ("thrust_cmd", 4),
+    ("alpha_cmd", 4),
+    ("beta_cmd", 4),
+    ("gimbal", 8),
+    ("rotor_thrust", 16),
+    ("rotor_saturated", 16),
+    ("interference_loss", 4),
+    ("interference_share", 1),
+    ("wind", 3),
+)
 
 
-@dataclass(frozen=True, eq=False)
-class LogSources:
+class LogSources(NamedTuple):
     """Where a log row is read in MuJoCo's arrays: the body, the arm's and the gimbals' qpos
     addresses, the rotor actuators and the actuators' gears."""
 
@@ -95,12 +106,11 @@ class LogBuffer:
         thrust) and the ``wind``; returns the position error (m)."""
         self.refs = refs
         self.rows = k + 1
-        s = self.sources
+        mj = (d.xpos, d.xmat, d.qpos, d.actuator_force)
+        commands = (cmd.thrust, cmd.alpha, cmd.beta)
         return _record_row(
-            self.raw[k], t, d.xpos, d.xmat, d.qpos, d.actuator_force, s.gear, s.base,
-            s.arm_q, s.gimbal_q, s.rotors, cmd.thrust, cmd.alpha, cmd.beta, clipped.ravel(),
-            loss, wind, refs.p[k],
-        )  # fmt: skip
+            self.raw[k], t, mj, self.sources, commands, clipped.ravel(), loss, wind, refs.p[k]
+        )
 
     def finish(self) -> SimLog:
         """The log of the rows recorded."""
@@ -142,19 +152,33 @@ class LogBuffer:
         )
 
 
-_F1, _F2, _I1 = "f8[::1]", "f8[:, ::1]", "i8[::1]"
+_F1, _I1 = numba.float64[::1], numba.int64[::1]
+_MJ_T = numba.types.Tuple((numba.float64[:, ::1], numba.float64[:, ::1], _F1, _F1))
+_SOURCES_T = numba.typeof(LogSources(0, *(np.zeros(1, np.int64),) * 3, np.zeros((1, 1))))
 
 
 @numba.njit(
-    f"f8({_F1}, f8, {_F2}, {_F2}, {_F1}, {_F1}, {_F2}, i8, {_I1}, {_I1}, {_I1}, {_F1}, {_F1},"
-    f" {_F1}, b1[::1], {_F1}, {_F1}, {_F1})",
+    numba.float64(
+        _F1,
+        numba.float64,
+        _MJ_T,
+        _SOURCES_T,
+        numba.types.UniTuple(_F1, 3),
+        numba.boolean[::1],
+        _F1,
+        _F1,
+        _F1,
+    ),
     cache=True,
 )
-def _record_row(
-    row, t, xpos, xmat, qpos, act_force, gear, base, arm_q, gimbal_q, rotors, thrust, alpha,
-    beta, clipped, loss, wind, ref_p,
-):  # fmt: skip
-    """One raw row in :data:`_RAW`'s order; returns the position error."""
+def _record_row(row, t, mj, src, cmd, clipped, loss, wind, ref_p):
+    """One raw row in :data:`_RAW`'s order from MuJoCo's ``mj`` = (xpos, xmat, qpos, actuator
+    forces) read where the :class:`LogSources` say, the commands ``cmd`` = (thrust, alpha,
+    beta), the ``clipped`` rotors, the downwash ``loss`` and the ``wind``; returns the
+    position error to the reference position ``ref_p``."""
+    xpos, xmat, qpos, act_force = mj
+    base, arm_q, gimbal_q, rotors, gear = src
+    thrust, alpha, beta = cmd
     row[0] = t
     err = 0.0
     for i in range(3):

@@ -20,22 +20,35 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
-import numba
 import numpy as np
 
 from uamkit.control.allocation import AllocatorBase
-from uamkit.control.arm import ArmController, desired_acceleration_into
-from uamkit.control.onboard import GimbalControllers, gimbal_step
+from uamkit.control.arm import ArmController
+from uamkit.control.onboard import GimbalControllers
 from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
+from uamkit.records import pack
 from uamkit.sim.config import SimConfig
 from uamkit.sim.core import ControlCore
 from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
 from uamkit.sim.environment import Environment
 from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture
+from uamkit.sim.kernels import (
+    LOOP_STEP,
+    ArmState,
+    LoopIndex,
+    MjArrays,
+    OnboardState,
+    arm_apply,
+    arm_measure,
+    low_level_step,
+    mocap_sample,
+    noisy_command,
+    onboard_step,
+)
 from uamkit.sim.log import LogBuffer, LogSources, SimLog
 from uamkit.sim.noise import Delay, Noise
 from uamkit.sim.reference import Reference, base_rotation
@@ -193,29 +206,30 @@ class _Run:
         sources = LogSources(h.base, h.arm_q_idx, h.gimbal_q_idx, h.rotor_idx, self.m.actuator_gear)
         self.log = LogBuffer(len(self.refs), self.refs.q.shape[1], sources)
         self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
-        self.clipped = np.zeros((4, 4), dtype=bool)
-        self.rotor_cmd = np.zeros((4, 4))
-        self.gimbal_meas = (np.zeros((4, 2)), np.zeros((4, 2)))
-        self.arm_meas = (*(np.zeros(h.n_arm + 1) for _ in range(3)), np.zeros(3))
         self.g = params.gravity_m_s2
-        # the low-level step's fixed arguments, packed (see _low_level_step)
-        self.low_idx = np.concatenate(
-            [h.gimbal_q_idx, h.gimbal_v_idx, h.rotor_idx, h.arm_q_idx, h.arm_v_idx]
-        )
-        mx = self.gimbals.mixer
-        self.onboard_consts = np.array(
-            [self.dt["onboard_hz"], mx.t_min, mx.t_max, *self.gimbals.authority]
-        )
-        self.arm_consts = np.array([self.dt["arm_hz"], self.g, float(h.base)])
-        # ... and its arguments, bound once: those before the noise, the gimbals', the arm's
+        # the compiled low-level steps' bundles (uamkit.sim.kernels), made once
         d, g, arm = self.d, self.gimbals, self.arm
-        self.low_args = (
-            (d.qpos, d.qvel, d.ctrl, d.xmat, self.low_idx),
-            (
-                *(g.integral, g.kernel_gains, self.onboard_consts, mx.M_inv),
-                *(self.rotor_cmd, self.clipped, self.gimbal_meas),
-            ),
-            (arm.integral, arm.kernel_gains, self.arm_consts, *self.arm_meas),
+        self.mj = MjArrays(d.qpos, d.qvel, d.ctrl, d.xmat)
+        self.idx = LoopIndex(h.gimbal_q_idx, h.gimbal_v_idx, h.rotor_idx, h.arm_q_idx, h.arm_v_idx)
+        self.onboard_state = OnboardState(
+            g.integral,
+            g.mixer.M_inv,
+            np.zeros((4, 4)),
+            np.zeros((4, 4), dtype=bool),
+            np.zeros((4, 2)),
+            np.zeros((4, 2)),
+        )
+        self.clipped = self.onboard_state.clipped
+        n_arm = h.n_arm + 1  # the joints and the gripper
+        self.arm_state = ArmState(
+            arm.integral, np.zeros(n_arm), np.zeros(n_arm), np.zeros(n_arm), np.zeros(3)
+        )
+        self.loop_step = pack(
+            LOOP_STEP,
+            dt_onboard=self.dt["onboard_hz"],
+            dt_arm=self.dt["arm_hz"],
+            gravity=self.g,
+            base=h.base,
         )
         self.apply_args = (arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act)
         self.clip_sum, self.clip_count = 0, 0
@@ -254,7 +268,7 @@ class _Run:
             measured = None  # what the platform measures as it closes: pose and encoders
             if self.mocap_sample:
                 p, R, _, _ = self.mocap_sample
-                measured = (p, R, self.arm_meas[0])
+                measured = (p, R, self.arm_state.q)
             payload = self.gripper.payload()
             self.core.on_gripper(event, t, payload, measured)
             self.arm.set_payload(payload)
@@ -275,7 +289,7 @@ class _Run:
                 p, R, v, om = self.mocap_sample
                 self.mocap_sample = (p + v * self.dt["mocap_hz"], R, v, om)
                 return
-        self.mocap_sample = _mocap_sample(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
+        self.mocap_sample = mocap_sample(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
 
     def remote(self, tick: int, t: float) -> bool:
         """The remote PC on the latest motion-capture sample: control, allocation, the command
@@ -286,7 +300,7 @@ class _Run:
         q_arm = d.qpos[h.arm_q][: h.n_arm]
         _, alloc = self.core.command(k, p, v, R, om, q_arm, self.dt["remote_hz"])
         cmd = alloc.command
-        thrust, angles = _noisy_command(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
+        thrust, angles = noisy_command(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
         self.downlink.send(
             tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
@@ -302,25 +316,25 @@ class _Run:
 
     def onboard(self, thrust: np.ndarray, angles: np.ndarray) -> None:
         """Each quadcopter: gimbal PID on noisy estimates, mixing, rotor thrusts clipped."""
-        g, h, mx = self.gimbals, self.h, self.gimbals.mixer
-        self.clip_sum += _onboard_step(
-            self.d.qpos, self.d.qvel, self.d.ctrl, self.noise.onboard(), h.gimbal_q_idx,
-            h.gimbal_v_idx, h.rotor_idx, thrust, angles, g.integral, g.kernel_gains,
-            self.dt["onboard_hz"], g.authority, mx.M_inv, mx.t_min, mx.t_max, self.rotor_cmd,
-            self.clipped, self.gimbal_meas,
-        )  # fmt: skip
+        self.clip_sum += onboard_step(
+            self.mj,
+            self.idx,
+            self.noise.onboard(),
+            thrust,
+            angles,
+            self.onboard_state,
+            self.gimbals.step,
+            self.loop_step,
+        )
         self.clip_count += 1
 
     def arm_step(self, q_r: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> None:
         """The arm's computed torque on noisy encoders; the gripper servo's target."""
-        d, h, arm = self.d, self.h, self.arm
-        qa, qda, qdd, grav = self.arm_meas
-        _arm_measure(
-            d.qpos, d.qvel, d.xmat, h.base, self.g, self.noise.arm(), h.arm_q_idx, h.arm_v_idx,
-            q_r, qd_r, qdd_r, arm.integral, arm.kernel_gains, self.dt["arm_hz"], qa, qda, qdd, grav,
-        )  # fmt: skip
-        tau = arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
-        _arm_apply(tau, arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act, self.core.gripper.target)
+        a, arm = self.arm_state, self.arm
+        ref = (q_r, qd_r, qdd_r)
+        arm_measure(self.mj, self.idx, self.noise.arm(), ref, a, arm.kernel_gains, self.loop_step)
+        tau = arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
+        arm_apply(tau, *self.apply_args, self.core.gripper.target)
 
     def low_level(
         self,
@@ -332,14 +346,24 @@ class _Run:
     ) -> None:
         """:meth:`onboard` and :meth:`arm_step` together (the same maths in fewer calls), for
         the strides where both loops run."""
-        noise, (pre, gim, post) = self.noise, self.low_args
-        self.clip_sum += _low_level_step(
-            *pre, noise.onboard(), noise.arm(), thrust, angles, *gim, q_r, qd_r, qdd_r, *post
+        noise, a = self.noise, self.arm_state
+        self.clip_sum += low_level_step(
+            self.mj,
+            self.idx,
+            noise.onboard(),
+            noise.arm(),
+            thrust,
+            angles,
+            (q_r, qd_r, qdd_r),
+            self.onboard_state,
+            self.gimbals.step,
+            a,
+            self.arm.kernel_gains,
+            self.loop_step,
         )
         self.clip_count += 1
-        qa, qda, qdd, grav = self.arm_meas
-        tau = self.arm.dynamics.inverse_dynamics_into(qa, qda, qdd, grav)  # eq. (15)
-        _arm_apply(tau, *self.apply_args, self.core.gripper.target)
+        tau = self.arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
+        arm_apply(tau, *self.apply_args, self.core.gripper.target)
 
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments
@@ -468,146 +492,6 @@ def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndar
         d.ctrl[:] = ctrl[k]
         mujoco.mj_step(m, d, stride)
     return time.perf_counter() - t0, d.qpos.copy()
-
-
-_F1, _F2, _I1 = "f8[::1]", "f8[:, ::1]", "i8[::1]"
-
-
-@numba.njit(
-    f"i8({_F1}, {_F1}, {_F1}, {_F1}, {_I1}, {_I1}, {_I1}, {_F1}, {_F2}, {_F2}, {_F1}, f8, {_F1},"
-    f" {_F2}, f8, f8, {_F2}, b1[:, ::1], UniTuple({_F2}, 2))",
-    cache=True,
-)
-def _onboard_step(
-    qpos, qvel, ctrl, noise, gq, gv, rotor_idx, thrust, angles, integral, gains, dt, authority,
-    M_inv, t_min, t_max, rotor, clipped, meas,
-):  # fmt: skip
-    """The quadcopters' onboard period on MuJoCo's arrays: the gimbal angles and rates as
-    estimated (true plus ``noise``), :func:`uamkit.control.onboard.gimbal_step`, the rotor
-    thrusts written into ``ctrl``; returns how many rotors were clipped."""
-    angle, rate = meas
-    n = angle.shape[0]
-    for k in range(2 * n):
-        angle[k // 2, k % 2] = qpos[gq[k]] + noise[k]
-        rate[k // 2, k % 2] = qvel[gv[k]] + noise[2 * n + k]
-    gimbal_step(
-        thrust, angles, angle, rate, integral, gains, dt, authority, M_inv, t_min, t_max,
-        rotor, clipped,
-    )  # fmt: skip
-    count = 0
-    for i in range(n):
-        for r in range(rotor.shape[1]):
-            ctrl[rotor_idx[i * rotor.shape[1] + r]] = rotor[i, r]
-            count += clipped[i, r]
-    return count
-
-
-@numba.njit(
-    f"void({_F1}, {_F1}, {_F2}, i8, f8, {_F1}, {_I1}, {_I1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1},"
-    f" f8, {_F1}, {_F1}, {_F1}, {_F1})",
-    cache=True,
-)
-def _arm_measure(
-    qpos, qvel, xmat, base, g, noise, aq, av, q_r, qd_r, qdd_r, integral, gains, dt, q, qd, qdd,
-    gravity,
-):  # fmt: skip
-    """The arm's encoders (true plus ``noise`` on the revolute joints; the gripper as is), eq.
-    (16)'s desired acceleration on them (:func:`uamkit.control.arm.desired_acceleration_into`)
-    and gravity in the body frame (-g times the world's z axis seen from the body, R^T z)."""
-    for k in range(aq.shape[0]):
-        q[k] = qpos[aq[k]] + (noise[k] if k < noise.shape[0] else 0.0)
-        qd[k] = qvel[av[k]]
-    desired_acceleration_into(q_r, qd_r, qdd_r, q, qd, integral, gains, dt, qdd)
-    for i in range(3):
-        gravity[i] = -g * xmat[base, 6 + i]
-
-
-@numba.njit(
-    f"i8({_F1}, {_F1}, {_F1}, {_F2}, {_I1}, {_F1}, {_F1}, {_F1}, {_F2}, {_F2}, {_F1}, {_F1},"
-    f" {_F2}, {_F2}, b1[:, ::1], UniTuple({_F2}, 2), {_F1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1},"
-    f" {_F1}, {_F1}, {_F1}, {_F1})",
-    cache=True,
-)
-def _low_level_step(
-    qpos, qvel, ctrl, xmat, idx, noise_onboard, noise_arm, thrust, angles, g_integral, g_gains,
-    g_consts, M_inv, rotor, clipped, meas, q_r, qd_r, qdd_r, a_integral, a_gains, a_consts, q,
-    qd, qdd, gravity,
-):  # fmt: skip
-    """:func:`_onboard_step` and :func:`_arm_measure` in one call (when both loops run in the
-    same stride), their fixed arguments packed: ``idx`` = [gimbal q, gimbal v, rotor actuators,
-    arm q, arm v] (the arm's two of equal length), ``g_consts`` = [dt, t_min, t_max, authority
-    (2)], ``a_consts`` = [dt, g, base body]. Returns how many rotors were clipped."""
-    n2 = 2 * rotor.shape[0]
-    nr = rotor.shape[0] * rotor.shape[1]
-    na = (idx.shape[0] - 2 * n2 - nr) // 2
-    a0 = 2 * n2 + nr
-    count = _onboard_step(
-        qpos, qvel, ctrl, noise_onboard, idx[:n2], idx[n2 : 2 * n2], idx[2 * n2 : a0], thrust,
-        angles, g_integral, g_gains, g_consts[0], g_consts[3:5], M_inv, g_consts[1],
-        g_consts[2], rotor, clipped, meas,
-    )  # fmt: skip
-    _arm_measure(
-        qpos, qvel, xmat, int(a_consts[2]), a_consts[1], noise_arm, idx[a0 : a0 + na],
-        idx[a0 + na :], q_r, qd_r, qdd_r, a_integral, a_gains, a_consts[0], q, qd, qdd,
-        gravity,
-    )  # fmt: skip
-    return count
-
-
-@numba.njit(f"Tuple(({_F1}, {_F2}, {_F1}, {_F1}))({_F2}, {_F2}, {_F1}, i8, i8, {_F1})", cache=True)
-def _mocap_sample(xpos, xmat, qvel, base, free_v, n):
-    """A motion-capture sample (position, attitude, velocity, body rate) of body ``base``:
-    the truth with the noise ``n`` added (the attitude's as a rotation vector, turned into a
-    rotation by Rodrigues' formula and applied in the body frame: R exp([n]x))."""
-    p = np.empty(3)
-    v = np.empty(3)
-    w = np.empty(3)
-    for i in range(3):
-        p[i] = xpos[base, i] + n[i]
-        v[i] = qvel[free_v + i] + n[6 + i]
-        w[i] = qvel[free_v + 3 + i] + n[9 + i]
-    x, y, z = n[3], n[4], n[5]
-    th = math.sqrt(x * x + y * y + z * z)
-    if th > 1e-12:
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
-    else:
-        a, b = 1.0, 0.5
-    E = np.array(
-        [
-            [1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
-            [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
-            [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)],
-        ]
-    )
-    R = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(3):
-            for k in range(3):
-                R[i, j] += xmat[base, 3 * i + k] * E[k, j]
-    return p, R, v, w
-
-
-@numba.njit(f"Tuple(({_F1}, {_F2}))({_F1}, {_F1}, {_F1}, {_F1})", cache=True)
-def _noisy_command(thrust, alpha, beta, n):
-    """The generator commands as they reach the platform: thrusts (n,) and angles (n, 2) with
-    the communication noise ``n`` = [thrusts (n), angles (2n, alpha and beta by generator)]."""
-    k = thrust.shape[0]
-    out_t = np.empty(k)
-    out_a = np.empty((k, 2))
-    for i in range(k):
-        out_t[i] = thrust[i] + n[i]
-        out_a[i, 0] = alpha[i] + n[k + 2 * i]
-        out_a[i, 1] = beta[i] + n[k + 2 * i + 1]
-    return out_t, out_a
-
-
-@numba.njit(f"void({_F1}, {_F1}, {_F1}, {_I1}, i8, f8)", cache=True)
-def _arm_apply(tau, effort, ctrl, arm_ctrl, grip, grip_target):
-    """The arm's torques saturated at the motors' limits, and the gripper servo's target,
-    written into ``ctrl``."""
-    for k in range(arm_ctrl.shape[0]):
-        ctrl[arm_ctrl[k]] = min(max(tau[k], -effort[k]), effort[k])
-    ctrl[grip] = grip_target
 
 
 def _span(idx: np.ndarray) -> slice | np.ndarray:

@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from uamkit.control.allocation import kernels
 from uamkit.control.allocation.base import AllocationLimits
 from uamkit.control.allocation.nullspace import NullspaceAllocator
 from uamkit.errors import ParameterError
 from uamkit.models import aero
 from uamkit.models.params import PlatformParams
+from uamkit.records import pack
 
 # w and the cap: measured on the three shipped tasks in the default world (README): 0.1-0.3
 # halve nothing, 1 leaves a third of the nullspace allocation's loss, 3 a fifth
@@ -61,19 +63,24 @@ class DownwashAwareAllocator(NullspaceAllocator):
         # the frame's share: the push of a jet of speed U on it is about k U^2 (N)
         area_z = aero.face_areas(self.air.frame_box_m)[2]
         self.body_weight = 0.5 * self.air.air_density_kg_m3 * self.air.drag_coefficient * area_z
-        a = self.air  # the jet model's constants, in the kernels' order
-        self._jet_args = (
-            a.rotor_radius_m, a.air_density_kg_m3, a.loss_per_speed_s_m, self.spacing,
-            self.body_weight,
-        )  # fmt: skip
+        a = self.air  # the jet model's constants, in aero's order
+        jet = (a.rotor_radius_m, a.air_density_kg_m3, a.loss_per_speed_s_m, self.spacing)
+        self._jet_args = (*jet, self.body_weight)
         # the compiled step shifts its target the same way (target_shift)
         self._compiled_shift = type(self).target_shift is DownwashAwareAllocator.target_shift
         self._downwash = self._compiled_shift
-        self._jets = (self.centres, self.tangents, np.array(self._jet_args))
-        self._params[8:] = [
-            self.loss_weight / (2.0 * self.force_weight), self.max_shift_n, TWIST_WEIGHT,
-            TWIST_SOFT_RAD, TWIST_WEIGHT_MAX,
-        ]  # fmt: skip
+        names = kernels.JET.names or ()
+        jet_bundle = pack(kernels.JET, **dict(zip(names, self._jet_args, strict=True)))
+        self._jets = (self.centres, self.tangents, jet_bundle)
+        shift = {
+            "shift_step": self.loss_weight / (2.0 * self.force_weight),
+            "max_shift": self.max_shift_n,
+            "twist_weight": TWIST_WEIGHT,
+            "twist_soft": TWIST_SOFT_RAD,
+            "twist_cap": TWIST_WEIGHT_MAX,
+        }
+        for name, value in shift.items():
+            self._params[name] = value
 
     def predicted_loss(self, forces: np.ndarray) -> float:
         """L(F): thrust lost to the other generators' jets plus the frame's push (N)."""
@@ -88,8 +95,10 @@ class DownwashAwareAllocator(NullspaceAllocator):
         (|beta_i| / TWIST_SOFT_RAD)^4, at most TWIST_WEIGHT_MAX (so the nullspace is spent on
         keeping the twists away from the gimbal singularity before the hard limit binds). The
         compiled allocation step computes the same with the same settings (``_params``)."""
-        p = self._params
+        p = self._params[0]
+        F = np.ascontiguousarray(F0, dtype=float)
+        step, cap = float(p["shift_step"]), float(p["max_shift"])
+        twist = (float(p["twist_weight"]), float(p["twist_soft"]), float(p["twist_cap"]))
         return aero.downwash_shift(
-            self.centres, np.ascontiguousarray(F0, dtype=float), *self._jet_args, p[8], p[9],
-            self.tangents, p[10], p[11], p[12],
-        )  # fmt: skip
+            self.centres, F, *self._jet_args, step, cap, self.tangents, *twist
+        )

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 
 from uamkit.models import aero
+from uamkit.records import bundle
 
 # explicit signatures: compiled (or loaded from numba's cache) on import, never inside a timed
 # loop; C-contiguous float64 arrays only
@@ -270,17 +271,54 @@ def step_bounds(
     return lo, hi
 
 
-# allocation_step's scalar settings, in order (``params``)
-STEP_PARAMS = (
-    "force_weight", "slack_weight", "thrust_min", "thrust_max", "step", "gimbal_range",
-    "twist_range", "tilt_rate_floor", "shift_step", "max_shift", "twist_weight", "twist_soft",
+# allocation_step's scalar settings (``params``): the weights of the forces' step and of the
+# slack, the thrust range, the step the gimbals may take this period, their ranges and the
+# tilting rate's floor, then the target's shift: its step and largest size, and the twist's
+# pull (weight, soft angle, cap)
+ALLOCATION_STEP, ALLOCATION_STEP_T = bundle(
+    "force_weight",
+    "slack_weight",
+    "thrust_min",
+    "thrust_max",
+    "step",
+    "gimbal_range",
+    "twist_range",
+    "tilt_rate_floor",
+    "shift_step",
+    "max_shift",
+    "twist_weight",
+    "twist_soft",
     "twist_cap",
-)  # fmt: skip
+)
+# the jet model's constants (``jet``): rotor radius, air density, loss per inflow speed,
+# the rotors' spacing and the frame's share of a jet's push
+JET, JET_T = bundle("rotor_radius", "air_density", "loss_per_speed", "spacing", "frame_weight")
+_1, _2, _3 = numba.float64[::1], numba.float64[:, ::1], numba.float64[:, :, ::1]
+_B = numba.boolean
 
 
 @numba.njit(
-    f"Tuple(({F1}, b1, {F2}, {F1}, b1))({F1}, {F1}, {F2}, {F2}, {F3}, {F1}, {F1}, {F1}, b1, {F2},"
-    f" {F2}, {F1}, {F1}, {F1}, {F2}, {F1}, {F1}, {F1}, {F1})",
+    numba.types.Tuple((_1, _B, _2, _1, _B))(
+        _1,
+        _1,
+        _2,
+        _2,
+        _3,
+        _1,
+        ALLOCATION_STEP_T,
+        _1,
+        _B,
+        _2,
+        _2,
+        JET_T,
+        _1,
+        _1,
+        _2,
+        _1,
+        _1,
+        _1,
+        _1,
+    ),
     cache=True,
 )
 def allocation_step(
@@ -311,22 +349,44 @@ def allocation_step(
     loss per speed, spacing, frame weight]), the relaxed step and, where it is inside its
     bounds, the finished command. Returns (x, exact, forces, wrench, inside); where not inside,
     ``J``, ``F0``, ``F_star``, ``lo`` and ``hi`` hold what the QP needs, and x is ``x0``.
-    ``params``: :data:`STEP_PARAMS`."""
+    ``params``: an ALLOCATION_STEP, ``jet`` a JET."""
     n = x0.shape[0] // 3
+    p, j = params[0], jet[0]
     T, a, b = x0[0::3].copy(), x0[1::3].copy(), x0[2::3].copy()
     F0[:] = generator_forces(T, a, b, Rz).ravel()
     F_star[:] = W_pinv @ u + shift
     if downwash:
         F_star += aero.downwash_shift(
-            centres, F0, jet[0], jet[1], jet[2], jet[3], jet[4], params[8], params[9],
-            tangents, params[10], params[11], params[12],
-        )  # fmt: skip
+            centres,
+            F0,
+            j.rotor_radius,
+            j.air_density,
+            j.loss_per_speed,
+            j.spacing,
+            j.frame_weight,
+            p.shift_step,
+            p.max_shift,
+            tangents,
+            p.twist_weight,
+            p.twist_soft,
+            p.twist_cap,
+        )
     J[:] = force_jacobian(T, a, b, Rz)
     lo_, hi_ = step_bounds(
-        T, a, b, params[2], params[3], params[4], params[5], params[6], params[7]
+        T,
+        a,
+        b,
+        p.thrust_min,
+        p.thrust_max,
+        p.step,
+        p.gimbal_range,
+        p.twist_range,
+        p.tilt_rate_floor,
     )
     lo[:], hi[:] = lo_, hi_
-    d_, s_, inside = relaxed_step(J, W, F0, F_star, u, step_weight, params[0], params[1], lo, hi)
+    d_, s_, inside = relaxed_step(
+        J, W, F0, F_star, u, step_weight, p.force_weight, p.slack_weight, lo, hi
+    )
     d[:], slack[:] = d_, s_
     if not inside:
         return x0.copy(), False, np.zeros((n, 3)), np.zeros(W.shape[0]), False

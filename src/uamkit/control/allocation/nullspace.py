@@ -29,6 +29,7 @@ from uamkit.control.allocation.base import (
     GeneratorCommand,
 )
 from uamkit.models.params import PlatformParams
+from uamkit.records import pack
 
 TILT_RATE_FLOOR = 0.2  # share of the gimbal rate limit left to the tilt at the twist limit
 
@@ -56,20 +57,31 @@ class NullspaceAllocator(AllocatorBase):
         P[n3:, n3:] = 2 * self.slack_weight * np.eye(6)
         self._P = P
         self._no_shift = np.zeros(n3)
-        # the compiled step's settings (kernels.STEP_PARAMS; the step is set per call), its
+        # the compiled step's settings (kernels.ALLOCATION_STEP; the step is set per call), its
         # shift (none here: the jets' constants are placeholders) and its work arrays
         lim = self.limits
-        self._params = np.zeros(len(kernels.STEP_PARAMS))
-        self._params[:8] = [
-            self.force_weight, self.slack_weight, lim.thrust_min_n, lim.thrust_max_n, 0.0,
-            lim.gimbal_range_rad, min(lim.gimbal_range_rad, lim.twist_limit_rad),
-            TILT_RATE_FLOOR,
-        ]  # fmt: skip
+        self._params = pack(
+            kernels.ALLOCATION_STEP,
+            force_weight=self.force_weight,
+            slack_weight=self.slack_weight,
+            thrust_min=lim.thrust_min_n,
+            thrust_max=lim.thrust_max_n,
+            step=0.0,
+            gimbal_range=lim.gimbal_range_rad,
+            twist_range=min(lim.gimbal_range_rad, lim.twist_limit_rad),
+            tilt_rate_floor=TILT_RATE_FLOOR,
+            shift_step=0.0,
+            max_shift=0.0,
+            twist_weight=0.0,
+            twist_soft=0.0,
+            twist_cap=0.0,
+        )
         self._downwash = False
         # the shift of this class's target_shift is compiled into the step (none here, the
         # jets' in the downwash-aware allocation); a subclass's own runs in Python
         self._compiled_shift = type(self).target_shift is NullspaceAllocator.target_shift
-        self._jets = (np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros(5))
+        no_jets = pack(kernels.JET, **dict.fromkeys(kernels.JET.names or (), 0.0))
+        self._jets = (np.zeros((self.n, 3)), np.zeros((self.n, 3)), no_jets)
         self._bound: tuple[tuple, tuple] | None = None
         z = np.zeros
         self._work = (z(n3), z(6), z((n3, n3)), z(n3), z(n3), z(n3), z(n3))
@@ -128,7 +140,7 @@ class NullspaceAllocator(AllocatorBase):
         u = np.ascontiguousarray(u, dtype=float)
         x0 = self._x
         p, w = self._params, self._work
-        p[4] = self.limits.gimbal_rate_rad_s * max(dt, 1e-4)
+        p["step"] = self.limits.gimbal_rate_rad_s * max(dt, 1e-4)
         shift = self._no_shift
         if not self._compiled_shift:  # a subclass's own target_shift, in Python
             cmd0 = self.previous

@@ -1,0 +1,39 @@
+"""Named parameter bundles for the compiled kernels: a numpy structured dtype per bundle,
+defined once by its field names, and its numba type for the kernels' signatures.
+
+A bundle is a one-element structured array (``pack``); a kernel reads ``p = bundle[0]`` and
+then ``p.name``, never an index into a flat array. Passing it costs about what a plain array
+does (a test of the simulator's speed, ``uamkit bench sim``, keeps the loop's overhead).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+from uamkit.errors import UamkitError
+
+
+def bundle(*fields: str | tuple[str, Any]) -> tuple[np.dtype, Any]:
+    """The dtype of a bundle of ``fields`` (names, float64; or (name, dtype)) and the numba
+    type of a one-element array of it (``f(..., BUNDLE_T)`` in a kernel's signature)."""
+    spec = [(f, np.float64) if isinstance(f, str) else f for f in fields]
+    dtype = np.dtype(spec, align=True)
+    return dtype, numba.from_dtype(dtype)[::1]
+
+
+def pack(dtype: np.dtype, **values: Any) -> np.ndarray:
+    """A one-element array of bundle ``dtype`` with ``values`` (every field given)."""
+    missing = sorted(set(dtype.names or ()) - set(values))
+    extra = sorted(set(values) - set(dtype.names or ()))
+    if missing or extra:
+        raise UamkitError(f"bundle fields missing {missing}, unknown {extra}")
+    out = np.zeros(1, dtype=dtype)
+    for name, value in values.items():
+        out[0][name] = value
+    return out
+
+
+__all__ = ["bundle", "pack"]
