@@ -11,10 +11,27 @@ from uamkit.errors import ParameterError, ScenarioError
 from uamkit.planning.problem import PlannerOptions
 from uamkit.scenario import parse_scenario
 from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
 from uamkit.typed_config import Setting, read_setting, setting_keys, settings_of
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLES = {PlannerOptions: "planner", SimConfig: "sim"}
+# each settings class and its table in a scenario file
+TABLES = {
+    PlannerOptions: "planner",
+    SimConfig: "sim",
+    Interaction: "sim.interaction",
+    Mismatch: "sim.mismatch",
+    Wind: "sim.wind",
+    Faults: "sim.faults",
+}
+
+
+def _scenario(table: str, key: str, value: object) -> dict:
+    """A scenario document setting ``table.key`` (a dotted table path) to ``value``."""
+    inner: dict = {key: value}
+    for part in reversed(table.split(".")):
+        inner = {part: inner}
+    return {"name": "x", **inner, "steps": []}
 
 
 def _outside(s: Setting, kind: type) -> list[object]:
@@ -49,9 +66,45 @@ def test_a_value_outside_a_setting_is_refused_alike_in_code_and_in_a_file(cls, t
         cls(**{name: value})
     assert in_code.value.field == name
     with pytest.raises(ScenarioError) as in_file:
-        parse_scenario({"name": "x", table: {key: value}, "steps": []})
+        parse_scenario(_scenario(table, key, value))
     message = str(in_file.value)
     assert f"{table}.{key}" in message and in_code.value.expected in message, message
+
+
+def _rig_cases():
+    from uamkit.rig.config import MocapConfig, RigConfig, SafetyConfig
+
+    for cls, table in ((MocapConfig, "mocap"), (SafetyConfig, "safety"), (RigConfig, None)):
+        for name, (_f, s, tp) in settings_of(cls).items():
+            kind = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
+            for value in _outside(s, kind):
+                yield pytest.param(cls, table, name, value, id=f"{table}.{name}={value!r}")
+
+
+@pytest.mark.parametrize(("cls", "table", "name", "value"), list(_rig_cases()))
+def test_a_rig_file_refuses_a_value_outside_a_setting_as_the_code_does(cls, table, name, value):
+    """The rig file's settings ([mocap], [safety], the top level) the same way."""
+    import tomllib
+
+    from uamkit.assets import asset_path
+    from uamkit.rig.config import RigError, parse_rig
+
+    raw = tomllib.loads((asset_path("rigs") / "twin.toml").read_text())
+    with pytest.raises(ParameterError) as in_code:
+        cls(
+            **(
+                {"name": "x", "mocap": None, "radios": None, "servos": None}
+                if table is None
+                else {}
+            ),
+            **{name: value},
+        )
+    (raw if table is None else raw[table])[name] = value
+    with pytest.raises(RigError) as in_file:
+        parse_rig(raw, "bad.toml")
+    where = name if table is None else f"{table}.{name}"
+    message = str(in_file.value)
+    assert f"'{where}'" in message and in_code.value.expected in message, message
 
 
 def test_every_default_is_valid_and_every_file_key_reads_back():

@@ -13,14 +13,13 @@ kinematic chain; ``uamkit.Plan`` is the typed contract between planning and flig
 
 The layers, bottom to top (checked by import-linter, see ``pyproject.toml``): core helpers and
 ``models``; ``dynamics`` and ``vkc``; ``planning`` and ``control``; ``plan`` (the contract);
-``tasks`` and ``sim`` (which meet only in ``plan``); ``scenario`` and ``viz``; ``pipeline``;
-``bench``; ``cli``. Names here are imported on first use, so ``import uamkit`` stays light.
+``tasks`` and ``sim`` (which meet only in ``plan``); ``scenario`` and ``viz``; ``pipeline``
+and ``peer``; ``campaign`` and ``rig``; ``bench``; ``cli``. Names here are imported on first use, so ``import uamkit`` stays light.
 """
 
 from __future__ import annotations
 
 import importlib
-import warnings
 from typing import TYPE_CHECKING, Any
 
 from uamkit.errors import (
@@ -29,6 +28,7 @@ from uamkit.errors import (
     PlanningError,
     ScenarioError,
     UamkitError,
+    renamed,
 )
 
 __version__ = "0.1.0"
@@ -94,12 +94,7 @@ if TYPE_CHECKING:
 def __getattr__(name: str) -> Any:
     if name in _DEPRECATED:
         new = _DEPRECATED[name]
-        warnings.warn(
-            f"uamkit.{name} is now uamkit.{new}; the old name goes in 0.3",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return __getattr__(new)
+        return renamed(f"uamkit.{name}", f"uamkit.{new}", __getattr__(new))
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'uamkit' has no attribute '{name}'")

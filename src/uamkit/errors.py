@@ -6,6 +6,7 @@ Messages name the bad value, where it came from (file, field) and what would be 
 from __future__ import annotations
 
 import enum
+import warnings
 from typing import Any
 
 
@@ -69,6 +70,13 @@ class PlanningError(UamkitError):
         self.problem = problem
         self.result = result
         self.category = category
+
+
+def renamed(old: str, new: str, value: Any) -> Any:
+    """``value``, the object once named ``old`` and now ``new`` (dotted paths), with a
+    :class:`DeprecationWarning` to the caller's caller (a module's ``__getattr__``)."""
+    warnings.warn(f"{old} is now {new}; the old name goes in 0.3", DeprecationWarning, stacklevel=3)
+    return value
 
 
 def unknown_name(kind: str, name: str, owner: str, choices: list[str] | tuple[str, ...]) -> str:

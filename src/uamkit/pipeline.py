@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import json
 import sys
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from uamkit.errors import UamkitError
+from uamkit.errors import UamkitError, renamed
 from uamkit.io import write_json_atomic
 from uamkit.models.platform import PlatformModel, default_platform
 from uamkit.models.scene import SceneSpec
@@ -251,10 +250,5 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name == "Flight":  # the name before 0.2
-        warnings.warn(
-            "uamkit.pipeline.Flight is now SimulatedFlight; the old name goes in 0.3",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return SimulatedFlight
+        return renamed(f"{__name__}.Flight", f"{__name__}.SimulatedFlight", SimulatedFlight)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -295,8 +295,15 @@ def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str 
             f"{prefix}{unknown[0]}", table[unknown[0]], f"one of the keys {sorted(fields)}", source
         )
     kwargs = {}
+    settings = settings_of(cls)
     for name, f in fields.items():
-        if name in table:
+        if name in table and name in settings:  # a setting says what is valid itself
+            try:
+                kwargs[name] = _convert(hints[name], table[name], prefix + name, source)
+            except ParameterError:
+                valid = settings[name][1].expected(_kind_words(hints[name]))
+                raise ParameterError(prefix + name, table[name], valid, source) from None
+        elif name in table:
             kwargs[name] = _convert(hints[name], table[name], prefix + name, source)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ParameterError(prefix + name, None, f"a value ({_describe(hints[name])})", source)

@@ -13,7 +13,9 @@ from pathlib import Path
 
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
+from uamkit.rig.config import MocapConfig, RigConfig, SafetyConfig
 from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
 from uamkit.typed_config import settings_markdown
 
 
@@ -36,11 +38,26 @@ def settings_reference() -> str:
             "## `[sim]` (`uamkit.SimConfig`)",
             "",
             "A scenario's `[sim]` table sets these over its `preset` (default `paper`); the",
-            "command line's `--allocator`, `--seed` and `--delay` over both. The disturbance",
-            "tables `[sim.interaction]`, `[sim.mismatch]`, `[sim.wind]` and `[sim.faults]` are",
-            "described in the README's section on the world.",
+            "command line's `--allocator`, `--seed` and `--delay` over both.",
             "",
             settings_markdown(SimConfig),
+            "## The disturbances: `[sim.interaction]`, `[sim.mismatch]`, `[sim.wind]`, "
+            "`[sim.faults]`",
+            "",
+            "Each table's keys over the preset's. Besides these, `[sim.wind]` takes `mean_m_s`",
+            "(the mean wind, world frame, each component in [-30, 30] m/s) and `gusts` (a list",
+            "of `{ start_s, duration_s, peak_m_s }`, each a 1 - cos pulse), and `[sim.faults]`",
+            "takes `rotors` (a list of `{ generator, rotor, loss, start_s }`).",
+            "",
+            *(settings_markdown(cls) for cls in (Interaction, Mismatch, Wind, Faults)),
+            "## A rig file (`uamkit fly`, `uamkit twin`)",
+            "",
+            "Its top level, `[mocap]` and `[safety]` (which also takes `geofence_min_m` and",
+            "`geofence_max_m`, the corners of the box the platform must stay in). `[radios]` and",
+            "`[servos]` describe the hardware (URIs, IDs, calibration): see the shipped",
+            "`src/uamkit/assets/rigs/twin.toml`.",
+            "",
+            *(settings_markdown(cls) for cls in (RigConfig, MocapConfig, SafetyConfig)),
         ]
     )
 

@@ -20,11 +20,11 @@ simulator's and the rig's loops fly it, and log it, unchanged.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
+from uamkit.control.vehicle import SampledFlightReference as SampledReference
 from uamkit.dynamics.manipulator import ManipulatorDynamics
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
 
@@ -32,25 +32,6 @@ FADE_S = 1.0  # after the release, the offset goes to zero over this long
 RAMP_S = 0.5  # after the closing, the offset comes in over this long
 MAX_OFFSET_M = 0.05  # an offset larger than this is not a grasp error; it is left alone
 NB = len(VIRTUAL_BASE_JOINTS)
-
-
-class SampledReference(Protocol):
-    """A flight reference sampled at uniformly spaced times ``t`` (K,): the body's position,
-    velocity and acceleration (K, 3), rotation (K, 3, 3) and the planning joints (K, n), the
-    virtual base first (:class:`uamkit.sim.reference.FlightSamples`)."""
-
-    @property
-    def t(self) -> np.ndarray: ...
-    @property
-    def p(self) -> np.ndarray: ...
-    @property
-    def v(self) -> np.ndarray: ...
-    @property
-    def a(self) -> np.ndarray: ...
-    @property
-    def R(self) -> np.ndarray: ...
-    @property
-    def q(self) -> np.ndarray: ...
 
 
 def _smoothstep(s: np.ndarray) -> np.ndarray:

@@ -73,10 +73,15 @@ _KEPT_T = numba.types.UniTuple(_F1, 3)  # the position and attitude integrals, t
 
 
 class SampledFlightReference(Protocol):
-    """A flight reference sampled at successive ticks: per row the body's position, velocity,
-    acceleration (K, 3), rotation (K, 3, 3), body rates and their derivative (K, 3)
+    """A flight reference sampled at uniformly spaced times ``t`` (K,): per row the body's
+    position, velocity and acceleration (K, 3), rotation (K, 3, 3), body rates and their
+    derivative (K, 3), and the planning joints (K, n), the virtual base first
     (:class:`uamkit.sim.reference.FlightSamples`)."""
 
+    @property
+    def t(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
     @property
     def p(self) -> np.ndarray: ...
     @property

@@ -7,14 +7,13 @@ An object's links are named ``<object>__<link>`` wherever objects and the robot 
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import pinocchio as pin
 
-from uamkit.errors import ModelError, unknown_name
+from uamkit.errors import ModelError, renamed, unknown_name
 from uamkit.models.affordances import NONE, Affordances
 from uamkit.models.tree import Geometry, KinematicTree
 
@@ -97,10 +96,5 @@ class SceneSpec:
 
 def __getattr__(name: str) -> Any:
     if name == "WorldSpec":  # the name before 0.2
-        warnings.warn(
-            "uamkit.models.scene.WorldSpec is now SceneSpec; the old name goes in 0.3",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return SceneSpec
+        return renamed(f"{__name__}.WorldSpec", f"{__name__}.SceneSpec", SceneSpec)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

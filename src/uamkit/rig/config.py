@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from uamkit.errors import ParameterError, UamkitError
-from uamkit.typed_config import from_table
+from uamkit.typed_config import check_settings, from_table, setting
 
 MOCAP_KINDS = ("natnet", "vicon", "optitrack", "qualisys", "vrpn", "mock")
 STOP_ACTIONS = ("land", "cut")
@@ -58,6 +58,14 @@ class ArmingRefused(RigError):
     is_failure = True
 
 
+RIG, MOCAP, SAFETY = "the rig file", "[mocap]", "[safety]"
+
+
+def _positive_s(default: float, doc: str) -> Any:
+    """A positive time (s) of ``[safety]``."""
+    return setting(default, doc, unit="s", low=0.0, low_open=True, group=SAFETY)
+
+
 def _positive(name: str, v: float) -> None:
     if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
         raise ParameterError(name, v, "a positive finite number")
@@ -67,19 +75,19 @@ def _positive(name: str, v: float) -> None:
 class MocapConfig:
     """``[mocap]``: the motion-capture system and the platform's rigid body in it."""
 
-    kind: str = "natnet"
-    host: str = "127.0.0.1"
-    command_port: int = 1510
-    rigid_body_id: int = 1
-    body: str = "uam"
-    rate_hz: float = 100.0
+    kind: str = setting(
+        "natnet", "the system's protocol (motioncapture's kinds)", choices=MOCAP_KINDS, group=MOCAP
+    )
+    host: str = setting("127.0.0.1", "its server's address", group=MOCAP)
+    command_port: int = setting(1510, "NatNet's command port", low=1, high=65535, group=MOCAP)
+    rigid_body_id: int = setting(1, "the platform's rigid body (NatNet)", low=0, group=MOCAP)
+    body: str = setting("uam", "the platform's rigid body (by name, other kinds)", group=MOCAP)
+    rate_hz: float = setting(
+        100.0, "its frame rate", unit="Hz", low=0.0, low_open=True, group=MOCAP
+    )
 
     def __post_init__(self) -> None:
-        if self.kind not in MOCAP_KINDS:
-            raise ParameterError("kind", self.kind, f"one of {', '.join(MOCAP_KINDS)}")
-        if not 0 < self.command_port < 65536:
-            raise ParameterError("command_port", self.command_port, "a port 1-65535")
-        _positive("rate_hz", self.rate_hz)
+        check_settings(self)
 
 
 @dataclass(frozen=True)
@@ -150,35 +158,64 @@ class ServoConfig:
 class SafetyConfig:
     """``[safety]``: pre-flight limits, the watchdog, the geofence and the attitude envelope."""
 
-    mocap_timeout_s: float = 0.2
-    radio_timeout_s: float = 0.5
-    max_position_error_m: float = 0.3
-    max_start_distance_m: float = 0.15  # the platform must be this near the plan's start
-    max_missed_deadlines: float = 0.05  # share of the last second's ticks
+    mocap_timeout_s: float = _positive_s(0.2, "no motion-capture frame for this long: land blind")
+    radio_timeout_s: float = _positive_s(0.5, "a radio link silent for this long: land")
+    max_position_error_m: float = setting(
+        0.3, "tracking error beyond this: land", unit="m", low=0, low_open=True, group=SAFETY
+    )
+    max_start_distance_m: float = setting(
+        0.15,
+        "the platform must be this near the plan's start to arm",
+        unit="m",
+        low=0,
+        low_open=True,
+        group=SAFETY,
+    )
+    max_missed_deadlines: float = setting(
+        0.05,
+        "share of the last second's ticks late or skipped beyond which it lands",
+        low=0,
+        high=1,
+        low_open=True,
+        high_open=True,
+        group=SAFETY,
+    )
     geofence_min_m: tuple[float, float, float] = (-5.0, -5.0, 0.0)
     geofence_max_m: tuple[float, float, float] = (5.0, 5.0, 3.0)
-    max_tilt_rad: float = 2.0  # the body's tilt from level; beyond it: hold and land
-    land_speed_m_s: float = 0.3  # controlled descent (pose tracked)
-    land_height_m: float = 0.05  # height (world z) at which the thrust is cut
-    blind_land_thrust: float = 0.9  # share of the weight while landing without a pose
-    blind_land_s: float = 2.0  # then cut
-    on_stop: str = "land"  # Ctrl-C: land or cut
+    max_tilt_rad: float = setting(
+        2.0,
+        "the body's tilt from level beyond which it holds and lands",
+        unit="rad",
+        low=0,
+        low_open=True,
+        group=SAFETY,
+    )
+    land_speed_m_s: float = setting(
+        0.3, "the controlled descent (pose tracked)", unit="m/s", low=0, low_open=True, group=SAFETY
+    )
+    land_height_m: float = setting(
+        0.05, "the height (world z) at which the thrust is cut", unit="m", group=SAFETY
+    )
+    blind_land_thrust: float = setting(
+        0.9,
+        "the share of the weight while landing without a pose",
+        low=0,
+        high=1,
+        low_open=True,
+        high_open=True,
+        group=SAFETY,
+    )
+    blind_land_s: float = _positive_s(2.0, "landing without a pose lasts this long, then cut")
+    on_stop: str = setting(
+        "land", "what Ctrl-C or SIGTERM does", choices=STOP_ACTIONS, group=SAFETY
+    )
 
     def __post_init__(self) -> None:
-        for name in ("mocap_timeout_s", "radio_timeout_s", "max_position_error_m"):
-            _positive(name, getattr(self, name))
-        for name in ("max_start_distance_m", "land_speed_m_s", "blind_land_s", "max_tilt_rad"):
-            _positive(name, getattr(self, name))
-        if not 0 < self.max_missed_deadlines < 1:
-            raise ParameterError("max_missed_deadlines", self.max_missed_deadlines, "in (0, 1)")
-        if not 0 < self.blind_land_thrust < 1:
-            raise ParameterError("blind_land_thrust", self.blind_land_thrust, "in (0, 1)")
+        check_settings(self)
         if any(lo >= hi for lo, hi in zip(self.geofence_min_m, self.geofence_max_m, strict=True)):
             raise ParameterError(
                 "geofence_min_m", list(self.geofence_min_m), "below geofence_max_m on every axis"
             )
-        if self.on_stop not in STOP_ACTIONS:
-            raise ParameterError("on_stop", self.on_stop, "land or cut")
 
 
 @dataclass(frozen=True)
@@ -190,15 +227,18 @@ class RigConfig:
     radios: RadioConfig
     servos: ServoConfig
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    rate_hz: int = 100  # the remote PC's control loop
-    # carry the grasp offset measured as the gripper closes (uamkit.control.grasp), as the
-    # simulator's [sim] grasp_compensation does
-    grasp_compensation: bool = True
+    rate_hz: int = setting(
+        100, "the remote PC's control loop", unit="Hz", low=10, high=1000, group=RIG
+    )
+    grasp_compensation: bool = setting(
+        True,
+        "carry the grasp offset measured as the gripper closes, as [sim]'s does",
+        group=RIG,
+    )
     source: str = ""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.rate_hz, int) or not 10 <= self.rate_hz <= 1000:
-            raise ParameterError("rate_hz", self.rate_hz, "an integer rate of 10-1000 Hz")
+        check_settings(self)
 
 
 def parse_rig(raw: dict[str, Any], source: str, n_generators: int = 4) -> RigConfig:

@@ -20,8 +20,16 @@ from uamkit.errors import ParameterError
 from uamkit.models.aero import AeroParams
 from uamkit.models.params import PlatformParams, RigidBody
 from uamkit.sim.wind import W20_KNOTS
+from uamkit.typed_config import check_settings, setting
 
 TURBULENCE = ("none", *W20_KNOTS)
+INTERACTION, MISMATCH = "[sim.interaction]", "[sim.mismatch] (half-widths of uniform draws)"
+WIND, FAULTS = "[sim.wind]", "[sim.faults]"
+
+
+def _share(doc: str) -> Any:
+    """A mismatch's half-width as a share of the nominal value (1 +- x)."""
+    return setting(0.0, doc, low=0.0, high=0.5, group=MISMATCH)
 
 
 def _finite(name: str, value: float, low: float = 0.0, high: float = math.inf) -> None:
@@ -34,14 +42,29 @@ class Interaction:
     """``[sim.interaction]``: the generators' jets (uamkit.models.aero) taking thrust from the
     generators they reach and pushing on the frame and the arm."""
 
-    enabled: bool = True
-    loss_per_speed_s_m: float = AeroParams.loss_per_speed_s_m  # b_v
-    rotor_radius_m: float = AeroParams.rotor_radius_m
-    jet_forces: bool = True  # the jets' push on the frame and the arm links
+    enabled: bool = setting(True, "the jets interact", group=INTERACTION)
+    loss_per_speed_s_m: float = setting(
+        AeroParams.loss_per_speed_s_m,
+        "b_v: the share of a rotor's thrust lost per m/s of the others' jets through it",
+        unit="s/m",
+        low=0.0,
+        high=0.99,
+        group=INTERACTION,
+    )
+    rotor_radius_m: float = setting(
+        AeroParams.rotor_radius_m,
+        "the rotors' radius",
+        unit="m",
+        low=1e-3,
+        high=1.0,
+        group=INTERACTION,
+    )
+    jet_forces: bool = setting(
+        True, "the jets push on the frame and the arm's links", group=INTERACTION
+    )
 
     def __post_init__(self) -> None:
-        _finite("loss_per_speed_s_m", self.loss_per_speed_s_m, 0.0, 0.99)
-        _finite("rotor_radius_m", self.rotor_radius_m, 1e-3, 1.0)
+        check_settings(self)
 
     def aero(self) -> AeroParams:
         """The aerodynamic constants these settings choose."""
@@ -56,17 +79,18 @@ class Mismatch:
     plant takes and the controller does not (factors 1 +- x; the CoM moves up to a distance in
     a uniformly drawn direction)."""
 
-    mass: float = 0.0  # the frame's and each generator's mass
-    inertia: float = 0.0  # their principal moments (one factor per body)
-    com_offset_m: float = 0.0  # the frame's centre of mass
-    thrust_coefficient: float = 0.0  # per rotor
-    torque_coefficient: float = 0.0  # per rotor (the yaw drag torque per newton)
-    motor_time_constant: float = 0.0
-    arm_link_mass: float = 0.0  # each arm link's
+    mass: float = _share("the frame's and each generator's mass")
+    inertia: float = _share("their principal moments (one factor per body)")
+    com_offset_m: float = setting(
+        0.0, "the frame's centre of mass, moved", unit="m", low=0.0, high=0.05, group=MISMATCH
+    )
+    thrust_coefficient: float = _share("each rotor's thrust coefficient")
+    torque_coefficient: float = _share("each rotor's yaw drag torque per newton")
+    motor_time_constant: float = _share("the motors' time constant")
+    arm_link_mass: float = _share("each arm link's mass")
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            _finite(f.name, getattr(self, f.name), 0.0, 0.05 if f.name == "com_offset_m" else 0.5)
+        check_settings(self)
 
     @property
     def active(self) -> bool:
@@ -105,27 +129,41 @@ class Wind:
     mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # none, light, moderate or severe: the specification's intensities, whose wind at 20 ft
     # W20 is 15, 30 or 45 knots (7.7, 15.4, 23.2 m/s: outdoor winds); or a W20 of one's own
-    turbulence: str = "none"
-    turbulence_w20_m_s: float = 0.0  # > 0: Dryden for this W20 (turbulence must be "none")
-    turbulence_altitude_m: float = 2.0  # the low-altitude model's height
+    turbulence: str = setting(
+        "none",
+        "Dryden turbulence of MIL-F-8785C's named intensity (W20 15, 30, 45 knots)",
+        choices=TURBULENCE,
+        group=WIND,
+    )
+    turbulence_w20_m_s: float = setting(
+        0.0,
+        "Dryden turbulence for this wind at 20 ft instead (turbulence then 'none'; 0: off)",
+        unit="m/s",
+        low=0.0,
+        high=60.0,
+        group=WIND,
+    )
+    turbulence_altitude_m: float = setting(
+        2.0, "the low-altitude model's height", unit="m", low=1.0, high=300.0, group=WIND
+    )
     gusts: tuple[Gust, ...] = ()
-    drag: bool = True  # air drag on the platform (also in still air, from its own motion)
-    drag_coefficient: float = AeroParams.drag_coefficient
+    drag: bool = setting(
+        True, "air drag on the platform (also in still air, from its own motion)", group=WIND
+    )
+    drag_coefficient: float = setting(
+        AeroParams.drag_coefficient, "the bodies' drag coefficient", low=0.0, high=5.0, group=WIND
+    )
 
     def __post_init__(self) -> None:
         for v in self.mean_m_s:
             _finite("mean_m_s", v, -30.0, 30.0)
-        if self.turbulence not in TURBULENCE:
-            raise ParameterError("turbulence", self.turbulence, f"one of {', '.join(TURBULENCE)}")
-        _finite("turbulence_w20_m_s", self.turbulence_w20_m_s, 0.0, 60.0)
+        check_settings(self)
         if self.turbulence_w20_m_s > 0 and self.turbulence != "none":
             raise ParameterError(
                 "turbulence_w20_m_s",
                 self.turbulence_w20_m_s,
                 f"0 when turbulence is named ('{self.turbulence}'): give one or the other",
             )
-        _finite("turbulence_altitude_m", self.turbulence_altitude_m, 1.0, 300.0)
-        _finite("drag_coefficient", self.drag_coefficient, 0.0, 5.0)
 
     @property
     def turbulent(self) -> bool:
@@ -168,14 +206,27 @@ class Faults:
     later than the delay, uniformly, in whole physics strides; never before a newer one)."""
 
     rotors: tuple[RotorFault, ...] = ()
-    mocap_dropout_rate: float = 0.0
-    mocap_dropout_frames: float = 1.0
-    delay_jitter_s: float = 0.0
+    mocap_dropout_rate: float = setting(
+        0.0,
+        "the probability per motion-capture frame that a dropout starts",
+        low=0.0,
+        high=0.5,
+        group=FAULTS,
+    )
+    mocap_dropout_frames: float = setting(
+        1.0, "a dropout's mean length", unit="frames", low=1.0, high=1000.0, group=FAULTS
+    )
+    delay_jitter_s: float = setting(
+        0.0,
+        "each command up to this later than the delay",
+        unit="s",
+        low=0.0,
+        high=0.5,
+        group=FAULTS,
+    )
 
     def __post_init__(self) -> None:
-        _finite("mocap_dropout_rate", self.mocap_dropout_rate, 0.0, 0.5)
-        _finite("mocap_dropout_frames", self.mocap_dropout_frames, 1.0, 1000.0)
-        _finite("delay_jitter_s", self.delay_jitter_s, 0.0, 0.5)
+        check_settings(self)
 
 
 @dataclass(frozen=True)
