@@ -36,4 +36,18 @@ def pack(dtype: np.dtype, **values: Any) -> np.ndarray:
     return out
 
 
-__all__ = ["bundle", "pack"]
+def compiled(kernel: Any, *example: Any) -> Any:
+    """The compiled form of ``kernel`` (a numba function with one explicit signature, or for
+    the types of the ``example`` arguments), to call without numba's dispatch: the dispatcher
+    types every argument on every call, which at the closed loop's rates costs more than the
+    kernels themselves (a bundle of arrays, several times more). Its arguments must then be
+    of exactly those types; the loop's bundles are made once, of the right ones."""
+    if example:
+        signature = tuple(numba.typeof(a) for a in example)
+        kernel.compile(signature)
+        return kernel.overloads[signature].entry_point
+    (result,) = kernel.overloads.values()
+    return result.entry_point
+
+
+__all__ = ["bundle", "compiled", "pack"]

@@ -37,7 +37,7 @@ import pinocchio as pin
 
 from uamkit.dynamics.vehicle import VehicleDynamics
 from uamkit.models.platform import PlatformModel
-from uamkit.records import bundle, pack
+from uamkit.records import bundle, compiled, pack
 
 PAYLOAD_RAMP_S = 0.3  # a held object's share of the model comes in (and goes out) over this
 
@@ -238,7 +238,7 @@ class FlightController:
         kept = (self.int_p, self.int_th, self.observer)
         state = (p, v, R, w)
         body = (float(mass), com, J, self.g)
-        return _feedback_linearization(ref, state, kept, self.kernel_gains, float(dt), body)
+        return _FEEDBACK(ref, state, kept, self.kernel_gains, float(dt), body)
 
 
 @numba.njit(
@@ -335,3 +335,6 @@ def _feedback_linearization(
     out[4] = Ju[1] - (com[2] * f_g[0] - com[0] * f_g[2]) + (w[2] * Jw[0] - w[0] * Jw[2])
     out[5] = Ju[2] - (com[0] * f_g[1] - com[1] * f_g[0]) + (w[0] * Jw[1] - w[1] * Jw[0])
     return out
+
+
+_FEEDBACK = compiled(_feedback_linearization)  # without numba's dispatch (records.compiled)

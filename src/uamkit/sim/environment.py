@@ -19,6 +19,7 @@ import numpy as np
 from uamkit.models import aero
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.params import PlatformParams
+from uamkit.records import compiled
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import RealizedMismatch
 from uamkit.sim.wind import DrydenTurbulence
@@ -221,6 +222,18 @@ class Environment:
         )
         self.loss = np.zeros(nominal.n_generators + 2)
         self.wind_now = np.zeros(3)
+        # the kernels compiled for these bundles, called without numba's dispatch
+        d = world.data
+        rotor_mj = (d.site_xpos, d.site_xmat, d.actuator_force, m.actuator_gear)
+        body_mj = (d.qvel, d.xpos, d.xmat, d.xfrc_applied)
+        jets = (np.zeros((nominal.n_generators, 3)),) * 2 + (np.zeros(nominal.n_generators),)
+        self._jets = compiled(_jets, rotor_mj, self.rotor_bundle, self.air_model)
+        self._rotor_gains = compiled(
+            _rotor_gains, rotor_mj, self.rotor_bundle, self.fault, jets, self.air_model, self.loss
+        )
+        self._body_forces = compiled(
+            _body_forces, body_mj, self.drag, self.wind_now, jets, self.air_model
+        )
         m.actuator_gear[self.rotors] = self.gear0  # the plant's own rotors
         self.active = bool(cfg.interaction.enabled or cfg.wind.drag or self.faults)
         self.wind = self._wind_series(duration_s, rng)
@@ -254,7 +267,7 @@ class Environment:
                 self.fault[4 * f.generator + f.rotor] = 1.0 - f.loss
         air, rotors = self.air_model, self.rotor_bundle
         rotor_mj = (d.site_xpos, d.site_xmat, d.actuator_force, self.m.actuator_gear)
-        jets = _jets(rotor_mj, rotors, air)
-        _rotor_gains(rotor_mj, rotors, self.fault, jets, air, self.loss)
+        jets = self._jets(rotor_mj, rotors, air)
+        self._rotor_gains(rotor_mj, rotors, self.fault, jets, air, self.loss)
         body_mj = (d.qvel, d.xpos, d.xmat, d.xfrc_applied)
-        _body_forces(body_mj, self.drag, self.wind_now, jets, air)
+        self._body_forces(body_mj, self.drag, self.wind_now, jets, air)

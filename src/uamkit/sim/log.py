@@ -12,6 +12,7 @@ import numpy as np
 
 from uamkit.control.allocation.base import GeneratorCommand
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS
+from uamkit.records import compiled
 from uamkit.sim.reference import FlightSamples
 from uamkit.spatial import matrix_to_xyz_intrinsic, rotation_angle
 
@@ -108,7 +109,7 @@ class LogBuffer:
         self.rows = k + 1
         mj = (d.xpos, d.xmat, d.qpos, d.actuator_force)
         commands = (cmd.thrust, cmd.alpha, cmd.beta)
-        return _record_row(
+        return _RECORD(
             self.raw[k], t, mj, self.sources, commands, clipped.ravel(), loss, wind, refs.p[k]
         )
 
@@ -214,6 +215,9 @@ def _record_row(row, t, mj, src, cmd, clipped, loss, wind, ref_p):
     for i in range(3):
         row[at + 1 + i] = wind[i]
     return err
+
+
+_RECORD = compiled(_record_row)  # without numba's dispatch (uamkit.records.compiled)
 
 
 def _xyz_intrinsic(R: np.ndarray) -> np.ndarray:

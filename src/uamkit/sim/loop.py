@@ -30,7 +30,7 @@ from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
-from uamkit.records import pack
+from uamkit.records import compiled, pack
 from uamkit.sim.config import SimConfig
 from uamkit.sim.core import ControlCore
 from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
@@ -55,6 +55,11 @@ from uamkit.sim.reference import Reference, base_rotation
 from uamkit.sim.world import SimWorld, build_world
 
 Progress = Callable[[str], None]
+# the kernels as compiled, called without numba's dispatch (uamkit.records.compiled): the loop
+# calls them thousands of times a simulated second with its own bundles, of the right types
+_ONBOARD, _ARM, _LOW_LEVEL, _APPLY, _MOCAP, _NOISY = map(
+    compiled, (onboard_step, arm_measure, low_level_step, arm_apply, mocap_sample, noisy_command)
+)
 FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
 NB = len(VIRTUAL_BASE_JOINTS)  # the robot's planning joints: the virtual base, then q_M
 STREAM_MISMATCH, STREAM_WIND, STREAM_DROPOUT, STREAM_JITTER = 1, 2, 3, 4
@@ -289,7 +294,7 @@ class _Run:
                 p, R, v, om = self.mocap_sample
                 self.mocap_sample = (p + v * self.dt["mocap_hz"], R, v, om)
                 return
-        self.mocap_sample = mocap_sample(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
+        self.mocap_sample = _MOCAP(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
 
     def remote(self, tick: int, t: float) -> bool:
         """The remote PC on the latest motion-capture sample: control, allocation, the command
@@ -300,7 +305,7 @@ class _Run:
         q_arm = d.qpos[h.arm_q][: h.n_arm]
         _, alloc = self.core.command(k, p, v, R, om, q_arm, self.dt["remote_hz"])
         cmd = alloc.command
-        thrust, angles = noisy_command(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
+        thrust, angles = _NOISY(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
         self.downlink.send(
             tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
         )
@@ -316,7 +321,7 @@ class _Run:
 
     def onboard(self, thrust: np.ndarray, angles: np.ndarray) -> None:
         """Each quadcopter: gimbal PID on noisy estimates, mixing, rotor thrusts clipped."""
-        self.clip_sum += onboard_step(
+        self.clip_sum += _ONBOARD(
             self.mj,
             self.idx,
             self.noise.onboard(),
@@ -332,9 +337,9 @@ class _Run:
         """The arm's computed torque on noisy encoders; the gripper servo's target."""
         a, arm = self.arm_state, self.arm
         ref = (q_r, qd_r, qdd_r)
-        arm_measure(self.mj, self.idx, self.noise.arm(), ref, a, arm.kernel_gains, self.loop_step)
+        _ARM(self.mj, self.idx, self.noise.arm(), ref, a, arm.kernel_gains, self.loop_step)
         tau = arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
-        arm_apply(tau, *self.apply_args, self.core.gripper.target)
+        _APPLY(tau, *self.apply_args, float(self.core.gripper.target))
 
     def low_level(
         self,
@@ -347,7 +352,7 @@ class _Run:
         """:meth:`onboard` and :meth:`arm_step` together (the same maths in fewer calls), for
         the strides where both loops run."""
         noise, a = self.noise, self.arm_state
-        self.clip_sum += low_level_step(
+        self.clip_sum += _LOW_LEVEL(
             self.mj,
             self.idx,
             noise.onboard(),
@@ -363,7 +368,7 @@ class _Run:
         )
         self.clip_count += 1
         tau = self.arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
-        arm_apply(tau, *self.apply_args, self.core.gripper.target)
+        _APPLY(tau, *self.apply_args, float(self.core.gripper.target))
 
     def result(self, wall: float) -> SimResult:
         sim, segs = self.sim, self.sim.reference.segments

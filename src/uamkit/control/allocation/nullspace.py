@@ -29,7 +29,10 @@ from uamkit.control.allocation.base import (
     GeneratorCommand,
 )
 from uamkit.models.params import PlatformParams
-from uamkit.records import pack
+from uamkit.records import compiled, pack
+
+# the allocation step as compiled, called without numba's dispatch (records.compiled)
+_STEP = compiled(kernels.allocation_step)
 
 TILT_RATE_FLOOR = 0.2  # share of the gimbal rate limit left to the tilt at the twist limit
 
@@ -152,8 +155,7 @@ class NullspaceAllocator(AllocatorBase):
                 (self._downwash, *self._jets, *w),
             )
         head, tail = self._bound
-        step = kernels.allocation_step
-        x, exact, forces, wrench, inside = step(x0, u, *head, shift, *tail)  # type: ignore[call-arg]
+        x, exact, forces, wrench, inside = _STEP(x0, u, *head, shift, *tail)
         if not inside:
             d, slack, J, F0, F_star, lo, hi = w
             d, slack = self._solve_qp(J, F0, F_star, u, lo, hi)
