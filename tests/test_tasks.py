@@ -7,7 +7,7 @@ import dataclasses
 import importlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -976,3 +976,56 @@ def test_a_closing_door_keeps_the_placement_clearance_from_what_was_put_inside()
     )
     assert report.ok
     assert closing.result.min_clearance_m < o.safety_distance_m  # the door passes the toy near
+
+
+def test_a_new_action_is_one_module_and_one_registration(monkeypatch):
+    """An action of one's own (here: rise by a height from where the body is, planned as a
+    goto) is one step type, one reader, one check and one planning function in an Action, and
+    one register(); the scenario file, the sequence checker and the planner then know it."""
+    from uamkit.tasks import actions
+    from uamkit.tasks.actions import goto as goto_action
+    from uamkit.tasks.actions.spec import Action
+    from uamkit.tasks.steps import GotoStep, PoseTarget, Step
+
+    @dataclasses.dataclass(frozen=True, eq=False)
+    class RiseStep(Step):
+        action: ClassVar[str] = "rise"
+        height_m: float = 0.1
+
+    def read(r, k, name, planner):
+        return RiseStep(k, name, r.number("height_m", 0.1), planner=planner)
+
+    def check(holding, task, step, where):
+        if step.height_m <= 0:
+            raise ScenarioError(f"{where}: rise needs a height above 0")
+
+    def plan(ctx, scene, step):
+        x, y, z = (scene.q[scene.joint_names.index(j)] for j in ("base_x", "base_y", "base_z"))
+        target = PoseTarget(np.array([x, y, z + step.height_m]))
+        return goto_action.goto(ctx, scene, GotoStep(step.index, step.name, "base", target))
+
+    monkeypatch.setattr(actions, "REGISTRY", dict(actions.REGISTRY))
+    monkeypatch.setattr(actions, "ACTIONS", dict(actions.ACTIONS))
+    from uamkit.scenario import parse as parse_module
+    from uamkit.tasks import runner
+
+    monkeypatch.setattr(parse_module, "REGISTRY", actions.REGISTRY)
+    monkeypatch.setattr(runner, "REGISTRY", actions.REGISTRY)
+    monkeypatch.setattr(runner, "ACTIONS", actions.ACTIONS)
+    keys = frozenset({"height_m"})
+    actions.register(Action("rise", RiseStep, keys, frozenset(), read, check, plan))
+    doc = {
+        "name": "rise",
+        "robot": {"start": {"base_x": 0.0, "base_z": 1.0}},
+        "steps": [{"action": "rise", "height_m": 0.2}],
+    }
+    scenario = parse_scenario(doc)
+    assert isinstance(scenario.task.steps[0], RiseStep)
+    result = plan_task(scenario)
+    assert result.success, result.failed_step
+    end = result.steps[0].segments[-1].robot_waypoints[-1]
+    assert end[2] == pytest.approx(1.2, abs=0.01)
+    with pytest.raises(ScenarioError, match="rise needs a height above 0"):
+        plan_task(parse_scenario({**doc, "steps": [{"action": "rise", "height_m": -0.1}]}))
+    with pytest.raises(ScenarioError, match="an action 'rise' is registered already"):
+        actions.register(Action("rise", RiseStep, keys, frozenset(), read, check, plan))

@@ -27,13 +27,10 @@ Example (see ``uamkit/assets/scenarios/drawer.toml`` for a whole task)::
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
-
-import numpy as np
+from typing import Any
 
 from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, ScenarioError
@@ -45,25 +42,13 @@ from uamkit.planning.problem import PlannerOptions
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.spatial import se3
-from uamkit.tasks.actions.place import surface_region
+from uamkit.tasks.actions import REGISTRY, StepReader, TableReader
 from uamkit.tasks.steps import (
-    INSERT_DEPTH_M,
-    RETREAT_M,
-    STEP_TYPES,
-    ArticulateStep,
-    GotoStep,
-    GraspStep,
-    InsertStep,
-    PlaceRegion,
-    PlaceStep,
-    PoseTarget,
-    ReleaseStep,
     Step,
     TaskSpec,
 )
 from uamkit.typed_config import from_table, read_setting, setting_keys
 
-ACTIONS = tuple(STEP_TYPES)
 FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
 SCENARIO_ROOT = ASSET_ROOT / "scenarios"
 
@@ -135,69 +120,7 @@ class Scenario:
 # --- parsing helpers ----------------------------------------------------------------------
 
 
-class _Ctx:
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, where: str, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {where}: {message}")
-
-    def table(self, value: Any, where: str) -> dict[str, Any]:
-        if not isinstance(value, dict):
-            raise self.fail(where, f"expected a table, got {type(value).__name__} {value!r}")
-        return value
-
-    def keys(
-        self,
-        table: dict[str, Any],
-        where: str,
-        allowed: set[str],
-        required: frozenset[str] | set[str] = frozenset(),
-    ) -> None:
-        unknown = sorted(set(table) - allowed)
-        if unknown:
-            raise self.fail(
-                f"{where}.{unknown[0]}",
-                f"unknown key; valid keys are: {', '.join(sorted(allowed))}",
-            )
-        missing = sorted(required - set(table))
-        if missing:
-            raise self.fail(where, f"missing '{missing[0]}'")
-
-    def number(self, value: Any, where: str) -> float:
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise self.fail(where, f"expected a number, got {value!r}")
-        return float(value)
-
-    def integer(self, value: Any, where: str, low: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"expected an integer, got {value!r}")
-        if low is not None and value < low:
-            raise self.fail(where, f"expected an integer >= {low}, got {value}")
-        return value
-
-    def boolean(self, value: Any, where: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(where, f"expected true or false, got {value!r}")
-        return value
-
-    def string(self, value: Any, where: str) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(where, f"expected a non-empty string, got {value!r}")
-        return value
-
-    def vector(self, value: Any, where: str, n: int = 3) -> np.ndarray:
-        if not isinstance(value, list) or len(value) != n:
-            raise self.fail(where, f"expected a list of {n} numbers, got {value!r}")
-        return np.array([self.number(v, f"{where}[{i}]") for i, v in enumerate(value)])
-
-    def values(self, value: Any, where: str) -> dict[str, float]:
-        t = self.table(value, where)
-        return {k: self.number(v, f"{where}.{k}") for k, v in t.items()}
+_Ctx = TableReader  # the parser's name for it
 
 
 def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
@@ -291,13 +214,6 @@ def _obstacle(ctx: _Ctx, raw: Any, k: int) -> Obstacle:
     return Obstacle(ctx.string(t["name"], f"{where}.name"), Geometry(kind, size, rgba=rgba), X_W)
 
 
-def _pose(ctx: _Ctx, raw: Any, where: str) -> PoseTarget:
-    t = ctx.table(raw, where)
-    ctx.keys(t, where, {"position", "rpy"}, {"position"})
-    rpy = ctx.vector(t["rpy"], f"{where}.rpy") if "rpy" in t else None
-    return PoseTarget(ctx.vector(t["position"], f"{where}.position"), rpy)
-
-
 _SIM_TABLES = {"interaction": Interaction, "mismatch": Mismatch, "wind": Wind, "faults": Faults}
 
 
@@ -348,250 +264,22 @@ def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> Planne
     return dataclasses.replace(default, **kw)
 
 
-class _StepReader:
-    """Reads one ``[[steps]]`` table into its action's step dataclass."""
-
-    KEYS: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
-        "goto": ({"tcp", "base", "held", "relative_to"}, set()),
-        "grasp": ({"object", "link", "half_turn", "region"}, {"object", "link"}),
-        "release": ({"retreat"}, set()),
-        "articulate": ({"object", "joint", "value"}, {"object", "joint", "value"}),
-        "place": (
-            {"object", "position", "rpy", "into", "link", "retreat", "region", "on"},
-            {"object"},
-        ),
-        "insert": (
-            {"object", "into", "link", "receptacle", "depth", "retreat"},
-            {"object", "into", "link", "receptacle"},
-        ),
-    }
-
-    def __init__(self, ctx: _Ctx, objects: dict[str, SceneObject], k: int, t: dict[str, Any]):
-        self.ctx, self.objects, self.k, self.t = ctx, objects, k, t
-        self.where = f"steps[{k}]"
-
-    def object_named(self, n: str, at: str) -> SceneObject:
-        if n not in self.objects:
-            raise self.ctx.fail(
-                at, f"unknown object '{n}'; objects are: {', '.join(self.objects) or '(none)'}"
-            )
-        return self.objects[n]
-
-    def object(self, key: str) -> SceneObject:
-        at = f"{self.where}.{key}"
-        return self.object_named(self.ctx.string(self.t[key], at), at)
-
-    def link_of(self, o: SceneObject, value: Any, at: str) -> str:
-        ln = self.ctx.string(value, at)
-        if ln not in o.tree.link_names:
-            raise self.ctx.fail(
-                at, f"unknown link '{ln}'; links of '{o.name}' are: {', '.join(o.tree.link_names)}"
-            )
-        return ln
-
-    def link(self, o: SceneObject, key: str) -> str:
-        return self.link_of(o, self.t[key], f"{self.where}.{key}")
-
-    def number(self, key: str, default: float) -> float:
-        return self.ctx.number(self.t.get(key, default), f"{self.where}.{key}")
-
-    def read(self, name: str, planner: PlannerOptions) -> Step:
-        action = self.t["action"]
-        return getattr(self, f"_{action}")(self.k, name, planner)
-
-    def _goto(self, k: int, name: str, planner: PlannerOptions) -> GotoStep:
-        ctx, t, where = self.ctx, self.t, self.where
-        frames = [f for f in ("tcp", "base", "held") if f in t]
-        if len(frames) != 1:
-            raise ctx.fail(
-                where,
-                "goto needs exactly one of 'tcp', 'base' or 'held' = { position = [...], rpy = [...] }",
-            )
-        frame = frames[0]
-        raw_target = dict(ctx.table(t[frame], f"{where}.{frame}"))
-        link = None
-        if frame == "held":
-            if "link" not in raw_target:
-                raise ctx.fail(
-                    f"{where}.held", "missing 'link' (the frame of the held object to move)"
-                )
-            link = ctx.string(raw_target.pop("link"), f"{where}.held.link")
-        rel = None
-        if "relative_to" in t:
-            at = f"{where}.relative_to"
-            r = ctx.table(t["relative_to"], at)
-            ctx.keys(r, at, {"object", "link"}, {"object", "link"})
-            ro = self.object_named(ctx.string(r["object"], f"{at}.object"), f"{at}.object")
-            rel = (ro.name, self.link_of(ro, r["link"], f"{at}.link"))
-        target = _pose(ctx, raw_target, f"{where}.{frame}")
-        return GotoStep(k, name, frame, target, link, rel, planner=planner)
-
-    def _grasp(self, k: int, name: str, planner: PlannerOptions) -> GraspStep:
-        o = self.object("object")
-        half_turn = self.ctx.boolean(self.t.get("half_turn", True), f"{self.where}.half_turn")
-        link = self.link(o, "link")
-        region, exact = self.grasp_region(o, link)
-        return GraspStep(k, name, o.name, link, half_turn, region, exact, planner=planner)
-
-    def grasp_region(
-        self, o: SceneObject, link: str
-    ) -> tuple[tuple[tuple[float, ...], tuple[float, ...]] | None, bool]:
-        """A grasp's ``region``: false (the frame itself), or bounds within the object's
-        grasp region for the frame (narrowing it)."""
-        ctx, at = self.ctx, f"{self.where}.region"
-        if "region" not in self.t:
-            return None, False
-        raw = self.t["region"]
-        if raw is False:
-            return None, True
-        declared = o.affordances.grasps.get(link)
-        if declared is None:
-            raise ctx.fail(
-                at,
-                f"'{o.name}' declares no grasp region for '{link}' to narrow (its grasp "
-                f"regions: {', '.join(o.affordances.grasps) or 'none'}); give region = false "
-                "for the frame itself, or declare one (see uamkit.models.affordances)",
-            )
-        t = ctx.table(raw, at)
-        ctx.keys(t, at, {"lower", "upper"}, {"lower", "upper"})
-        lower = ctx.vector(t["lower"], f"{at}.lower", 6)
-        upper = ctx.vector(t["upper"], f"{at}.upper", 6)
-        for i in range(6):
-            lo, hi = declared.lower[i], declared.upper[i]
-            if not lo - 1e-9 <= lower[i] <= upper[i] <= hi + 1e-9:
-                raise ctx.fail(
-                    at,
-                    f"coordinate {i} ({['x', 'y', 'z', 'roll', 'pitch', 'yaw'][i]}) must narrow the "
-                    f"declared [{lo:g}, {hi:g}] (lower <= upper within it), got "
-                    f"[{lower[i]:g}, {upper[i]:g}]",
-                )
-        return (tuple(lower.tolist()), tuple(upper.tolist())), False
-
-    def _release(self, k: int, name: str, planner: PlannerOptions) -> ReleaseStep:
-        return ReleaseStep(k, name, self.retreat(), planner=planner)
-
-    def retreat(self) -> float:
-        r = self.number("retreat", RETREAT_M)
-        if r < 0:
-            raise self.ctx.fail(f"{self.where}.retreat", f"must be >= 0 m, got {r}")
-        return r
-
-    def _articulate(self, k: int, name: str, planner: PlannerOptions) -> ArticulateStep:
-        ctx, where = self.ctx, self.where
-        o = self.object("object")
-        jn = ctx.string(self.t["joint"], f"{where}.joint")
-        moving = {j.name: j for j in o.tree.moving_joints}
-        if jn not in moving:
-            raise ctx.fail(
-                f"{where}.joint",
-                f"unknown joint '{jn}'; joints of '{o.name}' are: {', '.join(moving) or '(none)'}",
-            )
-        v = ctx.number(self.t["value"], f"{where}.value")
-        j = moving[jn]
-        if j.type != "continuous" and not j.lower - 1e-9 <= v <= j.upper + 1e-9:
-            raise ctx.fail(
-                f"{where}.value", f"{v} is outside the limits of '{jn}': [{j.lower}, {j.upper}]"
-            )
-        return ArticulateStep(k, name, o.name, jn, v, planner=planner)
-
-    def _place(self, k: int, name: str, planner: PlannerOptions) -> PlaceStep:
-        t, where, ctx = self.t, self.where, self.ctx
-        o = self.object("object")
-        given = [key for key in ("position", "region", "on") if key in t]
-        if len(given) != 1:
-            raise ctx.fail(
-                where,
-                "a placement needs exactly one of 'position' (with 'rpy' or not), 'region' = "
-                "{ lower = [x, y, z], upper = [x, y, z], yaw = [lo, hi] } or 'on' = "
-                f'"object/surface"; got {", ".join(given) or "none"}',
-            )
-        if "rpy" in t and "position" not in t:
-            raise ctx.fail(f"{where}.rpy", "'rpy' goes with 'position'")
-        if "on" in t:
-            for key in ("into", "link"):
-                if key in t:
-                    raise ctx.fail(f"{where}.{key}", "'on' names the object and surface already")
-            holder, (link, region) = self.surface(o)
-            return PlaceStep(
-                k, name, o.name, None, holder, link, self.retreat(), region, planner=planner
-            )
-        into_name = self.object("into").name if "into" in t else None
-        into_link = None
-        if "link" in t:
-            if into_name is None:
-                raise ctx.fail(f"{where}.link", "'link' names a link of 'into'; give 'into' too")
-            into_link = self.link(self.objects[into_name], "link")
-        into = into_name
-        if "region" in t:
-            placed = self.place_region()
-            return PlaceStep(
-                k, name, o.name, None, into, into_link, self.retreat(), placed, planner=planner
-            )
-        target = _pose(ctx, {key: t[key] for key in ("position", "rpy") if key in t}, where)
-        return PlaceStep(k, name, o.name, target, into, into_link, self.retreat(), planner=planner)
-
-    def place_region(self) -> PlaceRegion:
-        """A placement's ``region`` table."""
-        ctx, at = self.ctx, f"{self.where}.region"
-        t = ctx.table(self.t["region"], at)
-        ctx.keys(t, at, {"lower", "upper", "yaw"}, {"lower", "upper"})
-        lo = ctx.vector(t["lower"], f"{at}.lower")
-        hi = ctx.vector(t["upper"], f"{at}.upper")
-        yaw = None
-        if "yaw" in t:
-            y = ctx.vector(t["yaw"], f"{at}.yaw", 2)
-            yaw = (float(y[0]), float(y[1]))
-        try:
-            return PlaceRegion(
-                (float(lo[0]), float(lo[1]), float(lo[2])),
-                (float(hi[0]), float(hi[1]), float(hi[2])),
-                yaw,
-            )
-        except ScenarioError as exc:
-            raise ctx.fail(at, str(exc)) from None
-
-    def surface(self, o: SceneObject) -> tuple[str, tuple[str, PlaceRegion]]:
-        """A placement's ``on = "object/surface"``: the object and the surface's region."""
-        ctx, at = self.ctx, f"{self.where}.on"
-        value = ctx.string(self.t["on"], at)
-        obj_name, _, surface = value.partition("/")
-        into = self.object_named(obj_name, at)
-        try:
-            return into.name, surface_region(into, surface, o.tree, self.t.get("name", ""))
-        except ScenarioError as exc:
-            raise ctx.fail(at, str(exc)) from None
-
-    def _insert(self, k: int, name: str, planner: PlannerOptions) -> InsertStep:
-        o, into = self.object("object"), self.object("into")
-        return InsertStep(
-            k,
-            name,
-            o.name,
-            self.link(o, "link"),
-            into.name,
-            self.link(into, "receptacle"),
-            self.number("depth", INSERT_DEPTH_M),
-            retreat_m=self.retreat(),
-            planner=planner,
-        )
-
-
 def _step(
     ctx: _Ctx, raw: Any, k: int, objects: dict[str, SceneObject], planner: PlannerOptions
 ) -> Step:
     where = f"steps[{k}]"
     t = ctx.table(raw, where)
     action = t.get("action")
-    if action not in ACTIONS:
+    if action not in REGISTRY:
         raise ctx.fail(
-            f"{where}.action", f"unknown action {action!r}; actions are: {', '.join(ACTIONS)}"
+            f"{where}.action", f"unknown action {action!r}; actions are: {', '.join(REGISTRY)}"
         )
-    allowed, required = _StepReader.KEYS[action]
-    ctx.keys(t, where, allowed | {"action", "name", "planner"}, required)
+    spec = REGISTRY[action]
+    ctx.keys(t, where, spec.keys | {"action", "name", "planner"}, spec.required)
     name = ctx.string(t.get("name", f"{action} {k + 1}"), f"{where}.name")
     if "planner" in t:
         planner = _planner(ctx, t["planner"], f"{where}.planner", planner)
-    return _StepReader(ctx, objects, k, t).read(name, planner)
+    return spec.read(StepReader(ctx, objects, k, t), k, name, planner)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -23,16 +23,11 @@ from uamkit.models.platform import PlatformModel, build_platform, default_platfo
 from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.problem import TrajOptProblem
-from uamkit.tasks.actions import ACTIONS, ActionContext, PlannedSegment, ways
+from uamkit.tasks.actions import ACTIONS, REGISTRY, ActionContext, Holding, PlannedSegment, ways
 from uamkit.tasks.reach import StepReach, step_reach
 from uamkit.tasks.scene import Scene, initial_scene
 from uamkit.tasks.steps import (
-    ArticulateStep,
-    GotoStep,
     GraspStep,
-    InsertStep,
-    PlaceStep,
-    ReleaseStep,
     Step,
     TaskSpec,
 )
@@ -169,61 +164,17 @@ def _check_start(task: TaskSpec, platform: PlatformModel, scene: Scene) -> None:
         )
 
 
-@dataclass
-class _Holding:
-    """What the gripper holds as the sequence goes (checked before planning)."""
-
-    name: str | None = None
-    articulated: bool = False
-
-    def check(self, task: TaskSpec, step: Step, where: str) -> None:
-        """Refuse a step that cannot follow what came before; update the holding."""
-        if isinstance(step, GraspStep):
-            obj = task.object(step.object)
-            if not obj.movable and not any(j.is_moving for j in obj.tree.path_from_root(step.link)):
-                raise ScenarioError(
-                    f"{where}: '{obj.name}/{step.link}' is fixed to the world and "
-                    f"'{obj.name}' is not movable (set movable = true to carry it)"
-                )
-            self.name, self.articulated = obj.name, not obj.movable
-        elif isinstance(step, ReleaseStep):
-            if self.name is None:
-                raise ScenarioError(f"{where}: release, but the gripper holds nothing")
-            self.name = None
-        elif isinstance(step, ArticulateStep):
-            if self.name != step.object or not self.articulated:
-                raise ScenarioError(
-                    f"{where}: articulate '{step.object}' needs a grasp of its handle first "
-                    f"(the gripper holds {self.name or 'nothing'})"
-                )
-        elif isinstance(step, PlaceStep | InsertStep):
-            if self.name != step.object or self.articulated:
-                raise ScenarioError(
-                    f"{where}: {step.action} '{step.object}' needs it picked up first "
-                    f"(the gripper holds {self.name or 'nothing'})"
-                )
-            self.name = None
-        elif isinstance(step, GotoStep):
-            self._check_goto(step, where)
-
-    def _check_goto(self, step: GotoStep, where: str) -> None:
-        if self.name is not None and self.articulated:
-            raise ScenarioError(
-                f"{where}: goto while holding the articulated '{self.name}'; release it first"
-            )
-        if step.frame == "held" and self.name is None:
-            raise ScenarioError(f"{where}: goto with 'held' needs a carried object")
-
-
 def check_task(task: TaskSpec, platform: PlatformModel) -> Scene:
     """Everything that can be checked before planning: the start state (names, limits, no
     collision) and the sequence (what is held when). Returns the initial scene."""
     scene = initial_scene(task, platform)
     _check_start(task, platform, scene)
-    holding = _Holding()
+    holding = Holding()
     src = task.source or task.name
     for step in task.steps:
-        holding.check(task, step, f"{src}: steps[{step.index}] ('{step.name}')")
+        REGISTRY[step.action].check(
+            holding, task, step, f"{src}: steps[{step.index}] ('{step.name}')"
+        )
     return scene
 
 

@@ -149,11 +149,6 @@ class InsertStep(Step):
     retreat_m: float = RETREAT_M
 
 
-STEP_TYPES: dict[str, type[Step]] = {
-    t.action: t for t in (GotoStep, GraspStep, ReleaseStep, ArticulateStep, PlaceStep, InsertStep)
-}
-
-
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
     """A whole task: the world, the robot's start, the steps and the seed."""

@@ -8,10 +8,12 @@ from uamkit.errors import ScenarioError
 from uamkit.models.scene import SceneObject, object_link
 from uamkit.models.tree import Joint
 from uamkit.planning.goals import JointGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, plan_segment
 from uamkit.tasks.actions.place import PLACE_CLEARANCE_M
+from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import ArticulateStep
+from uamkit.tasks.steps import ArticulateStep, TaskSpec
 
 JOINT_TOLERANCE = 0.01  # m or rad
 # to a joint limit (closing a drawer or a door), it ends this close to it: closed means closed
@@ -70,3 +72,42 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
     )
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> ArticulateStep:
+    ctx, where = r.ctx, r.where
+    o = r.object("object")
+    jn = ctx.string(r.t["joint"], f"{where}.joint")
+    moving = {j.name: j for j in o.tree.moving_joints}
+    if jn not in moving:
+        raise ctx.fail(
+            f"{where}.joint",
+            f"unknown joint '{jn}'; joints of '{o.name}' are: {', '.join(moving) or '(none)'}",
+        )
+    v = ctx.number(r.t["value"], f"{where}.value")
+    j = moving[jn]
+    if j.type != "continuous" and not j.lower - 1e-9 <= v <= j.upper + 1e-9:
+        raise ctx.fail(
+            f"{where}.value", f"{v} is outside the limits of '{jn}': [{j.lower}, {j.upper}]"
+        )
+    return ArticulateStep(k, name, o.name, jn, v, planner=planner)
+
+
+def check(holding: Holding, task: TaskSpec, step: ArticulateStep, where: str) -> None:
+    """The object's handle must be what is held."""
+    if holding.name != step.object or not holding.articulated:
+        raise ScenarioError(
+            f"{where}: articulate '{step.object}' needs a grasp of its handle first "
+            f"(the gripper holds {holding.name or 'nothing'})"
+        )
+
+
+ACTION = Action(
+    "articulate",
+    ArticulateStep,
+    keys=frozenset({"object", "joint", "value"}),
+    required=frozenset({"object", "joint", "value"}),
+    read=read,
+    check=check,
+    plan=articulate,
+)

@@ -7,9 +7,11 @@ import numpy as np
 from uamkit.errors import ScenarioError
 from uamkit.models.platform import BASE_LINK, TCP_FRAME
 from uamkit.planning.goals import Goal, PoseGoal, PositionGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
+from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import GotoStep
+from uamkit.tasks.steps import GotoStep, TaskSpec
 
 
 def goto(ctx: ActionContext, scene: Scene, step: GotoStep) -> StepOutcome:
@@ -42,3 +44,50 @@ def goto(ctx: ActionContext, scene: Scene, step: GotoStep) -> StepOutcome:
         )
     segment, scene = plan_segment(ctx, scene, [goal], name=step.name)
     return StepOutcome((segment,), scene)
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> GotoStep:
+    ctx, t, where = r.ctx, r.t, r.where
+    frames = [f for f in ("tcp", "base", "held") if f in t]
+    if len(frames) != 1:
+        raise ctx.fail(
+            where,
+            "goto needs exactly one of 'tcp', 'base' or 'held' = { position = [...], rpy = [...] }",
+        )
+    frame = frames[0]
+    raw_target = dict(ctx.table(t[frame], f"{where}.{frame}"))
+    link = None
+    if frame == "held":
+        if "link" not in raw_target:
+            raise ctx.fail(f"{where}.held", "missing 'link' (the frame of the held object to move)")
+        link = ctx.string(raw_target.pop("link"), f"{where}.held.link")
+    rel = None
+    if "relative_to" in t:
+        at = f"{where}.relative_to"
+        rt = ctx.table(t["relative_to"], at)
+        ctx.keys(rt, at, {"object", "link"}, {"object", "link"})
+        ro = r.object_named(ctx.string(rt["object"], f"{at}.object"), f"{at}.object")
+        rel = (ro.name, r.link_of(ro, rt["link"], f"{at}.link"))
+    target = ctx.pose(raw_target, f"{where}.{frame}")
+    return GotoStep(k, name, frame, target, link, rel, planner=planner)
+
+
+def check(holding: Holding, task: TaskSpec, step: GotoStep, where: str) -> None:
+    """A goto drags no articulated object along; moving a held frame needs something held."""
+    if holding.name is not None and holding.articulated:
+        raise ScenarioError(
+            f"{where}: goto while holding the articulated '{holding.name}'; release it first"
+        )
+    if step.frame == "held" and holding.name is None:
+        raise ScenarioError(f"{where}: goto with 'held' needs a carried object")
+
+
+ACTION = Action(
+    "goto",
+    GotoStep,
+    keys=frozenset({"tcp", "base", "held", "relative_to"}),
+    required=frozenset(),
+    read=read,
+    check=check,
+    plan=goto,
+)

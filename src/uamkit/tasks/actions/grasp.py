@@ -29,6 +29,7 @@ from uamkit.models.platform import TCP_FRAME
 from uamkit.models.scene import SceneObject
 from uamkit.plan import GripperEvent
 from uamkit.planning.goals import Goal, PoseGoal, Region, RegionGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.spatial import se3
 from uamkit.tasks.actions.base import (
     ActionContext,
@@ -38,8 +39,9 @@ from uamkit.tasks.actions.base import (
     tcp_pose,
 )
 from uamkit.tasks.actions.release import release_segment
+from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import RETREAT_M, GraspStep
+from uamkit.tasks.steps import RETREAT_M, GraspStep, TaskSpec
 from uamkit.vkc.chain import Grasp, Held
 
 GRASP_POSITION_TOLERANCE_M = 0.003
@@ -178,3 +180,68 @@ def grasp(ctx: ActionContext, scene: Scene, step: GraspStep) -> StepOutcome:
         scene = dataclasses.replace(scene, grasp=Grasp(obj, step.link, X_tcp.actInv(X_goal)))
     notes.append(f"gripper closed on {obj.name}/{step.link}")
     return StepOutcome(tuple(segments), scene, tuple(notes))
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> GraspStep:
+    o = r.object("object")
+    half_turn = r.ctx.boolean(r.t.get("half_turn", True), f"{r.where}.half_turn")
+    link = r.link(o, "link")
+    region, exact = grasp_region(r, o, link)
+    return GraspStep(k, name, o.name, link, half_turn, region, exact, planner=planner)
+
+
+def grasp_region(
+    r: StepReader, o: SceneObject, link: str
+) -> tuple[tuple[tuple[float, ...], tuple[float, ...]] | None, bool]:
+    """A grasp's ``region``: false (the frame itself), or bounds within the object's
+    grasp region for the frame (narrowing it)."""
+    ctx, at = r.ctx, f"{r.where}.region"
+    if "region" not in r.t:
+        return None, False
+    raw = r.t["region"]
+    if raw is False:
+        return None, True
+    declared = o.affordances.grasps.get(link)
+    if declared is None:
+        raise ctx.fail(
+            at,
+            f"'{o.name}' declares no grasp region for '{link}' to narrow (its grasp "
+            f"regions: {', '.join(o.affordances.grasps) or 'none'}); give region = false "
+            "for the frame itself, or declare one (see uamkit.models.affordances)",
+        )
+    t = ctx.table(raw, at)
+    ctx.keys(t, at, {"lower", "upper"}, {"lower", "upper"})
+    lower = ctx.vector(t["lower"], f"{at}.lower", 6)
+    upper = ctx.vector(t["upper"], f"{at}.upper", 6)
+    for i in range(6):
+        lo, hi = declared.lower[i], declared.upper[i]
+        if not lo - 1e-9 <= lower[i] <= upper[i] <= hi + 1e-9:
+            raise ctx.fail(
+                at,
+                f"coordinate {i} ({['x', 'y', 'z', 'roll', 'pitch', 'yaw'][i]}) must narrow the "
+                f"declared [{lo:g}, {hi:g}] (lower <= upper within it), got "
+                f"[{lower[i]:g}, {upper[i]:g}]",
+            )
+    return (tuple(lower.tolist()), tuple(upper.tolist())), False
+
+
+def check(holding: Holding, task: TaskSpec, step: GraspStep, where: str) -> None:
+    """The grasped link must move (an articulated object's) or the object be movable."""
+    obj = task.object(step.object)
+    if not obj.movable and not any(j.is_moving for j in obj.tree.path_from_root(step.link)):
+        raise ScenarioError(
+            f"{where}: '{obj.name}/{step.link}' is fixed to the world and "
+            f"'{obj.name}' is not movable (set movable = true to carry it)"
+        )
+    holding.name, holding.articulated = obj.name, not obj.movable
+
+
+ACTION = Action(
+    "grasp",
+    GraspStep,
+    keys=frozenset({"object", "link", "half_turn", "region"}),
+    required=frozenset({"object", "link"}),
+    read=read,
+    check=check,
+    plan=grasp,
+)

@@ -12,10 +12,13 @@ from uamkit.errors import ScenarioError
 from uamkit.models.scene import object_link
 from uamkit.plan import Seat
 from uamkit.planning.goals import PoseGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
+from uamkit.tasks.actions.place import check as place_check
 from uamkit.tasks.actions.release import let_go
+from uamkit.tasks.actions.spec import Action, StepReader
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import InsertStep
+from uamkit.tasks.steps import INSERT_DEPTH_M, InsertStep
 from uamkit.vkc.chain import GRIPPER_GROUP
 
 FINGER_CLEARANCE_M = 0.003  # the gripper may come this close to the receptacle while inserting
@@ -72,3 +75,29 @@ def insert(ctx: ActionContext, scene: Scene, step: InsertStep) -> StepOutcome:
     notes = (f"{obj.name} inserted into {into.name}",)
     on = (step.into, step.receptacle)
     return let_go(ctx, scene, (segment,), step.retreat_m, step.name, on, seat, notes)
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> InsertStep:
+    o, into = r.object("object"), r.object("into")
+    return InsertStep(
+        k,
+        name,
+        o.name,
+        r.link(o, "link"),
+        into.name,
+        r.link(into, "receptacle"),
+        r.number("depth", INSERT_DEPTH_M),
+        retreat_m=r.retreat(),
+        planner=planner,
+    )
+
+
+ACTION = Action(
+    "insert",
+    InsertStep,
+    keys=frozenset({"object", "into", "link", "receptacle", "depth", "retreat"}),
+    required=frozenset({"object", "into", "link", "receptacle"}),
+    read=read,
+    check=place_check,
+    plan=insert,
+)

@@ -22,10 +22,12 @@ from uamkit.models.meshes import mesh_bounds
 from uamkit.models.scene import SceneObject, object_link
 from uamkit.models.tree import Geometry, KinematicTree
 from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal, Region, RegionGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
 from uamkit.tasks.actions.release import let_go
+from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
-from uamkit.tasks.steps import PlaceRegion, PlaceStep
+from uamkit.tasks.steps import InsertStep, PlaceRegion, PlaceStep, TaskSpec
 
 PLACE_CLEARANCE_M = 0.002
 
@@ -171,3 +173,92 @@ def surface_region(
             f"({(s.upper[0] - s.lower[0]) * 1000:.0f} x {(s.upper[1] - s.lower[1]) * 1000:.0f} mm)"
         )
     return s.link, PlaceRegion(lower, upper, None, f"on {into.name}/{surface}")
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> PlaceStep:
+    t, where, ctx = r.t, r.where, r.ctx
+    o = r.object("object")
+    given = [key for key in ("position", "region", "on") if key in t]
+    if len(given) != 1:
+        raise ctx.fail(
+            where,
+            "a placement needs exactly one of 'position' (with 'rpy' or not), 'region' = "
+            "{ lower = [x, y, z], upper = [x, y, z], yaw = [lo, hi] } or 'on' = "
+            f'"object/surface"; got {", ".join(given) or "none"}',
+        )
+    if "rpy" in t and "position" not in t:
+        raise ctx.fail(f"{where}.rpy", "'rpy' goes with 'position'")
+    if "on" in t:
+        for key in ("into", "link"):
+            if key in t:
+                raise ctx.fail(f"{where}.{key}", "'on' names the object and surface already")
+        holder, (link, region) = place_surface(r, o)
+        return PlaceStep(k, name, o.name, None, holder, link, r.retreat(), region, planner=planner)
+    into_name = r.object("into").name if "into" in t else None
+    into_link = None
+    if "link" in t:
+        if into_name is None:
+            raise ctx.fail(f"{where}.link", "'link' names a link of 'into'; give 'into' too")
+        into_link = r.link(r.objects[into_name], "link")
+    into = into_name
+    if "region" in t:
+        placed = place_region(r)
+        return PlaceStep(
+            k, name, o.name, None, into, into_link, r.retreat(), placed, planner=planner
+        )
+    target = ctx.pose({key: t[key] for key in ("position", "rpy") if key in t}, where)
+    return PlaceStep(k, name, o.name, target, into, into_link, r.retreat(), planner=planner)
+
+
+def place_region(r: StepReader) -> PlaceRegion:
+    """A placement's ``region`` table."""
+    ctx, at = r.ctx, f"{r.where}.region"
+    t = ctx.table(r.t["region"], at)
+    ctx.keys(t, at, {"lower", "upper", "yaw"}, {"lower", "upper"})
+    lo = ctx.vector(t["lower"], f"{at}.lower")
+    hi = ctx.vector(t["upper"], f"{at}.upper")
+    yaw = None
+    if "yaw" in t:
+        y = ctx.vector(t["yaw"], f"{at}.yaw", 2)
+        yaw = (float(y[0]), float(y[1]))
+    try:
+        return PlaceRegion(
+            (float(lo[0]), float(lo[1]), float(lo[2])),
+            (float(hi[0]), float(hi[1]), float(hi[2])),
+            yaw,
+        )
+    except ScenarioError as exc:
+        raise ctx.fail(at, str(exc)) from None
+
+
+def place_surface(r: StepReader, o: SceneObject) -> tuple[str, tuple[str, PlaceRegion]]:
+    """A placement's ``on = "object/surface"``: the object and the surface's region."""
+    ctx, at = r.ctx, f"{r.where}.on"
+    value = ctx.string(r.t["on"], at)
+    obj_name, _, surface = value.partition("/")
+    into = r.object_named(obj_name, at)
+    try:
+        return into.name, surface_region(into, surface, o.tree, r.t.get("name", ""))
+    except ScenarioError as exc:
+        raise ctx.fail(at, str(exc)) from None
+
+
+def check(holding: Holding, task: TaskSpec, step: PlaceStep | InsertStep, where: str) -> None:
+    """What is put down must be what is carried (a placement or an insertion)."""
+    if holding.name != step.object or holding.articulated:
+        raise ScenarioError(
+            f"{where}: {step.action} '{step.object}' needs it picked up first "
+            f"(the gripper holds {holding.name or 'nothing'})"
+        )
+    holding.name = None
+
+
+ACTION = Action(
+    "place",
+    PlaceStep,
+    keys=frozenset({"object", "position", "rpy", "into", "link", "retreat", "region", "on"}),
+    required=frozenset({"object"}),
+    read=read,
+    check=check,
+    plan=place,
+)

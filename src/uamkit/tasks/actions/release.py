@@ -14,6 +14,7 @@ from uamkit.errors import PlanningError, ScenarioError
 from uamkit.models.platform import TCP_FRAME
 from uamkit.plan import GripperEvent, Seat
 from uamkit.planning.goals import Region, RegionGoal
+from uamkit.planning.problem import PlannerOptions
 from uamkit.planning.reach import goal_reach
 from uamkit.tasks.actions.base import (
     ActionContext,
@@ -22,8 +23,9 @@ from uamkit.tasks.actions.base import (
     plan_segment,
     tcp_pose,
 )
+from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene, released
-from uamkit.tasks.steps import ReleaseStep
+from uamkit.tasks.steps import ReleaseStep, TaskSpec
 
 RETREAT_ROTATION_RAD = 0.05  # the TCP's orientation as it backs off, within this
 # where no goal state backs off straight (uamkit.planning.reach), the retreat may turn this much
@@ -156,3 +158,25 @@ def let_go(
 def release(ctx: ActionContext, scene: Scene, step: ReleaseStep) -> StepOutcome:
     """Open the gripper and retreat (``retreat_m``, default 6 cm)."""
     return let_go(ctx, scene, (), step.retreat_m, step.name)
+
+
+def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> ReleaseStep:
+    return ReleaseStep(k, name, r.retreat(), planner=planner)
+
+
+def check(holding: Holding, task: TaskSpec, step: ReleaseStep, where: str) -> None:
+    """Something must be held to be let go."""
+    if holding.name is None:
+        raise ScenarioError(f"{where}: release, but the gripper holds nothing")
+    holding.name = None
+
+
+ACTION = Action(
+    "release",
+    ReleaseStep,
+    keys=frozenset({"retreat"}),
+    required=frozenset(),
+    read=read,
+    check=check,
+    plan=release,
+)
