@@ -6,10 +6,10 @@ When a change is meant to alter them, regenerate the files and commit them with 
 
     make golden          # or: .venv/bin/python tests/golden.py --write
 
-The fingerprints leave out what depends on the machine's speed (planning and wall times, real
-time factors, the allocator's microseconds per call); everything else is kept: every waypoint
-and time stamp, the gripper events, the attachments, the objects' final poses, the segment
-statistics, the flight's tracking, clearance and task checks.
+The fingerprints leave out what depends on the machine (planning and wall times, real time
+factors, the allocator's microseconds per call, the scenario file's absolute path); everything
+else is kept: every waypoint and time stamp, the gripper events, the attachments, the objects'
+final poses, the segment statistics, the flight's tracking, clearance and task checks.
 """
 
 from __future__ import annotations
@@ -29,9 +29,16 @@ DIGITS = 10  # significant digits kept of each number
 # numbers agree when within this of each other (relative, or absolute near zero): the stored
 # ones are rounded to DIGITS, and summation order may differ in the last bits between builds
 RTOL, ATOL = 1e-7, 1e-9
-# keys whose values are times measured on the wall clock, not results
+# keys whose values depend on the machine, not the results: times on the wall clock, and the
+# scenario file's absolute path (the checkout's place)
 MACHINE_KEYS = frozenset(
-    {"planning_time_s", "wall_time_s", "real_time_factor", "allocator_us_per_call"}
+    {
+        "planning_time_s",
+        "wall_time_s",
+        "real_time_factor",
+        "allocator_us_per_call",
+        "scenario_file",
+    }
 )
 
 
