@@ -4,6 +4,7 @@ faults, the named worlds, and determinism with every disturbance on."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -377,3 +378,29 @@ def test_bench_allocation_reports_every_allocator(capsys):
     assert "--seeds" in capsys.readouterr().err
     assert main(["bench", "allocation", "--allocators", "downwash,magic"]) == 2
     assert "magic" in capsys.readouterr().err
+
+
+def test_the_kernels_entry_points_fly_what_numba_dispatch_flies(tmp_path):
+    """The loop calls its kernels' compiled entry points, past numba's type checks; flown with
+    the dispatcher instead (UAMKIT_KERNEL_DISPATCH=1: a wrong argument type would be refused),
+    the severe world's run (every disturbance on) ends in the same state to the bit."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, sys; sys.path.insert(0, 'tests'); import test_world as w\n"
+        "from uamkit.sim.config import SimConfig\n"
+        "r = w.Simulator(w.PLATFORM, w.SceneSpec(), w._plan(2.0, 0.3),"
+        " SimConfig.preset('severe', seed=2)).run()\n"
+        "np.save(sys.argv[1], r.final_qpos)\n"
+    )
+    out = tmp_path / "qpos.npy"
+    env = {**os.environ, "UAMKIT_KERNEL_DISPATCH": "1", "MUJOCO_GL": "egl"}
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(out)], cwd=root, env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    here = Simulator(PLATFORM, SceneSpec(), _plan(2.0, 0.3), SimConfig.preset("severe", seed=2))
+    np.testing.assert_array_equal(np.load(out), here.run().final_qpos)

@@ -8,12 +8,15 @@ does (a test of the simulator's speed, ``uamkit bench sim``, keeps the loop's ov
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numba
 import numpy as np
 
 from uamkit.errors import UamkitError
+
+DISPATCH = os.environ.get("UAMKIT_KERNEL_DISPATCH", "") not in ("", "0")
 
 
 def bundle(*fields: str | tuple[str, Any]) -> tuple[np.dtype, Any]:
@@ -41,7 +44,11 @@ def compiled(kernel: Any, *example: Any) -> Any:
     the types of the ``example`` arguments), to call without numba's dispatch: the dispatcher
     types every argument on every call, which at the closed loop's rates costs more than the
     kernels themselves (a bundle of arrays, several times more). Its arguments must then be
-    of exactly those types; the loop's bundles are made once, of the right ones."""
+    of exactly those types; the loop's bundles are made once, of the right ones. With
+    ``UAMKIT_KERNEL_DISPATCH=1`` in the environment (read at import) the dispatcher is kept,
+    which refuses a wrong type (a test flies the same run both ways)."""
+    if DISPATCH:
+        return kernel
     if example:
         signature = tuple(numba.typeof(a) for a in example)
         kernel.compile(signature)
