@@ -67,7 +67,7 @@ class Twin:
     ):
         self.placements = placements or []
         self.sim = Simulator(platform, world, plan, config or SimConfig(), floor=True)
-        self.run = self.sim.start()
+        self.plant = self.sim.start()  # the world, its effects, the platform's own loops
         self.rig, self.plan, self.spec = rig, plan, world
         self.cut_mocap_at_s = cut_mocap_at_s
         self.cfs = []
@@ -84,14 +84,14 @@ class Twin:
         self.servo_ids = [*rig.servos.ids, rig.servos.gripper_id]
         self.servos = ServoServer(self.servo_ids, rig.servos.port)
         self.mocap = NatNetServer(rig.mocap.host, rig.mocap.command_port, rig.mocap.rigid_body_id)
-        r, m = self.run, self.sim.world.model
+        r, m = self.plant, self.sim.world.model
         h = r.h
         self.h = h
-        self.Rz = r.allocator.Rz
+        self.Rz = r.Rz
         self.gen_bodies = [int(m.site_bodyid[s]) for s in r.env.sites[::4]]
         # the plan's gripper events, taken as the gripper servo is sent closed or open: closed
         # below the threshold midway between the remote PC's two targets, open above it
-        grip_open = float(self.sim.world.data.qpos[self.run.h.arm_q][-1])
+        grip_open = float(self.sim.world.data.qpos[self.plant.h.arm_q][-1])
         self.schedule = GripperSchedule(self.sim.reference, GripperTargets.of(platform, grip_open))
         self.grip_threshold = self.schedule.targets.threshold_m
         self.gripper_closed = False
@@ -145,7 +145,7 @@ class Twin:
         self.goal_rate = step / dt
         R = d.xmat[h.base].reshape(3, 3)
         grip = float(q[n])
-        tau = self.run.arm.update(
+        tau = self.plant.arm.update(
             np.r_[self.goal_ref, grip],
             np.r_[self.goal_rate, 0.0],
             np.zeros(n + 1),
@@ -168,8 +168,8 @@ class Twin:
             if event is not None:
                 self.held = event.object if event.action == "close" else None
                 self.gripper_log.append(self._event_record(event))
-                self.run.gripper.apply(event)
-                self.run.arm.set_payload(self.run.gripper.payload())
+                self.plant.gripper.apply(event)
+                self.plant.arm.set_payload(self.plant.gripper.payload())
 
     # --- the quadcopters -------------------------------------------------------------------
     def _onboard(self, now: float, dt: float) -> None:
@@ -183,7 +183,7 @@ class Twin:
             yaw = roll_pitch_yaw(d.xmat[self.gen_bodies[i]].reshape(3, 3))[2]
             axis = thrust_axis(sp.roll, sp.pitch, yaw)
             angles[i] = gimbal_angles(R_WB, self.Rz[i], axis, float(q_g[i, 0]))
-        rotor_cmd, _ = self.run.gimbals.update(
+        rotor_cmd, _ = self.plant.gimbals.update(
             thrust, angles, q_g.copy(), d.qvel[h.gimbal_v].reshape(4, 2).copy(), dt
         )
         d.ctrl[h.rotor_ctrl] = rotor_cmd.ravel()
@@ -216,7 +216,7 @@ class Twin:
     def serve(self, duration_s: float | None = None, exit_after_idle_s: float | None = None):
         """Step the plant on the wall clock until stopped (SIGINT/SIGTERM), ``duration_s`` of
         flight, or ``exit_after_idle_s`` without setpoints after some arrived."""
-        r, cfg = self.run, self.sim.config
+        r, cfg = self.plant, self.sim.config
         m, d = self.sim.world.model, self.sim.world.data
         stride = cfg.ticks(cfg.onboard_hz)
         mocap_every = cfg.ticks(cfg.mocap_hz)
@@ -271,7 +271,7 @@ class Twin:
     def report(self, simulated_s: float) -> dict[str, Any]:
         """The twin's summary: the simulator's task checks of the world as it ended, whether
         each placed object is inside what it was put into, and the clock."""
-        state = _TwinState(self.sim.world, self.run.gripper.capture)
+        state = _TwinState(self.sim.world, self.plant.gripper.capture)
         checks = task_checks(state, self.spec, self.plan)  # type: ignore[arg-type]
         checks += containment_checks(state, self.spec, self.placements)
         d, h = self.sim.world.data, self.h

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from uamkit.control.allocation import AllocatorBase
+from uamkit.control.allocation.base import yaw_rotations
 from uamkit.control.arm import ArmController
 from uamkit.control.onboard import GimbalControllers
 from uamkit.control.vehicle import FlightController
@@ -173,12 +174,19 @@ class _Handles:
         )
 
 
-class _Run:
-    """One run's state: the controllers, the links between them and the log."""
+class Plant:
+    """The simulated platform in its world, as its drivers see it: the MuJoCo world at the
+    plan's start (hovering), where the platform's parts sit in MuJoCo's arrays (``h``), the
+    world's effects (``env``: downwash, wind, faults), the gripper's welds (``gripper``) and the
+    stand-ins of the platform's own loops, the quadcopters' gimbal PID and mixing
+    (``gimbals``) and the arm's computed torque (``arm``), with each generator's yaw on the
+    frame (``Rz``). The simulator's loop (:class:`Simulator`) and the real-time twin
+    (``uamkit.rig.twin``) drive it; the remote PC's side is :class:`~uamkit.sim.core.
+    ControlCore`."""
 
     def __init__(self, sim: Simulator):
-        cfg, w, params = sim.config, sim.world, sim.platform.params
-        self.sim, self.cfg, self.m, self.d = sim, cfg, w.model, w.data
+        w, params = sim.world, sim.platform.params
+        self.world, self.m, self.d = w, w.model, w.data
         self.h = h = _Handles.of(w.model, sim.platform)
         self.q0 = sim.reference.joints(0.0)[0]
         _set_robot_state(w, sim.platform, self.q0)
@@ -187,6 +195,25 @@ class _Run:
         mujoco.mj_forward(self.m, self.d)
         self.gimbals = GimbalControllers(params)
         self.arm = ArmController(sim.platform)
+        self.Rz = yaw_rotations(params)
+        self.env = Environment(
+            w, params, sim.plant, sim.config, sim.reference.duration, sim.stream(STREAM_WIND)
+        )
+        self.gripper = Gripper(w, sim.spec, sim.plan)
+
+
+class _Run:
+    """One run's state: the plant, the remote PC's controllers, the links between them (delay,
+    noise, dropouts) and the log."""
+
+    def __init__(self, sim: Simulator):
+        cfg, params = sim.config, sim.platform.params
+        self.plant = plant = Plant(sim)
+        self.sim, self.cfg, self.m, self.d = sim, cfg, plant.m, plant.d
+        h = self.h = plant.h
+        self.q0 = plant.q0
+        self.gimbals, self.arm = plant.gimbals, plant.arm
+        self.env, self.gripper = plant.env, plant.gripper
         self.every = {
             hz: cfg.ticks(getattr(cfg, hz))
             for hz in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz")
@@ -202,12 +229,8 @@ class _Run:
         )
         hover = self.core.allocator.previous
         self.noise = Noise(sim.rng, cfg)
-        self.env = Environment(
-            w, params, sim.plant, cfg, sim.reference.duration, sim.stream(STREAM_WIND)
-        )
         self.dropout_rng = sim.stream(STREAM_DROPOUT)
         self.dropout_left, self.frames_lost = 0, 0
-        self.gripper = Gripper(w, sim.spec, sim.plan)
         sources = LogSources(h.base, h.arm_q_idx, h.gimbal_q_idx, h.rotor_idx, self.m.actuator_gear)
         self.log = LogBuffer(len(self.refs), self.refs.q.shape[1], sources)
         self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
@@ -425,10 +448,10 @@ class Simulator:
         )
         self.reference = Reference(plan, self.config.hold_s)
 
-    def start(self) -> _Run:
-        """A run's initial state (its controllers, world and environment) for a driver of its
-        own, such as the real-time twin (``uamkit.rig.twin``); :meth:`run` drives one itself."""
-        return _Run(self)
+    def start(self) -> Plant:
+        """The plant at the plan's start, for a driver of its own, such as the real-time twin
+        (``uamkit.rig.twin``); :meth:`run` drives one itself, with the remote PC's controllers."""
+        return Plant(self)
 
     def stream(self, k: int) -> np.random.Generator:
         """The run's random stream ``k`` (the noise uses ``rng``; each disturbance its own,
@@ -481,10 +504,9 @@ def physics_only(sim: Simulator, inputs: RecordedInputs) -> tuple[float, np.ndar
     gripper events, no control (the world's effects, downwash and wind, are physics and stay):
     (wall time in s, the final qpos). MuJoCo is deterministic, so this replays the run's physics
     exactly (a test checks the final state)."""
-    run = _Run(sim)  # the same initial state and the same world
-    m, d, env = sim.world.model, sim.world.data, run.env
-    remote_every, hz = run.every["remote_hz"], sim.config.physics_hz
-    gripper = Gripper(sim.world, sim.spec, sim.plan)
+    plant = Plant(sim)  # the same initial state and the same world
+    m, d, env, gripper = plant.m, plant.d, plant.env, plant.gripper
+    remote_every, hz = sim.config.ticks(sim.config.remote_hz), sim.config.physics_hz
     events = list(inputs.events)
     ctrl, stride = inputs.ctrl, inputs.stride
     t0 = time.perf_counter()

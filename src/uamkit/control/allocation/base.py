@@ -82,6 +82,16 @@ class Allocator(Protocol):
         ...
 
 
+def yaw_rotations(params: PlatformParams) -> np.ndarray:
+    """R_z(psi_i) of each generator's yaw offset on the frame (n, 3, 3)."""
+    return np.array(
+        [
+            [[np.cos(p), -np.sin(p), 0.0], [np.sin(p), np.cos(p), 0.0], [0.0, 0.0, 1.0]]
+            for p in params.generator.yaw_offsets_rad
+        ]
+    )
+
+
 class AllocatorBase(abc.ABC):
     """Geometry shared by the allocators: positions d_i, yaw offsets, W and its pseudo-inverse."""
 
@@ -93,12 +103,7 @@ class AllocatorBase(abc.ABC):
         self.d = params.generator_positions_m()
         self.psi = np.array(params.generator.yaw_offsets_rad)
         self.n = len(self.psi)
-        self.Rz = np.array(
-            [
-                [[np.cos(p), -np.sin(p), 0.0], [np.sin(p), np.cos(p), 0.0], [0.0, 0.0, 1.0]]
-                for p in self.psi
-            ]
-        )
+        self.Rz = yaw_rotations(params)
         self.W = np.ascontiguousarray(wrench_matrix(self.d))
         self.W_pinv = np.ascontiguousarray(np.linalg.pinv(self.W))
         hover = params.total_mass_kg * params.gravity_m_s2 / self.n
