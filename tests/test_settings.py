@@ -142,3 +142,24 @@ def test_the_settings_reference_is_current():
 
     page = (ROOT / "docs" / "reference" / "settings.md").read_text()
     assert page == settings_reference(), "run `make reference` and commit the page"
+
+
+def _campaign_cases():
+    from uamkit.campaign.spec import CampaignSettings
+
+    for name, (_f, s, tp) in settings_of(CampaignSettings).items():
+        for value in _outside(s, tp):
+            yield pytest.param(name, value, id=f"campaign.{name}={value!r}")
+
+
+@pytest.mark.parametrize(("name", "value"), list(_campaign_cases()))
+def test_a_campaign_refuses_a_value_outside_a_setting_as_the_code_does(name, value):
+    """A campaign's [campaign] settings the same way (as `uamkit campaign` reads the file)."""
+    from uamkit.campaign.spec import CampaignSettings, spec_from_doc
+
+    with pytest.raises(ParameterError) as in_code:
+        CampaignSettings(**{name: value})
+    with pytest.raises(ScenarioError) as in_file:
+        spec_from_doc({"campaign": {"family": "lightbulb", name: value}}, "c.toml")
+    message = str(in_file.value)
+    assert f"campaign.{name}" in message and in_code.value.expected in message, message

@@ -43,9 +43,33 @@ from uamkit.scenario import parse_scenario, scenario_path
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS
 from uamkit.tasks.runner import check_task, robot_platform
-from uamkit.typed_config import read_setting, settings_of
+from uamkit.typed_config import check_settings, read_setting, setting, setting_keys, settings_of
 
 MODES = ("plan", "fly")
+CAMPAIGN = "[campaign]"
+
+
+@dataclass(frozen=True)
+class CampaignSettings:
+    """The ``[campaign]`` table's settings besides ``family`` or ``scenario`` (one of which
+    names what is drawn) and ``name``."""
+
+    trials: int = setting(200, "trials to run", low=1, group=CAMPAIGN)
+    mode: str = setting("fly", "plan each trial, or plan and fly it", choices=MODES, group=CAMPAIGN)
+    seed: int = setting(
+        0, "the campaign's seed: every trial's draw follows from it", low=0, group=CAMPAIGN
+    )
+    obstacles: int = setting(
+        0, "extra boxes in each instance of a family (families only)", low=0, group=CAMPAIGN
+    )
+    redraw_out_of_reach: bool = setting(
+        True,
+        "draw a trial's instance again where the planner answers 'out of reach'",
+        group=CAMPAIGN,
+    )
+
+    def __post_init__(self) -> None:
+        check_settings(self)
 
 
 @dataclass(frozen=True)
@@ -114,11 +138,15 @@ def _fail(source: str, where: str, message: str) -> ScenarioError:
     return ScenarioError(f"{source}: {where}: {message}")
 
 
-def _integer(t: dict[str, Any], key: str, default: int, low: int, source: str) -> int:
-    v = t.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int) or v < low:
-        raise _fail(source, f"campaign.{key}", f"expected an integer >= {low}, got {v!r}")
-    return v
+def _setting(cls: Any, t: dict[str, Any], key: str, table: str, source: str) -> Any:
+    """``table.KEY`` of ``t``, a setting of ``cls``, checked as it defines (default: its
+    default)."""
+    if key not in t:
+        return settings_of(cls)[key][0].default
+    try:
+        return read_setting(cls, key, t[key], f"{table}.{key}")
+    except ParameterError as exc:
+        raise _fail(source, exc.field, f"expected {exc.expected}, got {exc.value!r}") from None
 
 
 def _conditions(t: Any, source: str) -> Conditions:
@@ -139,7 +167,7 @@ def _conditions(t: Any, source: str) -> Conditions:
     noise = t.get("noise", True)
     if not isinstance(noise, bool):
         raise _fail(source, "conditions.noise", f"expected true or false, got {noise!r}")
-    allocator = _sim_setting(t, "allocator", source)
+    allocator = _setting(SimConfig, t, "allocator", "conditions", source)
     delay = t.get("delay_s")
     if delay is None:
         return Conditions(noise, None, allocator, world)
@@ -149,38 +177,17 @@ def _conditions(t: Any, source: str) -> Conditions:
         if any(not isinstance(x, int | float) or x < 0 for x in lows):
             raise _fail(source, "conditions.delay_s", "delays must be >= 0 s")
         return Conditions(noise, d, allocator, world)
-    return Conditions(noise, _sim_setting(t, "delay_s", source), allocator, world)
-
-
-def _sim_setting(t: dict[str, Any], key: str, source: str) -> Any:
-    """``conditions.KEY``, one of the simulation's settings, checked as it defines (default:
-    its default)."""
-    if key not in t:
-        return settings_of(SimConfig)[key][0].default
-    try:
-        return read_setting(SimConfig, key, t[key], f"conditions.{key}")
-    except ParameterError as exc:
-        raise _fail(source, exc.field, f"expected {exc.expected}, got {exc.value!r}") from None
+    return Conditions(
+        noise, _setting(SimConfig, t, "delay_s", "conditions", source), allocator, world
+    )
 
 
 def _common(doc: dict[str, Any], c: dict[str, Any], source: str) -> dict[str, Any]:
     """What a family's and a scenario's campaign share: trials, mode, seed, conditions and
     whether instances out of reach are drawn again."""
-    mode = c.get("mode", "fly")
-    if mode not in MODES:
-        raise _fail(source, "campaign.mode", f"expected 'plan' or 'fly', got {mode!r}")
-    redraw = c.get("redraw_out_of_reach", True)
-    if not isinstance(redraw, bool):
-        raise _fail(
-            source, "campaign.redraw_out_of_reach", f"expected true or false, got {redraw!r}"
-        )
-    return {
-        "trials": _integer(c, "trials", 200, 1, source),
-        "mode": mode,
-        "seed": _integer(c, "seed", 0, 0, source),
-        "conditions": _conditions(doc.get("conditions", {}), source),
-        "redraw_out_of_reach": redraw,
-    }
+    keys = ("mode", "redraw_out_of_reach", "trials", "seed")
+    common = {k: _setting(CampaignSettings, c, k, "campaign", source) for k in keys}
+    return common | {"conditions": _conditions(doc.get("conditions", {}), source)}
 
 
 def spec_from_doc(
@@ -195,16 +202,7 @@ def spec_from_doc(
     c = doc.get("campaign")
     if not isinstance(c, dict):
         raise _fail(source, "campaign", "missing the [campaign] table")
-    keys = {
-        "family",
-        "scenario",
-        "trials",
-        "mode",
-        "seed",
-        "name",
-        "obstacles",
-        "redraw_out_of_reach",
-    }
+    keys = {"family", "scenario", "name", *setting_keys(CampaignSettings)}
     bad = sorted(set(c) - keys)
     if bad:
         raise _fail(
@@ -229,7 +227,7 @@ def spec_from_doc(
                 source, "vary", "a family varies its own ranges; [vary] goes with 'scenario'"
             )
         name = str(c.get("name", c["family"]))
-        obstacles = _integer(c, "obstacles", 0, 0, source)
+        obstacles = _setting(CampaignSettings, c, "obstacles", "campaign", source)
         return CampaignSpec(
             name,
             family=c["family"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from uamkit.campaign.spec import CampaignSettings
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
 from uamkit.rig.config import MocapConfig, RigConfig, SafetyConfig
@@ -58,6 +59,14 @@ def settings_reference() -> str:
             "`src/uamkit/assets/rigs/twin.toml`.",
             "",
             *(settings_markdown(cls) for cls in (RigConfig, MocapConfig, SafetyConfig)),
+            "## A campaign (`uamkit campaign`)",
+            "",
+            "Its `[campaign]` table names a shipped `family` or a `scenario` file (one of the",
+            "two) and optionally a `name`, besides these; `[conditions]` takes `world` (a",
+            "preset), `noise`, `allocator` and `delay_s` (a number or a distribution) as",
+            "`[sim]` defines them, and `[vary]` a scenario's distributions (README, campaigns).",
+            "",
+            settings_markdown(CampaignSettings),
         ]
     )
 
