@@ -72,9 +72,10 @@ def test_a_value_outside_a_setting_is_refused_alike_in_code_and_in_a_file(cls, t
 
 
 def _rig_cases():
-    from uamkit.rig.config import MocapConfig, RigConfig, SafetyConfig
+    from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
 
-    for cls, table in ((MocapConfig, "mocap"), (SafetyConfig, "safety"), (RigConfig, None)):
+    tables = ((MocapConfig, "mocap"), (RadioConfig, "radios"), (ServoConfig, "servos"))
+    for cls, table in (*tables, (SafetyConfig, "safety"), (RigConfig, None)):
         for name, (_f, s, tp) in settings_of(cls).items():
             kind = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
             for value in _outside(s, kind):
@@ -83,22 +84,21 @@ def _rig_cases():
 
 @pytest.mark.parametrize(("cls", "table", "name", "value"), list(_rig_cases()))
 def test_a_rig_file_refuses_a_value_outside_a_setting_as_the_code_does(cls, table, name, value):
-    """The rig file's settings ([mocap], [safety], the top level) the same way."""
+    """The rig file's settings (the top level, [mocap], [radios], [servos], [safety]) the
+    same way."""
     import tomllib
 
     from uamkit.assets import asset_path
     from uamkit.rig.config import RigError, parse_rig
 
     raw = tomllib.loads((asset_path("rigs") / "twin.toml").read_text())
+    required = {
+        None: {"name": "x", "mocap": None, "radios": None, "servos": None},
+        "radios": {"uris": ("udp://127.0.0.1:1",)},
+        "servos": {"port": "/dev/null", "ids": (1, 2, 3), "gripper_id": 4},
+    }.get(table, {})
     with pytest.raises(ParameterError) as in_code:
-        cls(
-            **(
-                {"name": "x", "mocap": None, "radios": None, "servos": None}
-                if table is None
-                else {}
-            ),
-            **{name: value},
-        )
+        cls(**required, **{name: value})
     (raw if table is None else raw[table])[name] = value
     with pytest.raises(RigError) as in_file:
         parse_rig(raw, "bad.toml")

@@ -14,7 +14,7 @@ from pathlib import Path
 from uamkit.campaign.spec import CampaignSettings
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
-from uamkit.rig.config import MocapConfig, RigConfig, SafetyConfig
+from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
 from uamkit.typed_config import settings_markdown
@@ -53,12 +53,15 @@ def settings_reference() -> str:
             *(settings_markdown(cls) for cls in (Interaction, Mismatch, Wind, Faults)),
             "## A rig file (`uamkit fly`, `uamkit twin`)",
             "",
-            "Its top level, `[mocap]` and `[safety]` (which also takes `geofence_min_m` and",
-            "`geofence_max_m`, the corners of the box the platform must stay in). `[radios]` and",
-            "`[servos]` describe the hardware (URIs, IDs, calibration): see the shipped",
+            "Its top level, `[mocap]`, `[radios]`, `[servos]` and `[safety]` (which also takes",
+            "`geofence_min_m` and `geofence_max_m`, the corners of the box the platform must stay",
+            "in). The links' addresses and calibration tuples are in the shipped",
             "`src/uamkit/assets/rigs/twin.toml`.",
             "",
-            *(settings_markdown(cls) for cls in (RigConfig, MocapConfig, SafetyConfig)),
+            *(
+                settings_markdown(cls)
+                for cls in (RigConfig, MocapConfig, RadioConfig, ServoConfig, SafetyConfig)
+            ),
             "## A campaign (`uamkit campaign`)",
             "",
             "Its `[campaign]` table names a shipped `family` or a `scenario` file (one of the",

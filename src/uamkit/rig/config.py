@@ -59,16 +59,15 @@ class ArmingRefused(RigError):
 
 
 RIG, MOCAP, SAFETY = "the rig file", "[mocap]", "[safety]"
+RADIOS, SERVOS = (
+    "[radios] (besides uris and thrust_curve)",
+    "[servos] (besides the port, IDs, zeros and directions)",
+)
 
 
 def _positive_s(default: float, doc: str) -> Any:
     """A positive time (s) of ``[safety]``."""
     return setting(default, doc, unit="s", low=0.0, low_open=True, group=SAFETY)
-
-
-def _positive(name: str, v: float) -> None:
-    if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-        raise ParameterError(name, v, "a positive finite number")
 
 
 @dataclass(frozen=True)
@@ -95,10 +94,30 @@ class RadioConfig:
     """``[radios]``: one Crazyflie link per generator, and its thrust map."""
 
     uris: tuple[str, ...]
-    thrust_max_n: float = 10.4
+    thrust_max_n: float = setting(
+        10.4,
+        "a generator's thrust at the full command",
+        unit="N",
+        low=0,
+        low_open=True,
+        group=RADIOS,
+    )
     thrust_curve: tuple[float, ...] = (0.0, 1.0)
-    connect_timeout_s: float = 10.0
-    min_battery_v: float = 3.5  # per quadcopter, where the radio reports it
+    connect_timeout_s: float = setting(
+        10.0,
+        "how long a link may take to connect",
+        unit="s",
+        low=0,
+        low_open=True,
+        group=RADIOS,
+    )
+    min_battery_v: float = setting(
+        3.5,
+        "each quadcopter's battery, where its radio reports it, to arm",
+        unit="V",
+        low=0,
+        group=RADIOS,
+    )
 
     def __post_init__(self) -> None:
         for i, uri in enumerate(self.uris):
@@ -106,8 +125,7 @@ class RadioConfig:
                 raise ParameterError(
                     f"uris[{i}]", uri, "a cflib URI (radio://, udp://, usb://, tcp://, debug://)"
                 )
-        _positive("thrust_max_n", self.thrust_max_n)
-        _positive("connect_timeout_s", self.connect_timeout_s)
+        check_settings(self)
         if len(self.thrust_curve) < 2 or not all(math.isfinite(c) for c in self.thrust_curve):
             raise ParameterError("thrust_curve", list(self.thrust_curve), "two or more numbers")
         # the curve must rise from 0 to 1 over the command range (it is inverted by bisection)
@@ -132,12 +150,26 @@ class ServoConfig:
     port: str
     ids: tuple[int, ...]
     gripper_id: int
-    baudrate: int = 1_000_000
-    ticks_per_rad: float = 4096 / (2 * math.pi)
+    baudrate: int = setting(1_000_000, "the servos' bus rate", unit="baud", low=1, group=SERVOS)
+    ticks_per_rad: float = setting(
+        4096 / (2 * math.pi),
+        "an arm servo's ticks per radian",
+        low=0,
+        low_open=True,
+        group=SERVOS,
+    )
     zero_ticks: tuple[int, ...] = (2048, 2048, 2048)
     directions: tuple[int, ...] = (1, 1, 1)
-    gripper_ticks_per_m: float = 40_000.0
-    gripper_zero_ticks: int = 2048
+    gripper_ticks_per_m: float = setting(
+        40_000.0,
+        "the gripper servo's ticks per metre of half-opening",
+        low=0,
+        low_open=True,
+        group=SERVOS,
+    )
+    gripper_zero_ticks: int = setting(
+        2048, "the gripper servo's ticks at zero half-opening", group=SERVOS
+    )
 
     def __post_init__(self) -> None:
         ids = [*self.ids, self.gripper_id]
@@ -149,9 +181,7 @@ class ServoConfig:
             )
         if any(d not in (1, -1) for d in self.directions):
             raise ParameterError("directions", list(self.directions), "1 or -1 per servo")
-        _positive("baudrate", self.baudrate)
-        _positive("ticks_per_rad", self.ticks_per_rad)
-        _positive("gripper_ticks_per_m", self.gripper_ticks_per_m)
+        check_settings(self)
 
 
 @dataclass(frozen=True)
