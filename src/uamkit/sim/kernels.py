@@ -72,15 +72,11 @@ class ArmState(NamedTuple):
 LOOP_STEP, LOOP_STEP_T = bundle("dt_onboard", "dt_arm", "gravity", ("base", np.int64))
 
 
-def _type_of(example: tuple) -> numba.types.Type:
-    return numba.typeof(example)
-
-
 _a1, _a2 = np.zeros(1), np.zeros((1, 1))
-MJ_T = _type_of(MjArrays(_a1, _a1, _a1, _a2))
-INDEX_T = _type_of(LoopIndex(*(np.zeros(1, np.int64),) * 5))
-ONBOARD_T = _type_of(OnboardState(_a2, _a2, _a2, np.zeros((1, 1), bool), _a2, _a2))
-ARM_T = _type_of(ArmState(*(_a1,) * 5))
+MJ_T = numba.typeof(MjArrays(_a1, _a1, _a1, _a2))
+INDEX_T = numba.typeof(LoopIndex(*(np.zeros(1, np.int64),) * 5))
+ONBOARD_T = numba.typeof(OnboardState(_a2, _a2, _a2, np.zeros((1, 1), bool), _a2, _a2))
+ARM_T = numba.typeof(ArmState(*(_a1,) * 5))
 REF_T = numba.types.UniTuple(F1, 3)  # the arm's reference: q_r, qd_r, qdd_r
 
 

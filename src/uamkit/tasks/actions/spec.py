@@ -165,13 +165,4 @@ class Action:
     plan: Callable[[ActionContext, Scene, Any], StepOutcome]
 
 
-def holds_nothing_articulated(holding: Holding, step: Any, where: str) -> None:
-    """A motion that cannot drag an articulated object along (it is released first)."""
-    if holding.name is not None and holding.articulated:
-        raise ScenarioError(
-            f"{where}: {step.action} while holding the articulated '{holding.name}'; "
-            "release it first"
-        )
-
-
-__all__ = ["Action", "Holding", "StepReader", "TableReader", "holds_nothing_articulated"]
+__all__ = ["Action", "Holding", "StepReader", "TableReader"]
