@@ -90,7 +90,14 @@ def test_shipped_scenarios_resolve_by_name_from_any_folder(tmp_path, monkeypatch
     from uamkit.scenario import scenario_path, shipped_scenarios
 
     monkeypatch.chdir(tmp_path)
-    assert set(shipped_scenarios()) == {"drawer", "cabinet", "lightbulb"}
+    assert set(shipped_scenarios()) == {
+        "drawer",
+        "cabinet",
+        "lightbulb",
+        "drawer_goals",
+        "cabinet_goals",
+        "lightbulb_goals",
+    }
     path = scenario_path("drawer")
     assert path.is_file() and path.parent.name == "scenarios"
     (tmp_path / "mine.toml").write_text(path.read_text())

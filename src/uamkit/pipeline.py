@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uamkit.errors import UamkitError, renamed
-from uamkit.io import write_json_atomic
+from uamkit.io import write_json_atomic, write_text_atomic
 from uamkit.models.platform import PlatformModel, default_platform
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan, read_plan, write_plan_json
@@ -65,7 +65,12 @@ def plan_task(task: Scenario | TaskSpec | str | Path, progress: Progress | None 
     A failed step stops the task; the result says which and why (it is not raised)."""
     if isinstance(task, str | Path):
         task = load_scenario(task)
-    return _plan_steps(task.task if isinstance(task, Scenario) else task, progress)
+    spec = task.task if isinstance(task, Scenario) else task
+    if spec.goals is not None:  # the steps found by the task planner
+        from uamkit.tasks.task_planner import plan_goals
+
+        return plan_goals(spec, progress)
+    return _plan_steps(spec, progress)
 
 
 def summary_document(plan: Plan) -> dict[str, Any]:
@@ -115,15 +120,41 @@ def summary_document(plan: Plan) -> dict[str, Any]:
     return doc
 
 
+def task_planner_document(plan: TaskPlan) -> dict[str, Any] | None:
+    """The ``task_planner`` part of ``summary.json`` (a goal-level task): the sequence found,
+    each round (its symbolic plan, its steps, where it failed and what was learnt) and the
+    time of each planner; None for a task given step by step."""
+    if not plan.rounds:
+        return None
+    rounds = [r.to_dict() for r in plan.rounds]
+    return {
+        "sequence": [s.name for s in plan.steps] if plan.success else [],
+        "rounds": rounds,
+        "feedback_rounds": sum(1 for r in plan.rounds if r.learnt),
+        "task_planning_time_s": sum(r.task_planning_time_s for r in plan.rounds),
+        "motion_planning_time_s": sum(r.motion_planning_time_s for r in plan.rounds),
+    }
+
+
 def write_plan_results(plan: Plan | TaskPlan, out: str | Path) -> Path:
-    """Write ``plan.json`` (on success only; a stale one is removed) and ``summary.json``."""
+    """Write ``plan.json`` (on success only; a stale one is removed) and ``summary.json``;
+    for a goal-level task also the task planner's last PDDL problem (``task.pddl``, with
+    its domain ``domain.pddl``)."""
     p = plan.plan if isinstance(plan, TaskPlan) else plan
     folder = prepare_out(out)
     if p.success:
         write_plan_json(p, folder / "plan.json")
     else:
         (folder / "plan.json").unlink(missing_ok=True)
-    return write_json_atomic(folder / "summary.json", summary_document(p))
+    doc = summary_document(p)
+    tasks = task_planner_document(plan) if isinstance(plan, TaskPlan) else None
+    if tasks is not None and isinstance(plan, TaskPlan):
+        doc["task_planner"] = tasks
+        from uamkit.tasks.symbolic import DOMAIN
+
+        write_text_atomic(folder / "domain.pddl", DOMAIN)
+        write_text_atomic(folder / "task.pddl", plan.rounds[-1].problem)
+    return write_json_atomic(folder / "summary.json", doc)
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from uamkit.pipeline import plan_task, prepare_out, write_plan_results
 from uamkit.scenario import load_scenario
+from uamkit.tasks.runner import TaskPlan
 
 EXIT_FAILED = 1
 
@@ -16,6 +17,21 @@ def progress(msg: str) -> None:
     """Progress lines on a terminal; quiet otherwise."""
     if sys.stderr.isatty():
         print(msg, file=sys.stderr, flush=True)
+
+
+def say_task_planner(plan: TaskPlan) -> None:
+    """A goal-level task: each round of the task planner, in a line."""
+    for r in plan.rounds:
+        outcome = (
+            f"step {r.failed_step + 1} failed; learnt: {r.learnt or 'nothing'}"
+            if r.failed_step is not None
+            else (r.error or "planned")
+        )
+        print(
+            f"task plan {r.index + 1}: {len(r.steps)} steps ({r.reused_steps} as before), "
+            f"{r.task_planning_time_s:.2f} s task planning, {r.motion_planning_time_s:.2f} s "
+            f"motion planning: {outcome}"
+        )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     prepare_out(args.out)  # refuse a bad --out before planning
     plan = plan_task(scenario, progress)
     summary = write_plan_results(plan, args.out)
+    say_task_planner(plan)
     for s in plan.steps:
         mark = "ok " if s.success else "FAILED"
         clear = f"{s.min_clearance_m * 1000:6.1f} mm" if s.segments else "      -"

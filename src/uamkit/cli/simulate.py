@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from uamkit.cli.plan import progress
+from uamkit.cli.plan import progress, say_task_planner
 from uamkit.errors import ParameterError, ScenarioError
 from uamkit.pipeline import (
     SimulatedFlight,
@@ -198,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_task(scenario, progress)
     summary_path = write_plan_results(plan, args.out)
     summary = json.loads(summary_path.read_text())
+    say_task_planner(plan)
     if not plan.success:
         failed = plan.failed_step
         print(

@@ -16,6 +16,28 @@ They are read from a sidecar TOML next to the URDF, ``<stem>.uamkit.toml`` (``mo
     lower = [-0.17, -0.22]                 # the surface's extent (x, y) in the link frame
     upper = [0.18, 0.22]
     height = 0.26                          # its z in the link frame
+    approach = "side"                      # a hand putting things here: "side", "above", "any"
+
+What the object offers a goal-level task (``[[goals]]``, :mod:`uamkit.tasks.goals`) besides::
+
+    [joints.door_joint]                    # a joint a hand moves by a handle
+    handle = "handle_grasp"                # the grasp frame it is moved by
+    closed = 0.0                           # (default: the limit nearer zero)
+    open = -1.57                           # (default: the other limit)
+    access = -1.2                          # from here on toward open, inside is reachable
+                                           # (default: open)
+
+    [containers.inside]                    # what "inside cabinet" means
+    surfaces = ["shelf", "floor"]          # where things put inside it rest
+    joint = "door_joint"                   # the joint that must be open to reach them
+
+    [receptacles.receptacle]               # a frame things are fed into along its z
+    kind = "e27"                           # what fits: a plug of the same kind
+    depth = 0.01                           # m past the opening
+    standoff = 0.08                        # m before the opening the plug comes to first
+
+    [plugs.base_tip]                       # a frame of a carried object fed into receptacles
+    kind = "e27"
 
 A grasp region says where the grasp frame may be instead of its one pose: the frame's pose in
 ``about`` at zero coordinates is where the URDF puts it, and the coordinates move it within the
@@ -25,13 +47,16 @@ rotation is measured). A yaw interval of 2 pi or more leaves the yaw free (a bul
 yaw about its axis). Each copy is a way the grasp step may take, tried in turn where a later
 step fails from the one taken. ``copies`` repeats the region turned about
 ``about``'s z by 2 pi / copies (a square block from each of its four sides). A frame without
-a region is grasped at its one pose, as the URDF has it.
+a region is grasped at its one pose, as the URDF has it. ``pregrasp`` (m, default 0) makes a
+goal-level task fly to that far back along the approach axis as a step of its own before
+closing (a fragile object approached straight).
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,10 +71,11 @@ Six = tuple[float, float, float, float, float, float]
 class GraspRegion:
     """Where a hand may hold one grasp frame (see the module)."""
 
-    lower: Six
-    upper: Six
+    lower: Six = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    upper: Six = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     about: str | None = None  # the link whose frame the region is in (None: the grasp frame)
     copies: int = 1
+    pregrasp: float = 0.0  # m: a goal-level task's approach step this far back first (0: none)
 
     def __post_init__(self) -> None:
         for k, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
@@ -64,6 +90,8 @@ class GraspRegion:
                 )
         if self.copies < 1:
             raise ParameterError("copies", self.copies, "an integer >= 1")
+        if self.pregrasp < 0:
+            raise ParameterError("pregrasp", self.pregrasp, "a distance >= 0 m")
 
 
 @dataclass(frozen=True)
@@ -74,6 +102,7 @@ class Surface:
     lower: tuple[float, float]
     upper: tuple[float, float]
     height: float
+    approach: str = "any"  # how a hand putting something here holds it: APPROACHES
 
     def __post_init__(self) -> None:
         for k in range(2):
@@ -81,14 +110,72 @@ class Surface:
                 raise ParameterError(
                     f"upper[{k}]", self.upper[k], f"a number > lower[{k}] = {self.lower[k]}"
                 )
+        if self.approach not in APPROACHES:
+            raise ParameterError("approach", self.approach, f"one of {', '.join(APPROACHES)}")
+
+
+# how a hand may hold what it puts on a surface: its approach axis within 45 degrees of
+# straight down ("above"), within 45 degrees of horizontal ("side"), or either
+APPROACHES = ("any", "above", "side")
+
+
+@dataclass(frozen=True)
+class Articulation:
+    """A joint a hand moves by a handle (see the module): the handle's grasp frame, the
+    joint's closed and open values and the value from which what it closes is reachable."""
+
+    handle: str
+    closed: float | None = None  # None: the limit nearer zero
+    open: float | None = None  # None: the other limit
+    access: float | None = None  # None: open
+
+
+@dataclass(frozen=True)
+class Container:
+    """What "inside" an object means: the surfaces things put inside it rest on, and the
+    joint (of the same object) that must be open to reach them."""
+
+    surfaces: tuple[str, ...]
+    joint: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.surfaces:
+            raise ParameterError("surfaces", [], "a list of at least one surface")
+
+
+@dataclass(frozen=True)
+class Receptacle:
+    """A frame a plug of the same ``kind`` is fed into along its z (see the module)."""
+
+    kind: str
+    depth: float = 0.01
+    standoff: float = 0.08
+
+    def __post_init__(self) -> None:
+        if self.depth <= 0:
+            raise ParameterError("depth", self.depth, "a distance > 0 m")
+        if self.standoff <= 0:
+            raise ParameterError("standoff", self.standoff, "a distance > 0 m")
+
+
+@dataclass(frozen=True)
+class Plug:
+    """A frame of a carried object that is fed into receptacles of its ``kind``."""
+
+    kind: str
 
 
 @dataclass(frozen=True)
 class Affordances:
-    """An object's grasp regions (by grasp frame) and surfaces (by name)."""
+    """An object's grasp regions (by grasp frame), surfaces and containers (by name), the
+    joints a hand moves (by joint), its receptacles and plugs (by frame)."""
 
     grasps: dict[str, GraspRegion] = field(default_factory=dict)
     surfaces: dict[str, Surface] = field(default_factory=dict)
+    joints: dict[str, Articulation] = field(default_factory=dict)
+    containers: dict[str, Container] = field(default_factory=dict)
+    receptacles: dict[str, Receptacle] = field(default_factory=dict)
+    plugs: dict[str, Plug] = field(default_factory=dict)
 
 
 NONE = Affordances()
@@ -111,7 +198,7 @@ def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path}: not valid TOML ({exc})") from None
     try:
-        out = from_table(_Sidecar, raw, source=str(path))
+        out = from_table(Affordances, raw, source=str(path))
     except ParameterError as exc:
         raise ModelError(str(exc)) from None
     links = tree.link_names
@@ -128,10 +215,49 @@ def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
         check(g.about, f"grasps.{frame}.about")
     for name, s in out.surfaces.items():
         check(s.link, f"surfaces.{name}.link")
-    return Affordances(dict(out.grasps), dict(out.surfaces))
+    for frame in (*out.receptacles, *out.plugs):
+        check(frame, f"{'receptacles' if frame in out.receptacles else 'plugs'}.{frame}")
+    _check_articulations(out, tree, str(path), check)
+    return Affordances(
+        dict(out.grasps),
+        dict(out.surfaces),
+        dict(out.joints),
+        dict(out.containers),
+        dict(out.receptacles),
+        dict(out.plugs),
+    )
 
 
-@dataclass(frozen=True)
-class _Sidecar:
-    grasps: dict[str, GraspRegion] = field(default_factory=dict)
-    surfaces: dict[str, Surface] = field(default_factory=dict)
+def _check_articulations(
+    out: Affordances, tree: KinematicTree, path: str, check: Callable[[str | None, str], None]
+) -> None:
+    """The declared joints are moving joints of ``tree``, their handles links, their values
+    within the limits; containers name declared surfaces and joints."""
+    moving = {j.name: j for j in tree.moving_joints}
+    for name, a in out.joints.items():
+        if name not in moving:
+            raise ModelError(
+                f"{path}: joints.{name}: '{tree.name}' has no moving joint '{name}'; its moving "
+                f"joints: {', '.join(moving) or '(none)'}"
+            )
+        check(a.handle, f"joints.{name}.handle")
+        j = moving[name]
+        for key in ("closed", "open", "access"):
+            v = getattr(a, key)
+            if v is not None and j.type != "continuous" and not j.lower <= v <= j.upper:
+                raise ModelError(
+                    f"{path}: joints.{name}.{key}: {v} is outside the joint's limits "
+                    f"[{j.lower}, {j.upper}]"
+                )
+    for name, c in out.containers.items():
+        for s in c.surfaces:
+            if s not in out.surfaces:
+                raise ModelError(
+                    f"{path}: containers.{name}.surfaces: no surface '{s}' is declared; "
+                    f"surfaces: {', '.join(out.surfaces) or '(none)'}"
+                )
+        if c.joint is not None and c.joint not in out.joints:
+            raise ModelError(
+                f"{path}: containers.{name}.joint: '{c.joint}' is not declared under [joints]; "
+                f"declared: {', '.join(out.joints) or '(none)'}"
+            )

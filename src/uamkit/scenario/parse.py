@@ -43,6 +43,7 @@ from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.spatial import se3
 from uamkit.tasks.actions import REGISTRY, StepReader, TableReader
+from uamkit.tasks.goals import TaskPlannerOptions, read_goals
 from uamkit.tasks.steps import (
     Step,
     TaskSpec,
@@ -264,6 +265,22 @@ def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> Planne
     return dataclasses.replace(default, **kw)
 
 
+def _task_planner(ctx: _Ctx, raw: Any) -> TaskPlannerOptions:
+    """The ``[task_planner]`` table: every setting of :class:`~uamkit.tasks.goals.
+    TaskPlannerOptions`."""
+    t = ctx.table(raw, "task_planner")
+    keys = setting_keys(TaskPlannerOptions)
+    ctx.keys(t, "task_planner", set(keys))
+    kw: dict[str, Any] = {}
+    for key, value in t.items():
+        at = f"task_planner.{key}"
+        try:
+            kw[keys[key]] = read_setting(TaskPlannerOptions, key, value, at)
+        except ParameterError as exc:
+            raise ctx.fail(at, f"must be {exc.expected}, got {value!r}") from None
+    return TaskPlannerOptions(**kw)
+
+
 def _step(
     ctx: _Ctx, raw: Any, k: int, objects: dict[str, SceneObject], planner: PlannerOptions
 ) -> Step:
@@ -305,6 +322,8 @@ _TOP_KEYS = {
     "objects",
     "obstacles",
     "steps",
+    "goals",
+    "task_planner",
     "vary",
 }
 
@@ -358,17 +377,32 @@ def parse_scenario(
     """Validate a scenario given as a parsed TOML table."""
     ctx = _Ctx(source)
     ctx.table(raw, "(top level)")
-    ctx.keys(raw, "(top level)", _TOP_KEYS, {"name", "steps"})
+    ctx.keys(raw, "(top level)", _TOP_KEYS, {"name"})
+    if ("steps" in raw) == ("goals" in raw):
+        raise ctx.fail(
+            "(top level)",
+            "give either [[steps]] (what to do, step by step) or [[goals]] (what should be true "
+            "at the end, for the task planner to find the steps), not "
+            + ("both" if "steps" in raw else "neither"),
+        )
+    if "task_planner" in raw and "goals" not in raw:
+        raise ctx.fail("task_planner", "goes with [[goals]] (the task planner finds the steps)")
     name = ctx.string(raw["name"], "name")
     seed = ctx.integer(raw.get("seed", 0), "seed", 0)
     params, start = _robot(ctx, raw, base)
     planner = _planner(ctx, raw.get("planner", {}), "planner", PlannerOptions())
     sim = _sim(ctx, raw.get("sim", {}), seed)
     objects, obstacles = _world(ctx, raw, base)
-    steps_raw = raw["steps"]
-    if not isinstance(steps_raw, list) or not steps_raw:
-        raise ctx.fail("steps", "expected at least one [[steps]] table")
-    steps = tuple(_step(ctx, s, k, objects, planner) for k, s in enumerate(steps_raw))
+    goals = None
+    steps: tuple[Step, ...] = ()
+    if "goals" in raw:
+        options = _task_planner(ctx, raw.get("task_planner", {}))
+        goals = read_goals(ctx, raw["goals"], objects, options, planner)
+    else:
+        steps_raw = raw["steps"]
+        if not isinstance(steps_raw, list) or not steps_raw:
+            raise ctx.fail("steps", "expected at least one [[steps]] table")
+        steps = tuple(_step(ctx, s, k, objects, planner) for k, s in enumerate(steps_raw))
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ctx.fail("description", f"expected a string, got {description!r}")
@@ -381,5 +415,6 @@ def parse_scenario(
         params,
         seed,
         str(path.resolve()) if path else "",  # so that a saved plan finds it from anywhere
+        goals,
     )
     return Scenario(task, sim, description, path)

@@ -11,7 +11,7 @@ import dataclasses
 import enum
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -100,6 +100,11 @@ class TaskPlan:
     scenes: tuple[Scene, ...]  # before the first step, then after each planned step
     planning_time_s: float
     success: bool = False
+    # a goal-level task: how the task planner came to these steps (uamkit.tasks.task_planner)
+    rounds: tuple[Any, ...] = ()
+    # the sequence planner's state before each step it planned, for a sequence with the same
+    # first steps to start from (plan_steps(..., resume=))
+    marks: tuple[_Mark, ...] = field(default=(), repr=False)
 
     @property
     def failed_step(self) -> StepResult | None:
@@ -301,16 +306,44 @@ def _curable(failed: StepResult, before: Step, task: TaskSpec) -> bool:
     )
 
 
+@dataclass(frozen=True, eq=False)
+class _Mark:
+    """The sequence planner's state before one step: the results and scenes so far, the
+    results as they were before each step, and the verdicts known on the steps before."""
+
+    results: tuple[StepResult, ...]
+    scenes: tuple[Scene, ...]
+    before: tuple[tuple[StepResult, ...], ...]
+    verdicts: dict[int, StepReach | None]
+
+
 class _Sequence:
     """One task planned step by step: the steps planned so far, the scene before each, what
     the results were before each step, and the short reach search's verdicts."""
 
-    def __init__(self, task: TaskSpec, platform: PlatformModel, say: Progress):
-        self.task, self.platform, self.say = task, platform, say
+    def __init__(
+        self, task: TaskSpec, platform: PlatformModel, say: Progress, cures: tuple[Cure, ...]
+    ):
+        self.task, self.platform, self.say, self.cures = task, platform, say, cures
         self.scenes = [check_task(task, platform)]
         self.results: list[StepResult] = []
         self.before: list[tuple[StepResult, ...]] = []  # the results as they were before each
         self.verdicts = _Verdicts(task, platform)
+        self.marks: list[_Mark] = []
+
+    def mark(self) -> None:
+        """Remember the state before the next step (:class:`_Mark`)."""
+        k = len(self.results)
+        known = {i: v for i, v in self.verdicts.known.items() if i < k}
+        self.marks.append(_Mark(tuple(self.results), tuple(self.scenes), tuple(self.before), known))
+
+    def resume(self, mark: _Mark, marks: tuple[_Mark, ...]) -> None:
+        """Start from ``mark`` (made by a sequence whose steps up to it are this one's),
+        with the marks before it."""
+        self.results, self.scenes = list(mark.results), list(mark.scenes)
+        self.before = list(mark.before)
+        self.verdicts.known = dict(mark.verdicts)
+        self.marks = list(marks)
 
     def plan_step(
         self,
@@ -359,7 +392,7 @@ class _Sequence:
         done = self.plan_step(self.scenes[k], step)
         if not done.result.success and done.result.failure not in FINAL:
             done = self.unless_out_of_reach(k, done)
-        for cure in CURES:
+        for cure in self.cures:
             if done.result.success or done.result.failure in FINAL:
                 break
             if not cure.backtrack:
@@ -483,8 +516,17 @@ class _Sequence:
         return failed.timed(spent, error=(failed.result.error or "") + tried, problems=problems)
 
 
-def plan_steps(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
+def plan_steps(
+    task: TaskSpec,
+    progress: Progress | None = None,
+    resume: tuple[TaskPlan, int] | None = None,
+    cures: tuple[Cure, ...] = CURES,
+) -> TaskPlan:
     """Plan every step in order; a failed step stops the task (and is reported, not raised).
+    ``resume`` = (an earlier plan, m): its first m steps are this task's (the same steps in
+    the same scenes), so they are taken as it planned them and planning starts at step m.
+    ``cures``: those tried on a failed step (default all; the task planner tries its other
+    sequences before them).
 
     A step that fails in a way another start could cure is cured by :data:`CURES`, in order:
     the step before planned again and this one from there (toward other end states of the
@@ -503,11 +545,19 @@ def plan_steps(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     hold (:data:`HELD_AS_NEEDED`)."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
-    seq = _Sequence(task, platform, say)
+    seq = _Sequence(task, platform, say, cures)
     t_all = time.perf_counter()
     n = len(task.steps)
-    for k, step in enumerate(task.steps):
+    first = 0
+    if resume is not None and resume[1] > 0:
+        earlier, first = resume
+        if not first < len(earlier.marks):
+            raise ValueError(f"cannot resume at step {first}: the earlier plan has no mark there")
+        seq.resume(earlier.marks[first], earlier.marks[:first])
+        say(f"steps 1-{first} as planned before")
+    for k, step in enumerate(task.steps[first:], start=first):
         say(f"planning step {step.index + 1}/{n}: {step.name} ({step.action})")
+        seq.mark()
         done = seq.plan(k)
         if not done.result.success:
             seq.results.append(done.result)
@@ -521,7 +571,7 @@ def plan_steps(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     results = tuple(seq.results)
     ok = len(results) == n and all(r.success for r in results)
     elapsed = time.perf_counter() - t_all
-    return TaskPlan(task, platform, results, tuple(seq.scenes), elapsed, ok)
+    return TaskPlan(task, platform, results, tuple(seq.scenes), elapsed, ok, marks=tuple(seq.marks))
 
 
 class _Verdicts:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +19,9 @@ from uamkit.errors import ScenarioError
 from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.planning.problem import PlannerOptions
 from uamkit.spatial import se3
+
+if TYPE_CHECKING:
+    from uamkit.tasks.goals import GoalSet
 
 RETREAT_M = 0.06  # after letting go, the TCP backs off this far along its axis
 INSERT_DEPTH_M = 0.015  # insert: how far past the receptacle's opening the tip goes
@@ -151,7 +154,8 @@ class InsertStep(Step):
 
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
-    """A whole task: the world, the robot's start, the steps and the seed."""
+    """A whole task: the world, the robot's start, the steps (or the goals, for the task
+    planner to find the steps: :mod:`uamkit.tasks.goals`) and the seed."""
 
     name: str
     objects: tuple[SceneObject, ...]
@@ -161,6 +165,7 @@ class TaskSpec:
     robot_params: Path | None = None
     seed: int = 0
     source: str = ""  # where the task came from (a file), for messages
+    goals: GoalSet | None = None  # a goal-level task's goals (its steps: none given)
 
     def object(self, name: str) -> SceneObject:
         """The object called ``name``."""

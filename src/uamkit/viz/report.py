@@ -38,6 +38,7 @@ def write_report(
         f"<h1>{e(summary.get('scenario', ''))}</h1><p>{e(scenario_description)}</p>",
         f"<p>Overall: <span class='{_cls(bool(summary.get('success')))}'>"
         f"{'success' if summary.get('success') else 'failure'}</span></p>",
+        *_task_planner_section(summary.get("task_planner")),
         *_plan_section(summary.get("plan", {})),
     ]
     if summary.get("sim") is not None:
@@ -48,6 +49,38 @@ def write_report(
         "timeseries.npz</p></body></html>"
     )
     return write_text_atomic(out / "report.html", "\n".join(parts))
+
+
+def _task_planner_section(tasks: dict[str, Any] | None) -> list[str]:
+    """A goal-level task: the task planner's rounds (its sequence, where it failed, what it
+    learnt) and the time of each planner."""
+    if not tasks:
+        return []
+    e = html.escape
+    rows = []
+    for r in tasks.get("rounds", []):
+        failed = r.get("failed_step")
+        outcome = (
+            "planned"
+            if failed is None and not r.get("error")
+            else f"step {failed + 1} failed"
+            if failed is not None
+            else e(str(r.get("error")))
+        )
+        rows.append(
+            f"<tr><td>{r['index'] + 1}</td><td>{e(' '.join(r['actions'])) or '-'}</td>"
+            f"<td>{len(r['steps'])} ({r['reused_steps']} as before)</td><td>{outcome}</td>"
+            f"<td>{e(r.get('learnt') or '')}</td><td>{r['task_planning_time_s']:.2f}</td>"
+            f"<td>{r['motion_planning_time_s']:.2f}</td></tr>"
+        )
+    return [
+        "<h2>Task planner</h2>",
+        "<p>Sequence found: " + (e(" → ".join(tasks.get("sequence", []))) or "none") + "</p>",
+        "<table><tr><th>round</th><th>symbolic plan</th><th>steps</th><th>outcome</th>"
+        "<th>learnt</th><th>task planning (s)</th><th>motion planning (s)</th></tr>"
+        + "".join(rows)
+        + "</table>",
+    ]
 
 
 def _plan_section(plan: dict[str, Any]) -> list[str]:
