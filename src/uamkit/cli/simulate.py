@@ -206,6 +206,9 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
+    if not plan.steps:
+        print("every goal holds already: nothing to plan or fly")
+        return 0
     print(f"planned {len(plan.steps)} steps in {plan.planning_time_s:.2f} s")
     return fly(args.out, scenario, plan.plan, summary, config)
 

@@ -118,7 +118,8 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     plan = search.earlier[-1][0]
     total = time.perf_counter() - t_all
     if not plan.success:
-        plan = _explained(plan, world, search.blocked, goals, search.rounds)
+        learnt = frozenset(search.firm | search.tentative)
+        plan = _explained(plan, world, learnt, goals, search.rounds)
     return dataclasses.replace(plan, rounds=tuple(search.rounds), planning_time_s=total)
 
 
