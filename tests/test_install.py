@@ -97,6 +97,7 @@ def test_shipped_scenarios_resolve_by_name_from_any_folder(tmp_path, monkeypatch
         "drawer_goals",
         "cabinet_goals",
         "lightbulb_goals",
+        "room",
     }
     path = scenario_path("drawer")
     assert path.is_file() and path.parent.name == "scenarios"

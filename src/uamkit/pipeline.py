@@ -186,7 +186,9 @@ def simulate_plan(
     if not p.success:
         raise UamkitError(f"the plan of '{p.scenario}' did not succeed; it cannot be flown")
     if not p.steps:
-        raise UamkitError(f"the plan of '{p.scenario}' has no steps (every goal held): nothing to fly")
+        raise UamkitError(
+            f"the plan of '{p.scenario}' has no steps (every goal held): nothing to fly"
+        )
     if isinstance(scenario, Scenario):
         world, cfg = scenario.world, config or scenario.sim
         platform = platform or robot_platform(scenario.task)

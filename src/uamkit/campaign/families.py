@@ -236,6 +236,58 @@ def _lightbulb(p: dict[str, float]) -> Raw:
     return raw
 
 
+ROOM = {
+    **SCENE,
+    "cupboard_door": Range(
+        -1.0, 1.0, "", "the cupboard's door closed (< 0) or open at cupboard_door_rad (>= 0)"
+    ),
+    "cupboard_door_rad": Range(
+        -1.57, -0.9, "rad", "an open door: 52-90 deg (the cabinet task opens it to 90)"
+    ),
+    "chest_drawer": Range(
+        0.0, 1.0, "", "the chest's drawer closed (< 0.75) or open at 0.30 m (>= 0.75)"
+    ),
+    "table_x_m": Range(1.7, 2.1, "m", "the toys' table beside the chest, as in the drawer task"),
+    "table_y_m": Range(2.1, 2.5, "m", "the toys' table beside the chest, as in the drawer task"),
+    "table_yaw_rad": Range(-0.5, 0.5, "rad", "the table turned up to 29 deg"),
+    "toy_dx_m": Range(-0.25, -0.05, "m", "one toy on each half of the top, 15 cm from its edges"),
+    "toy_dy_m": Range(-0.15, 0.15, "m", "15 cm from the top's edges"),
+    "block_dx_m": Range(0.05, 0.25, "m", "one toy on each half of the top, 15 cm from its edges"),
+    "block_dy_m": Range(-0.15, 0.15, "m", "15 cm from the top's edges"),
+    "bench_x_m": Range(1.4, 1.8, "m", "the bulb's table between the two cabinets"),
+    "bench_y_m": Range(-0.2, 0.2, "m", "the bulb's table between the two cabinets"),
+    "bench_yaw_rad": Range(-0.5, 0.5, "rad", "turned up to 29 deg, clear of the cupboard's door"),
+    "bulb_dx_m": Range(-0.25, 0.25, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "bulb_dy_m": Range(-0.15, 0.15, "m", "on the 0.8 m x 0.6 m top, 15 cm from its edges"),
+    "socket_dx_m": Range(0.9, 1.3, "m", "beyond the bulb's table, as in the light-bulb task"),
+    "socket_y_m": Range(-0.3, 0.3, "m", "beyond the bulb's table, as in the light-bulb task"),
+    "start_x_m": Range(2.0, 2.4, "m", "between the tables, facing the cabinets"),
+    "start_y_m": Range(0.6, 1.2, "m", "between the tables, facing the cabinets"),
+    "start_z_m": Range(0.9, 1.3, "m", "hovering 0.9-1.3 m up, under the ceiling"),
+}
+
+
+def _room(p: dict[str, float]) -> Raw:
+    """The room: both toys into the chest, the bulb installed, every door and drawer closed,
+    the cupboard and the chest starting closed or open."""
+    raw = _shipped("room")
+    door = p["cupboard_door_rad"] if p["cupboard_door"] >= 0.0 else 0.0
+    named(raw["objects"], "cupboard", "object", "family")["joints"] = {"door_joint": door}
+    drawer = 0.30 if p["chest_drawer"] >= 0.75 else 0.0
+    named(raw["objects"], "chest", "object", "family")["joints"] = {"drawer_joint": drawer}
+    _put(raw, "table", [p["table_x_m"], p["table_y_m"], 0.0], p["table_yaw_rad"])
+    for toy in ("toy", "block"):
+        x, y = _on_table(p, "table", f"{toy}_dx_m", f"{toy}_dy_m")
+        _put(raw, toy, [x, y, 0.70], p["table_yaw_rad"])
+    bench = {"bench_x_m": p["bench_x_m"], "bench_y_m": p["bench_y_m"]}
+    _put(raw, "bench", [*bench.values(), 0.0], p["bench_yaw_rad"])
+    bx, by = _on_table(p, "bench", "bulb_dx_m", "bulb_dy_m")
+    _put(raw, "bulb", [bx, by, 0.70])
+    _put(raw, "socket", [p["bench_x_m"] + p["socket_dx_m"], p["socket_y_m"], 2.2])
+    _start(raw, p)
+    return raw
+
+
 def _shipped(name: str) -> Raw:
     return tomllib.loads(scenario_path(name).read_text())
 
@@ -348,6 +400,12 @@ FAMILIES: dict[str, Family] = {
         "pick a bulb from a table, flip, install it in a ceiling socket",
         LIGHTBULB,
         _lightbulb,
+    ),
+    "room": Family(
+        "room",
+        "goals only: two toys into a chest, a bulb installed, a cupboard and the chest closed",
+        ROOM,
+        _room,
     ),
 }
 

@@ -81,6 +81,10 @@ def _empty(trial: int) -> dict[str, Any]:
         "out_of_reach_s": None,
         "reach_confirmed": None,  # a planner's "out of reach": whether the full search agrees
         "steps": None,  # the task's steps
+        # a goal-level task: the task planner's time, the motions', its rounds that learnt
+        "task_planning_s": None,
+        "motion_planning_s": None,
+        "feedback_rounds": None,
         "error": None,
     }
 
@@ -169,7 +173,13 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
         if dropped:  # the instances drawn again: their planning and reach searches
             row["out_of_reach_s"] = t0 - t_first
         row["plan_success"] = task_plan.success
-        row["steps"] = len(scenario.task.steps)
+        row["steps"] = len(scenario.task.steps) or len(task_plan.steps)
+        if task_plan.rounds:
+            row.update(
+                task_planning_s=sum(r.task_planning_time_s for r in task_plan.rounds),
+                motion_planning_s=sum(r.motion_planning_time_s for r in task_plan.rounds),
+                feedback_rounds=sum(1 for r in task_plan.rounds if r.learnt),
+            )
         row["backtracks"] = task_plan.backtracks
         failed = task_plan.failed_step
         if failed is not None:

@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import math
 import re
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -627,6 +630,17 @@ class Solution:
 SEARCH = {"optimal": "fast-downward-opt", "satisficing": "fast-downward"}
 
 
+def _private_sas_file(planner: Any, path: Path) -> None:
+    """Make Fast Downward's driver write its intermediate task to ``path``: by default it
+    writes ``output.sas`` in the working directory, where two planners running at once (a
+    campaign's workers) overwrite each other's. (up-fast-downward 1.0 builds the driver's
+    command in ``_base_cmd``; the option goes before the files.)"""
+    base = getattr(planner, "_base_cmd", None)
+    if base is None:  # pragma: no cover - the pinned up-fast-downward has it
+        raise UamkitError("this up-fast-downward cannot be told where to write its task file")
+    planner._base_cmd = lambda plan_file: [*base(plan_file), "--sas-file", str(path)]
+
+
 def solve(domain: str, problem: str, search: str = "optimal") -> Solution:
     """Fast Downward (through Unified Planning) on a PDDL domain and problem."""
     t0 = time.perf_counter()
@@ -642,10 +656,14 @@ def solve(domain: str, problem: str, search: str = "optimal") -> Solution:
     env = get_environment()
     env.credits_stream = None
     parsed = PDDLReader(env).parse_problem_string(domain, problem)
-    with OneshotPlanner(name=SEARCH[search]) as planner:
+    with (
+        tempfile.TemporaryDirectory(prefix="uamkit-fd-") as tmp,
+        OneshotPlanner(name=SEARCH[search]) as planner,
+    ):
         # the spots' costs are static numeric fluents, which Fast Downward's translator folds
         # into the action costs (LM-cut takes those); Unified Planning's kind check does not
         planner.skip_checks = True
+        _private_sas_file(planner, Path(tmp) / "output.sas")
         result = planner.solve(parsed)
     dt = time.perf_counter() - t0
     if result.status not in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
