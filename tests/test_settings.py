@@ -12,6 +12,7 @@ from uamkit.planning.problem import PlannerOptions
 from uamkit.scenario import parse_scenario
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
+from uamkit.tasks.goals import TaskPlannerOptions
 from uamkit.typed_config import Setting, read_setting, setting_keys, settings_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,6 +24,7 @@ TABLES = {
     Mismatch: "sim.mismatch",
     Wind: "sim.wind",
     Faults: "sim.faults",
+    TaskPlannerOptions: "task_planner",
 }
 
 
@@ -31,7 +33,8 @@ def _scenario(table: str, key: str, value: object) -> dict:
     inner: dict = {key: value}
     for part in reversed(table.split(".")):
         inner = {part: inner}
-    return {"name": "x", **inner, "steps": []}
+    # a [task_planner] goes with goals, which are read after it
+    return {"name": "x", **inner, **({"goals": []} if table == "task_planner" else {"steps": []})}
 
 
 def _outside(s: Setting, kind: type) -> list[object]:

@@ -105,6 +105,29 @@ def _rate(r: dict[str, Any]) -> str:
     return f"{100 * r['rate']:.1f} % ({r['successes']} of {r['trials']}; 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
 
 
+def _goal_level(goals: dict[str, Any] | None) -> list[str]:
+    """A goal-level family: the steps of the sequences found and each planner's time."""
+    if not goals:
+        return []
+
+    def fmt(v: float | None, unit: str = " s") -> str:
+        return "-" if v is None else f"{v:.2f}{unit}"
+
+    steps = ", ".join(f"{k} steps: {v}" for k, v in goals["steps"].items()) or "-"
+    share = goals["task_over_motion_median"]
+    return [
+        "<h2>Task planner</h2><table><tr><th>what</th><th>value</th></tr>",
+        f"<tr><td>sequences found (planned trials)</td><td>{html.escape(steps)}</td></tr>",
+        f"<tr><td>task planning, median</td><td>{fmt(goals['task_planning_s_median'])}</td></tr>",
+        f"<tr><td>motion planning, median</td><td>{fmt(goals['motion_planning_s_median'])}</td></tr>",
+        "<tr><td>task over motion planning, median</td><td>"
+        + ("-" if share is None else f"{100 * share:.1f} %")
+        + "</td></tr>",
+        f"<tr><td>rounds that learnt from a motion</td><td>{goals['feedback_rounds']} "
+        f"(in {goals['trials_with_feedback']} of {goals['trials']} trials)</td></tr></table>",
+    ]
+
+
 def write_report(
     out: Path, spec: CampaignSpec, rows: list[dict[str, Any]], summary: dict[str, Any]
 ) -> Path:
@@ -134,9 +157,9 @@ def write_report(
         lines.append(
             f"<tr><td>flight, given a plan</td><td>{_rate(summary['flight_given_plan'])}</td></tr>"
         )
-    lines.append(
-        "</table><h2>Failures</h2><table><tr><th>category</th><th>share of trials</th></tr>"
-    )
+    lines.append("</table>")
+    lines += _goal_level(summary.get("goal_level"))
+    lines.append("<h2>Failures</h2><table><tr><th>category</th><th>share of trials</th></tr>")
     lines += [
         f"<tr><td>{e(k)}</td><td>{_rate(v)}</td></tr>" for k, v in summary["failures"].items()
     ]

@@ -89,4 +89,40 @@ def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
     if metrics:
         s = sorted(metrics)
         out["position_rmse_m"] = {"median": s[len(s) // 2], "max": s[-1]}
+    goals = goal_level(rows)
+    if goals is not None:
+        out["goal_level"] = goals
     return out
+
+
+def _median(values: list[float]) -> float:
+    s = sorted(values)
+    m = len(s) // 2
+    return s[m] if len(s) % 2 else 0.5 * (s[m - 1] + s[m])
+
+
+def goal_level(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """A goal-level family's task planner (None for trials given step by step): the steps
+    of the sequences found, the time of each planner (medians over the trials that
+    planned), the share of the task planner's, and the rounds that learnt from a motion."""
+    done = [r for r in rows if r.get("task_planning_s") is not None]
+    if not done:
+        return None
+    planned = [r for r in done if r["plan_success"]]
+    share = [
+        r["task_planning_s"] / r["motion_planning_s"] for r in planned if r["motion_planning_s"]
+    ]
+    steps = Counter(r["steps"] for r in planned)
+    return {
+        "trials": len(done),
+        "steps": {str(k): v for k, v in sorted(steps.items())},
+        "task_planning_s_median": _median([r["task_planning_s"] for r in planned])
+        if planned
+        else None,
+        "motion_planning_s_median": _median([r["motion_planning_s"] for r in planned])
+        if planned
+        else None,
+        "task_over_motion_median": _median(share) if share else None,
+        "feedback_rounds": sum(r["feedback_rounds"] or 0 for r in done),
+        "trials_with_feedback": sum(1 for r in done if (r["feedback_rounds"] or 0) > 0),
+    }

@@ -16,6 +16,7 @@ from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
 from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
 from uamkit.sim.config import SimConfig
+from uamkit.tasks.goals import TaskPlannerOptions
 from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
 from uamkit.typed_config import settings_markdown
 
@@ -36,6 +37,11 @@ def settings_reference() -> str:
             "`planner = { ... }` sets them for that step. A limit given as 0 is off.",
             "",
             settings_markdown(PlannerOptions),
+            "## `[task_planner]` (`uamkit.tasks.goals.TaskPlannerOptions`)",
+            "",
+            "A goal-level scenario's (one with `[[goals]]` instead of `[[steps]]`) task planner.",
+            "",
+            settings_markdown(TaskPlannerOptions),
             "## `[sim]` (`uamkit.SimConfig`)",
             "",
             "A scenario's `[sim]` table sets these over its `preset` (default `paper`); the",
