@@ -17,7 +17,7 @@ from uamkit.pipeline import plan_task, simulate_plan, write_plan_results
 from uamkit.scenario import Scenario, load_scenario, parse_scenario, scenario_path
 from uamkit.tasks.goals import Inside, Installed, JointAt
 from uamkit.tasks.runner import check_task, plan_steps, robot_platform
-from uamkit.tasks.symbolic import DOMAIN, Abstraction, solve
+from uamkit.tasks.symbolic import Abstraction, solve
 
 FAST = {"waypoints": 30}
 
@@ -35,7 +35,7 @@ def _sequence(s: Scenario) -> list[str]:
     task = s.task
     scene = check_task(task, robot_platform(task))
     world = Abstraction(task.goals, scene, task.name)
-    found = solve(DOMAIN, world.problem())
+    found = solve(world.problem())
     assert found.actions is not None
     steps, _ = world.steps(list(found.actions), task.goals.planner)
     return [f"{st.action}:{getattr(st, 'object', '')}" for st in steps]

@@ -103,5 +103,8 @@ def test_shipped_scenarios_resolve_by_name_from_any_folder(tmp_path, monkeypatch
     assert path.is_file() and path.parent.name == "scenarios"
     (tmp_path / "mine.toml").write_text(path.read_text())
     assert scenario_path("mine.toml") == Path("mine.toml")
-    with pytest.raises(ScenarioError, match="shipped scenarios: cabinet, cabinet_goals, drawer, drawer_goals, lightbulb"):
+    with pytest.raises(
+        ScenarioError,
+        match="shipped scenarios: cabinet, cabinet_goals, drawer, drawer_goals, lightbulb",
+    ):
         scenario_path("drawers")

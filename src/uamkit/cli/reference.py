@@ -16,8 +16,8 @@ from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
 from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
 from uamkit.sim.config import SimConfig
-from uamkit.tasks.goals import TaskPlannerOptions
 from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
+from uamkit.tasks.goals import TaskPlannerOptions
 from uamkit.typed_config import settings_markdown
 
 

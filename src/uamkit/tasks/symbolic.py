@@ -26,6 +26,7 @@ Planning (``unified-planning``, ``up-fast-downward``) runs Fast Downward as a se
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import tempfile
@@ -132,6 +133,33 @@ class SymbolicAction:
 
     def __str__(self) -> str:
         return f"({self.name}{''.join(' ' + a for a in self.args)})"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A problem of the :data:`DOMAIN`: its objects by type, its initial facts, each spot's
+    cost of putting something there, and the goal (a conjunction of facts)."""
+
+    name: str
+    objects: dict[str, tuple[str, ...]]
+    init: tuple[Fact, ...]
+    put_costs: dict[str, int]
+    goal: tuple[Fact, ...]
+
+    def pddl(self) -> str:
+        """As a PDDL problem file."""
+        objects = "\n    ".join(
+            f"{' '.join(names)} - {kind}" for kind, names in self.objects.items() if names
+        )
+        init = "\n    ".join(f.pddl() for f in self.init)
+        costs = "\n    ".join(f"(= (put-cost {p}) {c})" for p, c in self.put_costs.items())
+        goals = " ".join(f.pddl() for f in self.goal)
+        return (
+            f"(define (problem {self.name})\n  (:domain uamkit)\n"
+            f"  (:objects\n    {objects})\n"
+            f"  (:init\n    {init}\n    {costs}\n    (= (total-cost) 0))\n"
+            f"  (:goal (and {goals}))\n  (:metric minimize (total-cost)))\n"
+        )
 
 
 @dataclass(frozen=True)
@@ -412,31 +440,25 @@ class Abstraction:
 
     def problem(
         self, blocked: frozenset[Fact] = frozenset(), goal: list[Fact] | None = None
-    ) -> str:
-        """The PDDL problem, the motions found infeasible (``blocked``) left out of the
+    ) -> Problem:
+        """The planning problem, the motions found infeasible (``blocked``) left out of the
         ``ok-...`` facts; ``goal``: another goal than the task's (a subset, for messages)."""
-        by_type: dict[str, list[str]] = {
-            "thing": list(self.things),
-            "grasp": list(self.grasps),
-            "spot": list(self.spots),
-            "container": list(self.containers),
-            "joint": [FREE, *self.joints],
-            "value": [FREE + "__open", *(v for j in self.joints.values() for v in j.values)],
-            "receptacle": list(self.receptacles),
+        objects = {
+            "thing": tuple(self.things),
+            "grasp": tuple(self.grasps),
+            "spot": tuple(self.spots),
+            "container": tuple(self.containers),
+            "joint": (FREE, *self.joints),
+            "value": (FREE + "__open", *(v for j in self.joints.values() for v in j.values)),
+            "receptacle": tuple(self.receptacles),
         }
-        objects = "\n    ".join(
-            f"{' '.join(names)} - {kind}" for kind, names in by_type.items() if names
-        )
         facts = [*self.static, *self.init, *(f for f in self.ok if f not in blocked)]
-        init = "\n    ".join(f.pddl() for f in dict.fromkeys(facts))
-        costs = "\n    ".join(f"(= (put-cost {p}) {c})" for p, c in self._put_costs().items())
-        goal_facts = self.goal if goal is None else goal
-        goals = " ".join(f.pddl() for f in goal_facts)
-        return (
-            f"(define (problem {symbol(self.name)})\n  (:domain uamkit)\n"
-            f"  (:objects\n    {objects})\n"
-            f"  (:init\n    {init}\n    {costs}\n    (= (total-cost) 0))\n"
-            f"  (:goal (and {goals}))\n  (:metric minimize (total-cost)))\n"
+        return Problem(
+            symbol(self.name),
+            objects,
+            tuple(dict.fromkeys(facts)),
+            self._put_costs(),
+            tuple(self.goal if goal is None else goal),
         )
 
     def _put_costs(self) -> dict[str, int]:
@@ -641,21 +663,18 @@ def _private_sas_file(planner: Any, path: Path) -> None:
     planner._base_cmd = lambda plan_file: [*base(plan_file), "--sas-file", str(path)]
 
 
-def solve(domain: str, problem: str, search: str = "optimal") -> Solution:
-    """Fast Downward (through Unified Planning) on a PDDL domain and problem."""
+def solve(problem: Problem, search: str = "optimal") -> Solution:
+    """Fast Downward (through Unified Planning) on a problem of the :data:`DOMAIN`."""
     t0 = time.perf_counter()
     try:
         from unified_planning.engines import PlanGenerationResultStatus as Status
-        from unified_planning.io import PDDLReader
-        from unified_planning.shortcuts import OneshotPlanner, get_environment
+        from unified_planning.shortcuts import OneshotPlanner
     except ImportError as exc:  # pragma: no cover - a pinned dependency
         raise UamkitError(
             "goal-level tasks need the task planner: pip install unified-planning up-fast-downward "
             f"({exc})"
         ) from None
-    env = get_environment()
-    env.credits_stream = None
-    parsed = PDDLReader(env).parse_problem_string(domain, problem)
+    up_problem = _up_problem(problem)
     with (
         tempfile.TemporaryDirectory(prefix="uamkit-fd-") as tmp,
         OneshotPlanner(name=SEARCH[search]) as planner,
@@ -664,7 +683,7 @@ def solve(domain: str, problem: str, search: str = "optimal") -> Solution:
         # into the action costs (LM-cut takes those); Unified Planning's kind check does not
         planner.skip_checks = True
         _private_sas_file(planner, Path(tmp) / "output.sas")
-        result = planner.solve(parsed)
+        result = planner.solve(up_problem)
     dt = time.perf_counter() - t0
     if result.status not in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
         return Solution(None, dt)
@@ -675,4 +694,54 @@ def solve(domain: str, problem: str, search: str = "optimal") -> Solution:
     return Solution(actions, dt)
 
 
-__all__ = ["DOMAIN", "Abstraction", "Fact", "Solution", "SymbolicAction", "solve", "symbol"]
+_EMPTY = (
+    "(define (problem empty) (:domain uamkit) (:init (= (total-cost) 0)) "
+    "(:goal (and (hand-empty))) (:metric minimize (total-cost)))"
+)
+
+
+@functools.cache
+def _up_domain() -> Any:
+    """The :data:`DOMAIN` as Unified Planning reads it, once a process (its PDDL reader takes
+    longer to build and to parse than Fast Downward takes to solve)."""
+    from unified_planning.io import PDDLReader
+    from unified_planning.shortcuts import get_environment
+
+    env = get_environment()
+    env.credits_stream = None
+    return PDDLReader(env).parse_problem_string(DOMAIN, _EMPTY)
+
+
+def _up_problem(problem: Problem) -> Any:
+    """``problem`` as a Unified Planning problem: the domain's, with its objects, initial
+    facts, spot costs and goal added."""
+    from unified_planning.model import Object
+    from unified_planning.shortcuts import And, Int
+
+    up = _up_domain().clone()
+    up.name = problem.name
+    up.clear_goals()
+    for kind, names in problem.objects.items():
+        t = up.user_type(kind)
+        for name in names:
+            up.add_object(Object(name, t))
+    for f in problem.init:
+        up.set_initial_value(up.fluent(f.predicate)(*(up.object(a) for a in f.args)), True)
+    cost = up.fluent("put-cost")
+    for p, c in problem.put_costs.items():
+        up.set_initial_value(cost(up.object(p)), Int(c))
+    atoms = [up.fluent(f.predicate)(*(up.object(a) for a in f.args)) for f in problem.goal]
+    up.add_goal(And(*atoms) if atoms else True)
+    return up
+
+
+__all__ = [
+    "DOMAIN",
+    "Abstraction",
+    "Fact",
+    "Problem",
+    "Solution",
+    "SymbolicAction",
+    "solve",
+    "symbol",
+]

@@ -22,7 +22,7 @@ from uamkit.errors import ScenarioError
 from uamkit.tasks.goals import GoalSet, Hover
 from uamkit.tasks.runner import CURES, TaskPlan, check_task, plan_steps, robot_platform
 from uamkit.tasks.steps import TaskSpec
-from uamkit.tasks.symbolic import DOMAIN, Abstraction, Fact, SymbolicAction, solve
+from uamkit.tasks.symbolic import Abstraction, Fact, SymbolicAction, solve
 
 Progress = Callable[[str], None]
 
@@ -74,7 +74,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     search = _Search(world, goals)
     for r in range(goals.options.rounds):
         problem = world.problem(search.blocked)
-        found = solve(DOMAIN, problem, goals.options.search)
+        found = solve(problem, goals.options.search)
         if found.actions is None:
             if not search.earlier:
                 raise ScenarioError(_no_sequence(task, world, search.blocked))
@@ -86,7 +86,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
                     found.time_s,
                     search.cures,
                     error="no other sequence",
-                    problem=problem,
+                    problem=problem.pddl(),
                 )
             )
             if search.escalate(say):
@@ -110,7 +110,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
             search.cures,
             plan.planning_time_s,
             reuse,
-            problem=problem,
+            problem=problem.pddl(),
         )
         search.earlier.append((plan, actions))
         if not search.failed(plan, actions, origin, done, say):
@@ -215,7 +215,7 @@ def _unmet(world: Abstraction, blocked: frozenset[Fact], goals: GoalSet) -> list
     for g, fact in zip(
         (g for g in goals.goals if not isinstance(g, Hover)), world.goal, strict=True
     ):
-        if solve(DOMAIN, world.problem(blocked, [fact]), "satisficing").actions is None:
+        if solve(world.problem(blocked, [fact]), "satisficing").actions is None:
             out.append(str(g))
     return out
 
