@@ -244,3 +244,67 @@ def test_the_shipped_goal_tasks_plan_and_fly(task: str, n: int) -> None:
     assert len(plan.rounds) == 1 and plan.rounds[0].failed_step is None
     flight = simulate_plan(plan, s)
     assert flight.success, flight.summary["task_checks"]
+
+
+def test_a_thing_put_on_another_table_and_a_final_hover_plan() -> None:
+    """``on`` a surface and the robot's hover: pick the toy up (from above, the grasp its
+    model lists first), put it on the second table, hover where asked."""
+    raw = _raw("drawer_goals")
+    raw["objects"].append({"name": "side_table", "model": "table", "position": [2.0, -0.6, 0.0]})
+    raw["goals"] = [
+        {"object": "toy", "on": "side_table/top"},
+        {"robot": {"position": [2.1, 0.3, 1.2]}},
+    ]
+    plan = plan_task(_scenario(raw))
+    assert plan.success, plan.failed_step and plan.failed_step.error
+    assert [s.name for s in plan.steps] == [
+        "pick up toy",
+        "put toy on side_table/top",
+        "hover at the end",
+    ]
+    body = plan.scenes[-1]
+    np.testing.assert_allclose(
+        [body.value("base_x"), body.value("base_y"), body.value("base_z")],
+        [2.1, 0.3, 1.2],
+        atol=0.01,
+    )
+    toy = plan.scenes[-1].objects["toy"].X_W_root.translation
+    assert abs(toy[1] + 0.6) < 0.3 and abs(toy[2] - 0.70) < 0.01
+
+
+def _solve_room(_: int) -> int:
+    s = load_scenario("room")
+    world = Abstraction(s.task.goals, check_task(s.task, robot_platform(s.task)), s.task.name)
+    found = solve(world.problem())
+    return -1 if found.actions is None else len(found.actions)
+
+
+def test_task_planners_running_at_once_do_not_disturb_each_other() -> None:
+    """Two processes solving at once (a campaign's workers) each get their own plan (Fast
+    Downward's intermediate file is private to each call)."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        lengths = pool.map(_solve_room, range(6))
+    assert lengths == [lengths[0]] * 6 and lengths[0] > 0
+
+
+def test_a_campaign_takes_a_goal_scenario_unchanged(tmp_path: Path) -> None:
+    """``uamkit campaign`` over a goal-level scenario (with [vary]) plans each instance
+    through the task planner and records the task planner's figures."""
+    import tomli_w
+
+    from uamkit.campaign.run import run_campaign
+    from uamkit.campaign.spec import load_spec
+
+    raw = _raw("lightbulb_goals")
+    raw["vary"] = {"objects.bulb.position": {"uniform": [[1.45, -0.1, 0.7], [1.55, 0.1, 0.7]]}}
+    (tmp_path / "bulb.toml").write_text(tomli_w.dumps(raw))
+    (tmp_path / "spec.toml").write_text(
+        '[campaign]\nscenario = "bulb.toml"\ntrials = 2\nmode = "plan"\n'
+    )
+    result = run_campaign(load_spec(tmp_path / "spec.toml"), tmp_path / "out", workers=0)
+    doc = json.loads((tmp_path / "out" / "campaign.json").read_text())
+    assert doc["planning"]["successes"] == 2, doc["failures"]
+    assert doc["goal_level"]["steps"] == {"4": 2}
+    assert result is not None

@@ -39,11 +39,12 @@ from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.models.tree import Geometry
 from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
+from uamkit.scenario.goals import read_goals
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS, Faults, Interaction, Mismatch, Wind
 from uamkit.spatial import se3
 from uamkit.tasks.actions import REGISTRY, StepReader, TableReader
-from uamkit.tasks.goals import TaskPlannerOptions, read_goals
+from uamkit.tasks.goals import TaskPlannerOptions
 from uamkit.tasks.steps import (
     Step,
     TaskSpec,

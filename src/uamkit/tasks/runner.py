@@ -552,7 +552,7 @@ def plan_steps(
     if resume is not None and resume[1] > 0:
         earlier, first = resume
         if not first < len(earlier.marks):
-            raise ValueError(f"cannot resume at step {first}: the earlier plan has no mark there")
+            raise UamkitError(f"cannot resume at step {first}: the earlier plan has no mark there")
         seq.resume(earlier.marks[first], earlier.marks[:first])
         say(f"steps 1-{first} as planned before")
     for k, step in enumerate(task.steps[first:], start=first):

@@ -72,7 +72,8 @@ DOMAIN = """\
     (ok-handle ?j - joint) (ok-move ?j - joint ?v - value) (ok-pick ?o - thing ?g - grasp)
     (ok-place ?o - thing ?g - grasp ?p - spot)
     (ok-install ?o - thing ?g - grasp ?r - receptacle))
-  (:functions (total-cost) - number (put-cost ?p - spot) - number)
+  (:functions (total-cost) - number (put-cost ?p - spot) - number
+              (pick-cost ?g - grasp) - number)
   (:action grasp-handle
     :parameters (?j - joint)
     :precondition (and (hand-empty) (movable ?j) (ok-handle ?j))
@@ -90,7 +91,7 @@ DOMAIN = """\
     :precondition (and (hand-empty) (at ?o ?p) (grasp-of ?g ?o) (part-of ?p ?c) (needs ?c ?j)
                        (jstate ?j ?v) (gives-access ?j ?v) (ok-pick ?o ?g))
     :effect (and (holding ?o ?g) (not (hand-empty)) (not (at ?o ?p)) (not (in ?o ?c))
-                 (increase (total-cost) 100)))
+                 (increase (total-cost) (pick-cost ?g))))
   (:action put
     :parameters (?o - thing ?g - grasp ?p - spot ?c - container ?j - joint ?v - value)
     :precondition (and (holding ?o ?g) (part-of ?p ?c) (needs ?c ?j) (jstate ?j ?v)
@@ -143,7 +144,7 @@ class Problem:
     name: str
     objects: dict[str, tuple[str, ...]]
     init: tuple[Fact, ...]
-    put_costs: dict[str, int]
+    costs: dict[tuple[str, str], int]  # (function, symbol) -> cost: put-cost, pick-cost
     goal: tuple[Fact, ...]
 
     def pddl(self) -> str:
@@ -152,7 +153,7 @@ class Problem:
             f"{' '.join(names)} - {kind}" for kind, names in self.objects.items() if names
         )
         init = "\n    ".join(f.pddl() for f in self.init)
-        costs = "\n    ".join(f"(= (put-cost {p}) {c})" for p, c in self.put_costs.items())
+        costs = "\n    ".join(f"(= ({f} {a}) {c})" for (f, a), c in self.costs.items())
         goals = " ".join(f.pddl() for f in self.goal)
         return (
             f"(define (problem {self.name})\n  (:domain uamkit)\n"
@@ -457,20 +458,25 @@ class Abstraction:
             symbol(self.name),
             objects,
             tuple(dict.fromkeys(facts)),
-            self._put_costs(),
+            self._costs(),
             tuple(self.goal if goal is None else goal),
         )
 
-    def _put_costs(self) -> dict[str, int]:
-        """Each spot's cost of putting something there: a step's (100), and one more for
-        each spot its container declares before it, so that of sequences equally short the
-        task planner takes the surfaces in the order the model lists them."""
+    def _costs(self) -> dict[tuple[str, str], int]:
+        """What putting something on each spot and picking by each grasp cost: a step's
+        (:data:`STEP_COST`), and one more for each spot its container (each grasp its
+        object) declares before it, so that of sequences equally short the task planner
+        takes the surfaces and the grasps in the order the model lists them."""
         out = {}
         for p, spot in self.spots.items():
             holder = self.scene.objects[spot.holder] if spot.holder else None
             c = self.containers[spot.container][1]
             inside = holder.affordances.containers.get(c) if holder else None
-            out[p] = STEP_COST + (inside.surfaces.index(spot.surface) if inside else 0)
+            rank = inside.surfaces.index(spot.surface) if inside and spot.surface else 0
+            out[("put-cost", p)] = STEP_COST + rank
+        for g, grasp in self.grasps.items():
+            frames = _grasp_frames(self.scene.objects[grasp.obj])
+            out[("pick-cost", g)] = STEP_COST + frames.index(grasp.frame)
         return out
 
     # --- feedback --------------------------------------------------------------------------
@@ -587,14 +593,13 @@ class Abstraction:
     def _put(self, g: _Grasp, p: str, k: int, planner: PlannerOptions) -> PlaceStep:
         spot = self.spots[p]
         obj = self.scene.objects[g.obj]
-        if spot.holder is None:
-            assert spot.start is not None
+        if spot.start is not None:  # where it started (on no declared surface)
             X = spot.start
             target = PoseTarget(X.translation.copy(), pin.rpy.matrixToRpy(X.rotation))
             return PlaceStep(
                 k, f"put {g.obj} back where it started", g.obj, target, planner=planner
             )
-        holder = self.scene.objects[spot.holder]
+        holder = self.scene.objects[spot.holder or ""]
         link, region = surface_region(holder, spot.surface or "", obj.tree, "")
         verb = "into" if p.startswith("in__") or spot.container.startswith("in__") else "on"
         return PlaceStep(
@@ -679,7 +684,7 @@ def solve(problem: Problem, search: str = "optimal") -> Solution:
         tempfile.TemporaryDirectory(prefix="uamkit-fd-") as tmp,
         OneshotPlanner(name=SEARCH[search]) as planner,
     ):
-        # the spots' costs are static numeric fluents, which Fast Downward's translator folds
+        # the spots' and grasps' costs are static numeric fluents, which Fast Downward's translator folds
         # into the action costs (LM-cut takes those); Unified Planning's kind check does not
         planner.skip_checks = True
         _private_sas_file(planner, Path(tmp) / "output.sas")
@@ -727,9 +732,8 @@ def _up_problem(problem: Problem) -> Any:
             up.add_object(Object(name, t))
     for f in problem.init:
         up.set_initial_value(up.fluent(f.predicate)(*(up.object(a) for a in f.args)), True)
-    cost = up.fluent("put-cost")
-    for p, c in problem.put_costs.items():
-        up.set_initial_value(cost(up.object(p)), Int(c))
+    for (f, a), c in problem.costs.items():
+        up.set_initial_value(up.fluent(f)(up.object(a)), Int(c))
     atoms = [up.fluent(f.predicate)(*(up.object(a) for a in f.args)) for f in problem.goal]
     up.add_goal(And(*atoms) if atoms else True)
     return up
