@@ -308,3 +308,27 @@ def test_a_campaign_takes_a_goal_scenario_unchanged(tmp_path: Path) -> None:
     assert doc["planning"]["successes"] == 2, doc["failures"]
     assert doc["goal_level"]["steps"] == {"4": 2}
     assert result is not None
+
+
+def test_a_joint_of_a_model_without_declarations_opens_to_its_limit(tmp_path: Path) -> None:
+    """A URDF with no sidecar: the handle is the one grasp-named link the joint moves, open
+    its far limit."""
+    import shutil
+
+    from uamkit.assets import ASSET_ROOT
+
+    shutil.copy(ASSET_ROOT / "objects" / "drawer_cabinet" / "model.urdf", tmp_path / "chest.urdf")
+    raw = _raw("drawer_goals")
+    raw["objects"][0] = {**raw["objects"][0], "urdf": "chest.urdf"}
+    del raw["objects"][0]["model"]
+    raw["goals"] = [{"object": "cabinet", "joint": "drawer_joint", "state": "open"}]
+    s = _scenario(raw, tmp_path)
+    assert s.task.goals.goals[0].value == pytest.approx(0.32)  # the limit
+    task = s.task
+    world = Abstraction(task.goals, check_task(task, robot_platform(task)), task.name)
+    steps, _ = world.steps(list(solve(world.problem()).actions), task.goals.planner)
+    assert [(st.action, getattr(st, "link", None)) for st in steps] == [
+        ("grasp", "handle_grasp"),
+        ("articulate", None),
+    ]
+    assert steps[1].value == pytest.approx(0.32)

@@ -212,6 +212,13 @@ def _approach(obj: SceneObject, frame: str) -> str:
     return "side" if abs(z[2]) <= SIDE_COS else "below"
 
 
+def _handles(obj: SceneObject, joint: str) -> list[str]:
+    """The links ``joint`` moves that are named like a grasp frame (its handle, where the
+    model declares none)."""
+    j = next(m for m in obj.tree.moving_joints if m.name == joint)
+    return [n for n in obj.tree.subtree_links(j.child) if "grasp" in n]
+
+
 def _grasp_frames(obj: SceneObject) -> list[str]:
     """The frames a thing is picked up by: those its model declares a grasp for, else its
     links named like a grasp frame."""
@@ -238,7 +245,30 @@ class Abstraction:
         self._surfaces()
         self._things()
         self._receptacles()
+        self._unique()
         self.goal = self._goal()
+
+    def _unique(self) -> None:
+        """No two entities share a symbol (a surface and a grasp frame of one object both
+        called "top", say): PDDL has one namespace for all objects."""
+        seen: dict[str, str] = {}
+        named = {
+            "thing": self.things,
+            "grasp frame": self.grasps,
+            "surface": self.spots,
+            "container": self.containers,
+            "joint": self.joints,
+            "receptacle": self.receptacles,
+        }
+        values = {v: "joint value" for j in self.joints.values() for v in j.values}
+        for kind, symbols in [*named.items(), ("joint value", values)]:
+            for sym in symbols:
+                if sym in seen:
+                    raise ScenarioError(
+                        f"the task planner names a {seen[sym]} and a {kind} both '{sym}'; "
+                        "rename one of them (in the scenario or the model's sidecar file)"
+                    )
+                seen[sym] = kind
 
     # --- building --------------------------------------------------------------------------
 
@@ -253,12 +283,19 @@ class Abstraction:
             for jn, a in o.affordances.joints.items():
                 self._joint(o, jn, a.handle, wanted.get((o.name, jn)))
         for (obj, jn), g in wanted.items():
-            if symbol(obj, jn) not in self.joints:
+            if symbol(obj, jn) in self.joints:
+                continue
+            o = self.scene.objects[obj]
+            handles = _handles(o, jn)
+            if len(handles) != 1:
                 raise ScenarioError(
-                    f"goals[{g.index}]: '{obj}' declares no handle for '{jn}' (add "
-                    f'[joints.{jn}] handle = "FRAME" to its model\'s sidecar file, see '
+                    f"goals[{g.index}]: '{obj}' declares no handle for '{jn}' and "
+                    f"{len(handles) or 'no'} of the links it moves are named like a grasp "
+                    f"frame{' (' + ', '.join(handles) + ')' if handles else ''}; add "
+                    f'[joints.{jn}] handle = "FRAME" to its model\'s sidecar file (see '
                     "uamkit.models.affordances)"
                 )
+            self._joint(o, jn, handles[0], g)
 
     def _joint(self, o: SceneObject, jn: str, handle: str, goal: JointAt | None) -> None:
         closed, opened, access = joint_values(o, jn)
