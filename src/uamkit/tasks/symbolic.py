@@ -252,16 +252,16 @@ class Abstraction:
         """No two entities share a symbol (a surface and a grasp frame of one object both
         called "top", say): PDDL has one namespace for all objects."""
         seen: dict[str, str] = {}
-        named = {
-            "thing": self.things,
-            "grasp frame": self.grasps,
-            "surface": self.spots,
-            "container": self.containers,
-            "joint": self.joints,
-            "receptacle": self.receptacles,
+        named: dict[str, list[str]] = {
+            "thing": list(self.things),
+            "grasp frame": list(self.grasps),
+            "surface": list(self.spots),
+            "container": list(self.containers),
+            "joint": list(self.joints),
+            "receptacle": list(self.receptacles),
+            "joint value": [v for j in self.joints.values() for v in j.values],
         }
-        values = {v: "joint value" for j in self.joints.values() for v in j.values}
-        for kind, symbols in [*named.items(), ("joint value", values)]:
+        for kind, symbols in named.items():
             for sym in symbols:
                 if sym in seen:
                     raise ScenarioError(
@@ -769,8 +769,8 @@ def _up_problem(problem: Problem) -> Any:
             up.add_object(Object(name, t))
     for f in problem.init:
         up.set_initial_value(up.fluent(f.predicate)(*(up.object(a) for a in f.args)), True)
-    for (f, a), c in problem.costs.items():
-        up.set_initial_value(up.fluent(f)(up.object(a)), Int(c))
+    for (function, a), c in problem.costs.items():
+        up.set_initial_value(up.fluent(function)(up.object(a)), Int(c))
     atoms = [up.fluent(f.predicate)(*(up.object(a) for a in f.args)) for f in problem.goal]
     up.add_goal(And(*atoms) if atoms else True)
     return up
