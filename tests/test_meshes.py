@@ -69,6 +69,39 @@ def test_a_concave_mesh_is_decomposed_and_keeps_its_hollow(tmp_path, monkeypatch
     assert all(any(_inside(p, w[None])[0] for p in parts) for w in walls)
 
 
+def test_package_paths_resolve_as_ros_tools_and_datasets_do(tmp_path, monkeypatch):
+    """``package://`` on ROS_PACKAGE_PATH, then relative to the URDF: the path's trailing
+    parts (a dataset unpacked with its meshes beside the URDF), then the file name; each
+    lookup says which rule found it."""
+    monkeypatch.delenv("UAMKIT_PACKAGE_PATH", raising=False)
+    ros = tmp_path / "ros" / "my_pkg" / "meshes"
+    ros.mkdir(parents=True)
+    trimesh.creation.box((1, 1, 1)).export(ros / "a.stl")
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    assert (
+        meshes.resolve_mesh("package://my_pkg/meshes/a.stl", elsewhere, "here")
+        == (ros / "a.stl").resolve()
+    )
+    assert "ROS_PACKAGE_PATH" in meshes.FOUND[(str(elsewhere), "package://my_pkg/meshes/a.stl")][1]
+    monkeypatch.delenv("ROS_PACKAGE_PATH")
+    dataset = tmp_path / "dataset" / "cabinet_7"  # the URDF and its meshes in one folder
+    (dataset / "textured").mkdir(parents=True)
+    trimesh.creation.box((1, 1, 1)).export(dataset / "textured" / "door.obj")
+    trimesh.creation.box((1, 1, 1)).export(dataset / "carcass.obj")
+    name = "package://PKG/assets/interactive/cabinet_7/textured/door.obj"
+    assert (
+        meshes.resolve_mesh(name, dataset, "here") == (dataset / "textured" / "door.obj").resolve()
+    )
+    assert meshes.FOUND[(str(dataset), name)][1] == "'textured/door.obj' beside the URDF"
+    flat = "package://PKG/assets/interactive/cabinet_7/carcass.obj"
+    assert meshes.resolve_mesh(flat, dataset, "here") == (dataset / "carcass.obj").resolve()
+    assert meshes.FOUND[(str(dataset), flat)][1] == "the file name beside the URDF"
+    with pytest.raises(ModelError, match="ROS_PACKAGE_PATH"):
+        meshes.resolve_mesh("package://PKG/missing.obj", dataset, "here")
+
+
 def test_mesh_paths_resolve_or_are_refused(tmp_path, monkeypatch):
     (tmp_path / "pkg" / "m").mkdir(parents=True)
     trimesh.creation.box((1, 1, 1)).export(tmp_path / "pkg" / "m" / "a.stl")
@@ -82,7 +115,7 @@ def test_mesh_paths_resolve_or_are_refused(tmp_path, monkeypatch):
     assert meshes.resolve_mesh("package://pkg/m/a.stl", Path("/"), "here") == found
     with pytest.raises(ModelError, match="here: mesh file not found"):
         meshes.resolve_mesh("b.stl", urdf_dir, "here")
-    with pytest.raises(ModelError, match=r"no folder 'other' holding 'a\.stl'"):
+    with pytest.raises(ModelError, match=r"looked for 'a\.stl' in a folder 'other'"):
         meshes.resolve_mesh("package://other/a.stl", urdf_dir, "here")
     (tmp_path / "bad.stl").write_text("solid nothing\nendsolid\n")
     with pytest.raises(

@@ -1,8 +1,10 @@
 """Mesh geometry of user objects: where a URDF's ``<mesh>`` file is, and its convex parts.
 
 A mesh's file is found relative to its URDF, as an absolute or ``file://`` path, or as
-``package://NAME/...`` in a folder NAME on the search path (``UAMKIT_PACKAGE_PATH``, folders
-separated by ``os.pathsep``, then the URDF's own folder and those above it). STL, OBJ and PLY
+``package://NAME/...``: in a folder NAME on ``UAMKIT_PACKAGE_PATH``, then on
+``ROS_PACKAGE_PATH`` (folders separated by ``os.pathsep``), then above the URDF, then relative
+to the URDF by the path's trailing parts down to the file name (how a dataset is unpacked:
+its meshes beside the URDF, as ROS-free URDF tools find them too). STL, OBJ and PLY
 load through trimesh, DAE too (with pycollada).
 
 Every mesh becomes convex parts (STL files in a cache, one geometry each): a mesh that is
@@ -29,35 +31,71 @@ COACD_OPTIONS: dict[str, object] = {"threshold": 0.05, "seed": 0}
 _VERSION = "1"  # of the part files' layout: a new version decomposes again
 
 
-def _search_path(base_dir: Path | None) -> list[Path]:
-    env = [Path(p) for p in os.environ.get("UAMKIT_PACKAGE_PATH", "").split(os.pathsep) if p]
-    here = [base_dir.resolve(), *base_dir.resolve().parents] if base_dir is not None else []
-    return env + here
+def _package_roots() -> list[tuple[str, Path]]:
+    """The folders ``package://`` names are looked up in, each with where it came from:
+    ``UAMKIT_PACKAGE_PATH``, then ``ROS_PACKAGE_PATH`` (as ROS tools do)."""
+    out = []
+    for var in ("UAMKIT_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
+        out += [(var, Path(p)) for p in os.environ.get(var, "").split(os.pathsep) if p]
+    return out
+
+
+def _package_candidates(package: str, inner: str, base_dir: Path | None) -> list[tuple[str, Path]]:
+    """Where ``package://PACKAGE/INNER`` may be, in order, with how each was found: a folder
+    PACKAGE on the package paths (or one of them named PACKAGE), then above the URDF, then
+    relative to the URDF: the path's trailing parts (a dataset unpacked with its meshes
+    beside the URDF), down to the file name alone."""
+    out: list[tuple[str, Path]] = []
+    for var, root in _package_roots():
+        out.append((f"package '{package}' on {var}", root / package / inner))
+        if root.name == package:
+            out.append((f"package '{package}' on {var}", root / inner))
+    if base_dir is None:
+        return out
+    base = base_dir.resolve()
+    for root in (base, *base.parents):
+        out.append((f"a folder '{package}' above the URDF", root / package / inner))
+        if root.name == package:
+            out.append((f"the URDF's package folder '{package}'", root / inner))
+    parts = Path(inner).parts
+    for k in range(len(parts)):
+        tail = Path(*parts[k:])
+        how = (
+            "the file name beside the URDF" if k == len(parts) - 1 else f"'{tail}' beside the URDF"
+        )
+        out.append((how, base / tail))
+    return out
+
+
+# how each mesh file a URDF named was found (filename as written -> (path, how)); read by
+# `uamkit model --object` to say which rule it used
+FOUND: dict[tuple[str, str], tuple[Path, str]] = {}
 
 
 def resolve_mesh(filename: str, base_dir: Path | None, where: str) -> Path:
-    """The mesh file a URDF names; refuses one that is not there, saying where it looked."""
+    """The mesh file a URDF names; refuses one that is not there, saying where it looked.
+    ``package://`` is looked up as :func:`_package_candidates` says; ``file://``, relative
+    (to the URDF) and absolute paths as they are."""
     if filename.startswith("package://"):
         rest = filename.removeprefix("package://")
         package, _, inner = rest.partition("/")
-        places = _search_path(base_dir)
-        for root in places:
-            for candidate in (
-                root / package / inner,
-                root / inner if root.name == package else None,
-            ):
-                if candidate is not None and candidate.is_file():
-                    return candidate.resolve()
-        listed = ", ".join(str(p) for p in places) or "(none)"
+        tried = _package_candidates(package, inner, base_dir)
+        for how, candidate in tried:
+            if candidate.is_file():
+                FOUND[(str(base_dir), filename)] = (candidate.resolve(), how)
+                return candidate.resolve()
+        listed = ", ".join(dict.fromkeys(str(c.parent) for _, c in tried)) or "(none)"
         raise ModelError(
-            f"{where}: mesh '{filename}' not found: no folder '{package}' holding '{inner}' on "
-            f"the search path (UAMKIT_PACKAGE_PATH, then the URDF's folders: {listed})"
+            f"{where}: mesh '{filename}' not found: looked for '{inner}' in a folder "
+            f"'{package}' on UAMKIT_PACKAGE_PATH and ROS_PACKAGE_PATH and above the URDF, then "
+            f"for its trailing parts beside the URDF (in: {listed})"
         )
     path = Path(filename.removeprefix("file://"))
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
     if not path.is_file():
         raise ModelError(f"{where}: mesh file not found: {path}")
+    FOUND[(str(base_dir), filename)] = (path.resolve(), "as written")
     return path.resolve()
 
 

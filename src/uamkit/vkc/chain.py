@@ -41,6 +41,14 @@ VIRTUAL_JOINT = "virtual_joint"
 UNLIMITED_RAD = 100.0 * math.pi  # the range given to an object's continuous joint (50 turns)
 
 
+
+def link_frame_id(model: pin.Model, name: str) -> int:
+    """The frame of the link ``name`` (a URDF may name a joint as its link: the link's BODY
+    frame is meant), else the one frame of that name (an operational frame)."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return model.getFrameId(name, pin.FrameType.BODY)
+    return model.getFrameId(name)
+
 @dataclass(frozen=True)
 class VirtualBaseLimits:
     """Limits of the virtual base joints (m and rad), in the order x, y, z, roll, pitch, yaw."""
@@ -175,7 +183,7 @@ class VirtualKinematicChain:
         if not self.model.existFrame(name):
             names = sorted({f.name for f in self.model.frames})
             raise ModelError(unknown_name("frame", name, self.name, names))
-        return self.model.getFrameId(name)
+        return link_frame_id(self.model, name)
 
     def state(self, values: dict[str, float], default: np.ndarray | None = None) -> np.ndarray:
         """A state vector from named values (others from ``default`` or 0)."""
@@ -471,7 +479,7 @@ def _compile(
     _meshes_as_convex(collision)
     object_frames: dict[str, int] = {}
     for l, (link, X_off) in parts.object_offsets.items():
-        parent = model.getFrameId(link)
+        parent = link_frame_id(model, link)
         f = model.frames[parent]
         frame = pin.Frame(
             l + "@original", f.parentJoint, parent, f.placement * X_off, pin.FrameType.OP_FRAME
