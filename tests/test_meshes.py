@@ -44,29 +44,52 @@ def test_a_convex_mesh_is_its_hull_scaled(tmp_path):
     assert meshes.convex_parts(tmp_path / "box.stl", (0.5, 0.5, 0.5), "test") == [part]  # cached
 
 
-def test_a_concave_mesh_is_decomposed_and_keeps_its_hollow(tmp_path, monkeypatch):
-    monkeypatch.setattr(
-        meshes,
-        "COACD_OPTIONS",
-        {
-            "threshold": 0.05,
-            "mcts_iterations": 30,
-            "mcts_nodes": 8,
-            "resolution": 500,
-            "preprocess_resolution": 30,
-            "seed": 0,
-        },
-    )
+def test_shells_are_parts_of_their_own(tmp_path):
+    """A tray modelled as three boxes (three shells): each is its own part, exactly."""
     u = _u_shape()
     u.export(tmp_path / "tray.stl")
-    parts = [trimesh.load(p) for p in meshes.convex_parts(tmp_path / "tray.stl", (1, 1, 1), "test")]
-    assert len(parts) >= 3
+    d = meshes.decompose(tmp_path / "tray.stl", (1, 1, 1), "test")
+    assert len(d.parts) == 3 and d.error_m < 1e-6
     hollow = np.array([[0.0, 0.0, 0.15], [0.0, 0.1, 0.25], [0.1, -0.1, 0.1]])
     assert _inside(u.convex_hull, hollow).all()  # a hull would fill it
-    for part in parts:
+    for part in (trimesh.load(p) for p in d.parts):
         assert not _inside(part, hollow).any()
-    walls = np.array([[0.0, 0.2, 0.15], [0.0, -0.2, 0.15], [0.1, 0.0, 0.01]])
-    assert all(any(_inside(p, w[None])[0] for p in parts) for w in walls)
+
+
+def test_a_concave_mesh_is_decomposed_within_the_bound(tmp_path):
+    """One connected open-fronted box (a carcass as datasets model it): its hull stands
+    21 cm out of it; CoACD's parts, the threshold lowered until they are, within 2 mm;
+    measured independently of the decomposition's own report."""
+    from dataset_cabinet import pocket_box
+
+    box = pocket_box((0.40, 0.50, 0.50), 0.015)
+    assert box.is_watertight and box.body_count == 1
+    box.export(tmp_path / "carcass.obj")
+    assert meshes.part_error(box.convex_hull, box) > 0.2
+    d = meshes.decompose(tmp_path / "carcass.obj", (1, 1, 1), "test")
+    assert d.bound_m == meshes.ERROR_M and d.error_m <= meshes.ERROR_M, d
+    parts = [trimesh.load(p) for p in d.parts]
+    rng = np.random.default_rng(1)
+    probe = np.vstack([trimesh.sample.sample_surface(p, 300, seed=rng)[0] for p in parts])
+    outside = probe[meshes.winding_number(probe, box.triangles) < 0.5]
+    if len(outside):
+        assert meshes.surface_distance(outside, box.triangles).max() <= meshes.ERROR_M + 1e-9
+    # the pocket stays open: its middle is in no part
+    middle = np.array([[0.05, 0.0, 0.0], [0.1, 0.1, 0.1], [-0.1, -0.15, -0.15]])
+    assert not any(_inside(p, middle).any() for p in parts)
+    assert meshes.decompose(tmp_path / "carcass.obj", (1, 1, 1), "test").parts == d.parts  # cached
+
+
+def test_point_distances_and_winding_numbers_against_a_box():
+    """The error measure's two pieces on a unit cube: inside/outside and distances."""
+    cube = trimesh.creation.box((1.0, 1.0, 1.0))
+    pts = np.array(
+        [[0.0, 0.0, 0.0], [0.4, 0.4, 0.4], [1.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0, 0, -0.7]]
+    )
+    w = meshes.winding_number(pts, cube.triangles)
+    np.testing.assert_allclose(w, [1, 1, 0, 0, 0], atol=1e-9)
+    d = meshes.surface_distance(pts, cube.triangles)
+    np.testing.assert_allclose(d, [0.5, 0.1, 0.5, np.sqrt(3) * 0.5, 0.2], atol=1e-9)
 
 
 def test_package_paths_resolve_as_ros_tools_and_datasets_do(tmp_path, monkeypatch):

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("bench", help="run a shipped benchmark")
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
-    for add in (_planning, _task, _sim, _allocation, _campaign):
+    for add in (_planning, _task, _meshes, _sim, _allocation, _campaign):
         add(which)
 
 
@@ -77,6 +77,29 @@ def _task(which: argparse._SubParsersAction) -> None:
     pt.add_argument("--repeats", type=int, default=3, help="runs per scenario (default 3)")
     pt.add_argument("--json", action="store_true", help="print the results as JSON")
     pt.set_defaults(func=run_task)
+
+
+def _meshes(which: argparse._SubParsersAction) -> None:
+    pm = which.add_parser(
+        "meshes",
+        help="a dataset-style mesh cabinet against the same from boxes: decomposition, planning",
+    )
+    pm.add_argument("--repeats", type=int, default=3, help="runs per model (default 3)")
+    pm.add_argument("--json", action="store_true", help="print the results as JSON")
+    pm.set_defaults(func=run_meshes)
+
+
+def run_meshes(args: argparse.Namespace) -> int:
+    """Run the mesh benchmark; exit 1 if a model does not plan, a mesh's parts stand out of
+    it beyond the bound, or the meshes plan slower than the target."""
+    from uamkit.bench.meshes import format_mesh_benchmark, run_mesh_benchmark
+    from uamkit.errors import ParameterError
+
+    if args.repeats < 1:
+        raise ParameterError("--repeats", args.repeats, "at least 1")
+    report = run_mesh_benchmark(args.repeats, _progress)
+    print(json.dumps(report, indent=2) if args.json else format_mesh_benchmark(report))
+    return 0 if report["success"] else 1
 
 
 def _sim(which: argparse._SubParsersAction) -> None:

@@ -54,6 +54,7 @@ closing (a fragile object approached straight).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Callable
@@ -61,10 +62,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from uamkit.errors import ModelError, ParameterError
-from uamkit.models.tree import KinematicTree
+from uamkit.models.meshes import ERROR_M
+from uamkit.models.tree import Joint, KinematicTree, Link
+from uamkit.spatial import se3
 from uamkit.typed_config import from_table
 
 Six = tuple[float, float, float, float, float, float]
+DENSITY_KG_M3 = 600.0  # a link without a mass: wood or MDF, as furniture mostly is
 
 
 @dataclass(frozen=True)
@@ -187,20 +191,86 @@ def sidecar_path(urdf: str | Path) -> Path:
     return p.with_name(p.stem + ".uamkit.toml")
 
 
-def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
-    """The affordances beside ``urdf`` (none where there is no sidecar file), every link they
-    name checked against ``tree``. Errors name the file, the key and what would be valid."""
+@dataclass(frozen=True)
+class Frame:
+    """A frame declared beside a URDF on one of its links (a grasp frame a downloaded model
+    lacks): ``position`` (m) and ``rpy`` (rad) in ``link``'s frame."""
+
+    link: str
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Collision:
+    """How the object's collision meshes become convex parts."""
+
+    error_m: float = ERROR_M  # how far a part may stand out of its mesh
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.error_m <= 0.05:
+            raise ParameterError("error_m", self.error_m, "a distance in (0, 0.05] m")
+
+
+@dataclass(frozen=True)
+class Density:
+    """What a link without a mass is made of (its mass and inertia from its collision shapes)."""
+
+    density: float = DENSITY_KG_M3
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.density <= 25000.0:
+            raise ParameterError("density", self.density, "a density in [1, 25000] kg/m^3")
+
+
+@dataclass(frozen=True)
+class Sidecar:
+    """A model's sidecar file as written (see the module), before it meets the URDF."""
+
+    grasps: dict[str, GraspRegion] = field(default_factory=dict)
+    surfaces: dict[str, Surface] = field(default_factory=dict)
+    joints: dict[str, Articulation] = field(default_factory=dict)
+    containers: dict[str, Container] = field(default_factory=dict)
+    receptacles: dict[str, Receptacle] = field(default_factory=dict)
+    plugs: dict[str, Plug] = field(default_factory=dict)
+    frames: dict[str, Frame] = field(default_factory=dict)
+    collision: Collision = field(default_factory=Collision)
+    inertia: Density = field(default_factory=Density)
+    path: str = ""
+
+
+def read_sidecar(urdf: str | Path) -> Sidecar:
+    """The sidecar file beside ``urdf`` (an empty one where there is none), its types and
+    bounds checked; its names are checked against the model by :func:`apply_sidecar`."""
     path = sidecar_path(urdf)
     if not path.is_file():
-        return NONE
+        return Sidecar()
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path}: not valid TOML ({exc})") from None
+    if "path" in raw:
+        raise ModelError(f"{path}: path: unknown key")
     try:
-        out = from_table(Affordances, raw, source=str(path))
+        return dataclasses.replace(from_table(Sidecar, raw, source=str(path)), path=str(path))
     except ParameterError as exc:
         raise ModelError(str(exc)) from None
+
+
+def apply_sidecar(sidecar: Sidecar, tree: KinematicTree) -> tuple[KinematicTree, Affordances]:
+    """``tree`` with the sidecar's frames added (fixed to their links), and its affordances,
+    every link and joint they name checked against it. Errors name the file, the key and
+    what would be valid."""
+    path = sidecar.path
+    tree = add_frames(tree, sidecar.frames, path)
+    out = Affordances(
+        dict(sidecar.grasps),
+        dict(sidecar.surfaces),
+        dict(sidecar.joints),
+        dict(sidecar.containers),
+        dict(sidecar.receptacles),
+        dict(sidecar.plugs),
+    )
     links = tree.link_names
 
     def check(link: str | None, key: str) -> None:
@@ -213,19 +283,65 @@ def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
     for frame, g in out.grasps.items():
         check(frame, f"grasps.{frame}")
         check(g.about, f"grasps.{frame}.about")
-    for name, s in out.surfaces.items():
-        check(s.link, f"surfaces.{name}.link")
+    for name, surf in out.surfaces.items():
+        check(surf.link, f"surfaces.{name}.link")
     for frame in (*out.receptacles, *out.plugs):
         check(frame, f"{'receptacles' if frame in out.receptacles else 'plugs'}.{frame}")
-    _check_articulations(out, tree, str(path), check)
-    return Affordances(
-        dict(out.grasps),
-        dict(out.surfaces),
-        dict(out.joints),
-        dict(out.containers),
-        dict(out.receptacles),
-        dict(out.plugs),
+    _check_articulations(out, tree, path, check)
+    return tree, out
+
+
+def add_frames(tree: KinematicTree, frames: dict[str, Frame], where: str) -> KinematicTree:
+    """``tree`` with each frame a link of its own, fixed to its parent link."""
+    if not frames:
+        return tree
+    names = set(tree.link_names)
+    links, joints = list(tree.links), list(tree.joints)
+    taken = {j.name for j in tree.joints}
+    for name, f in frames.items():
+        if name in names:
+            raise ModelError(f"{where}: frames.{name}: '{tree.name}' has a link '{name}' already")
+        if f.link not in names:
+            raise ModelError(
+                f"{where}: frames.{name}.link names the link '{f.link}', which '{tree.name}' "
+                f"does not have; its links: {', '.join(tree.link_names)}"
+            )
+        joint = f"{name}_frame"
+        while joint in taken:
+            joint += "_"
+        taken.add(joint)
+        links.append(Link(name))
+        joints.append(Joint(joint, "fixed", f.link, name, se3(f.position, f.rpy)))
+    return KinematicTree(tree.name, tuple(links), tuple(joints))
+
+
+def load_object(urdf: str | Path) -> tuple[KinematicTree, Affordances, tuple[str, ...]]:
+    """An object model as a scene takes it: the URDF (its collision meshes as convex parts
+    within the sidecar's ``[collision] error_m``), the sidecar's frames added, masses filled
+    for links with shapes but none (at its ``[inertia] density``), and its affordances; with
+    notes on what was filled in."""
+    from uamkit.models.mass import fill_inertias
+    from uamkit.models.urdf import load_urdf
+
+    sidecar = read_sidecar(urdf)
+    tree = load_urdf(urdf, sidecar.collision.error_m)
+    tree, affordances = apply_sidecar(sidecar, tree)
+    tree, filled = fill_inertias(tree, sidecar.inertia.density)
+    density = sidecar.inertia.density
+    notes = tuple(
+        f"link '{link}' has no mass in the URDF: {mass:.3g} kg and its inertia taken from its "
+        f"shapes at {density:g} kg/m^3"
+        for link, mass in filled.items()
     )
+    return tree, affordances, notes
+
+
+def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
+    """The affordances beside ``urdf`` (none where there is no sidecar file), every link they
+    name checked against ``tree`` (which must hold the sidecar's frames: see
+    :func:`apply_sidecar`)."""
+    sidecar = read_sidecar(urdf)
+    return apply_sidecar(dataclasses.replace(sidecar, frames={}), tree)[1]
 
 
 def _check_articulations(

@@ -7,9 +7,12 @@ to the URDF by the path's trailing parts down to the file name (how a dataset is
 its meshes beside the URDF, as ROS-free URDF tools find them too). STL, OBJ and PLY
 load through trimesh, DAE too (with pycollada).
 
-Every mesh becomes convex parts (STL files in a cache, one geometry each): a mesh that is
-(nearly) convex becomes its convex hull; a concave one (a cabinet's carcass as one mesh) is
-decomposed with CoACD. Convex parts are what both engines take exactly: coal gives signed
+Every mesh becomes convex parts (STL files in a cache, one geometry each) that stand out of it
+by no more than a stated bound (:data:`ERROR_M`, 2 mm unless the object's sidecar file sets
+its own): each connected shell of the mesh (a handle modelled as its own shell stays its own
+part) becomes its convex hull where the hull is within the bound, else it is decomposed with
+CoACD, its threshold lowered until its parts are (:func:`decompose`, which also says how far
+each part stands out, measured: :func:`part_error`). Convex parts are what both engines take exactly: coal gives signed
 distances between convex shapes (the planner's gradients, the certified verifier's bounds),
 and MuJoCo collides a mesh as its convex hull. The parts are cached by the file's content and
 scale (``UAMKIT_CACHE``, default ``~/.cache/uamkit``), so a mesh is decomposed once.
@@ -18,17 +21,17 @@ scale (``UAMKIT_CACHE``, default ``~/.cache/uamkit``), so a mesh is decomposed o
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from uamkit.errors import ModelError
 
-CONVEX_RATIO = 0.97  # a mesh whose volume is this share of its hull's counts as convex
-# CoACD's settings (its defaults: a simple concave mesh takes half a minute, once)
-COACD_OPTIONS: dict[str, object] = {"threshold": 0.05, "seed": 0}
-_VERSION = "1"  # of the part files' layout: a new version decomposes again
+_VERSION = "2"  # of the part files' layout: a new version decomposes again
 
 
 def _package_roots() -> list[tuple[str, Path]]:
@@ -116,21 +119,71 @@ def _load(path: Path, scale: tuple[float, ...], where: str):  # -> trimesh.Trime
     return mesh
 
 
-def convex_parts(path: Path, scale: tuple[float, ...], where: str) -> list[Path]:
+ERROR_M = 0.002  # default bound on how far a convex part may stand out of its mesh
+# CoACD's concavity thresholds (a share of the mesh's size), tried in turn until the parts
+# stand out of the mesh by no more than the bound
+COACD_THRESHOLDS = (0.05, 0.02, 0.01, 0.005)
+SAMPLES = 400  # points sampled on each part's surface to measure how far it stands out
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """A mesh's convex parts (STL files), how far each stands out of the mesh (m: the
+    largest distance from a point of the part outside the mesh's solid to its surface), the
+    bound asked and how the parts were made."""
+
+    parts: tuple[Path, ...]
+    errors_m: tuple[float, ...]
+    bound_m: float
+    how: str
+
+    @property
+    def error_m(self) -> float:
+        """The largest of the parts' errors."""
+        return max(self.errors_m, default=0.0)
+
+
+# every decomposition made or read in this process, by (mesh file, scale, bound): what
+# `uamkit model --object` reports
+DECOMPOSED: dict[tuple[str, tuple[float, ...], float], Decomposition] = {}
+
+
+def convex_parts(
+    path: Path, scale: tuple[float, ...], where: str, error_m: float = ERROR_M
+) -> list[Path]:
     """STL files of the mesh's convex parts (made once, then read from the cache)."""
-    digest = hashlib.sha256(
-        path.read_bytes() + repr(tuple(float(s) for s in scale)).encode() + _VERSION.encode()
-    ).hexdigest()[:24]
-    folder = _cache_dir() / digest
-    done = folder / "parts.txt"
+    d = decompose(path, scale, where, error_m)
+    DECOMPOSED[(str(path), tuple(float(s) for s in scale), float(error_m))] = d
+    return list(d.parts)
+
+
+def decompose(
+    path: Path, scale: tuple[float, ...], where: str, error_m: float = ERROR_M
+) -> Decomposition:
+    """The mesh as convex parts that stand out of it by at most ``error_m``: each connected
+    piece of it (a handle modelled as its own shell stays its own part) as its hull where
+    that is within the bound, else decomposed by CoACD, its threshold lowered until the parts
+    are within the bound (:data:`COACD_THRESHOLDS`; where even the last is not, its parts,
+    with their error stated). Made once, then read from the cache."""
+    key = repr((tuple(float(s) for s in scale), float(error_m))).encode() + _VERSION.encode()
+    folder = _cache_dir() / hashlib.sha256(path.read_bytes() + key).hexdigest()[:24]
+    done = folder / "parts.json"
     if done.is_file():
-        parts = [folder / n for n in done.read_text().split()]
+        doc = json.loads(done.read_text())
+        parts = tuple(folder / n for n in doc["parts"])
         if parts and all(p.is_file() for p in parts):
-            return parts
+            return Decomposition(parts, tuple(doc["errors_m"]), doc["bound_m"], doc["how"])
     mesh = _load(path, scale, where)
-    hull = mesh.convex_hull
-    convex = mesh.is_watertight and hull.volume > 0 and mesh.volume >= CONVEX_RATIO * hull.volume
-    pieces = [hull] if convex else _decompose(mesh)
+    pieces: list[Any] = []
+    errors: list[float] = []
+    hows: list[str] = []
+    shells = mesh.split(only_watertight=False) if mesh.body_count > 1 else [mesh]
+    for shell in shells:
+        got, errs, how = _shell_parts(shell, error_m)
+        pieces += got
+        errors += errs
+        hows.append(how)
+    how = f"{len(shells)} shell(s): " + "; ".join(sorted(set(hows)))
     folder.mkdir(parents=True, exist_ok=True)
     names = []
     for k, piece in enumerate(pieces):
@@ -139,19 +192,106 @@ def convex_parts(path: Path, scale: tuple[float, ...], where: str) -> list[Path]
         piece.export(tmp, file_type="stl")
         os.replace(tmp, folder / name)
         names.append(name)
+    doc = {"parts": names, "errors_m": errors, "bound_m": error_m, "how": how}
     tmp = folder / f".parts.{os.getpid()}"
-    tmp.write_text("\n".join(names) + "\n")
+    tmp.write_text(json.dumps(doc))
     os.replace(tmp, done)
-    return [folder / n for n in names]
+    return Decomposition(tuple(folder / n for n in names), tuple(errors), error_m, how)
 
 
-def _decompose(mesh):  # -> list[trimesh.Trimesh]
+def _shell_parts(shell: Any, error_m: float) -> tuple[list[Any], list[float], str]:
+    """One connected shell as convex parts within ``error_m`` where they can be had."""
+    hull = shell.convex_hull
+    err = part_error(hull, shell)
+    if err <= error_m:
+        return [hull], [err], "hull"
+    best: tuple[list[Any], list[float], str] = ([hull], [err], "hull")
+    for threshold in COACD_THRESHOLDS:
+        parts = _coacd(shell, threshold)
+        errs = [part_error(p, shell) for p in parts]
+        best = (parts, errs, f"CoACD at threshold {threshold}")
+        if max(errs) <= error_m:
+            break
+    return best
+
+
+def _coacd(mesh: Any, threshold: float) -> list[Any]:
     import coacd
     import trimesh
 
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), **COACD_OPTIONS)
+    parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=threshold, seed=0)
     return [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+
+
+def part_error(part: Any, mesh: Any, samples: int = SAMPLES) -> float:
+    """How far the convex ``part`` stands out of ``mesh``'s solid: the largest distance to
+    the mesh's surface of the part's vertices and of points sampled on its surface that lie
+    outside the solid (by winding number; a mesh with holes counts as closed over them)."""
+    import trimesh
+
+    rng = np.random.default_rng(0)
+    points = np.vstack([part.vertices, trimesh.sample.sample_surface(part, samples, seed=rng)[0]])
+    outside = points[winding_number(points, mesh.triangles) < 0.5]
+    if len(outside) == 0:
+        return 0.0
+    return float(surface_distance(outside, mesh.triangles).max())
+
+
+def winding_number(points: np.ndarray, triangles: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """The generalized winding number of a closed triangle surface at each point (1 inside,
+    0 outside): the solid angles of the triangles (Van Oosterom and Strackee, 1983) over 4 pi."""
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):
+        v = triangles[None] - points[s : s + chunk, None, None, :]
+        a, b, c = v[..., 0, :], v[..., 1, :], v[..., 2, :]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("nfi,nfi->nf", a, np.cross(b, c))
+        dot = np.einsum
+        den = (
+            la * lb * lc
+            + dot("nfi,nfi->nf", a, b) * lc
+            + dot("nfi,nfi->nf", a, c) * lb
+            + dot("nfi,nfi->nf", b, c) * la
+        )
+        out[s : s + chunk] = np.arctan2(det, den).sum(axis=1) / (2.0 * np.pi)
+    return out
+
+
+def surface_distance(points: np.ndarray, triangles: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """The distance from each point to the nearest of the triangles (the closest point on a
+    triangle by its Voronoi regions: Ericson, Real-Time Collision Detection, 2005, 5.1.5)."""
+    A, B, C = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    AB, AC = B - A, C - A
+    out = np.empty(len(points))
+    tiny = 1e-30
+
+    def safe(x: np.ndarray) -> np.ndarray:
+        return np.where(np.abs(x) < tiny, tiny, x)
+
+    for s in range(0, len(points), chunk):
+        P = points[s : s + chunk, None, :]
+        d1, d2 = (AB * (P - A)).sum(-1), (AC * (P - A)).sum(-1)
+        d3, d4 = (AB * (P - B)).sum(-1), (AC * (P - B)).sum(-1)
+        d5, d6 = (AB * (P - C)).sum(-1), (AC * (P - C)).sum(-1)
+        va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+        denom = safe(va + vb + vc)
+        Q = A + AB * (vb / denom)[..., None] + AC * (vc / denom)[..., None]
+        t_ab = np.clip(d1 / safe(d1 - d3), 0, 1)[..., None]
+        t_ac = np.clip(d2 / safe(d2 - d6), 0, 1)[..., None]
+        t_bc = np.clip((d4 - d3) / safe((d4 - d3) + (d5 - d6)), 0, 1)[..., None]
+        regions = (  # the later ones win: vertices over edges over the face
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), B + (C - B) * t_bc),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), A + AC * t_ac),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), A + AB * t_ab),
+            ((d6 >= 0) & (d5 <= d6), C + 0 * Q),
+            ((d3 >= 0) & (d4 <= d3), B + 0 * Q),
+            ((d1 <= 0) & (d2 <= 0), A + 0 * Q),
+        )
+        for mask, at in regions:
+            Q = np.where(mask[..., None], at, Q)
+        out[s : s + chunk] = np.linalg.norm(P - Q, axis=-1).min(axis=1)
+    return out
 
 
 def mesh_bounds(path: str | Path, scale: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:

@@ -50,6 +50,7 @@ class SceneObject:
     movable: bool = False
     source: str = ""
     affordances: Affordances = NONE
+    notes: tuple[str, ...] = ()  # what loading it filled in (masses from shapes, say)
 
     def __post_init__(self) -> None:
         known = {j.name for j in self.tree.moving_joints}

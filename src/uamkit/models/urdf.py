@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.errors import ModelError
-from uamkit.models.meshes import convex_parts, resolve_mesh
+from uamkit.models.meshes import ERROR_M, convex_parts, resolve_mesh
 from uamkit.models.tree import JOINT_TYPES, Geometry, Inertial, Joint, KinematicTree, Link
 from uamkit.spatial import matrix_to_rpy, rpy_to_matrix
 
@@ -176,26 +176,28 @@ def _inertial(el: ET.Element, where: str) -> Inertial | None:
     return Inertial(mass, _origin(ine, where), inertia)
 
 
-def _link(el: ET.Element, source: str, base_dir: Path | None) -> Link:
+def _link(el: ET.Element, source: str, base_dir: Path | None, error_m: float) -> Link:
     lname = el.get("name")
     if not lname:
         raise ModelError(f"{source}: a <link> has no name")
     where = f"{source}, link '{lname}'"
     collisions = _convex(
-        tuple(_geometry(c, where, base_dir) for c in el.findall("collision")), where
+        tuple(_geometry(c, where, base_dir) for c in el.findall("collision")), where, error_m
     )
-    visuals = _convex(tuple(_geometry(c, where, base_dir) for c in el.findall("visual")), where)
+    # visual meshes are drawn as they are (only what collides need be convex)
+    visuals = tuple(_geometry(c, where, base_dir) for c in el.findall("visual"))
     return Link(lname, _inertial(el, where), collisions, visuals)
 
 
-def _convex(geoms: tuple[Geometry, ...], where: str) -> tuple[Geometry, ...]:
-    """Each mesh as its convex parts (uamkit.models.meshes); primitives as they are."""
+def _convex(geoms: tuple[Geometry, ...], where: str, error_m: float) -> tuple[Geometry, ...]:
+    """Each mesh as its convex parts within ``error_m`` of it (uamkit.models.meshes);
+    primitives as they are."""
     out: list[Geometry] = []
     for g in geoms:
         if g.kind != "mesh" or g.mesh_path is None:
             out.append(g)
             continue
-        for part in convex_parts(Path(g.mesh_path), g.size, where):
+        for part in convex_parts(Path(g.mesh_path), g.size, where, error_m):
             out.append(Geometry("mesh", (1.0, 1.0, 1.0), g.origin, g.rgba, str(part)))
     return tuple(out)
 
@@ -249,8 +251,11 @@ def _joint(el: ET.Element, source: str) -> Joint:
     )
 
 
-def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None) -> KinematicTree:
-    """Parse a URDF document; ``source`` names it in error messages."""
+def from_urdf(
+    text: str, source: str = "<string>", base_dir: Path | None = None, error_m: float = ERROR_M
+) -> KinematicTree:
+    """Parse a URDF document; ``source`` names it in error messages; its collision meshes
+    become convex parts within ``error_m`` of them."""
     try:
         robot = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -258,7 +263,7 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
     if robot.tag != "robot":
         raise ModelError(f"{source}: the root element must be <robot>, got <{robot.tag}>")
     name = robot.get("name") or "robot"
-    links = tuple(_link(el, source, base_dir) for el in robot.findall("link"))
+    links = tuple(_link(el, source, base_dir, error_m) for el in robot.findall("link"))
     joints = tuple(_joint(el, source) for el in robot.findall("joint"))
     try:
         return KinematicTree(name, links, joints)
@@ -266,9 +271,10 @@ def from_urdf(text: str, source: str = "<string>", base_dir: Path | None = None)
         raise ModelError(f"{source}: {exc}") from None
 
 
-def load_urdf(path: str | Path) -> KinematicTree:
-    """Read a URDF file; relative mesh paths resolve against its folder."""
+def load_urdf(path: str | Path, error_m: float = ERROR_M) -> KinematicTree:
+    """Read a URDF file; relative mesh paths resolve against its folder; collision meshes
+    become convex parts within ``error_m`` of them."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"URDF file not found: {p}")
-    return from_urdf(p.read_text(), source=str(p), base_dir=p.parent)
+    return from_urdf(p.read_text(), source=str(p), base_dir=p.parent, error_m=error_m)

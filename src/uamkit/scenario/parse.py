@@ -34,10 +34,9 @@ from typing import Any
 
 from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, ScenarioError
-from uamkit.models.affordances import load_affordances
+from uamkit.models.affordances import load_object
 from uamkit.models.scene import Obstacle, SceneObject, SceneSpec
 from uamkit.models.tree import Geometry
-from uamkit.models.urdf import load_urdf
 from uamkit.planning.problem import PlannerOptions
 from uamkit.scenario.goals import read_goals
 from uamkit.sim.config import SimConfig
@@ -155,8 +154,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
             raise ctx.fail(f"{where}.urdf", f"file not found: {path}")
         source = str(path)
     try:
-        tree = load_urdf(path)
-        affordances = load_affordances(path, tree)
+        tree, affordances, notes = load_object(path)
     except ModelError as exc:
         raise ctx.fail(f"{where}.urdf", str(exc)) from None
     X_W = se3(
@@ -177,7 +175,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
                 f"{where}.joints.{jn}", f"{v} is outside the joint's limits [{j.lower}, {j.upper}]"
             )
     movable = ctx.boolean(t.get("movable", source in FREE_MODELS), f"{where}.movable")
-    return SceneObject(name, tree, X_W, joints, movable, source, affordances)
+    return SceneObject(name, tree, X_W, joints, movable, source, affordances, notes)
 
 
 def _obstacle(ctx: _Ctx, raw: Any, k: int) -> Obstacle:

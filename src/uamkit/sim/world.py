@@ -153,6 +153,56 @@ def _weld_names(spec: mujoco.MjSpec, world: SceneSpec, plan: Plan) -> tuple[dict
     return grips, sockets
 
 
+def _object_bodies(model: mujoco.MjModel, prefix: str) -> set[int]:
+    return {b for b in range(model.nbody) if (model.body(b).name or "").startswith(prefix)}
+
+
+def _touching(model: mujoco.MjModel, bodies: set[int], joints: list[int]) -> set[tuple[int, int]]:
+    """Pairs of ``bodies`` whose shapes touch or overlap with the ``joints`` at rest, at each
+    limit and half way (MuJoCo's own collision test)."""
+    data = mujoco.MjData(model)
+    settings: list[dict[int, float]] = [{}] + [
+        {j: v} for j in joints for v in (*model.jnt_range[j], 0.5 * sum(model.jnt_range[j]))
+    ]
+    out: set[tuple[int, int]] = set()
+    for values in settings:
+        mujoco.mj_resetData(model, data)
+        for j, v in values.items():
+            data.qpos[model.jnt_qposadr[j]] = v
+        mujoco.mj_forward(model, data)
+        for c in data.contact[: data.ncon]:
+            a, b = (int(model.geom_bodyid[g]) for g in (c.geom1, c.geom2))
+            if a != b and a in bodies and b in bodies and c.dist <= TOUCH_M:
+                out.add((min(a, b), max(a, b)))
+    return out
+
+
+TOUCH_M = 1e-4  # parts of one object closer than this at rest or at a joint value never collide
+
+
+def exclude_touching_parts(spec: mujoco.MjSpec, model: mujoco.MjModel, world: SceneSpec) -> int:
+    """Write a contact exclusion for each pair of one object's parts that touch or overlap at
+    rest or at any joint value tried (:func:`_touching`): as the planner never checks one
+    object's links against each other, the simulator does not let a door's shapes, overlapping
+    its carcass's in the model, push it open. Returns how many were written."""
+    n = 0
+    for obj in world.objects:
+        prefix = obj.name + SEP
+        bodies = _object_bodies(model, prefix)
+        if len(bodies) < 2:
+            continue
+        joints = [
+            j
+            for j in range(model.njnt)
+            if model.jnt_bodyid[j] in bodies and model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE
+        ]
+        for a, b in sorted(_touching(model, bodies, joints)):
+            ex = spec.add_exclude()
+            ex.bodyname1, ex.bodyname2 = model.body(a).name, model.body(b).name
+            n += 1
+    return n
+
+
 def build_world(
     params: PlatformParams, world: SceneSpec, plan: Plan, physics_hz: int, floor: bool = False
 ) -> SimWorld:
@@ -176,6 +226,8 @@ def build_world(
     _set_contacts(spec, world, floor)
     grips, sockets = _weld_names(spec, world, plan)
     model = spec.compile()
+    if exclude_touching_parts(spec, model, world):
+        model = spec.compile()
     data = mujoco.MjData(model)
 
     def eq_id(n: str) -> int:
@@ -197,23 +249,35 @@ def build_world(
     return SimWorld(model, data, spec, welds, socket_ids, object_geoms)
 
 
+TCP_SITE = "gripper_tcp"
+
+
 def engage_weld(world: SimWorld, eq_id: int) -> None:
-    """Activate a weld at the bodies' current relative pose (the gripper closes on it)."""
+    """Activate a weld at the bodies' current relative pose (the gripper closes on it),
+    anchored where the fingers hold it (the TCP): a weld anchored at a door's hinge would
+    hold the door by its rotation alone, which MuJoCo's weld keeps only softly."""
     m, d = world.model, world.data
     b1, b2 = m.eq_obj1id[eq_id], m.eq_obj2id[eq_id]
     # relative pose of body2 in body1's frame
     R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
     R2, p2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
-    engage_weld_at(world, eq_id, pin.SE3(R1.T @ R2, R1.T @ (p2 - p1)))
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
+    grip = d.site_xpos[site] if site >= 0 and m.site_bodyid[site] == b1 else p1
+    anchor = R2.T @ (grip - p2)
+    engage_weld_at(world, eq_id, pin.SE3(R1.T @ R2, R1.T @ (p2 - p1)), anchor)
 
 
-def engage_weld_at(world: SimWorld, eq_id: int, X12: pin.SE3) -> None:
-    """Activate a weld that holds body2 at pose ``X12`` in body1's frame; from elsewhere the
-    weld's spring pulls it there (a socket drawing a bulb to its seat)."""
+def engage_weld_at(
+    world: SimWorld, eq_id: int, X12: pin.SE3, anchor: np.ndarray | None = None
+) -> None:
+    """Activate a weld that holds body2 at pose ``X12`` in body1's frame, at the point
+    ``anchor`` of body2 (its frame; default its origin); from elsewhere the weld's spring
+    pulls it there (a socket drawing a bulb to its seat)."""
     m = world.model
     data = m.eq_data[eq_id]
-    data[0:3] = 0.0  # anchor at body2's origin, in body2's frame
-    data[3:6] = X12.translation
+    a2 = np.zeros(3) if anchor is None else np.asarray(anchor, dtype=float)
+    data[0:3] = a2  # the weld point in body2's frame
+    data[3:6] = X12.act(a2)  # the same point in body1's frame, where it is to be held
     data[6:10] = quat_wxyz(X12.rotation)
     data[10] = 1.0
     world.data.eq_active[eq_id] = 1

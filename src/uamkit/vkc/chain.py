@@ -41,13 +41,13 @@ VIRTUAL_JOINT = "virtual_joint"
 UNLIMITED_RAD = 100.0 * math.pi  # the range given to an object's continuous joint (50 turns)
 
 
-
 def link_frame_id(model: pin.Model, name: str) -> int:
     """The frame of the link ``name`` (a URDF may name a joint as its link: the link's BODY
     frame is meant), else the one frame of that name (an operational frame)."""
     if model.existFrame(name, pin.FrameType.BODY):
         return model.getFrameId(name, pin.FrameType.BODY)
     return model.getFrameId(name)
+
 
 @dataclass(frozen=True)
 class VirtualBaseLimits:
