@@ -161,3 +161,22 @@ def test_the_published_cabinet_plans_with_the_default_safety_distance_and_flies(
     assert plan.success, plan.failed_step and plan.failed_step.error
     flight = simulate_plan(plan, scenario)
     assert flight.success, flight.summary["task_checks"]
+
+
+def test_the_model_view_says_what_was_done_and_draws_the_parts(
+    task: Path, tmp_path: Path, capsys
+) -> None:
+    from uamkit.cli.main import main
+
+    urdf = task.parent / "cabinet_7" / "mobility.urdf"
+    assert main(["model", "--object", str(urdf), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "(the file name beside the URDF)" in out
+    assert "collision carcass.obj" in out and "within the 2.0 mm bound" in out
+    assert "link 'door' has no mass in the URDF" in out
+    import matplotlib.image
+
+    picture = matplotlib.image.imread(tmp_path / "collision_parts.png")
+    assert picture.shape[0] > 300 and picture[..., :3].std() > 0.05  # not blank
+    assert main(["model", "--out", str(tmp_path)]) == 2  # --out goes with --object
+    assert main(["model", "--object", str(tmp_path / "none.urdf")]) == 2

@@ -40,11 +40,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--export-mjcf", type=Path, metavar="PATH", help="write the generated MuJoCo MJCF"
     )
+    p.add_argument(
+        "--object",
+        type=Path,
+        metavar="URDF",
+        help="an object model instead: how its meshes were found and decomposed, what was "
+        "filled in, what its sidecar declares",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="with --object: write collision_parts.png (its convex parts over its visual shapes)",
+    )
     p.set_defaults(func=run)
+
+
+def run_object(args: argparse.Namespace) -> int:
+    """``--object``: the object's summary, and its picture with ``--out``."""
+    from uamkit.errors import ModelError
+    from uamkit.viz.objects import format_object_summary, object_summary, plot_collision_parts
+
+    if not args.object.is_file():
+        raise ModelError(f"--object {args.object}: URDF file not found")
+    tree, summary = object_summary(args.object)
+    print(json.dumps(summary, indent=2) if args.json else format_object_summary(summary))
+    if args.out is not None:
+        if args.out.exists() and not args.out.is_dir():
+            raise ParameterError("--out", str(args.out), "a folder")
+        picture = plot_collision_parts(tree, args.out / "collision_parts.png")
+        if not args.json:
+            print(f"wrote {picture}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary and write the requested model files."""
+    if args.object is not None:
+        return run_object(args)
+    if args.out is not None:
+        raise ParameterError("--out", str(args.out), "given with --object only")
     platform = build_platform(load_params(args.params) if args.params else None)
     summary = model_summary(platform, args.arm)
     for path in (args.export_urdf, args.export_mjcf):
