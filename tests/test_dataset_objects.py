@@ -33,6 +33,17 @@ def planned(task: Path):
     return scenario, plan_task(scenario)
 
 
+DEEP_M = 0.02  # the simulator's tests: the door 2 cm into the carcass at rest
+
+
+@pytest.fixture(scope="module")
+def deep(planned, tmp_path_factory):
+    """The same cabinet with its door 2 cm into the carcass, and the plan above (the world
+    is built from the plan's initial states, which the two share)."""
+    scenario = load_scenario(dc.write_task(tmp_path_factory.mktemp("deep"), overlap_m=DEEP_M))
+    return scenario, planned[1]
+
+
 def test_the_published_model_loads_as_it_is(task: Path) -> None:
     urdf = task.parent / "cabinet_7" / "mobility.urdf"
     tree, affordances, notes = load_object(urdf)
@@ -109,10 +120,10 @@ def _door_after(w, door: float, steps: int = 500) -> float:
 
 
 @pytest.mark.parametrize("door", [0.0, -0.4, -0.8, -1.2, -1.57])
-def test_parts_that_overlap_at_rest_stay_still_at_every_joint_value(planned, door: float) -> None:
-    """The door overlaps the carcass by 16 mm at rest: with the exclusion the simulator
+def test_parts_that_overlap_at_rest_stay_still_at_every_joint_value(deep, door: float) -> None:
+    """The door overlaps the carcass by 2 cm at rest: with the exclusion the simulator
     writes, it stays where it is put, closed or open."""
-    w = _world(planned, exclude=True, monkeypatch=pytest.MonkeyPatch())
+    w = _world(deep, exclude=True, monkeypatch=pytest.MonkeyPatch())
     assert [(e.bodyname1, e.bodyname2) for e in w.spec.excludes] == [
         ("cabinet__carcass", "cabinet__door")
     ]
@@ -131,11 +142,12 @@ def _contacts(w) -> list[float]:
     return out
 
 
-def test_without_the_exclusion_the_overlapping_parts_collide(planned, monkeypatch) -> None:
-    """What the exclusion removes: at rest the door's shapes are 15 mm into the carcass's,
-    contacts MuJoCo would push apart (and does: the door creeps off its closed value)."""
-    assert _contacts(_world(planned, exclude=True, monkeypatch=monkeypatch)) == []
-    w = _world(planned, exclude=False, monkeypatch=monkeypatch)
+def test_without_the_exclusion_the_overlapping_parts_collide(deep, monkeypatch) -> None:
+    """What the exclusion removes: at rest the door's shapes are 15 mm into the carcass's
+    walls (their thickness), contacts MuJoCo would push apart (and does: the door creeps off
+    its closed value)."""
+    assert _contacts(_world(deep, exclude=True, monkeypatch=monkeypatch)) == []
+    w = _world(deep, exclude=False, monkeypatch=monkeypatch)
     depths = _contacts(w)
     assert depths and min(depths) < -0.01
     assert abs(_door_after(w, 0.0)) > 1e-3

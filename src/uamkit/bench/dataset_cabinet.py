@@ -3,7 +3,7 @@ tests): its URDF names
 its meshes ``package://PKG/assets/interactive/cabinet_7/...`` while they lie beside it; its
 door's link and joint share one name; the carcass is one concave mesh; the door is a thin
 panel with a thin bar handle 15 mm beside the carcass's side wall, and overlaps the carcass
-by 16 mm at rest; the door has a zero inertia and the carcass none. It adds nothing uamkit
+by 8 mm at rest; the door has a zero inertia and the carcass none. It adds nothing uamkit
 needs but a grasp frame, in the sidecar file (the URDF stays as published).
 
 The same cabinet built from boxes (:func:`box_urdf`) is what its planning time is measured
@@ -25,7 +25,7 @@ import trimesh
 CARCASS = (0.40, 0.50, 0.50)  # outer size (m), open at +x
 WALL_M = 0.015
 PANEL = (0.0086, 0.49, 0.48)  # the door's thickness, width and height
-OVERLAP_M = 0.016  # the panel reaches this far into the carcass's front edge at rest
+OVERLAP_M = 0.008  # the panel reaches this far into the carcass's front edge at rest
 HANDLE_WIDTH_M = 0.008  # the bar, across (y) and deep (x)
 HANDLE_PROUD_M = 0.038  # the bar's front face from the panel
 HANDLE_LENGTH_M = 0.12
@@ -72,11 +72,12 @@ def _box(size: tuple[float, float, float], centre: tuple[float, float, float]) -
     return trimesh.creation.box(size).apply_translation(centre)
 
 
-def door_mesh() -> trimesh.Trimesh:
-    """The door in its joint's frame (the hinge at the origin, the panel toward -y): the panel
-    and, as shells of their own, the bar and its two posts."""
+def door_mesh(overlap_m: float = OVERLAP_M) -> trimesh.Trimesh:
+    """The door in its joint's frame (the hinge at the origin, the panel toward -y), reaching
+    ``overlap_m`` into the carcass: the panel and, as shells of their own, the bar and its
+    two posts."""
     t, w, h = PANEL
-    x0 = -OVERLAP_M
+    x0 = -overlap_m
     panel = _box((t, w, h), (x0 + 0.5 * t, -0.5 * w, 0.0))
     face = x0 + t
     y_bar = -(CARCASS[1] - WALL_GAP_M - 0.5 * HANDLE_WIDTH_M)  # the wall's plane at y = -0.50
@@ -96,9 +97,9 @@ def door_mesh() -> trimesh.Trimesh:
     return door
 
 
-def grasp_position() -> tuple[float, float, float]:
+def grasp_position(overlap_m: float = OVERLAP_M) -> tuple[float, float, float]:
     """The bar's centre in the door's frame."""
-    face = -OVERLAP_M + PANEL[0]
+    face = -overlap_m + PANEL[0]
     y_bar = -(CARCASS[1] - WALL_GAP_M - 0.5 * HANDLE_WIDTH_M)
     return (face + HANDLE_PROUD_M - 0.5 * HANDLE_WIDTH_M, y_bar, 0.0)
 
@@ -130,10 +131,10 @@ URDF = """<?xml version="1.0"?>
 """
 
 
-def sidecar() -> str:
+def sidecar(overlap_m: float = OVERLAP_M) -> str:
     """The one thing added: the grasp frame on the bar (approach -x, fingers along y), with
     the bar's grasp region and what a goal-level task needs of the door."""
-    x, y, z = grasp_position()
+    x, y, z = grasp_position(overlap_m)
     return f"""# added beside the published URDF: a grasp frame on the door's bar
 [frames.handle_grasp]
 link = "door"
@@ -150,13 +151,14 @@ handle = "handle_grasp"
 """
 
 
-def write(folder: Path) -> Path:
-    """Write the cabinet into ``folder``; returns its URDF's path."""
+def write(folder: Path, overlap_m: float = OVERLAP_M) -> Path:
+    """Write the cabinet into ``folder`` (its door ``overlap_m`` into the carcass at rest);
+    returns its URDF's path."""
     folder.mkdir(parents=True, exist_ok=True)
     pocket_box(CARCASS, WALL_M).export(folder / "carcass.obj")
-    door_mesh().export(folder / "door.obj")
+    door_mesh(overlap_m).export(folder / "door.obj")
     (folder / "mobility.urdf").write_text(URDF)
-    (folder / "mobility.uamkit.toml").write_text(sidecar())
+    (folder / "mobility.uamkit.toml").write_text(sidecar(overlap_m))
     return folder / "mobility.urdf"
 
 
@@ -243,10 +245,10 @@ value = 0.0
 """
 
 
-def write_task(folder: Path, boxes: bool = False) -> Path:
-    """The cabinet (``boxes``: built from boxes) and its five-step task in ``folder``;
-    returns the scenario file."""
-    urdf = write(folder / "cabinet_7")
+def write_task(folder: Path, boxes: bool = False, overlap_m: float = OVERLAP_M) -> Path:
+    """The cabinet (``boxes``: built from boxes; its door ``overlap_m`` into the carcass) and
+    its five-step task in ``folder``; returns the scenario file."""
+    urdf = write(folder / "cabinet_7", overlap_m)
     if boxes:
         urdf = urdf.with_name("boxes.urdf")
         urdf.write_text(box_urdf())
