@@ -567,6 +567,10 @@ def test_a_chest_of_mesh_files_with_a_continuous_knob_plans_and_flies(
     assert all(c["passed"] for c in summary["sim"]["task_checks"])
     assert all(s["min_clearance_m"] >= 0.0 for s in summary["plan"]["steps"] if s["segments"])
     assert list((tmp_path / "cache" / "meshes").rglob("part_*.stl"))
+    from uamkit.models import meshes
+
+    ours = [d for (p, _s, _b), d in meshes.DECOMPOSED.items() if p.startswith(str(tmp_path))]
+    assert ours and all(d.error_m <= d.bound_m for d in ours)  # every mesh within its bound
 
 
 def test_a_missing_mesh_is_refused_with_the_link_named(tmp_path, capsys):
