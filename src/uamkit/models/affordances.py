@@ -58,7 +58,7 @@ import dataclasses
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from uamkit.errors import ModelError, ParameterError
@@ -224,15 +224,10 @@ class Density:
 
 
 @dataclass(frozen=True)
-class Sidecar:
-    """A model's sidecar file as written (see the module), before it meets the URDF."""
+class Sidecar(Affordances):
+    """A model's sidecar file as written (see the module), before it meets the URDF: the
+    affordances, and the frames to add, the collision bound and the density."""
 
-    grasps: dict[str, GraspRegion] = field(default_factory=dict)
-    surfaces: dict[str, Surface] = field(default_factory=dict)
-    joints: dict[str, Articulation] = field(default_factory=dict)
-    containers: dict[str, Container] = field(default_factory=dict)
-    receptacles: dict[str, Receptacle] = field(default_factory=dict)
-    plugs: dict[str, Plug] = field(default_factory=dict)
     frames: dict[str, Frame] = field(default_factory=dict)
     collision: Collision = field(default_factory=Collision)
     inertia: Density = field(default_factory=Density)
@@ -263,14 +258,7 @@ def apply_sidecar(sidecar: Sidecar, tree: KinematicTree) -> tuple[KinematicTree,
     what would be valid."""
     path = sidecar.path
     tree = add_frames(tree, sidecar.frames, path)
-    out = Affordances(
-        dict(sidecar.grasps),
-        dict(sidecar.surfaces),
-        dict(sidecar.joints),
-        dict(sidecar.containers),
-        dict(sidecar.receptacles),
-        dict(sidecar.plugs),
-    )
+    out = Affordances(**{f.name: dict(getattr(sidecar, f.name)) for f in fields(Affordances)})
     links = tree.link_names
 
     def check(link: str | None, key: str) -> None:

@@ -30,7 +30,7 @@ import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from uamkit.assets import ASSET_ROOT
 from uamkit.errors import ModelError, ParameterError, ScenarioError
@@ -50,6 +50,7 @@ from uamkit.tasks.steps import (
 )
 from uamkit.typed_config import from_table, read_setting, setting_keys
 
+T = TypeVar("T")
 FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
 SCENARIO_ROOT = ASSET_ROOT / "scenarios"
 
@@ -247,37 +248,33 @@ def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
         raise ctx.fail(field_name, f"got {exc.value!r}, expected {exc.expected}") from None
 
 
-def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> PlannerOptions:
-    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``:
-    every setting of :class:`~uamkit.planning.problem.PlannerOptions`, checked as it defines
-    (0 turns a limit off)."""
-    pl = ctx.table(raw, where)
-    keys = setting_keys(PlannerOptions)
-    ctx.keys(pl, where, set(keys))
+def _settings(ctx: _Ctx, raw: Any, where: str, default: T) -> T:
+    """A table of the settings of ``default``'s class (:mod:`uamkit.typed_config`), keys not
+    given taken from ``default``, each checked as its setting defines."""
+    cls = type(default)
+    t = ctx.table(raw, where)
+    keys = setting_keys(cls)
+    ctx.keys(t, where, set(keys))
     kw: dict[str, Any] = {}
-    for key, value in pl.items():
+    for key, value in t.items():
         at = f"{where}.{key}"
         try:
-            kw[keys[key]] = read_setting(PlannerOptions, key, value, at)
+            kw[keys[key]] = read_setting(cls, key, value, at)
         except ParameterError as exc:
             raise ctx.fail(at, f"must be {exc.expected}, got {value!r}") from None
-    return dataclasses.replace(default, **kw)
+    return dataclasses.replace(default, **kw)  # type: ignore[type-var]
+
+
+def _planner(ctx: _Ctx, raw: Any, where: str, default: PlannerOptions) -> PlannerOptions:
+    """A ``[planner]`` table (or a step's ``planner``), keys not given taken from ``default``:
+    every setting of :class:`~uamkit.planning.problem.PlannerOptions` (0 turns a limit off)."""
+    return _settings(ctx, raw, where, default)
 
 
 def _task_planner(ctx: _Ctx, raw: Any) -> TaskPlannerOptions:
     """The ``[task_planner]`` table: every setting of :class:`~uamkit.tasks.goals.
     TaskPlannerOptions`."""
-    t = ctx.table(raw, "task_planner")
-    keys = setting_keys(TaskPlannerOptions)
-    ctx.keys(t, "task_planner", set(keys))
-    kw: dict[str, Any] = {}
-    for key, value in t.items():
-        at = f"task_planner.{key}"
-        try:
-            kw[keys[key]] = read_setting(TaskPlannerOptions, key, value, at)
-        except ParameterError as exc:
-            raise ctx.fail(at, f"must be {exc.expected}, got {value!r}") from None
-    return TaskPlannerOptions(**kw)
+    return _settings(ctx, raw, "task_planner", TaskPlannerOptions())
 
 
 def _step(
