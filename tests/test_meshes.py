@@ -23,7 +23,7 @@ def _u_shape() -> trimesh.Trimesh:
     parts = [
         trimesh.creation.box((0.4, 0.02, 0.3)).apply_translation((0, 0.2, 0.15)),
         trimesh.creation.box((0.4, 0.02, 0.3)).apply_translation((0, -0.2, 0.15)),
-        trimesh.creation.box((0.4, 0.42, 0.02)).apply_translation((0, 0, 0.01)),
+        trimesh.creation.box((0.38, 0.40, 0.02)).apply_translation((0, 0, 0.01)),  # no shared vertex
     ]
     return trimesh.util.concatenate(parts)
 
@@ -45,10 +45,11 @@ def test_a_convex_mesh_is_its_hull_scaled(tmp_path):
 
 
 def test_shells_are_parts_of_their_own(tmp_path):
-    """A tray modelled as three boxes (three shells): each is its own part, exactly."""
+    """A tray modelled as three boxes (three shells, no vertex shared): each is its own
+    part, exactly."""
     u = _u_shape()
-    u.export(tmp_path / "tray.stl")
-    d = meshes.decompose(tmp_path / "tray.stl", (1, 1, 1), "test")
+    u.export(tmp_path / "tray.obj")
+    d = meshes.decompose(tmp_path / "tray.obj", (1, 1, 1), "test")
     assert len(d.parts) == 3 and d.error_m < 1e-6
     hollow = np.array([[0.0, 0.0, 0.15], [0.0, 0.1, 0.25], [0.1, -0.1, 0.1]])
     assert _inside(u.convex_hull, hollow).all()  # a hull would fill it
@@ -60,7 +61,7 @@ def test_a_concave_mesh_is_decomposed_within_the_bound(tmp_path):
     """One connected open-fronted box (a carcass as datasets model it): its hull stands
     21 cm out of it; CoACD's parts, the threshold lowered until they are, within 2 mm;
     measured independently of the decomposition's own report."""
-    from dataset_cabinet import pocket_box
+    from uamkit.bench.dataset_cabinet import pocket_box
 
     box = pocket_box((0.40, 0.50, 0.50), 0.015)
     assert box.is_watertight and box.body_count == 1

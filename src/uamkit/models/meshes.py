@@ -122,7 +122,7 @@ def _load(path: Path, scale: tuple[float, ...], where: str):  # -> trimesh.Trime
 ERROR_M = 0.002  # default bound on how far a convex part may stand out of its mesh
 # CoACD's concavity thresholds (a share of the mesh's size), tried in turn until the parts
 # stand out of the mesh by no more than the bound
-COACD_THRESHOLDS = (0.05, 0.02, 0.01, 0.005)
+COACD_THRESHOLDS = (0.05, 0.02, 0.01)  # (0.005 takes minutes on a simple mesh)
 SAMPLES = 400  # points sampled on each part's surface to measure how far it stands out
 
 
