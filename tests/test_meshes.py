@@ -23,7 +23,9 @@ def _u_shape() -> trimesh.Trimesh:
     parts = [
         trimesh.creation.box((0.4, 0.02, 0.3)).apply_translation((0, 0.2, 0.15)),
         trimesh.creation.box((0.4, 0.02, 0.3)).apply_translation((0, -0.2, 0.15)),
-        trimesh.creation.box((0.38, 0.40, 0.02)).apply_translation((0, 0, 0.01)),  # no shared vertex
+        trimesh.creation.box((0.38, 0.40, 0.02)).apply_translation(
+            (0, 0, 0.01)
+        ),  # no shared vertex
     ]
     return trimesh.util.concatenate(parts)
 
