@@ -4,6 +4,7 @@ flown."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import tomllib
 from pathlib import Path
@@ -332,3 +333,30 @@ def test_a_joint_of_a_model_without_declarations_opens_to_its_limit(tmp_path: Pa
         ("articulate", None),
     ]
     assert steps[1].value == pytest.approx(0.32)
+
+
+def test_a_goto_after_a_handle_lets_go_of_it_first() -> None:
+    """A bulb picked with its straight approach (a goto) after the chest's drawer was moved:
+    the gripper lets go of the handle before the goto (a goto may not drag a door); the same
+    sequence's grasp of a toy needs no release (the grasp lets go itself)."""
+    from uamkit.tasks.symbolic import SymbolicAction as A
+
+    s = load_scenario("room")
+    world = Abstraction(s.task.goals, check_task(s.task, robot_platform(s.task)), s.task.name)
+    j = "chest__drawer_joint"
+    opened = [
+        A("grasp-handle", (j,)),
+        A("move-joint", (j, f"{j}__closed", f"{j}__open")),
+        A("let-go", (j,)),
+    ]
+    bulb = A("pick", ("bulb", "bulb__grasp", "bench__top", "on__bench__top", "free", "free__open"))
+    steps, origin = world.steps([*opened, bulb], s.task.goals.planner)
+    assert [st.action for st in steps] == ["grasp", "articulate", "release", "goto", "grasp"]
+    assert origin == (0, 1, 3, 3, 3)
+    toy = A("pick", ("toy", "toy__grasp", "table__top", "on__table__top", "free", "free__open"))
+    steps, _ = world.steps([*opened, toy], s.task.goals.planner)
+    assert [st.action for st in steps] == ["grasp", "articulate", "grasp"]
+    check_task(
+        dataclasses.replace(s.task, steps=world.steps([*opened, bulb], s.task.goals.planner)[0]),
+        robot_platform(s.task),
+    )

@@ -567,7 +567,11 @@ class Abstraction:
         on_handle = False
         for i, action in enumerate(plan):
             made = self._translate(action, len(out), planner, on_handle)
-            on_handle = action.name == "grasp-handle" or (on_handle and action.name == "move-joint")
+            # the gripper stays on a handle from its grasp through the moves and the symbolic
+            # let-go, until a step takes something else (a grasp lets go first) or a release
+            on_handle = action.name == "grasp-handle" or (
+                on_handle and action.name in ("move-joint", "let-go")
+            )
             out += made
             origin += [i] * len(made)
         hover = self.goals.hover
