@@ -304,11 +304,10 @@ def test_a_campaign_takes_a_goal_scenario_unchanged(tmp_path: Path) -> None:
     (tmp_path / "spec.toml").write_text(
         '[campaign]\nscenario = "bulb.toml"\ntrials = 2\nmode = "plan"\n'
     )
-    result = run_campaign(load_spec(tmp_path / "spec.toml"), tmp_path / "out", workers=0)
+    run_campaign(load_spec(tmp_path / "spec.toml"), tmp_path / "out", workers=0)
     doc = json.loads((tmp_path / "out" / "campaign.json").read_text())
     assert doc["planning"]["successes"] == 2, doc["failures"]
     assert doc["goal_level"]["steps"] == {"4": 2}
-    assert result is not None
 
 
 def test_a_joint_of_a_model_without_declarations_opens_to_its_limit(tmp_path: Path) -> None:

@@ -191,12 +191,10 @@ def test_the_optimizer_ends_inside_a_region_whose_centre_is_blocked():
 
 def _shipped(model, name, X_W=None, q=None, movable=False):
     from uamkit.assets import ASSET_ROOT
-    from uamkit.models.affordances import load_affordances
+    from uamkit.models.affordances import load_object
     from uamkit.models.scene import SceneObject
-    from uamkit.models.urdf import load_urdf
 
-    path = ASSET_ROOT / "objects" / model / "model.urdf"
-    tree = load_urdf(path)
+    tree, affordances, _ = load_object(ASSET_ROOT / "objects" / model / "model.urdf")
     return SceneObject(
         name,
         tree,
@@ -204,7 +202,7 @@ def _shipped(model, name, X_W=None, q=None, movable=False):
         q or {},
         movable,
         model,
-        load_affordances(path, tree),
+        affordances,
     )
 
 
@@ -405,12 +403,11 @@ def test_a_bad_affordance_sidecar_is_refused_with_the_file_and_key_named(
     tmp_path, sidecar, message
 ):
     from uamkit.errors import ModelError
-    from uamkit.models.affordances import load_affordances
-    from uamkit.models.urdf import load_urdf
+    from uamkit.models.affordances import load_object
 
     path = _user_object(tmp_path, sidecar)
     with pytest.raises(ModelError, match=message) as info:
-        load_affordances(path, load_urdf(path))
+        load_object(path)
     assert "block.uamkit.toml" in str(info.value)
 
 

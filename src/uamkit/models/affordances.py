@@ -324,14 +324,6 @@ def load_object(urdf: str | Path) -> tuple[KinematicTree, Affordances, tuple[str
     return tree, affordances, notes
 
 
-def load_affordances(urdf: str | Path, tree: KinematicTree) -> Affordances:
-    """The affordances beside ``urdf`` (none where there is no sidecar file), every link they
-    name checked against ``tree`` (which must hold the sidecar's frames: see
-    :func:`apply_sidecar`)."""
-    sidecar = read_sidecar(urdf)
-    return apply_sidecar(dataclasses.replace(sidecar, frames={}), tree)[1]
-
-
 def _check_articulations(
     out: Affordances, tree: KinematicTree, path: str, check: Callable[[str | None, str], None]
 ) -> None:

@@ -18,6 +18,7 @@ import pinocchio as pin
 from uamkit.errors import UamkitError, unknown_name
 from uamkit.models.mjcf import COLLISION_GROUP, add_platform, add_tree, new_spec
 from uamkit.models.params import PlatformParams
+from uamkit.models.platform import TCP_FRAME
 from uamkit.models.scene import SEP, SceneSpec, object_link
 from uamkit.models.tree import Geometry, KinematicTree
 from uamkit.plan import Plan
@@ -249,9 +250,6 @@ def build_world(
     return SimWorld(model, data, spec, welds, socket_ids, object_geoms)
 
 
-TCP_SITE = "gripper_tcp"
-
-
 def engage_weld(world: SimWorld, eq_id: int) -> None:
     """Activate a weld at the bodies' current relative pose (the gripper closes on it),
     anchored where the fingers hold it (the TCP): a weld anchored at a door's hinge would
@@ -261,7 +259,7 @@ def engage_weld(world: SimWorld, eq_id: int) -> None:
     # relative pose of body2 in body1's frame
     R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
     R2, p2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, TCP_FRAME)
     grip = d.site_xpos[site] if site >= 0 and m.site_bodyid[site] == b1 else p1
     anchor = R2.T @ (grip - p2)
     engage_weld_at(world, eq_id, pin.SE3(R1.T @ R2, R1.T @ (p2 - p1)), anchor)

@@ -71,7 +71,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
     t_all = time.perf_counter()
     scene = check_task(dataclasses.replace(task, steps=()), robot_platform(task))
     world = Abstraction(goals, scene, task.name)
-    search = _Search(world, goals)
+    search = _Search(world)
     for r in range(goals.options.rounds):
         problem = world.problem(search.blocked)
         found = solve(problem, goals.options.search)
@@ -95,7 +95,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
         actions = found.actions
         steps, origin = world.steps(list(actions), goals.planner)
         say(f"task plan {r + 1}: {' '.join(str(a) for a in actions) or '(nothing to do)'}")
-        earlier, reuse = search.resume_from(actions)
+        earlier, reuse = search.resume_from(actions, origin)
         plan = plan_steps(
             dataclasses.replace(task, steps=steps),
             progress,
@@ -127,8 +127,8 @@ class _Search:
     """The task planner's rounds so far: the plans and sequences tried, what was learnt
     (tentatively, without the cures; for good, with them) and whether the cures are on."""
 
-    def __init__(self, world: Abstraction, goals: GoalSet):
-        self.world, self.goals = world, goals
+    def __init__(self, world: Abstraction):
+        self.world = world
         self.tentative: set[Fact] = set()
         self.firm: set[Fact] = set()
         self.cures = False
@@ -149,11 +149,14 @@ class _Search:
         say("  no other sequence; planning again with every cure")
         return True
 
-    def resume_from(self, actions: tuple[SymbolicAction, ...]) -> tuple[TaskPlan | None, int]:
-        """The earlier plan that shares the most first steps with ``actions``, and how many."""
+    def resume_from(
+        self, actions: tuple[SymbolicAction, ...], origin: tuple[int, ...]
+    ) -> tuple[TaskPlan | None, int]:
+        """The earlier plan that shares the most first steps with ``actions`` (whose steps
+        came from the actions ``origin`` says), and how many."""
         best: tuple[TaskPlan | None, int] = (None, 0)
         for plan, before in self.earlier:
-            n = _shared_steps(plan, before, actions, self.world, self.goals)
+            n = _shared_steps(plan, before, actions, origin)
             if n > best[1]:
                 best = (plan, n)
         return best
@@ -187,8 +190,7 @@ def _shared_steps(
     plan: TaskPlan,
     before: tuple[SymbolicAction, ...],
     actions: tuple[SymbolicAction, ...],
-    world: Abstraction,
-    goals: GoalSet,
+    origin: tuple[int, ...],
 ) -> int:
     """How many first steps of the sequence ``actions`` an earlier ``plan`` (of the
     sequence ``before``) planned as they are: the steps of the actions both begin with, up
@@ -196,7 +198,6 @@ def _shared_steps(
     same = 0
     while same < min(len(before), len(actions)) and before[same] == actions[same]:
         same += 1
-    _, origin = world.steps(list(actions), goals.planner)
     steps = sum(1 for i in origin if i < same)
     return min(steps, len(plan.marks) - 1)
 
