@@ -35,9 +35,9 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
-# regenerate docs/reference/settings.md from the settings' definitions
+# regenerate docs/reference/ (settings and files) from their definitions
 reference: setup
-	$(BIN)/python -m uamkit.cli.reference docs/reference/settings.md
+	$(BIN)/python -m uamkit.cli.reference docs/reference
 
 # regenerate tests/golden/ (the shipped tasks' plans and flights) after a change meant to alter them
 golden: setup

@@ -139,12 +139,74 @@ def test_the_planner_and_the_parser_agree_on_the_attitude_limits():
         PlannerOptions(max_tilt_rad=3.15)
 
 
-def test_the_settings_reference_is_current():
-    """docs/reference/settings.md is what `make reference` writes from the definitions."""
-    from uamkit.cli.reference import settings_reference
+def test_the_reference_pages_are_current():
+    """docs/reference/settings.md and files.md are what `make reference` writes from the
+    definitions."""
+    from uamkit.cli.reference import PAGES
 
-    page = (ROOT / "docs" / "reference" / "settings.md").read_text()
-    assert page == settings_reference(), "run `make reference` and commit the page"
+    for name, page in PAGES.items():
+        text = (ROOT / "docs" / "reference" / name).read_text()
+        assert text == page(), f"{name}: run `make reference` and commit the page"
+
+
+_EVERY_TABLE = """
+import json
+import uamkit.cli.reference
+from uamkit.typed_config import KEY_TABLES
+print(json.dumps([[t.table, sorted(k.name for k in t.keys)] for t in KEY_TABLES if t.listed]))
+"""
+
+
+def test_every_table_a_parser_checks_is_on_the_files_page():
+    """Each table's keys that the package declares (every table a parser checks against: in
+    a fresh process, nothing but the package loaded) has its section on the files page, with
+    a row for each of its keys; a key cannot be declared without a doc line."""
+    import json
+    import subprocess
+    import sys
+
+    from uamkit.typed_config import Key
+
+    out = subprocess.run(
+        [sys.executable, "-c", _EVERY_TABLE], capture_output=True, text=True, check=True
+    ).stdout
+    tables = json.loads(out)
+    page = (ROOT / "docs" / "reference" / "files.md").read_text()
+    sections = {
+        part.split("`", 1)[0]: part for part in page.split("\n### `")[1:]
+    }  # heading -> its section
+    assert len(tables) >= 20
+    assert len({t for t, _ in tables}) == len(tables), "two tables of one name"
+    for table, keys in tables:
+        assert table in sections, f"{table}: not on the files page (`make reference`)"
+        for k in keys:
+            assert f"| `{k}` |" in sections[table], f"{table}.{k}: no row on the files page"
+    with pytest.raises(ParameterError, match="a doc line"):
+        Key("height_m", "a number (m)", "")
+
+
+def test_a_key_the_tables_do_not_list_is_refused_naming_the_valid_ones():
+    """What the files page lists is what the parsers take: a key beside them is refused,
+    naming where and the valid keys (a scenario's object and a campaign's conditions)."""
+    from uamkit.campaign.spec import spec_from_doc
+    from uamkit.scenario.parse import OBJECT_KEYS
+
+    doc = {
+        "name": "t",
+        "objects": [{"name": "c", "model": "drawer_cabinet", "position": [1, 0, 0.6], "scale": 2}],
+        "steps": [{"action": "release"}],
+    }
+    valid = ", ".join(sorted(OBJECT_KEYS.names))
+    with pytest.raises(
+        ScenarioError, match=rf"objects\[0\]\.scale: unknown key; valid keys are: {valid}"
+    ):
+        parse_scenario(doc)
+    with pytest.raises(
+        ScenarioError, match=r"conditions.wind: unknown key; valid keys are: allocator"
+    ):
+        spec_from_doc({"campaign": {"family": "drawer"}, "conditions": {"wind": 2}})
+    with pytest.raises(ScenarioError, match=r"\(top level\): missing 'campaign'"):
+        spec_from_doc({"conditions": {}})
 
 
 def _campaign_cases():

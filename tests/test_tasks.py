@@ -17,6 +17,7 @@ from uamkit.errors import ScenarioError
 from uamkit.pipeline import plan_task
 from uamkit.planning.verify import verify_trajectory
 from uamkit.scenario import load_scenario, parse_scenario, scenario_path
+from uamkit.typed_config import Key, Keys
 
 SCENARIOS = {name: scenario_path(name) for name in ("drawer", "cabinet", "lightbulb")}
 
@@ -1016,8 +1017,8 @@ def test_a_new_action_is_one_module_and_one_registration(monkeypatch):
     monkeypatch.setattr(parse_module, "REGISTRY", actions.REGISTRY)
     monkeypatch.setattr(runner, "REGISTRY", actions.REGISTRY)
     monkeypatch.setattr(runner, "ACTIONS", actions.ACTIONS)
-    keys = frozenset({"height_m"})
-    actions.register(Action("rise", RiseStep, keys, frozenset(), read, check, plan))
+    keys = Keys("rise", "", (Key("height_m", "a number (m)", "how far up"),), listed=False)
+    actions.register(Action("rise", RiseStep, keys, read, check, plan))
     doc = {
         "name": "rise",
         "robot": {"start": {"base_x": 0.0, "base_z": 1.0}},
@@ -1032,4 +1033,4 @@ def test_a_new_action_is_one_module_and_one_registration(monkeypatch):
     with pytest.raises(ScenarioError, match="rise needs a height above 0"):
         plan_task(parse_scenario({**doc, "steps": [{"action": "rise", "height_m": -0.1}]}))
     with pytest.raises(ScenarioError, match="an action 'rise' is registered already"):
-        actions.register(Action("rise", RiseStep, keys, frozenset(), read, check, plan))
+        actions.register(Action("rise", RiseStep, keys, read, check, plan))

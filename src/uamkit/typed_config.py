@@ -311,3 +311,93 @@ def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str 
         return cls(**kwargs)
     except ParameterError as exc:  # raised by the dataclass's own __post_init__ checks
         raise ParameterError(prefix + exc.field, exc.value, exc.expected, source) from None
+
+
+# --- the keys of a file's tables ----------------------------------------------------------
+
+KEY_FILES = ("scenario", "campaign", "rig", "sidecar")  # the files whose tables are listed
+KEY_TABLES: list[Keys] = []  # every table's keys, in the order the modules declare them
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    """One key of a file's table, as its parser accepts it and the file reference lists it:
+    its ``name``, what it ``takes`` (in words, with the unit), what it is (``doc``) and its
+    ``default`` in words ("" where there is none or it is ``required``)."""
+
+    name: str
+    takes: str
+    doc: str
+    default: str = ""
+    required: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.doc.strip() or not self.takes.strip():
+            raise ParameterError(f"key '{self.name}'", self.doc, "a doc line and what it takes")
+
+
+@dataclasses.dataclass(frozen=True)
+class Keys:
+    """The keys one table of a file accepts (``file``, one of :data:`KEY_FILES`), each with its
+    doc: the one definition of the table's parser check (:meth:`problem`) and of its section of
+    the file reference (:meth:`markdown`). ``settings`` names a settings dataclass whose every
+    setting (:func:`setting`) the table accepts too; ``listed`` false keeps it off the
+    reference (a table made of others). Made tables are kept in :data:`KEY_TABLES`."""
+
+    table: str
+    doc: str
+    keys: tuple[Key, ...]
+    file: str = "scenario"
+    settings: Any = None
+    listed: bool = True
+
+    def __post_init__(self) -> None:
+        if self.file not in KEY_FILES:
+            raise ParameterError("file", self.file, f"one of {', '.join(KEY_FILES)}")
+        names = [k.name for k in self.keys]
+        if len(set(names)) != len(names):
+            raise ParameterError(self.table, names, "keys of distinct names")
+        if self.listed:
+            KEY_TABLES.append(self)
+
+    @property
+    def names(self) -> frozenset[str]:
+        """Every key the table accepts."""
+        extra = setting_keys(self.settings) if self.settings is not None else {}
+        return frozenset(k.name for k in self.keys) | frozenset(extra)
+
+    @property
+    def required(self) -> frozenset[str]:
+        """The keys the table must have."""
+        return frozenset(k.name for k in self.keys if k.required)
+
+    def __add__(self, other: Keys) -> Keys:
+        """The keys of both (a table made of two; not listed on its own)."""
+        return Keys(self.table, self.doc, self.keys + other.keys, self.file, self.settings, False)
+
+    def problem(self, table: dict[str, Any]) -> tuple[str, str] | None:
+        """The first key ``table`` may not have or lacks, and what is wrong; None if none."""
+        allowed = self.names
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            return unknown[0], f"unknown key; valid keys are: {', '.join(sorted(allowed))}"
+        missing = sorted(self.required - set(table))
+        if missing:
+            return "", f"missing '{missing[0]}'"
+        return None
+
+    def markdown(self, settings_link: str = "") -> str:
+        """This table's section of the file reference."""
+        out = [f"### `{self.table}`", "", self.doc, ""]
+        out += ["| key | takes | default | what it is |", "|---|---|---|---|"]
+        for k in self.keys:
+            default = "required" if k.required else (k.default or "none")
+            cells = (f"`{k.name}`", k.takes, default, k.doc)
+            out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        if self.settings is not None:
+            name = getattr(self.settings, "__name__", str(self.settings))
+            where = f" ([settings]({settings_link}))" if settings_link else ""
+            out.append(
+                f"| every setting of `{name}` | | | as the settings page lists them{where} |"
+            )
+        return "\n".join([*out, ""])

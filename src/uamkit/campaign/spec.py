@@ -43,7 +43,7 @@ from uamkit.scenario import parse_scenario, scenario_path
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS
 from uamkit.tasks.runner import check_task, robot_platform
-from uamkit.typed_config import check_settings, read_setting, setting, setting_keys, settings_of
+from uamkit.typed_config import Key, Keys, check_settings, read_setting, setting, settings_of
 
 MODES = ("plan", "fly")
 CAMPAIGN = "[campaign]"
@@ -138,6 +138,55 @@ def _fail(source: str, where: str, message: str) -> ScenarioError:
     return ScenarioError(f"{source}: {where}: {message}")
 
 
+SPEC_KEYS = Keys(
+    "(a campaign file's top level)",
+    "A campaign file's tables.",
+    (
+        Key("campaign", "a table", "what is drawn and how often (`[campaign]`)", required=True),
+        Key(
+            "conditions", "a table", "the closed loop's conditions (`[conditions]`)", "the paper's"
+        ),
+        Key("vary", "a table", "with `scenario`: distributions over its fields (`[vary]`)", "none"),
+    ),
+    file="campaign",
+)
+CAMPAIGN_KEYS = Keys(
+    "[campaign]",
+    "What is drawn (exactly one of `family`, `scenario`) and how.",
+    (
+        Key("family", ", ".join(FAMILIES), "a shipped family of instances"),
+        Key("scenario", "a file path or a shipped name", "a scenario made a family by `[vary]`"),
+        Key("name", "a string", "the campaign's name in its results", "the family's or scenario's"),
+    ),
+    file="campaign",
+    settings=CampaignSettings,
+)
+CONDITIONS_KEYS = Keys(
+    "[conditions]",
+    "The closed loop's conditions of a flown campaign.",
+    (
+        Key("world", ", ".join(PRESETS), "the world's preset (`[sim] preset`)", '"paper"'),
+        Key("noise", "true or false", "the world's noise, a seed of its own per trial", "true"),
+        Key(
+            "delay_s",
+            "a number >= 0 (s), or { uniform = [lo, hi] } / { choice = [...] }",
+            "the remote PC's delay, fixed or drawn per trial (whole milliseconds)",
+            "the preset's",
+        ),
+        Key("allocator", "as `[sim] allocator`", "the control allocation", "the preset's"),
+    ),
+    file="campaign",
+)
+
+
+def _check_keys(t: dict[str, Any], where: str, spec: Keys, source: str) -> None:
+    problem = spec.problem(t)
+    if problem is not None:
+        key, message = problem
+        at = ".".join(p for p in (where, key) if p) or "(top level)"
+        raise _fail(source, at, message)
+
+
 def _setting(cls: Any, t: dict[str, Any], key: str, table: str, source: str) -> Any:
     """``table.KEY`` of ``t``, a setting of ``cls``, checked as it defines (default: its
     default)."""
@@ -152,13 +201,7 @@ def _setting(cls: Any, t: dict[str, Any], key: str, table: str, source: str) -> 
 def _conditions(t: Any, source: str) -> Conditions:
     if not isinstance(t, dict):
         raise _fail(source, "conditions", f"expected a table, got {t!r}")
-    unknown = sorted(set(t) - {"noise", "delay_s", "allocator", "world"})
-    if unknown:
-        raise _fail(
-            source,
-            f"conditions.{unknown[0]}",
-            "unknown key; valid keys are: allocator, delay_s, noise, world",
-        )
+    _check_keys(t, "conditions", CONDITIONS_KEYS, source)
     world = t.get("world", "paper")
     if world not in PRESETS:
         raise _fail(
@@ -194,20 +237,11 @@ def spec_from_doc(
     doc: dict[str, Any], source: str = "<campaign>", base_dir: Path | None = None
 ) -> CampaignSpec:
     """Validate a campaign specification given as a parsed TOML table."""
-    unknown = sorted(set(doc) - {"campaign", "conditions", "vary"})
-    if unknown:
-        raise _fail(
-            source, unknown[0], "unknown table; valid tables are: campaign, conditions, vary"
-        )
-    c = doc.get("campaign")
+    _check_keys(doc, "", SPEC_KEYS, source)
+    c = doc["campaign"]
     if not isinstance(c, dict):
-        raise _fail(source, "campaign", "missing the [campaign] table")
-    keys = {"family", "scenario", "name", *setting_keys(CampaignSettings)}
-    bad = sorted(set(c) - keys)
-    if bad:
-        raise _fail(
-            source, f"campaign.{bad[0]}", f"unknown key; valid keys are: {', '.join(sorted(keys))}"
-        )
+        raise _fail(source, "campaign", f"expected a table, got {c!r}")
+    _check_keys(c, "campaign", CAMPAIGN_KEYS, source)
     if ("family" in c) == ("scenario" in c):
         raise _fail(
             source,

@@ -1,9 +1,10 @@
-"""The settings reference of the documentation (``docs/reference/settings.md``), generated from
-the settings' one definition (:func:`uamkit.typed_config.setting`)::
+"""The reference pages of the documentation, generated from the one definition of each
+setting (:func:`uamkit.typed_config.setting`: ``docs/reference/settings.md``) and of each
+file table's keys (:class:`uamkit.typed_config.Keys`: ``docs/reference/files.md``)::
 
-    make reference      # or: python -m uamkit.cli.reference docs/reference/settings.md
+    make reference      # or: python -m uamkit.cli.reference docs/reference
 
-A test fails where the file in the tree is not what this writes.
+A test fails where a page in the tree is not what this writes.
 """
 
 from __future__ import annotations
@@ -11,14 +12,25 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uamkit.campaign.spec import CampaignSettings
+from uamkit.campaign.spec import CAMPAIGN_KEYS, CONDITIONS_KEYS, SPEC_KEYS, CampaignSettings
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
 from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
+from uamkit.scenario.goals import GOAL_KEYS, HOVER_KEYS
+from uamkit.scenario.parse import (
+    OBJECT_KEYS,
+    OBSTACLE_KEYS,
+    ROBOT_KEYS,
+    SIM_KEYS,
+    STEP_KEYS,
+    TOP_KEYS,
+)
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
+from uamkit.tasks.actions import REGISTRY
+from uamkit.tasks.actions.spec import POSE_KEYS
 from uamkit.tasks.goals import TaskPlannerOptions
-from uamkit.typed_config import settings_markdown
+from uamkit.typed_config import Keys, settings_markdown
 
 
 def settings_reference() -> str:
@@ -80,13 +92,59 @@ def settings_reference() -> str:
     )
 
 
+def scenario_tables() -> tuple[Keys, ...]:
+    """Every table of a scenario file, in the order the reference lists them (each shipped
+    action's keys, and the tables they take, after the steps' own)."""
+    actions = [t for a in REGISTRY.values() for t in (a.keys, *a.tables)]
+    return (
+        TOP_KEYS,
+        ROBOT_KEYS,
+        OBJECT_KEYS,
+        OBSTACLE_KEYS,
+        SIM_KEYS,
+        STEP_KEYS,
+        *actions,
+        POSE_KEYS,
+        GOAL_KEYS,
+        HOVER_KEYS,
+    )
+
+
+def files_reference() -> str:
+    """The file reference: every key of a scenario's and a campaign's tables."""
+    link = "settings.md"
+    return "\n".join(
+        [
+            "# Files",
+            "",
+            "Every key each table of a scenario file and of a campaign file accepts, from the",
+            "same definitions the parsers check files against (`make reference` writes this",
+            "page; do not edit it). A key not listed is refused, with the valid keys named. The",
+            f"settings tables (`[planner]`, `[sim]`, `[task_planner]`, the rig file) are on the [settings]({link})",
+            "page; an object's sidecar file is described in the object tutorial.",
+            "",
+            "## A scenario file",
+            "",
+            *(t.markdown(link) for t in scenario_tables()),
+            "## A campaign file",
+            "",
+            *(t.markdown(link) for t in (SPEC_KEYS, CAMPAIGN_KEYS, CONDITIONS_KEYS)),
+        ]
+    )
+
+
+PAGES = {"settings.md": settings_reference, "files.md": files_reference}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Write the reference pages into the folder given, or print them."""
     args = sys.argv[1:] if argv is None else argv
-    text = settings_reference()
-    if args:
-        print(f"wrote {write_bytes_atomic(Path(args[0]), text.encode())}")
-    else:
-        print(text, end="")
+    for name, page in PAGES.items():
+        text = page()
+        if args:
+            print(f"wrote {write_bytes_atomic(Path(args[0]) / name, text.encode())}")
+        else:
+            print(text, end="")
     return 0
 
 

@@ -19,8 +19,30 @@ from uamkit.tasks.goals import (
     TaskPlannerOptions,
     joint_values,
 )
+from uamkit.typed_config import Key, Keys
 
-GOAL_KEYS = frozenset({"object", "inside", "on", "installed", "joint", "state", "value", "robot"})
+GOAL_KEYS = Keys(
+    "[[goals]]",
+    "What should be true at the end: an object `inside` a container, `on` a surface or "
+    "`installed` in a receptacle, a `joint` in a `state` or at a `value`, or where the `robot` "
+    "hovers (a table of its own). The containers, surfaces, receptacles and joints are the "
+    "ones the objects' sidecars declare.",
+    (
+        Key("object", "an object's name", "the object the goal is about"),
+        Key("inside", '"object" or "object/container"', "inside this container"),
+        Key("on", '"object/surface"', "on this surface"),
+        Key("installed", '"object/receptacle"', "installed in this receptacle"),
+        Key("joint", "a joint of `object`", "this joint, with `state` or `value`"),
+        Key("state", '"open" or "closed"', "the joint's declared open or closed value"),
+        Key("value", "a number (m or rad)", "the joint at this value (within its limits)"),
+        Key("robot", "{ position = [x, y, z] }", "where the flying base hovers at the end (m)"),
+    ),
+)
+HOVER_KEYS = Keys(
+    "[[goals]]: robot",
+    "Where the robot hovers once every other goal holds.",
+    (Key("position", "[x, y, z] (m)", "the flying base's position", required=True),),
+)
 
 
 def _named(ctx: TableReader, objects: dict[str, SceneObject], value: Any, at: str) -> SceneObject:
@@ -96,12 +118,12 @@ def read_goal(ctx: TableReader, raw: Any, k: int, objects: dict[str, SceneObject
     """The ``k``-th ``[[goals]]`` table, its names checked against ``objects``."""
     where = f"goals[{k}]"
     t = ctx.table(raw, where)
-    ctx.keys(t, where, set(GOAL_KEYS))
+    ctx.keys(t, where, GOAL_KEYS)
     if "robot" in t:
         if len(t) != 1:
             raise ctx.fail(where, "a robot goal has 'robot' only")
         r = ctx.table(t["robot"], f"{where}.robot")
-        ctx.keys(r, f"{where}.robot", {"position"}, {"position"})
+        ctx.keys(r, f"{where}.robot", HOVER_KEYS)
         return Hover(k, ctx.vector(r["position"], f"{where}.robot.position"))
     if "object" not in t:
         raise ctx.fail(where, "missing 'object' (or 'robot' for where the robot hovers at the end)")

@@ -48,7 +48,7 @@ from uamkit.tasks.steps import (
     Step,
     TaskSpec,
 )
-from uamkit.typed_config import from_table, read_setting, setting_keys
+from uamkit.typed_config import Key, Keys, from_table, read_setting, setting_keys
 
 T = TypeVar("T")
 FREE_MODELS = ("toy", "light_bulb")  # built-in models that are free objects by default
@@ -119,6 +119,139 @@ class Scenario:
         return self.task.object(name)
 
 
+# --- the keys of each table (the file reference is made from them) ------------------------
+
+TOP_KEYS = Keys(
+    "(top level)",
+    "A scenario file's top level: its name and seed, and its tables. Give either `[[steps]]` "
+    "(what to do, step by step) or `[[goals]]` (what should be true at the end; the task "
+    "planner finds the steps).",
+    (
+        Key("name", "a string", "the scenario's name (results and reports use it)", required=True),
+        Key("description", "a string", "one line on what the task is", '""'),
+        Key("seed", "an integer >= 0", "planning's seed; the simulation's noise seed too", "0"),
+        Key("robot", "a table", "the platform and where it starts (`[robot]`)", "Table I's"),
+        Key("planner", "a table", "settings of every step's planning (`[planner]`)", "defaults"),
+        Key("sim", "a table", "the closed loop's settings (`[sim]`)", 'preset "paper"'),
+        Key("objects", "an array of tables", "the objects (`[[objects]]`)", "none"),
+        Key("obstacles", "an array of tables", "fixed shapes (`[[obstacles]]`)", "none"),
+        Key("steps", "an array of tables", "the steps, in order (`[[steps]]`)"),
+        Key("goals", "an array of tables", "what should be true at the end (`[[goals]]`)"),
+        Key("task_planner", "a table", "the task planner's settings, with `[[goals]]`", "defaults"),
+        Key(
+            "vary",
+            "a table",
+            "a campaign's distributions over this scenario's fields (read by `uamkit campaign`)",
+            "none",
+        ),
+    ),
+)
+ROBOT_KEYS = Keys(
+    "[robot]",
+    "The platform and its start.",
+    (
+        Key(
+            "params",
+            "a file path",
+            "a platform parameter file (TOML, relative to the scenario) instead of Table I's",
+            "Table I's platform",
+        ),
+        Key(
+            "start",
+            "a table { joint = value }",
+            "the planning joints' start values (`base_x`, `base_z`, `arm_joint_1`, ...)",
+            "0 for each joint not given",
+        ),
+    ),
+)
+_POSE = (
+    Key("position", "[x, y, z] (m)", "where its frame's origin is, in the world", required=True),
+    Key(
+        "rpy",
+        "[roll, pitch, yaw] (rad)",
+        "its orientation (fixed-axis roll, pitch, yaw)",
+        "[0, 0, 0]",
+    ),
+)
+OBJECT_KEYS = Keys(
+    "[[objects]]",
+    "An object: a shipped model or a URDF (with its sidecar `<stem>.uamkit.toml` of grasps, "
+    "surfaces, joints, containers and receptacles, where there is one), where it stands, its "
+    "joints' values.",
+    (
+        Key(
+            "name",
+            "letters, digits, underscores",
+            "the object's name in steps and goals",
+            required=True,
+        ),
+        Key(
+            "model", "a shipped model's name", "one of the shipped objects (one of `model`, `urdf`)"
+        ),
+        Key("urdf", "a file path", "a URDF, relative to the scenario (one of `model`, `urdf`)"),
+        *_POSE,
+        Key(
+            "joints",
+            "a table { joint = value }",
+            "its joints' values (within their limits)",
+            "all 0",
+        ),
+        Key(
+            "movable",
+            "true or false",
+            "a free object the gripper can carry (false: fixed to the world)",
+            "true for the toy and the bulb, else false",
+        ),
+    ),
+)
+OBSTACLE_KEYS = Keys(
+    "[[obstacles]]",
+    "A fixed shape the planner keeps clear of and the simulator collides with (exactly one of "
+    "`box`, `sphere`, `cylinder`).",
+    (
+        Key("name", "a string", "its name (unique among objects and obstacles)", required=True),
+        Key("box", "[x, y, z] (m)", "a box of these full sizes"),
+        Key("sphere", "a number (m)", "a sphere of this radius"),
+        Key("cylinder", "[radius, length] (m)", "a cylinder along its z axis"),
+        *_POSE,
+        Key("color", "[r, g, b, a] in [0, 1]", "how it is drawn", "[0.55, 0.55, 0.6, 1]"),
+    ),
+)
+SIM_KEYS = Keys(
+    "[sim]",
+    "The closed loop's settings over a named world `preset`; each disturbance table over the "
+    "preset's.",
+    (
+        Key("preset", ", ".join(PRESETS), "the world it is flown in", '"paper"'),
+        Key(
+            "interaction",
+            "a table",
+            "the generators' jets on each other and the frame (`[sim.interaction]`)",
+            "preset's",
+        ),
+        Key("mismatch", "a table", "model error (`[sim.mismatch]`)", "preset's"),
+        Key("wind", "a table", "wind and turbulence (`[sim.wind]`)", "preset's"),
+        Key("faults", "a table", "rotor faults (`[sim.faults]`)", "preset's"),
+    ),
+    settings=SimConfig,
+)
+STEP_KEYS = Keys(
+    "[[steps]]",
+    "Every step: its action and, optionally, a name and its own planner settings; the "
+    "action's own keys follow below.",
+    (
+        Key("action", ", ".join(f"`{a}`" for a in REGISTRY), "what the step does", required=True),
+        Key("name", "a string", "the step's name in messages, plans and reports", '"ACTION K"'),
+        Key(
+            "planner",
+            "a table",
+            "this step's `[planner]` settings over the scenario's",
+            "the scenario's",
+        ),
+    ),
+)
+
+
 # --- parsing helpers ----------------------------------------------------------------------
 
 
@@ -128,12 +261,7 @@ _Ctx = TableReader  # the parser's name for it
 def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
     where = f"objects[{k}]"
     t = ctx.table(raw, where)
-    ctx.keys(
-        t,
-        where,
-        {"name", "model", "urdf", "position", "rpy", "joints", "movable"},
-        {"name", "position"},
-    )
+    ctx.keys(t, where, OBJECT_KEYS)
     name = ctx.string(t["name"], f"{where}.name")
     if not name.isidentifier():
         raise ctx.fail(f"{where}.name", f"'{name}' must be letters, digits and underscores")
@@ -182,12 +310,7 @@ def _object(ctx: _Ctx, raw: Any, k: int, base: Path | None) -> SceneObject:
 def _obstacle(ctx: _Ctx, raw: Any, k: int) -> Obstacle:
     where = f"obstacles[{k}]"
     t = ctx.table(raw, where)
-    ctx.keys(
-        t,
-        where,
-        {"name", "box", "sphere", "cylinder", "position", "rpy", "color"},
-        {"name", "position"},
-    )
+    ctx.keys(t, where, OBSTACLE_KEYS)
     shapes = [s for s in ("box", "sphere", "cylinder") if s in t]
     if len(shapes) != 1:
         raise ctx.fail(
@@ -225,7 +348,7 @@ def _sim(ctx: _Ctx, raw: Any, seed: int) -> SimConfig:
     ``[sim.faults]``, each over the preset's; the seed defaults to the scenario's."""
     t = ctx.table(raw, "sim")
     keys = setting_keys(SimConfig)
-    ctx.keys(t, "sim", (set(keys) | set(_SIM_TABLES) | {"preset"}))
+    ctx.keys(t, "sim", SIM_KEYS)
     preset = ctx.string(t.get("preset", "paper"), "sim.preset")
     if preset not in PRESETS:
         raise ctx.fail("sim.preset", f"got {preset!r}, expected one of {', '.join(PRESETS)}")
@@ -254,7 +377,7 @@ def _settings(ctx: _Ctx, raw: Any, where: str, default: T) -> T:
     cls = type(default)
     t = ctx.table(raw, where)
     keys = setting_keys(cls)
-    ctx.keys(t, where, set(keys))
+    ctx.keys(t, where, Keys(where, "", (), settings=cls, listed=False))
     kw: dict[str, Any] = {}
     for key, value in t.items():
         at = f"{where}.{key}"
@@ -288,7 +411,7 @@ def _step(
             f"{where}.action", f"unknown action {action!r}; actions are: {', '.join(REGISTRY)}"
         )
     spec = REGISTRY[action]
-    ctx.keys(t, where, spec.keys | {"action", "name", "planner"}, spec.required)
+    ctx.keys(t, where, STEP_KEYS + spec.keys)
     name = ctx.string(t.get("name", f"{action} {k + 1}"), f"{where}.name")
     if "planner" in t:
         planner = _planner(ctx, t["planner"], f"{where}.planner", planner)
@@ -307,28 +430,11 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(raw, source=str(p), base=p.parent, path=p)
 
 
-# "vary": a campaign's distributions over this scenario (read by `uamkit campaign`, not here)
-_TOP_KEYS = {
-    "name",
-    "description",
-    "seed",
-    "robot",
-    "planner",
-    "sim",
-    "objects",
-    "obstacles",
-    "steps",
-    "goals",
-    "task_planner",
-    "vary",
-}
-
-
 def _robot(
     ctx: _Ctx, raw: dict[str, Any], base: Path | None
 ) -> tuple[Path | None, dict[str, float]]:
     robot = ctx.table(raw.get("robot", {}), "robot")
-    ctx.keys(robot, "robot", {"params", "start"})
+    ctx.keys(robot, "robot", ROBOT_KEYS)
     params = None
     if "params" in robot:
         params = Path(ctx.string(robot["params"], "robot.params"))
@@ -373,7 +479,7 @@ def parse_scenario(
     """Validate a scenario given as a parsed TOML table."""
     ctx = _Ctx(source)
     ctx.table(raw, "(top level)")
-    ctx.keys(raw, "(top level)", _TOP_KEYS, {"name"})
+    ctx.keys(raw, "(top level)", TOP_KEYS)
     if ("steps" in raw) == ("goals" in raw):
         raise ctx.fail(
             "(top level)",

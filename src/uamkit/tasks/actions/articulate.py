@@ -14,6 +14,7 @@ from uamkit.tasks.actions.place import PLACE_CLEARANCE_M
 from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import ArticulateStep, TaskSpec
+from uamkit.typed_config import Key, Keys
 
 JOINT_TOLERANCE = 0.01  # m or rad
 # to a joint limit (closing a drawer or a door), it ends this close to it: closed means closed
@@ -105,8 +106,21 @@ def check(holding: Holding, task: TaskSpec, step: ArticulateStep, where: str) ->
 ACTION = Action(
     "articulate",
     ArticulateStep,
-    keys=frozenset({"object", "joint", "value"}),
-    required=frozenset({"object", "joint", "value"}),
+    keys=Keys(
+        '[[steps]] action = "articulate"',
+        "Move a joint of the object whose handle is held (open a drawer, swing a door) on the "
+        "inverted chain (Sec. IV-A).",
+        (
+            Key("object", "an object's name", "the object whose handle is held", required=True),
+            Key("joint", "a joint of it", "the joint to move", required=True),
+            Key(
+                "value",
+                "a number (m or rad)",
+                "the joint's goal value, within its limits",
+                required=True,
+            ),
+        ),
+    ),
     read=read,
     check=check,
     plan=articulate,

@@ -12,6 +12,7 @@ from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, pl
 from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import GotoStep, TaskSpec
+from uamkit.typed_config import Key, Keys
 
 
 def goto(ctx: ActionContext, scene: Scene, step: GotoStep) -> StepOutcome:
@@ -46,6 +47,16 @@ def goto(ctx: ActionContext, scene: Scene, step: GotoStep) -> StepOutcome:
     return StepOutcome((segment,), scene)
 
 
+RELATIVE_KEYS = Keys(
+    '[[steps]] action = "goto": relative_to',
+    "The frame a goto's pose is given in.",
+    (
+        Key("object", "an object's name", "the object", required=True),
+        Key("link", "a link of it", "the link whose frame it is", required=True),
+    ),
+)
+
+
 def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> GotoStep:
     ctx, t, where = r.ctx, r.t, r.where
     frames = [f for f in ("tcp", "base", "held") if f in t]
@@ -65,7 +76,7 @@ def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> GotoStep:
     if "relative_to" in t:
         at = f"{where}.relative_to"
         rt = ctx.table(t["relative_to"], at)
-        ctx.keys(rt, at, {"object", "link"}, {"object", "link"})
+        ctx.keys(rt, at, RELATIVE_KEYS)
         ro = r.object_named(ctx.string(rt["object"], f"{at}.object"), f"{at}.object")
         rel = (ro.name, r.link_of(ro, rt["link"], f"{at}.link"))
     target = ctx.pose(raw_target, f"{where}.{frame}")
@@ -85,9 +96,28 @@ def check(holding: Holding, task: TaskSpec, step: GotoStep, where: str) -> None:
 ACTION = Action(
     "goto",
     GotoStep,
-    keys=frozenset({"tcp", "base", "held", "relative_to"}),
-    required=frozenset(),
+    keys=Keys(
+        '[[steps]] action = "goto"',
+        "Fly a frame to a pose: the TCP, the flying base or a frame of the carried object "
+        "(exactly one of `tcp`, `base`, `held`).",
+        (
+            Key("tcp", "a pose { position, rpy }", "where the TCP goes"),
+            Key("base", "a pose { position, rpy }", "where the flying base goes"),
+            Key(
+                "held",
+                "a pose with `link` { link, position, rpy }",
+                "where the carried object's frame `link` goes",
+            ),
+            Key(
+                "relative_to",
+                "{ object, link }",
+                "the pose is in this link's frame",
+                "the world",
+            ),
+        ),
+    ),
     read=read,
     check=check,
     plan=goto,
+    tables=(RELATIVE_KEYS,),
 )

@@ -42,6 +42,7 @@ from uamkit.tasks.actions.release import release_segment
 from uamkit.tasks.actions.spec import Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import RETREAT_M, GraspStep, TaskSpec
+from uamkit.typed_config import Key, Keys
 from uamkit.vkc.chain import Grasp, Held
 
 GRASP_POSITION_TOLERANCE_M = 0.003
@@ -190,6 +191,22 @@ def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> GraspStep
     return GraspStep(k, name, o.name, link, half_turn, region, exact, planner=planner)
 
 
+GRASP_REGION_KEYS = Keys(
+    '[[steps]] action = "grasp": region',
+    "Bounds within the grasp region the object declares for the link (each within the "
+    "declared bounds, lower <= upper).",
+    (
+        Key(
+            "lower",
+            "6 numbers (m, rad)",
+            "lower bounds of x, y, z, roll, pitch, yaw",
+            required=True,
+        ),
+        Key("upper", "6 numbers (m, rad)", "upper bounds of the same", required=True),
+    ),
+)
+
+
 def grasp_region(
     r: StepReader, o: SceneObject, link: str
 ) -> tuple[tuple[tuple[float, ...], tuple[float, ...]] | None, bool]:
@@ -210,7 +227,7 @@ def grasp_region(
             "for the frame itself, or declare one (see uamkit.models.affordances)",
         )
     t = ctx.table(raw, at)
-    ctx.keys(t, at, {"lower", "upper"}, {"lower", "upper"})
+    ctx.keys(t, at, GRASP_REGION_KEYS)
     lower = ctx.vector(t["lower"], f"{at}.lower", 6)
     upper = ctx.vector(t["upper"], f"{at}.upper", 6)
     for i in range(6):
@@ -239,9 +256,30 @@ def check(holding: Holding, task: TaskSpec, step: GraspStep, where: str) -> None
 ACTION = Action(
     "grasp",
     GraspStep,
-    keys=frozenset({"object", "link", "half_turn", "region"}),
-    required=frozenset({"object", "link"}),
+    keys=Keys(
+        '[[steps]] action = "grasp"',
+        "Fly to a grasp frame of an object and close the gripper on it: a free object is then "
+        "carried, an articulated one's handle held for an `articulate`.",
+        (
+            Key("object", "an object's name", "what to grasp", required=True),
+            Key("link", "a link of it", "the grasp frame (e.g. `handle_grasp`)", required=True),
+            Key(
+                "half_turn",
+                "true or false",
+                "the frame turned half a turn about its approach axis may be used too",
+                "true",
+            ),
+            Key(
+                "region",
+                "false, or { lower, upper } (6 numbers each: m, rad)",
+                "false: the frame itself, not the grasp region the object declares; a table "
+                "narrows the declared region (x, y, z, roll, pitch, yaw in its frame)",
+                "the declared region",
+            ),
+        ),
+    ),
     read=read,
     check=check,
     plan=grasp,
+    tables=(GRASP_REGION_KEYS,),
 )

@@ -16,9 +16,10 @@ from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
 from uamkit.tasks.actions.place import check as place_check
 from uamkit.tasks.actions.release import let_go
-from uamkit.tasks.actions.spec import Action, StepReader
+from uamkit.tasks.actions.spec import RETREAT_KEY, Action, StepReader
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import INSERT_DEPTH_M, InsertStep
+from uamkit.typed_config import Key, Keys
 from uamkit.vkc.chain import GRIPPER_GROUP
 
 FINGER_CLEARANCE_M = 0.003  # the gripper may come this close to the receptacle while inserting
@@ -95,8 +96,24 @@ def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> InsertSte
 ACTION = Action(
     "insert",
     InsertStep,
-    keys=frozenset({"object", "into", "link", "receptacle", "depth", "retreat"}),
-    required=frozenset({"object", "into", "link", "receptacle"}),
+    keys=Keys(
+        '[[steps]] action = "insert"',
+        "Put the carried object's plug into a receptacle along its axis (a bulb into its "
+        "socket), let go and back off.",
+        (
+            Key("object", "an object's name", "the carried object", required=True),
+            Key("link", "a link of it", "its plug frame (the tip that goes in)", required=True),
+            Key("into", "an object's name", "what it goes into", required=True),
+            Key("receptacle", "a link of `into`", "the receptacle's frame", required=True),
+            Key(
+                "depth",
+                "a number (m)",
+                "how far past the receptacle's opening the tip goes",
+                str(INSERT_DEPTH_M),
+            ),
+            RETREAT_KEY,
+        ),
+    ),
     read=read,
     check=place_check,
     plan=insert,

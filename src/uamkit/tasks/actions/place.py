@@ -25,9 +25,10 @@ from uamkit.planning.goals import AxisGoal, Goal, PoseGoal, PositionGoal, Region
 from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.actions.base import ActionContext, StepOutcome, held_frame, plan_segment
 from uamkit.tasks.actions.release import let_go
-from uamkit.tasks.actions.spec import Action, Holding, StepReader
+from uamkit.tasks.actions.spec import RETREAT_KEY, Action, Holding, StepReader
 from uamkit.tasks.scene import Scene
 from uamkit.tasks.steps import InsertStep, PlaceRegion, PlaceStep, TaskSpec
+from uamkit.typed_config import Key, Keys
 
 PLACE_CLEARANCE_M = 0.002
 
@@ -210,11 +211,22 @@ def read(r: StepReader, k: int, name: str, planner: PlannerOptions) -> PlaceStep
     return PlaceStep(k, name, o.name, target, into, into_link, r.retreat(), planner=planner)
 
 
+PLACE_REGION_KEYS = Keys(
+    '[[steps]] action = "place": region',
+    "A box for the placed object's root, in the world or in `into`'s `link`, and its yaw.",
+    (
+        Key("lower", "[x, y, z] (m)", "the box's lower corner", required=True),
+        Key("upper", "[x, y, z] (m)", "the box's upper corner", required=True),
+        Key("yaw", "[lo, hi] (rad)", "the yaw interval about the vertical", "any yaw"),
+    ),
+)
+
+
 def place_region(r: StepReader) -> PlaceRegion:
     """A placement's ``region`` table."""
     ctx, at = r.ctx, f"{r.where}.region"
     t = ctx.table(r.t["region"], at)
-    ctx.keys(t, at, {"lower", "upper", "yaw"}, {"lower", "upper"})
+    ctx.keys(t, at, PLACE_REGION_KEYS)
     lo = ctx.vector(t["lower"], f"{at}.lower")
     hi = ctx.vector(t["upper"], f"{at}.upper")
     yaw = None
@@ -256,9 +268,36 @@ def check(holding: Holding, task: TaskSpec, step: PlaceStep | InsertStep, where:
 ACTION = Action(
     "place",
     PlaceStep,
-    keys=frozenset({"object", "position", "rpy", "into", "link", "retreat", "region", "on"}),
-    required=frozenset({"object"}),
+    keys=Keys(
+        '[[steps]] action = "place"',
+        "Put the carried object down (exactly one of `position`, `region` or `on`), let go and "
+        "back off.",
+        (
+            Key("object", "an object's name", "the carried object", required=True),
+            Key("position", "[x, y, z] (m)", "where its root goes (in `into`'s `link` if given)"),
+            Key(
+                "rpy",
+                "[roll, pitch, yaw] (rad)",
+                "its orientation, with `position`",
+                "upright, any yaw",
+            ),
+            Key(
+                "region",
+                "{ lower, upper, yaw }",
+                "anywhere in this box (and yaw interval) the optimizer chooses",
+            ),
+            Key(
+                "on",
+                '"object/surface"',
+                "anywhere on a surface the object declares where the footprint fits",
+            ),
+            Key("into", "an object's name", "the object it is put in or on (the frame's owner)"),
+            Key("link", "a link of `into`", "the frame `position` or `region` is given in"),
+            RETREAT_KEY,
+        ),
+    ),
     read=read,
     check=check,
     plan=place,
+    tables=(PLACE_REGION_KEYS,),
 )

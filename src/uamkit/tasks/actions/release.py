@@ -23,9 +23,10 @@ from uamkit.tasks.actions.base import (
     plan_segment,
     tcp_pose,
 )
-from uamkit.tasks.actions.spec import Action, Holding, StepReader
+from uamkit.tasks.actions.spec import RETREAT_KEY, Action, Holding, StepReader
 from uamkit.tasks.scene import Scene, released
 from uamkit.tasks.steps import ReleaseStep, TaskSpec
+from uamkit.typed_config import Keys
 
 RETREAT_ROTATION_RAD = 0.05  # the TCP's orientation as it backs off, within this
 # where no goal state backs off straight (uamkit.planning.reach), the retreat may turn this much
@@ -174,8 +175,12 @@ def check(holding: Holding, task: TaskSpec, step: ReleaseStep, where: str) -> No
 ACTION = Action(
     "release",
     ReleaseStep,
-    keys=frozenset({"retreat"}),
-    required=frozenset(),
+    keys=Keys(
+        '[[steps]] action = "release"',
+        "Open the gripper where it is (a carried object falls or rests where it is; a handle is "
+        "let go) and back off.",
+        (RETREAT_KEY,),
+    ),
     read=read,
     check=check,
     plan=release,

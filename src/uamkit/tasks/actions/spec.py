@@ -18,10 +18,34 @@ from uamkit.errors import ScenarioError
 from uamkit.models.scene import SceneObject
 from uamkit.planning.problem import PlannerOptions
 from uamkit.tasks.steps import RETREAT_M, PoseTarget, Step, TaskSpec
+from uamkit.typed_config import Key, Keys
 
 if TYPE_CHECKING:
     from uamkit.tasks.actions.base import ActionContext, StepOutcome
     from uamkit.tasks.scene import Scene
+
+
+POSE_KEYS = Keys(
+    "{ position, rpy }",
+    "A pose (a goto's `tcp`, `base` or `held`; a placement's own keys): a position and, where "
+    "given, an orientation; in the world, or in the frame a step names (`relative_to`, `into`).",
+    (
+        Key("position", "[x, y, z] (m)", "where the frame's origin goes", required=True),
+        Key(
+            "rpy",
+            "[roll, pitch, yaw] (rad)",
+            "its orientation (fixed-axis roll, pitch, yaw)",
+            "any orientation",
+        ),
+    ),
+)
+RETREAT_KEY = Key(
+    "retreat",
+    "a number >= 0 (m)",
+    "after letting go, the TCP backs off at least this far (straight back along its approach; "
+    "up or sideways where that is blocked)",
+    str(RETREAT_M),
+)
 
 
 class TableReader:
@@ -38,22 +62,12 @@ class TableReader:
             raise self.fail(where, f"expected a table, got {type(value).__name__} {value!r}")
         return value
 
-    def keys(
-        self,
-        table: dict[str, Any],
-        where: str,
-        allowed: set[str] | frozenset[str],
-        required: frozenset[str] | set[str] = frozenset(),
-    ) -> None:
-        unknown = sorted(set(table) - allowed)
-        if unknown:
-            raise self.fail(
-                f"{where}.{unknown[0]}",
-                f"unknown key; valid keys are: {', '.join(sorted(allowed))}",
-            )
-        missing = sorted(required - set(table))
-        if missing:
-            raise self.fail(where, f"missing '{missing[0]}'")
+    def keys(self, table: dict[str, Any], where: str, spec: Keys) -> None:
+        """Refuse a key ``spec`` does not list and a key it requires that is missing."""
+        problem = spec.problem(table)
+        if problem is not None:
+            key, message = problem
+            raise self.fail(f"{where}.{key}" if key else where, message)
 
     def number(self, value: Any, where: str) -> float:
         if (
@@ -93,7 +107,7 @@ class TableReader:
     def pose(self, raw: Any, where: str) -> PoseTarget:
         """A ``{ position = [...], rpy = [...] }`` table (rpy optional)."""
         t = self.table(raw, where)
-        self.keys(t, where, {"position", "rpy"}, {"position"})
+        self.keys(t, where, POSE_KEYS)
         rpy = self.vector(t["rpy"], f"{where}.rpy") if "rpy" in t else None
         return PoseTarget(self.vector(t["position"], f"{where}.position"), rpy)
 
@@ -152,17 +166,18 @@ class Holding:
 @dataclass(frozen=True)
 class Action:
     """One action: its ``name`` (the scenario's ``action = "..."``), its step type, its
-    scenario keys (beyond ``action``, ``name`` and ``planner``) and those required, its
+    scenario keys (beyond ``action``, ``name`` and ``planner``; each documented) and those of
+    the tables they take (``tables``), its
     ``read``er (a step table into its step), its ``check`` (refuse a step that cannot follow
     what is held, and update the holding) and its ``plan`` (the step's motions from a scene)."""
 
     name: str
     step: type[Step]
-    keys: frozenset[str]
-    required: frozenset[str]
+    keys: Keys
     read: Callable[[StepReader, int, str, PlannerOptions], Step]
     check: Callable[[Holding, TaskSpec, Any, str], None]
     plan: Callable[[ActionContext, Scene, Any], StepOutcome]
+    tables: tuple[Keys, ...] = ()  # the keys of the tables its keys take (a region's)
 
 
-__all__ = ["Action", "Holding", "StepReader", "TableReader"]
+__all__ = ["POSE_KEYS", "RETREAT_KEY", "Action", "Holding", "StepReader", "TableReader"]
