@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.uamkit-installed
 DEMO_OUT ?= results/demo
 
-.PHONY: setup peer demo test lint typecheck golden reference clean
+.PHONY: setup peer demo test lint typecheck golden reference docs gallery clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,14 @@ reference: setup
 # regenerate tests/golden/ (the shipped tasks' plans and flights) after a change meant to alter them
 golden: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python tests/golden.py --write
+
+# the documentation site (build/site), warnings as errors; a test builds it too
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# plan and fly the paper's tasks again for the gallery (docs/gallery/, docs/gallery.md)
+gallery: setup
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python examples/gallery.py docs
 
 clean:
 	rm -rf $(VENV) results build *.egg-info src/*.egg-info

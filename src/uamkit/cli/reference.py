@@ -9,6 +9,8 @@ A test fails where a page in the tree is not what this writes.
 
 from __future__ import annotations
 
+import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -133,7 +135,48 @@ def files_reference() -> str:
     )
 
 
-PAGES = {"settings.md": settings_reference, "files.md": files_reference}
+def _subcommands(parser: argparse.ArgumentParser) -> list[tuple[str, argparse.ArgumentParser]]:
+    """Every (sub-)command under ``parser``, depth first, with its own parser."""
+    out = []
+    for action in parser._actions:  # argparse keeps its sub-parsers there only
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out += [(sub.prog.removeprefix("uamkit "), sub), *_subcommands(sub)]
+    return out
+
+
+def cli_reference() -> str:
+    """The command line's reference: each command's ``--help`` (at 100 columns)."""
+    from uamkit.cli.main import build_parser
+
+    saved = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        parser = build_parser()
+        out = [
+            "# Command line",
+            "",
+            "Every command's `--help`, as `uamkit` prints it (`make reference` writes this page;",
+            "do not edit it). Exit codes: 0 done, 1 a task or check failed (the results say",
+            "which), 2 bad input (the message names the file, the key and what is valid), 3 an",
+            "internal error.",
+            "",
+            "```text",
+            parser.format_help().rstrip(),
+            "```",
+            "",
+        ]
+        for name, sub in _subcommands(parser):
+            out += [f"## `uamkit {name}`", "", "```text", sub.format_help().rstrip(), "```", ""]
+        return "\n".join(out)
+    finally:
+        if saved is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = saved
+
+
+PAGES = {"settings.md": settings_reference, "files.md": files_reference, "cli.md": cli_reference}
 
 
 def main(argv: list[str] | None = None) -> int:

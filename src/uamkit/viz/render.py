@@ -75,7 +75,7 @@ def _frame(
 def render_keyframes(
     result: SimResult, out: Path, width: int = 640, height: int = 480
 ) -> list[Path]:
-    """One PNG per plan segment, at the end of its motion."""
+    """One PNG per plan step, at the end of its last segment's motion."""
     out.mkdir(parents=True, exist_ok=True)
     if not result.frames:
         return []

@@ -2,8 +2,8 @@
 would lose in each other's jets.
 
 The paper's downwash-aware allocation keeps each generator's jet off the other modules while
-the wrench stays exact (its equations were not available to us; REFERENCE.md). Here the jets
-are those of the simulator's model (:mod:`uamkit.models.aero`, the same constants): at the
+the wrench stays exact (Su et al., IROS 2022; its equations are not published in full, so
+this is a reconstruction). Here the jets are those of the simulator's model (:mod:`uamkit.models.aero`, the same constants): at the
 previous command's forces F0 the thrust predicted lost to interference, plus the frame's share
 of the jets' push, L(F), is linearized, and the nullspace allocation's pull toward the
 least-norm forces is moved down its gradient,
