@@ -13,9 +13,7 @@ the page that shows them, with each task's figures and the version and hardware 
 from __future__ import annotations
 
 import json
-import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -26,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 import uamkit
+from uamkit.io import provenance_line
 
 TASKS = ("drawer", "cabinet", "lightbulb")
 COPIED = ("dof.png", "errors.png", "replay.html")
@@ -44,30 +43,6 @@ def keyframe_grid(frames: list[Path], labels: list[str], out: Path, columns: int
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _commit() -> str:
-    try:
-        here = Path(__file__).resolve().parent
-        done = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        return done.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def fly_task(name: str, work: Path, gallery: Path) -> dict[str, object]:
@@ -106,11 +81,10 @@ def gallery_page(tasks: list[dict[str, object]]) -> str:
     out = [
         "# Gallery",
         "",
-        "The paper's three tasks (Sec. VII), each planned from its shipped scenario and flown in",
+        "The paper's three tasks (Secs. VI-VII), each planned from its shipped scenario and flown in",
         "the closed-loop simulator with the paper's rates, noise and delay in the default world.",
-        "Made by `make gallery` (`examples/gallery.py`) with uamkit "
-        f"{uamkit.__version__} at commit {_commit()} on {_cpu()}; a click on a replay opens it",
-        "in the browser (drag to turn, the bar below to play).",
+        f"Made by `make gallery` (`examples/gallery.py`) with {provenance_line()}; a replay",
+        "opens in the browser (drag to turn, the bar below to play).",
         "",
     ]
     for t in tasks:

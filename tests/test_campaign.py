@@ -16,6 +16,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+import uamkit
 from uamkit.campaign.families import FAMILIES, sensible
 from uamkit.campaign.spec import load_spec
 from uamkit.campaign.stats import wilson
@@ -122,6 +123,9 @@ def test_a_failed_trial_is_reproduced_by_its_scenario_file(tmp_path):
         assert (step["index"], step["category"]) == (r["failed_step"], r["plan_failure"])
     report = json.loads((out / "campaign.json").read_text())
     assert report["success"]["successes"] == len(rows) - len(failed)
+    made = report["made_with"]  # what the figures were measured with
+    assert made["uamkit"] == uamkit.__version__ and made["cores"] == os.cpu_count() >= 1
+    assert made["cpu"] and made["python"].startswith("3.11")
     assert report["failures"][f"plan: {failed[0]['plan_failure']}"]["successes"] >= 1
 
 

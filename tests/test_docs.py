@@ -204,3 +204,52 @@ def test_the_site_draws_in_headless_chromium(site, tmp_path):
     for name in pages:
         drawn = _non_blank(tmp_path / f"{name}.png")
         assert drawn > 0.02, f"{name}: only {drawn:.2%} of the page differs from its background"
+
+
+def test_the_gallery_shows_each_shipped_task():
+    """docs/gallery.md (made by `make gallery`) shows the paper's three tasks, each with its
+    keyframes, plot and replay, drawn (not blank), and says what made them."""
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        import gallery
+    finally:
+        sys.path.pop(0)
+    page = (ROOT / "docs" / "gallery.md").read_text()
+    assert "uamkit 0.1.0 at" in page and "cores)" in page
+    for task in gallery.TASKS:
+        assert f"## {task}" in page
+        for file in ("keyframes.png", "dof.png", "replay.html"):
+            assert f"gallery/{task}/{file}" in page or file == "replay.html"
+            assert (ROOT / "docs" / "gallery" / task / file).is_file(), (task, file)
+        assert _non_blank(ROOT / "docs" / "gallery" / task / "keyframes.png") > 0.2
+
+
+def test_the_gallery_grid_labels_each_frame(tmp_path):
+    """The keyframe grid: frames in rows of three, each titled, the figure as tall as its rows."""
+    from PIL import Image
+
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        import gallery
+    finally:
+        sys.path.pop(0)
+    frames = []
+    for k in range(4):
+        frame = tmp_path / f"frame_{k}.png"
+        Image.new("RGB", (64, 48), (40 * k, 200, 90)).save(frame)
+        frames.append(frame)
+    out = gallery.keyframe_grid(frames, [f"step {k}" for k in range(4)], tmp_path / "grid.png")
+    with Image.open(out) as im:
+        width, height = im.size
+    assert (width, height) == (960, 510)  # 3 columns x 2 rows at 3.2 x 2.55 in, 100 dpi
+    assert _non_blank(out) > 0.2
+
+
+def test_the_readme_is_short_and_points_to_the_pages():
+    """The README introduces (at most 250 lines) and every page it links exists."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    links = re.findall(r"\]\(((?:docs/|CHANGELOG|LICENSE)[^)#]*)", text)
+    assert len(links) >= 15
+    for link in links:
+        assert (ROOT / link).exists(), link

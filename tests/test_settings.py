@@ -207,6 +207,13 @@ def test_a_key_the_tables_do_not_list_is_refused_naming_the_valid_ones():
         spec_from_doc({"campaign": {"family": "drawer"}, "conditions": {"wind": 2}})
     with pytest.raises(ScenarioError, match=r"\(top level\): missing 'campaign'"):
         spec_from_doc({"conditions": {}})
+    # the disturbance preset, and its old name read as it (one of the two)
+    for key in ("preset", "world"):
+        doc = {"campaign": {"family": "drawer"}, "conditions": {key: "moderate"}}
+        assert spec_from_doc(doc).conditions.preset == "moderate"
+    both = {"campaign": {"family": "drawer"}, "conditions": {"preset": "paper", "world": "ideal"}}
+    with pytest.raises(ScenarioError, match="the old name of 'preset': give one of the two"):
+        spec_from_doc(both)
 
 
 def _campaign_cases():

@@ -328,8 +328,9 @@ def test_downwash_aware_allocation_passes_90_degrees_smoothly():
 
 
 def test_world_flags_go_over_the_scenario_and_bad_ones_exit_2(tmp_path, capsys):
-    """--world, --wind, --turbulence, --no-downwash, --rotor-fault and --mocap-dropout land in
-    the settings; a malformed flag is refused with its name and what is valid, exit 2."""
+    """--preset, --wind, --turbulence, --no-downwash, --rotor-fault and --mocap-dropout land in
+    the settings (--world is the preset's old name); a malformed flag is refused with its name
+    and what is valid, exit 2."""
     import argparse
 
     from uamkit.cli.main import main
@@ -338,7 +339,7 @@ def test_world_flags_go_over_the_scenario_and_bad_ones_exit_2(tmp_path, capsys):
 
     scenario = load_scenario("lightbulb")
     args = argparse.Namespace(
-        allocator=None, delay=None, seed=None, no_noise=False, world="moderate",
+        allocator=None, delay=None, seed=None, no_noise=False, preset="moderate",
         wind="0,1.5,0", turbulence="light", no_downwash=True,
         rotor_fault=["1,2,1.0,4.0"], mocap_dropout=0.05,
     )  # fmt: skip
@@ -347,6 +348,11 @@ def test_world_flags_go_over_the_scenario_and_bad_ones_exit_2(tmp_path, capsys):
     assert cfg.wind.mean_m_s == (0.0, 1.5, 0.0) and cfg.wind.turbulence == "light"
     assert not cfg.interaction.enabled and cfg.faults.mocap_dropout_rate == 0.05
     assert cfg.faults.rotors == (RotorFault(1, 2, 1.0, 4.0),)
+    from uamkit.cli.main import build_parser
+
+    for flag in ("--preset", "--world"):
+        parsed = build_parser().parse_args(["run", "lightbulb", "--out", "o", flag, "severe"])
+        assert parsed.preset == "severe"
     out = tmp_path / "o"
     for flags, needle in (
         (["--wind", "1,2"], "--wind: got '1,2', expected 3 comma-separated numbers"),

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
+import platform
+import subprocess
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -32,3 +35,53 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
 def write_json_atomic(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as indented JSON, atomically."""
     return write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _commit() -> str | None:
+    """The checkout's commit where uamkit runs from one (an editable install), else None."""
+    here = Path(__file__).resolve().parent
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if done.returncode != 0:
+        return None
+    return done.stdout.strip() or None
+
+
+def provenance() -> dict[str, Any]:
+    """What a result was made with: the uamkit version, the commit (in a checkout), the CPU
+    model and its cores, the Python version; results and benchmarks state it."""
+    try:
+        version = importlib.metadata.version("uamkit")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown"
+    return {
+        "uamkit": version,
+        "commit": _commit(),
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+
+
+def provenance_line(made: dict[str, Any] | None = None) -> str:
+    """:func:`provenance` in words: "uamkit 0.1.0 at abc1234, AMD EPYC (2 cores)"."""
+    m = made or provenance()
+    at = f" at {m['commit']}" if m.get("commit") else ""
+    return f"uamkit {m['uamkit']}{at}, {m['cpu']} ({m['cores']} cores)"

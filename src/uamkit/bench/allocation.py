@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
+from uamkit.io import provenance
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import load_scenario
 from uamkit.sim.config import SimConfig
@@ -20,16 +21,18 @@ TASKS = ("drawer", "cabinet", "lightbulb")
 
 def run_allocation_benchmark(
     seeds: int = 6,
-    world: str = "paper",
+    preset: str = "paper",
     tasks: tuple[str, ...] = TASKS,
     allocators: tuple[str, ...] = tuple(ALLOCATORS),
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Plan each task once, fly it with every allocator on seeds 0..seeds-1 in ``world``."""
+    """Plan each task once, fly it with every allocator on seeds 0..seeds-1 in the disturbance
+    ``preset``."""
     out: dict[str, Any] = {
         "benchmark": "allocation",
-        "world": world,
-        "world_description": PRESET_DESCRIPTIONS[world],
+        "made_with": provenance(),
+        "preset": preset,
+        "preset_description": PRESET_DESCRIPTIONS[preset],
         "seeds": list(range(seeds)),
         "allocators": {a: {} for a in allocators},
     }
@@ -39,7 +42,7 @@ def run_allocation_benchmark(
         for alloc in allocators:
             rows = []
             for seed in range(seeds):
-                cfg = SimConfig.preset(world, seed=seed, allocator=alloc)
+                cfg = SimConfig.preset(preset, seed=seed, allocator=alloc)
                 s = simulate_plan(plan, scenario, cfg).summary
                 rows.append(s)
                 if progress is not None:
@@ -72,7 +75,7 @@ def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def format_allocation_benchmark(report: dict[str, Any]) -> str:
     """A table: one line per allocator and task."""
     lines = [
-        f"allocation benchmark, world '{report['world']}' ({report['world_description']}), "
+        f"allocation benchmark, preset '{report['preset']}' ({report['preset_description']}), "
         f"seeds 0-{len(report['seeds']) - 1}",
         f"{'allocator':<14}{'task':<11}{'success':>9}{'pos RMSE':>11}{'att RMSE':>10}"
         f"{'loss mean':>11}{'loss max':>10}{'us/call':>9}",

@@ -24,7 +24,7 @@ from uamkit.campaign.stats import summarize
 from uamkit.campaign.store import CampaignStore
 from uamkit.campaign.trial import run_trial
 from uamkit.errors import UamkitError
-from uamkit.io import write_json_atomic
+from uamkit.io import provenance, write_json_atomic
 
 Progress = Callable[[int, int, int], None]  # (done, total, successes)
 
@@ -156,6 +156,7 @@ def finish(store: CampaignStore) -> dict[str, Any]:
         "seed": spec.seed,
         "family": spec.family,
         "fingerprint": spec.fingerprint,
+        "made_with": provenance(),
         **summarize(rows, spec.mode),
         "ranges": describe(FAMILIES[spec.family]) if spec.family else None,
         "vary": [{"path": d.path, "kind": d.kind, "args": list(d.args)} for d in spec.vary],

@@ -12,7 +12,7 @@
                                # (uamkit.planning.reach) is drawn again, counted per trial
 
     [conditions]               # the closed loop's conditions (mode "fly")
-    world = "paper"            # a named world: ideal, paper, moderate, severe (uamkit.sim.disturbances)
+    preset = "paper"           # the disturbance preset: ideal, paper, moderate, severe (uamkit.sim.disturbances)
     noise = true               # the world's noise, a seed of its own per trial; false: none
     delay_s = 0.02             # or { uniform = [0.01, 0.03] } (whole milliseconds) / { choice = [...] }
     allocator = "downwash"
@@ -77,16 +77,16 @@ class Conditions:
     """The closed loop's conditions of every trial."""
 
     noise: bool = True
-    delay_s: float | Dist | None = None  # None: the world's
+    delay_s: float | Dist | None = None  # None: the preset's
     allocator: str = SimConfig.allocator
-    world: str = "paper"
+    preset: str = "paper"
 
     def draw(self, rng: np.random.Generator) -> dict[str, Any]:
-        """This trial's settings: the world, the delay (whole milliseconds), the allocator and
-        whether there is noise."""
+        """This trial's settings: the disturbance preset, the delay (whole milliseconds), the
+        allocator and whether there is noise."""
         delay = self.delay_s.draw(rng) if isinstance(self.delay_s, Dist) else self.delay_s
         return {
-            "world": self.world,
+            "preset": self.preset,
             "delay_s": None if delay is None else round(float(delay), 3),
             "allocator": self.allocator,
             "noise": self.noise,
@@ -165,7 +165,8 @@ CONDITIONS_KEYS = Keys(
     "[conditions]",
     "The closed loop's conditions of a flown campaign.",
     (
-        Key("world", ", ".join(PRESETS), "the world's preset (`[sim] preset`)", '"paper"'),
+        Key("preset", ", ".join(PRESETS), "the disturbance preset (`[sim] preset`)", '"paper"'),
+        Key("world", "as `preset`", "the old name of `preset`, read as it (one of the two)"),
         Key("noise", "true or false", "the world's noise, a seed of its own per trial", "true"),
         Key(
             "delay_s",
@@ -202,10 +203,15 @@ def _conditions(t: Any, source: str) -> Conditions:
     if not isinstance(t, dict):
         raise _fail(source, "conditions", f"expected a table, got {t!r}")
     _check_keys(t, "conditions", CONDITIONS_KEYS, source)
-    world = t.get("world", "paper")
-    if world not in PRESETS:
+    if "preset" in t and "world" in t:
+        raise _fail(source, "conditions.world", "the old name of 'preset': give one of the two")
+    key = "world" if "world" in t else "preset"
+    preset = t.get(key, "paper")
+    if preset not in PRESETS:
         raise _fail(
-            source, "conditions.world", f"unknown world {world!r}; worlds are: {', '.join(PRESETS)}"
+            source,
+            f"conditions.{key}",
+            f"unknown preset {preset!r}; presets are: {', '.join(PRESETS)}",
         )
     noise = t.get("noise", True)
     if not isinstance(noise, bool):
@@ -213,15 +219,15 @@ def _conditions(t: Any, source: str) -> Conditions:
     allocator = _setting(SimConfig, t, "allocator", "conditions", source)
     delay = t.get("delay_s")
     if delay is None:
-        return Conditions(noise, None, allocator, world)
+        return Conditions(noise, None, allocator, preset)
     if isinstance(delay, dict):
         d = parse_vary({"conditions": {"delay_s": 0.02}}, {"conditions.delay_s": delay}, source)[0]
         lows = [d.args[0]] if d.kind != "choice" else list(d.args)
         if any(not isinstance(x, int | float) or x < 0 for x in lows):
             raise _fail(source, "conditions.delay_s", "delays must be >= 0 s")
-        return Conditions(noise, d, allocator, world)
+        return Conditions(noise, d, allocator, preset)
     return Conditions(
-        noise, _setting(SimConfig, t, "delay_s", "conditions", source), allocator, world
+        noise, _setting(SimConfig, t, "delay_s", "conditions", source), allocator, preset
     )
 
 

@@ -44,7 +44,7 @@ def instance_scenario(
     raw = dict(inst.raw)
     sim = dict(raw.get("sim", {}))
     sim.update(seed=noise_seed, allocator=conditions["allocator"])
-    sim["preset"] = conditions.get("world", "paper")
+    sim["preset"] = conditions.get("preset", conditions.get("world", "paper"))  # older records
     if conditions.get("delay_s") is not None:
         sim["delay_s"] = conditions["delay_s"]
     if not conditions["noise"]:

@@ -128,9 +128,12 @@ def _allocation(which: argparse._SubParsersAction) -> None:
     )
     pa.add_argument("--seeds", type=int, default=6, help="noise seeds 0..N-1 (default 6)")
     pa.add_argument(
-        "--world",
+        "--preset",
+        "--world",  # the old name, kept for a release
+        dest="preset",
         default="paper",
-        help="named world: ideal, paper (default: downwash on), moderate, severe",
+        help="disturbance preset: ideal, paper (default: downwash on), moderate, severe "
+        "(--world: its old name)",
     )
     pa.add_argument(
         "--allocators",
@@ -252,15 +255,15 @@ def run_allocation_bench(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise ParameterError("--seeds", args.seeds, "at least 1")
-    if args.world not in PRESETS:
-        raise ParameterError("--world", args.world, f"one of {', '.join(PRESETS)}")
+    if args.preset not in PRESETS:
+        raise ParameterError("--preset", args.preset, f"one of {', '.join(PRESETS)}")
     from uamkit.control.allocation import ALLOCATORS
 
     names = tuple(ALLOCATORS) if args.allocators is None else tuple(args.allocators.split(","))
     for name in names:
         if name not in ALLOCATORS:
             raise ParameterError("--allocators", name, f"one of {', '.join(ALLOCATORS)}")
-    report = run_allocation_benchmark(args.seeds, args.world, allocators=names, progress=_progress)
+    report = run_allocation_benchmark(args.seeds, args.preset, allocators=names, progress=_progress)
     print(json.dumps(report, indent=2) if args.json else format_allocation_benchmark(report))
     runs = [e for tasks in report["allocators"].values() for e in tasks.values()]
     return 0 if all(e["successes"] == e["runs"] for e in runs) else 1

@@ -85,9 +85,10 @@ def settings_reference() -> str:
             "## A campaign (`uamkit campaign`)",
             "",
             "Its `[campaign]` table names a shipped `family` or a `scenario` file (one of the",
-            "two) and optionally a `name`, besides these; `[conditions]` takes `world` (a",
-            "preset), `noise`, `allocator` and `delay_s` (a number or a distribution) as",
-            "`[sim]` defines them, and `[vary]` a scenario's distributions (README, campaigns).",
+            "two) and optionally a `name`, besides these; `[conditions]` takes `preset` (the",
+            "disturbance preset), `noise`, `allocator` and `delay_s` (a number or a distribution)",
+            "as `[sim]` defines them, and `[vary]` a scenario's distributions (every key on the",
+            "[files](files.md) page).",
             "",
             settings_markdown(CampaignSettings),
         ]

@@ -25,7 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("source", type=Path, help="a plan folder, or a scenario (planned first)")
     t.add_argument("--rig", required=True, help="rig file, or 'twin' for the shipped twin rig")
     t.add_argument("--out", type=Path, required=True, help="output folder (twin_summary.json)")
-    t.add_argument("--world", default="paper", help="named world of the plant (default paper)")
+    t.add_argument(
+        "--preset",
+        "--world",  # the old name, kept for a release
+        dest="preset",
+        default="paper",
+        help="the plant's disturbance preset (default paper; --world: its old name)",
+    )
     t.add_argument("--duration", type=float, default=None, help="stop after this much flight (s)")
     t.add_argument(
         "--exit-after-idle",
@@ -110,12 +116,12 @@ def twin(args: argparse.Namespace) -> int:
     from uamkit.tasks.runner import robot_platform
     from uamkit.tasks.steps import PlaceStep
 
-    if args.world not in PRESETS:
-        raise UamkitError(f"--world: got {args.world!r}, expected one of {', '.join(PRESETS)}")
+    if args.preset not in PRESETS:
+        raise UamkitError(f"--preset: got {args.preset!r}, expected one of {', '.join(PRESETS)}")
     rig = load_rig(args.rig)
     plan, scenario = _plan_and_scenario(args.source)
     prepare_out(args.out)
-    config = SimConfig.preset(args.world, seed=scenario.sim.seed)
+    config = SimConfig.preset(args.preset, seed=scenario.sim.seed)
 
     def ready(tw) -> None:
         radios = ", ".join(rig.radios.uris)

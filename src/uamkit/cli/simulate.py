@@ -35,12 +35,14 @@ def _sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-noise", action="store_true", help="no measurement, IMU or communication noise"
     )
-    w = p.add_argument_group("the world (over the scenario's [sim] tables; README: the world)")
+    w = p.add_argument_group("the world it is flown in (over the scenario's [sim] tables)")
     w.add_argument(
-        "--world",
+        "--preset",
+        "--world",  # the old name, kept for a release
+        dest="preset",
         choices=tuple(PRESETS),
         default=None,
-        help="a named world's noise, delay and disturbances: "
+        help="a disturbance preset's noise, delay and disturbances (--world: its old name): "
         # argparse formats help with %: the descriptions' percentages are escaped
         + "; ".join(f"{k}: {v}" for k, v in PRESET_DESCRIPTIONS.items()).replace("%", "%%"),
     )
@@ -113,12 +115,12 @@ def _numbers(flag: str, text: str, count: tuple[int, ...]) -> list[float]:
 
 
 def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
-    """The world flags over ``cfg``: a named world first, then each disturbance flag."""
-    flags: dict[str, Any] = {"world": None, "wind": None, "turbulence": None}
+    """The world flags over ``cfg``: a preset first, then each disturbance flag."""
+    flags: dict[str, Any] = {"preset": None, "wind": None, "turbulence": None}
     flags |= {"no_downwash": False, "rotor_fault": [], "mocap_dropout": None}
     args = argparse.Namespace(**{**flags, **vars(args)})
-    if args.world is not None:
-        preset = SimConfig.preset(args.world)
+    if args.preset is not None:
+        preset = SimConfig.preset(args.preset)
         keep = {"physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz", "allocator"}
         keep |= {"hold_s", "stop_error_m", "seed", "grasp_compensation"}
         cfg = dataclasses.replace(preset, **{k: getattr(cfg, k) for k in keep})

@@ -219,7 +219,7 @@ OBSTACLE_KEYS = Keys(
 )
 SIM_KEYS = Keys(
     "[sim]",
-    "The closed loop's settings over a named world `preset`; each disturbance table over the "
+    "The closed loop's settings over a disturbance `preset`; each disturbance table over the "
     "preset's.",
     (
         Key("preset", ", ".join(PRESETS), "the world it is flown in", '"paper"'),

@@ -1,7 +1,7 @@
 """Simulation settings (Table I defaults). Rates are integers in Hz; each control rate must
 divide the physics rate and the delay must be a whole number of physics ticks. The world's
 disturbances are nested tables (``uamkit.sim.disturbances``); :meth:`SimConfig.preset` gives the
-named worlds."""
+disturbance presets."""
 
 from __future__ import annotations
 
@@ -101,7 +101,7 @@ class SimConfig:
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> SimConfig:
-        """The named world ``name`` (``uamkit.sim.disturbances.PRESETS``) with ``overrides``."""
+        """The disturbance preset ``name`` (``uamkit.sim.disturbances.PRESETS``) with ``overrides``."""
         if name not in PRESETS:
             raise ParameterError("preset", name, f"one of {', '.join(PRESETS)}")
         return cls(**{**PRESETS[name], **overrides})

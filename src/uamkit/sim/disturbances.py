@@ -1,6 +1,6 @@
 """The simulated world's departures from the controller's model: downwash interaction, model
 mismatch, wind and faults, one frozen table each (a scenario's ``[sim.interaction]``,
-``[sim.mismatch]``, ``[sim.wind]``, ``[sim.faults]``), and the named worlds (presets) that set
+``[sim.mismatch]``, ``[sim.wind]``, ``[sim.faults]``), and the disturbance presets that set
 them together with the noise and the delay.
 
 Every draw comes from the run's seed: the mismatch from its own stream (so that changing the
@@ -305,7 +305,7 @@ def realize_mismatch(
     return RealizedMismatch(plant, thrust, torque, drawn)
 
 
-# the named worlds: SimConfig fields over its defaults (which are the paper's noise and delay,
+# the disturbance presets: SimConfig fields over its defaults (which are the paper's noise and delay,
 # with downwash interaction on)
 _NO_NOISE = {
     "mocap_position_noise_m": 0.0,

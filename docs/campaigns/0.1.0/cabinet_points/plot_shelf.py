@@ -1,5 +1,5 @@
 """Where on the shelf the cabinet family's points plan, are out of reach, or fail: from the
-campaign's trials (``cabinet_points_trials.parquet``, `uamkit campaign` with the family
+campaign's trials (``trials.parquet``, `uamkit campaign` with the family
 ``cabinet_points``), the point's depth and width on the shelf against the door's opening."""
 
 from pathlib import Path
@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 
 HERE = Path(__file__).parent
 FRONT_X = 0.20  # the carcass's front (the door's hinge line) in its frame
-rows = pq.read_table(HERE / "cabinet_points_trials.parquet").to_pylist()
+rows = pq.read_table(HERE / "trials.parquet").to_pylist()
 kinds = {
     "planned": ("tab:green", "o"),
     "out of reach (confirmed)": ("tab:gray", "x"),
@@ -49,4 +49,4 @@ fig.suptitle(
     fontsize=10,
 )
 fig.tight_layout()
-fig.savefig(HERE / "cabinet_points_shelf.png", dpi=110)
+fig.savefig(HERE / "shelf.png", dpi=110)
