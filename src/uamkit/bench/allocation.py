@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from uamkit.control.allocation import ALLOCATORS
-from uamkit.io import provenance
 from uamkit.pipeline import plan_task, simulate_plan
 from uamkit.scenario import load_scenario
 from uamkit.sim.config import SimConfig
@@ -30,7 +29,6 @@ def run_allocation_benchmark(
     ``preset``."""
     out: dict[str, Any] = {
         "benchmark": "allocation",
-        "made_with": provenance(),
         "preset": preset,
         "preset_description": PRESET_DESCRIPTIONS[preset],
         "seeds": list(range(seeds)),

@@ -5,17 +5,32 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from uamkit.bench.planning import format_planning_benchmark, run_planning_benchmark
 from uamkit.bench.problems import PROBLEMS
 from uamkit.bench.task import DEFAULT, format_task_benchmark, run_task_benchmark
+from uamkit.io import provenance, provenance_line
 from uamkit.peer.trajopt import COLLISION_EVALUATORS
 
 
 def _progress(msg: str) -> None:
     if sys.stderr.isatty():
         print(msg, file=sys.stderr, flush=True)
+
+
+def _show(
+    args: argparse.Namespace, report: dict[str, Any], text: Callable[[dict[str, Any]], str]
+) -> None:
+    """The report as JSON (``--json``) or as text, with what it was measured with."""
+    report = {**report, "made_with": report.get("made_with") or provenance()}
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(text(report))
+        print(f"measured with {provenance_line(report['made_with'])}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -98,7 +113,7 @@ def run_meshes(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise ParameterError("--repeats", args.repeats, "at least 1")
     report = run_mesh_benchmark(args.repeats, _progress)
-    print(json.dumps(report, indent=2) if args.json else format_mesh_benchmark(report))
+    _show(args, report, format_mesh_benchmark)
     return 0 if report["success"] else 1
 
 
@@ -186,7 +201,7 @@ def run_planning(args: argparse.Namespace) -> int:
     report = run_planning_benchmark(
         args.repeats, args.waypoints, scaling, scaling_repeats, names, _progress
     )
-    print(json.dumps(report, indent=2) if args.json else format_planning_benchmark(report))
+    _show(args, report, format_planning_benchmark)
     return 0 if all(r["success"] for r in report["problems"] + report["scaling"]) else 1
 
 
@@ -212,7 +227,7 @@ def _run_peer(
         safety_distance_m=args.safety_distance,
         collision_evaluator=args.collision_evaluator,
     )
-    print(json.dumps(report, indent=2) if args.json else format_peer_benchmark(report))
+    _show(args, report, format_peer_benchmark)
     return 0 if all(r["ours"]["success"] for r in report["problems"] + report["scaling"]) else 1
 
 
@@ -225,7 +240,7 @@ def run_task(args: argparse.Namespace) -> int:
         raise ParameterError("--repeats", args.repeats, "at least 1")
     paths = args.scenarios or list(DEFAULT)
     report = run_task_benchmark(paths, args.repeats, _progress)
-    print(json.dumps(report, indent=2) if args.json else format_task_benchmark(report))
+    _show(args, report, format_task_benchmark)
     return 0 if all(r["success"] for r in report["scenarios"]) else 1
 
 
@@ -243,7 +258,7 @@ def run_sim(args: argparse.Namespace) -> int:
         )
         return 2
     report = run_sim_benchmark(args.scenario or "drawer", args.allocator, args.repeats)
-    print(json.dumps(report, indent=2) if args.json else format_sim_benchmark(report))
+    _show(args, report, format_sim_benchmark)
     return 0 if report["success"] else 1
 
 
@@ -264,7 +279,7 @@ def run_allocation_bench(args: argparse.Namespace) -> int:
         if name not in ALLOCATORS:
             raise ParameterError("--allocators", name, f"one of {', '.join(ALLOCATORS)}")
     report = run_allocation_benchmark(args.seeds, args.preset, allocators=names, progress=_progress)
-    print(json.dumps(report, indent=2) if args.json else format_allocation_benchmark(report))
+    _show(args, report, format_allocation_benchmark)
     runs = [e for tasks in report["allocators"].values() for e in tasks.values()]
     return 0 if all(e["successes"] == e["runs"] for e in runs) else 1
 
@@ -279,5 +294,5 @@ def run_campaign_bench(args: argparse.Namespace) -> int:
     if args.trials < 2:
         raise ParameterError("--trials", args.trials, "at least 2")
     report = run_campaign_benchmark(args.family, args.trials, args.mode)
-    print(json.dumps(report, indent=2) if args.json else format_campaign_benchmark(report))
+    _show(args, report, format_campaign_benchmark)
     return 0
