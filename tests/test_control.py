@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import uamkit
 from uamkit.control.onboard import Mixer
 from uamkit.control.vehicle import FlightController, FlightGains, FlightReference
 from uamkit.errors import ParameterError
@@ -300,7 +301,7 @@ def test_bench_sim_reports_the_median_of_identical_runs(capsys):
     # the physics alone over the same strides (recorded inputs, no control) costs less
     assert 0 < r["physics_only_s"] < r["loop_time_s"] and r["overhead_ratio"] > 1.0
     assert set(r["allocator_us_per_call"]) == {"nullspace", "downwash", "pseudoinverse"}
-    assert r["made_with"]["uamkit"] == "0.1.0" and r["made_with"]["cores"] >= 1  # stated
+    assert r["made_with"]["uamkit"] == uamkit.__version__ and r["made_with"]["cores"] >= 1
 
 
 def test_a_slower_motion_capture_is_a_staler_one():
