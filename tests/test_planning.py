@@ -605,3 +605,56 @@ def test_a_small_safety_distance_keeps_room_where_there_is_room(monkeypatch):
     tight = plan(reach_problem(small))
     assert tight.success and tight.attempts >= 2
     assert tight.min_clearance_m >= 0.005
+
+
+def test_a_warm_replan_of_the_rest_of_a_motion_verifies_and_joins_where_the_robot_is():
+    """The rest of a planned motion, re-optimized from a state off its path (pushed 1 cm), from
+    the warm seed: the seed starts at that state and ends where the plan ended; the replan
+    starts exactly there, meets the goal, verifies, takes fewer iterations than planning cold,
+    and is the same on a second call (deterministic)."""
+    import dataclasses
+
+    from uamkit.bench.problems import reach_problem
+    from uamkit.planning.result import Round
+    from uamkit.planning.solver import plan, replan, warm_seed
+
+    problem = reach_problem()
+    cold = plan(problem)
+    X = cold.trajectory
+    at = 6.5
+    k = np.arange(len(X))
+    state = np.array([np.interp(at, k, X[:, j]) for j in range(X.shape[1])])
+    state[2] += 0.01  # a gust lifted it
+    warm = warm_seed(X, state, at, problem.T)
+    assert warm.shape == X.shape
+    np.testing.assert_allclose(warm[0], state)
+    np.testing.assert_allclose(warm[-1], X[-1])
+    pushed = dataclasses.replace(problem, start=state)
+    first, again = replan(pushed, warm), replan(pushed, warm)
+    assert first.success and first.verification.ok and first.round is Round.WARM
+    np.testing.assert_allclose(first.trajectory[0], state)
+    assert first.iterations < cold.iterations
+    np.testing.assert_array_equal(first.trajectory, again.trajectory)
+    with pytest.raises(PlanningError, match="a warm start of shape"):
+        replan(pushed, warm[:-1])
+    with pytest.raises(PlanningError, match="a warm start from waypoint"):
+        warm_seed(X, state, len(X), problem.T)
+
+
+def test_the_replan_benchmark_reports_latencies_against_the_cold_plan(capsys):
+    """`uamkit bench replan`: per problem the cold plan's time, the replans' median and 99th
+    percentile and their ratios to it, how many verified; bad counts exit 2."""
+    import json
+
+    from uamkit.cli.main import main
+
+    assert main(["bench", "replan", "--repeats", "1", "--cuts", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert {r["problem"] for r in report["rows"]} == {"drawer", "door", "reach_over_wall"}
+    for r in report["rows"]:
+        assert 0 < r["replan_p50_s"] <= r["replan_p99_s"]
+        assert r["p99_over_cold"] == pytest.approx(r["replan_p99_s"] / r["cold_s"])
+        assert r["replans"] == 2 and 0 <= r["verified"] <= 2
+    assert report["made_with"]["cores"] >= 1
+    assert main(["bench", "replan", "--cuts", "0"]) == 2
+    assert "--cuts" in capsys.readouterr().err

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("bench", help="run a shipped benchmark")
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
-    for add in (_planning, _task, _meshes, _sim, _allocation, _campaign):
+    for add in (_planning, _replan, _task, _meshes, _sim, _allocation, _campaign):
         add(which)
 
 
@@ -76,6 +76,36 @@ def _planning(which: argparse._SubParsersAction) -> None:
         help="TrajOpt's collision term between waypoints (with --peer; default discrete_continuous)",
     )
     pp.set_defaults(func=run_planning)
+
+
+def _replan(which: argparse._SubParsersAction) -> None:
+    pr = which.add_parser(
+        "replan", help="a warm replan of the rest of a motion against planning it cold"
+    )
+    pr.add_argument("--repeats", type=int, default=5, help="cold plans per problem (default 5)")
+    pr.add_argument("--cuts", type=int, default=20, help="replans per problem (default 20)")
+    pr.add_argument(
+        "--push",
+        type=float,
+        default=0.02,
+        metavar="M",
+        help="the free-flying start pushed up to this far in x, y and z (default 0.02 m)",
+    )
+    pr.add_argument("--seed", type=int, default=0, help="where the cuts and pushes fall")
+    pr.add_argument("--json", action="store_true", help="print the results as JSON")
+    pr.set_defaults(func=run_replan)
+
+
+def run_replan(args: argparse.Namespace) -> int:
+    """Run the replan benchmark; exit 1 if a replan from the trajectory itself (an
+    articulated problem's, not pushed) did not verify. A pushed start can end inside the
+    safety distance, where no replan verifies: those are counted, not an error."""
+    from uamkit.bench.replan import format_replan_benchmark, run_replan_benchmark
+
+    report = run_replan_benchmark(args.repeats, args.cuts, args.push, args.seed, _progress)
+    _show(args, report, format_replan_benchmark)
+    on_path = [r for r in report["rows"] if r["pushed_m"] == 0.0]
+    return 0 if all(r["verified"] == r["replans"] for r in on_path) else 1
 
 
 def _task(which: argparse._SubParsersAction) -> None:

@@ -61,6 +61,7 @@ class Round(enum.StrEnum):
     OTHER_GOALS = "other goal states"  # 1 + restarts attempts toward the goal sampler's others
     REACH = "reach search"  # toward a goal state the reach search finds among thousands
     ELSEWHERE = "another end state"  # asked to end away from given states: the sampler's others
+    WARM = "warm start"  # re-optimized from a trajectory planned before (replan)
 
 
 @dataclass

@@ -29,7 +29,7 @@ from uamkit.planning.seeding import (
 )
 from uamkit.planning.verify import AttitudeLimits, verify_trajectory
 
-__all__ = ["initial_trajectory", "plan", "verify_problem"]
+__all__ = ["initial_trajectory", "plan", "replan", "verify_problem", "warm_seed"]
 
 MAX_REFINEMENTS = 3
 
@@ -355,6 +355,70 @@ def plan(
             problem=problem,
             result=result,
             category=category or failure_category(report),
+        )
+    return result
+
+
+def warm_seed(previous: np.ndarray, start: np.ndarray, at: float, waypoints: int) -> np.ndarray:
+    """The rest of trajectory ``previous`` (waypoints x joints) from its fractional waypoint
+    ``at`` on, resampled to ``waypoints``, its first waypoint moved to ``start`` and that
+    offset faded out along it to none at the end (where the goal was met): the warm start of
+    :func:`replan` from where the robot is now."""
+    previous = np.asarray(previous, dtype=float)
+    n = len(previous)
+    if not 0.0 <= at <= n - 1:
+        raise PlanningError(f"a warm start from waypoint {at:g} of a trajectory of {n}")
+    s = np.linspace(at, n - 1, waypoints)
+    k = np.arange(n)
+    rest = np.stack([np.interp(s, k, previous[:, j]) for j in range(previous.shape[1])], axis=1)
+    fade = np.linspace(1.0, 0.0, waypoints)[:, None]
+    return rest + fade * (np.asarray(start, dtype=float) - rest[0])
+
+
+def replan(problem: TrajOptProblem, warm: np.ndarray) -> PlanResult:
+    """Re-optimize ``problem`` (its start: where the robot is now) from the warm start
+    ``warm`` (waypoints x joints, e.g. :func:`warm_seed` of the trajectory being flown): one
+    attempt, no IK, no other seeds, verified by the independent verifier as every plan is. Near
+    the trajectory it came from, the optimizer starts close to its optimum and needs few
+    iterations. Raises :class:`PlanningError` where the attempt does not verify (whoever flies
+    keeps the trajectory it has)."""
+    t_start = time.perf_counter()
+    warm = np.asarray(warm, dtype=float)
+    if warm.shape != (problem.T, problem.vkc.nq):
+        raise PlanningError(
+            f"replanning '{problem.name}': a warm start of shape {warm.shape}, expected "
+            f"({problem.T}, {problem.vkc.nq})",
+            problem=problem,
+        )
+    seed = warm.copy()
+    seed[0] = problem.start
+    solver = SequentialConvexSolver(problem)
+    attempt = _attempt(solver, seed)
+    report = attempt.report
+    result = PlanResult(
+        name=problem.name,
+        success=report.ok,
+        status="success" if report.ok else "failed",
+        joint_names=problem.vkc.joint_names,
+        trajectory=attempt.X,
+        iterations=attempt.iterations,
+        cost=problem.cost(attempt.X),
+        max_violation=attempt.violation,
+        min_clearance_m=report.min_clearance_m,
+        solve_time_s=time.perf_counter() - t_start,
+        attempts=1,
+        verification=report,
+        stats=dataclasses.replace(solver.stats),
+        round=Round.WARM,
+    )
+    if not report.ok:
+        raise PlanningError(
+            f"replanning '{problem.name}' from a warm start did not verify: "
+            + report.summary().rstrip(".")
+            + ".",
+            problem=problem,
+            result=result,
+            category=failure_category(report),
         )
     return result
 
