@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -27,6 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from browser import CHROMIUM, REASON, launch
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [
     ROOT / "README.md",
@@ -35,7 +36,6 @@ PAGES = [
 ]
 MARK = re.compile(r"^<!-- test: run(?P<subs>(?:;\s*\"[^\"]*\"\s*->\s*\"[^\"]*\")*)\s*-->$")
 SUB = re.compile(r"\"([^\"]*)\"\s*->\s*\"([^\"]*)\"")
-CHROMIUM = shutil.which("chromium")
 
 
 @dataclass(frozen=True)
@@ -170,9 +170,7 @@ def _non_blank(shot: Path) -> float:
     return float(np.mean(np.abs(img - background).sum(axis=2) > 60))
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="Debian's chromium is not installed (.ci/run installs it)"
-)
+@pytest.mark.skipif(CHROMIUM is None, reason=REASON)
 def test_the_site_draws_in_headless_chromium(site, tmp_path):
     """The front page and the scenario reference page, opened from disk, draw their text and
     pictures (screenshots kept in the test's folder), with no page error."""
@@ -181,13 +179,7 @@ def test_the_site_draws_in_headless_chromium(site, tmp_path):
     errors: list[str] = []
     pages = {"front": site / "index.html", "files": site / "reference" / "files" / "index.html"}
     with sync_playwright() as p:
-        browser = p.chromium.launch_persistent_context(  # a fresh profile
-            str(tmp_path / "profile"),
-            executable_path=CHROMIUM,
-            headless=True,
-            viewport={"width": 1200, "height": 900},
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
+        browser = launch(p, tmp_path / "profile", 1200, 900)
         try:
             for name, path in pages.items():
                 page = browser.new_page()

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 
+from browser import CHROMIUM, REASON, launch
 from test_control import _fly, _plan
 from uamkit.viz.replay import write_replay
-
-CHROMIUM = shutil.which("chromium")
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +25,7 @@ def test_replay_is_one_offline_page(replay):
     assert len(text) > 50_000
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="Debian's chromium is not installed (.ci/run installs it)"
-)
+@pytest.mark.skipif(CHROMIUM is None, reason=REASON)
 def test_replay_draws_in_headless_chromium(replay, tmp_path):
     """The page loads from disk, its 3D canvas draws more than the background, no errors logged."""
     from PIL import Image
@@ -39,18 +34,7 @@ def test_replay_draws_in_headless_chromium(replay, tmp_path):
     errors: list[str] = []
     shot = tmp_path / "replay.png"
     with sync_playwright() as p:
-        browser = p.chromium.launch_persistent_context(  # a fresh profile
-            str(tmp_path / "profile"),
-            executable_path=CHROMIUM,
-            headless=True,
-            viewport={"width": 960, "height": 640},
-            args=[
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-background-networking",
-                "--no-first-run",
-            ],
-        )
+        browser = launch(p, tmp_path / "profile", 960, 640)
         try:
             page = browser.new_page()
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)

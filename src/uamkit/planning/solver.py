@@ -96,6 +96,29 @@ def _attempt(solver: SequentialConvexSolver, seed: np.ndarray) -> _Attempt:
     return _Attempt(X, total, float(viol), report)
 
 
+def _result(
+    solver: SequentialConvexSolver, best: _Attempt, iterations: int, attempts: int, t_start: float
+) -> PlanResult:
+    """The plan result of attempt ``best`` (of ``attempts``, ``iterations`` in all)."""
+    problem, report = solver.p, best.report
+    return PlanResult(
+        name=problem.name,
+        success=report.ok,
+        status="success" if report.ok else "failed",
+        joint_names=problem.vkc.joint_names,
+        trajectory=best.X,
+        iterations=iterations,
+        cost=problem.cost(best.X),
+        max_violation=best.violation,
+        min_clearance_m=report.min_clearance_m,
+        solve_time_s=time.perf_counter() - t_start,
+        attempts=attempts,
+        verification=report,
+        stats=dataclasses.replace(solver.stats),
+        round=best.round,
+    )
+
+
 def _attitude_excess(solver: SequentialConvexSolver, ik: IKResult) -> float:
     """How far the IK's goal state is beyond the attitude limits (their terms; 0 within)."""
     if not solver.attitude:
@@ -328,22 +351,7 @@ def plan(
                 pass
     total_it = sum(a.iterations for a in attempts)
     report = best.report
-    result = PlanResult(
-        name=problem.name,
-        success=report.ok,
-        status="success" if report.ok else "failed",
-        joint_names=problem.vkc.joint_names,
-        trajectory=best.X,
-        iterations=total_it,
-        cost=problem.cost(best.X),
-        max_violation=best.violation,
-        min_clearance_m=report.min_clearance_m,
-        solve_time_s=time.perf_counter() - t_start,
-        attempts=len(attempts),
-        verification=report,
-        stats=dataclasses.replace(solver.stats),
-        round=best.round,
-    )
+    result = _result(solver, best, total_it, len(attempts), t_start)
     if not report.ok:
         hint, category = _failure_hint(solver, goal_states[0], report)
         hint += _reach_hint(verdict)
@@ -395,21 +403,8 @@ def replan(problem: TrajOptProblem, warm: np.ndarray) -> PlanResult:
     solver = SequentialConvexSolver(problem)
     attempt = _attempt(solver, seed)
     report = attempt.report
-    result = PlanResult(
-        name=problem.name,
-        success=report.ok,
-        status="success" if report.ok else "failed",
-        joint_names=problem.vkc.joint_names,
-        trajectory=attempt.X,
-        iterations=attempt.iterations,
-        cost=problem.cost(attempt.X),
-        max_violation=attempt.violation,
-        min_clearance_m=report.min_clearance_m,
-        solve_time_s=time.perf_counter() - t_start,
-        attempts=1,
-        verification=report,
-        stats=dataclasses.replace(solver.stats),
-        round=Round.WARM,
+    result = _result(
+        solver, dataclasses.replace(attempt, round=Round.WARM), attempt.iterations, 1, t_start
     )
     if not report.ok:
         raise PlanningError(
