@@ -245,3 +245,22 @@ def test_the_readme_is_short_and_points_to_the_pages():
     assert len(links) >= 15
     for link in links:
         assert (ROOT / link).exists(), link
+
+
+def test_one_version_in_the_package_the_command_and_the_changelog(capsys):
+    """pyproject's version is the package's, `uamkit --version` prints it, and the changelog
+    has a section for it (Keep a Changelog: Unreleased first, then by version)."""
+    import tomllib
+
+    import uamkit
+    from uamkit.cli.main import main
+
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert uamkit.__version__ == version
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"uamkit {version}"
+    headings = re.findall(r"^## \[([^\]]+)\]", (ROOT / "CHANGELOG.md").read_text(), re.M)
+    assert headings[0] == "Unreleased" and version in headings
+    sections = re.findall(r"^### (\w+)", (ROOT / "CHANGELOG.md").read_text(), re.M)
+    assert set(sections) <= {"Added", "Changed", "Deprecated", "Removed", "Fixed", "Security"}
