@@ -185,6 +185,20 @@ def test_every_table_a_parser_checks_is_on_the_files_page():
         Key("height_m", "a number (m)", "")
 
 
+def test_the_tables_read_into_dataclasses_list_every_field():
+    """A rig file's tables and the scenario's disturbance tables are read into dataclasses
+    (`from_table` refuses what they lack): the keys the files page lists for each are exactly
+    its fields, so that a field added without its row fails here."""
+    import dataclasses
+
+    from uamkit.rig.config import RIG_TABLES
+    from uamkit.sim.disturbances import SIM_TABLES
+
+    for keys, cls in (*RIG_TABLES, *SIM_TABLES):
+        fields = {f.name for f in dataclasses.fields(cls)} - {"source"}  # the file's own path
+        assert keys.names == fields, (keys.table, sorted(keys.names ^ fields))
+
+
 def test_a_key_the_tables_do_not_list_is_refused_naming_the_valid_ones():
     """What the files page lists is what the parsers take: a key beside them is refused,
     naming where and the valid keys (a scenario's object and a campaign's conditions)."""

@@ -132,7 +132,7 @@ def run_peer_benchmark(
 
 
 def format_peer_benchmark(report: dict[str, Any]) -> str:
-    """A plain-text table of :func:`run_peer_benchmark` (also used for the README)."""
+    """A plain-text table of :func:`run_peer_benchmark` (also used for the documentation)."""
     head = (
         f"{'problem':<16}{'DoF':>4}{'T':>4}{'ours s':>9}{'TrajOpt s':>10}{'ratio':>7}"
         f"{'ok':>8}{'cost':>14}{'clear mm':>13}{'pen mm':>11}{'iter':>9}"

@@ -418,7 +418,7 @@ def family(name: str) -> Family:
 
 
 def describe(fam: Family) -> list[dict[str, Any]]:
-    """The family's ranges as rows (for the README and ``campaign.json``)."""
+    """The family's ranges as rows (for the documentation and ``campaign.json``)."""
     return [
         {"parameter": k, "low": r.low, "high": r.high, "unit": r.unit, "why": r.why}
         for k, r in fam.ranges.items()

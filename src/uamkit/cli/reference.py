@@ -17,7 +17,14 @@ from pathlib import Path
 from uamkit.campaign.spec import CAMPAIGN_KEYS, CONDITIONS_KEYS, SPEC_KEYS, CampaignSettings
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
-from uamkit.rig.config import MocapConfig, RadioConfig, RigConfig, SafetyConfig, ServoConfig
+from uamkit.rig.config import (
+    RIG_TABLES,
+    MocapConfig,
+    RadioConfig,
+    RigConfig,
+    SafetyConfig,
+    ServoConfig,
+)
 from uamkit.scenario.goals import GOAL_KEYS, HOVER_KEYS
 from uamkit.scenario.parse import (
     OBJECT_KEYS,
@@ -28,7 +35,7 @@ from uamkit.scenario.parse import (
     TOP_KEYS,
 )
 from uamkit.sim.config import SimConfig
-from uamkit.sim.disturbances import Faults, Interaction, Mismatch, Wind
+from uamkit.sim.disturbances import SIM_TABLES, Faults, Interaction, Mismatch, Wind
 from uamkit.tasks.actions import REGISTRY
 from uamkit.tasks.actions.spec import POSE_KEYS
 from uamkit.tasks.goals import TaskPlannerOptions
@@ -105,6 +112,7 @@ def scenario_tables() -> tuple[Keys, ...]:
         OBJECT_KEYS,
         OBSTACLE_KEYS,
         SIM_KEYS,
+        *(keys for keys, _ in SIM_TABLES),
         STEP_KEYS,
         *actions,
         POSE_KEYS,
@@ -114,16 +122,16 @@ def scenario_tables() -> tuple[Keys, ...]:
 
 
 def files_reference() -> str:
-    """The file reference: every key of a scenario's and a campaign's tables."""
+    """The file reference: every key of a scenario's, a campaign's and a rig file's tables."""
     link = "settings.md"
     return "\n".join(
         [
             "# Files",
             "",
-            "Every key each table of a scenario file and of a campaign file accepts, from the",
-            "same definitions the parsers check files against (`make reference` writes this",
-            "page; do not edit it). A key not listed is refused, with the valid keys named. The",
-            f"settings tables (`[planner]`, `[sim]`, `[task_planner]`, the rig file) are on the [settings]({link})",
+            "Every key each table of a scenario file, a campaign file and a rig file accepts,",
+            "from the same definitions the parsers check files against (`make reference` writes",
+            "this page; do not edit it). A key not listed is refused, with the valid keys named.",
+            f"Where a table also takes settings, their rows (unit, valid range) are on the [settings]({link})",
             "page; an object's sidecar file is described in the object tutorial.",
             "",
             "## A scenario file",
@@ -132,6 +140,9 @@ def files_reference() -> str:
             "## A campaign file",
             "",
             *(t.markdown(link) for t in (SPEC_KEYS, CAMPAIGN_KEYS, CONDITIONS_KEYS)),
+            "## A rig file",
+            "",
+            *(keys.markdown(link) for keys, _ in RIG_TABLES),
         ]
     )
 

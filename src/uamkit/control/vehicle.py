@@ -48,7 +48,7 @@ class FlightGains:
     eq. (14) have a pole pair near -3.9 +- 1.9j rad/s and a slow integrator pole (-0.54) for
     position, poles at -7.2, -2.8 and -2.0 for attitude; chosen for 100 Hz with 20 ms delay
     (the attitude loop is limited by how fast the quadcopters turn their gimbals; faster
-    position poles or attitude gains upset the flips, see the README)."""
+    position poles or attitude gains upset the flips, see the documentation: control)."""
 
     k_v1: float = 8.25  # velocity error, 1/s
     k_v2: float = 22.7  # position error, 1/s^2
@@ -315,7 +315,7 @@ def _feedback_linearization(
     u_w = np.empty(3)
     # the observer's estimate is used in full up to 30 deg of tilt (cos 0.866) and fades out by
     # 60 deg (cos 0.5): its model of the applied force ignores the gimbals' slew, which in the
-    # flips lags the command (README, "Control and closed-loop simulation")
+    # flips lags the command (the documentation: control and the closed loop)
     fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
     for i in range(3):
         e_p = p_r[i] - p[i]

@@ -40,8 +40,8 @@ F1, F2 = "f8[::1]", "f8[:, ::1]"
 
 @dataclass(frozen=True)
 class AeroParams:
-    """The platform's aerodynamic constants, each with its source (README: "Where the
-    constants come from")."""
+    """The platform's aerodynamic constants, each with its source (the documentation, the
+    simulator's worlds: "Where the constants come from")."""
 
     rotor_radius_m: float = 0.0381  # estimate: 3-inch propellers fit the 0.055 m rotor arm
     loss_per_speed_s_m: float = 0.06  # b_v: crazyflow's plugin gives 0.05-0.07 s/m

@@ -5,7 +5,7 @@ tilting angle a and the twisting angle b (``uamkit.control.allocation``). To hol
 weight each generator pushes (roughly) straight up, so at body attitude R_WB generator i needs
 sin b_i = (R_WB x_i) . e_z, with x_i its mount's x axis (the tilting axis) in the body frame.
 Near |b| = pi/2 the tilting axis is the thrust axis and the generator can no longer follow
-(see the allocation notes in the README), so the planner keeps
+(see the allocation notes in the documentation, the simulator's worlds), so the planner keeps
 
     |(R_WB x_i) . e_z| <= sin(max_twist)                        for every generator i
 

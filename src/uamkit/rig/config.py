@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from uamkit.errors import ParameterError, UamkitError
-from uamkit.typed_config import check_settings, from_table, setting
+from uamkit.typed_config import Key, Keys, check_settings, from_table, setting
 
 MOCAP_KINDS = ("natnet", "vicon", "optitrack", "qualisys", "vrpn", "mock")
 STOP_ACTIONS = ("land", "cut")
@@ -301,3 +301,83 @@ def load_rig(path: str | Path, n_generators: int = 4) -> RigConfig:
     except tomllib.TOMLDecodeError as exc:
         raise RigError(f"{p}: not valid TOML: {exc}") from None
     return parse_rig(raw, str(p), n_generators)
+
+
+# --- the file reference's rows for the keys that are not settings (their checks are the
+# dataclasses' own; a test keeps each table's keys equal to its dataclass's fields) ---------
+
+RIG_KEYS = Keys(
+    "(a rig file's top level)",
+    "A rig file (`uamkit fly`, `uamkit twin`): its name, its links' tables and the loop's settings.",
+    (
+        Key("name", "a string", "the rig's name (the flight's summary names it)", required=True),
+        Key("mocap", "a table", "the motion capture (`[mocap]`)", required=True),
+        Key("radios", "a table", "the quadcopters' radios (`[radios]`)", required=True),
+        Key("servos", "a table", "the arm's servo bus (`[servos]`)", required=True),
+        Key("safety", "a table", "the watchdog's limits (`[safety]`)", "the defaults"),
+    ),
+    file="rig",
+    settings=RigConfig,
+)
+MOCAP_KEYS = Keys("[mocap]", "The motion-capture source.", (), file="rig", settings=MocapConfig)
+RADIO_KEYS = Keys(
+    "[radios]",
+    "One Crazyflie link per generator, and the thrust map.",
+    (
+        Key(
+            "uris",
+            "4 strings",
+            "each generator's link (`radio://...`, or `udp://...` for the twin)",
+            required=True,
+        ),
+        Key(
+            "thrust_curve",
+            "a list of numbers",
+            "coefficients of the command-to-thrust curve, rising from 0 to 1 over the command",
+            "[0.0, 1.0] (linear)",
+        ),
+    ),
+    file="rig",
+    settings=RadioConfig,
+)
+SERVO_KEYS = Keys(
+    "[servos]",
+    "The arm's Dynamixel servos (Protocol 2.0, position mode).",
+    (
+        Key(
+            "port",
+            "a serial port",
+            "the bus's port (`/dev/ttyUSB0`; a pty path for the twin)",
+            required=True,
+        ),
+        Key("ids", "3 integers", "the arm joints' servo IDs, from the base out", required=True),
+        Key("gripper_id", "an integer", "the gripper's servo ID", required=True),
+        Key("zero_ticks", "3 integers", "each joint's ticks at 0 rad", "[2048, 2048, 2048]"),
+        Key("directions", "3 of 1 or -1", "each joint's sense against the model's", "[1, 1, 1]"),
+    ),
+    file="rig",
+    settings=ServoConfig,
+)
+SAFETY_KEYS = Keys(
+    "[safety]",
+    "The watchdog's limits: beyond any, the platform lands (or cuts its motors).",
+    (
+        Key(
+            "geofence_min_m",
+            "[x, y, z] (m)",
+            "the lower corner of the box it must stay in",
+            "[-5, -5, 0]",
+        ),
+        Key("geofence_max_m", "[x, y, z] (m)", "the upper corner of that box", "[5, 5, 3]"),
+    ),
+    file="rig",
+    settings=SafetyConfig,
+)
+# each table's keys and the dataclass its file table is read into
+RIG_TABLES = (
+    (RIG_KEYS, RigConfig),
+    (MOCAP_KEYS, MocapConfig),
+    (RADIO_KEYS, RadioConfig),
+    (SERVO_KEYS, ServoConfig),
+    (SAFETY_KEYS, SafetyConfig),
+)

@@ -69,7 +69,7 @@ class SimConfig:
     joint_noise_rad: float = setting(0.0005, "the arm's encoders", unit="rad", low=0, group=NOISE)
     allocator: str = setting(
         "downwash",
-        "the control allocation (the downwash-aware one wins: README)",
+        "the control allocation (the downwash-aware one flies best: docs, benchmarks)",
         choices=ALLOCATOR_NAMES,
         group=LOOP,
     )

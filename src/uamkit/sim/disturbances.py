@@ -20,7 +20,7 @@ from uamkit.errors import ParameterError
 from uamkit.models.aero import AeroParams
 from uamkit.models.params import PlatformParams, RigidBody
 from uamkit.sim.wind import W20_KNOTS
-from uamkit.typed_config import check_settings, setting
+from uamkit.typed_config import Key, Keys, check_settings, setting
 
 TURBULENCE = ("none", *W20_KNOTS)
 INTERACTION, MISMATCH = "[sim.interaction]", "[sim.mismatch] (half-widths of uniform draws)"
@@ -373,3 +373,67 @@ PRESET_DESCRIPTIONS = {
     "specification's light turbulence (W20 = 15 kn, sigma_u 2 m/s) and a 3 m/s side gust at 8 s, "
     "one rotor at 70 % from 5 s, 3 % mocap dropouts of 5 frames, 10 ms delay jitter",
 }
+
+
+# --- the file reference's rows for the keys that are not settings (their checks are the
+# dataclasses' own; a test keeps each table's keys equal to its dataclass's fields) ---------
+
+INTERACTION_KEYS = Keys(
+    "[sim.interaction]",
+    "The generators' jets on one another and on the frame.",
+    (),
+    settings=Interaction,
+)
+MISMATCH_KEYS = Keys(
+    "[sim.mismatch]", "The plant's departures from the model.", (), settings=Mismatch
+)
+WIND_KEYS = Keys(
+    "[sim.wind]",
+    "The wind: a mean, Dryden turbulence, discrete gusts, and the drag it acts through.",
+    (
+        Key(
+            "mean_m_s",
+            "[x, y, z], each in [-30, 30] (m/s)",
+            "the mean wind, world frame",
+            "[0, 0, 0]",
+        ),
+        Key("gusts", "an array of tables", "discrete gusts (`[[sim.wind.gusts]]`)", "none"),
+    ),
+    settings=Wind,
+)
+GUST_KEYS = Keys(
+    "[[sim.wind.gusts]]",
+    "A discrete gust: 1 - cos in time, peaking halfway.",
+    (
+        Key("start_s", "a number (s)", "when it starts", required=True),
+        Key("duration_s", "a number >= 0.001 (s)", "how long it lasts", required=True),
+        Key(
+            "peak_m_s", "[x, y, z], each in [-30, 30] (m/s)", "its peak, world frame", required=True
+        ),
+    ),
+)
+FAULTS_KEYS = Keys(
+    "[sim.faults]",
+    "Rotors losing effectiveness, motion-capture dropouts, delay jitter.",
+    (Key("rotors", "an array of tables", "rotor faults (`[[sim.faults.rotors]]`)", "none"),),
+    settings=Faults,
+)
+ROTOR_FAULT_KEYS = Keys(
+    "[[sim.faults.rotors]]",
+    "One rotor losing some of its effectiveness from a time on.",
+    (
+        Key("generator", "an integer 0-3", "the generator", required=True),
+        Key("rotor", "an integer 0-3", "its rotor", required=True),
+        Key("loss", "a number in [0, 1]", "the share lost (1: stopped)", required=True),
+        Key("start_s", "a number (s)", "from when", "0"),
+    ),
+)
+# each table's keys and the dataclass its file table is read into
+SIM_TABLES = (
+    (INTERACTION_KEYS, Interaction),
+    (MISMATCH_KEYS, Mismatch),
+    (WIND_KEYS, Wind),
+    (GUST_KEYS, Gust),
+    (FAULTS_KEYS, Faults),
+    (ROTOR_FAULT_KEYS, RotorFault),
+)

@@ -30,7 +30,7 @@ from uamkit.models import aero
 from uamkit.models.params import PlatformParams
 from uamkit.records import pack
 
-# w and the cap: measured on the three shipped tasks in the default world (README): 0.1-0.3
+# w and the cap: measured on the three shipped tasks in the default world (the documentation: the simulator's worlds): 0.1-0.3
 # halve nothing, 1 leaves a third of the nullspace allocation's loss, 3 a fifth
 LOSS_WEIGHT = 3.0  # w: squared newtons of force distance traded per newton of thrust lost
 MAX_SHIFT_N = 3.0  # the most a generator's target force moves for the jets (N)
