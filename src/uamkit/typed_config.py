@@ -315,7 +315,7 @@ def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str 
 
 # --- the keys of a file's tables ----------------------------------------------------------
 
-KEY_FILES = ("scenario", "campaign", "rig", "sidecar")  # the files whose tables are listed
+KEY_FILES = ("scenario", "campaign", "rig")  # the files whose tables are listed
 KEY_TABLES: list[Keys] = []  # every table's keys, in the order the modules declare them
 
 
