@@ -206,12 +206,14 @@ def test_the_gallery_shows_each_shipped_task():
         import gallery
     finally:
         sys.path.pop(0)
+    import uamkit
+
     page = (ROOT / "docs" / "gallery.md").read_text()
-    assert "uamkit 0.1.0 at" in page and "cores)" in page
+    assert f"uamkit {uamkit.__version__} at" in page and "cores)" in page
     for task in gallery.TASKS:
         assert f"## {task}" in page
         for file in ("keyframes.png", "dof.png", "replay.html"):
-            assert f"gallery/{task}/{file}" in page or file == "replay.html"
+            assert f"gallery/{task}/{file}" in page, (task, file)
             assert (ROOT / "docs" / "gallery" / task / file).is_file(), (task, file)
         assert _non_blank(ROOT / "docs" / "gallery" / task / "keyframes.png") > 0.2
 

@@ -42,6 +42,7 @@ from uamkit.errors import ParameterError, ScenarioError
 from uamkit.scenario import parse_scenario, scenario_path
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS
+from uamkit.tasks.actions import TableReader
 from uamkit.tasks.runner import check_task, robot_platform
 from uamkit.typed_config import Key, Keys, check_settings, read_setting, setting, settings_of
 
@@ -180,14 +181,6 @@ CONDITIONS_KEYS = Keys(
 )
 
 
-def _check_keys(t: dict[str, Any], where: str, spec: Keys, source: str) -> None:
-    problem = spec.problem(t)
-    if problem is not None:
-        key, message = problem
-        at = ".".join(p for p in (where, key) if p) or "(top level)"
-        raise _fail(source, at, message)
-
-
 def _setting(cls: Any, t: dict[str, Any], key: str, table: str, source: str) -> Any:
     """``table.KEY`` of ``t``, a setting of ``cls``, checked as it defines (default: its
     default)."""
@@ -202,7 +195,7 @@ def _setting(cls: Any, t: dict[str, Any], key: str, table: str, source: str) -> 
 def _conditions(t: Any, source: str) -> Conditions:
     if not isinstance(t, dict):
         raise _fail(source, "conditions", f"expected a table, got {t!r}")
-    _check_keys(t, "conditions", CONDITIONS_KEYS, source)
+    TableReader(source).keys(t, "conditions", CONDITIONS_KEYS)
     if "preset" in t and "world" in t:
         raise _fail(source, "conditions.world", "the old name of 'preset': give one of the two")
     key = "world" if "world" in t else "preset"
@@ -243,11 +236,11 @@ def spec_from_doc(
     doc: dict[str, Any], source: str = "<campaign>", base_dir: Path | None = None
 ) -> CampaignSpec:
     """Validate a campaign specification given as a parsed TOML table."""
-    _check_keys(doc, "", SPEC_KEYS, source)
+    TableReader(source).keys(doc, "(top level)", SPEC_KEYS)
     c = doc["campaign"]
     if not isinstance(c, dict):
         raise _fail(source, "campaign", f"expected a table, got {c!r}")
-    _check_keys(c, "campaign", CAMPAIGN_KEYS, source)
+    TableReader(source).keys(c, "campaign", CAMPAIGN_KEYS)
     if ("family" in c) == ("scenario" in c):
         raise _fail(
             source,
