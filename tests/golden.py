@@ -26,9 +26,13 @@ from typing import Any
 GOLDEN_DIR = Path(__file__).parent / "golden"
 TASKS = ("drawer", "cabinet", "lightbulb")
 DIGITS = 10  # significant digits kept of each number
-# numbers agree when within this of each other (relative, or absolute near zero): the stored
-# ones are rounded to DIGITS, and summation order may differ in the last bits between builds
-RTOL, ATOL = 1e-7, 1e-9
+# numbers agree when within this of each other (relative, or absolute: metres, radians,
+# seconds, newtons): the same code on two CPUs differs in the last bits of its linear algebra
+# (numpy's and the solvers' kernels are chosen by the CPU's vector extensions: AVX-512 or
+# not), and the planner's iterations and the closed loop carry that to about 1e-6 m and rad
+# in the waypoints and the final state (measured between two such CPUs); a change meant or
+# not moves them by far more
+RTOL, ATOL = 1e-5, 1e-5
 # keys whose values depend on the machine, not the results: times on the wall clock, and the
 # scenario file's absolute path (the checkout's place)
 MACHINE_KEYS = frozenset(

@@ -391,16 +391,16 @@ def test_the_fused_low_level_step_is_the_onboard_and_arm_loops(monkeypatch):
     """Where the onboard and arm loops run in the same stride the loop makes one compiled call
     for both; flown instead through the two loops' own methods, the run is the same to the bit.
     With the arm at 250 Hz (the loops apart) it still holds its move."""
-    from uamkit.sim.loop import _Run
+    from uamkit.sim.loop import Plant
 
     plan = _plan(6, 0.8)
     fused = _fly(plan, hold_s=0.5, seed=2)
 
-    def apart(self, thrust, angles, q_r, qd_r, qdd_r):
-        self.onboard(thrust, angles)
-        self.arm_step(q_r, qd_r, qdd_r)
+    def apart(self, thrust, angles, ref, noise, gripper_m):
+        self.onboard(thrust, angles, noise[0])
+        self.arm_step(ref, noise[1], gripper_m)
 
-    monkeypatch.setattr(_Run, "low_level", apart)
+    monkeypatch.setattr(Plant, "low_level", apart)
     separate = _fly(plan, hold_s=0.5, seed=2)
     np.testing.assert_array_equal(fused.final_qpos, separate.final_qpos)
     monkeypatch.undo()

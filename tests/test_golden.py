@@ -22,13 +22,17 @@ def test_the_shipped_task_plans_and_flies_as_stored(shipped, task):
 
 
 def test_a_moved_waypoint_or_a_changed_event_is_a_difference(shipped):
-    """The comparison sees a waypoint moved by 10 micrometres, an event on another object and
-    a segment less; it ignores wall-clock times."""
+    """The comparison sees a waypoint moved by 50 micrometres, an event on another object and
+    a segment less; it ignores wall-clock times, and the micrometre two CPUs' arithmetic differ
+    by."""
     planned, result, summary = shipped["drawer"]
     doc = golden_document(planned.plan, summary, result)
     assert not differences(doc, copy.deepcopy(doc))
     moved = copy.deepcopy(doc)
-    moved["plan"]["steps"][1]["segments"][0]["waypoints"][3][0] += 1e-5
+    cpu = copy.deepcopy(doc)
+    cpu["plan"]["steps"][1]["segments"][0]["waypoints"][3][0] += 1.5e-6
+    assert not differences(doc, cpu)
+    moved["plan"]["steps"][1]["segments"][0]["waypoints"][3][0] += 5e-5
     assert differences(doc, moved) == [
         f".plan.steps[1].segments[0].waypoints[3][0]: "
         f"{moved['plan']['steps'][1]['segments'][0]['waypoints'][3][0]!r}, "

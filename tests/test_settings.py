@@ -3,6 +3,7 @@ each setting is and what is valid, because all three are made from one definitio
 
 from __future__ import annotations
 
+import typing
 from pathlib import Path
 
 import pytest
@@ -38,7 +39,17 @@ def _scenario(table: str, key: str, value: object) -> dict:
 
 
 def _outside(s: Setting, kind: type) -> list[object]:
-    """Values just outside a setting's bounds (and of the wrong type)."""
+    """Values just outside a setting's bounds (and of the wrong type); for a list setting, a
+    list of another length and lists with one item outside."""
+    if typing.get_origin(kind) is tuple:
+        args = typing.get_args(kind)
+        n = s.min_items or 1 if args[-1] is Ellipsis else len(args)
+        good = _inside(s, args[0])
+        out_: list[object] = ["text", [good] * (n + 1 if args[-1] is not Ellipsis else 0)]
+        if args[-1] is Ellipsis and not s.min_items:
+            out_.pop()
+        out_ += [[v, *[good] * (n - 1)] for v in _outside(s, args[0])]
+        return out_
     out: list[object] = ["text"] if kind in (int, float) else [1.5]
     if s.low is not None:
         out.append(s.low if s.low_open else (s.low - 1 if kind is int else s.low - 1e-3))
@@ -46,7 +57,28 @@ def _outside(s: Setting, kind: type) -> list[object]:
         out.append(s.high if s.high_open else s.high + 1)
     if s.choices:
         out.append("nothing of the kind")
+    if s.prefixes:
+        out.append("nowhere://x")
     return [v for v in out if not (s.none_means and s.zero_is_none and v == 0)]
+
+
+def _unoptional(tp: typing.Any) -> typing.Any:
+    """``float | None`` is float; a tuple type stays itself."""
+    if typing.get_origin(tp) is tuple:
+        return tp
+    return next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
+
+
+def _inside(s: Setting, kind: type) -> object:
+    """A valid item of a list setting."""
+    if s.choices:
+        return s.choices[0]
+    if s.prefixes:
+        return s.prefixes[0] + "x"
+    if kind is str:
+        return "x"
+    low = s.low if s.low is not None else 0
+    return kind(low + 1 if s.low_open or s.high is None or s.high >= low + 1 else low)
 
 
 def _cases():
@@ -54,7 +86,7 @@ def _cases():
         for name, (_f, s, tp) in settings_of(cls).items():
             if not s.in_files:
                 continue
-            kind = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
+            kind = _unoptional(tp)
             for value in _outside(s, kind):
                 yield pytest.param(cls, table, name, value, id=f"{table}.{name}={value!r}")
 
@@ -67,7 +99,7 @@ def test_a_value_outside_a_setting_is_refused_alike_in_code_and_in_a_file(cls, t
     key = s.key or name
     with pytest.raises(ParameterError) as in_code:
         cls(**{name: value})
-    assert in_code.value.field == name
+    assert in_code.value.field.split("[")[0] == name  # a list: its first bad item
     with pytest.raises(ScenarioError) as in_file:
         parse_scenario(_scenario(table, key, value))
     message = str(in_file.value)
@@ -80,7 +112,7 @@ def _rig_cases():
     tables = ((MocapConfig, "mocap"), (RadioConfig, "radios"), (ServoConfig, "servos"))
     for cls, table in (*tables, (SafetyConfig, "safety"), (RigConfig, None)):
         for name, (_f, s, tp) in settings_of(cls).items():
-            kind = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
+            kind = _unoptional(tp)
             for value in _outside(s, kind):
                 yield pytest.param(cls, table, name, value, id=f"{table}.{name}={value!r}")
 
@@ -101,11 +133,13 @@ def test_a_rig_file_refuses_a_value_outside_a_setting_as_the_code_does(cls, tabl
         "servos": {"port": "/dev/null", "ids": (1, 2, 3), "gripper_id": 4},
     }.get(table, {})
     with pytest.raises(ParameterError) as in_code:
-        cls(**required, **{name: value})
+        cls(**{**required, name: value})
     (raw if table is None else raw[table])[name] = value
     with pytest.raises(RigError) as in_file:
         parse_rig(raw, "bad.toml")
-    where = name if table is None else f"{table}.{name}"
+    field = in_code.value.field  # the setting, or a list's first bad item
+    assert field.split("[")[0] == name
+    where = field if table is None else f"{table}.{field}"
     message = str(in_file.value)
     assert f"'{where}'" in message and in_code.value.expected in message, message
 
@@ -249,3 +283,34 @@ def test_a_campaign_refuses_a_value_outside_a_setting_as_the_code_does(name, val
         spec_from_doc({"campaign": {"family": "lightbulb", name: value}}, "c.toml")
     message = str(in_file.value)
     assert f"campaign.{name}" in message and in_code.value.expected in message, message
+
+
+@pytest.mark.parametrize(
+    ("table", "entry", "key", "value"),
+    [
+        ("wind", "gusts", "start_s", -1.0),
+        ("wind", "gusts", "peak_m_s", [0.0, 40.0, 0.0]),
+        ("faults", "rotors", "rotor", 4),
+        ("faults", "rotors", "loss", "all"),
+    ],
+)
+def test_a_gust_or_a_rotor_fault_is_checked_as_its_settings_say(table, entry, key, value):
+    """The entries of ``[[sim.wind.gusts]]`` and ``[[sim.faults.rotors]]`` are settings too:
+    the file names the entry's key path and the setting's valid values; a missing required
+    key is named."""
+    from uamkit.sim.disturbances import Gust, RotorFault
+
+    cls = {"gusts": Gust, "rotors": RotorFault}[entry]
+    good = {"gusts": {"start_s": 1.0, "duration_s": 0.5, "peak_m_s": [1.0, 0.0, 0.0]},
+            "rotors": {"generator": 0, "rotor": 1, "loss": 0.5}}[entry]  # fmt: skip
+    with pytest.raises(ParameterError) as in_code:
+        cls(**{**good, key: value})
+    doc = _scenario(f"sim.{table}", entry, [{**good, key: value}])
+    with pytest.raises(ScenarioError) as in_file:
+        parse_scenario(doc)
+    message = str(in_file.value)
+    assert f"sim.{table}.{entry}[0].{in_code.value.field}" in message, message
+    assert in_code.value.expected in message, message
+    missing = {k: v for k, v in good.items() if k != next(iter(good))}
+    with pytest.raises(ScenarioError, match=f"{entry}\\[0\\].{next(iter(good))}"):
+        parse_scenario(_scenario(f"sim.{table}", entry, [missing]))

@@ -27,7 +27,7 @@ from uamkit.sim.disturbances import (
     RotorFault,
     Wind,
 )
-from uamkit.sim.loop import Simulator, _Run
+from uamkit.sim.loop import Plant, Simulator, _Run
 from uamkit.sim.noise import Delay
 from uamkit.spatial import rpy_to_matrix
 
@@ -49,10 +49,10 @@ def _sim(plan: Plan | None = None, **kw) -> Simulator:
     return Simulator(PLATFORM, SceneSpec(), plan or _plan(), SimConfig(**kw))
 
 
-def _pose_generators(sim: Simulator, R_WB: np.ndarray, force_world: np.ndarray) -> _Run:
+def _pose_generators(sim: Simulator, R_WB: np.ndarray, force_world: np.ndarray) -> Plant:
     """The platform at rest with body attitude R_WB, each gimbal turned so that its generator
     pushes with ``force_world`` (N, world frame), rotors spun up to it."""
-    run = _Run(sim)
+    run = sim.start()
     m, d = sim.world.model, sim.world.data
     alloc = NullspaceAllocator(P)
     f_body = np.tile(R_WB.T @ force_world, (4, 1))
@@ -129,12 +129,13 @@ def test_mismatch_changes_the_plant_and_not_the_controller():
     base = m.body("base_link").id
     assert m.body_mass[base] == pytest.approx(plant.params.frame.body.mass_kg)
     run = _Run(sim)
-    np.testing.assert_allclose(m.actuator_gear[run.env.rotors, 2], plant.thrust_gain)
-    tau = m.actuator_dynprm[run.env.rotors[0], 0]
+    env = run.plant.env
+    np.testing.assert_allclose(m.actuator_gear[env.rotors, 2], plant.thrust_gain)
+    tau = m.actuator_dynprm[env.rotors[0], 0]
     assert tau == pytest.approx(plant.params.generator.rotor_time_constant_s)
     assert tau != pytest.approx(P.generator.rotor_time_constant_s, rel=1e-9)
     # the controller keeps the nominal model
-    assert run.flight.dynamics.platform.params == P and run.allocator.params == P
+    assert run.core.flight.dynamics.platform.params == P and run.core.allocator.params == P
     assert _sim(mismatch=mm, seed=3).plant.drawn == plant.drawn
     assert _sim(mismatch=mm, seed=4).plant.drawn != plant.drawn
 
@@ -329,37 +330,40 @@ def test_downwash_aware_allocation_passes_90_degrees_smoothly():
 
 def test_world_flags_go_over_the_scenario_and_bad_ones_exit_2(tmp_path, capsys):
     """--preset, --wind, --turbulence, --no-downwash, --rotor-fault and --mocap-dropout land in
-    the settings (--world is the preset's old name); a malformed flag is refused with its name
-    and what is valid, exit 2."""
-    import argparse
-
-    from uamkit.cli.main import main
+    the settings (--world is the preset's old name); the flags are the disturbance settings'
+    own (their checks, their docs); a malformed one is refused with its name and what is
+    valid, exit 2, before anything is written."""
+    from uamkit.cli.main import build_parser, main
     from uamkit.cli.simulate import sim_config
     from uamkit.scenario import load_scenario
 
     scenario = load_scenario("lightbulb")
-    args = argparse.Namespace(
-        allocator=None, delay=None, seed=None, no_noise=False, preset="moderate",
-        wind="0,1.5,0", turbulence="light", no_downwash=True,
-        rotor_fault=["1,2,1.0,4.0"], mocap_dropout=0.05,
-    )  # fmt: skip
+    flags = ["--preset", "moderate", "--wind", "0,1.5,0", "--turbulence", "light"]
+    flags += ["--no-downwash", "--rotor-fault", "1,2,1.0,4.0", "--mocap-dropout", "0.05"]
+    args = build_parser().parse_args(["run", "lightbulb", "--out", "o", *flags])
     cfg = sim_config(args, scenario)
     assert cfg.mismatch.mass == 0.10  # the named world's
     assert cfg.wind.mean_m_s == (0.0, 1.5, 0.0) and cfg.wind.turbulence == "light"
     assert not cfg.interaction.enabled and cfg.faults.mocap_dropout_rate == 0.05
     assert cfg.faults.rotors == (RotorFault(1, 2, 1.0, 4.0),)
-    from uamkit.cli.main import build_parser
-
+    plain = sim_config(build_parser().parse_args(["run", "lightbulb", "--out", "o"]), scenario)
+    assert plain == scenario.sim  # no flag: the scenario's own
+    help_text = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
+    assert "the mean wind, world frame, comma-separated (m/s" in " ".join(help_text.split())
     for flag in ("--preset", "--world"):
         parsed = build_parser().parse_args(["run", "lightbulb", "--out", "o", flag, "severe"])
         assert parsed.preset == "severe"
     out = tmp_path / "o"
-    for flags, needle in (
-        (["--wind", "1,2"], "--wind: got '1,2', expected 3 comma-separated numbers"),
-        (["--rotor-fault", "0,7,0.5"], "--rotor-fault 0,7,0.5: rotor got 7"),
-        (["--mocap-dropout", "0.9"], "--mocap-dropout: got 0.9"),
-    ):
-        assert main(["run", "lightbulb", "--out", str(out), *flags]) == 2
+    for bad, needle in (
+        (["--wind", "1,2"], "--wind: got '1,2', expected a list of 3 numbers, each in [-30, 30]"),
+        (["--wind", "1,a,2"], "--wind: got '1,a,2', expected a list of 3 numbers"),
+        (["--rotor-fault", "0,7,0.5"], "--rotor-fault: 0,7,0.5: rotor: got '7', expected an integer in [0, 3]"),
+        (["--rotor-fault", "0,1"], "--rotor-fault: got '0,1', expected GENERATOR,ROTOR,LOSS[,START_S]"),
+        (["--mocap-dropout", "0.9"], "--mocap-dropout: got '0.9', expected a number in [0, 0.5]"),
+    ):  # fmt: skip
+        with pytest.raises(SystemExit) as exit_:
+            main(["run", "lightbulb", "--out", str(out), *bad])
+        assert exit_.value.code == 2
         err = capsys.readouterr().err
         assert needle in err and "Traceback" not in err
         assert not out.exists()

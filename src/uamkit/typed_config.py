@@ -5,7 +5,7 @@ A setting is a dataclass field made by :func:`setting`: its default, type (the a
 unit, bounds, what None means where it may be None, its group and a one-line doc. From that
 one definition come its validation (:func:`check_settings`, in the dataclass's
 ``__post_init__``), the file parsers' key checks and messages (:func:`read_setting`), the
-command line's flags (:func:`add_setting_flags`) and the reference tables of the
+command line's flags (:func:`uamkit.cli.flags.add_setting_flags`) and the reference tables of the
 documentation (:func:`settings_markdown`).
 
 :func:`from_table` builds nested dataclasses (the platform parameters, the rig file, the
@@ -15,7 +15,6 @@ path of the field and the accepted keys.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import types
@@ -26,6 +25,16 @@ from uamkit.errors import ParameterError
 
 T = TypeVar("T")
 METADATA_KEY = "uamkit.setting"
+
+
+class _Required:
+    """The default of a setting that has none: a file must give it."""
+
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +52,10 @@ class Setting:
     group: str = ""
     key: str = ""  # its name in files and on the command line, where not the field's
     flag: str = ""  # its command-line flag, where not --KEY
-    choices: tuple[str, ...] = ()  # the valid values of a string setting
+    choices: tuple[Any, ...] = ()  # the valid values (of each item, for a list)
+    prefixes: tuple[str, ...] = ()  # a string's valid beginnings (of each item, for a list)
+    min_items: int = 0  # a list of any length has at least this many items
+    metavar: str = ""  # its value's name on the command line, where not derived
     in_files: bool = True  # files may set it (else it is set from elsewhere, as it says)
 
     def bounds(self) -> str:
@@ -59,9 +71,15 @@ class Setting:
         return ""
 
     def expected(self, kind: str) -> str:
-        """What a valid value is, for messages ("a number in (0, 1.571) rad (0: no limit)")."""
+        """What a valid value is, for messages ("a number in (0, 1.571) rad (0: no limit)";
+        for a list, "a list of 3 numbers, each in [-30, 30] m/s")."""
+        if kind.startswith("a list"):
+            each = self.expected("")
+            return f"{kind}, each {each}" if each else kind
         if self.choices:
-            return f"one of {', '.join(self.choices)}"
+            return f"one of {', '.join(str(c) for c in self.choices)}"
+        if self.prefixes:
+            return f"{kind + ' ' if kind else ''}beginning {', '.join(self.prefixes)}"
         text = " ".join(t for t in (kind, self.bounds(), self.unit if self.bounds() else "") if t)
         if not self.none_means:
             return text
@@ -80,10 +98,15 @@ class Setting:
 
 
 def setting(default: Any, doc: str, **kw: Any) -> Any:
-    """A dataclass field that is a setting: ``default``, a one-line ``doc`` and the rest of
-    :class:`Setting` (``unit``, ``low`` / ``high`` and whether they are open, ``none_means``,
-    ``group``, ``key``)."""
-    return dataclasses.field(default=default, metadata={METADATA_KEY: Setting(doc, **kw)})
+    """A dataclass field that is a setting: ``default`` (:data:`REQUIRED`: none, a file must
+    give it), a one-line ``doc`` and the rest of :class:`Setting` (``unit``, ``low`` /
+    ``high`` and whether they are open, ``none_means``, ``choices``, ``prefixes``, ``group``,
+    ``key``). A setting whose type is a tuple is a list in files; its bounds, choices and
+    prefixes hold for each item."""
+    meta = {METADATA_KEY: Setting(doc, **kw)}
+    if default is REQUIRED:
+        return dataclasses.field(metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
 
 
 def settings_of(cls: Any) -> dict[str, tuple[dataclasses.Field[Any], Setting, Any]]:
@@ -96,38 +119,96 @@ def settings_of(cls: Any) -> dict[str, tuple[dataclasses.Field[Any], Setting, An
     }
 
 
-def _kind(tp: Any) -> type:
+def scalar_kind(tp: Any) -> type:
     """The scalar type of a setting (``float | None`` is float)."""
     if get_origin(tp) in (typing.Union, types.UnionType):
         return next(a for a in get_args(tp) if a is not type(None))
     return tp
 
 
-def _kind_words(tp: Any) -> str:
-    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
-        _kind(tp), _describe(tp)
+_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+_PLURAL = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
+
+
+def list_items(tp: Any) -> tuple[type, int | None] | None:
+    """For a list setting (a tuple type), its items' type and their number (None: any)."""
+    if get_origin(tp) is not tuple:
+        return None
+    args = get_args(tp)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return args[0], None
+    return args[0], len(args)
+
+
+def kind_words(tp: Any, s: Setting | None = None) -> str:
+    items = list_items(scalar_kind(tp))
+    if items is not None:
+        item, n = items
+        if n is not None:
+            count = str(n)
+        elif s is not None and s.min_items:
+            count = f"{s.min_items} or more"
+        else:
+            count = "any number of"
+        return f"a list of {count} {_PLURAL.get(item, _describe(item))}"
+    return _WORDS.get(scalar_kind(tp), _describe(tp))
+
+
+def _item_holds(s: Setting, kind: type, value: Any) -> bool:
+    """Whether one value (a scalar, or one item of a list) is of ``kind`` and valid."""
+    try:
+        _scalar(kind, value, "", None)
+    except ParameterError:
+        return False
+    if kind in (int, float) and not s.holds(float(value)):
+        return False
+    if s.choices and value not in s.choices:
+        return False
+    return not (s.prefixes and not str(value).startswith(s.prefixes))
+
+
+def setting_problem(s: Setting, tp: Any, value: Any) -> str | None:
+    """What is wrong with ``value`` for a setting ``s`` of type ``tp`` (None: nothing): what
+    a valid value is, in words."""
+    if value is None:
+        return None if s.none_means else s.expected(kind_words(tp, s))
+    items = list_items(scalar_kind(tp))
+    if items is None:
+        kind = scalar_kind(tp)
+        if kind not in (float, int, bool, str):
+            return None
+        return None if _item_holds(s, kind, value) else s.expected(kind_words(tp, s))
+    item, n = items
+    ok = (
+        isinstance(value, list | tuple)
+        and (len(value) == n if n is not None else len(value) >= s.min_items)
+        and all(_item_holds(s, item, v) for v in value)
     )
+    return None if ok else s.expected(kind_words(tp, s))
+
+
+def setting_error(name: str, s: Setting, tp: Any, value: Any) -> ParameterError | None:
+    """The error for ``value`` of setting ``name`` (None: it is valid): for a list whose
+    length is right, its first bad item (``name[i]``) and what an item may be."""
+    problem = setting_problem(s, tp, value)
+    if problem is None:
+        return None
+    items = list_items(scalar_kind(tp))
+    if items is not None and isinstance(value, list | tuple):
+        bad = [i for i, v in enumerate(value) if not _item_holds(s, items[0], v)]
+        if bad:
+            item = s.expected(_WORDS.get(items[0], ""))
+            return ParameterError(f"{name}[{bad[0]}]", value[bad[0]], item)
+    return ParameterError(name, list(value) if isinstance(value, tuple) else value, problem)
 
 
 def check_settings(obj: Any) -> None:
-    """Raise :class:`ParameterError` for the first setting of ``obj`` outside its bounds (or
-    None where it may not be)."""
+    """Raise :class:`ParameterError` for the first setting of ``obj`` not of its type or
+    outside its bounds (or None where it may not be)."""
     for name, (_f, s, tp) in settings_of(type(obj)).items():
-        value = getattr(obj, name)
-        if value is None:
-            if not s.none_means:
-                raise ParameterError(name, value, s.expected(_kind_words(tp)))
-            continue
-        kind = _kind(tp)
-        if kind in (float, int, bool, str):
-            try:
-                _scalar(kind, value, name, None)
-            except ParameterError:
-                raise ParameterError(name, value, s.expected(_kind_words(tp))) from None
-        if _kind(tp) in (int, float) and not s.holds(float(value)):
-            raise ParameterError(name, value, s.expected(_kind_words(tp)))
-        if s.choices and value not in s.choices:
-            raise ParameterError(name, value, s.expected(_kind_words(tp)))
+        error = setting_error(name, s, tp, getattr(obj, name))
+        if error is not None:
+            raise error
 
 
 def setting_keys(cls: Any) -> dict[str, str]:
@@ -140,48 +221,22 @@ def read_setting(cls: Any, key: str, value: Any, where: str) -> Any:
     0 read as None where the setting may be None, within its bounds."""
     name = setting_keys(cls)[key]
     _f, s, tp = settings_of(cls)[name]
-    kind = _kind(tp)
-    try:
-        v = _scalar(kind, value, where, None) if kind in (float, int, bool, str) else value
-    except ParameterError:
-        raise ParameterError(where, value, s.expected(_kind_words(tp))) from None
-    if s.none_means and s.zero_is_none and kind in (int, float) and v == 0:
+    kind = scalar_kind(tp)
+    zero = value == 0 and not isinstance(value, bool)
+    if s.none_means and s.zero_is_none and kind in (int, float) and zero:
         return None
-    if (kind in (int, float) and not s.holds(float(v))) or (s.choices and v not in s.choices):
-        raise ParameterError(where, value, s.expected(_kind_words(tp)))
-    return v
-
-
-def _metavar(s: Setting, kind: type) -> str:
-    named = {"s": "SECONDS", "m": "METRES", "rad": "RAD", "Hz": "HZ", "N": "NEWTONS"}
-    return named.get(s.unit, "N" if kind is int else "VALUE")
+    error = setting_error(where, s, tp, value)
+    if error is not None:
+        raise error
+    if list_items(kind) is not None:
+        return tuple(_scalar(list_items(kind)[0], v, where, None) for v in value)  # type: ignore[index]
+    return _scalar(kind, value, where, None) if kind in (float, int, bool, str) else value
 
 
 def setting_flag(cls: Any, name: str) -> str:
     """The command-line flag of ``cls``'s setting ``name``."""
     s = settings_of(cls)[name][1]
     return s.flag or "--" + (s.key or name).replace("_", "-")
-
-
-def add_setting_flags(
-    parser: argparse.ArgumentParser | Any, cls: Any, names: tuple[str, ...], what: str
-) -> None:
-    """A ``--key`` flag (dashes for underscores) for each of ``cls``'s settings ``names``:
-    typed, its help the setting's doc, unit and bounds, default None (``what``'s own)."""
-    table = settings_of(cls)
-    for name in names:
-        _f, s, tp = table[name]
-        flag = setting_flag(cls, name)
-        detail = ", ".join(t for t in (s.unit, s.bounds()) if t)
-        parser.add_argument(
-            flag,
-            dest=name,
-            type=_kind(tp),
-            default=None,
-            choices=s.choices or None,
-            metavar=None if s.choices else _metavar(s, _kind(tp)),
-            help=f"{s.doc} ({detail + '; ' if detail else ''}default: {what})",
-        )
 
 
 def settings_markdown(cls: Any, heading: str = "") -> str:
@@ -192,8 +247,8 @@ def settings_markdown(cls: Any, heading: str = "") -> str:
     for name, (f, s, tp) in settings_of(cls).items():
         if not s.in_files:
             continue
-        default = "none" if f.default is None else repr(f.default)
-        valid = s.expected(_kind_words(tp))
+        default = _default_words(f)
+        valid = s.expected(kind_words(tp, s))
         doc = s.doc.replace("|", "\\|")
         row = f"| `{s.key or name}` | {default} | {s.unit} | {valid} | {doc} |"
         groups.setdefault(s.group, []).append(row)
@@ -202,6 +257,17 @@ def settings_markdown(cls: Any, heading: str = "") -> str:
             out += [f"**{group}**", ""]
         out += ["| key | default | unit | valid | what it is |", "|---|---|---|---|---|", *rows, ""]
     return "\n".join(out)
+
+
+def _default_words(f: dataclasses.Field[Any]) -> str:
+    """A setting's default as a file would write it ("required" where it has none)."""
+    if f.default is dataclasses.MISSING:
+        return "required"
+    if f.default is None:
+        return "none"
+    if isinstance(f.default, tuple):
+        return repr(list(f.default))
+    return repr(f.default)
 
 
 def _describe(tp: Any) -> str:
@@ -301,8 +367,11 @@ def from_table(cls: type[T], table: dict[str, Any], path: str = "", source: str 
             try:
                 kwargs[name] = _convert(hints[name], table[name], prefix + name, source)
             except ParameterError:
-                valid = settings[name][1].expected(_kind_words(hints[name]))
-                raise ParameterError(prefix + name, table[name], valid, source) from None
+                s = settings[name][1]
+                error = setting_error(prefix + name, s, hints[name], table[name])
+                if error is None:  # not of its type, though valid as its setting says
+                    error = ParameterError(prefix + name, table[name], s.expected(""))
+                raise ParameterError(error.field, error.value, error.expected, source) from None
         elif name in table:
             kwargs[name] = _convert(hints[name], table[name], prefix + name, source)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
@@ -368,8 +437,18 @@ class Keys:
 
     @property
     def required(self) -> frozenset[str]:
-        """The keys the table must have."""
-        return frozenset(k.name for k in self.keys if k.required)
+        """The keys the table must have (its own, and its settings without a default)."""
+        own = frozenset(k.name for k in self.keys if k.required)
+        if self.settings is None:
+            return own
+        table = settings_of(self.settings)
+        needed = {
+            key
+            for key, name in setting_keys(self.settings).items()
+            if table[name][0].default is dataclasses.MISSING
+            and table[name][0].default_factory is dataclasses.MISSING
+        }
+        return own | needed
 
     def __add__(self, other: Keys) -> Keys:
         """The keys of both (a table made of two; not listed on its own)."""

@@ -35,7 +35,15 @@ from uamkit.scenario.parse import (
     TOP_KEYS,
 )
 from uamkit.sim.config import SimConfig
-from uamkit.sim.disturbances import SIM_TABLES, Faults, Interaction, Mismatch, Wind
+from uamkit.sim.disturbances import (
+    SIM_TABLES,
+    Faults,
+    Gust,
+    Interaction,
+    Mismatch,
+    RotorFault,
+    Wind,
+)
 from uamkit.tasks.actions import REGISTRY
 from uamkit.tasks.actions.spec import POSE_KEYS
 from uamkit.tasks.goals import TaskPlannerOptions
@@ -72,18 +80,23 @@ def settings_reference() -> str:
             "## The disturbances: `[sim.interaction]`, `[sim.mismatch]`, `[sim.wind]`, "
             "`[sim.faults]`",
             "",
-            "Each table's keys over the preset's. Besides these, `[sim.wind]` takes `mean_m_s`",
-            "(the mean wind, world frame, each component in [-30, 30] m/s) and `gusts` (a list",
-            "of `{ start_s, duration_s, peak_m_s }`, each a 1 - cos pulse), and `[sim.faults]`",
-            "takes `rotors` (a list of `{ generator, rotor, loss, start_s }`).",
+            "Each table's keys over the preset's. Besides these, `[sim.wind]` takes `gusts`,",
+            "an array of `[[sim.wind.gusts]]` tables, and `[sim.faults]` takes `rotors`, an",
+            "array of `[[sim.faults.rotors]]` tables (their keys below). The command line's",
+            "`--wind`, `--turbulence`, `--no-downwash`, `--mocap-dropout` and `--rotor-fault`",
+            "(on `run` and `simulate`) set the settings of the same names over the scenario's.",
             "",
-            *(settings_markdown(cls) for cls in (Interaction, Mismatch, Wind, Faults)),
+            *(
+                settings_markdown(cls)
+                for cls in (Interaction, Mismatch, Wind, Gust, Faults, RotorFault)
+            ),
             "## A rig file (`uamkit fly`, `uamkit twin`)",
             "",
-            "Its top level, `[mocap]`, `[radios]`, `[servos]` and `[safety]` (which also takes",
-            "`geofence_min_m` and `geofence_max_m`, the corners of the box the platform must stay",
-            "in). The links' addresses and calibration tuples are in the shipped",
-            "`src/uamkit/assets/rigs/twin.toml`.",
+            "Its top level, `[mocap]`, `[radios]`, `[servos]` and `[safety]`; the shipped",
+            "`src/uamkit/assets/rigs/twin.toml` is one. A list is checked item by item; what",
+            "relates two settings (as many zero ticks and directions as arm servos, the geofence's",
+            "lower corner below its upper one, a thrust curve rising from 0 to 1) is checked as",
+            "the file is read, before anything connects.",
             "",
             *(
                 settings_markdown(cls)

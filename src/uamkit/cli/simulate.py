@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from uamkit.cli.flags import add_record_flag, add_setting_flags
 from uamkit.cli.plan import progress, say_task_planner
 from uamkit.errors import ParameterError, ScenarioError
 from uamkit.pipeline import (
@@ -23,10 +24,23 @@ from uamkit.pipeline import (
 from uamkit.plan import Plan
 from uamkit.scenario import Scenario, load_scenario
 from uamkit.sim.config import SimConfig
-from uamkit.sim.disturbances import PRESET_DESCRIPTIONS, PRESETS, TURBULENCE, RotorFault
-from uamkit.typed_config import add_setting_flags, setting_flag
+from uamkit.sim.disturbances import (
+    PRESET_DESCRIPTIONS,
+    PRESETS,
+    Faults,
+    Interaction,
+    RotorFault,
+    Wind,
+)
+from uamkit.typed_config import setting_flag
 
 FLAGS = ("allocator", "seed", "delay_s")  # the [sim] settings the command line overrides
+# the settings of [sim]'s disturbance tables the command line overrides, by table
+WORLD_FLAGS = {
+    "wind": (Wind, ("mean_m_s", "turbulence")),
+    "interaction": (Interaction, ("enabled",)),
+    "faults": (Faults, ("mocap_dropout_rate",)),
+}
 
 
 def _sim_args(p: argparse.ArgumentParser) -> None:
@@ -46,29 +60,10 @@ def _sim_args(p: argparse.ArgumentParser) -> None:
         # argparse formats help with %: the descriptions' percentages are escaped
         + "; ".join(f"{k}: {v}" for k, v in PRESET_DESCRIPTIONS.items()).replace("%", "%%"),
     )
-    w.add_argument("--wind", default=None, metavar="VX,VY,VZ", help="mean wind (m/s, world frame)")
-    w.add_argument(
-        "--turbulence",
-        choices=TURBULENCE,
-        default=None,
-        help="Dryden turbulence of MIL-F-8785C's named intensity",
-    )
-    w.add_argument(
-        "--no-downwash", action="store_true", help="no interaction between the generators' jets"
-    )
-    w.add_argument(
-        "--rotor-fault",
-        action="append",
-        default=[],
-        metavar="G,R,LOSS[,START_S]",
-        help="rotor R of generator G loses LOSS (0-1, 1: stopped) from START_S (repeatable)",
-    )
-    w.add_argument(
-        "--mocap-dropout",
-        type=float,
-        default=None,
-        metavar="RATE",
-        help="probability per motion-capture frame that a dropout starts",
+    for table, (cls, names) in WORLD_FLAGS.items():
+        add_setting_flags(w, cls, names, f"the scenario's [sim.{table}]", prefix=f"{table}.")
+    add_record_flag(
+        w, RotorFault, "--rotor-fault", "rotor_fault", "a rotor fault of [[sim.faults.rotors]]"
     )
 
 
@@ -95,60 +90,28 @@ def sim_config(args: argparse.Namespace, scenario: Scenario) -> SimConfig:
         base = _world(args, scenario.sim)
         return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
     except ParameterError as exc:
-        flag = {
-            **{name: setting_flag(SimConfig, name) for name in FLAGS},
-            "mean_m_s": "--wind",
-            "mocap_dropout_rate": "--mocap-dropout",
-        }.get(exc.field, exc.field)
+        flag = {name: setting_flag(SimConfig, name) for name in FLAGS}.get(exc.field, exc.field)
         raise ScenarioError(f"{flag}: got {exc.value!r}, expected {exc.expected}") from None
 
 
-def _numbers(flag: str, text: str, count: tuple[int, ...]) -> list[float]:
-    try:
-        values = [float(x) for x in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) not in count:
-        want = " or ".join(str(c) for c in count)
-        raise ScenarioError(f"{flag}: got {text!r}, expected {want} comma-separated numbers")
-    return values
-
-
 def _world(args: argparse.Namespace, cfg: SimConfig) -> SimConfig:
-    """The world flags over ``cfg``: a preset first, then each disturbance flag."""
-    flags: dict[str, Any] = {"preset": None, "wind": None, "turbulence": None}
-    flags |= {"no_downwash": False, "rotor_fault": [], "mocap_dropout": None}
-    args = argparse.Namespace(**{**flags, **vars(args)})
-    if args.preset is not None:
-        preset = SimConfig.preset(args.preset)
+    """The world flags over ``cfg``: a preset first, then each disturbance table's flags (a
+    named turbulence replaces a W20 of the scenario's), the rotor faults added."""
+    given = vars(args)
+    if given.get("preset") is not None:
+        preset = SimConfig.preset(given["preset"])
         keep = {"physics_hz", "remote_hz", "onboard_hz", "arm_hz", "mocap_hz", "allocator"}
         keep |= {"hold_s", "stop_error_m", "seed", "grasp_compensation"}
         cfg = dataclasses.replace(preset, **{k: getattr(cfg, k) for k in keep})
-    wind = cfg.wind
-    if args.wind is not None:
-        v = _numbers("--wind", args.wind, (3,))
-        wind = dataclasses.replace(wind, mean_m_s=(v[0], v[1], v[2]))
-    if args.turbulence is not None:
-        wind = dataclasses.replace(wind, turbulence=args.turbulence, turbulence_w20_m_s=0.0)
-    faults = cfg.faults
-    rotors = list(faults.rotors)
-    for text in args.rotor_fault:
-        v = _numbers("--rotor-fault", text, (3, 4))
-        if not (v[0].is_integer() and v[1].is_integer()):
-            raise ScenarioError(f"--rotor-fault: got {text!r}, expected whole G and R indices")
-        try:
-            rotors.append(RotorFault(int(v[0]), int(v[1]), v[2], v[3] if len(v) == 4 else 0.0))
-        except ParameterError as exc:
-            raise ScenarioError(
-                f"--rotor-fault {text}: {exc.field} got {exc.value!r}, expected {exc.expected}"
-            ) from None
-    faults = dataclasses.replace(faults, rotors=tuple(rotors))
-    if args.mocap_dropout is not None:
-        faults = dataclasses.replace(faults, mocap_dropout_rate=args.mocap_dropout)
-    interaction = cfg.interaction
-    if args.no_downwash:
-        interaction = dataclasses.replace(interaction, enabled=False)
-    return dataclasses.replace(cfg, wind=wind, faults=faults, interaction=interaction)
+    tables = {}
+    for table, (_cls, names) in WORLD_FLAGS.items():
+        kw = {n: given[f"{table}.{n}"] for n in names if given.get(f"{table}.{n}") is not None}
+        if table == "wind" and "turbulence" in kw:
+            kw["turbulence_w20_m_s"] = 0.0
+        tables[table] = dataclasses.replace(getattr(cfg, table), **kw)
+    rotors = (*tables["faults"].rotors, *given.get("rotor_fault", ()))
+    tables["faults"] = dataclasses.replace(tables["faults"], rotors=rotors)
+    return dataclasses.replace(cfg, **tables)
 
 
 def print_flight(flight: SimulatedFlight) -> None:

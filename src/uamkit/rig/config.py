@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from uamkit.errors import ParameterError, UamkitError
-from uamkit.typed_config import Key, Keys, check_settings, from_table, setting
+from uamkit.typed_config import REQUIRED, Key, Keys, check_settings, from_table, setting
 
 MOCAP_KINDS = ("natnet", "vicon", "optitrack", "qualisys", "vrpn", "mock")
 STOP_ACTIONS = ("land", "cut")
@@ -59,10 +59,8 @@ class ArmingRefused(RigError):
 
 
 RIG, MOCAP, SAFETY = "the rig file", "[mocap]", "[safety]"
-RADIOS, SERVOS = (
-    "[radios] (besides uris and thrust_curve)",
-    "[servos] (besides the port, IDs, zeros and directions)",
-)
+RADIOS, SERVOS = "[radios]", "[servos]"
+URI_SCHEMES = ("radio://", "udp://", "usb://", "debug://", "tcp://")  # cflib's links
 
 
 def _positive_s(default: float, doc: str) -> Any:
@@ -93,7 +91,13 @@ class MocapConfig:
 class RadioConfig:
     """``[radios]``: one Crazyflie link per generator, and its thrust map."""
 
-    uris: tuple[str, ...]
+    uris: tuple[str, ...] = setting(
+        REQUIRED,
+        "each generator's link, in order (`radio://...`, or `udp://...` for the twin)",
+        prefixes=URI_SCHEMES,
+        min_items=1,
+        group=RADIOS,
+    )
     thrust_max_n: float = setting(
         10.4,
         "a generator's thrust at the full command",
@@ -102,7 +106,12 @@ class RadioConfig:
         low_open=True,
         group=RADIOS,
     )
-    thrust_curve: tuple[float, ...] = (0.0, 1.0)
+    thrust_curve: tuple[float, ...] = setting(
+        (0.0, 1.0),
+        "c_k of thrust / thrust_max_n = sum c_k (command / 65535)^k, rising from 0 to 1",
+        min_items=2,
+        group=RADIOS,
+    )
     connect_timeout_s: float = setting(
         10.0,
         "how long a link may take to connect",
@@ -120,14 +129,7 @@ class RadioConfig:
     )
 
     def __post_init__(self) -> None:
-        for i, uri in enumerate(self.uris):
-            if not uri.startswith(("radio://", "udp://", "usb://", "debug://", "tcp://")):
-                raise ParameterError(
-                    f"uris[{i}]", uri, "a cflib URI (radio://, udp://, usb://, tcp://, debug://)"
-                )
         check_settings(self)
-        if len(self.thrust_curve) < 2 or not all(math.isfinite(c) for c in self.thrust_curve):
-            raise ParameterError("thrust_curve", list(self.thrust_curve), "two or more numbers")
         # the curve must rise from 0 to 1 over the command range (it is inverted by bisection)
         xs = [k / 64 for k in range(65)]
         ys = [sum(c * x**j for j, c in enumerate(self.thrust_curve)) for x in xs]
@@ -147,9 +149,20 @@ class RadioConfig:
 class ServoConfig:
     """``[servos]``: the arm's Dynamixel servos (Protocol 2.0, position mode)."""
 
-    port: str
-    ids: tuple[int, ...]
-    gripper_id: int
+    port: str = setting(
+        REQUIRED, "the bus's port (`/dev/ttyUSB0`; a pty path for the twin)", group=SERVOS
+    )
+    ids: tuple[int, ...] = setting(
+        REQUIRED,
+        "the arm joints' servo IDs, from the base out (Dynamixel IDs)",
+        low=0,
+        high=252,
+        min_items=1,
+        group=SERVOS,
+    )
+    gripper_id: int = setting(
+        REQUIRED, "the gripper's servo ID (a Dynamixel ID)", low=0, high=252, group=SERVOS
+    )
     baudrate: int = setting(1_000_000, "the servos' bus rate", unit="baud", low=1, group=SERVOS)
     ticks_per_rad: float = setting(
         4096 / (2 * math.pi),
@@ -158,8 +171,12 @@ class ServoConfig:
         low_open=True,
         group=SERVOS,
     )
-    zero_ticks: tuple[int, ...] = (2048, 2048, 2048)
-    directions: tuple[int, ...] = (1, 1, 1)
+    zero_ticks: tuple[int, ...] = setting(
+        (2048, 2048, 2048), "each arm joint's ticks at 0 rad, one per arm servo", group=SERVOS
+    )
+    directions: tuple[int, ...] = setting(
+        (1, 1, 1), "each arm joint's sense against the model's", choices=(1, -1), group=SERVOS
+    )
     gripper_ticks_per_m: float = setting(
         40_000.0,
         "the gripper servo's ticks per metre of half-opening",
@@ -172,16 +189,15 @@ class ServoConfig:
     )
 
     def __post_init__(self) -> None:
-        ids = [*self.ids, self.gripper_id]
-        if len(set(ids)) != len(ids) or not all(0 <= i <= 252 for i in ids):
-            raise ParameterError("ids", ids, "distinct Dynamixel IDs 0-252")
-        if len(self.zero_ticks) != len(self.ids) or len(self.directions) != len(self.ids):
-            raise ParameterError(
-                "zero_ticks", list(self.zero_ticks), f"{len(self.ids)} values, one per arm servo"
-            )
-        if any(d not in (1, -1) for d in self.directions):
-            raise ParameterError("directions", list(self.directions), "1 or -1 per servo")
         check_settings(self)
+        ids = [*self.ids, self.gripper_id]
+        if len(set(ids)) != len(ids):
+            raise ParameterError("ids", ids, "distinct Dynamixel IDs (the gripper's too)")
+        for name in ("zero_ticks", "directions"):
+            if len(getattr(self, name)) != len(self.ids):
+                raise ParameterError(
+                    name, list(getattr(self, name)), f"{len(self.ids)} values, one per arm servo"
+                )
 
 
 @dataclass(frozen=True)
@@ -210,8 +226,12 @@ class SafetyConfig:
         high_open=True,
         group=SAFETY,
     )
-    geofence_min_m: tuple[float, float, float] = (-5.0, -5.0, 0.0)
-    geofence_max_m: tuple[float, float, float] = (5.0, 5.0, 3.0)
+    geofence_min_m: tuple[float, float, float] = setting(
+        (-5.0, -5.0, 0.0), "the lower corner of the box it must stay in", unit="m", group=SAFETY
+    )
+    geofence_max_m: tuple[float, float, float] = setting(
+        (5.0, 5.0, 3.0), "the upper corner of that box", unit="m", group=SAFETY
+    )
     max_tilt_rad: float = setting(
         2.0,
         "the body's tilt from level beyond which it holds and lands",
@@ -323,53 +343,21 @@ MOCAP_KEYS = Keys("[mocap]", "The motion-capture source.", (), file="rig", setti
 RADIO_KEYS = Keys(
     "[radios]",
     "One Crazyflie link per generator, and the thrust map.",
-    (
-        Key(
-            "uris",
-            "4 strings",
-            "each generator's link (`radio://...`, or `udp://...` for the twin)",
-            required=True,
-        ),
-        Key(
-            "thrust_curve",
-            "a list of numbers",
-            "coefficients of the command-to-thrust curve, rising from 0 to 1 over the command",
-            "[0.0, 1.0] (linear)",
-        ),
-    ),
+    (),
     file="rig",
     settings=RadioConfig,
 )
 SERVO_KEYS = Keys(
     "[servos]",
     "The arm's Dynamixel servos (Protocol 2.0, position mode).",
-    (
-        Key(
-            "port",
-            "a serial port",
-            "the bus's port (`/dev/ttyUSB0`; a pty path for the twin)",
-            required=True,
-        ),
-        Key("ids", "3 integers", "the arm joints' servo IDs, from the base out", required=True),
-        Key("gripper_id", "an integer", "the gripper's servo ID", required=True),
-        Key("zero_ticks", "3 integers", "each joint's ticks at 0 rad", "[2048, 2048, 2048]"),
-        Key("directions", "3 of 1 or -1", "each joint's sense against the model's", "[1, 1, 1]"),
-    ),
+    (),
     file="rig",
     settings=ServoConfig,
 )
 SAFETY_KEYS = Keys(
     "[safety]",
     "The watchdog's limits: beyond any, the platform lands (or cuts its motors).",
-    (
-        Key(
-            "geofence_min_m",
-            "[x, y, z] (m)",
-            "the lower corner of the box it must stay in",
-            "[-5, -5, 0]",
-        ),
-        Key("geofence_max_m", "[x, y, z] (m)", "the upper corner of that box", "[5, 5, 3]"),
-    ),
+    (),
     file="rig",
     settings=SafetyConfig,
 )

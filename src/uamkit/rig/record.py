@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from uamkit.rig.links import require
 
 CHUNK_BYTES = 64 * 1024
@@ -115,3 +117,50 @@ def read_log(path: Path) -> dict[str, list[dict[str, Any]]]:
         for _schema, channel, message in reader.iter_messages():
             out.setdefault(channel.topic, []).append(json.loads(message.data))
     return out
+
+
+def write_pose(log: FlightLog, now: float, pose: Any) -> None:
+    """A motion-capture frame as the remote PC took it at ``now`` (its age)."""
+    from uamkit.spatial import quat_wxyz
+
+    w, x, y, z = quat_wxyz(pose.R)
+    log.write(
+        "/mocap/pose",
+        {"t": now, "position": pose.p, "quaternion_wxyz": [w, x, y, z], "age_s": now - pose.t},
+    )
+
+
+def write_tick(
+    log: FlightLog,
+    now: float,
+    commands: Any,
+    reference: Any,
+    setpoints: list[tuple[float, float, int]],
+    q_M: np.ndarray,
+) -> None:
+    """One tick's commands (:class:`~uamkit.sim.core.Commands`) toward ``reference`` (a
+    :class:`~uamkit.control.vehicle.FlightReference`): the wrench and its allocation, each
+    quadcopter's (roll, pitch, thrust command) setpoint, the reference, and the servos'
+    goals against their present positions ``q_M`` (the gripper last)."""
+    from uamkit.spatial import matrix_to_xyz_intrinsic
+
+    cmd = commands.allocation.command
+    arm = commands.arm_q[:-1]
+    log.write(
+        "/allocation",
+        {
+            "t": now,
+            "wrench": commands.wrench,
+            "thrust_n": cmd.thrust,
+            "alpha": cmd.alpha,
+            "beta": cmd.beta,
+        },
+    )
+    rolls, pitches, thrusts = (list(x) for x in zip(*setpoints, strict=True))
+    log.write("/setpoints", {"t": now, "roll_deg": rolls, "pitch_deg": pitches, "thrust": thrusts})
+    rpy = matrix_to_xyz_intrinsic(reference.R)
+    log.write("/reference", {"t": now, "position": reference.p, "rpy": rpy, "arm": arm})
+    log.write(
+        "/servos",
+        {"t": now, "goal": arm, "present": q_M[:-1], "gripper_goal_m": commands.gripper_m},
+    )

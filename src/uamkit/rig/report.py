@@ -79,3 +79,27 @@ def plot_flight(rows: dict[str, np.ndarray], out: Path, title: str) -> None:
         "segment": rows["seg"],
     }
     plot_run(ts, out, title=title)
+
+
+class FlightRows:
+    """The rows a flight logs while it flies the plan (the module's docstring says what
+    each is), one a tick."""
+
+    KEYS = ("t", "ref", "state", "cmd", "seg", "attitude_error")
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[Any]] = {k: [] for k in self.KEYS}
+
+    def add(self, t: float, refs: Any, commands: Any, state: np.ndarray, attitude_error: float):
+        """The tick at plan time ``t`` that followed row ``commands.row`` of ``refs``."""
+        k, cmd = commands.row, commands.allocation.command
+        r = self.rows
+        r["t"].append(t)
+        r["ref"].append(refs.q[k])
+        r["state"].append(state)
+        r["cmd"].append(np.r_[cmd.thrust, cmd.alpha, cmd.beta])
+        r["seg"].append(int(refs.segment[k]))
+        r["attitude_error"].append(attitude_error)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self.rows.items()}

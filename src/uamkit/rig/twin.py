@@ -168,8 +168,7 @@ class Twin:
             if event is not None:
                 self.held = event.object if event.action == "close" else None
                 self.gripper_log.append(self._event_record(event))
-                self.plant.gripper.apply(event)
-                self.plant.arm.set_payload(self.plant.gripper.payload())
+                self.plant.take(event)
 
     # --- the quadcopters -------------------------------------------------------------------
     def _onboard(self, now: float, dt: float) -> None:

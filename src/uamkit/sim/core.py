@@ -20,6 +20,7 @@ plan's events at their times).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,11 +29,12 @@ import pinocchio as pin
 from uamkit.control.allocation import ALLOCATORS, AllocationResult
 from uamkit.control.grasp import GraspCompensation
 from uamkit.control.vehicle import FlightController, FlightReference
-from uamkit.models.platform import PlatformModel
+from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.plan import GripperEvent
 from uamkit.sim.events import schedule
 from uamkit.sim.reference import FlightSamples, Reference
 
+NB = len(VIRTUAL_BASE_JOINTS)  # the planning joints: the virtual base, then q_M
 CLOSED_SHARE = 0.5  # the gripper is sent to this share of the smallest opening it grips
 
 
@@ -47,7 +49,7 @@ class GripperTargets:
 
     @classmethod
     def of(cls, platform: PlatformModel, open_m: float) -> GripperTargets:
-        return cls(float(open_m), CLOSED_SHARE * platform.params.arm.gripper.opening_min_m)
+        return cls(float(open_m), float(CLOSED_SHARE * platform.params.arm.gripper.opening_min_m))
 
     def for_action(self, action: str) -> float:
         """The target after an event of ``action`` ("close" or "open")."""
@@ -99,20 +101,64 @@ class GripperSchedule:
         return None
 
 
+@dataclass(frozen=True)
+class Measurement:
+    """What the remote PC knows of the platform at one tick: the body's position ``p`` and
+    rotation ``R`` (world), its velocity ``v`` (world) and body rates ``w`` (from motion
+    capture, or filtered differences of its frames), and the arm's joints ``q_arm`` without the
+    gripper (encoders); ``gripper_m`` is the gripper's measured half-opening where one is
+    measured (None: the gripper is taken at its target)."""
+
+    p: np.ndarray
+    R: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    q_arm: np.ndarray
+    gripper_m: float | None = None
+
+    def q_M(self, gripper_target: float) -> np.ndarray:
+        """The arm's joints with the gripper (measured, else at ``gripper_target``)."""
+        g = gripper_target if self.gripper_m is None else self.gripper_m
+        return np.append(self.q_arm, g)
+
+
+@dataclass(frozen=True, eq=False)
+class Commands:
+    """One tick's commands: the desired body wrench u_d (eq. 8), its allocation to the
+    generators (each one's thrust and gimbal angles), the arm's joint reference (position,
+    rate and acceleration of q_M, the gripper's column as planned) and the gripper's target;
+    ``row`` is the row of the plan's sampled reference it followed (None: the driver's own
+    reference, such as a landing's; the arm then holds its last reference)."""
+
+    wrench: np.ndarray
+    allocation: AllocationResult
+    arm_q: np.ndarray
+    arm_qd: np.ndarray
+    arm_qdd: np.ndarray
+    gripper_m: float
+    row: int | None
+
+
+Carry = Callable[[GripperEvent], "pin.Inertia | None"]
+
+
 class ControlCore:
-    """The remote PC's controllers on one plan's sampled reference ``refs`` (one row per
-    control tick): :meth:`command` each tick, :meth:`on_gripper` for each gripper event the
-    driver takes from :attr:`gripper`."""
+    """The remote PC's controllers on one plan's reference ``refs``, sampled every ``dt``
+    seconds of plan time from 0 (one row per control tick): :meth:`step` each tick,
+    :meth:`gripper_events` when the plan's gripper events fall due (:attr:`gripper`'s
+    ``next_t``), :meth:`on_gripper` for an event the driver takes itself (the twin's
+    reading of its gripper servo)."""
 
     def __init__(
         self,
         platform: PlatformModel,
         reference: Reference,
         refs: FlightSamples,
+        dt: float,
         allocator: str = "downwash",
         grasp_compensation: bool = True,
     ):
-        self.platform, self.refs = platform, refs
+        self.platform, self.refs, self.dt = platform, refs, dt
         self.flight = FlightController(platform)
         self.allocator = ALLOCATORS[allocator](platform.params)
         self.gripper = GripperSchedule(reference, GripperTargets.of(platform, refs.q[0, -1]))
@@ -122,49 +168,67 @@ class ControlCore:
             if grasp_compensation
             else None
         )
+        # the arm's reference while the driver flies a reference of its own: the last row's
+        q0 = refs.q[0, NB:]
+        self._arm_hold = (q0, np.zeros_like(q0), np.zeros_like(q0))
         self.allocation_s, self.allocation_calls = 0.0, 0
 
-    def command(
-        self,
-        reference: int | FlightReference,
-        p: np.ndarray,
-        v: np.ndarray,
-        R: np.ndarray,
-        w: np.ndarray,
-        q_arm: np.ndarray,
-        dt: float,
-    ) -> tuple[np.ndarray, AllocationResult]:
-        """One tick: the desired body wrench u_d for the reference (row ``reference`` of
-        :attr:`refs`, or a reference of the driver's own, such as a landing's) from the
-        measured body state and arm joints ``q_arm`` (without the gripper: the model takes the
-        gripper at its target), and its allocation to the generators (timed)."""
-        q_M = np.append(q_arm, self.gripper.target)
-        if isinstance(reference, FlightReference):
-            u = self.flight.update(reference, p, v, R, w, q_M, dt)
+    def row(self, t: float) -> int:
+        """The row of :attr:`refs` at plan time ``t`` (the last after the plan's end)."""
+        return min(max(round(t / self.dt), 0), len(self.refs.t) - 1)
+
+    def step(
+        self, measurement: Measurement, t: float, reference: FlightReference | None = None
+    ) -> Commands:
+        """One tick at plan time ``t``: feedback linearization (eq. 8) toward the plan's
+        reference at ``t`` (or the driver's own ``reference``, such as a landing's) from the
+        ``measurement``, the allocation of the wrench to the generators (timed), and the arm's
+        and the gripper's references. The model takes the gripper at its target."""
+        m = measurement
+        q_M = np.append(m.q_arm, self.gripper.target)
+        row: int | None = None
+        if reference is None:
+            row = self.row(t)
+            u = self.flight.update_row(self.refs, row, m.p, m.v, m.R, m.w, q_M, self.dt)
+            refs = self.refs
+            self._arm_hold = (refs.q[row, NB:], refs.qd[row, NB:], refs.qdd[row, NB:])
+            arm = self._arm_hold
         else:
-            u = self.flight.update_row(self.refs, reference, p, v, R, w, q_M, dt)
+            u = self.flight.update(reference, m.p, m.v, m.R, m.w, q_M, self.dt)
+            q = self._arm_hold[0]
+            arm = (q, np.zeros_like(q), np.zeros_like(q))
         t0 = time.perf_counter()
-        alloc = self.allocator.allocate(u, dt)
+        alloc = self.allocator.allocate(u, self.dt)
         self.allocation_s += time.perf_counter() - t0
         self.flight.commanded(alloc.wrench[:3])
         self.allocation_calls += 1
-        return u, alloc
+        return Commands(u, alloc, *arm, float(self.gripper.target), row)
+
+    def gripper_events(
+        self, t: float, measurement: Measurement | None, carry: Carry
+    ) -> list[tuple[GripperEvent, np.ndarray | None]]:
+        """The plan's gripper events due by plan time ``t``, in order: each is handed to
+        ``carry`` (the driver moves its gripper, and returns the inertia of what it then
+        holds, None: nothing), then taken by :meth:`on_gripper` with the ``measurement``
+        (None where the pose is not known). Returns each event with the grasp offset its
+        closing measured (None: none)."""
+        return [(e, self.on_gripper(e, t, carry(e), measurement)) for e in self.gripper.due(t)]
 
     def on_gripper(
         self,
         event: GripperEvent,
         t: float,
         payload: pin.Inertia | None,
-        measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        measured: Measurement | None,
     ) -> np.ndarray | None:
-        """The gripper took ``event`` at plan time ``t`` (from :attr:`gripper`): the flight
-        controller carries ``payload`` from now (None: nothing); at a closing with the body and
-        arm ``measured`` (position, rotation, q_M with the gripper), the grasp offset is carried
-        with the TCP. Returns that offset (m, in the planned TCP frame), or None."""
+        """The gripper took ``event`` at plan time ``t``: the flight controller carries
+        ``payload`` from now (None: nothing); at a closing with the platform ``measured``, the
+        grasp offset is carried with the TCP. Returns that offset (m, in the planned TCP
+        frame), or None."""
         self.flight.set_payload(payload)
         if event.action != "close" or self.grasp is None or measured is None:
             return None
-        return self.grasp.closed(t, *measured)
+        return self.grasp.closed(t, measured.p, measured.R, measured.q_M(self.gripper.target))
 
     @property
     def allocation_us_per_call(self) -> float:
@@ -172,4 +236,11 @@ class ControlCore:
         return 1e6 * self.allocation_s / max(self.allocation_calls, 1)
 
 
-__all__ = ["CLOSED_SHARE", "ControlCore", "GripperSchedule", "GripperTargets"]
+__all__ = [
+    "CLOSED_SHARE",
+    "Commands",
+    "ControlCore",
+    "GripperSchedule",
+    "GripperTargets",
+    "Measurement",
+]

@@ -20,11 +20,12 @@ from uamkit.errors import ParameterError
 from uamkit.models.aero import AeroParams
 from uamkit.models.params import PlatformParams, RigidBody
 from uamkit.sim.wind import W20_KNOTS
-from uamkit.typed_config import Key, Keys, check_settings, setting
+from uamkit.typed_config import REQUIRED, Key, Keys, check_settings, setting
 
 TURBULENCE = ("none", *W20_KNOTS)
 INTERACTION, MISMATCH = "[sim.interaction]", "[sim.mismatch] (half-widths of uniform draws)"
 WIND, FAULTS = "[sim.wind]", "[sim.faults]"
+GUST, ROTOR_FAULT = "[[sim.wind.gusts]]", "[[sim.faults.rotors]]"
 
 
 def _share(doc: str) -> Any:
@@ -32,17 +33,17 @@ def _share(doc: str) -> Any:
     return setting(0.0, doc, low=0.0, high=0.5, group=MISMATCH)
 
 
-def _finite(name: str, value: float, low: float = 0.0, high: float = math.inf) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and low <= value <= high):
-        raise ParameterError(name, value, f"a finite number in [{low:g}, {high:g}]")
-
-
 @dataclass(frozen=True)
 class Interaction:
     """``[sim.interaction]``: the generators' jets (uamkit.models.aero) taking thrust from the
     generators they reach and pushing on the frame and the arm."""
 
-    enabled: bool = setting(True, "the jets interact", group=INTERACTION)
+    enabled: bool = setting(
+        True,
+        "the generators' jets act on one another and on the frame (downwash)",
+        group=INTERACTION,
+        flag="--no-downwash",
+    )
     loss_per_speed_s_m: float = setting(
         AeroParams.loss_per_speed_s_m,
         "b_v: the share of a rotor's thrust lost per m/s of the others' jets through it",
@@ -102,15 +103,14 @@ class Gust:
     """A discrete gust: 1 - cos in time over ``duration_s`` from ``start_s``, peaking at
     ``peak_m_s`` (world frame) halfway."""
 
-    start_s: float
-    duration_s: float
-    peak_m_s: tuple[float, float, float]
+    start_s: float = setting(REQUIRED, "when it starts", unit="s", low=0.0, group=GUST)
+    duration_s: float = setting(REQUIRED, "how long it lasts", unit="s", low=1e-3, group=GUST)
+    peak_m_s: tuple[float, float, float] = setting(
+        REQUIRED, "its peak, world frame", unit="m/s", low=-30.0, high=30.0, group=GUST
+    )
 
     def __post_init__(self) -> None:
-        _finite("start_s", self.start_s)
-        _finite("duration_s", self.duration_s, 1e-3)
-        for v in self.peak_m_s:
-            _finite("peak_m_s", v, -30.0, 30.0)
+        check_settings(self)
 
     def at(self, t: float) -> np.ndarray:
         """The gust's velocity at ``t`` (m/s)."""
@@ -126,7 +126,16 @@ class Wind:
     (MIL-F-8785C low altitude; ``uamkit.sim.wind``), discrete gusts, and the drag through which
     the air acts on the frame, the generators and the arm (``uamkit.models.aero``)."""
 
-    mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mean_m_s: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0),
+        "the mean wind, world frame",
+        unit="m/s",
+        low=-30.0,
+        high=30.0,
+        group=WIND,
+        flag="--wind",
+        metavar="VX,VY,VZ",
+    )
     # none, light, moderate or severe: the specification's intensities, whose wind at 20 ft
     # W20 is 15, 30 or 45 knots (7.7, 15.4, 23.2 m/s: outdoor winds); or a W20 of one's own
     turbulence: str = setting(
@@ -155,8 +164,6 @@ class Wind:
     )
 
     def __post_init__(self) -> None:
-        for v in self.mean_m_s:
-            _finite("mean_m_s", v, -30.0, 30.0)
         check_settings(self)
         if self.turbulence_w20_m_s > 0 and self.turbulence != "none":
             raise ParameterError(
@@ -183,18 +190,15 @@ class Wind:
 class RotorFault:
     """One rotor losing ``loss`` of its effectiveness from ``start_s`` on (1: stopped)."""
 
-    generator: int
-    rotor: int
-    loss: float
-    start_s: float = 0.0
+    generator: int = setting(REQUIRED, "the generator", low=0, high=3, group=ROTOR_FAULT)
+    rotor: int = setting(REQUIRED, "its rotor", low=0, high=3, group=ROTOR_FAULT)
+    loss: float = setting(
+        REQUIRED, "the share lost (1: stopped)", low=0.0, high=1.0, group=ROTOR_FAULT
+    )
+    start_s: float = setting(0.0, "from when", unit="s", low=0.0, group=ROTOR_FAULT)
 
     def __post_init__(self) -> None:
-        for name in ("generator", "rotor"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and 0 <= v < 4):
-                raise ParameterError(name, v, "an index 0 to 3")
-        _finite("loss", self.loss, 0.0, 1.0)
-        _finite("start_s", self.start_s)
+        check_settings(self)
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,8 @@ class Faults:
         low=0.0,
         high=0.5,
         group=FAULTS,
+        flag="--mocap-dropout",
+        metavar="RATE",
     )
     mocap_dropout_frames: float = setting(
         1.0, "a dropout's mean length", unit="frames", low=1.0, high=1000.0, group=FAULTS
@@ -390,27 +396,11 @@ MISMATCH_KEYS = Keys(
 WIND_KEYS = Keys(
     "[sim.wind]",
     "The wind: a mean, Dryden turbulence, discrete gusts, and the drag it acts through.",
-    (
-        Key(
-            "mean_m_s",
-            "[x, y, z], each in [-30, 30] (m/s)",
-            "the mean wind, world frame",
-            "[0, 0, 0]",
-        ),
-        Key("gusts", "an array of tables", "discrete gusts (`[[sim.wind.gusts]]`)", "none"),
-    ),
+    (Key("gusts", "an array of tables", "discrete gusts (`[[sim.wind.gusts]]`)", "none"),),
     settings=Wind,
 )
 GUST_KEYS = Keys(
-    "[[sim.wind.gusts]]",
-    "A discrete gust: 1 - cos in time, peaking halfway.",
-    (
-        Key("start_s", "a number (s)", "when it starts", required=True),
-        Key("duration_s", "a number >= 0.001 (s)", "how long it lasts", required=True),
-        Key(
-            "peak_m_s", "[x, y, z], each in [-30, 30] (m/s)", "its peak, world frame", required=True
-        ),
-    ),
+    "[[sim.wind.gusts]]", "A discrete gust: 1 - cos in time, peaking halfway.", (), settings=Gust
 )
 FAULTS_KEYS = Keys(
     "[sim.faults]",
@@ -421,12 +411,8 @@ FAULTS_KEYS = Keys(
 ROTOR_FAULT_KEYS = Keys(
     "[[sim.faults.rotors]]",
     "One rotor losing some of its effectiveness from a time on.",
-    (
-        Key("generator", "an integer 0-3", "the generator", required=True),
-        Key("rotor", "an integer 0-3", "its rotor", required=True),
-        Key("loss", "a number in [0, 1]", "the share lost (1: stopped)", required=True),
-        Key("start_s", "a number (s)", "from when", "0"),
-    ),
+    (),
+    settings=RotorFault,
 )
 # each table's keys and the dataclass its file table is read into
 SIM_TABLES = (

@@ -18,22 +18,22 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
-from uamkit.control.allocation import AllocatorBase
 from uamkit.control.allocation.base import yaw_rotations
 from uamkit.control.arm import ArmController
 from uamkit.control.onboard import GimbalControllers
-from uamkit.control.vehicle import FlightController
 from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
 from uamkit.records import compiled, pack
 from uamkit.sim.config import SimConfig
-from uamkit.sim.core import ControlCore
+from uamkit.sim.core import Commands, ControlCore, Measurement
 from uamkit.sim.disturbances import RealizedMismatch, realize_mismatch
 from uamkit.sim.environment import Environment
 from uamkit.sim.events import CAPTURE_RADIUS_M, Gripper, SocketCapture
@@ -64,6 +64,7 @@ _ONBOARD, _ARM, _LOW_LEVEL, _APPLY, _MOCAP, _NOISY = map(
 FRAME_HZ = 10  # world snapshots kept for keyframes and the animation
 NB = len(VIRTUAL_BASE_JOINTS)  # the robot's planning joints: the virtual base, then q_M
 STREAM_MISMATCH, STREAM_WIND, STREAM_DROPOUT, STREAM_JITTER = 1, 2, 3, 4
+ArmReference = tuple[np.ndarray, np.ndarray, np.ndarray]  # q, qd, qdd of q_M
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,12 +181,13 @@ class Plant:
     world's effects (``env``: downwash, wind, faults), the gripper's welds (``gripper``) and the
     stand-ins of the platform's own loops, the quadcopters' gimbal PID and mixing
     (``gimbals``) and the arm's computed torque (``arm``), with each generator's yaw on the
-    frame (``Rz``). The simulator's loop (:class:`Simulator`) and the real-time twin
-    (``uamkit.rig.twin``) drive it; the remote PC's side is :class:`~uamkit.sim.core.
-    ControlCore`."""
+    frame (``Rz``). The simulator's loop (:class:`Simulator`) steps those loops through the
+    compiled kernels (:meth:`onboard`, :meth:`arm_step`, :meth:`low_level`); the real-time
+    twin (``uamkit.rig.twin``) through their Python methods. The remote PC's side is
+    :class:`~uamkit.sim.core.ControlCore`."""
 
     def __init__(self, sim: Simulator):
-        w, params = sim.world, sim.platform.params
+        w, params, cfg = sim.world, sim.platform.params, sim.config
         self.world, self.m, self.d = w, w.model, w.data
         self.h = h = _Handles.of(w.model, sim.platform)
         self.q0 = sim.reference.joints(0.0)[0]
@@ -197,44 +199,9 @@ class Plant:
         self.arm = ArmController(sim.platform)
         self.Rz = yaw_rotations(params)
         self.env = Environment(
-            w, params, sim.plant, sim.config, sim.reference.duration, sim.stream(STREAM_WIND)
+            w, params, sim.plant, cfg, sim.reference.duration, sim.stream(STREAM_WIND)
         )
         self.gripper = Gripper(w, sim.spec, sim.plan)
-
-
-class _Run:
-    """One run's state: the plant, the remote PC's controllers, the links between them (delay,
-    noise, dropouts) and the log."""
-
-    def __init__(self, sim: Simulator):
-        cfg, params = sim.config, sim.platform.params
-        self.plant = plant = Plant(sim)
-        self.sim, self.cfg, self.m, self.d = sim, cfg, plant.m, plant.d
-        h = self.h = plant.h
-        self.q0 = plant.q0
-        self.gimbals, self.arm = plant.gimbals, plant.arm
-        self.env, self.gripper = plant.env, plant.gripper
-        self.every = {
-            hz: cfg.ticks(getattr(cfg, hz))
-            for hz in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz")
-        }
-        self.dt = {k: v / cfg.physics_hz for k, v in self.every.items()}
-        self.n_ticks = int(np.ceil(sim.reference.duration * cfg.physics_hz)) + 1
-        # the reference at every remote-PC tick, sampled at once
-        remote = self.every["remote_hz"]
-        self.refs = sim.reference.sample(np.arange(0, self.n_ticks, remote) / cfg.physics_hz)
-        # the remote PC's controllers, as the real-time remote PC has them
-        self.core = ControlCore(
-            sim.platform, sim.reference, self.refs, cfg.allocator, cfg.grasp_compensation
-        )
-        hover = self.core.allocator.previous
-        self.noise = Noise(sim.rng, cfg)
-        self.dropout_rng = sim.stream(STREAM_DROPOUT)
-        self.dropout_left, self.frames_lost = 0, 0
-        sources = LogSources(h.base, h.arm_q_idx, h.gimbal_q_idx, h.rotor_idx, self.m.actuator_gear)
-        self.log = LogBuffer(len(self.refs), self.refs.q.shape[1], sources)
-        self.qpos = np.empty((len(self.refs), self.m.nq))  # the world at every log row
-        self.g = params.gravity_m_s2
         # the compiled low-level steps' bundles (uamkit.sim.kernels), made once
         d, g, arm = self.d, self.gimbals, self.arm
         self.mj = MjArrays(d.qpos, d.qvel, d.ctrl, d.xmat)
@@ -247,107 +214,36 @@ class _Run:
             np.zeros((4, 2)),
             np.zeros((4, 2)),
         )
-        self.clipped = self.onboard_state.clipped
+        self.clipped = self.onboard_state.clipped  # which rotor commands were clipped
         n_arm = h.n_arm + 1  # the joints and the gripper
         self.arm_state = ArmState(
             arm.integral, np.zeros(n_arm), np.zeros(n_arm), np.zeros(n_arm), np.zeros(3)
         )
         self.loop_step = pack(
             LOOP_STEP,
-            dt_onboard=self.dt["onboard_hz"],
-            dt_arm=self.dt["arm_hz"],
-            gravity=self.g,
+            dt_onboard=cfg.ticks(cfg.onboard_hz) / cfg.physics_hz,
+            dt_arm=cfg.ticks(cfg.arm_hz) / cfg.physics_hz,
+            gravity=params.gravity_m_s2,
             base=h.base,
         )
-        self.apply_args = (arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act)
+        self._apply = (arm.effort, d.ctrl, h.arm_ctrl_idx, h.grip_act)
         self.clip_sum, self.clip_count = 0, 0
-        self.frames: list[tuple[float, np.ndarray]] = []
-        self.frame_every = cfg.physics_hz // FRAME_HZ
-        self.stable = True
-        self.mocap_sample: tuple[np.ndarray, ...] = ()
-        # physics runs in strides between the loops' updates (and the commands' arrivals),
-        # which all fall on multiples of the stride; the gripper events land within one stride
-        self.stride = math.gcd(*self.every.values(), cfg.delay_ticks)
-        self.downlink = Delay(
-            cfg.delay_ticks,
-            (hover.thrust.copy(), np.zeros((4, 2)), self.q0[NB:], np.zeros(4), np.zeros(4)),
-            jitter=round(cfg.faults.delay_jitter_s * cfg.physics_hz),
-            step=self.stride,
-            rng=sim.stream(STREAM_JITTER),
-        )
-        self.recorded: list[np.ndarray] | None = None
-        self.recorded_events: list[tuple[int, GripperEvent]] = []
 
-    @property
-    def flight(self) -> FlightController:
-        return self.core.flight
+    def take(self, event: GripperEvent) -> pin.Inertia | None:
+        """The gripper takes ``event`` at the welds; the arm's model carries what it then
+        holds, which is returned (None: nothing)."""
+        self.gripper.apply(event)
+        payload = self.gripper.payload()
+        self.arm.set_payload(payload)
+        return payload
 
-    @property
-    def allocator(self) -> AllocatorBase:
-        return self.core.allocator
-
-    def gripper_events(self, t: float) -> None:
-        """Apply the gripper events due by ``t`` at the weld; the arm's model and the flight
-        controller carry what the weld then holds."""
-        for event in self.core.gripper.due(t):
-            if self.recorded is not None:
-                self.recorded_events.append((len(self.recorded), event))
-            self.gripper.apply(event)
-            measured = None  # what the platform measures as it closes: pose and encoders
-            if self.mocap_sample:
-                p, R, _, _ = self.mocap_sample
-                measured = (p, R, self.arm_state.q)
-            payload = self.gripper.payload()
-            self.core.on_gripper(event, t, payload, measured)
-            self.arm.set_payload(payload)
-
-    def mocap(self) -> None:
-        """Motion capture: the body's pose and twist, noisy; a frame lost in a dropout leaves
-        the remote PC predicting the position from the last sample at its velocity."""
-        d, h, n = self.d, self.h, self.noise.mocap()
-        faults = self.cfg.faults
-        if self.mocap_sample and faults.mocap_dropout_rate > 0:
-            if self.dropout_left == 0 and self.dropout_rng.random() < faults.mocap_dropout_rate:
-                self.dropout_left = int(
-                    self.dropout_rng.geometric(1.0 / faults.mocap_dropout_frames)
-                )
-            if self.dropout_left > 0:
-                self.dropout_left -= 1
-                self.frames_lost += 1
-                p, R, v, om = self.mocap_sample
-                self.mocap_sample = (p + v * self.dt["mocap_hz"], R, v, om)
-                return
-        self.mocap_sample = _MOCAP(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
-
-    def remote(self, tick: int, t: float) -> bool:
-        """The remote PC on the latest motion-capture sample: control, allocation, the command
-        sent; the true state logged. False when the flight has become unstable."""
-        d, h, refs = self.d, self.h, self.refs
-        k = tick // self.every["remote_hz"]
-        p, R, v, om = self.mocap_sample
-        q_arm = d.qpos[h.arm_q][: h.n_arm]
-        _, alloc = self.core.command(k, p, v, R, om, q_arm, self.dt["remote_hz"])
-        cmd = alloc.command
-        thrust, angles = _NOISY(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
-        self.downlink.send(
-            tick, (thrust, angles, refs.q[k, NB:], refs.qd[k, NB:], refs.qdd[k, NB:])
-        )
-        pos_err = self.log.record(
-            k, t, refs, d, cmd, self.clipped, self.env.loss, self.env.wind_now
-        )
-        self.qpos[k] = d.qpos
-        if pos_err > self.cfg.stop_error_m or not math.isfinite(d.qpos.sum()):
-            return False
-        if tick % self.frame_every == 0:
-            self.frames.append((t, d.qpos.copy()))
-        return True
-
-    def onboard(self, thrust: np.ndarray, angles: np.ndarray) -> None:
-        """Each quadcopter: gimbal PID on noisy estimates, mixing, rotor thrusts clipped."""
+    def onboard(self, thrust: np.ndarray, angles: np.ndarray, noise: np.ndarray) -> None:
+        """Each quadcopter toward its commanded ``thrust`` and gimbal ``angles``: gimbal PID on
+        estimates with ``noise``, mixing, rotor thrusts clipped."""
         self.clip_sum += _ONBOARD(
             self.mj,
             self.idx,
-            self.noise.onboard(),
+            noise,
             thrust,
             angles,
             self.onboard_state,
@@ -356,33 +252,33 @@ class _Run:
         )
         self.clip_count += 1
 
-    def arm_step(self, q_r: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> None:
-        """The arm's computed torque on noisy encoders; the gripper servo's target."""
-        a, arm = self.arm_state, self.arm
-        ref = (q_r, qd_r, qdd_r)
-        _ARM(self.mj, self.idx, self.noise.arm(), ref, a, arm.kernel_gains, self.loop_step)
-        tau = arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
-        _APPLY(tau, *self.apply_args, float(self.core.gripper.target))
+    def arm_step(self, ref: ArmReference, noise: np.ndarray, gripper_m: float) -> None:
+        """The arm's computed torque toward ``ref`` (q, qd, qdd) on encoders with ``noise``;
+        the gripper servo sent to ``gripper_m``."""
+        a = self.arm_state
+        _ARM(self.mj, self.idx, noise, ref, a, self.arm.kernel_gains, self.loop_step)
+        tau = self.arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
+        _APPLY(tau, *self._apply, gripper_m)
 
     def low_level(
         self,
         thrust: np.ndarray,
         angles: np.ndarray,
-        q_r: np.ndarray,
-        qd_r: np.ndarray,
-        qdd_r: np.ndarray,
+        ref: ArmReference,
+        noise: tuple[np.ndarray, np.ndarray],
+        gripper_m: float,
     ) -> None:
         """:meth:`onboard` and :meth:`arm_step` together (the same maths in fewer calls), for
-        the strides where both loops run."""
-        noise, a = self.noise, self.arm_state
+        the strides where both loops run; ``noise`` is the onboard's and the arm's."""
+        a = self.arm_state
         self.clip_sum += _LOW_LEVEL(
             self.mj,
             self.idx,
-            noise.onboard(),
-            noise.arm(),
+            noise[0],
+            noise[1],
             thrust,
             angles,
-            (q_r, qd_r, qdd_r),
+            ref,
             self.onboard_state,
             self.gimbals.step,
             a,
@@ -391,35 +287,176 @@ class _Run:
         )
         self.clip_count += 1
         tau = self.arm.dynamics.inverse_dynamics_into(a.q, a.qd, a.qdd, a.gravity)  # eq. (15)
-        _APPLY(tau, *self.apply_args, float(self.core.gripper.target))
+        _APPLY(tau, *self._apply, gripper_m)
+
+    @property
+    def saturation_fraction(self) -> float:
+        """The share of rotor commands clipped at 0 or t_max so far."""
+        if not self.clip_count:
+            return 0.0
+        return self.clip_sum / (self.clip_count * self.clipped.size)
+
+
+class _Links:
+    """The links between the remote PC and the plant: the motion capture (noisy; a frame lost
+    in a dropout leaves the remote PC predicting the position from the last sample at its
+    velocity) and the downlink of the commands (noisy, delayed, jittered)."""
+
+    def __init__(self, sim: Simulator, initial: tuple[Any, ...], stride: int):
+        cfg = sim.config
+        self.noise = Noise(sim.rng, cfg)
+        self.faults, self.dt_mocap = cfg.faults, cfg.ticks(cfg.mocap_hz) / cfg.physics_hz
+        self.dropout_rng = sim.stream(STREAM_DROPOUT)
+        self.dropout_left, self.frames_lost = 0, 0
+        self.sample: tuple[np.ndarray, ...] = ()  # the latest: p, R, v, w
+        self.downlink = Delay(
+            cfg.delay_ticks,
+            initial,
+            jitter=round(cfg.faults.delay_jitter_s * cfg.physics_hz),
+            step=stride,
+            rng=sim.stream(STREAM_JITTER),
+        )
+
+    def capture(self, d: mujoco.MjData, h: _Handles) -> None:
+        """A motion-capture frame of the body's pose and twist (or its prediction, lost)."""
+        n = self.noise.mocap()
+        rate = self.faults.mocap_dropout_rate
+        if self.sample and rate > 0:
+            if self.dropout_left == 0 and self.dropout_rng.random() < rate:
+                self.dropout_left = int(
+                    self.dropout_rng.geometric(1.0 / self.faults.mocap_dropout_frames)
+                )
+            if self.dropout_left > 0:
+                self.dropout_left -= 1
+                self.frames_lost += 1
+                p, R, v, om = self.sample
+                self.sample = (p + v * self.dt_mocap, R, v, om)
+                return
+        self.sample = _MOCAP(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
+
+    def measurement(self, q_arm: np.ndarray, gripper_m: float | None = None) -> Measurement:
+        """The latest sample with the arm's joints ``q_arm``, as the remote PC takes it."""
+        p, R, v, om = self.sample
+        return Measurement(p, R, v, om, q_arm, gripper_m)
+
+    def send(self, tick: int, c: Commands) -> None:
+        """The commands onto the downlink at ``tick``, with the link's noise."""
+        cmd = c.allocation.command
+        thrust, angles = _NOISY(cmd.thrust, cmd.alpha, cmd.beta, self.noise.command())
+        self.downlink.send(tick, (thrust, angles, (c.arm_q, c.arm_qd, c.arm_qdd)))
+
+
+class _Recorder:
+    """What a run keeps: the log at every remote-PC tick (with the world's state), snapshots at
+    :data:`FRAME_HZ` for pictures and, on request, every stride's actuator inputs."""
+
+    def __init__(self, sim: Simulator, plant: Plant, rows: int, n_q: int, inputs: bool):
+        h, m = plant.h, plant.m
+        sources = LogSources(h.base, h.arm_q_idx, h.gimbal_q_idx, h.rotor_idx, m.actuator_gear)
+        self.log = LogBuffer(rows, n_q, sources)
+        self.qpos = np.empty((rows, m.nq))  # the world at every log row
+        self.frames: list[tuple[float, np.ndarray]] = []
+        self.frame_every = sim.config.physics_hz // FRAME_HZ
+        self.inputs: list[np.ndarray] | None = [] if inputs else None
+        self.events: list[tuple[int, GripperEvent]] = []
+
+    def recorded(self, stride: int) -> RecordedInputs | None:
+        if self.inputs is None:
+            return None
+        ctrl = np.array(self.inputs).reshape(len(self.inputs), -1)
+        return RecordedInputs(stride, ctrl, tuple(self.events))
+
+
+class _Run:
+    """One run: the plant, the remote PC's controllers (:class:`~uamkit.sim.core.ControlCore`),
+    the links between them and what is recorded, on the loops' clocks."""
+
+    def __init__(self, sim: Simulator, record_inputs: bool = False):
+        cfg = sim.config
+        self.sim, self.cfg = sim, cfg
+        self.plant = plant = Plant(sim)
+        self.every = {
+            hz: cfg.ticks(getattr(cfg, hz))
+            for hz in ("remote_hz", "onboard_hz", "arm_hz", "mocap_hz")
+        }
+        self.n_ticks = int(np.ceil(sim.reference.duration * cfg.physics_hz)) + 1
+        # the reference at every remote-PC tick, sampled at once
+        remote = self.every["remote_hz"]
+        refs = sim.reference.sample(np.arange(0, self.n_ticks, remote) / cfg.physics_hz)
+        # the remote PC's controllers, as the real-time remote PC has them
+        self.core = ControlCore(
+            sim.platform,
+            sim.reference,
+            refs,
+            remote / cfg.physics_hz,
+            cfg.allocator,
+            cfg.grasp_compensation,
+        )
+        # physics runs in strides between the loops' updates (and the commands' arrivals),
+        # which all fall on multiples of the stride; the gripper events land within one stride
+        self.stride = math.gcd(*self.every.values(), cfg.delay_ticks)
+        hover = self.core.allocator.previous
+        q0 = plant.q0[NB:]
+        initial = (hover.thrust.copy(), np.zeros((4, 2)), (q0, np.zeros(4), np.zeros(4)))
+        self.links = _Links(sim, initial, self.stride)
+        self.rec = _Recorder(sim, plant, len(refs), refs.q.shape[1], record_inputs)
+        self.stable = True
+
+    def gripper_events(self, t: float) -> None:
+        """The gripper events due by ``t``, taken at the welds, the controllers told; what the
+        platform measures as the gripper closes is its pose and its encoders."""
+        measured = None
+        if self.links.sample:
+            a = self.plant.arm_state.q
+            measured = self.links.measurement(a[:-1], float(a[-1]))
+        self.core.gripper_events(t, measured, self._take)
+
+    def _take(self, event: GripperEvent) -> pin.Inertia | None:
+        if self.rec.inputs is not None:
+            self.rec.events.append((len(self.rec.inputs), event))
+        return self.plant.take(event)
+
+    def remote(self, tick: int, t: float) -> bool:
+        """The remote PC on the latest motion-capture sample: control, allocation, the command
+        sent; the true state logged. False when the flight has become unstable."""
+        plant, rec = self.plant, self.rec
+        d, h = plant.d, plant.h
+        c = self.core.step(self.links.measurement(d.qpos[h.arm_q][: h.n_arm]), t)
+        self.links.send(tick, c)
+        k = cast(int, c.row)  # the plan's reference: a row
+        env = plant.env
+        cmd = c.allocation.command
+        pos_err = rec.log.record(
+            k, t, self.core.refs, d, cmd, plant.clipped, env.loss, env.wind_now
+        )
+        rec.qpos[k] = d.qpos
+        if pos_err > self.cfg.stop_error_m or not math.isfinite(d.qpos.sum()):
+            return False
+        if tick % rec.frame_every == 0:
+            rec.frames.append((t, d.qpos.copy()))
+        return True
 
     def result(self, wall: float) -> SimResult:
-        sim, segs = self.sim, self.sim.reference.segments
-        log = self.log.finish()
-        inputs = None
-        if self.recorded is not None:
-            ctrl = np.array(self.recorded).reshape(len(self.recorded), -1)
-            inputs = RecordedInputs(self.stride, ctrl, tuple(self.recorded_events))
+        sim, segs, rec, plant = self.sim, self.sim.reference.segments, self.rec, self.plant
+        log = rec.log.finish()
         return SimResult(
             log=log,
             duration_s=float(log.t[-1]) if len(log.t) else 0.0,
             wall_time_s=wall,
             segments=tuple(s.name for s in segs),
-            final_qpos=self.d.qpos.copy(),
+            final_qpos=plant.d.qpos.copy(),
             world=sim.world,
             stable=self.stable,
-            saturation_fraction=(
-                self.clip_sum / (self.clip_count * self.clipped.size) if self.clip_count else 0.0
-            ),
-            frames=tuple(self.frames),
+            saturation_fraction=plant.saturation_fraction,
+            frames=tuple(rec.frames),
             segment_ends=tuple(s.t0 + s.duration + s.hold for s in segs),
             segment_steps=tuple(s.step for s in segs),
-            socket_capture=self.gripper.capture,
+            socket_capture=plant.gripper.capture,
             spec=sim.spec,
-            inputs=inputs,
-            realized={"mismatch": sim.plant.drawn, "mocap_frames_lost": self.frames_lost},
+            inputs=rec.recorded(self.stride),
+            realized={"mismatch": sim.plant.drawn, "mocap_frames_lost": self.links.frames_lost},
             allocator_us_per_call=self.core.allocation_us_per_call,
-            qpos=self.qpos[: len(log.t)].copy(),
+            qpos=rec.qpos[: len(log.t)].copy(),
         )
 
 
@@ -461,38 +498,37 @@ class Simulator:
     def run(self, progress: Progress | None = None, record_inputs: bool = False) -> SimResult:
         """Simulate the whole plan (``record_inputs``: keep every stride's actuator inputs in
         the result, for :func:`physics_only`)."""
-        run, cfg = _Run(self), self.config
+        run, cfg = _Run(self, record_inputs), self.config
         mocap_every, remote_every = run.every["mocap_hz"], run.every["remote_hz"]
         onboard_every, arm_every = run.every["onboard_hz"], run.every["arm_hz"]
-        if record_inputs:
-            run.recorded = []
-        m, d = run.m, run.d
+        plant, noise = run.plant, run.links.noise
+        m, d, h = plant.m, plant.d, plant.h
         # the loop's names bound once (it runs thousands of strides a simulated second)
-        stride, hz, gripper, recorded = run.stride, cfg.physics_hz, run.core.gripper, run.recorded
-        receive, step, low_level = run.downlink.receive, mujoco.mj_step, run.low_level
+        stride, hz, gripper, recorded = run.stride, cfg.physics_hz, run.core.gripper, run.rec.inputs
+        receive, step, low_level = run.links.downlink.receive, mujoco.mj_step, plant.low_level
         next_report, t_wall = 0.0, time.perf_counter()
         for tick in range(0, run.n_ticks, stride):
             t = tick / hz
             if t >= gripper.next_t:
                 run.gripper_events(t)
             if tick % mocap_every == 0:
-                run.mocap()
+                run.links.capture(d, h)
             if tick % remote_every == 0:
-                run.env.update(d, t)
+                plant.env.update(d, t)
                 if not run.remote(tick, t):
                     run.stable = False
                     break
                 if progress is not None and t >= next_report:
                     progress(f"simulating: {t:5.1f} / {self.reference.duration:.1f} s")
                     next_report += 5.0
-            thrust, angles, q_r, qd_r, qdd_r = receive(tick)
+            thrust, angles, ref = receive(tick)
             onboard, arm = tick % onboard_every == 0, tick % arm_every == 0
             if onboard and arm:
-                low_level(thrust, angles, q_r, qd_r, qdd_r)
+                low_level(thrust, angles, ref, (noise.onboard(), noise.arm()), gripper.target)
             elif onboard:
-                run.onboard(thrust, angles)
+                plant.onboard(thrust, angles, noise.onboard())
             elif arm:
-                run.arm_step(q_r, qd_r, qdd_r)
+                plant.arm_step(ref, noise.arm(), gripper.target)
             if recorded is not None:
                 recorded.append(d.ctrl.copy())
             step(m, d, stride)
