@@ -314,3 +314,21 @@ def test_a_gust_or_a_rotor_fault_is_checked_as_its_settings_say(table, entry, ke
     missing = {k: v for k, v in good.items() if k != next(iter(good))}
     with pytest.raises(ScenarioError, match=f"{entry}\\[0\\].{next(iter(good))}"):
         parse_scenario(_scenario(f"sim.{table}", entry, [missing]))
+
+
+def test_the_planner_settings_groups_are_their_views():
+    """PlannerOptions' solver and QP groups are what the SCP loop and the QP back end read
+    (``options.scp``, ``options.qp``): each view has exactly the settings of its group, with
+    their values; every setting is in one group of the three."""
+    import dataclasses
+
+    from uamkit.planning.problem import GROUPS, PROBLEM
+
+    options = PlannerOptions(max_iterations=7, qp_max_iter=50, trust_min=1e-4)
+    table = settings_of(PlannerOptions)
+    for group, view in GROUPS.items():
+        names = {f.name for f in dataclasses.fields(view)}
+        assert names == {n for n, (_f, s, _t) in table.items() if s.group == group}, group
+    assert {s.group for _f, s, _t in table.values()} == {PROBLEM, *GROUPS}
+    assert options.scp.max_iterations == 7 and options.scp.trust_min == 1e-4
+    assert options.qp.qp_max_iter == 50 and options.qp.qp_eps_abs == options.qp_eps_abs

@@ -13,9 +13,11 @@ Decision variables are the waypoints x_1..x_{T-1} (x_0 is the start state). Term
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,6 +29,7 @@ from uamkit.vkc.chain import VirtualKinematicChain
 
 PROBLEM, SCP, QP = "the problem", "the sequential convex solver", "the QP back end (PIQP)"
 _HALF_PI = math.pi / 2
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -181,6 +184,51 @@ class PlannerOptions:
 
     def __post_init__(self) -> None:
         check_settings(self)
+
+    @property
+    def scp(self) -> ScpSettings:
+        """The sequential convex solver's group of these settings."""
+        return _group(ScpSettings, self)
+
+    @property
+    def qp(self) -> QpSettings:
+        """The QP back end's group of these settings."""
+        return _group(QpSettings, self)
+
+
+@dataclass(frozen=True)
+class ScpSettings:
+    """What the sequential convex solver (:mod:`uamkit.planning.scp`) reads of
+    :class:`PlannerOptions`: its "sequential convex solver" group, each setting as defined
+    there (:attr:`PlannerOptions.scp`; a test keeps the two the same)."""
+
+    max_iterations: int
+    optimality_tolerance: float
+    penalty_initial: float
+    penalty_factor: float
+    penalty_max: float
+    trust_initial: float
+    trust_min: float
+    trust_max: float
+    restarts: int
+    seed: int
+
+
+@dataclass(frozen=True)
+class QpSettings:
+    """What the QP back end (:mod:`uamkit.planning.qp`, PIQP) reads of
+    :class:`PlannerOptions`: its "QP back end" group (:attr:`PlannerOptions.qp`)."""
+
+    qp_eps_abs: float
+    qp_eps_rel: float
+    qp_max_iter: int
+
+
+GROUPS = {SCP: ScpSettings, QP: QpSettings}  # PlannerOptions' groups with a view of their own
+
+
+def _group(cls: type[T], options: PlannerOptions) -> T:
+    return cls(**{f.name: getattr(options, f.name) for f in dataclasses.fields(cls)})  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True, eq=False)

@@ -135,7 +135,7 @@ class QPBackend:
         )
         pr, pc, pv = self.P_coo
         P = sp.csc_matrix((pv, (pr, pc)), shape=(nx + ns, nx + ns))
-        o = self.options
+        o = self.options.qp
         solver = piqp.SparseSolver()
         solver.settings.verbose = False
         solver.settings.eps_abs = o.qp_eps_abs

@@ -293,7 +293,7 @@ class SequentialConvexSolver:
 
         Returns (trajectory, iterations, violation, (penalty, trust)).
         """
-        o = self.p.options
+        o = self.p.options.scp
         Xf = np.array(seed, dtype=float)
         Xf[0] = self.p.start
         mu, trust = state or (o.penalty_initial, o.trust_initial)

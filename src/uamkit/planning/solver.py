@@ -316,12 +316,16 @@ def plan(
     of their initial violation (detours first), up to ``1 + options.restarts`` attempts;
     then toward other goal states of the goal sampler; then, where every attempt ends short
     of the goal and ``reach``, toward a goal state the reach search finds
-    (:func:`uamkit.planning.reach.goal_reach`).
+    (:func:`uamkit.planning.reach.goal_reach`). A motion planned on its own tries all three
+    rounds; the sequence planner plans each step's motions with ``reach`` off first and asks
+    for it as one of its later strategies (:data:`uamkit.tasks.runner.CURES`), so that what
+    plans without the reach search plans the same.
 
     ``unreachable``: asked where the goal sampler finds no goal state clear of obstacles,
     before any attempt (one clear but beyond the attitude limits is common in plans that
-    succeed: the goal sampler does not see the limits, the optimizer does); an error it returns (the goal is out of reach, by a wider search than
-    this problem's) is raised at once instead of the attempts.
+    succeed: the goal sampler does not see the limits, the optimizer does); an error it
+    returns (the goal is out of reach, by a wider search than this problem's) is raised at
+    once instead of the attempts.
     """
     if problem.avoid_goals:
         return _plan_elsewhere(problem)
