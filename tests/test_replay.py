@@ -27,12 +27,14 @@ def test_replay_is_one_offline_page(replay):
 
 @pytest.mark.skipif(CHROMIUM is None, reason=REASON)
 def test_replay_draws_in_headless_chromium(replay, tmp_path):
-    """The page loads from disk, its 3D canvas draws more than the background, no errors logged."""
-    from PIL import Image
+    """The page loads from disk, its 3D canvas draws more than the background, no errors logged
+    (on a loaded machine the software renderer may take a while: the view is looked at again
+    until it has drawn, for up to half a minute)."""
     from playwright.sync_api import sync_playwright
 
     errors: list[str] = []
     shot = tmp_path / "replay.png"
+    drawn = 0.0
     with sync_playwright() as p:
         browser = launch(p, tmp_path / "profile", 960, 640)
         try:
@@ -41,15 +43,26 @@ def test_replay_draws_in_headless_chromium(replay, tmp_path):
             page.on("pageerror", lambda exc: errors.append(str(exc)))
             page.goto(replay.as_uri())
             page.wait_for_selector("canvas", timeout=20_000)
-            page.wait_for_timeout(3000)
-            page.screenshot(path=str(shot))
             assert page.evaluate("document.querySelectorAll('canvas').length") >= 1
+            for _ in range(20):
+                page.wait_for_timeout(1500)
+                page.screenshot(path=str(shot))
+                drawn = _drawn_share(shot)
+                if drawn > 0.01:
+                    break
         finally:
             browser.close()
     assert not errors, errors
+    assert drawn > 0.01, f"only {drawn:.2%} of the canvas differs from its background"
+
+
+def _drawn_share(shot) -> float:
+    """The share of the 3D view (away from the play bar and notices) that differs from its
+    background colour."""
+    from PIL import Image
+
     with Image.open(shot) as im:
         img = np.asarray(im.convert("RGB"), dtype=float)
-    middle = img[100:560, 100:860]  # the 3D view, away from the play bar and notices
+    middle = img[100:560, 100:860]
     background = np.median(middle.reshape(-1, 3), axis=0)
-    drawn = np.mean(np.abs(middle - background).sum(axis=2) > 30)
-    assert drawn > 0.01, f"only {drawn:.2%} of the canvas differs from its background"
+    return float(np.mean(np.abs(middle - background).sum(axis=2) > 30))
