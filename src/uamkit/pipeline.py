@@ -197,8 +197,15 @@ def simulate_plan(
         platform = platform or (plan.platform if isinstance(plan, TaskPlan) else default_platform())
     from uamkit.sim.run import fly_plan
 
-    result, summary = fly_plan(platform, world, p, cfg, progress)
+    problems = planning_problems(plan) if isinstance(plan, TaskPlan) else None
+    result, summary = fly_plan(platform, world, p, cfg, progress, problems)
     return SimulatedFlight(p, result, summary, cfg)
+
+
+def planning_problems(task_plan: TaskPlan) -> tuple[Any, ...]:
+    """Each segment's planning problem, in the plan's order (what replanning in flight
+    re-solves)."""
+    return tuple(seg.problem for step in task_plan.steps for seg in step.segments)
 
 
 def load_plan_and_scenario(path: str | Path) -> tuple[Plan, Scenario, dict[str, Any]]:

@@ -39,7 +39,8 @@ def joint_kind(name: str) -> str:
     return "other"
 
 
-def _sigma(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """sigma(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its first two derivatives."""
     return (
         10 * tau**3 - 15 * tau**4 + 6 * tau**5,
         30 * tau**2 - 60 * tau**3 + 30 * tau**4,
@@ -65,9 +66,9 @@ class TimedPath:
             return np.linspace(0.0, self.duration, n)
         grid = np.linspace(0.0, 1.0, 2001)
         target = np.clip(self.knots / self.length, 0.0, 1.0)
-        tau = np.interp(target, _sigma(grid)[0], grid)
+        tau = np.interp(target, minimum_jerk(grid)[0], grid)
         for _ in range(4):  # Newton on sigma(tau) = target (sigma' > 0 inside)
-            s, ds, _ = _sigma(tau)
+            s, ds, _ = minimum_jerk(tau)
             tau = np.clip(
                 tau - np.where(ds > 1e-9, (s - target) / np.maximum(ds, 1e-9), 0.0), 0.0, 1.0
             )
@@ -80,7 +81,7 @@ class TimedPath:
             shape = (*tt.shape, len(self.start))
             return np.broadcast_to(self.start, shape).copy(), np.zeros(shape), np.zeros(shape)
         tau = tt / self.duration
-        s, ds, dds = _sigma(tau)
+        s, ds, dds = minimum_jerk(tau)
         u = self.length * s
         du = self.length * ds / self.duration
         ddu = self.length * dds / self.duration**2

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the sub-command to the CLI."""
     p = sub.add_parser("bench", help="run a shipped benchmark")
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
-    for add in (_planning, _replan, _task, _meshes, _sim, _allocation, _campaign):
+    for add in (_planning, _replan, _inflight, _task, _meshes, _sim, _allocation, _campaign):
         add(which)
 
 
@@ -106,6 +106,36 @@ def run_replan(args: argparse.Namespace) -> int:
     _show(args, report, format_replan_benchmark)
     on_path = [r for r in report["rows"] if r["pushed_m"] == 0.0]
     return 0 if all(r["verified"] == r["replans"] for r in on_path) else 1
+
+
+def _inflight(which: argparse._SubParsersAction) -> None:
+    pi = which.add_parser(
+        "inflight",
+        help="the shipped tasks flown with and without replanning in flight, side by side",
+    )
+    pi.add_argument(
+        "--presets",
+        default="paper,moderate,severe",
+        help="disturbance presets, comma-separated (default paper,moderate,severe)",
+    )
+    pi.add_argument("--seeds", type=int, default=12, help="seeds 0..N-1 (default 12)")
+    pi.add_argument(
+        "--replan-hz", type=float, default=5.0, help="the replanning rate (default 5 Hz)"
+    )
+    pi.add_argument("--tasks", default="drawer,cabinet,lightbulb", help="tasks, comma-separated")
+    pi.add_argument("--json", action="store_true", help="print the results as JSON")
+    pi.set_defaults(func=run_inflight)
+
+
+def run_inflight(args: argparse.Namespace) -> int:
+    """Run the in-flight replanning benchmark (exit 0: it measures, it does not judge)."""
+    from uamkit.bench.inflight import format_inflight_benchmark, run_inflight_benchmark
+
+    presets = tuple(p for p in args.presets.split(",") if p)
+    tasks = tuple(t for t in args.tasks.split(",") if t)
+    report = run_inflight_benchmark(presets, args.seeds, args.replan_hz, tasks, _progress)
+    _show(args, report, format_inflight_benchmark)
+    return 0
 
 
 def _task(which: argparse._SubParsersAction) -> None:

@@ -17,6 +17,18 @@ from uamkit.typed_config import check_settings, setting
 
 ALLOCATOR_NAMES = tuple(ALLOCATORS)  # the allocators by name, as registered
 RATES, NOISE, LOOP = "rates and delay", "noise (standard deviations)", "the loop"
+REPLAN = "replanning in flight (uamkit.sim.replanning)"
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """When and how to replan (the simulator's ``replan_*`` settings)."""
+
+    hz: float  # the period's rate (0: never)
+    latency_s: float  # a replan begun at t is flown from t + latency_s
+    blend_s: float  # the old reference hands over to the new over this long
+    error_m: float  # a tracking error beyond this replans at once (0: the period only)
+    margin_gain: float = 1.0  # the clearance margin grows by this times the tracking error
 
 
 @dataclass(frozen=True)
@@ -94,6 +106,47 @@ class SimConfig:
         group=LOOP,
     )
     seed: int = setting(0, "the noise's and the disturbances' random streams", group=LOOP)
+    replan_hz: float = setting(
+        0.0,
+        "replan the rest of the segment being flown this often (0: never; needs the plan's "
+        "planning problems, as `uamkit run` has them)",
+        unit="Hz",
+        low=0,
+        high=50,
+        group=REPLAN,
+    )
+    replan_latency_s: float = setting(
+        0.1,
+        "a replan begun at t is flown from t plus this (its latency)",
+        unit="s",
+        low=0.01,
+        high=1.0,
+        group=REPLAN,
+    )
+    replan_blend_s: float = setting(
+        0.3,
+        "the reference flown hands over to a replanned one over this",
+        unit="s",
+        low=0.02,
+        high=0.5,
+        high_open=True,
+        group=REPLAN,
+    )
+    replan_error_m: float = setting(
+        0.0,
+        "a tracking error beyond this replans at once (0: on the period only)",
+        unit="m",
+        low=0,
+        group=REPLAN,
+    )
+    replan_margin_gain: float = setting(
+        1.0,
+        "a replan's clearance margin: the plan's and this times the largest tracking error of "
+        "the last second (no more than where the reference is then)",
+        low=0,
+        high=10,
+        group=REPLAN,
+    )
     interaction: Interaction = field(default_factory=Interaction)
     mismatch: Mismatch = field(default_factory=Mismatch)
     wind: Wind = field(default_factory=Wind)
@@ -129,6 +182,16 @@ class SimConfig:
                 f"a whole number of physics ticks (1 / {self.physics_hz} s); "
                 f"{self.delay_s} s is {ticks:g} ticks",
             )
+
+    def replanning(self) -> ReplanSettings:
+        """The replanner's settings."""
+        return ReplanSettings(
+            self.replan_hz,
+            self.replan_latency_s,
+            self.replan_blend_s,
+            self.replan_error_m,
+            self.replan_margin_gain,
+        )
 
     def ticks(self, hz: int) -> int:
         """Physics ticks per period of a loop running at ``hz``."""

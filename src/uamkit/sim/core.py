@@ -33,6 +33,7 @@ from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.plan import GripperEvent
 from uamkit.sim.events import schedule
 from uamkit.sim.reference import FlightSamples, Reference
+from uamkit.sim.replanning import Replanner
 
 NB = len(VIRTUAL_BASE_JOINTS)  # the planning joints: the virtual base, then q_M
 CLOSED_SHARE = 0.5  # the gripper is sent to this share of the smallest opening it grips
@@ -157,8 +158,10 @@ class ControlCore:
         dt: float,
         allocator: str = "downwash",
         grasp_compensation: bool = True,
+        replanner: Replanner | None = None,
     ):
         self.platform, self.refs, self.dt = platform, refs, dt
+        self.replanner = replanner  # replans in flight (None: the plan as made)
         self.flight = FlightController(platform)
         self.allocator = ALLOCATORS[allocator](platform.params)
         self.gripper = GripperSchedule(reference, GripperTargets.of(platform, refs.q[0, -1]))
@@ -202,7 +205,17 @@ class ControlCore:
         self.allocation_s += time.perf_counter() - t0
         self.flight.commanded(alloc.wrench[:3])
         self.allocation_calls += 1
+        if self.replanner is not None and row is not None:
+            self._replan(m, t, row)
         return Commands(u, alloc, *arm, float(self.gripper.target), row)
+
+    def _replan(self, m: Measurement, t: float, row: int) -> None:
+        """The replanner's tick on the measured position, in the plan's frame (less the grasp
+        compensation's shift of the reference); what it splices in is flown from its splice
+        time on (rows after this one)."""
+        refs = self.refs
+        shift = refs.p[row] - refs.q[row, :3]
+        self.replanner.tick(t, m.p - shift, refs, row)  # type: ignore[union-attr]
 
     def gripper_events(
         self, t: float, measurement: Measurement | None, carry: Carry

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -31,6 +31,7 @@ from uamkit.models.mjcf import rotor_actuator_name
 from uamkit.models.platform import VIRTUAL_BASE_JOINTS, PlatformModel, gimbal_joint_names
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
+from uamkit.planning.problem import TrajOptProblem
 from uamkit.records import compiled, pack
 from uamkit.sim.config import SimConfig
 from uamkit.sim.core import Commands, ControlCore, Measurement
@@ -53,6 +54,7 @@ from uamkit.sim.kernels import (
 from uamkit.sim.log import LogBuffer, LogSources, SimLog
 from uamkit.sim.noise import Delay, Noise
 from uamkit.sim.reference import Reference, base_rotation
+from uamkit.sim.replanning import Replanner
 from uamkit.sim.world import SimWorld, build_world
 
 Progress = Callable[[str], None]
@@ -92,6 +94,7 @@ class SimResult:
     allocator_us_per_call: float = 0.0  # the run's mean wall time per allocation
     # the world's state (MuJoCo qpos) at every log row, for the flown clearance
     qpos: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    replanning: dict = field(default_factory=dict)  # what replanning in flight did
 
     @property
     def real_time_factor(self) -> float:
@@ -384,6 +387,10 @@ class _Run:
         remote = self.every["remote_hz"]
         refs = sim.reference.sample(np.arange(0, self.n_ticks, remote) / cfg.physics_hz)
         # the remote PC's controllers, as the real-time remote PC has them
+        replanner = None
+        if cfg.replan_hz > 0 and sim.problems is not None:
+            names = sim.plan.robot_joints
+            replanner = Replanner(sim.reference, sim.problems, cfg.replanning(), names)
         self.core = ControlCore(
             sim.platform,
             sim.reference,
@@ -391,6 +398,7 @@ class _Run:
             remote / cfg.physics_hz,
             cfg.allocator,
             cfg.grasp_compensation,
+            replanner,
         )
         # physics runs in strides between the loops' updates (and the commands' arrivals),
         # which all fall on multiples of the stride; the gripper events land within one stride
@@ -457,7 +465,17 @@ class _Run:
             realized={"mismatch": sim.plant.drawn, "mocap_frames_lost": self.links.frames_lost},
             allocator_us_per_call=self.core.allocation_us_per_call,
             qpos=rec.qpos[: len(log.t)].copy(),
+            replanning=self._replanning(),
         )
+
+    def _replanning(self) -> dict[str, Any]:
+        """What the replanner did, or why it was off."""
+        replanner = self.core.replanner
+        if replanner is not None:
+            return {"on": True, **replanner.stats.as_dict()}
+        if self.cfg.replan_hz > 0:
+            return {"on": False, "why": "no planning problems (a saved plan is flown as made)"}
+        return {"on": False}
 
 
 class Simulator:
@@ -470,8 +488,11 @@ class Simulator:
         plan: Plan,
         config: SimConfig | None = None,
         floor: bool = False,
+        problems: Sequence[TrajOptProblem | None] | None = None,
     ):
         self.platform = platform
+        # each segment's planning problem, for replanning in flight (None: none known)
+        self.problems = problems
         self.spec = world
         self.plan = plan
         self.config = config or SimConfig()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from uamkit.io import write_bytes_atomic
 from uamkit.models.platform import PlatformModel
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import Plan
+from uamkit.planning.problem import TrajOptProblem
 from uamkit.sim.config import SimConfig
 from uamkit.sim.loop import Progress, SimResult, Simulator
 from uamkit.sim.metrics import measured_clearance, task_checks, tracking_metrics
@@ -36,10 +38,13 @@ def fly_plan(
     plan: Plan,
     config: SimConfig,
     progress: Progress | None = None,
+    problems: Sequence[TrajOptProblem | None] | None = None,
 ) -> tuple[SimResult, dict[str, Any]]:
-    """Fly ``plan`` in ``world``; the result and the ``sim`` entry of ``summary.json``."""
+    """Fly ``plan`` in ``world``; the result and the ``sim`` entry of ``summary.json``.
+    ``problems`` (each segment's planning problem) let it replan in flight where ``config``
+    asks for it."""
     t0 = time.perf_counter()
-    result = Simulator(platform, world, plan, config).run(progress)
+    result = Simulator(platform, world, plan, config, problems=problems).run(progress)
     clearance = measured_clearance(result)
     checks = task_checks(result, world, plan, clearance) if result.stable else []
     metrics = tracking_metrics(result)
@@ -60,6 +65,7 @@ def fly_plan(
         "interference_loss_max": float(np.max(L.interference_share)) if len(L.t) else 0.0,
         "config": config.as_dict(),
         "realized": result.realized,
+        "replanning": result.replanning,
     }
     return result, summary
 

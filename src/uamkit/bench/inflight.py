@@ -1,0 +1,115 @@
+"""``uamkit bench inflight``: the shipped tasks flown with and without replanning in flight
+(:mod:`uamkit.sim.replanning`), in the same disturbance presets and on the same seeds, side by
+side: successes, the clearance each flight kept, what failed, and what the replanner did."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from uamkit.errors import ParameterError
+from uamkit.pipeline import plan_task, simulate_plan
+from uamkit.scenario import load_scenario
+from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import PRESETS
+
+TASKS = ("drawer", "cabinet", "lightbulb")
+
+
+def _failure(summary: dict[str, Any]) -> str:
+    """What a failed flight failed on: the first failing task check's kind, or unstable."""
+    if not summary["stable"]:
+        return "unstable"
+    failed = [c for c in summary["task_checks"] if not c["passed"]]
+    return (failed[0]["kind"] or failed[0]["name"]) if failed else ""
+
+
+def _flights(
+    task: str, plan: Any, presets: tuple[str, ...], seeds: int, hz: float, say: Callable
+) -> dict[str, Any]:
+    scenario = load_scenario(task)
+    out: dict[str, Any] = {}
+    for preset in presets:
+        rows: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
+        for seed in range(seeds):
+            base = SimConfig.preset(preset, seed=seed, allocator=scenario.sim.allocator)
+            for mode, rate in (("off", 0.0), ("on", hz)):
+                s = simulate_plan(plan, scenario, dataclasses.replace(base, replan_hz=rate))
+                rows[mode].append(s.summary)
+                verdict = "ok" if s.summary["success"] else _failure(s.summary)
+                say(f"{task} {preset} seed {seed} replanning {mode}: {verdict}")
+        out[preset] = {mode: _entry(r) for mode, r in rows.items()}
+    return out
+
+
+def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    clear = [r["clearance"]["min_m"] for r in rows]
+    used = [r["replanning"].get("used", 0) for r in rows]
+    rejected = [r["replanning"].get("rejected", 0) for r in rows]
+    return {
+        "successes": sum(bool(r["success"]) for r in rows),
+        "runs": len(rows),
+        "clearance_m_median": float(np.median(clear)),
+        "clearance_m_min": float(np.min(clear)),
+        "failures": {
+            k: sum(1 for r in rows if not r["success"] and _failure(r) == k)
+            for k in sorted({_failure(r) for r in rows if not r["success"]})
+        },
+        "failed_seeds": [i for i, r in enumerate(rows) if not r["success"]],
+        "replans_used": int(np.sum(used)),
+        "replans_rejected": int(np.sum(rejected)),
+    }
+
+
+def run_inflight_benchmark(
+    presets: tuple[str, ...] = ("paper", "moderate", "severe"),
+    seeds: int = 12,
+    hz: float = 5.0,
+    tasks: tuple[str, ...] = TASKS,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Plan each task once; fly it on seeds 0..seeds-1 in each preset, without replanning
+    and with it at ``hz``."""
+    unknown = [p for p in presets if p not in PRESETS]
+    if unknown:
+        raise ParameterError("--presets", unknown[0], f"presets of {', '.join(PRESETS)}")
+    if seeds < 1 or not 0 < hz <= 50:
+        raise ParameterError("--seeds/--replan-hz", (seeds, hz), "seeds >= 1, a rate in (0, 50]")
+    say = progress or (lambda _m: None)
+    report: dict[str, Any] = {
+        "benchmark": "inflight",
+        "presets": list(presets),
+        "seeds": list(range(seeds)),
+        "replan_hz": hz,
+        "tasks": {},
+    }
+    for task in tasks:
+        plan = plan_task(load_scenario(task))
+        report["tasks"][task] = _flights(task, plan, presets, seeds, hz, say)
+    return report
+
+
+def format_inflight_benchmark(report: dict[str, Any]) -> str:
+    """A table: one line per task and preset, without and with replanning."""
+    n = len(report["seeds"])
+    lines = [
+        f"in-flight replanning at {report['replan_hz']:g} Hz, seeds 0-{n - 1}: without | with",
+        f"{'task':<11}{'preset':<10}{'ok':>6}{'clear mm':>10}  {'fails':<22}|"
+        f"{'ok':>6}{'clear mm':>10}  {'fails':<22}{'replans':>9}",
+    ]
+    for task, by_preset in report["tasks"].items():
+        for preset, e in by_preset.items():
+            cells = []
+            for mode in ("off", "on"):
+                r = e[mode]
+                fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
+                cells.append(
+                    f"{r['successes']:>3}/{r['runs']:<2}{1000 * r['clearance_m_median']:>10.1f}"
+                    f"  {fails:<22}"
+                )
+            used = e["on"]["replans_used"]
+            lines.append(f"{task:<11}{preset:<10}{cells[0]}|{cells[1]}{used:>9}")
+    return "\n".join(lines)
