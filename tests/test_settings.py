@@ -265,24 +265,32 @@ def test_a_key_the_tables_do_not_list_is_refused_naming_the_valid_ones():
 
 
 def _campaign_cases():
-    from uamkit.campaign.spec import CampaignSettings
+    from uamkit.campaign.spec import CampaignSettings, ConditionSettings
 
-    for name, (_f, s, tp) in settings_of(CampaignSettings).items():
-        for value in _outside(s, tp):
-            yield pytest.param(name, value, id=f"campaign.{name}={value!r}")
+    for table, cls in (("campaign", CampaignSettings), ("conditions", ConditionSettings)):
+        for name, (_f, s, tp) in settings_of(cls).items():
+            for value in _outside(s, tp):
+                yield pytest.param(table, cls, name, value, id=f"{table}.{name}={value!r}")
 
 
-@pytest.mark.parametrize(("name", "value"), list(_campaign_cases()))
-def test_a_campaign_refuses_a_value_outside_a_setting_as_the_code_does(name, value):
-    """A campaign's [campaign] settings the same way (as `uamkit campaign` reads the file)."""
-    from uamkit.campaign.spec import CampaignSettings, spec_from_doc
+@pytest.mark.parametrize(("table", "cls", "name", "value"), list(_campaign_cases()))
+def test_a_campaign_refuses_a_value_outside_a_setting_as_the_code_does(table, cls, name, value):
+    """A campaign's [campaign] and [conditions] settings the same way (as `uamkit campaign`
+    reads the file); the preset's old name, `world`, is refused in the preset's words."""
+    from uamkit.campaign.spec import spec_from_doc
 
     with pytest.raises(ParameterError) as in_code:
-        CampaignSettings(**{name: value})
+        cls(**{name: value})
+    doc = {"campaign": {"family": "lightbulb"}, table: {name: value}}
+    if table == "campaign":
+        doc = {"campaign": {"family": "lightbulb", name: value}}
     with pytest.raises(ScenarioError) as in_file:
-        spec_from_doc({"campaign": {"family": "lightbulb", name: value}}, "c.toml")
+        spec_from_doc(doc, "c.toml")
     message = str(in_file.value)
-    assert f"campaign.{name}" in message and in_code.value.expected in message, message
+    assert f"{table}.{name}" in message and in_code.value.expected in message, message
+    if name == "preset":
+        with pytest.raises(ScenarioError, match=r"conditions\.world: expected one of"):
+            spec_from_doc({"campaign": {"family": "lightbulb"}, "conditions": {"world": value}})
 
 
 @pytest.mark.parametrize(

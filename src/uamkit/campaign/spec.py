@@ -47,7 +47,7 @@ from uamkit.tasks.runner import check_task, robot_platform
 from uamkit.typed_config import Key, Keys, check_settings, read_setting, setting, settings_of
 
 MODES = ("plan", "fly")
-CAMPAIGN = "[campaign]"
+CAMPAIGN, CONDITIONS = "[campaign]", "[conditions]"
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,22 @@ class CampaignSettings:
         True,
         "draw a trial's instance again where the planner answers 'out of reach'",
         group=CAMPAIGN,
+    )
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+
+
+@dataclass(frozen=True)
+class ConditionSettings:
+    """The ``[conditions]`` table's settings besides ``delay_s`` and ``allocator`` (which are
+    ``[sim]``'s, a delay also a distribution)."""
+
+    preset: str = setting(
+        "paper", "the disturbance preset (`[sim] preset`)", choices=tuple(PRESETS), group=CONDITIONS
+    )
+    noise: bool = setting(
+        True, "the world's noise, a seed of its own per trial (false: none)", group=CONDITIONS
     )
 
     def __post_init__(self) -> None:
@@ -136,7 +152,8 @@ def _vary_instance(base: Raw, dists: tuple[Dist, ...], rng: np.random.Generator)
 
 
 def _fail(source: str, where: str, message: str) -> ScenarioError:
-    return ScenarioError(f"{source}: {where}: {message}")
+    """The error naming ``where`` in the campaign file ``source`` (as the scenario parser's)."""
+    return TableReader(source).fail(where, message)
 
 
 SPEC_KEYS = Keys(
@@ -166,9 +183,7 @@ CONDITIONS_KEYS = Keys(
     "[conditions]",
     "The closed loop's conditions of a flown campaign.",
     (
-        Key("preset", ", ".join(PRESETS), "the disturbance preset (`[sim] preset`)", '"paper"'),
         Key("world", "as `preset`", "the old name of `preset`, read as it (one of the two)"),
-        Key("noise", "true or false", "the world's noise, a seed of its own per trial", "true"),
         Key(
             "delay_s",
             "a number >= 0 (s), or { uniform = [lo, hi] } / { choice = [...] }",
@@ -178,6 +193,7 @@ CONDITIONS_KEYS = Keys(
         Key("allocator", "as `[sim] allocator`", "the control allocation", "the preset's"),
     ),
     file="campaign",
+    settings=ConditionSettings,
 )
 
 
@@ -198,17 +214,14 @@ def _conditions(t: Any, source: str) -> Conditions:
     TableReader(source).keys(t, "conditions", CONDITIONS_KEYS)
     if "preset" in t and "world" in t:
         raise _fail(source, "conditions.world", "the old name of 'preset': give one of the two")
-    key = "world" if "world" in t else "preset"
-    preset = t.get(key, "paper")
-    if preset not in PRESETS:
-        raise _fail(
-            source,
-            f"conditions.{key}",
-            f"unknown preset {preset!r}; presets are: {', '.join(PRESETS)}",
-        )
-    noise = t.get("noise", True)
-    if not isinstance(noise, bool):
-        raise _fail(source, "conditions.noise", f"expected true or false, got {noise!r}")
+    if "world" in t:  # the old name, read as it, named as the file has it
+        try:
+            read_setting(ConditionSettings, "preset", t["world"], "conditions.world")
+        except ParameterError as exc:
+            raise _fail(source, exc.field, f"expected {exc.expected}, got {exc.value!r}") from None
+        t = {**{k: v for k, v in t.items() if k != "world"}, "preset": t["world"]}
+    preset = _setting(ConditionSettings, t, "preset", "conditions", source)
+    noise = _setting(ConditionSettings, t, "noise", "conditions", source)
     allocator = _setting(SimConfig, t, "allocator", "conditions", source)
     delay = t.get("delay_s")
     if delay is None:

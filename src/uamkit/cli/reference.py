@@ -14,7 +14,13 @@ import os
 import sys
 from pathlib import Path
 
-from uamkit.campaign.spec import CAMPAIGN_KEYS, CONDITIONS_KEYS, SPEC_KEYS, CampaignSettings
+from uamkit.campaign.spec import (
+    CAMPAIGN_KEYS,
+    CONDITIONS_KEYS,
+    SPEC_KEYS,
+    CampaignSettings,
+    ConditionSettings,
+)
 from uamkit.io import write_bytes_atomic
 from uamkit.planning.problem import PlannerOptions
 from uamkit.rig.config import (
@@ -105,12 +111,12 @@ def settings_reference() -> str:
             "## A campaign (`uamkit campaign`)",
             "",
             "Its `[campaign]` table names a shipped `family` or a `scenario` file (one of the",
-            "two) and optionally a `name`, besides these; `[conditions]` takes `preset` (the",
-            "disturbance preset), `noise`, `allocator` and `delay_s` (a number or a distribution)",
-            "as `[sim]` defines them, and `[vary]` a scenario's distributions (every key on the",
-            "[files](files.md) page).",
+            "two) and optionally a `name`, besides these; `[conditions]` takes these and",
+            "`allocator` and `delay_s` (a number or a distribution) as `[sim]` defines them, and",
+            "`[vary]` a scenario's distributions (every key on the [files](files.md) page).",
             "",
             settings_markdown(CampaignSettings),
+            settings_markdown(ConditionSettings),
         ]
     )
 
