@@ -97,8 +97,8 @@ def format_inflight_benchmark(report: dict[str, Any]) -> str:
     n = len(report["seeds"])
     lines = [
         f"in-flight replanning at {report['replan_hz']:g} Hz, seeds 0-{n - 1}: without | with",
-        f"{'task':<11}{'preset':<10}{'ok':>6}{'clear mm':>10}  {'fails':<22}|"
-        f"{'ok':>6}{'clear mm':>10}  {'fails':<22}{'replans':>9}",
+        f"{'task':<11}{'preset':<10}{'ok':>6}{'clear mm':>10}  {'fails':<48}|"
+        f"{'ok':>6}{'clear mm':>10}  {'fails':<48}{'replans':>9}",
     ]
     for task, by_preset in report["tasks"].items():
         for preset, e in by_preset.items():
@@ -108,7 +108,7 @@ def format_inflight_benchmark(report: dict[str, Any]) -> str:
                 fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
                 cells.append(
                     f"{r['successes']:>3}/{r['runs']:<2}{1000 * r['clearance_m_median']:>10.1f}"
-                    f"  {fails:<22}"
+                    f"  {fails:<48}"
                 )
             used = e["on"]["replans_used"]
             lines.append(f"{task:<11}{preset:<10}{cells[0]}|{cells[1]}{used:>9}")

@@ -125,9 +125,10 @@ class Measurement:
 
 @dataclass(frozen=True, eq=False)
 class Commands:
-    """One tick's commands: the desired body wrench u_d (eq. 8), its allocation to the
-    generators (each one's thrust and gimbal angles), the arm's joint reference (position,
-    rate and acceleration of q_M, the gripper's column as planned) and the gripper's target;
+    """One tick's commands: the desired body wrench u_d (Sec. V-A, eqs. 11-14), its
+    allocation to the generators (each one's thrust and gimbal angles), the arm's joint
+    reference (position, rate and acceleration of q_M, the gripper's column as planned) and
+    the gripper's target;
     ``row`` is the row of the plan's sampled reference it followed (None: the driver's own
     reference, such as a landing's; the arm then holds its last reference)."""
 
@@ -183,7 +184,7 @@ class ControlCore:
     def step(
         self, measurement: Measurement, t: float, reference: FlightReference | None = None
     ) -> Commands:
-        """One tick at plan time ``t``: feedback linearization (eq. 8) toward the plan's
+        """One tick at plan time ``t``: feedback linearization (eqs. 11-14) toward the plan's
         reference at ``t`` (or the driver's own ``reference``, such as a landing's) from the
         ``measurement``, the allocation of the wrench to the generators (timed), and the arm's
         and the gripper's references. The model takes the gripper at its target."""
