@@ -166,12 +166,17 @@ def test_replanning_settings_are_refused_outside_their_bounds():
         SimConfig(replan_margin_gain=-1.0)
 
 
-def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys):
+def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monkeypatch):
     """`uamkit bench inflight`: per task and preset, the flights without replanning and with
-    it, side by side, with the keys it promises; an unknown preset exits 2."""
+    it, side by side, with the keys it promises, and what it ran on as it started (not as it
+    ended); an unknown preset exits 2."""
     import json
 
+    import uamkit.cli.bench as bench
     from uamkit.cli.main import main
+
+    readings = itertools.count()
+    monkeypatch.setattr(bench, "provenance", lambda: {"uamkit": "x", "commit": next(readings)})
 
     assert main(["bench", "inflight", "--presets", "ideal", "--seeds", "1", "--tasks",
                  "lightbulb", "--json"]) == 0  # fmt: skip
@@ -181,6 +186,6 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys):
         assert entry[mode]["runs"] == 1 and entry[mode]["successes"] == 1
         assert {"clearance_m_median", "failures", "replans_used"} <= set(entry[mode])
     assert entry["off"]["replans_used"] == 0 < entry["on"]["replans_used"]
-    assert report["made_with"]["uamkit"]
+    assert report["made_with"]["commit"] == 0  # read as it started
     assert main(["bench", "inflight", "--presets", "nowhere", "--seeds", "1"]) == 2
     assert "presets of ideal" in capsys.readouterr().err

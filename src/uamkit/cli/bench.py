@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from collections.abc import Callable
@@ -25,7 +26,8 @@ def _show(
     args: argparse.Namespace, report: dict[str, Any], text: Callable[[dict[str, Any]], str]
 ) -> None:
     """The report as JSON (``--json``) or as text, with what it was measured with."""
-    report = {**report, "made_with": report.get("made_with") or provenance()}
+    made_with = report.get("made_with") or getattr(args, "made_with", None) or provenance()
+    report = {**report, "made_with": made_with}
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -39,6 +41,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     which = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
     for add in (_planning, _replan, _inflight, _task, _meshes, _sim, _allocation, _campaign):
         add(which)
+    for parser in which.choices.values():
+        parser.set_defaults(func=_started(parser.get_default("func")))
+
+
+def _started(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``run`` with what it is measured with taken as it starts (a commit made while a long
+    benchmark runs is not the one it ran)."""
+
+    @functools.wraps(run)
+    def call(args: argparse.Namespace) -> int:
+        args.made_with = provenance()
+        return run(args)
+
+    return call
 
 
 def _planning(which: argparse._SubParsersAction) -> None:
