@@ -983,6 +983,31 @@ def test_a_closing_door_keeps_the_placement_clearance_from_what_was_put_inside()
     assert closing.result.min_clearance_m < o.safety_distance_m  # the door passes the toy near
 
 
+def test_an_articulation_keeps_the_generators_wider_of_the_object_it_moves():
+    """Closing the shipped cabinet's door: every generator keeps the safety distance and the
+    articulation margin from every link of the cabinet (where it does not start nearer), and
+    the closing is verified with them (a door closed with the plain safety distance was struck
+    by a generator in still air: the platform tracks an articulation worse)."""
+    scenario = load_scenario("cabinet")
+    plan = plan_task(scenario)
+    assert plan.success
+    closing = next(s for st in plan.steps for s in st.segments if s.name == "close the door")
+    o = closing.problem.options
+    keep = o.safety_distance_m + o.articulation_margin_m
+    assert o.articulation_margin_m > 0
+    pairs = closing.problem.pair_safety
+    for i in range(4):
+        for link in ("cabinet__door", "cabinet__carcass", "cabinet__handle"):
+            d = pairs[frozenset((f"generator_{i}", link))]
+            assert o.safety_distance_m <= d <= keep + 1e-12, (i, link, d)
+    assert sum(d == keep for k, d in pairs.items() if any("generator" in x for x in k)) >= 10
+    report = verify_trajectory(
+        closing.problem.vkc, closing.waypoints, closing.problem.goals, o.safety_distance_m,
+        pair_safety=pairs,
+    )  # fmt: skip
+    assert report.ok
+
+
 def test_a_new_action_is_one_module_and_one_registration(monkeypatch):
     """An action of one's own (here: rise by a height from where the body is, planned as a
     goto) is one step type, one reader, one check and one planning function in an Action, and

@@ -53,6 +53,16 @@ class PlannerOptions:
         low=0,
         group=PROBLEM,
     )
+    articulation_margin_m: float = setting(
+        0.01,
+        "an articulation's motion keeps this much more than the safety distance: the object "
+        "drags on the hand, and the platform tracks it two to three times worse than in free "
+        "flight",
+        unit="m",
+        low=0,
+        high=0.1,
+        group=PROBLEM,
+    )
     planning_buffer_m: float = setting(
         0.005, "extra clearance the optimizer keeps at its samples", unit="m", low=0, group=PROBLEM
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from uamkit.errors import ScenarioError
+from uamkit.models.platform import generator_link
 from uamkit.models.scene import SceneObject, object_link
 from uamkit.models.tree import Joint
 from uamkit.planning.goals import JointGoal
@@ -28,6 +29,21 @@ def joint_tolerance(joint: Joint, value: float) -> float:
         and min(abs(value - joint.lower), abs(value - joint.upper)) < 1e-9
     )
     return AT_LIMIT_TOLERANCE[joint.type] if at_limit else JOINT_TOLERANCE
+
+
+def _generator_pairs(ctx: ActionContext, obj: SceneObject) -> dict[frozenset[str], float]:
+    """The generators keep the safety distance and the articulation margin from every link of
+    the object being moved: the object drags on the hand, and the platform tracks an
+    articulation two to three times worse than a free flight (a door closed with 25 mm planned
+    between a generator and it was struck in still air)."""
+    o = ctx.options
+    keep = o.safety_distance_m + o.articulation_margin_m
+    return {
+        frozenset((generator_link(i), object_link(obj.name, link.name))): keep
+        for i in range(ctx.platform.params.n_generators)
+        for link in obj.tree.links
+        if link.collisions
+    }
 
 
 def _resting_pairs(scene: Scene, obj: SceneObject) -> dict[frozenset[str], float]:
@@ -69,7 +85,7 @@ def articulate(ctx: ActionContext, scene: Scene, step: ArticulateStep) -> StepOu
         scene,
         [goal],
         name=step.name,
-        pair_safety=_resting_pairs(scene, scene.grasp.obj),
+        pair_safety=_generator_pairs(ctx, scene.grasp.obj) | _resting_pairs(scene, scene.grasp.obj),
     )
     segment = dataclasses.replace(segment, targets={(step.object, step.joint): step.value})
     return StepOutcome((segment,), scene, (f"{step.object}/{step.joint} -> {step.value:g}",))
