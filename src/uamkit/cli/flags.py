@@ -8,13 +8,14 @@ import argparse
 import dataclasses
 from typing import Any
 
+from uamkit.errors import ParameterError
 from uamkit.typed_config import (
     Setting,
     kind_words,
     list_items,
+    read_setting,
     scalar_kind,
     setting_flag,
-    setting_problem,
     settings_of,
 )
 
@@ -54,7 +55,7 @@ def add_setting_flags(
         parser.add_argument(
             flag,
             dest=dest,
-            type=_flag_reader(s, tp),
+            type=_flag_reader(cls, name, flag),
             default=None,
             choices=None if listed else (s.choices or None),
             metavar=s.metavar
@@ -63,25 +64,29 @@ def add_setting_flags(
         )
 
 
-def _flag_reader(s: Setting, tp: Any) -> Any:
-    """The command line's reader of a setting's value (a list: comma-separated items),
-    checked as the setting defines."""
+def _flag_reader(cls: Any, name: str, flag: str) -> Any:
+    """The command line's reader of ``cls``'s setting ``name`` (a list: comma-separated
+    items): the text read as the setting's type, then checked by the files' own reader
+    (:func:`~uamkit.typed_config.read_setting`)."""
+    _f, s, tp = settings_of(cls)[name]
     items = list_items(scalar_kind(tp))
     kind = items[0] if items is not None else scalar_kind(tp)
+    listed = ", comma-separated" if items is not None else ""
 
     def read(text: str) -> Any:
         try:
             value = tuple(kind(x) for x in text.split(",")) if items is not None else kind(text)
         except ValueError:
-            value = None
-        if s.none_means and s.zero_is_none and kind in (int, float) and value == 0:
-            return None
-        if value is not None and setting_problem(s, tp, value) is None:
-            return value
-        listed = ", comma-separated" if items is not None else ""
-        raise argparse.ArgumentTypeError(
-            f"got {text!r}, expected {s.expected(kind_words(tp, s))}{listed}"
-        )
+            expected = s.expected(kind_words(tp, s))
+            raise argparse.ArgumentTypeError(f"got {text!r}, expected {expected}{listed}") from None
+        try:
+            return read_setting(cls, s.key or name, value, flag)
+        except ParameterError as exc:
+            item = exc.field[len(flag) :]  # a list's bad item, "[i]"
+            where = f" (item {item[1:-1]}: {exc.value!r})" if item else ""
+            raise argparse.ArgumentTypeError(
+                f"got {text!r}{where}, expected {exc.expected}{listed if not item else ''}"
+            ) from None
 
     return read
 
@@ -107,7 +112,7 @@ def add_record_flag(
         kw = {}
         for name, part in zip(names, parts, strict=False):
             try:
-                kw[name] = _flag_reader(table[name][1], table[name][2])(part)
+                kw[name] = _flag_reader(cls, name, name)(part)
             except argparse.ArgumentTypeError as exc:
                 raise argparse.ArgumentTypeError(f"{text}: {name}: {exc}") from None
         return cls(**kw)
