@@ -14,12 +14,14 @@ from uamkit.errors import PlanningError
 from uamkit.pipeline import planning_problems, simulate_plan
 from uamkit.planning.solver import verify_problem
 from uamkit.scenario import load_scenario
-from uamkit.sim.config import ReplanSettings, SimConfig
+from uamkit.sim.config import SimConfig
 from uamkit.sim.reference import HOLD_S, Reference
 from uamkit.sim.replanning import MIN_REMAINING_S, Replanner, widened
 
 DT = 0.01
-SETTINGS = ReplanSettings(hz=5.0, latency_s=0.1, blend_s=0.3, error_m=0.0, margin_gain=1.0)
+SETTINGS = SimConfig(
+    replan_hz=5.0, replan_latency_s=0.1, replan_blend_s=0.3, replan_margin_gain=1.0
+)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +44,7 @@ def _moment(rp: Replanner, refs) -> tuple[int, float, int]:
         key=lambda k: rp.segments[k].ref.duration,
     )
     ref = rp.segments[j].ref
-    assert ref.duration > 1.0 + SETTINGS.latency_s + MIN_REMAINING_S
+    assert ref.duration > 1.0 + SETTINGS.replan_latency_s + MIN_REMAINING_S
     row = int(np.searchsorted(refs.t, ref.t0 + 1.0))
     return j, float(refs.t[row]), row
 
@@ -61,11 +63,11 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
     j, t, row = _moment(rp, refs)
     before = _copy(refs)
     seg = rp.segments[j]
-    previous = seg.path
+    previous, old_end = seg.path, seg.X[-1].copy()
     pushed = refs.q[row, :3] + np.array([0.02, 0.0, 0.0])
     assert rp.tick(t, pushed, refs, row)
     assert rp.stats.used == 1 and rp.stats.requested == 1
-    t_s = t + SETTINGS.latency_s
+    t_s = t + SETTINGS.replan_latency_s
     changed = np.any(refs.q != before["q"], axis=1)
     assert np.all(refs.t[changed] >= t_s - 1e-9) and np.any(changed)
     hold = (refs.segment == j) & (refs.t >= seg.ref.t0 + seg.ref.duration)
@@ -77,7 +79,7 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
     tau_s = t_s - seg.ref.t0
     for a, b in zip(seg.path(np.array([tau_s])), previous(np.array([tau_s])), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-9)
-    ts = tau_s + np.linspace(0.01, SETTINGS.blend_s + 0.2, 40)
+    ts = tau_s + np.linspace(0.01, SETTINGS.replan_blend_s + 0.2, 40)
     h = 1e-5
     _, qd, qdd = seg.path(ts)
     (qp, qdp, _), (qm, qdm, _) = seg.path(ts + h), seg.path(ts - h)
@@ -87,7 +89,7 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
     assert rp.stats.margins[0] == pytest.approx(seg.problem.options.safety_distance_m + 0.02)
     rest = widened(seg.problem, rp.stats.margins[0], seg.X[0], seg.X[-1], len(seg.X))
     assert verify_problem(rest, seg.X).ok
-    np.testing.assert_allclose(seg.X[-1], rp.segments[j].X[-1])
+    np.testing.assert_allclose(seg.X[-1], old_end, atol=1e-12)  # the next segment starts there
 
 
 def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
@@ -105,8 +107,6 @@ def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
     assert not rp.tick(t, refs.q[row, :3], refs, row)
     assert rp.stats.rejected == 1 and rp.stats.used == 0
 
-    real = replanning.warm_seed
-
     class Result:
         iterations = 1
 
@@ -119,7 +119,6 @@ def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
         return Result(X)
 
     monkeypatch.setattr(replanning, "replan", moved)
-    monkeypatch.setattr(replanning, "warm_seed", real)
     rp.busy_until = rp.next_t = -1.0
     assert not rp.tick(t, refs.q[row, :3], refs, row)
     assert rp.stats.rejected == 2 and "its end held" in rp.stats.reasons[-1]

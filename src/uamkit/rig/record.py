@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from uamkit.rig.links import require
+from uamkit.spatial import matrix_to_xyz_intrinsic, quat_wxyz
 
 CHUNK_BYTES = 64 * 1024
 # channel -> the JSON schema of its messages (every field a number, a list of numbers or text)
@@ -121,8 +122,6 @@ def read_log(path: Path) -> dict[str, list[dict[str, Any]]]:
 
 def write_pose(log: FlightLog, now: float, pose: Any) -> None:
     """A motion-capture frame as the remote PC took it at ``now`` (its age)."""
-    from uamkit.spatial import quat_wxyz
-
     w, x, y, z = quat_wxyz(pose.R)
     log.write(
         "/mocap/pose",
@@ -142,8 +141,6 @@ def write_tick(
     :class:`~uamkit.control.vehicle.FlightReference`): the wrench and its allocation, each
     quadcopter's (roll, pitch, thrust command) setpoint, the reference, and the servos'
     goals against their present positions ``q_M`` (the gripper last)."""
-    from uamkit.spatial import matrix_to_xyz_intrinsic
-
     cmd = commands.allocation.command
     arm = commands.arm_q[:-1]
     log.write(

@@ -21,17 +21,6 @@ REPLAN = "replanning in flight (uamkit.sim.replanning)"
 
 
 @dataclass(frozen=True)
-class ReplanSettings:
-    """When and how to replan (the simulator's ``replan_*`` settings)."""
-
-    hz: float  # the period's rate (0: never)
-    latency_s: float  # a replan begun at t is flown from t + latency_s
-    blend_s: float  # the old reference hands over to the new over this long
-    error_m: float  # a tracking error beyond this replans at once (0: the period only)
-    margin_gain: float = 1.0  # the clearance margin grows by this times the tracking error
-
-
-@dataclass(frozen=True)
 class SimConfig:
     """Rates (Hz), delay (s), noise (standard deviations, SI units), seed and allocator."""
 
@@ -182,16 +171,6 @@ class SimConfig:
                 f"a whole number of physics ticks (1 / {self.physics_hz} s); "
                 f"{self.delay_s} s is {ticks:g} ticks",
             )
-
-    def replanning(self) -> ReplanSettings:
-        """The replanner's settings."""
-        return ReplanSettings(
-            self.replan_hz,
-            self.replan_latency_s,
-            self.replan_blend_s,
-            self.replan_error_m,
-            self.replan_margin_gain,
-        )
 
     def ticks(self, hz: int) -> int:
         """Physics ticks per period of a loop running at ``hz``."""

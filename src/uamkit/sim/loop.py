@@ -390,7 +390,7 @@ class _Run:
         replanner = None
         if cfg.replan_hz > 0 and sim.problems is not None:
             names = sim.plan.robot_joints
-            replanner = Replanner(sim.reference, sim.problems, cfg.replanning(), names)
+            replanner = Replanner(sim.reference, sim.problems, cfg, names)
         self.core = ControlCore(
             sim.platform,
             sim.reference,

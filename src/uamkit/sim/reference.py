@@ -4,6 +4,7 @@ minimum-jerk trajectory within the nominal speed and acceleration limits, at res
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,15 +133,26 @@ class Reference:
         return q[0], qd[0], qdd[0]
 
     def sample(self, ts: np.ndarray) -> FlightSamples:
-        """The reference at each of the times ``ts``, all at once (the body rates' derivative by
-        a forward difference over 1 ms)."""
+        """The reference at each of the times ``ts``, all at once."""
         ts = np.atleast_1d(np.asarray(ts, dtype=float))
-        q, qd, qdd = self.joints_at(ts)
-        h = 1e-3
-        w = base_rates(q[:, 3:6], qd[:, 3:6])
-        q2, qd2, _ = self.joints_at(ts + h)
-        dw = (base_rates(q2[:, 3:6], qd2[:, 3:6]) - w) / h
-        R = base_rotation(q[:, 3:6])
-        return FlightSamples(
-            ts, q[:, :3], qd[:, :3], qdd[:, :3], R, w, dw, q, qd, qdd, self.segment_index(ts)
-        )
+        return flight_samples(ts, self.joints_at, self.segment_index(ts))
+
+
+DW_STEP_S = 1e-3  # the body rates' derivative by a forward difference over this
+
+
+def flight_samples(
+    ts: np.ndarray,
+    joints: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]],
+    segment: np.ndarray,
+) -> FlightSamples:
+    """The flight reference at the times ``ts`` of the planning joints' ``joints(ts)`` ->
+    (q, q', q''), in segments ``segment``: the body's position, velocity and acceleration,
+    rotation, body rates, and their derivative by a forward difference over
+    :data:`DW_STEP_S`."""
+    q, qd, qdd = joints(ts)
+    w = base_rates(q[:, 3:6], qd[:, 3:6])
+    q2, qd2, _ = joints(ts + DW_STEP_S)
+    dw = (base_rates(q2[:, 3:6], qd2[:, 3:6]) - w) / DW_STEP_S
+    R = base_rotation(q[:, 3:6])
+    return FlightSamples(ts, q[:, :3], qd[:, :3], qdd[:, :3], R, w, dw, q, qd, qdd, segment)

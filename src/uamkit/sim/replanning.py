@@ -55,13 +55,12 @@ from uamkit.errors import PlanningError
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.solver import replan, verify_problem, warm_seed
-from uamkit.sim.config import ReplanSettings
-from uamkit.sim.reference import FlightSamples, Reference, base_rates, base_rotation
+from uamkit.sim.config import SimConfig
+from uamkit.sim.reference import FlightSamples, Reference, flight_samples
 from uamkit.trajectory import SPEED, TimedPath, joint_kind, minimum_jerk
 
 MIN_REMAINING_S = 0.5  # a segment with less of its motion left than this is not replanned
 MIN_WAYPOINTS = 5  # the fewest waypoints of a replanned rest
-DW_STEP_S = 1e-3  # the body rates' derivative by a forward difference over this
 ERROR_WINDOW_S = 1.0  # the margin grows with the largest tracking error over the last this
 
 
@@ -99,13 +98,6 @@ class ReplanStats:
         }
 
 
-def _blend(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The quintic 0 -> 1 over [0, 1] and its first two derivatives (0 at both ends)."""
-    s, ds, dds = minimum_jerk(np.clip(x, 0.0, 1.0))
-    inside = (x > 0.0) & (x < 1.0)
-    return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
-
-
 @dataclass(frozen=True, eq=False)
 class SplicedPath:
     """A segment's path from ``t_s`` on: the new waypoints' spline on the old path parameter's
@@ -134,7 +126,8 @@ class SplicedPath:
         old = t < self.t_s + self.blend_s
         if not np.any(old):
             return q, qd, qdd
-        b, db, ddb = _blend((t[old] - self.t_s) / self.blend_s)
+        # the quintic 0 -> 1 (its first two derivatives 0 at both ends)
+        b, db, ddb = minimum_jerk(np.clip((t[old] - self.t_s) / self.blend_s, 0.0, 1.0))
         db, ddb = db / self.blend_s, ddb / self.blend_s**2
         p, pd, pdd = self.previous(t[old])
         n, nd, ndd = q[old], qd[old], qdd[old]
@@ -188,7 +181,7 @@ class _Segment:
     robot's joints) and where on the path each of its waypoints lies, and the path itself."""
 
     def __init__(self, ref: Any, problem: TrajOptProblem | None, n_robot: int):
-        self.ref, self.n = ref, n_robot
+        self.ref = ref
         path = ref.path
         replannable = (
             problem is not None
@@ -206,7 +199,7 @@ class _Segment:
 class Replanner:
     """Replans the segments of ``reference`` (whose planning problems are ``problems``, one a
     segment in the plan's order, None where there is none) as :mod:`this module
-    <uamkit.sim.replanning>` says; ``clock`` times each replan (a replan slower than the
+    <uamkit.sim.replanning>` says, with ``config``'s ``replan_*`` settings; ``clock`` times each replan (a replan slower than the
     latency is dropped as late; None: the latency is the model's, never late, so that a
     simulated run is the same on any machine)."""
 
@@ -214,7 +207,7 @@ class Replanner:
         self,
         reference: Reference,
         problems: Sequence[TrajOptProblem | None],
-        settings: ReplanSettings,
+        config: SimConfig,
         joint_names: Sequence[str],
         clock: Callable[[], float] | None = None,
     ):
@@ -227,9 +220,9 @@ class Replanner:
         self.segments = [
             _Segment(s, p, n) for s, p in zip(reference.segments, problems, strict=True)
         ]
-        self.reference, self.settings, self.clock = reference, settings, clock
+        self.reference, self.config, self.clock = reference, config, clock
         self.joint_names = tuple(joint_names)[:n]
-        self.period = 1.0 / settings.hz if settings.hz > 0 else math.inf
+        self.period = 1.0 / config.replan_hz if config.replan_hz > 0 else math.inf
         self.next_t = 0.0
         self.busy_until = -math.inf
         self.errors: collections.deque[tuple[float, float]] = collections.deque()
@@ -246,7 +239,8 @@ class Replanner:
             self.errors.popleft()
         if t < self.busy_until:
             return False
-        triggered = self.settings.error_m > 0 and error > self.settings.error_m
+        threshold = self.config.replan_error_m
+        triggered = threshold > 0 and error > threshold
         due = t >= self.next_t
         if not (due or triggered):
             return False
@@ -255,8 +249,8 @@ class Replanner:
         return self._replan(t, refs, row, triggered and not due)
 
     def _replan(self, t: float, refs: FlightSamples, row: int, triggered: bool) -> bool:
-        s = self.settings
-        t_s = t + s.latency_s
+        c = self.config
+        t_s = t + c.replan_latency_s
         j = int(self.reference.segment_index(t_s))
         seg = self.segments[j]
         ref = seg.ref
@@ -269,16 +263,17 @@ class Replanner:
         self.busy_until = t_s
         wall, began = time.perf_counter(), self.clock() if self.clock is not None else 0.0
         x_s = seg.path(np.array([t_s - ref.t0]))[0][0]  # where the reference is then
-        margin = problem.options.safety_distance_m + s.margin_gain * max(e for _, e in self.errors)
+        worst = max(e for _, e in self.errors)
+        margin = problem.options.safety_distance_m + c.replan_margin_gain * worst
         new = self._solve(seg, problem, t_s - ref.t0, x_s, margin)
         self.stats.compute_s.append(time.perf_counter() - wall)
         if new is None:
             return False
-        if self.clock is not None and self.clock() - began > s.latency_s:
+        if self.clock is not None and self.clock() - began > c.replan_latency_s:
             self.stats.late += 1
             return False
         spline, X = new
-        seg.path = SplicedPath(seg.path, ref.path, spline, t_s - ref.t0, s.blend_s)
+        seg.path = SplicedPath(seg.path, ref.path, spline, t_s - ref.t0, c.replan_blend_s)
         seg.X, seg.knots = X, np.asarray(spline.x)
         self._rewrite(refs, j, t_s)
         self.stats.used += 1
@@ -320,25 +315,20 @@ class Replanner:
 
     def _rewrite(self, refs: FlightSamples, j: int, t_s: float) -> None:
         """The reference's samples from ``t_s`` to the end of segment ``j``'s hold, from its
-        path now (the grasp compensation's shift kept)."""
+        path now (the grasp compensation's shift of the body's position kept)."""
         seg = self.segments[j]
         ref = seg.ref
         rows = np.nonzero((refs.t >= t_s) & (refs.t < ref.t_end) & (refs.segment == j))[0]
         if len(rows) == 0:
             return
-        ts = refs.t[rows] - ref.t0
-        shift = (refs.p[rows] - refs.q[rows, :3], refs.v[rows] - refs.qd[rows, :3])
-        shift_a = refs.a[rows] - refs.qdd[rows, :3]
-        q, qd, qdd = seg.path(ts)
-        q2, qd2, _ = seg.path(ts + DW_STEP_S)
-        w = base_rates(q[:, 3:6], qd[:, 3:6])
-        refs.q[rows], refs.qd[rows], refs.qdd[rows] = q, qd, qdd
-        refs.p[rows] = q[:, :3] + shift[0]
-        refs.v[rows] = qd[:, :3] + shift[1]
-        refs.a[rows] = qdd[:, :3] + shift_a
-        refs.R[rows] = base_rotation(q[:, 3:6])
-        refs.w[rows] = w
-        refs.dw[rows] = (base_rates(q2[:, 3:6], qd2[:, 3:6]) - w) / DW_STEP_S
+        shift = {
+            "p": refs.p[rows] - refs.q[rows, :3],
+            "v": refs.v[rows] - refs.qd[rows, :3],
+            "a": refs.a[rows] - refs.qdd[rows, :3],
+        }
+        new = flight_samples(refs.t[rows], lambda t: seg.path(t - ref.t0), refs.segment[rows])
+        for name in ("p", "v", "a", "R", "w", "dw", "q", "qd", "qdd"):
+            getattr(refs, name)[rows] = getattr(new, name) + shift.get(name, 0.0)
 
 
 __all__ = ["ReplanStats", "Replanner", "SplicedPath"]
