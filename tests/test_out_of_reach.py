@@ -63,6 +63,20 @@ def _goal_segment(result, step):
     return next(s for s in result.segments if s.name.endswith(suffix))
 
 
+def _assert_ends_inside(problem, seg, name, off=0.0):
+    """The segment's last waypoint is inside the relaxed ``problem``'s goal (within its
+    tolerance and one point tolerance more, ``off`` more in position)."""
+    n = seg.n_robot
+    q = problem.vkc.state(dict(zip(seg.joint_names[:n], seg.waypoints[-1, :n], strict=True)))
+    data = problem.vkc.model.createData()
+    pin.framesForwardKinematics(problem.vkc.model, data, q)
+    (goal,) = problem.goals
+    r = goal.residual(problem.vkc, data, q)
+    slack = goal.tolerance() + goal.point_tolerance()[goal.rows]
+    slack[: min(3, len(slack))] += off
+    assert np.all(np.abs(r) <= slack), (name, r, slack)
+
+
 @pytest.mark.parametrize("name", ["drawer", "cabinet", "lightbulb"])
 def test_the_relaxed_goal_holds_where_each_shipped_step_ends(name):
     """Each grasp, articulation, placement and insertion of the shipped tasks ends inside its
@@ -78,15 +92,7 @@ def test_the_relaxed_goal_holds_where_each_shipped_step_ends(name):
             assert problem is None
             continue
         assert problem is not None and not problem.vkc.chain_constraints  # free flight
-        seg = _goal_segment(plan.steps[k], step)
-        n = seg.n_robot
-        q = problem.vkc.state(dict(zip(seg.joint_names[:n], seg.waypoints[-1, :n], strict=True)))
-        data = problem.vkc.model.createData()
-        pin.framesForwardKinematics(problem.vkc.model, data, q)
-        (goal,) = problem.goals
-        r = goal.residual(problem.vkc, data, q)
-        slack = goal.tolerance() + goal.point_tolerance()[goal.rows]
-        assert np.all(np.abs(r) <= slack), (step.name, r, slack)
+        _assert_ends_inside(problem, _goal_segment(plan.steps[k], step), step.name)
         checked += 1
     assert checked >= 2
 
@@ -227,3 +233,127 @@ def test_the_hold_a_closing_needs_is_a_grasp_of_the_handle():
         tol = np.maximum(region.half_width, goal.point_tolerance()) + goal.point_tolerance()
         inside.append(bool(np.all(np.abs(d) <= tol)))
     assert any(inside)
+
+
+@pytest.mark.parametrize("name", ["drawer", "cabinet", "lightbulb"])
+def test_the_predicted_scenes_are_relaxations_of_the_planned_ones(name):
+    """Before each step, the scene predicted from the start alone (what is held, the joints
+    the articulations before set, the objects nobody moved) holds what the planned scene holds,
+    has its articulated joints at the planned values (within the articulation's tolerance),
+    keeps no object the planned scene lacks, and its relaxed goal holds where the step ends
+    (within the distance the planned articulations ended from their goal values: the goal of
+    a placement into a drawer moves with it)."""
+    from uamkit.tasks.reach import predicted_scenes
+
+    plan = plan_task(load_scenario(name))
+    assert plan.success
+    predicted = predicted_scenes(plan.task, plan.scenes[0])
+    checked = 0
+    for k, step in enumerate(plan.task.steps):
+        if k not in predicted:
+            continue
+        guess, real = predicted[k], plan.scenes[k]
+        if not isinstance(step, GraspStep):
+            assert guess.holding == real.holding, step.name
+        assert set(guess.objects) <= set(real.objects)
+        off = 0.0  # how far the planned articulations ended from the values predicted (m, rad)
+        for n, obj in guess.objects.items():
+            for joint, value in obj.q.items():
+                off = max(off, abs(value - real.objects[n].q[joint]))
+        assert off <= 0.0101, step.name  # within the articulations' joint tolerance
+        problem = relaxed_problem(plan.task, plan.platform, guess, k)
+        if problem is None:
+            continue
+        # a drawer's opening moves its goal by as much (m); a door's, times a lever < 1 m
+        _assert_ends_inside(problem, _goal_segment(plan.steps[k], step), step.name, off)
+        checked += 1
+    assert checked >= 2
+
+
+def test_a_later_step_out_of_reach_ends_the_task_before_the_cures_of_an_earlier_one(monkeypatch):
+    """The shipped out-of-reach cabinet with its door's opening made to fail at first: before
+    any cure of the opening, the later placement's goal is found out of reach (on the scene
+    the steps before it leave), and the task fails there, no cure tried."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    calls: list[int] = []
+
+    def failing_articulate(ctx, scene, step):
+        calls.append(step.index)
+        raise PlanningError("the chain does not close", category="chain")
+
+    monkeypatch.setitem(runner.ACTIONS, "articulate", failing_articulate)
+    result = plan_task(load_scenario(OUT_OF_REACH))
+    failed = result.failed_step
+    assert failed is not None and failed.index == 3 and failed.failure == "out of reach"
+    assert "step 2 failed before it: chain" in (failed.error or "")
+    assert BLOCKER.search(failed.error or ""), failed.error
+    assert calls == [1]  # the opening tried once: no cure
+    assert [s.index for s in result.steps] == [0, 3]
+    (problem,) = failed.problems
+    assert goal_reach(problem).reachable is False  # the full search agrees
+
+
+def test_a_later_steps_verdict_does_not_mind_a_start_its_scene_collides_with():
+    """The cabinet family's trial 38 starts where the opened door swings: the scene predicted
+    for the re-grasp of the handle has the robot's start in the door, which the verdict (asked
+    about the goal only) does not mind."""
+    from uamkit.campaign.spec import load_spec
+    from uamkit.errors import PlanningError
+    from uamkit.scenario import parse_scenario
+    from uamkit.tasks.actions import ActionContext
+    from uamkit.tasks.reach import predicted_scenes
+    from uamkit.tasks.runner import check_task, robot_platform
+
+    inst, _, _ = load_spec("cabinet").instance(38, 0)
+    task = parse_scenario(inst.raw).task
+    platform = robot_platform(task)
+    predicted = predicted_scenes(task, check_task(task, platform))
+    regrasp = max(k for k in predicted if isinstance(task.steps[k], GraspStep))
+    ctx = ActionContext(platform, task.steps[regrasp].planner)
+    with pytest.raises(PlanningError, match="starts in collision"):  # the case is the one meant
+        base.segment_problem(ctx, predicted[regrasp], [], name="start")
+    for k, scene in predicted.items():
+        reach = step_reach(task, platform, scene, k)
+        assert reach is not None and reach.verdict.reachable, task.steps[k].name
+
+
+def test_held_as_needed_then_failing_on_the_way_tries_that_hold_toward_other_end_states(
+    monkeypatch,
+):
+    """The shipped drawer task with its closing made to fail unless the re-grasp took the hold
+    the short search's goal state needs ("goal unreachable") and then, from the first end state
+    of that re-grasp, on the way ("collision"): the backtrack plans the re-grasp at the same hold
+    toward another end state, and the closing plans from there."""
+    from uamkit.errors import PlanningError
+    from uamkit.tasks import runner
+
+    tries: list = []
+    grasp, articulate = runner.ACTIONS["grasp"], runner.ACTIONS["articulate"]
+
+    def recording_grasp(ctx, scene, step):
+        tries.append((ctx.hold, bool(ctx.avoid)))
+        return grasp(ctx, scene, step)
+
+    def picky_articulate(ctx, scene, step):
+        if step.index == closing_index:
+            hold, away = tries[-1]
+            if hold is None:
+                raise PlanningError("the chain does not close", category="goal unreachable")
+            if not away:
+                raise PlanningError("a generator strikes the chest", category="collision")
+        return articulate(ctx, scene, step)
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", recording_grasp)
+    monkeypatch.setitem(runner.ACTIONS, "articulate", picky_articulate)
+    task = load_scenario("drawer").task
+    closing_index = max(s.index for s in task.steps if s.action == "articulate")
+    plan = runner.plan_steps(task)
+    assert plan.success, plan.failed_step and plan.failed_step.error
+    closing = plan.steps[closing_index]
+    assert any(f"{HELD_AS_NEEDED}, toward another end state" in n for n in closing.notes)
+    assert closing.backtracks == 2  # held as needed, then the same hold elsewhere
+    held = [t for t in tries if t[0] is not None]
+    assert [away for _, away in held] == [False, True]
+    assert held[0][0] is held[1][0]  # the same hold

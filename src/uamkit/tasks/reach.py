@@ -30,8 +30,21 @@ the step's, and no start or other way of the step before can help.
 The search is a short one (:data:`FAST_SAMPLES`, :data:`FAST_POLISH`), made at most once a
 step: where the goal sampler of a grasp's approach, a placement's carry or an insertion finds
 no goal state clear of obstacles (before the planner's attempts), or after the step first fails
-(before the cures). A campaign re-checks each "no" with the full search
-(:mod:`uamkit.campaign.trial`).
+(before the cures). Where the short search finds none but came near (within :data:`NEAR_M`
+of the clearances, or a clear state within :data:`NEAR_RAD` of the attitude limits), a longer
+one on other samples decides (:data:`NEAR_SAMPLES`, :data:`NEAR_POLISH`: it found the goal
+states of both placements the full search had refuted a short "no" on, in under 3 s). A
+campaign re-checks each "no" with the full search (:mod:`uamkit.campaign.trial`).
+
+A step's relaxed goal needs only what the steps before it leave that no way of doing them can
+change: what the gripper holds, the joint values the articulations before it set (a planned
+articulation ends within its joint tolerance of its goal value; so does a verdict asked on one
+way's planned scene differ from another's), and the objects nobody has moved.
+:func:`predicted_scenes` makes that scene for each later step before the steps in between are
+planned, with every object moved before it left out (more room, so a "no" there is a "no" for
+every way the steps before could be done); where a step fails before its cures, the sequence
+planner asks the later steps' verdicts on them first (:func:`uamkit.tasks.runner.plan_steps`),
+so that a task whose later step is out of reach is answered without curing the steps before it.
 A goto and a release get no verdict here and go through the cures as before.
 """
 
@@ -58,9 +71,14 @@ from uamkit.tasks.actions.place import place_goals
 from uamkit.tasks.actions.release import release_touch
 from uamkit.tasks.scene import Scene, released
 from uamkit.tasks.steps import ArticulateStep, GraspStep, InsertStep, PlaceStep, TaskSpec
+from uamkit.vkc.chain import Grasp, Held
 
 FAST_SAMPLES = 2000  # goal states sampled by the short search (the full one: 20000)
 FAST_POLISH = 12  # of which IK-polished (the full one: 40)
+NEAR_M = 0.03  # a short search's "no" this near the clearances is a longer search's to give
+NEAR_RAD = 0.1  # likewise, a clear state this near the attitude limits
+NEAR_SAMPLES = 6000  # that longer search's samples (others than the short one's) ...
+NEAR_POLISH = 24  # ... and polished
 FREE_YAW = (-np.pi, np.pi)
 
 
@@ -116,7 +134,10 @@ def _relaxed(task: TaskSpec, platform: PlatformModel, scene: Scene, index: int) 
             [grasp_goal(obj, step, w) for w in range(grasp_ways(step, obj))], f"{step.name}"
         )
         touch.append((obj.name, step.link))
-        return _Relaxed(segment_problem(ctx, scene, [goal], name=name, touch=touch))
+        # asked about its goal only: the start may collide (the robot's start, in a scene the
+        # steps before change: a door opened into where it started)
+        problem = segment_problem(ctx, scene, [goal], name=name, touch=touch, lenient_start=True)
+        return _Relaxed(problem)
     if isinstance(step, ArticulateStep):
         return _articulated(task, index, ctx, scene, step, name)
     if isinstance(step, PlaceStep | InsertStep):
@@ -147,7 +168,8 @@ def _relaxed(task: TaskSpec, platform: PlatformModel, scene: Scene, index: int) 
             region = goal.nearest_region(X_tcp)
             return rules[next(i for i, r in enumerate(composed) if r is region)](X_tcp)
 
-        return _Relaxed(segment_problem(ctx, free, [goal], name=name), held.name, link, hold_of)
+        problem = segment_problem(ctx, free, [goal], name=name, lenient_start=True)
+        return _Relaxed(problem, held.name, link, hold_of)
     return None
 
 
@@ -202,10 +224,65 @@ def step_reach(
     verdict = goal_reach(problem, samples=FAST_SAMPLES, polish=FAST_POLISH)
     if verdict.reachable is None:
         return None
+    if verdict.reachable is False and _near(verdict):
+        verdict = goal_reach(problem, samples=NEAR_SAMPLES, polish=NEAR_POLISH, seed=1)
     hold = None
     if verdict.state is not None and relaxed.hold_of is not None:
         hold = relaxed.hold_of(problem.vkc.frame_pose(verdict.state, TCP_FRAME))
     return StepReach(problem, verdict, relaxed.obj, relaxed.link, hold)
+
+
+def _near(verdict: GoalReach) -> bool:
+    """Whether a search that found no goal state came within :data:`NEAR_M` /
+    :data:`NEAR_RAD` of one."""
+    near_clear = verdict.blocked_by is not None and verdict.blocked_by[2] < NEAR_M
+    return near_clear or (verdict.clear_excess is not None and verdict.clear_excess < NEAR_RAD)
+
+
+def predicted_scenes(task: TaskSpec, scene: Scene) -> dict[int, Scene]:
+    """The scene before each step whose goal :func:`step_reach` can judge
+    before the steps in between are planned, from ``scene`` (the task's start): what the
+    gripper holds (taken by the last grasp before it, let go by a placement, an insertion or a
+    release), the articulated objects at the values the articulations before it set, and every
+    object moved before it left out (see the module). A grasp of an object moved before it,
+    and every step after a step of another kind than these, are not predicted."""
+    objects, moved = dict(scene.objects), set()
+    holding: tuple[str, str] | None = None  # (object, link) in the gripper
+    out: dict[int, Scene] = {}
+    for k, step in enumerate(task.steps):
+        kept = {n: o for n, o in objects.items() if n not in moved or (holding and n == holding[0])}
+        if not (isinstance(step, GraspStep) and step.object in moved):
+            out[k] = _predicted(scene, kept, None if isinstance(step, GraspStep) else holding)
+        if isinstance(step, GraspStep):
+            holding = (step.object, step.link)
+            if step.object in scene.movable:
+                moved.add(step.object)
+        elif isinstance(step, ArticulateStep):
+            obj = objects[step.object]
+            objects[step.object] = dataclasses.replace(obj, q={**obj.q, step.joint: step.value})
+        elif isinstance(step, PlaceStep | InsertStep) or step.action == "release":
+            holding = None
+        elif step.action != "goto":
+            break
+    return out
+
+
+def _predicted(
+    scene: Scene, objects: dict[str, SceneObject], holding: tuple[str, str] | None
+) -> Scene:
+    """``scene`` with ``objects`` and the gripper holding ``holding`` (a carried object at the
+    TCP, the hold itself left to the relaxed goal; an articulated one at its link)."""
+    grasp = held = None
+    if holding is not None:
+        obj = objects[holding[0]]
+        if holding[0] in scene.movable:
+            held = Held(obj, pin.SE3.Identity())
+        else:
+            grasp = Grasp(obj, holding[1])
+    movable = frozenset(n for n in scene.movable if n in objects)
+    return dataclasses.replace(
+        scene, objects=objects, movable=movable, grasp=grasp, held=held, supports={}
+    )
 
 
 def _movable_by_backtrack(task: TaskSpec, index: int) -> str | None:

@@ -24,7 +24,7 @@ from uamkit.plan import GripperEvent, ObjectState, Plan, PlanStep
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.tasks.actions import ACTIONS, REGISTRY, ActionContext, Holding, PlannedSegment, ways
-from uamkit.tasks.reach import StepReach, step_reach
+from uamkit.tasks.reach import StepReach, predicted_scenes, step_reach
 from uamkit.tasks.scene import Scene, initial_scene
 from uamkit.tasks.steps import (
     GraspStep,
@@ -322,9 +322,15 @@ class _Sequence:
     the results were before each step, and the short reach search's verdicts."""
 
     def __init__(
-        self, task: TaskSpec, platform: PlatformModel, say: Progress, cures: tuple[Cure, ...]
+        self,
+        task: TaskSpec,
+        platform: PlatformModel,
+        say: Progress,
+        cures: tuple[Cure, ...],
+        look_ahead: bool = True,
     ):
         self.task, self.platform, self.say, self.cures = task, platform, say, cures
+        self.look_ahead = look_ahead
         self.scenes = [check_task(task, platform)]
         self.results: list[StepResult] = []
         self.before: list[tuple[StepResult, ...]] = []  # the results as they were before each
@@ -392,6 +398,8 @@ class _Sequence:
         done = self.plan_step(self.scenes[k], step)
         if not done.result.success and done.result.failure not in FINAL:
             done = self.unless_out_of_reach(k, done)
+        if not done.result.success and done.result.failure not in FINAL and self.look_ahead:
+            done = self.unless_later_out_of_reach(k, done)
         for cure in self.cures:
             if done.result.success or done.result.failure in FINAL:
                 break
@@ -433,6 +441,34 @@ class _Sequence:
             problems=(error.problem,),
         )
 
+    def unless_later_out_of_reach(self, k: int, failed: _Planned) -> _Planned:
+        """Step ``k`` failed, its goal within reach: whether a later step's goal is out of
+        reach however the steps before it are done (:meth:`_Verdicts.later`). Where one is,
+        that step failed as :data:`OUT_OF_REACH` (the steps between not planned), and no cure
+        of step ``k`` is tried; else ``failed``."""
+        t0 = time.perf_counter()
+        later = self.verdicts.later(self.scenes[0], k)
+        spent = failed.result.planning_time_s + time.perf_counter() - t0
+        if later is None:
+            return failed.timed(spent)
+        i, error = later
+        step = self.task.steps[i]
+        self.say(f"  step {k + 1} failed, and a later one is out of reach: {error}")
+        text = str(error)
+        res = StepResult(
+            step.index,
+            step.name,
+            step.action,
+            False,
+            (),
+            spent,
+            error=f"{text[0].upper()}{text[1:]} (step {k + 1} failed before it: "
+            f"{failed.result.failure}).",
+            failure=OUT_OF_REACH,
+            problems=(error.problem,),
+        )
+        return _Planned(res)
+
     def other_ways(self, k: int, failed: _Planned, cure: Cure) -> _Planned:
         """Step ``k`` failed the way it was planned (as given): plan it its other ways (a
         grasp turned half a turn) from the same scene; with the reach search (the last but
@@ -457,9 +493,10 @@ class _Sequence:
     def backtrack(self, k: int, failed: _Planned, cure: Cure) -> _Planned:
         """Step ``k`` failed from where step ``k - 1`` left the robot: plan step ``k - 1``
         again, first (a grasp, where the short reach search found a goal state of step ``k``
-        that needs a hold; not with the reach search) at that hold, then (for a failure on
-        the path) toward other end states, then its other ways (a grasp turned), and step
-        ``k`` from each. The first that plans (with the results before step ``k`` and the
+        that needs a hold; not with the reach search) at that hold (and where step ``k`` then
+        fails on its path, at that hold toward other end states), then (for a failure on the
+        path) toward other end states, then its other ways (a grasp turned), and step ``k``
+        from each. The first that plans (with the results before step ``k`` and the
         scene it starts from, as planned again), else ``failed`` with what was tried."""
         task, reach = self.task, cure.reach
         prev, step, was = task.steps[k - 1], task.steps[k], self.results[k - 1]
@@ -477,19 +514,22 @@ class _Sequence:
         tries += [(OTHER_WAY, w, False, None) for w in range(ways(prev, task)) if w != was.way]
         done_how: set[str] = set()
         problems = failed.result.problems
-        no_other_end = False
+        exhausted: set[bool] = set()  # (held as needed or not) no other end state to try
         attempt = 0
-        for how, way, away, at in tries:
-            if away and no_other_end:
+        held_ends: list[np.ndarray] = []  # the end states of the grasp held as needed
+        for i, (how, way, away, at) in enumerate(tries):
+            held = at is not None
+            if away and held in exhausted:
                 continue
             attempt += 1
             self.say(f"  step {k + 1} failed from there; planning step {k} {how}")
-            avoid = {seg.name: tuple(ends)} if away else {}
+            avoid = {seg.name: tuple(held_ends if held else ends)} if away else {}
             again = self.plan_step(self.scenes[k - 1], prev, avoid, way, hold=at, ask=False)
             spent += again.result.planning_time_s
-            done_how.add(how)
+            done_how.update(h for h in (HELD_AS_NEEDED, OTHER_END, OTHER_WAY) if h in how)
             if not again.result.success:
-                no_other_end = no_other_end or away  # no other end state to try
+                if away:
+                    exhausted.add(held)
                 continue
             new_results = list(self.before[k - 1])
             if again.loose:
@@ -509,8 +549,15 @@ class _Sequence:
                 )
                 return dataclasses.replace(done, before=tuple(new_results), start=again.scene)
             problems += done.result.problems
-            if away:
-                ends.append(_defining_segment(again.result).waypoints[-1].copy())
+            end = _defining_segment(again.result).waypoints[-1].copy()
+            if held:
+                held_ends.append(end)
+                if len(held_ends) == 1 and done.result.failure in _PATH_FAILURES:
+                    # this step's goal is there, not its path from that end state: the same
+                    # hold toward other end states, before the other cures
+                    tries[i + 1 : i + 1] = [(f"{how}, {OTHER_END}", way, True, at)] * BACKTRACKS
+            elif away:
+                ends.append(end)
         hows = " and ".join(h for h in (HELD_AS_NEEDED, OTHER_END, OTHER_WAY) if h in done_how)
         tried = f" (step {k} was planned again {hows}; step {k + 1} still failed)" if hows else ""
         return failed.timed(spent, error=(failed.result.error or "") + tried, problems=problems)
@@ -521,12 +568,15 @@ def plan_steps(
     progress: Progress | None = None,
     resume: tuple[TaskPlan, int] | None = None,
     cures: tuple[Cure, ...] = CURES,
+    look_ahead: bool = True,
 ) -> TaskPlan:
     """Plan every step in order; a failed step stops the task (and is reported, not raised).
     ``resume`` = (an earlier plan, m): its first m steps are this task's (the same steps in
     the same scenes), so they are taken as it planned them and planning starts at step m.
     ``cures``: those tried on a failed step (default all; the task planner tries its other
-    sequences before them).
+    sequences before them). ``look_ahead``: before curing a failed step, ask whether a later
+    step is out of reach however the steps before it are done (the task planner, which learns
+    from the step that failed, does not).
 
     A step that fails in a way another start could cure is cured by :data:`CURES`, in order:
     the step before planned again and this one from there (toward other end states of the
@@ -542,10 +592,13 @@ def plan_steps(
     sampler of the step's own motion finds no goal state clear of obstacles, before its
     attempts): where it finds no goal state the step fails at once as :data:`OUT_OF_REACH`;
     where it finds one that needs a hold, the backtrack first plans the grasp before at that
-    hold (:data:`HELD_AS_NEEDED`)."""
+    hold (:data:`HELD_AS_NEEDED`). Where the failed step's goal is within reach, the later
+    steps' goals are put to it too, each on the scene the steps before it leave whatever way
+    they are done (:func:`uamkit.tasks.reach.predicted_scenes`): where one is out of reach,
+    the task fails there at once, its steps between not planned."""
     say = progress or (lambda _m: None)
     platform = robot_platform(task)
-    seq = _Sequence(task, platform, say, cures)
+    seq = _Sequence(task, platform, say, cures, look_ahead)
     t_all = time.perf_counter()
     n = len(task.steps)
     first = 0
@@ -582,6 +635,9 @@ class _Verdicts:
     def __init__(self, task: TaskSpec, platform: PlatformModel) -> None:
         self.task, self.platform = task, platform
         self.known: dict[int, StepReach | None] = {}
+        # the later steps' verdicts on their predicted scenes (uamkit.tasks.reach), once asked
+        self.ahead: dict[int, Scene] | None = None
+        self.ahead_known: dict[int, StepReach | None] = {}
 
     def get(self, scene: Scene, k: int) -> StepReach | None:
         """Step ``k``'s verdict (from ``scene``, the scene before it, the first time)."""
@@ -592,7 +648,25 @@ class _Verdicts:
     def error(self, scene: Scene, k: int) -> PlanningError | None:
         """Where step ``k`` is out of reach: the error saying so (its problem the relaxed
         one, for a longer search to confirm), else None."""
-        reach = self.get(scene, k)
+        return self._error(k, self.get(scene, k))
+
+    def later(self, start: Scene, k: int) -> tuple[int, PlanningError] | None:
+        """The first step after ``k`` whose goal is out of reach however the steps before it
+        are done, judged on its predicted scene (:func:`uamkit.tasks.reach.predicted_scenes`,
+        from ``start``, the task's), and the error saying so; None where none is."""
+        if self.ahead is None:
+            self.ahead = predicted_scenes(self.task, start)
+        for i, scene in self.ahead.items():
+            if i <= k:
+                continue
+            if i not in self.ahead_known:
+                self.ahead_known[i] = step_reach(self.task, self.platform, scene, i)
+            error = self._error(i, self.ahead_known[i])
+            if error is not None:
+                return i, error
+        return None
+
+    def _error(self, k: int, reach: StepReach | None) -> PlanningError | None:
         if reach is None or not reach.out_of_reach:
             return None
         return PlanningError(

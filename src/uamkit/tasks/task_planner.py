@@ -101,6 +101,7 @@ def plan_goals(task: TaskSpec, progress: Progress | None = None) -> TaskPlan:
             progress,
             resume=(earlier, reuse) if earlier is not None and reuse else None,
             cures=CURES if search.cures else (),
+            look_ahead=False,
         )
         done = TaskRound(
             r,
