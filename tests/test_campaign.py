@@ -433,3 +433,77 @@ def test_per_step_planning_counts_the_tasks_own_steps():
     # records without the step count: as many steps as any trial failed at
     old = [dict(row(None), steps=None), row(3)]
     assert sorted(summarize(old, "plan")["per_step_planning"], key=int) == ["0", "1", "2", "3"]
+
+
+@pytest.mark.slow
+def test_the_cabinet_rule_excludes_only_what_the_reach_search_finds_out_of_reach():
+    """The table 0.20 m from a low handle: no room (the full search names the table or the
+    door); 0.45 m: near, but the search finds a state, so kept; a high handle: kept without
+    a search (the generators pass above the table)."""
+    from uamkit.campaign import families as F
+
+    blocked = F.table_at_the_handle(0.35, 0.20)
+    assert F.table_near_the_handle(blocked) and not F.room_at_the_handle(blocked)
+    verdicts = F.handle_holdable(blocked)
+    assert any(v.reachable is False for v in verdicts)
+    assert all("table" in v.verdict() or "door" in v.verdict() for v in verdicts if not v.reachable)
+    roomy = F.table_at_the_handle(0.35, 0.45)
+    assert F.table_near_the_handle(roomy) and F.room_at_the_handle(roomy)
+    high = F.table_at_the_handle(0.70, 0.20)
+    assert not F.table_near_the_handle(high)
+
+
+def test_a_family_rule_draws_again_and_counts_what_it_excluded():
+    import dataclasses
+
+    from uamkit.campaign.families import Rule
+
+    seen = []
+
+    def every_other(task):
+        seen.append(task.name)
+        return len(seen) % 2 == 0
+
+    fam = dataclasses.replace(FAMILIES["drawer"], rules=(Rule("test", "every other", every_other),))
+    inst = fam.sample(np.random.default_rng(3))
+    plain = FAMILIES["drawer"].sample(np.random.default_rng(3))
+    assert inst.ruled_out == 1 and inst.redraws > plain.redraws
+    assert inst.raw != plain.raw  # the first sensible draw was excluded
+
+
+def test_the_campaign_tutorial_states_every_familys_ranges_and_rules():
+    """Each family's own parameters (a family built on another lists what it adds) and rules
+    are rows of the tutorial's tables, with the family's own words for why."""
+    from pathlib import Path
+
+    from uamkit.campaign.families import CABINET, DRAWER, describe, describe_rules
+
+    page = (Path(__file__).resolve().parents[1] / "docs/tutorials/campaign.md").read_text()
+    lines = page.splitlines()
+    inherited = {"cabinet_points": CABINET, "drawer_anywhere": DRAWER}
+    for name, fam in FAMILIES.items():
+        base = inherited.get(name, {})
+        for row in describe(fam):
+            if row["parameter"] in base:
+                continue
+            assert any(
+                line.startswith(f"| `{row['parameter']}` |") and line.endswith(f"| {row['why']} |")
+                for line in lines
+            ), (name, row["parameter"])
+        for rule in describe_rules(fam):
+            assert f"| {rule['rule']} | {rule['why']} |" in page, (name, rule["rule"])
+
+
+def test_a_campaign_states_what_it_ran_on_as_it_started(tmp_path, monkeypatch):
+    """``campaign.json``'s ``made_with`` is read as the campaign starts (a commit made while it
+    runs is not the code its workers loaded)."""
+    import itertools
+
+    import uamkit.campaign.run as run
+
+    readings = itertools.count()
+    monkeypatch.setattr(run, "provenance", lambda: {"uamkit": "x", "commit": next(readings)})
+    spec = _spec(tmp_path, '"steps.fly up.base.position" = { uniform = [[0, 0, 1], [0, 0, 2]] }', 2)
+    out = tmp_path / "out"
+    assert main(["campaign", str(spec), "--out", str(out), "--workers", "0"]) == 0
+    assert json.loads((out / "campaign.json").read_text())["made_with"]["commit"] == 0

@@ -6,11 +6,15 @@ start drawn from the ranges below, then the whole set-up turned to any heading a
 construction (the same geometry as the shipped task, reached from a similar side); what the
 ranges cannot rule out (the start overlapping the table, say) is checked after drawing, and the
 instance drawn again: each trial reports how many draws it needed (``redraws``), none is
-silently dropped.
+silently dropped. Where the platform physically cannot work in a part of the ranges that no
+single range can cut out (the table too near the opened door's handle for the platform to stand
+there), a family states it as a :class:`Rule` on the whole instance, with the reach search's
+evidence, and draws such instances again the same way.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Callable
@@ -21,8 +25,13 @@ import numpy as np
 
 from uamkit.campaign.scene_edit import Raw, move_scene, named
 from uamkit.errors import ScenarioError, UamkitError
+from uamkit.models.scene import SceneObject
+from uamkit.planning.reach import GoalReach, goal_reach
 from uamkit.scenario import parse_scenario, scenario_path
+from uamkit.tasks.reach import relaxed_problem
 from uamkit.tasks.runner import check_task, robot_platform
+from uamkit.tasks.scene import initial_scene
+from uamkit.tasks.steps import ArticulateStep, GraspStep, TaskSpec
 
 MAX_DRAWS = 50  # an instance that is not sensible after this many draws is an error
 
@@ -38,12 +47,24 @@ class Range:
 
 
 @dataclass(frozen=True)
+class Rule:
+    """A condition on a whole drawn instance, where the platform physically cannot work in a
+    part of the ranges no single range can cut out: ``holds`` on the parsed task; ``why``
+    says what the platform cannot do there and how that was shown."""
+
+    name: str
+    why: str
+    holds: Callable[[TaskSpec], bool]
+
+
+@dataclass(frozen=True)
 class Instance:
     """A drawn scenario (as data), the parameters it was drawn with, and the redraws needed."""
 
     raw: Raw
     params: dict[str, float]
     redraws: int = 0
+    ruled_out: int = 0  # of the redraws, those a family's rule excluded
 
 
 PI = math.pi
@@ -205,6 +226,99 @@ def _cabinet(p: dict[str, float]) -> Raw:
 
 SHELF_TARGET_Z_M = 0.265  # a point target's height: 5 mm above the shelf (its top at 0.26)
 
+# Where the table stands near the opened door's handle, the platform holding the handle may
+# have no room: its generators reach 0.33 m out from its centre (with their rotors), and with
+# the handle less than 0.10 m above the table's top they are at the table's height. Whether it
+# has room is the full reach search's verdict on holding the handle with the door open (no goal
+# state clear of obstacles and within the attitude limits among 20 000 sampled: out of reach
+# however the platform is flown there). The search (about 5 s a grasp) is asked only where the
+# table is near: within HANDLE_ROOM_M of the handle, its top less than HANDLE_OVER_TABLE_M
+# below it. Elsewhere the instance is kept unasked (the search over the cabinet's height and the
+# gap, docs/campaigns/0.1.0/cabinet/handle_room.py, finds a goal state everywhere there).
+HANDLE_OVER_TABLE_M = 0.15
+HANDLE_ROOM_M = 0.50
+
+
+def opened_cabinet(task: TaskSpec) -> tuple[SceneObject, list[GraspStep]]:
+    """The cabinet with its door at the opening's goal value, and the steps that grasp its
+    handle."""
+    cabinet = next(o for o in task.objects if o.name == "cabinet")
+    opening = next(
+        s for s in task.steps if isinstance(s, ArticulateStep) and s.object == cabinet.name
+    )
+    grasps = [s for s in task.steps if isinstance(s, GraspStep) and s.object == cabinet.name]
+    return dataclasses.replace(cabinet, q={**cabinet.q, opening.joint: opening.value}), grasps
+
+
+def table_near_the_handle(task: TaskSpec) -> bool:
+    """Whether the table's top is less than :data:`HANDLE_OVER_TABLE_M` below the opened door's
+    handle and its footprint nearer than :data:`HANDLE_ROOM_M` to it."""
+    opened, grasps = opened_cabinet(task)
+    table = next(o for o in task.objects if o.name == "table")
+    handle = opened.link_poses()[grasps[0].link].translation
+    top = table.affordances.surfaces["top"]
+    h = table.link_poses()[top.link].actInv(handle)  # the handle in the top's frame
+    if h[2] - top.height >= HANDLE_OVER_TABLE_M:
+        return False
+    dx = max(top.lower[0] - h[0], 0.0, h[0] - top.upper[0])
+    dy = max(top.lower[1] - h[1], 0.0, h[1] - top.upper[1])
+    return math.hypot(dx, dy) < HANDLE_ROOM_M
+
+
+def handle_holdable(task: TaskSpec) -> list[GoalReach]:
+    """The full reach search's verdict on each step that grasps the cabinet's door handle (any
+    of its ways, within the step's own limits) with the door at the opening's goal value, from
+    the task's start scene less what the gripper can carry (the toy is elsewhere by then)."""
+    opened, grasps = opened_cabinet(task)
+    platform = robot_platform(task)
+    start = initial_scene(task, platform).with_object(opened)
+    fixed = {n: o for n, o in start.objects.items() if n not in start.movable}
+    scene = dataclasses.replace(start, objects=fixed, movable=frozenset())
+    verdicts = []
+    for grasp in grasps:
+        problem = relaxed_problem(task, platform, scene, grasp.index)
+        if problem is None:
+            raise UamkitError(f"step '{grasp.name}' (a grasp of the cabinet) has no relaxed goal")
+        verdicts.append(goal_reach(problem))
+    return verdicts
+
+
+def room_at_the_handle(task: TaskSpec) -> bool:
+    """Whether the platform can hold the opened door's handle where the table stands (see
+    :data:`HANDLE_ROOM_M`): the table not near it, or the full reach search finding a goal
+    state of holding it for every step that does."""
+    if not table_near_the_handle(task):
+        return True
+    return all(v.reachable is not False for v in handle_holdable(task))
+
+
+def table_at_the_handle(height_m: float, gap_m: float, door_rad: float = -1.41) -> TaskSpec:
+    """The cabinet family's task (its ranges' middles otherwise) with the cabinet ``height_m``
+    up, the door at ``door_rad`` and the table on the door's swing side, square to the cabinet,
+    its near edge ``gap_m`` beyond the opened door's handle: where the rule's evidence is
+    measured (``docs/campaigns/0.1.0/cabinet/handle_room.py``) and tested."""
+    p = {k: (r.low + r.high) / 2 for k, r in CABINET.items()}
+    p |= dict(cabinet_height_m=height_m, table_side=1.0, table_x_m=1.9, table_yaw_rad=0.0)
+    p |= dict(start_x_m=2.6, start_y_m=-0.6, start_z_m=1.2, door_angle_rad=door_rad)
+    far = parse_scenario(_cabinet(p | {"table_y_m": 1.4})).task
+    opened, grasps = opened_cabinet(far)
+    handle_y = opened.link_poses()[grasps[0].link].translation[1]
+    table = next(o for o in far.objects if o.name == "table")
+    half = table.affordances.surfaces["top"].upper[1]
+    return parse_scenario(_cabinet(p | {"table_y_m": handle_y + gap_m + half})).task
+
+
+CABINET_RULES = (
+    Rule(
+        "room at the handle",
+        "the platform can hold the opened door's handle: where the table stands within "
+        f"{HANDLE_ROOM_M:.2f} m of it and its top less than {HANDLE_OVER_TABLE_M:.2f} m below "
+        "it, the full reach search on holding the handle with the door at the drawn opening "
+        "(20 000 states sampled) finds one clear of obstacles and within the attitude limits",
+        room_at_the_handle,
+    ),
+)
+
 
 LIGHTBULB = {
     **SCENE,
@@ -300,6 +414,7 @@ class Family:
     description: str
     ranges: dict[str, Range]
     build: Callable[[dict[str, float]], Raw]
+    rules: tuple[Rule, ...] = ()
 
     def sample(self, rng: np.random.Generator, obstacles: int = 0) -> Instance:
         """A sensible instance (drawn again while it is not; ``redraws`` counts how often),
@@ -313,7 +428,7 @@ class Family:
             raw["name"] = f"{self.name}_instance"
             return raw, p
 
-        return first_sensible(draw, f"family '{self.name}'")
+        return first_sensible(draw, f"family '{self.name}'", self.rules)
 
 
 # optional extra obstacles ("clutter"): upright boxes standing on the floor of the set-up
@@ -354,23 +469,37 @@ def _clutter(raw: Raw, rng: np.random.Generator, n: int) -> dict[str, float]:
     return params
 
 
-def first_sensible(draw: Callable[[], tuple[Raw, dict[str, Any]]], what: str) -> Instance:
-    """The first of ``draw()``'s instances that is :func:`sensible`, with the redraws counted."""
+def first_sensible(
+    draw: Callable[[], tuple[Raw, dict[str, Any]]], what: str, rules: tuple[Rule, ...] = ()
+) -> Instance:
+    """The first of ``draw()``'s instances that is :func:`sensible` and keeps every rule, with
+    the redraws counted (and of them, those a rule excluded)."""
+    ruled_out = 0
     for k in range(MAX_DRAWS):
         raw, params = draw()
-        if sensible(raw):
-            return Instance(raw, params, k)
+        task = sensible_task(raw)
+        if task is None:
+            continue
+        if all(rule.holds(task) for rule in rules):
+            return Instance(raw, params, k, ruled_out)
+        ruled_out += 1
     raise UamkitError(f"{what}: no sensible instance in {MAX_DRAWS} draws")
 
 
-def sensible(raw: Raw) -> bool:
-    """The instance is a valid scenario whose start is within the limits and collision-free."""
+def sensible_task(raw: Raw) -> TaskSpec | None:
+    """The instance's task where it is a valid scenario whose start is within the limits and
+    collision-free, else None."""
     try:
         task = parse_scenario(raw).task
         check_task(task, robot_platform(task))
     except ScenarioError:
-        return False
-    return True
+        return None
+    return task
+
+
+def sensible(raw: Raw) -> bool:
+    """The instance is a valid scenario whose start is within the limits and collision-free."""
+    return sensible_task(raw) is not None
 
 
 FAMILIES: dict[str, Family] = {
@@ -388,12 +517,14 @@ FAMILIES: dict[str, Family] = {
         "open a cabinet door, put a toy anywhere on its shelf, close the door",
         CABINET,
         _cabinet,
+        CABINET_RULES,
     ),
     "cabinet_points": Family(
         "cabinet_points",
         "open a cabinet door, put a toy at a point of its shelf, close the door",
         CABINET_POINTS,
         _cabinet,
+        CABINET_RULES,
     ),
     "lightbulb": Family(
         "lightbulb",
@@ -415,6 +546,11 @@ def family(name: str) -> Family:
     if name not in FAMILIES:
         raise ScenarioError(f"unknown family '{name}'; families are: {', '.join(FAMILIES)}")
     return FAMILIES[name]
+
+
+def describe_rules(fam: Family) -> list[dict[str, str]]:
+    """The family's rules as rows (for the documentation and ``campaign.json``)."""
+    return [{"rule": r.name, "why": r.why} for r in fam.rules]
 
 
 def describe(fam: Family) -> list[dict[str, Any]]:

@@ -128,6 +128,12 @@ def _goal_level(goals: dict[str, Any] | None) -> list[str]:
     ]
 
 
+def _redraws(summary: dict[str, Any]) -> str:
+    ruled = summary.get("ruled_out")
+    by_rules = f", {ruled} of them by the family's rules" if ruled else ""
+    return f"{summary['redraws']} instances drawn again (not sensible{by_rules})"
+
+
 def write_report(
     out: Path, spec: CampaignSpec, rows: list[dict[str, Any]], summary: dict[str, Any]
 ) -> Path:
@@ -147,7 +153,7 @@ def write_report(
         f"<h1>Campaign {e(spec.name)}</h1>",
         f"<p>{summary['trials']} trials, mode <b>{e(spec.mode)}</b>, seed {spec.seed}"
         + (f", family <b>{e(spec.family)}</b>" if spec.family else "")
-        + f"; {summary['redraws']} instances drawn again (not sensible); "
+        + f"; {_redraws(summary)}; "
         + f"{summary.get('planned_after_backtrack', 0)} planned after backtracking.</p>",
         "<table><tr><th>rate</th><th>value</th></tr>",
         f"<tr><td>success</td><td>{_rate(summary['success'])}</td></tr>",

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from uamkit.campaign.families import FAMILIES, describe
+from uamkit.campaign.families import FAMILIES, describe, describe_rules
 from uamkit.campaign.report import write_report
 from uamkit.campaign.spec import CampaignSpec
 from uamkit.campaign.stats import summarize
@@ -119,6 +119,7 @@ def run_campaign(
     """Run the trials ``out`` does not hold yet, then write the tables, the failures and the
     report from every record."""
     store = CampaignStore(out, spec)
+    made_with = provenance()  # as it starts: what the workers load (a commit made meanwhile is not)
     todo = store.missing()
     done = spec.trials - len(todo)
     successes = sum(1 for r in store.rows() if r["success"])
@@ -139,12 +140,13 @@ def run_campaign(
                     done, successes = done + 1, successes + bool(row["success"])
                     say(done, spec.trials, successes)
     wall = time.perf_counter() - t0
-    summary = finish(store)
+    summary = finish(store, made_with)
     return CampaignResult(store.out, summary, len(todo), wall)
 
 
-def finish(store: CampaignStore) -> dict[str, Any]:
-    """``trials.parquet``, ``failures/``, ``campaign.json`` and ``report.html`` from the records."""
+def finish(store: CampaignStore, made_with: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``trials.parquet``, ``failures/``, ``campaign.json`` and ``report.html`` from the records;
+    ``made_with``: what ran them (default: :func:`uamkit.io.provenance` now)."""
     spec = store.spec
     rows = store.rows()
     store.write_parquet(rows)
@@ -156,9 +158,10 @@ def finish(store: CampaignStore) -> dict[str, Any]:
         "seed": spec.seed,
         "family": spec.family,
         "fingerprint": spec.fingerprint,
-        "made_with": provenance(),
+        "made_with": made_with or provenance(),
         **summarize(rows, spec.mode),
         "ranges": describe(FAMILIES[spec.family]) if spec.family else None,
+        "rules": describe_rules(FAMILIES[spec.family]) if spec.family else None,
         "vary": [{"path": d.path, "kind": d.kind, "args": list(d.args)} for d in spec.vary],
         "failure_files": [str(p.relative_to(store.out)) for p in failures],
         "out_of_reach_files": [str(p.relative_to(store.out)) for p in dropped],

@@ -43,6 +43,8 @@ def summarize(rows: list[dict[str, Any]], mode: str) -> dict[str, Any]:
         "success": rate(sum(1 for r in rows if r["success"]), n),
         "planning": rate(planned, n),
         "redraws": sum(r["redraws"] or 0 for r in rows),
+        # of them, excluded by the family's rules (records of earlier versions have none)
+        "ruled_out": sum(r.get("ruled_out") or 0 for r in rows),
         # planned only after a step was planned again toward another end state (see
         # uamkit.tasks.runner); records of earlier versions have no such column
         "planned_after_backtrack": sum(

@@ -58,6 +58,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "trial": trial,
         "noise_seed": None,
         "redraws": None,
+        "ruled_out": None,  # of the redraws, those the family's rules excluded
         "success": False,
         "plan_success": False,
         "failed_step": None,
@@ -154,7 +155,7 @@ def run_trial(doc: dict[str, Any], trial: int) -> dict[str, Any]:
         t_first = time.perf_counter()
         for skip in range(MAX_OUT_OF_REACH + 1):
             inst, conditions, noise_seed = spec.instance(trial, skip)
-            row.update(noise_seed=noise_seed, redraws=inst.redraws)
+            row.update(noise_seed=noise_seed, redraws=inst.redraws, ruled_out=inst.ruled_out)
             row.update({f"p:{k}": v for k, v in inst.params.items()})
             row.update({f"c:{k}": v for k, v in conditions.items()})
             scenario = parse_scenario(instance_scenario(inst, conditions, noise_seed))
