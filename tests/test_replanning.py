@@ -40,7 +40,7 @@ def _replanner(planned, clock=None):
 def _moment(rp: Replanner, refs) -> tuple[int, float, int]:
     """A row in the longest segment that replans, a second into its motion."""
     j = max(
-        (k for k, s in enumerate(rp.segments) if s.problem is not None),
+        (k for k, s in enumerate(rp.segments) if s.replans),
         key=lambda k: rp.segments[k].ref.duration,
     )
     ref = rp.segments[j].ref
@@ -86,8 +86,9 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
     np.testing.assert_allclose(qd, (qp - qm) / (2 * h), atol=1e-5)
     np.testing.assert_allclose(qdd, (qdp - qdm) / (2 * h), atol=1e-4)
     # the new rest is what was verified, at the margin the push asked for
-    assert rp.stats.margins[0] == pytest.approx(seg.problem.options.safety_distance_m + 0.02)
-    rest = widened(seg.problem, rp.stats.margins[0], seg.X[0], seg.X[-1], len(seg.X))
+    problem = rp.solver.problems[j]
+    assert rp.stats.margins[0] == pytest.approx(problem.options.safety_distance_m + 0.02)
+    rest = widened(problem, rp.stats.margins[0], seg.X[0], seg.X[-1], len(seg.X))
     assert verify_problem(rest, seg.X).ok
     np.testing.assert_allclose(seg.X[-1], old_end, atol=1e-12)  # the next segment starts there
 
@@ -188,3 +189,110 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monk
     assert report["made_with"]["commit"] == 0  # read as it started
     assert main(["bench", "inflight", "--presets", "nowhere", "--seeds", "1"]) == 2
     assert "presets of ideal" in capsys.readouterr().err
+
+
+def _job(rp: Replanner, refs, j: int, row: int, margin: float):
+    """The job the replanner would submit at ``row`` for segment ``j``."""
+    from uamkit.sim.replanning import RestJob
+
+    seg = rp.segments[j]
+    tau = float(refs.t[row]) - seg.ref.t0
+    x_s = seg.path(np.array([tau]))[0][0]
+    return RestJob(7, j, x_s, seg.X, 3.0, len(seg.X) - 3, margin)
+
+
+def test_the_rigs_worker_answers_as_the_loop_itself_would(drawer):
+    """The process beside the rig's loop (`uamkit.rig.replan.RemoteSolver`) plans the scenario
+    again, says which segments replan as the simulator's solver does, answers a job with the
+    same verified rest, and answers only the last job asked (an older answer is dropped)."""
+    import time
+
+    from uamkit.rig.replan import RemoteSolver
+    from uamkit.sim.replanning import LocalSolver
+
+    _, refs, rp = _replanner(drawer)
+    j, _, row = _moment(rp, refs)
+    local = rp.solver
+    assert isinstance(local, LocalSolver)
+    job = _job(rp, refs, j, row, 0.03)
+    local.submit(job)
+    expected = local.poll()
+    assert expected is not None and expected.X is not None and local.poll() is None
+    remote = RemoteSolver(drawer.plan)
+    try:
+        assert remote.ready(timeout_s=240.0) is None
+        assert remote.replannable == local.replannable
+        assert remote.safety_m == pytest.approx(local.safety_m)
+        remote.submit(dataclasses.replace(job, id=1))
+        remote.submit(job)  # the one the loop waits for now
+        deadline = time.monotonic() + 120.0
+        answer = None
+        while answer is None and time.monotonic() < deadline:
+            answer = remote.poll()
+            time.sleep(0.01)
+        assert answer is not None and answer.id == job.id
+        np.testing.assert_allclose(answer.X, expected.X, atol=1e-9)
+        assert remote.poll() is None  # the older job's answer was dropped
+    finally:
+        remote.close()
+    assert not remote.process.is_alive()
+
+
+def test_the_rigs_worker_refuses_a_plan_its_scenario_no_longer_makes(drawer):
+    """A plan whose waypoints are not what its scenario plans now (here, one moved 1 mm) is
+    not replanned: the worker says where they differ, for the pre-flight check."""
+    from uamkit.rig.replan import RemoteSolver, plans_alike
+
+    plan = drawer.plan
+    moved = [np.asarray(s.waypoints, dtype=float) for st in plan.steps for s in st.segments]
+    again = [x.copy() for x in moved]
+    again[2][3, 0] += 0.001
+    assert plans_alike(moved, moved) is None
+    assert "segment 2" in plans_alike(moved, again)
+    assert "segments planned again" in plans_alike(moved, again[:-1])
+    step = plan.steps[0]
+    seg = step.segments[0]
+    bent = np.array(seg.waypoints, dtype=float)
+    bent[1, 0] += 0.001
+    steps = (
+        dataclasses.replace(step, segments=(dataclasses.replace(seg, waypoints=bent),
+                                            *step.segments[1:])),
+        *plan.steps[1:],
+    )  # fmt: skip
+    remote = RemoteSolver(dataclasses.replace(plan, steps=steps))
+    try:
+        why = remote.ready(timeout_s=240.0)
+    finally:
+        remote.close()
+    assert why is not None and "now plans otherwise" in why and "segment 0" in why
+
+
+def test_an_articulation_replans_on_its_chain_from_a_waypoint(drawer):
+    """Pushed 1 cm off while closing the drawer (the chain closed through the drawer's joint):
+    the rest starts at the plan's next waypoint at or after the latency (a state on the chain),
+    keeps the chain closed and the drawer's joint at its goal at the end, verifies at the wider
+    margin (the drawer's own pairs against the world at their planned distance), and joins
+    the reference without a jump."""
+    from uamkit.sim.replanning import path_time
+
+    reference, refs, rp = _replanner(drawer)
+    j = next(k for k, s in enumerate(rp.segments) if s.articulated and "close" in s.ref.name)
+    seg = rp.segments[j]
+    W0, previous = seg.W.copy(), seg.path
+    assert W0.shape[1] == len(drawer.plan.robot_joints) + 1  # the drawer's joint last
+    row = int(np.searchsorted(refs.t, seg.ref.t0 + 1.0))
+    t = float(refs.t[row])
+    assert rp.tick(t, refs.q[row, :3] + np.array([0.01, 0.0, 0.0]), refs, row)
+    k = len(W0) - len(seg.W)  # the rest began at waypoint k of the plan
+    np.testing.assert_allclose(seg.W[0], W0[k], atol=1e-12)
+    np.testing.assert_allclose(seg.W[-1], W0[-1], atol=1e-12)
+    tau_s = path_time(seg.ref.path, float(seg.knots[0]))
+    assert t + SETTINGS.replan_latency_s <= seg.ref.t0 + tau_s + 1e-9
+    assert seg.ref.t0 + tau_s < t + SETTINGS.replan_latency_s + seg.ref.duration / 10
+    for a, b in zip(seg.path(np.array([tau_s])), previous(np.array([tau_s])), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    problem = rp.solver.problems[j]
+    rest = widened(problem, rp.stats.margins[0], seg.W[0], seg.W[-1], len(seg.W))
+    report = verify_problem(rest, seg.W)
+    assert report.ok and report.max_chain_error < 3e-3
+    assert rp.stats.margins[0] == pytest.approx(problem.options.safety_distance_m + 0.01)

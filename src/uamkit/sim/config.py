@@ -20,8 +20,56 @@ RATES, NOISE, LOOP = "rates and delay", "noise (standard deviations)", "the loop
 REPLAN = "replanning in flight (uamkit.sim.replanning)"
 
 
+@dataclass(frozen=True, kw_only=True)
+class ReplanSettings:
+    """Replanning in flight (:mod:`uamkit.sim.replanning`): the simulator's ``[sim]`` and a rig
+    file's top level have these settings, declared once here."""
+
+    replan_hz: float = setting(
+        0.0,
+        "replan the rest of the segment being flown this often (0: never; needs the plan's "
+        "planning problems: `uamkit run` has them, `uamkit fly` plans the scenario again for them)",
+        unit="Hz",
+        low=0,
+        high=50,
+        group=REPLAN,
+    )
+    replan_latency_s: float = setting(
+        0.1,
+        "a replan begun at t is flown from t plus this (its latency)",
+        unit="s",
+        low=0.01,
+        high=1.0,
+        group=REPLAN,
+    )
+    replan_blend_s: float = setting(
+        0.3,
+        "the reference flown hands over to a replanned one over this",
+        unit="s",
+        low=0.02,
+        high=0.5,
+        high_open=True,
+        group=REPLAN,
+    )
+    replan_error_m: float = setting(
+        0.0,
+        "a tracking error beyond this replans at once (0: on the period only)",
+        unit="m",
+        low=0,
+        group=REPLAN,
+    )
+    replan_margin_gain: float = setting(
+        1.0,
+        "a replan's clearance margin: the plan's and this times the largest tracking error of "
+        "the last second (no more than where the reference is then)",
+        low=0,
+        high=10,
+        group=REPLAN,
+    )
+
+
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(ReplanSettings):
     """Rates (Hz), delay (s), noise (standard deviations, SI units), seed and allocator."""
 
     physics_hz: int = setting(1000, "MuJoCo's rate", unit="Hz", low=1, group=RATES)
@@ -95,47 +143,6 @@ class SimConfig:
         group=LOOP,
     )
     seed: int = setting(0, "the noise's and the disturbances' random streams", group=LOOP)
-    replan_hz: float = setting(
-        0.0,
-        "replan the rest of the segment being flown this often (0: never; needs the plan's "
-        "planning problems, as `uamkit run` has them)",
-        unit="Hz",
-        low=0,
-        high=50,
-        group=REPLAN,
-    )
-    replan_latency_s: float = setting(
-        0.1,
-        "a replan begun at t is flown from t plus this (its latency)",
-        unit="s",
-        low=0.01,
-        high=1.0,
-        group=REPLAN,
-    )
-    replan_blend_s: float = setting(
-        0.3,
-        "the reference flown hands over to a replanned one over this",
-        unit="s",
-        low=0.02,
-        high=0.5,
-        high_open=True,
-        group=REPLAN,
-    )
-    replan_error_m: float = setting(
-        0.0,
-        "a tracking error beyond this replans at once (0: on the period only)",
-        unit="m",
-        low=0,
-        group=REPLAN,
-    )
-    replan_margin_gain: float = setting(
-        1.0,
-        "a replan's clearance margin: the plan's and this times the largest tracking error of "
-        "the last second (no more than where the reference is then)",
-        low=0,
-        high=10,
-        group=REPLAN,
-    )
     interaction: Interaction = field(default_factory=Interaction)
     mismatch: Mismatch = field(default_factory=Mismatch)
     wind: Wind = field(default_factory=Wind)

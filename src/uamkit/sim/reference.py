@@ -85,6 +85,9 @@ class SegmentReference:
     attachment: Attachment | None = None
     step: int = 0
     events: tuple[GripperEvent, ...] = ()
+    # the plan's waypoints, every joint of the segment's chain (the robot's first, then an
+    # articulated object's): what replanning an articulation starts from
+    waypoints: np.ndarray | None = None
 
     @property
     def t_end(self) -> float:
@@ -101,10 +104,11 @@ class Reference:
         t = 0.0
         for k, step in enumerate(plan.steps):
             for seg in step.segments:
-                path = time_path(np.asarray(seg.waypoints)[:, :n], seg.joint_names[:n])
+                W = np.asarray(seg.waypoints, dtype=float)
+                path = time_path(W[:, :n], seg.joint_names[:n])
                 self.segments.append(
                     SegmentReference(
-                        seg.name, t, path.duration, hold_s, path, seg.attachment, k, seg.events
+                        seg.name, t, path.duration, hold_s, path, seg.attachment, k, seg.events, W
                     )
                 )
                 t += path.duration + hold_s

@@ -32,9 +32,17 @@ by a factor of 1.3 to 1.6 each replan until the platform struck the table; re-an
 position alone cut the flown clearance of one seed from 8.0 to 4.8 mm and struck the table on
 the other.
 
-Which segments replan: those whose chain is the robot alone (free flight, a carry with the
-object rigidly held). A segment that moves an articulated object (its chain closed through
-the object's joints) keeps its plan.
+Which segments replan: every segment with a planning problem. A free flight or a carry (the
+object rigidly held) starts where the reference will be at the splice time. An articulation
+(its chain closed through the object's joints: a drawer opened, a door closed) starts at its
+plan's first waypoint at or after that time, a state the plan verified on the chain (the
+reference between waypoints is a spline, off the chain by millimetres), and is replanned with
+the chain's closure as it was planned; its margin widens the robot's pairs only, since the
+pairs of the moved object against the world follow its joint, which no replan changes.
+
+Where each replan is solved is apart from this policy (:class:`RestSolver`): the simulator
+solves it at once (:class:`LocalSolver`), a rig in a process beside its loop
+(:mod:`uamkit.rig.replan`).
 """
 
 from __future__ import annotations
@@ -45,17 +53,18 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 from scipy.interpolate import CubicSpline
 
 from uamkit.errors import PlanningError
+from uamkit.models.scene import SEP
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.solver import replan, verify_problem, warm_seed
-from uamkit.sim.config import SimConfig
+from uamkit.sim.config import ReplanSettings
 from uamkit.sim.reference import FlightSamples, Reference, flight_samples
 from uamkit.trajectory import SPEED, TimedPath, joint_kind, minimum_jerk
 
@@ -145,7 +154,8 @@ def widened(
     """``problem`` from ``start`` to its goal at ``end`` in ``waypoints``, every pair kept
     ``margin`` apart (where wider than the problem's own distances) except where the start or
     the end is nearer: there, no nearer than the start and the end are (and never nearer than
-    the problem's own distance), so that both ends stay valid."""
+    the problem's own distance), so that both ends stay valid; in an articulation, the pairs
+    the robot's links are not in keep theirs (:func:`_chain_driven`)."""
     base = problem.options.safety_distance_m
     options = dataclasses.replace(problem.options, n_waypoints=waypoints)
     if margin <= base:
@@ -161,8 +171,41 @@ def widened(
             floor = problem.pair_safety.get(links, base)
             caps[links] = max(floor, min(caps.get(links, margin), near.distance))
     options = dataclasses.replace(options, safety_distance_m=margin)
-    pairs = {**problem.pair_safety, **caps}
+    pairs = {**problem.pair_safety, **caps, **_chain_driven(problem, model)}
     return dataclasses.replace(problem, start=start, options=options, pair_safety=pairs)
+
+
+def _chain_driven(problem: TrajOptProblem, model: CollisionModel) -> dict[frozenset[str], float]:
+    """In an articulation, the pairs with no link of the robot's (the moved object and what it
+    carries against the world) keep the distance they were planned with: the object's path is
+    its joint's, which the replan keeps, so no replan can widen them (asked to, it breaks the
+    chain); the tracking error moves the robot's links."""
+    if problem.vkc.grasp is None:
+        return {}
+    tree = problem.vkc.tree
+    # the robot's links: under the chain's first joint (the virtual base's), none an object's
+    below = tree.subtree_links(tree.joint(problem.vkc.joint_names[0]).child)
+    robot = {name for name in below if SEP not in name}
+    base = problem.options.safety_distance_m
+    return {
+        frozenset(links): problem.pair_safety.get(frozenset(links), base)
+        for links in model.pair_links
+        if links[0] not in robot and links[1] not in robot
+    }
+
+
+def path_time(path: TimedPath, u: float) -> float:
+    """When (from the segment's start) ``path``'s parameter reaches ``u``: its minimum-jerk
+    law inverted (by bisection: the law rises monotonically)."""
+    target = min(max(u / path.length, 0.0), 1.0)
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if float(minimum_jerk(np.array(mid))[0]) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi) * path.duration
 
 
 def _spline_on(X: np.ndarray, joint_names: Sequence[str], u0: float, u1: float) -> CubicSpline:
@@ -176,142 +219,297 @@ def _spline_on(X: np.ndarray, joint_names: Sequence[str], u0: float, u1: float) 
     return CubicSpline(u, X, axis=0, bc_type="natural")
 
 
-class _Segment:
-    """What the replanner keeps of one segment: its problem, the trajectory now flown (the
-    robot's joints) and where on the path each of its waypoints lies, and the path itself."""
+@dataclass(frozen=True, eq=False)
+class RestJob:
+    """A replan asked of a :class:`RestSolver`: segment ``segment``'s rest from ``start`` (where
+    the reference will be at the splice time) to the end of ``X`` (the waypoints flown now),
+    in ``waypoints``, warm-started from ``X`` from ``at`` on (a fractional index into it), kept
+    ``margin`` from the obstacles (:func:`widened`). ``id`` tells its answer from others'."""
 
-    def __init__(self, ref: Any, problem: TrajOptProblem | None, n_robot: int):
+    id: int
+    segment: int
+    start: np.ndarray
+    X: np.ndarray
+    at: float
+    waypoints: int
+    margin: float
+
+
+@dataclass(frozen=True, eq=False)
+class RestAnswer:
+    """A :class:`RestJob`'s answer: the rest's waypoints ``X``, verified, its end the job's
+    (None: refused, ``reason`` says why), the solver's iterations and the wall time taken."""
+
+    id: int
+    X: np.ndarray | None
+    iterations: int
+    compute_s: float
+    reason: str = ""
+
+
+def solve_rest(problem: TrajOptProblem, job: RestJob) -> RestAnswer:
+    """``job`` solved with ``problem`` (its segment's planning problem), warm-started: the
+    rest's end held to the old one's (the next segment starts there) and the whole verified by
+    the independent verifier."""
+    t0 = time.perf_counter()
+    rest = widened(problem, job.margin, job.start, job.X[-1], job.waypoints)
+    try:
+        result = replan(rest, warm_seed(job.X, job.start, job.at, job.waypoints))
+    except PlanningError as exc:
+        return RestAnswer(job.id, None, 0, time.perf_counter() - t0, str(exc)[:200])
+    X = np.array(result.trajectory, dtype=float)
+    X += np.linspace(0.0, 1.0, job.waypoints)[:, None] * (job.X[-1] - X[-1])
+    report = verify_problem(rest, X)
+    if not report.ok:
+        why = "its end held to the plan's: " + report.summary()[:180]
+        return RestAnswer(job.id, None, result.iterations, time.perf_counter() - t0, why)
+    return RestAnswer(job.id, X, result.iterations, time.perf_counter() - t0)
+
+
+def replannable(problem: TrajOptProblem | None, n_robot: int) -> bool:
+    """Whether a segment planned as ``problem`` replans: its chain is the robot's (free flight,
+    a carry with the object rigidly held) or the robot's closed through an articulated
+    object's joints (an articulation, replanned with the chain's closure as it was planned)."""
+    return problem is not None and problem.vkc.nq >= n_robot
+
+
+@runtime_checkable
+class RestSolver(Protocol):
+    """Where a :class:`Replanner`'s jobs are solved: ``replannable`` (one flag a segment, in
+    the plan's order) and ``safety_m`` (each segment's safety distance as planned), ``submit``
+    a job (returns at once), ``poll`` for its answer (None: not yet; only the last job
+    submitted is answered)."""
+
+    @property
+    def replannable(self) -> Sequence[bool]: ...
+
+    @property
+    def safety_m(self) -> Sequence[float]: ...
+
+    def submit(self, job: RestJob) -> None: ...
+
+    def poll(self) -> RestAnswer | None: ...
+
+
+class LocalSolver:
+    """Solves each job as it is submitted, in the caller's process, with the segments'
+    planning problems (the simulator's: a replan's latency is then the model's)."""
+
+    def __init__(self, problems: Sequence[TrajOptProblem | None], n_robot: int):
+        self.problems = list(problems)
+        self.replannable = [replannable(p, n_robot) for p in self.problems]
+        self.safety_m = [0.0 if p is None else p.options.safety_distance_m for p in self.problems]
+        self._answer: RestAnswer | None = None
+
+    def submit(self, job: RestJob) -> None:
+        problem = self.problems[job.segment]
+        assert problem is not None  # the replanner asks only of the segments that replan
+        self._answer = solve_rest(problem, job)
+
+    def poll(self) -> RestAnswer | None:
+        answer, self._answer = self._answer, None
+        return answer
+
+
+class _Segment:
+    """What the replanner keeps of one segment: whether it replans, the trajectory now flown
+    (``W``: every joint of its chain, an articulated object's after the robot's; ``X``: the
+    robot's) and where on the path each of its waypoints lies, and the path itself."""
+
+    def __init__(self, ref: Any, replans: bool, n_robot: int):
         self.ref = ref
         path = ref.path
-        replannable = (
-            problem is not None
-            and problem.vkc.nq == n_robot
-            and path.spline is not None
-            and path.length > 0.0
-        )
-        self.problem = problem if replannable else None
-        if self.problem is not None:
+        self.replans = replans and path.spline is not None and path.length > 0.0
+        if self.replans:
             self.X = np.asarray(path.spline(path.knots), dtype=float)  # the waypoints
+            W = ref.waypoints
+            self.W = self.X if W is None or W.shape[1] == n_robot else np.array(W, dtype=float)
             self.knots = np.asarray(path.knots, dtype=float)
+        self.articulated = self.replans and self.W.shape[1] > n_robot
         self.path: Path = path
 
 
+@dataclass(frozen=True, eq=False)
+class _Pending:
+    """A job submitted and not yet answered: its splice time (plan time), where on the path it
+    starts, and the clock's reading as it was submitted."""
+
+    job: RestJob
+    t_s: float
+    u_s: float
+    began: float
+
+
 class Replanner:
-    """Replans the segments of ``reference`` (whose planning problems are ``problems``, one a
-    segment in the plan's order, None where there is none) as :mod:`this module
-    <uamkit.sim.replanning>` says, with ``config``'s ``replan_*`` settings; ``clock`` times each replan (a replan slower than the
-    latency is dropped as late; None: the latency is the model's, never late, so that a
-    simulated run is the same on any machine)."""
+    """Replans the segments of ``reference`` as :mod:`this module <uamkit.sim.replanning>`
+    says, with ``config``'s ``replan_*`` settings; ``solver`` solves each replan
+    (:class:`RestSolver`), or is the segments' planning problems (one a segment in the plan's
+    order, None where there is none), solved in this process (:class:`LocalSolver`).
+    A replan whose answer arrives at or after its splice time is dropped as late; ``clock``
+    also times each one (slower than the latency: late; None: never late by the clock, so
+    that a simulated run is the same on any machine). ``log`` is told each replan's outcome
+    (plan time ``t_plan``, ``segment``, ``outcome``: used, rejected or late, ``margin_m``,
+    ``compute_s``, ``reason``): a flight's log says when the reference flew on as it was."""
 
     def __init__(
         self,
         reference: Reference,
-        problems: Sequence[TrajOptProblem | None],
-        config: SimConfig,
+        solver: RestSolver | Sequence[TrajOptProblem | None],
+        config: ReplanSettings,
         joint_names: Sequence[str],
         clock: Callable[[], float] | None = None,
+        log: Callable[[dict[str, Any]], None] | None = None,
     ):
-        if len(problems) != len(reference.segments):
+        n = reference.n_joints
+        if not isinstance(solver, RestSolver):
+            solver = LocalSolver(solver, n)
+        if len(solver.replannable) != len(reference.segments):
             raise PlanningError(
-                f"replanning: {len(problems)} planning problems for "
+                f"replanning: {len(solver.replannable)} planning problems for "
                 f"{len(reference.segments)} segments"
             )
-        n = reference.n_joints
+        self.solver = solver
         self.segments = [
-            _Segment(s, p, n) for s, p in zip(reference.segments, problems, strict=True)
+            _Segment(s, r, n) for s, r in zip(reference.segments, solver.replannable, strict=True)
         ]
         self.reference, self.config, self.clock = reference, config, clock
+        self.log = log
         self.joint_names = tuple(joint_names)[:n]
         self.period = 1.0 / config.replan_hz if config.replan_hz > 0 else math.inf
         self.next_t = 0.0
         self.busy_until = -math.inf
+        self.pending: _Pending | None = None
+        self.jobs = 0
         self.errors: collections.deque[tuple[float, float]] = collections.deque()
         self.stats = ReplanStats()
 
     def tick(self, t: float, p_measured: np.ndarray, refs: FlightSamples, row: int) -> bool:
         """At plan time ``t`` (row ``row`` of ``refs``) with the body measured at
-        ``p_measured`` (in the plan's frame: less the grasp compensation's shift): replan if
-        one is due (one at a time: none begins before the last one's splice time); True when
-        a new reference was spliced into ``refs``."""
+        ``p_measured`` (in the plan's frame: less the grasp compensation's shift): take the
+        answer of the replan pending, if it has come, and begin one if one is due (one at a
+        time: none begins before the last one's splice time); True when a new reference was
+        spliced into ``refs``."""
         error = float(np.linalg.norm(p_measured - refs.q[row, :3]))
         self.errors.append((t, error))
         while self.errors and self.errors[0][0] < t - ERROR_WINDOW_S:
             self.errors.popleft()
-        if t < self.busy_until:
-            return False
+        spliced = self._collect(t, refs)
+        if self.pending is not None or t < self.busy_until:
+            return spliced
         threshold = self.config.replan_error_m
         triggered = threshold > 0 and error > threshold
         due = t >= self.next_t
         if not (due or triggered):
-            return False
+            return spliced
         if due:
             self.next_t = t + self.period
-        return self._replan(t, refs, row, triggered and not due)
+        if self._begin(t, triggered and not due):
+            spliced = self._collect(t, refs) or spliced
+        return spliced
 
-    def _replan(self, t: float, refs: FlightSamples, row: int, triggered: bool) -> bool:
+    def _begin(self, t: float, triggered: bool) -> bool:
+        """Submit a replan of the rest of the segment flown at the splice time (``t`` plus the
+        latency; for an articulation, its next waypoint), if that segment replans and has
+        enough of its motion left then."""
         c = self.config
-        t_s = t + c.replan_latency_s
-        j = int(self.reference.segment_index(t_s))
+        j = int(self.reference.segment_index(t + c.replan_latency_s))
         seg = self.segments[j]
-        ref = seg.ref
-        end = ref.t0 + ref.duration - MIN_REMAINING_S
-        problem = seg.problem
-        if problem is None or not ref.t0 <= t < t_s <= end:
+        rest = self._rest(seg, t + c.replan_latency_s) if seg.replans else None
+        if rest is None or not seg.ref.t0 <= t:
             return False
+        t_s, x_s, u_s, at, m = rest
         self.stats.requested += 1
         self.stats.triggered += int(triggered)
         self.busy_until = t_s
-        wall, began = time.perf_counter(), self.clock() if self.clock is not None else 0.0
-        x_s = seg.path(np.array([t_s - ref.t0]))[0][0]  # where the reference is then
         worst = max(e for _, e in self.errors)
-        margin = problem.options.safety_distance_m + c.replan_margin_gain * worst
-        new = self._solve(seg, problem, t_s - ref.t0, x_s, margin)
-        self.stats.compute_s.append(time.perf_counter() - wall)
-        if new is None:
-            return False
-        if self.clock is not None and self.clock() - began > c.replan_latency_s:
-            self.stats.late += 1
-            return False
-        spline, X = new
-        seg.path = SplicedPath(seg.path, ref.path, spline, t_s - ref.t0, c.replan_blend_s)
-        seg.X, seg.knots = X, np.asarray(spline.x)
-        self._rewrite(refs, j, t_s)
-        self.stats.used += 1
+        margin = self.solver.safety_m[j] + c.replan_margin_gain * worst
+        self.stats.margins.append(margin)
+        self.jobs += 1
+        job = RestJob(self.jobs, j, x_s, seg.W, at, m, margin)
+        began = self.clock() if self.clock is not None else 0.0
+        self.pending = _Pending(job, t_s, u_s, began)
+        self.solver.submit(job)
         return True
 
-    def _solve(
-        self,
-        seg: _Segment,
-        problem: TrajOptProblem,
-        tau: float,
-        x_s: np.ndarray,
-        margin: float,
-    ) -> tuple[CubicSpline, np.ndarray] | None:
-        """The segment's rest from ``x_s`` at ``tau`` into it, clear of the obstacles by
-        ``margin`` (:func:`widened`): verified, its end the old one's; None where it does not
-        verify (counted)."""
-        path = seg.ref.path
+    def _rest(
+        self, seg: _Segment, t_s: float
+    ) -> tuple[float, np.ndarray, float, float, int] | None:
+        """Where segment ``seg``'s rest starts for a splice at ``t_s``: (the splice time, the
+        state there, the path parameter there, the fractional waypoint, the rest's waypoints),
+        None where too little of its motion is left. A free segment starts where the
+        reference is at ``t_s``; an articulation at its first waypoint at or after it (a state
+        the plan verified on the chain: between waypoints the spline leaves the chain)."""
+        ref, path = seg.ref, seg.ref.path
+        end = ref.t0 + ref.duration - MIN_REMAINING_S
+        tau = t_s - ref.t0
         u_s = path.length * float(minimum_jerk(np.array(min(tau / path.duration, 1.0)))[0])
         at = float(np.interp(u_s, seg.knots, np.arange(len(seg.knots))))
-        m = max(MIN_WAYPOINTS, math.ceil(len(seg.X) - at))
-        self.stats.margins.append(margin)
-        rest = widened(problem, margin, x_s, seg.X[-1], m)
-        try:
-            result = replan(rest, warm_seed(seg.X, x_s, at, m))
-        except PlanningError as exc:
-            self.stats.rejected += 1
-            self.stats.reasons.append(str(exc)[:200])
+        if seg.articulated:
+            k = math.ceil(at - 1e-9)
+            if len(seg.W) - k < MIN_WAYPOINTS:
+                return None
+            u_s, at = float(seg.knots[k]), float(k)
+            t_s = ref.t0 + path_time(path, u_s)
+            if t_s > end:
+                return None
+            return t_s, seg.W[k].copy(), u_s, at, len(seg.W) - k
+        if t_s > end:
             return None
-        self.stats.iterations.append(result.iterations)
-        X = np.array(result.trajectory, dtype=float)
-        # the end held to the old one's (the next segment starts there), re-verified
-        X += np.linspace(0.0, 1.0, m)[:, None] * (seg.X[-1] - X[-1])
-        report = verify_problem(rest, X)
-        if not report.ok:
-            self.stats.rejected += 1
-            self.stats.reasons.append("its end held to the plan's: " + report.summary()[:180])
-            return None
-        return _spline_on(X, self.joint_names, u_s, path.length), X
+        x_s = seg.path(np.array([tau]))[0][0]  # where the reference is then
+        return t_s, x_s, u_s, at, max(MIN_WAYPOINTS, math.ceil(len(seg.X) - at))
+
+    def _collect(self, t: float, refs: FlightSamples) -> bool:
+        """The pending replan's answer, if it has come: spliced in where it verified and came
+        before its splice time (and within the latency on the clock); True where it was."""
+        pending = self.pending
+        if pending is None:
+            return False
+        answer = self.solver.poll()
+        if answer is None:
+            if t >= pending.t_s:
+                self._outcome(t, pending, "late", 0.0, "no answer by its splice time")
+            return False
+        self.stats.compute_s.append(answer.compute_s)
+        if answer.X is None:
+            self.stats.reasons.append(answer.reason)
+            return self._outcome(t, pending, "rejected", answer.compute_s, answer.reason)
+        self.stats.iterations.append(answer.iterations)
+        c = self.config
+        took = self.clock() - pending.began if self.clock is not None else 0.0
+        if t >= pending.t_s or took > c.replan_latency_s:
+            return self._outcome(
+                t, pending, "late", answer.compute_s, "answered after its splice time"
+            )
+        j = pending.job.segment
+        seg = self.segments[j]
+        ref = seg.ref
+        n = len(self.joint_names)
+        spline = _spline_on(answer.X[:, :n], self.joint_names, pending.u_s, ref.path.length)
+        seg.path = SplicedPath(seg.path, ref.path, spline, pending.t_s - ref.t0, c.replan_blend_s)
+        seg.W, seg.X, seg.knots = answer.X, answer.X[:, :n], np.asarray(spline.x)
+        self._rewrite(refs, j, pending.t_s)
+        return self._outcome(t, pending, "used", answer.compute_s, "")
+
+    def _outcome(
+        self, t: float, pending: _Pending, outcome: str, compute_s: float, why: str
+    ) -> bool:
+        """The pending replan ended as ``outcome`` (used, rejected, late): counted and logged;
+        True where it was used."""
+        self.pending = None
+        setattr(self.stats, outcome, getattr(self.stats, outcome) + 1)
+        if self.log is not None:
+            job = pending.job
+            self.log(
+                {
+                    "t_plan": t,
+                    "segment": job.segment,
+                    "outcome": outcome,
+                    "margin_m": job.margin,
+                    "compute_s": compute_s,
+                    "reason": why,
+                }
+            )
+        return outcome == "used"
 
     def _rewrite(self, refs: FlightSamples, j: int, t_s: float) -> None:
         """The reference's samples from ``t_s`` to the end of segment ``j``'s hold, from its
@@ -331,4 +529,14 @@ class Replanner:
             getattr(refs, name)[rows] = getattr(new, name) + shift.get(name, 0.0)
 
 
-__all__ = ["ReplanStats", "Replanner", "SplicedPath"]
+__all__ = [
+    "LocalSolver",
+    "ReplanStats",
+    "Replanner",
+    "RestAnswer",
+    "RestJob",
+    "RestSolver",
+    "SplicedPath",
+    "replannable",
+    "solve_rest",
+]
