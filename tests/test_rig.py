@@ -56,7 +56,8 @@ def _free_udp_ports(n: int) -> list[int]:
 
 
 def _rig(tmp_path: Path, **over) -> tuple[Path, dict]:
-    """The shipped twin rig on free ports and a private servo link, with overrides."""
+    """The shipped twin rig on free ports and a private servo link, with overrides (a table's
+    keys, or a top-level key's value)."""
     raw = tomllib.loads(TWIN_RIG.read_text())
     ports = _free_udp_ports(5)
     raw["mocap"]["command_port"] = ports[0]
@@ -64,7 +65,10 @@ def _rig(tmp_path: Path, **over) -> tuple[Path, dict]:
     raw["radios"]["connect_timeout_s"] = 4.0
     raw["servos"]["port"] = str(tmp_path / "servos")
     for table, values in over.items():
-        raw[table].update(values)
+        if isinstance(values, dict):
+            raw[table].update(values)
+        else:
+            raw[table] = values
     path = tmp_path / "rig.toml"
     path.write_text(tomli_w.dumps(raw))
     return path, raw
@@ -84,6 +88,7 @@ def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_pat
         ("safety", "on_stop", "panic", "safety.on_stop"),
         ("safety", "speed", 3, "safety.speed"),
         (None, "grasp_compensation", 1, "grasp_compensation"),
+        (None, "replan_hz", -1.0, "replan_hz"),
     ):
         bad = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
         (bad if table is None else bad[table])[key] = value
@@ -302,9 +307,10 @@ def _fly(plan: Path, rig: Path, out: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def twin_flight(tmp_path_factory, drawer_plan):
-    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time."""
+    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time,
+    replanning in flight (at 5 Hz, in the process beside the loop)."""
     tmp = tmp_path_factory.mktemp("twin")
-    rig, _ = _rig(tmp)
+    rig, _ = _rig(tmp, replan_hz=5.0, replan_latency_s=0.2)
     twin = _start_twin(drawer_plan, rig, tmp / "twin")
     fly = _fly(drawer_plan, rig, tmp / "fly")
     out, err = twin.communicate(timeout=60)
@@ -315,7 +321,10 @@ def twin_flight(tmp_path_factory, drawer_plan):
 def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     """To the end and landed: the drawer opened and closed and the toy in it by the twin's task
     checks (the simulator's, and the toy inside the drawer), position RMSE within 2 cm, under
-    1 % of the loop's deadlines missed, jitter reported; both processes exit cleanly."""
+    1 % of the loop's deadlines missed (as without replanning), jitter reported; both
+    processes exit cleanly. The replanner was ready before arming, replans were asked and
+    each ended used, rejected or late (a shared machine may make them late; the loop then
+    flies on as it was)."""
     tmp, fly, twin_code, twin_text = twin_flight
     assert fly.returncode == 0, fly.stdout + fly.stderr
     assert twin_code == 0, twin_text
@@ -333,6 +342,11 @@ def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     assert [e["action"] for e in twin["gripper_events"]][:2] == ["close", "open"]
     for name in ("dof", "errors", "generators"):
         assert (tmp / "fly" / f"{name}.png").is_file()
+    checks = {c["name"]: c for c in summary["preflight"]}
+    assert checks["replanning ready"]["passed"], checks["replanning ready"]
+    r = summary["replanning"]
+    assert r["on"] and r["requested"] > 5
+    assert r["used"] + r["rejected"] + r["late"] + r["unanswered"] == r["requested"]
 
 
 @pytest.mark.slow

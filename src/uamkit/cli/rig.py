@@ -100,6 +100,12 @@ def fly(args: argparse.Namespace) -> int:
         f"  loop: {f['ticks']} ticks, {100 * f['deadline_miss_share']:.2f} % deadlines missed,"
         f" jitter {f['jitter_ms']:.2f} ms (worst {f['max_late_ms']:.1f} ms late)"
     )
+    r = summary.get("replanning", {})
+    if r.get("on"):
+        print(
+            f"  replanning: {r['used']} of {r['requested']} replans used ({r['late']} late,"
+            f" {r['rejected']} rejected; compute median {1000 * r['compute_s_median']:.0f} ms)"
+        )
     for e in f["watchdog_events"]:
         print(f"  {e['event']}: {e['detail']} -> {e['mode']}")
     print(f"results: {args.out.resolve()} (flight.mcap, summary.json, plots)")

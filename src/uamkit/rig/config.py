@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from uamkit.errors import ParameterError, UamkitError
+from uamkit.sim.config import ReplanSettings
 from uamkit.typed_config import REQUIRED, Key, Keys, check_settings, from_table, setting
 
 MOCAP_KINDS = ("natnet", "vicon", "optitrack", "qualisys", "vrpn", "mock")
@@ -269,8 +270,9 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
-class RigConfig:
-    """A validated rig file."""
+class RigConfig(ReplanSettings):
+    """A validated rig file (with replanning in flight's settings, as ``[sim]`` has them: the
+    replans run in a process beside the loop, :mod:`uamkit.rig.replan`)."""
 
     name: str
     mocap: MocapConfig

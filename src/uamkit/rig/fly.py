@@ -33,10 +33,12 @@ from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
 from uamkit.rig.modes import FlightModes, Mode
 from uamkit.rig.record import FlightLog, write_pose, write_tick
+from uamkit.rig.replan import RemoteSolver
 from uamkit.rig.report import FlightRows, flight_metrics, plot_flight
 from uamkit.rig.setpoints import quad_attitude, roll_pitch_yaw, thrust_to_command
 from uamkit.sim.core import ControlCore, Measurement
 from uamkit.sim.reference import HOLD_S, FlightSamples, Reference
+from uamkit.sim.replanning import Replanner
 from uamkit.spatial import matrix_to_xyz_intrinsic, rotation_angle
 
 NB = len(VIRTUAL_BASE_JOINTS)
@@ -111,6 +113,10 @@ class RigFlight:
         self.modes = FlightModes(rig.safety, self._on_event, self._let_go)
         self.rows = FlightRows()
         self.clock = FlightClock(self.dt)
+        # replanning in flight: its solver in a process of its own, started now (it plans the
+        # scenario again while the links connect), the policy in the loop once it is ready
+        self.remote = RemoteSolver(plan) if rig.replan_hz > 0 else None
+        self.reference = reference
         self.stop_requested = False
         self.q_arm = refs.q[0, NB:-1].copy()  # the servos' goals
 
@@ -164,11 +170,29 @@ class RigFlight:
         off = self.servos.torque_on()
         checks.append(Check("servo torque on", not off, f"off: {off}" if off else "all on"))
         self.servos.start()
+        if self.remote is not None:
+            checks.append(self._replanning_ready())
         if pose is not None:
             dist = float(np.linalg.norm(pose.p - self.refs.p[0]))
             near = dist <= self.rig.safety.max_start_distance_m
             checks.append(Check("near the plan's start", near, f"{dist:.3f} m from it"))
         return checks
+
+    def _replanning_ready(self) -> Check:
+        """Wait for the replanner's process; once ready, the loop's replanner on it."""
+        assert self.remote is not None
+        why = self.remote.ready()
+        if why is not None:
+            return Check("replanning ready", False, why)
+        self.core.replanner = Replanner(
+            self.reference, self.remote, self.rig, self.plan.robot_joints, log=self._replanned
+        )
+        n = sum(self.remote.replannable)
+        took = self.remote.t_ready or 0.0
+        return Check("replanning ready", True, f"{n} segments replan (ready in {took:.1f} s)")
+
+    def _replanned(self, outcome: dict[str, Any]) -> None:
+        self.log.write("/replan", {"t": time.monotonic(), **outcome})
 
     # --- the modes' hooks ----------------------------------------------------------------------
     def _on_event(self, event: dict[str, Any]) -> None:
@@ -339,9 +363,23 @@ class RigFlight:
     def _close(self, summary: dict[str, Any]) -> None:
         for link in (self.radios, self.servos, self.mocap):
             link.close()
+        summary["replanning"] = self._replanning()
+        if self.remote is not None:
+            self.remote.close()
         summary["log"] = str(self.log.close())
         summary["log_messages"] = dict(self.log.counts)
         write_json_atomic(self.out / "summary.json", summary)
+
+    def _replanning(self) -> dict[str, Any]:
+        """What the replanner did (``summary.json``'s ``replanning``), or that it was off."""
+        replanner = self.core.replanner
+        if replanner is not None:
+            # a replan asked as the flight ended has no outcome
+            unanswered = int(replanner.pending is not None)
+            return {"on": True, **replanner.stats.as_dict(), "unanswered": unanswered}
+        if self.remote is not None:
+            return {"on": False, "why": "the replanner was not ready (see the pre-flight checks)"}
+        return {"on": False, "why": "replan_hz = 0 in the rig file"}
 
 
 def carried_payloads(

@@ -44,6 +44,15 @@ CHANNELS: dict[str, dict[str, str]] = {
     "/battery": {"t": "number", "volts": "array"},
     "/console": {"t": "number", "quadcopter": "number", "text": "string"},
     "/watchdog": {"t": "number", "event": "string", "detail": "string", "mode": "string"},
+    "/replan": {
+        "t": "number",
+        "t_plan": "number",
+        "segment": "number",
+        "outcome": "string",
+        "margin_m": "number",
+        "compute_s": "number",
+        "reason": "string",
+    },
     "/timing": {
         "t": "number",
         "tick": "number",
