@@ -275,7 +275,7 @@ def test_an_articulation_replans_on_its_chain_from_a_waypoint(drawer):
     the reference without a jump."""
     from uamkit.sim.replanning import path_time
 
-    reference, refs, rp = _replanner(drawer)
+    _, refs, rp = _replanner(drawer)
     j = next(k for k, s in enumerate(rp.segments) if s.articulated and "close" in s.ref.name)
     seg = rp.segments[j]
     W0, previous = seg.W.copy(), seg.path
