@@ -174,6 +174,21 @@ def test_a_goal_in_reach_gets_the_cures_as_before():
     assert isinstance(goal, RegionGoal) and goal.frame == TCP_FRAME
 
 
+CLOSING = max(s.index for s in load_scenario("drawer").task.steps if s.action == "articulate")
+
+
+def _drawer_planned_with(monkeypatch, grasp, articulate):
+    """The drawer planned with the runner's grasp and articulate actions replaced (each hook
+    calls the action it replaces); its plan, which must succeed."""
+    from uamkit.tasks import runner
+
+    monkeypatch.setitem(runner.ACTIONS, "grasp", grasp)
+    monkeypatch.setitem(runner.ACTIONS, "articulate", articulate)
+    plan = runner.plan_steps(load_scenario("drawer").task)
+    assert plan.success, plan.failed_step and plan.failed_step.error
+    return plan
+
+
 def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs(monkeypatch):
     """The shipped drawer task with its closing made to fail ("goal unreachable") unless the
     handle was grasped again where the short search's goal state for the closing holds it: the
@@ -190,17 +205,12 @@ def test_a_closing_that_fails_from_its_grasp_is_cured_by_the_hold_its_goal_needs
         return grasp(ctx, scene, step)
 
     def picky_articulate(ctx, scene, step):
-        if step.index == closing_index and holds[-1] is None:
+        if step.index == CLOSING and holds[-1] is None:
             raise PlanningError("the chain does not close", category="goal unreachable")
         return articulate(ctx, scene, step)
 
-    monkeypatch.setitem(runner.ACTIONS, "grasp", recording_grasp)
-    monkeypatch.setitem(runner.ACTIONS, "articulate", picky_articulate)
-    task = load_scenario("drawer").task
-    closing_index = max(s.index for s in task.steps if s.action == "articulate")
-    plan = runner.plan_steps(task)
-    assert plan.success, plan.failed_step and plan.failed_step.error
-    closing, regrasp = plan.steps[closing_index], plan.steps[closing_index - 1]
+    plan = _drawer_planned_with(monkeypatch, recording_grasp, picky_articulate)
+    closing, regrasp = plan.steps[CLOSING], plan.steps[CLOSING - 1]
     assert any(HELD_AS_NEEDED in note for note in closing.notes), closing.notes
     assert closing.backtracks == 1
     hold = holds[-1]
@@ -337,7 +347,7 @@ def test_held_as_needed_then_failing_on_the_way_tries_that_hold_toward_other_end
         return grasp(ctx, scene, step)
 
     def picky_articulate(ctx, scene, step):
-        if step.index == closing_index:
+        if step.index == CLOSING:
             hold, away = tries[-1]
             if hold is None:
                 raise PlanningError("the chain does not close", category="goal unreachable")
@@ -345,13 +355,8 @@ def test_held_as_needed_then_failing_on_the_way_tries_that_hold_toward_other_end
                 raise PlanningError("a generator strikes the chest", category="collision")
         return articulate(ctx, scene, step)
 
-    monkeypatch.setitem(runner.ACTIONS, "grasp", recording_grasp)
-    monkeypatch.setitem(runner.ACTIONS, "articulate", picky_articulate)
-    task = load_scenario("drawer").task
-    closing_index = max(s.index for s in task.steps if s.action == "articulate")
-    plan = runner.plan_steps(task)
-    assert plan.success, plan.failed_step and plan.failed_step.error
-    closing = plan.steps[closing_index]
+    plan = _drawer_planned_with(monkeypatch, recording_grasp, picky_articulate)
+    closing = plan.steps[CLOSING]
     assert any(f"{HELD_AS_NEEDED}, toward another end state" in n for n in closing.notes)
     assert closing.backtracks == 2  # held as needed, then the same hold elsewhere
     held = [t for t in tries if t[0] is not None]
