@@ -16,7 +16,13 @@ from uamkit.planning.solver import verify_problem
 from uamkit.scenario import load_scenario
 from uamkit.sim.config import SimConfig
 from uamkit.sim.reference import HOLD_S, Reference
-from uamkit.sim.replanning import MIN_REMAINING_S, Replanner, widened
+from uamkit.sim.replanning import (
+    MIN_REMAINING_S,
+    REWRITE_AHEAD_S,
+    REWRITE_CHUNK_S,
+    Replanner,
+    widened,
+)
 
 DT = 0.01
 SETTINGS = SimConfig(
@@ -54,7 +60,8 @@ def _copy(refs):
 
 
 def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
-    """Pushed 2 cm off, the rest of the segment is replanned 2 cm wider of the obstacles: the
+    """Pushed 2 cm off, the rest of the segment is replanned 2 cm wider of the obstacles: its
+    samples are rewritten as the flight comes near them (the same as all at once); the
     reference before the splice time and after the segment's hold is untouched; at the splice
     it is continuous in position, velocity and acceleration (its derivatives are the
     position's, by finite differences); the segment ends where it did; the new rest verifies
@@ -68,6 +75,16 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
     assert rp.tick(t, pushed, refs, row)
     assert rp.stats.used == 1 and rp.stats.requested == 1
     t_s = t + SETTINGS.replan_latency_s
+    # the samples are rewritten as the flight comes near them: none yet this far ahead
+    np.testing.assert_array_equal(refs.q, before["q"])
+    for r in range(row + 1, len(refs.t)):  # the flight goes on, tick by tick
+        if rp.stale is not None and rp.stale[1] < refs.t[r] + REWRITE_AHEAD_S:
+            rp._rewrite(refs, float(refs.t[r]) + REWRITE_CHUNK_S)
+    lazy = _copy(refs)
+    rp.stale = (j, t_s)
+    rp.flush(refs)  # the same, all at once
+    for key, value in lazy.items():
+        np.testing.assert_array_equal(getattr(refs, key), value)
     changed = np.any(refs.q != before["q"], axis=1)
     assert np.all(refs.t[changed] >= t_s - 1e-9) and np.any(changed)
     hold = (refs.segment == j) & (refs.t >= seg.ref.t0 + seg.ref.duration)

@@ -17,7 +17,7 @@ import contextlib
 import multiprocessing
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -29,7 +29,8 @@ from uamkit.sim.replanning import RestAnswer, RestJob, replannable, solve_rest
 
 READY_TIMEOUT_S = 180.0  # the worker plans the scenario again before it is ready
 WAYPOINT_TOLERANCE = 1e-4  # the plan planned again agrees with the one flown (m, rad)
-WORKER_NICE = 10  # the worker's priority below the loop's
+WORKER_NICE = 19  # the worker's priority below the loop's
+WARM_UP_FROM = 5  # the warm-up replan starts at this waypoint of the first segment that replans
 
 
 def _waypoints(plan: Plan) -> list[np.ndarray]:
@@ -64,7 +65,22 @@ def _prepare(scenario_file: str, flown: list[np.ndarray]) -> tuple[list, str]:
             f"the scenario '{scenario_file}' now plans otherwise than the plan flown ({differs});"
             " plan it again, or fly with replan_hz = 0"
         )
-    return list(planning_problems(task_plan)), ""
+    problems = list(planning_problems(task_plan))
+    _warm_up(problems, flown)
+    return problems, ""
+
+
+def _warm_up(problems: list, flown: list[np.ndarray]) -> None:
+    """One replan solved before the worker says it is ready, so that what runs once (imports,
+    compiled kernels, the solver's first set-up) is not paid in flight."""
+    for k, (problem, W) in enumerate(zip(problems, flown, strict=True)):
+        if problem is not None and len(W) > WARM_UP_FROM + 1:
+            safety = float(problem.options.safety_distance_m)
+            job = RestJob(
+                0, k, W[WARM_UP_FROM], W, float(WARM_UP_FROM), len(W) - WARM_UP_FROM, safety
+            )
+            solve_rest(problem, job)
+            return
 
 
 def _worker(conn: Connection, scenario_file: str, flown: list[np.ndarray], n_robot: int) -> None:
@@ -96,6 +112,27 @@ def _worker(conn: Connection, scenario_file: str, flown: list[np.ndarray], n_rob
         conn.send(answer)
 
 
+# the linear algebra libraries' threads, one each in the worker: their spinning threads would
+# take the cores the loop (and on the twin's machine, the plant) run on
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded() -> Iterator[None]:
+    """The environment a process started within inherits: one thread per linear-algebra
+    library (this process's own are as they were once it returns)."""
+    before = {k: os.environ.get(k) for k in THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
+    try:
+        yield
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class RemoteSolver:
     """A :class:`~uamkit.sim.replanning.RestSolver` in a worker process of its own (see the
     module). Started at once (the worker plans while the links connect); :meth:`ready` waits
@@ -109,11 +146,13 @@ class RemoteSolver:
         n_robot = len(plan.robot_joints)
         args = (child, str(plan.scenario_file), _waypoints(plan), n_robot)
         self.process = ctx.Process(target=_worker, args=args, daemon=True, name="uamkit-replan")
-        self.process.start()
+        with _single_threaded():
+            self.process.start()
         child.close()
         self.replannable: list[bool] = []
         self.safety_m: list[float] = []
         self.current: int | None = None
+        self.out: set[int] = set()  # the jobs sent and not yet answered
         self.t_ready: float | None = None
 
     def ready(self, timeout_s: float = READY_TIMEOUT_S) -> str | None:
@@ -124,7 +163,10 @@ class RemoteSolver:
                 return f"the replanner was not ready after {timeout_s:.0f} s"
             message: Any = self.conn.recv()
         except (EOFError, OSError):
-            return "the replanner's process ended before it was ready"
+            return (
+                "the replanner's process ended before it was ready (it is started with "
+                "'spawn': a script that flies needs its code under `if __name__ == '__main__':`)"
+            )
         if message[0] == "error":
             return str(message[1])
         _, self.replannable, self.safety_m = message
@@ -133,19 +175,30 @@ class RemoteSolver:
 
     def submit(self, job: RestJob) -> None:
         self.current = job.id
+        self.out.add(job.id)
         self.conn.send(job)
 
     def poll(self) -> RestAnswer | None:
         """The answer to the last job submitted, if it has come (older ones are dropped)."""
+        found = None
         try:
             while self.conn.poll():
                 answer = self.conn.recv()
-                if isinstance(answer, RestAnswer) and answer.id == self.current:
-                    self.current = None
-                    return answer
+                if not isinstance(answer, RestAnswer):
+                    continue
+                self.out.discard(answer.id)
+                if answer.id == self.current:
+                    self.current, found = None, answer
         except (EOFError, OSError):
-            return None
-        return None
+            self.out.clear()  # the worker is gone: nothing will come
+        return found
+
+    def busy(self) -> bool:
+        """Whether the worker is still solving a job (the replanner asks only while it awaits
+        none; an answer read here is of a job it gave up as late, and is dropped)."""
+        if self.out:
+            self.poll()  # asked with no job awaited: an answer now is one given up as late
+        return bool(self.out)
 
     def close(self) -> None:
         """Stop the worker (told first, then ended)."""

@@ -22,7 +22,9 @@ stay when they were), and it takes over from the flown reference over ``replan_b
 a quintic blend, so that the reference stays continuous in position, velocity and
 acceleration. The reference's samples from the splice time to the segment's end are
 rewritten in place (as the grasp compensation shifts them, whose shift they keep), so that
-the loop flies them and logs them as it does any reference.
+the loop flies them and logs them as it does any reference; they are rewritten as the flight
+comes near them, 0.3 s of them at a time (the whole of a long segment at once took a
+real-time tick 10-30 ms on a loaded 2-core machine).
 
 The replan starts where the reference will be, not where the platform is measured: a
 reference re-anchored on the measured state every replan, behind the latency, feeds the
@@ -71,6 +73,9 @@ from uamkit.trajectory import SPEED, TimedPath, joint_kind, minimum_jerk
 MIN_REMAINING_S = 0.5  # a segment with less of its motion left than this is not replanned
 MIN_WAYPOINTS = 5  # the fewest waypoints of a replanned rest
 ERROR_WINDOW_S = 1.0  # the margin grows with the largest tracking error over the last this
+# a splice's reference samples are rewritten as the flight comes within REWRITE_AHEAD_S of
+# the first not yet rewritten, REWRITE_CHUNK_S of them at a time
+REWRITE_AHEAD_S, REWRITE_CHUNK_S = 0.05, 0.3
 
 
 Path = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -278,7 +283,8 @@ class RestSolver(Protocol):
     """Where a :class:`Replanner`'s jobs are solved: ``replannable`` (one flag a segment, in
     the plan's order) and ``safety_m`` (each segment's safety distance as planned), ``submit``
     a job (returns at once), ``poll`` for its answer (None: not yet; only the last job
-    submitted is answered)."""
+    submitted is answered), ``busy`` while one is being solved (no job is begun then: it
+    would wait behind it)."""
 
     @property
     def replannable(self) -> Sequence[bool]: ...
@@ -289,6 +295,10 @@ class RestSolver(Protocol):
     def submit(self, job: RestJob) -> None: ...
 
     def poll(self) -> RestAnswer | None: ...
+
+    def busy(self) -> bool:
+        """Whether a job is still being solved (the last one's, or one given up as late)."""
+        ...
 
 
 class LocalSolver:
@@ -309,6 +319,9 @@ class LocalSolver:
     def poll(self) -> RestAnswer | None:
         answer, self._answer = self._answer, None
         return answer
+
+    def busy(self) -> bool:
+        return False  # each job is solved as it is submitted
 
 
 class _Segment:
@@ -379,6 +392,7 @@ class Replanner:
         self.next_t = 0.0
         self.busy_until = -math.inf
         self.pending: _Pending | None = None
+        self.stale: tuple[int, float] | None = None  # (segment, from when) not yet rewritten
         self.jobs = 0
         self.errors: collections.deque[tuple[float, float]] = collections.deque()
         self.stats = ReplanStats()
@@ -393,8 +407,10 @@ class Replanner:
         self.errors.append((t, error))
         while self.errors and self.errors[0][0] < t - ERROR_WINDOW_S:
             self.errors.popleft()
+        if self.stale is not None and self.stale[1] < t + REWRITE_AHEAD_S:
+            self._rewrite(refs, t + REWRITE_CHUNK_S)
         spliced = self._collect(t, refs)
-        if self.pending is not None or t < self.busy_until:
+        if self.pending is not None or t < self.busy_until or self.solver.busy():
             return spliced
         threshold = self.config.replan_error_m
         triggered = threshold > 0 and error > threshold
@@ -485,9 +501,10 @@ class Replanner:
         ref = seg.ref
         n = len(self.joint_names)
         spline = _spline_on(answer.X[:, :n], self.joint_names, pending.u_s, ref.path.length)
+        self._rewrite(refs, pending.t_s)  # the last splice's samples before this one's
         seg.path = SplicedPath(seg.path, ref.path, spline, pending.t_s - ref.t0, c.replan_blend_s)
         seg.W, seg.X, seg.knots = answer.X, answer.X[:, :n], np.asarray(spline.x)
-        self._rewrite(refs, j, pending.t_s)
+        self.stale = (j, pending.t_s)
         return self._outcome(t, pending, "used", answer.compute_s, "")
 
     def _outcome(
@@ -511,12 +528,20 @@ class Replanner:
             )
         return outcome == "used"
 
-    def _rewrite(self, refs: FlightSamples, j: int, t_s: float) -> None:
-        """The reference's samples from ``t_s`` to the end of segment ``j``'s hold, from its
-        path now (the grasp compensation's shift of the body's position kept)."""
+    def _rewrite(self, refs: FlightSamples, until: float) -> None:
+        """The reference's samples of the last splice (segment ``j`` from the first time not
+        yet rewritten, to the end of its hold) before ``until``, from its path now (the grasp
+        compensation's shift of the body's position kept). A splice's samples are rewritten as
+        the flight comes near them (within :data:`REWRITE_AHEAD_S`), a chunk at a time, so that
+        no tick pays for a whole segment's."""
+        if self.stale is None:
+            return
+        j, t_from = self.stale
         seg = self.segments[j]
         ref = seg.ref
-        rows = np.nonzero((refs.t >= t_s) & (refs.t < ref.t_end) & (refs.segment == j))[0]
+        t_to = min(until, ref.t_end)
+        self.stale = None if t_to >= ref.t_end else (j, t_to)
+        rows = np.nonzero((refs.t >= t_from) & (refs.t < t_to) & (refs.segment == j))[0]
         if len(rows) == 0:
             return
         shift = {
@@ -527,6 +552,11 @@ class Replanner:
         new = flight_samples(refs.t[rows], lambda t: seg.path(t - ref.t0), refs.segment[rows])
         for name in ("p", "v", "a", "R", "w", "dw", "q", "qd", "qdd"):
             getattr(refs, name)[rows] = getattr(new, name) + shift.get(name, 0.0)
+
+    def flush(self, refs: FlightSamples) -> None:
+        """Every sample of the last splice rewritten now (for a reader of the whole
+        reference)."""
+        self._rewrite(refs, math.inf)
 
 
 __all__ = [
