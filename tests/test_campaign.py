@@ -507,3 +507,19 @@ def test_a_campaign_states_what_it_ran_on_as_it_started(tmp_path, monkeypatch):
     out = tmp_path / "out"
     assert main(["campaign", str(spec), "--out", str(out), "--workers", "0"]) == 0
     assert json.loads((out / "campaign.json").read_text())["made_with"]["commit"] == 0
+
+
+def test_a_campaign_replans_in_flight_where_its_conditions_say_so():
+    """`[conditions] replan_hz` (and the other replan_* settings) reach every trial's [sim], as
+    the trial's failure file would hold it; without them a trial flies as [sim]'s defaults."""
+    from uamkit.campaign.spec import spec_from_doc
+    from uamkit.campaign.trial import instance_scenario
+    from uamkit.scenario import parse_scenario
+
+    doc = {"campaign": {"family": "drawer", "mode": "fly"}, "conditions": {"preset": "moderate"}}
+    for given, hz, latency in (({}, 0.0, 0.1), ({"replan_hz": 5, "replan_latency_s": 0.2}, 5, 0.2)):
+        spec = spec_from_doc({**doc, "conditions": {**doc["conditions"], **given}})
+        inst, conditions, seed = spec.instance(3)
+        sim = parse_scenario(instance_scenario(inst, conditions, seed)).sim
+        assert (sim.replan_hz, sim.replan_latency_s) == (hz, latency)
+        assert sim.wind.mean_m_s == (2.0, 0.0, 0.0)  # the preset's world kept

@@ -16,6 +16,7 @@
     noise = true               # the world's noise, a seed of its own per trial; false: none
     delay_s = 0.02             # or { uniform = [0.01, 0.03] } (whole milliseconds) / { choice = [...] }
     allocator = "downwash"
+    replan_hz = 5.0            # replanning in flight, and the other replan_* as [sim] has them
 
     [vary]                     # with scenario: distributions over its fields (see uamkit.campaign.vary)
     "steps.open the drawer.value" = { uniform = [0.2, 0.3] }
@@ -26,6 +27,7 @@ seed 0, the paper's conditions.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import tomllib
@@ -40,7 +42,7 @@ from uamkit.campaign.scene_edit import Raw, absolute_paths
 from uamkit.campaign.vary import Dist, apply, parse_vary
 from uamkit.errors import ParameterError, ScenarioError
 from uamkit.scenario import parse_scenario, scenario_path
-from uamkit.sim.config import SimConfig
+from uamkit.sim.config import ReplanSettings, SimConfig
 from uamkit.sim.disturbances import PRESETS
 from uamkit.tasks.actions import TableReader
 from uamkit.tasks.runner import check_task, robot_platform
@@ -74,9 +76,9 @@ class CampaignSettings:
 
 
 @dataclass(frozen=True)
-class ConditionSettings:
+class ConditionSettings(ReplanSettings):
     """The ``[conditions]`` table's settings besides ``delay_s`` and ``allocator`` (which are
-    ``[sim]``'s, a delay also a distribution)."""
+    ``[sim]``'s, a delay also a distribution); replanning in flight's as ``[sim]`` has them."""
 
     preset: str = setting(
         "paper", "the disturbance preset (`[sim] preset`)", choices=tuple(PRESETS), group=CONDITIONS
@@ -97,16 +99,18 @@ class Conditions:
     delay_s: float | Dist | None = None  # None: the preset's
     allocator: str = SimConfig.allocator
     preset: str = "paper"
+    replan: tuple[tuple[str, float], ...] = ()  # the replan_* settings given (the rest [sim]'s)
 
     def draw(self, rng: np.random.Generator) -> dict[str, Any]:
         """This trial's settings: the disturbance preset, the delay (whole milliseconds), the
-        allocator and whether there is noise."""
+        allocator, whether there is noise, and the replanning settings given."""
         delay = self.delay_s.draw(rng) if isinstance(self.delay_s, Dist) else self.delay_s
         return {
             "preset": self.preset,
             "delay_s": None if delay is None else round(float(delay), 3),
             "allocator": self.allocator,
             "noise": self.noise,
+            **dict(self.replan),
         }
 
 
@@ -223,6 +227,16 @@ def _conditions(t: Any, source: str) -> Conditions:
     preset = _setting(ConditionSettings, t, "preset", "conditions", source)
     noise = _setting(ConditionSettings, t, "noise", "conditions", source)
     allocator = _setting(SimConfig, t, "allocator", "conditions", source)
+    replan = tuple(
+        (f.name, _setting(ConditionSettings, t, f.name, "conditions", source))
+        for f in dataclasses.fields(ReplanSettings)
+        if f.name in t
+    )
+    return dataclasses.replace(_delay(t, source, noise, allocator, preset), replan=replan)
+
+
+def _delay(t: dict[str, Any], source: str, noise: bool, allocator: str, preset: str) -> Conditions:
+    """The conditions with ``[conditions] delay_s`` (fixed, drawn or the preset's)."""
     delay = t.get("delay_s")
     if delay is None:
         return Conditions(noise, None, allocator, preset)

@@ -49,6 +49,7 @@ def instance_scenario(
         sim["delay_s"] = conditions["delay_s"]
     if not conditions["noise"]:
         sim.update(QUIET)
+    sim.update({k: v for k, v in conditions.items() if k.startswith("replan_")})
     raw["sim"] = sim
     return raw
 
@@ -77,6 +78,7 @@ def _empty(trial: int) -> dict[str, Any]:
         "planning_time_s": None,
         "backtracks": None,
         "flight_wall_s": None,
+        "replans_used": None,  # replanning in flight's replans spliced in (0: none, or off)
         "out_of_reach": None,
         "out_of_reach_why": None,
         "out_of_reach_s": None,
@@ -103,6 +105,7 @@ def _fly(row: dict[str, Any], scenario: Any, task_plan: Any) -> None:
         min_clearance_m=m["clearance"]["min_m"],
         saturation_fraction=m["saturation_fraction"],
         flight_wall_s=time.perf_counter() - t0,
+        replans_used=m["replanning"].get("used", 0),
     )
     if not m["stable"]:
         row["flight_failure"] = "unstable"
