@@ -35,11 +35,11 @@ def drawer(shipped):
     return shipped["drawer"][0]
 
 
-def _replanner(planned, clock=None):
+def _replanner(planned, clock=None, config=SETTINGS):
     reference = Reference(planned.plan, HOLD_S)
     refs = reference.sample(np.arange(0.0, reference.duration, DT))
     problems = planning_problems(planned)
-    rp = Replanner(reference, problems, SETTINGS, planned.plan.robot_joints, clock)
+    rp = Replanner(reference, problems, config, planned.plan.robot_joints, clock)
     return reference, refs, rp
 
 
@@ -285,7 +285,7 @@ def test_the_rigs_worker_refuses_a_plan_its_scenario_no_longer_makes(drawer):
 
 
 def test_an_articulation_replans_on_its_chain_from_a_waypoint(drawer):
-    """Pushed 1 cm off while closing the drawer (the chain closed through the drawer's joint):
+    """Not unless asked (`replan_articulations`); asked, pushed 1 cm off while closing the drawer (the chain closed through the drawer's joint):
     the rest starts at the plan's next waypoint at or after the latency (a state on the chain),
     keeps the chain closed and the drawer's joint at its goal at the end, verifies at the wider
     margin (the drawer's own pairs against the world at their planned distance), and joins
@@ -293,6 +293,10 @@ def test_an_articulation_replans_on_its_chain_from_a_waypoint(drawer):
     from uamkit.sim.replanning import path_time
 
     _, refs, rp = _replanner(drawer)
+    assert not any(s.replans for s in rp.segments if s.articulated)  # not unless asked
+    _, refs, rp = _replanner(
+        drawer, config=dataclasses.replace(SETTINGS, replan_articulations=True)
+    )
     j = next(k for k, s in enumerate(rp.segments) if s.articulated and "close" in s.ref.name)
     seg = rp.segments[j]
     W0, previous = seg.W.copy(), seg.path

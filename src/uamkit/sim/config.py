@@ -58,6 +58,12 @@ class ReplanSettings:
         low=0,
         group=REPLAN,
     )
+    replan_articulations: bool = setting(
+        False,
+        "replan a segment that moves an articulated object too, on its chain (off: measured, it "
+        "cost the drawer's fingers clearance on its front; see the benchmarks)",
+        group=REPLAN,
+    )
     replan_margin_gain: float = setting(
         1.0,
         "a replan's clearance margin: the plan's and this times the largest tracking error of "

@@ -34,8 +34,12 @@ by a factor of 1.3 to 1.6 each replan until the platform struck the table; re-an
 position alone cut the flown clearance of one seed from 8.0 to 4.8 mm and struck the table on
 the other.
 
-Which segments replan: every segment with a planning problem. A free flight or a carry (the
-object rigidly held) starts where the reference will be at the splice time. An articulation
+Which segments replan: every segment with a planning problem, an articulation only with
+``replan_articulations`` (off by default: in the ``moderate`` preset, replanning the drawer's
+opening and closing cut the fingers' clearance on the drawer's front from 5.5-9.8 mm to
+0.9-12.9 mm, one flight of 12 striking it, where the cabinet's ``severe`` flights gained 2
+of 12). A free flight or a carry (the object rigidly held) starts where the reference will
+be at the splice time. An articulation
 (its chain closed through the object's joints: a drawer opened, a door closed) starts at its
 plan's first waypoint at or after that time, a state the plan verified on the chain (the
 reference between waypoints is a spline, off the chain by millimetres), and is replanned with
@@ -329,16 +333,21 @@ class _Segment:
     (``W``: every joint of its chain, an articulated object's after the robot's; ``X``: the
     robot's) and where on the path each of its waypoints lies, and the path itself."""
 
-    def __init__(self, ref: Any, replans: bool, n_robot: int):
+    def __init__(self, ref: Any, replans: bool, n_robot: int, articulations: bool):
         self.ref = ref
         path = ref.path
-        self.replans = replans and path.spline is not None and path.length > 0.0
+        W = ref.waypoints
+        self.articulated = W is not None and W.shape[1] > n_robot
+        self.replans = (
+            replans
+            and (articulations or not self.articulated)
+            and path.spline is not None
+            and path.length > 0.0
+        )
         if self.replans:
             self.X = np.asarray(path.spline(path.knots), dtype=float)  # the waypoints
-            W = ref.waypoints
-            self.W = self.X if W is None or W.shape[1] == n_robot else np.array(W, dtype=float)
+            self.W = np.array(W, dtype=float) if self.articulated else self.X
             self.knots = np.asarray(path.knots, dtype=float)
-        self.articulated = self.replans and self.W.shape[1] > n_robot
         self.path: Path = path
 
 
@@ -383,7 +392,8 @@ class Replanner:
             )
         self.solver = solver
         self.segments = [
-            _Segment(s, r, n) for s, r in zip(reference.segments, solver.replannable, strict=True)
+            _Segment(s, r, n, config.replan_articulations)
+            for s, r in zip(reference.segments, solver.replannable, strict=True)
         ]
         self.reference, self.config, self.clock = reference, config, clock
         self.log = log
@@ -460,7 +470,7 @@ class Replanner:
         tau = t_s - ref.t0
         u_s = path.length * float(minimum_jerk(np.array(min(tau / path.duration, 1.0)))[0])
         at = float(np.interp(u_s, seg.knots, np.arange(len(seg.knots))))
-        if seg.articulated:
+        if seg.articulated:  # (replanned only with replan_articulations)
             k = math.ceil(at - 1e-9)
             if len(seg.W) - k < MIN_WAYPOINTS:
                 return None
