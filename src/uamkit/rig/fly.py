@@ -180,7 +180,8 @@ class RigFlight:
 
     def _replanning_ready(self) -> Check:
         """Wait for the replanner's process; once ready, the loop's replanner on it."""
-        assert self.remote is not None
+        if self.remote is None:
+            return Check("replanning ready", False, "no replanner was started")
         why = self.remote.ready()
         if why is not None:
             return Check("replanning ready", False, why)

@@ -317,7 +317,8 @@ class LocalSolver:
 
     def submit(self, job: RestJob) -> None:
         problem = self.problems[job.segment]
-        assert problem is not None  # the replanner asks only of the segments that replan
+        if problem is None:  # the replanner asks only of the segments that replan
+            raise PlanningError(f"replanning: segment {job.segment} has no planning problem")
         self._answer = solve_rest(problem, job)
 
     def poll(self) -> RestAnswer | None:
