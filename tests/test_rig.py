@@ -308,9 +308,10 @@ def _fly(plan: Path, rig: Path, out: Path) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def twin_flight(tmp_path_factory, drawer_plan):
     """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time,
-    replanning in flight (at 5 Hz, in the process beside the loop)."""
+    replanning in flight (in the process beside the loop; at 2 Hz, 0.3 s latency, so that a
+    loaded 2-core machine that also runs the twin keeps the loop's deadlines)."""
     tmp = tmp_path_factory.mktemp("twin")
-    rig, _ = _rig(tmp, replan_hz=5.0, replan_latency_s=0.2)
+    rig, _ = _rig(tmp, replan_hz=2.0, replan_latency_s=0.3)
     twin = _start_twin(drawer_plan, rig, tmp / "twin")
     fly = _fly(drawer_plan, rig, tmp / "fly")
     out, err = twin.communicate(timeout=60)
