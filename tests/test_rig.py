@@ -307,11 +307,9 @@ def _fly(plan: Path, rig: Path, out: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def twin_flight(tmp_path_factory, drawer_plan):
-    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time,
-    replanning in flight (in the process beside the loop; at 2 Hz, 0.3 s latency, so that a
-    loaded 2-core machine that also runs the twin keeps the loop's deadlines)."""
+    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time."""
     tmp = tmp_path_factory.mktemp("twin")
-    rig, _ = _rig(tmp, replan_hz=2.0, replan_latency_s=0.3)
+    rig, _ = _rig(tmp)
     twin = _start_twin(drawer_plan, rig, tmp / "twin")
     fly = _fly(drawer_plan, rig, tmp / "fly")
     out, err = twin.communicate(timeout=60)
@@ -322,10 +320,7 @@ def twin_flight(tmp_path_factory, drawer_plan):
 def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     """To the end and landed: the drawer opened and closed and the toy in it by the twin's task
     checks (the simulator's, and the toy inside the drawer), position RMSE within 2 cm, under
-    1 % of the loop's deadlines missed (as without replanning), jitter reported; both
-    processes exit cleanly. The replanner was ready before arming, replans were asked and
-    each ended used, rejected or late (a shared machine may make them late; the loop then
-    flies on as it was)."""
+    1 % of the loop's deadlines missed, jitter reported; both processes exit cleanly."""
     tmp, fly, twin_code, twin_text = twin_flight
     assert fly.returncode == 0, fly.stdout + fly.stderr
     assert twin_code == 0, twin_text
@@ -343,11 +338,7 @@ def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     assert [e["action"] for e in twin["gripper_events"]][:2] == ["close", "open"]
     for name in ("dof", "errors", "generators"):
         assert (tmp / "fly" / f"{name}.png").is_file()
-    checks = {c["name"]: c for c in summary["preflight"]}
-    assert checks["replanning ready"]["passed"], checks["replanning ready"]
-    r = summary["replanning"]
-    assert r["on"] and r["requested"] > 5
-    assert r["used"] + r["rejected"] + r["late"] + r["unanswered"] == r["requested"]
+    assert summary["replanning"] == {"on": False, "why": "replan_hz = 0 in the rig file"}
 
 
 @pytest.mark.slow
@@ -356,7 +347,7 @@ def test_the_flight_log_opens_with_mcap_and_holds_every_channel(twin_flight):
 
     tmp, *_ = twin_flight
     log = read_log(tmp / "fly" / "flight.mcap")
-    assert set(log) == set(CHANNELS)
+    assert set(log) == set(CHANNELS) - {"/replan"}  # no replanning in this flight
     assert len(log["/mocap/pose"]) > 2000 and len(log["/setpoints"]) > 2000
     assert log["/battery"][0]["volts"][0] > 3.5 and log["/console"]
     assert {e["event"] for e in log["/watchdog"]} >= {"plan done", "motors cut"}
@@ -454,3 +445,48 @@ def test_the_rig_feeds_forward_what_the_simulator_weighs(drawer_plan, monkeypatc
     assert a.mass == pytest.approx(b.mass, abs=1e-12) and a.mass > 0.0
     np.testing.assert_allclose(a.lever, b.lever, atol=0.01)
     np.testing.assert_allclose(a.inertia, b.inertia, atol=2e-6)  # about the CoM (3e-5 scale)
+
+
+def test_the_rig_replans_beside_its_loop(tmp_path, drawer_plan):
+    """With `replan_hz` in the rig file, the pre-flight check waits for the replanner's process
+    (it planned the plan's scenario again and found the plan flown); the loop's replanner then
+    sends it each replan and takes its answers without waiting (here the plan's clock is held
+    until one comes, so that no answer is late however loaded the machine), splices them in,
+    logs each outcome on `/replan`, and the summary counts them."""
+    from uamkit.models.platform import default_platform
+    from uamkit.pipeline import load_plan_and_scenario
+    from uamkit.rig.fly import RigFlight
+    from uamkit.rig.record import read_log
+
+    plan, _, _ = load_plan_and_scenario(drawer_plan)
+    path, raw = _rig(tmp_path, replan_hz=5.0, replan_latency_s=1.0)
+    flight = RigFlight(default_platform(), plan, parse_rig(raw, str(path)), tmp_path / "out")
+    summary: dict = {}
+    try:
+        check = flight._replanning_ready()
+        assert check.passed, check.detail
+        rp, refs = flight.core.replanner, flight.refs
+        rows = np.flatnonzero(
+            refs.segment
+            == max(
+                range(len(rp.segments)),
+                key=lambda k: (rp.segments[k].replans, rp.segments[k].ref.duration),
+            )
+        )
+        spliced = 0
+        for row in rows[10 : len(rows) // 2 : 20]:
+            t = float(refs.t[row])
+            rp.tick(t, refs.q[row, :3] + 0.01, refs, int(row))
+            deadline = time.monotonic() + 60.0
+            while rp.pending is not None and time.monotonic() < deadline:
+                spliced += rp.tick(t, refs.q[row, :3] + 0.01, refs, int(row))
+                time.sleep(0.005)
+        stats = flight._replanning()
+    finally:
+        flight._close(summary)
+    assert spliced >= 1 and stats["on"] and stats["late"] == 0
+    assert stats["used"] + stats["rejected"] == stats["requested"] >= 2
+    assert summary["replanning"]["requested"] == stats["requested"]
+    outcomes = [m["outcome"] for m in read_log(tmp_path / "out" / "flight.mcap")["/replan"]]
+    assert outcomes.count("used") == stats["used"] and len(outcomes) == stats["requested"]
+    assert not flight.remote.process.is_alive()
