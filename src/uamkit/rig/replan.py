@@ -25,7 +25,7 @@ import numpy as np
 
 from uamkit.plan import Plan
 from uamkit.rig.config import RigError
-from uamkit.sim.replanning import RestAnswer, RestJob, replannable, solve_rest
+from uamkit.sim.replanning import LocalSolver, RestAnswer, RestJob, solve_rest
 
 READY_TIMEOUT_S = 180.0  # the worker plans the scenario again before it is ready
 WAYPOINT_TOLERANCE = 1e-4  # the plan planned again agrees with the one flown (m, rad)
@@ -95,9 +95,8 @@ def _worker(conn: Connection, scenario_file: str, flown: list[np.ndarray], n_rob
     if error:
         conn.send(("error", error))
         return
-    flags = [replannable(p, n_robot) for p in problems]
-    safety = [0.0 if p is None else float(p.options.safety_distance_m) for p in problems]
-    conn.send(("ready", flags, safety))
+    local = LocalSolver(problems, n_robot)  # what the simulator solves with, here on a pipe
+    conn.send(("ready", local.replannable, local.safety_m))
     while True:
         try:
             job = conn.recv()
@@ -106,7 +105,8 @@ def _worker(conn: Connection, scenario_file: str, flown: list[np.ndarray], n_rob
         if job is None:
             return
         try:
-            answer = solve_rest(problems[job.segment], job)
+            local.submit(job)
+            answer = local.poll()
         except Exception as exc:
             answer = RestAnswer(job.id, None, 0, 0.0, f"the replanner failed: {exc}"[:200])
         conn.send(answer)
