@@ -89,6 +89,8 @@ def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_pat
         ("safety", "speed", 3, "safety.speed"),
         (None, "grasp_compensation", 1, "grasp_compensation"),
         (None, "replan_hz", -1.0, "replan_hz"),
+        (None, "time_scale", 0.0, "time_scale"),
+        (None, "time_scale", 2.0, "time_scale"),
     ):
         bad = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
         (bad if table is None else bad[table])[key] = value
@@ -104,6 +106,97 @@ def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_pat
     assert "radios.thrust_max_n" in err and "Traceback" not in err
     assert time.monotonic() - t0 < 5.0 and not out.exists()
     assert load_rig("twin").name == "twin"  # the shipped one, by name
+
+
+def test_only_a_twin_runs_slower_than_real_time(tmp_path, capsys):
+    """`time_scale` below 1 is refused on a rig with a real radio (named, with why), taken on
+    the twin's links; `--time-scale` replaces the file's and is checked as it is."""
+    raw = tomllib.loads(TWIN_RIG.read_text())
+    assert parse_rig({**raw, "time_scale": 0.5}, "twin.toml").time_scale == 0.5
+    real = {**raw, "radios": {**raw["radios"], "uris": ["radio://0/80/2M/E7E7E7E701"] * 4}}
+    assert parse_rig(real, "lab.toml").time_scale == 1.0
+    with pytest.raises(RigError, match=r"'time_scale' in lab.toml: got 0.5.*radio://0/80"):
+        parse_rig({**real, "time_scale": 0.5}, "lab.toml")
+    path = tmp_path / "lab.toml"
+    path.write_text(tomli_w.dumps(real))
+    out = tmp_path / "out"
+    args = ["fly", str(tmp_path / "noplan"), "--rig", str(path), "--out", str(out)]
+    assert main([*args, "--time-scale", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "--time-scale: invalid parameter 'time_scale'" in err and "real time" in err
+    assert not out.exists()
+
+
+def test_the_rig_time_runs_at_its_scale_on_from_where_it_was(monkeypatch):
+    """The rig's clock reads the wall clock's seconds times the scale, continuous as the scale
+    changes, sleeps its seconds in wall seconds over the scale, and comes back to 1 after."""
+    from uamkit.rig import clock
+
+    wall = {"t": 100.0, "slept": []}
+    monkeypatch.setattr(clock.time, "monotonic", lambda: wall["t"])
+    monkeypatch.setattr(clock.time, "sleep", lambda s: wall["slept"].append(s))
+    t0 = clock.now()
+    wall["t"] += 2.0
+    assert clock.now() - t0 == pytest.approx(2.0)
+    with clock.scaled_time(0.25):
+        t1 = clock.now()
+        assert t1 == pytest.approx(t0 + 2.0) and clock.time_scale() == 0.25
+        wall["t"] += 2.0
+        assert clock.now() - t1 == pytest.approx(0.5)
+        clock.sleep(0.1)
+        assert wall["slept"] == [pytest.approx(0.4)]
+    t2 = clock.now()
+    assert t2 == pytest.approx(t1 + 0.5) and clock.time_scale() == 1.0
+    wall["t"] += 1.0
+    assert clock.now() - t2 == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="time scale"):
+        clock.scaled_time(0.0).__enter__()
+
+
+def test_a_twin_at_another_time_scale_is_refused_by_the_frame_rate(tmp_path, drawer_plan):
+    """Motion capture streaming at 100 Hz on the wall clock while the loop runs at half of it
+    (a twin started without the loop's `time_scale`): 200 Hz on the loop's clock, refused as
+    the motion-capture rate with the hint; at the loop's own scale it passes."""
+    from uamkit.models.platform import default_platform
+    from uamkit.pipeline import load_plan_and_scenario
+    from uamkit.rig import clock
+    from uamkit.rig.fly import RigFlight
+    from uamkit.rig.twin_links import NatNetServer
+
+    plan, _, _ = load_plan_and_scenario(drawer_plan)
+    path, raw = _rig(tmp_path, time_scale=0.5)
+    server = NatNetServer("127.0.0.1", raw["mocap"]["command_port"], 1)
+    stop = threading.Event()
+
+    def serve() -> None:  # 100 frames a second on the wall clock
+        t = time.monotonic()
+        while not stop.is_set():
+            server.poll()
+            server.send(np.array([2.1, 0.3, 1.1]), np.array([0.0, 0.0, 0.0, 1.0]))
+            t += 0.01
+            time.sleep(max(0.0, t - time.monotonic()))
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    checks = {}
+    try:
+        for scale in (0.5, 1.0):
+            rig = parse_rig({**raw, "time_scale": scale}, str(path))
+            flight = RigFlight(default_platform(), plan, rig, tmp_path / f"out{scale}")
+            with clock.scaled_time(scale):
+                flight.mocap.connect()
+                deadline = time.monotonic() + 30.0
+                while flight.mocap.rate_hz() is None and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                checks[scale] = flight._mocap_rate()
+            flight._close({})
+    finally:
+        stop.set()
+        thread.join()
+        server.close()
+    assert not checks[0.5].passed and "time_scale 0.5 here" in checks[0.5].detail
+    assert checks[0.5].detail.startswith(("1", "2")), checks[0.5]  # about 200 Hz
+    assert checks[1.0].passed, checks[1.0]
 
 
 def test_setpoints_give_back_the_gimbal_angles(rng):
@@ -307,9 +400,11 @@ def _fly(plan: Path, rig: Path, out: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def twin_flight(tmp_path_factory, drawer_plan):
-    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan in real time."""
+    """The twin and `uamkit fly` as two processes on 127.0.0.1, the drawer plan at half of real
+    time (the rig's `time_scale`: a shared 2-core machine keeps the two and the replanner's
+    process at it), replanning at 5 Hz with 0.2 s latency."""
     tmp = tmp_path_factory.mktemp("twin")
-    rig, _ = _rig(tmp)
+    rig, _ = _rig(tmp, time_scale=0.5, replan_hz=5.0, replan_latency_s=0.2)
     twin = _start_twin(drawer_plan, rig, tmp / "twin")
     fly = _fly(drawer_plan, rig, tmp / "fly")
     out, err = twin.communicate(timeout=60)
@@ -317,11 +412,13 @@ def twin_flight(tmp_path_factory, drawer_plan):
 
 
 @pytest.mark.slow
-def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
+def test_twin_flies_the_drawer_plan_through_its_links_replanning(twin_flight):
     """To the end and landed: the drawer opened and closed and the toy in it by the twin's task
     checks (the simulator's, and the toy inside the drawer), position RMSE within 2 cm, under
-    5 % of the loop's deadlines missed (0-0.1 % on a quiet 2-core machine; 3-4 % where its
-    host took a third of its time), jitter reported; both processes exit cleanly."""
+    5 % of the loop's deadlines missed (0-0.2 % at half of real time on a 2-core machine whose
+    host took a tenth to a quarter of its time; in real time there, 5-6 %), jitter reported,
+    the motion capture's rate measured on the rig's time; the replans (80 of 82 used there)
+    mostly used, none unanswered; both processes exit cleanly."""
     tmp, fly, twin_code, twin_text = twin_flight
     assert fly.returncode == 0, fly.stdout + fly.stderr
     assert twin_code == 0, twin_text
@@ -330,6 +427,8 @@ def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     assert summary["success"] and f["completed_plan"] and f["landed"]
     assert f["position_rmse_m"] < 0.02
     assert f["deadline_miss_share"] < 0.05 and f["jitter_ms"] >= 0 and "max_late_ms" in f
+    rate = next(c for c in summary["preflight"] if c["name"] == "motion-capture rate")
+    assert rate["passed"] and rate["detail"].startswith(("9", "10", "11")), rate
     twin = json.loads((tmp / "twin" / "twin_summary.json").read_text())
     names = {c["name"]: c["passed"] for c in twin["task_checks"]}
     assert twin["success"], twin["task_checks"]
@@ -339,7 +438,9 @@ def test_twin_flies_the_drawer_plan_in_real_time(twin_flight):
     assert [e["action"] for e in twin["gripper_events"]][:2] == ["close", "open"]
     for name in ("dof", "errors", "generators"):
         assert (tmp / "fly" / f"{name}.png").is_file()
-    assert summary["replanning"] == {"on": False, "why": "replan_hz = 0 in the rig file"}
+    r = summary["replanning"]
+    assert r["on"] and r["requested"] >= 20 and r["used"] >= r["requested"] / 2, r
+    assert r["used"] + r["late"] + r["rejected"] + r["unanswered"] == r["requested"], r
 
 
 @pytest.mark.slow
@@ -348,7 +449,9 @@ def test_the_flight_log_opens_with_mcap_and_holds_every_channel(twin_flight):
 
     tmp, *_ = twin_flight
     log = read_log(tmp / "fly" / "flight.mcap")
-    assert set(log) == set(CHANNELS) - {"/replan"}  # no replanning in this flight
+    assert set(log) == set(CHANNELS)
+    replanning = json.loads((tmp / "fly" / "summary.json").read_text())["replanning"]
+    assert len(log["/replan"]) == replanning["requested"] - replanning["unanswered"]
     assert len(log["/mocap/pose"]) > 2000 and len(log["/setpoints"]) > 2000
     assert log["/battery"][0]["volts"][0] > 3.5 and log["/console"]
     assert {e["event"] for e in log["/watchdog"]} >= {"plan done", "motors cut"}
@@ -363,7 +466,7 @@ def test_motion_capture_cut_mid_flight_lands_the_platform(tmp_path, drawer_plan)
     """Motion capture stops 4 s into the flight: the watchdog switches to the blind descent
     within its timeout, cuts the motors after the configured descent, the platform is down on
     the twin's floor, and neither process crashes."""
-    rig, raw = _rig(tmp_path)
+    rig, raw = _rig(tmp_path, time_scale=0.5)
     twin = _start_twin(drawer_plan, rig, tmp_path / "twin", "--cut-mocap-at", "4")
     fly = _fly(drawer_plan, rig, tmp_path / "fly")
     out, err = twin.communicate(timeout=60)
@@ -393,7 +496,7 @@ def test_ctrl_c_lands_and_logs_it(tmp_path, drawer_plan):
 
     from uamkit.rig.record import read_log
 
-    rig, _ = _rig(tmp_path)
+    rig, _ = _rig(tmp_path, time_scale=0.5)
     twin = _start_twin(drawer_plan, rig, tmp_path / "twin")
     cmd = [sys.executable, "-m", "uamkit.cli.main", "fly", str(drawer_plan), "--rig", str(rig)]
     fly = subprocess.Popen(
@@ -405,7 +508,7 @@ def test_ctrl_c_lands_and_logs_it(tmp_path, drawer_plan):
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (tmp_path / "fly" / "flight.mcap.partial").exists():
         time.sleep(0.2)
-    time.sleep(5.0)  # flying
+    time.sleep(10.0)  # flying (5 s on the rig's time)
     fly.send_signal(signal.SIGINT)
     _out, err = fly.communicate(timeout=60)
     twin.communicate(timeout=60)

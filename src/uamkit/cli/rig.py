@@ -18,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--rig", required=True, help="rig file, or 'twin' for the shipped twin rig")
     f.add_argument("--out", type=Path, required=True, help="output folder (log, summary, plots)")
     f.add_argument("--allocator", default="downwash", help="control allocation (default: downwash)")
+    _time_scale_argument(f)
     f.set_defaults(func=fly)
     t = sub.add_parser(
         "twin", help="serve the simulated plant in real time behind the rig's hardware links"
@@ -48,7 +49,34 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="stop streaming motion capture S seconds into the flight (a fault to test the "
         "watchdog)",
     )
+    _time_scale_argument(t)
     t.set_defaults(func=twin)
+
+
+def _time_scale_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the rig file's time_scale instead: the twin and the loop at S of real time "
+        "(give both the same; twin links only)",
+    )
+
+
+def _load_rig(args: argparse.Namespace):
+    """The rig file, with ``--time-scale`` in place of its own where given (checked again)."""
+    import dataclasses
+
+    from uamkit.rig.config import RigError, load_rig
+
+    rig = load_rig(args.rig)
+    if args.time_scale is None:
+        return rig
+    try:
+        return dataclasses.replace(rig, time_scale=args.time_scale)
+    except UamkitError as exc:
+        raise RigError(f"--time-scale: {exc}") from None
 
 
 def _plan_and_scenario(source: Path):
@@ -68,13 +96,12 @@ def _plan_and_scenario(source: Path):
 def fly(args: argparse.Namespace) -> int:
     """Pre-flight, fly, land; exit 0 when the plan was flown to the end and landed."""
     from uamkit.pipeline import load_plan_and_scenario, prepare_out
-    from uamkit.rig.config import load_rig
     from uamkit.rig.fly import fly_plan
     from uamkit.sim.config import SimConfig
     from uamkit.tasks.runner import robot_platform
 
     SimConfig(allocator=args.allocator)  # validate
-    rig = load_rig(args.rig)
+    rig = _load_rig(args)
     plan, scenario, _ = load_plan_and_scenario(args.plan)
     prepare_out(args.out)
     summary = fly_plan(
@@ -115,7 +142,6 @@ def fly(args: argparse.Namespace) -> int:
 def twin(args: argparse.Namespace) -> int:
     """Serve the twin until stopped; print its task checks."""
     from uamkit.pipeline import prepare_out
-    from uamkit.rig.config import load_rig
     from uamkit.rig.twin import Twin, run_twin
     from uamkit.sim.config import SimConfig
     from uamkit.sim.disturbances import PRESETS
@@ -124,7 +150,7 @@ def twin(args: argparse.Namespace) -> int:
 
     if args.preset not in PRESETS:
         raise UamkitError(f"--preset: got {args.preset!r}, expected one of {', '.join(PRESETS)}")
-    rig = load_rig(args.rig)
+    rig = _load_rig(args)
     plan, scenario = _plan_and_scenario(args.source)
     prepare_out(args.out)
     config = SimConfig.preset(args.preset, seed=scenario.sim.seed)
@@ -133,7 +159,8 @@ def twin(args: argparse.Namespace) -> int:
         radios = ", ".join(rig.radios.uris)
         natnet = f"{rig.mocap.host}:{rig.mocap.command_port}"
         where = f"{radios}; servos on {rig.servos.port}; NatNet on {natnet}"
-        print(f"twin of '{plan.scenario}' ready: {where}", flush=True)
+        pace = "" if rig.time_scale == 1.0 else f" (at {rig.time_scale:g} of real time)"
+        print(f"twin of '{plan.scenario}' ready{pace}: {where}", flush=True)
 
     placements = [
         (st.object, st.into, st.into_link)

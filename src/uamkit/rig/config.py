@@ -287,10 +287,27 @@ class RigConfig(ReplanSettings):
         "carry the grasp offset measured as the gripper closes, as [sim]'s does",
         group=RIG,
     )
+    time_scale: float = setting(
+        1.0,
+        "the rig's seconds per wall-clock second: 1 on a real rig; below 1 (the twin's links "
+        "only) the twin and the loop both run slower than real time",
+        low=0.0,
+        high=1.0,
+        low_open=True,
+        group=RIG,
+    )
     source: str = ""
 
     def __post_init__(self) -> None:
         check_settings(self)
+        real = [u for u in self.radios.uris if not u.startswith("udp://")]
+        if self.time_scale != 1.0 and real:
+            raise ParameterError(
+                "time_scale",
+                self.time_scale,
+                f"1 on a rig with real radios ({real[0]}): a real platform flies in real time",
+                self.source or None,
+            )
 
 
 def parse_rig(raw: dict[str, Any], source: str, n_generators: int = 4) -> RigConfig:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import signal
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,8 @@ from uamkit.io import write_json_atomic
 from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import CarriedAttachment, GripperEvent, Plan
-from uamkit.rig.clock import FlightClock, realtime
+from uamkit.rig import clock
+from uamkit.rig.clock import FlightClock, realtime, scaled_time
 from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
 from uamkit.rig.modes import FlightModes, Mode
@@ -131,7 +131,7 @@ class RigFlight:
 
     # --- links and checks --------------------------------------------------------------------
     def _console(self, i: int, text: str) -> None:
-        self.log.write("/console", {"t": time.monotonic(), "quadcopter": i, "text": text})
+        self.log.write("/console", {"t": clock.now(), "quadcopter": i, "text": text})
 
     def preflight(self) -> list[Check]:
         """Connect everything and check it; stop at the first link that is not there."""
@@ -147,11 +147,11 @@ class RigFlight:
                 checks.append(Check(name, False, str(exc)))
                 return checks
             checks.append(Check(name, True, "connected"))
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline and (
-            self.mocap.latest() is None or None in self.radios.battery_v
+        deadline = clock.now() + 3.0
+        while clock.now() < deadline and (
+            self.mocap.rate_hz() is None or None in self.radios.battery_v
         ):
-            time.sleep(0.05)
+            clock.sleep(0.05)
         pose = self.mocap.latest()
         checks.append(
             Check(
@@ -160,6 +160,8 @@ class RigFlight:
                 "frames arriving" if pose else "no frame",
             )
         )
+        if pose is not None:
+            checks.append(self._mocap_rate())
         volts = self.radios.battery_v
         low = [
             f"{uri}: {v:.2f} V"
@@ -178,6 +180,18 @@ class RigFlight:
             checks.append(Check("near the plan's start", near, f"{dist:.3f} m from it"))
         return checks
 
+    def _mocap_rate(self) -> Check:
+        """The frames arrive at ``[mocap] rate_hz`` on the loop's clock, within a factor 1.5
+        (off: the rate is not the rig file's, or a twin runs at another ``time_scale``)."""
+        rate, want = self.mocap.rate_hz(), self.rig.mocap.rate_hz
+        if rate is None:
+            return Check("motion-capture rate", True, "too few frames to measure")
+        ok = want / 1.5 <= rate <= 1.5 * want
+        detail = f"{rate:.0f} Hz on the rig's time, [mocap] rate_hz = {want:g}"
+        if not ok and self.rig.radios.uris[0].startswith("udp://"):
+            detail += f"; time_scale {self.rig.time_scale:g} here: does the twin run at it?"
+        return Check("motion-capture rate", ok, detail)
+
     def _replanning_ready(self) -> Check:
         """Wait for the replanner's process; once ready, the loop's replanner on it."""
         if self.remote is None:
@@ -193,7 +207,7 @@ class RigFlight:
         return Check("replanning ready", True, f"{n} segments replan (ready in {took:.1f} s)")
 
     def _replanned(self, outcome: dict[str, Any]) -> None:
-        self.log.write("/replan", {"t": time.monotonic(), **outcome})
+        self.log.write("/replan", {"t": clock.now(), **outcome})
 
     # --- the modes' hooks ----------------------------------------------------------------------
     def _on_event(self, event: dict[str, Any]) -> None:
@@ -313,7 +327,11 @@ class RigFlight:
                 self._finish(now, "landed")
 
     def fly(self) -> dict[str, Any]:
-        """Pre-flight, then fly until landed or cut; the summary."""
+        """Pre-flight, then fly until landed or cut, on the rig's time; the summary."""
+        with scaled_time(self.rig.time_scale):
+            return self._fly()
+
+    def _fly(self) -> dict[str, Any]:
         checks = self.preflight()
         summary: dict[str, Any] = {
             "rig": self.rig.name,
@@ -335,7 +353,7 @@ class RigFlight:
                 self.modes.start(self.clock.start())
                 k = 0
                 while self.mode != Mode.DONE:
-                    start = time.monotonic()
+                    start = clock.now()
                     self._tick(k, start)
                     self.clock.record(k, start, self.log)
                     if k % self.rig.rate_hz == 0 and None not in self.radios.battery_v:

@@ -7,6 +7,7 @@ Qualisys, VRPN), the quadcopters through ``cflib``, the arm's servos through ``d
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import importlib
 import logging
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from uamkit.rig import clock
 from uamkit.rig.config import MocapConfig, RadioConfig, RigError, ServoConfig
 
 # Dynamixel X-series control table (Protocol 2.0)
@@ -44,7 +46,7 @@ def require(module: str) -> Any:
 class Pose:
     """A motion-capture sample of the platform's rigid body (world frame)."""
 
-    t: float  # time.monotonic() when it arrived
+    t: float  # when it arrived (the rig's time, uamkit.rig.clock.now)
     p: np.ndarray
     R: np.ndarray
     valid: bool = True
@@ -71,15 +73,25 @@ class MocapSource:
         self._latest: Pose | None = None
         self._lock = threading.Lock()
         self.frames = 0
+        self.arrivals: collections.deque[float] = collections.deque(maxlen=50)
         self._client: Any = None
         self._thread: threading.Thread | None = None
         self._stop = False
 
     def _put(self, p: Any, R: np.ndarray, valid: bool) -> None:
-        pose = Pose(time.monotonic(), np.array(p, dtype=float), R, valid)
+        pose = Pose(clock.now(), np.array(p, dtype=float), R, valid)
         with self._lock:
             self._latest = pose
             self.frames += 1
+            self.arrivals.append(pose.t)
+
+    def rate_hz(self) -> float | None:
+        """The frames' rate on the rig's time: one over the median gap of the last 50 (None:
+        under 70 frames yet, so that a burst as the stream starts is out of them)."""
+        with self._lock:
+            t = np.array(self.arrivals)
+        gap = float(np.median(np.diff(t))) if self.frames >= 70 else 0.0
+        return 1.0 / gap if gap > 0 else None
 
     def latest(self) -> Pose | None:
         with self._lock:
@@ -296,7 +308,7 @@ class Servos:
 
     def _loop(self) -> None:
         while not self._stop:
-            t = time.monotonic()
+            t = clock.now()
             with self._lock:
                 goal = self._goal
             try:
@@ -311,7 +323,7 @@ class Servos:
                     self.failed_reads += 1
                 else:
                     self._present = present
-            time.sleep(max(0.0, self.PERIOD_S - (time.monotonic() - t)))
+            clock.sleep(self.PERIOD_S - (clock.now() - t))
 
     def write(self, q: np.ndarray, grip_m: float) -> None:
         """Set the goal positions of the arm joints (rad) and the gripper's half-opening (m)."""

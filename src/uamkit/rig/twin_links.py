@@ -11,11 +11,12 @@ import os
 import socket
 import struct
 import threading
-import time
 import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from uamkit.rig import clock
 
 # CRTP ports and channels (the Crazyflie's radio protocol)
 PORT_CONSOLE, PORT_PARAM, PORT_COMMANDER, PORT_MEM, PORT_LOG = 0x0, 0x2, 0x3, 0x4, 0x5
@@ -41,7 +42,7 @@ class Setpoint:
     roll: float = 0.0  # rad
     pitch: float = 0.0  # rad
     thrust: int = 0
-    t: float = -1.0  # time.monotonic() of arrival; -1: none yet
+    t: float = -1.0  # its arrival (the rig's time); -1: none yet
 
 
 @dataclass
@@ -334,8 +335,9 @@ class NatNetServer:
         body += struct.pack("<I", 1) + rb
         body += struct.pack("<III", 0, 0, 0)  # skeletons, labeled markers, force plates
         body += struct.pack("<I", 0)  # devices
-        stamp = time.monotonic_ns()
-        body += struct.pack("<IIdQQQH", 0, 0, time.monotonic(), stamp, stamp, stamp, 0)
+        t = clock.now()
+        stamp = int(t * 1e9)
+        body += struct.pack("<IIdQQQH", 0, 0, t, stamp, stamp, stamp, 0)
         packet = struct.pack("<HH", self.NAT_FRAMEOFDATA, len(body)) + body
         for c in list(self.clients):
             try:
