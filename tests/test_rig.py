@@ -23,6 +23,7 @@ import tomli_w
 from uamkit.assets import asset_path
 from uamkit.cli.main import main
 from uamkit.control.allocation import NullspaceAllocator
+from uamkit.errors import ParameterError
 from uamkit.models.params import default_params
 from uamkit.rig.config import RadioConfig, RigError, ServoConfig, load_rig, parse_rig
 from uamkit.rig.setpoints import (
@@ -130,7 +131,7 @@ def test_only_a_twin_runs_slower_than_real_time(tmp_path, capsys):
 def test_the_rig_time_runs_at_its_scale_on_from_where_it_was(monkeypatch):
     """The rig's clock reads the wall clock's seconds times the scale, continuous as the scale
     changes, sleeps its seconds in wall seconds over the scale, and comes back to 1 after."""
-    from uamkit.rig import clock
+    from uamkit.rig import timebase as clock
 
     wall = {"t": 100.0, "slept": []}
     monkeypatch.setattr(clock.time, "monotonic", lambda: wall["t"])
@@ -149,7 +150,7 @@ def test_the_rig_time_runs_at_its_scale_on_from_where_it_was(monkeypatch):
     assert t2 == pytest.approx(t1 + 0.5) and clock.time_scale() == 1.0
     wall["t"] += 1.0
     assert clock.now() - t2 == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="time scale"):
+    with pytest.raises(ParameterError, match="time_scale"):
         clock.scaled_time(0.0).__enter__()
 
 
@@ -159,7 +160,7 @@ def test_a_twin_at_another_time_scale_is_refused_by_the_frame_rate(tmp_path, dra
     the motion-capture rate with the hint; at the loop's own scale it passes."""
     from uamkit.models.platform import default_platform
     from uamkit.pipeline import load_plan_and_scenario
-    from uamkit.rig import clock
+    from uamkit.rig import timebase as clock
     from uamkit.rig.fly import RigFlight
     from uamkit.rig.twin_links import NatNetServer
 

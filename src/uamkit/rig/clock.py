@@ -1,57 +1,16 @@
-"""The remote PC's clock: ticks at the rig's rate on the rig's time, how late each started and
-how long it worked, the ticks skipped, and the interpreter set up for real time while it runs.
-
-The rig's time (:func:`now`, :func:`sleep`) is the wall clock's, times the rig file's
-``time_scale``: 1 on a real rig; below 1 the twin and the loop both run slower than the wall
-clock, on a machine that cannot keep the two in real time beside each other (every period and
-timeout of the rig file stays in the rig's seconds, so the flight is the same one, given more
-wall time per tick). Every reading of time in the rig's processes goes through it.
-"""
+"""The remote PC's clock: ticks at the rig's rate on the rig's time
+(:mod:`uamkit.rig.timebase`), how late each started and how long it worked, the ticks skipped,
+and the interpreter set up for real time while it runs."""
 
 from __future__ import annotations
 
 import contextlib
 import gc
 import sys
-import time
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from uamkit.rig.record import FlightLog
-
-# the rig's time is _since[0] + (time.monotonic() - _since[1]) * _scale
-_since = (time.monotonic(), time.monotonic())
-_scale = 1.0
-
-
-def now() -> float:
-    """The rig's time (s; monotonic, its origin arbitrary)."""
-    return _since[0] + (time.monotonic() - _since[1]) * _scale
-
-
-def sleep(seconds: float) -> None:
-    """Sleep ``seconds`` of the rig's time."""
-    time.sleep(max(0.0, seconds) / _scale)
-
-
-def time_scale() -> float:
-    """The rig's seconds per wall-clock second."""
-    return _scale
-
-
-@contextlib.contextmanager
-def scaled_time(scale: float) -> Iterator[None]:
-    """The rig's time runs at ``scale`` of the wall clock's meanwhile, on from where it was."""
-    global _since, _scale  # one clock per process, as the wall clock is one
-    if not 0.0 < scale <= 1.0:
-        raise ValueError(f"time scale must be in (0, 1], got {scale}")
-    before = _scale
-    _since, _scale = (now(), time.monotonic()), scale
-    try:
-        yield
-    finally:
-        _since, _scale = (now(), time.monotonic()), before
+from uamkit.rig.record import FlightLog
+from uamkit.rig.timebase import now, sleep
 
 
 @contextlib.contextmanager
@@ -118,4 +77,4 @@ class FlightClock:
         return late + sum(1 for t in self.skipped if now - t < 1.0) / rate_hz
 
 
-__all__ = ["FlightClock", "now", "realtime", "scaled_time", "sleep", "time_scale"]
+__all__ = ["FlightClock", "realtime"]

@@ -27,8 +27,8 @@ from uamkit.io import write_json_atomic
 from uamkit.models.platform import TCP_FRAME, VIRTUAL_BASE_JOINTS, PlatformModel
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import CarriedAttachment, GripperEvent, Plan
-from uamkit.rig import clock
-from uamkit.rig.clock import FlightClock, realtime, scaled_time
+from uamkit.rig import timebase
+from uamkit.rig.clock import FlightClock, realtime
 from uamkit.rig.config import ArmingRefused, RigConfig, RigError
 from uamkit.rig.links import MocapSource, Pose, Radios, Servos
 from uamkit.rig.modes import FlightModes, Mode
@@ -131,7 +131,7 @@ class RigFlight:
 
     # --- links and checks --------------------------------------------------------------------
     def _console(self, i: int, text: str) -> None:
-        self.log.write("/console", {"t": clock.now(), "quadcopter": i, "text": text})
+        self.log.write("/console", {"t": timebase.now(), "quadcopter": i, "text": text})
 
     def preflight(self) -> list[Check]:
         """Connect everything and check it; stop at the first link that is not there."""
@@ -147,11 +147,11 @@ class RigFlight:
                 checks.append(Check(name, False, str(exc)))
                 return checks
             checks.append(Check(name, True, "connected"))
-        deadline = clock.now() + 3.0
-        while clock.now() < deadline and (
+        deadline = timebase.now() + 3.0
+        while timebase.now() < deadline and (
             self.mocap.rate_hz() is None or None in self.radios.battery_v
         ):
-            clock.sleep(0.05)
+            timebase.sleep(0.05)
         pose = self.mocap.latest()
         checks.append(
             Check(
@@ -207,7 +207,7 @@ class RigFlight:
         return Check("replanning ready", True, f"{n} segments replan (ready in {took:.1f} s)")
 
     def _replanned(self, outcome: dict[str, Any]) -> None:
-        self.log.write("/replan", {"t": clock.now(), **outcome})
+        self.log.write("/replan", {"t": timebase.now(), **outcome})
 
     # --- the modes' hooks ----------------------------------------------------------------------
     def _on_event(self, event: dict[str, Any]) -> None:
@@ -328,7 +328,7 @@ class RigFlight:
 
     def fly(self) -> dict[str, Any]:
         """Pre-flight, then fly until landed or cut, on the rig's time; the summary."""
-        with scaled_time(self.rig.time_scale):
+        with timebase.scaled_time(self.rig.time_scale):
             return self._fly()
 
     def _fly(self) -> dict[str, Any]:
@@ -353,7 +353,7 @@ class RigFlight:
                 self.modes.start(self.clock.start())
                 k = 0
                 while self.mode != Mode.DONE:
-                    start = clock.now()
+                    start = timebase.now()
                     self._tick(k, start)
                     self.clock.record(k, start, self.log)
                     if k % self.rig.rate_hz == 0 and None not in self.radios.battery_v:

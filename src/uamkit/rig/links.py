@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from uamkit.rig import clock
+from uamkit.rig import timebase
 from uamkit.rig.config import MocapConfig, RadioConfig, RigError, ServoConfig
 
 # Dynamixel X-series control table (Protocol 2.0)
@@ -46,7 +46,7 @@ def require(module: str) -> Any:
 class Pose:
     """A motion-capture sample of the platform's rigid body (world frame)."""
 
-    t: float  # when it arrived (the rig's time, uamkit.rig.clock.now)
+    t: float  # when it arrived (the rig's time, uamkit.rig.timebase.now)
     p: np.ndarray
     R: np.ndarray
     valid: bool = True
@@ -79,7 +79,7 @@ class MocapSource:
         self._stop = False
 
     def _put(self, p: Any, R: np.ndarray, valid: bool) -> None:
-        pose = Pose(clock.now(), np.array(p, dtype=float), R, valid)
+        pose = Pose(timebase.now(), np.array(p, dtype=float), R, valid)
         with self._lock:
             self._latest = pose
             self.frames += 1
@@ -308,7 +308,7 @@ class Servos:
 
     def _loop(self) -> None:
         while not self._stop:
-            t = clock.now()
+            t = timebase.now()
             with self._lock:
                 goal = self._goal
             try:
@@ -323,7 +323,7 @@ class Servos:
                     self.failed_reads += 1
                 else:
                     self._present = present
-            clock.sleep(self.PERIOD_S - (clock.now() - t))
+            timebase.sleep(self.PERIOD_S - (timebase.now() - t))
 
     def write(self, q: np.ndarray, grip_m: float) -> None:
         """Set the goal positions of the arm joints (rad) and the gripper's half-opening (m)."""

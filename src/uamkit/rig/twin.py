@@ -30,7 +30,7 @@ from uamkit.io import write_json_atomic
 from uamkit.models.platform import PlatformModel
 from uamkit.models.scene import SceneSpec
 from uamkit.plan import GripperEvent, Plan
-from uamkit.rig import clock
+from uamkit.rig import timebase
 from uamkit.rig.config import RigConfig, RigError
 from uamkit.rig.links import ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION, ADDR_TORQUE_ENABLE
 from uamkit.rig.setpoints import command_to_thrust, gimbal_angles, roll_pitch_yaw, thrust_axis
@@ -229,11 +229,11 @@ class Twin:
         sys.setswitchinterval(0.0005)  # the servo thread answers within a millisecond
         gc.collect()
         gc.freeze()  # a full collection would stall the clock
-        t0 = clock.now()
+        t0 = timebase.now()
         tick = 0
         try:
             while not stop["now"]:
-                now = clock.now()
+                now = timebase.now()
                 for cf in self.cfs:
                     cf.poll(now)
                 self.mocap.poll()
@@ -247,7 +247,7 @@ class Twin:
                     break
                 t_sim = tick / cfg.physics_hz
                 if t_sim > now - t0:
-                    clock.sleep(min(0.001, t_sim - (now - t0)))
+                    timebase.sleep(min(0.001, t_sim - (now - t0)))
                     continue
                 self.lag_max = max(self.lag_max, now - t0 - t_sim)
                 if tick % mocap_every == 0:
@@ -323,7 +323,7 @@ def run_twin(
     try:
         if ready is not None:
             ready(twin)
-        with clock.scaled_time(twin.rig.time_scale):
+        with timebase.scaled_time(twin.rig.time_scale):
             simulated = twin.serve(duration_s, exit_after_idle_s)
         summary = twin.report(simulated)
     finally:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uamkit.rig import clock
+from uamkit.rig import timebase
 
 # CRTP ports and channels (the Crazyflie's radio protocol)
 PORT_CONSOLE, PORT_PARAM, PORT_COMMANDER, PORT_MEM, PORT_LOG = 0x0, 0x2, 0x3, 0x4, 0x5
@@ -335,7 +335,7 @@ class NatNetServer:
         body += struct.pack("<I", 1) + rb
         body += struct.pack("<III", 0, 0, 0)  # skeletons, labeled markers, force plates
         body += struct.pack("<I", 0)  # devices
-        t = clock.now()
+        t = timebase.now()
         stamp = int(t * 1e9)
         body += struct.pack("<IIdQQQH", 0, 0, t, stamp, stamp, stamp, 0)
         packet = struct.pack("<HH", self.NAT_FRAMEOFDATA, len(body)) + body
