@@ -208,6 +208,30 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monk
     assert "presets of ideal" in capsys.readouterr().err
 
 
+def test_bench_inflight_plans_with_wider_margins_or_says_where_not(capsys):
+    """`--widen-margin M`: every step's safety distance M wider before planning (the scenario
+    otherwise as it was); the light bulb does not plan 10 mm wider (its socket's approach), and
+    the report says at which step and why instead of flying; out of [0, 0.1] m exits 2."""
+    import json
+
+    from uamkit.bench.inflight import widened
+    from uamkit.cli.main import main
+
+    scenario = load_scenario("lightbulb")
+    wider = widened(scenario, 0.01)
+    for a, b in zip(scenario.task.steps, wider.task.steps, strict=True):
+        assert b.planner.safety_distance_m == pytest.approx(a.planner.safety_distance_m + 0.01)
+        others = [f.name for f in dataclasses.fields(a) if f.name != "planner"]
+        assert all(getattr(a, k) is getattr(b, k) for k in others)
+    assert main(["bench", "inflight", "--presets", "ideal", "--seeds", "1", "--tasks",
+                 "lightbulb", "--widen-margin", "0.01", "--json"]) == 0  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert report["tasks"] == {} and report["widen_margin_m"] == 0.01
+    assert report["not_planned"]["lightbulb"].startswith("step '")
+    assert main(["bench", "inflight", "--widen-margin", "0.5"]) == 2
+    assert "--widen-margin" in capsys.readouterr().err
+
+
 def _job(rp: Replanner, refs, j: int, row: int, margin: float):
     """The job the replanner would submit at ``row`` for segment ``j``."""
     from uamkit.sim.replanning import RestJob

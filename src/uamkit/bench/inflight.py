@@ -1,6 +1,8 @@
 """``uamkit bench inflight``: the shipped tasks flown with and without replanning in flight
 (:mod:`uamkit.sim.replanning`), in the same disturbance presets and on the same seeds, side by
-side: successes, the clearance each flight kept, what failed, and what the replanner did."""
+side: successes, the clearance each flight kept, what failed, and what the replanner did.
+``widen_m`` plans each task with every step's safety distance widened by that much first (a
+task that then does not plan says at which step and why)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import numpy as np
 
 from uamkit.errors import ParameterError
 from uamkit.pipeline import plan_task, simulate_plan
-from uamkit.scenario import load_scenario
+from uamkit.scenario import Scenario, load_scenario
 from uamkit.sim.config import SimConfig
 from uamkit.sim.disturbances import PRESETS
 
@@ -28,9 +30,9 @@ def _failure(summary: dict[str, Any]) -> str:
 
 
 def _flights(
-    task: str, plan: Any, presets: tuple[str, ...], seeds: int, hz: float, say: Callable
+    scenario: Scenario, plan: Any, presets: tuple[str, ...], seeds: int, hz: float, say: Callable
 ) -> dict[str, Any]:
-    scenario = load_scenario(task)
+    task = scenario.task.name
     out: dict[str, Any] = {}
     for preset in presets:
         rows: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
@@ -43,6 +45,23 @@ def _flights(
                 say(f"{task} {preset} seed {seed} replanning {mode}: {verdict}")
         out[preset] = {mode: _entry(r) for mode, r in rows.items()}
     return out
+
+
+def widened(scenario: Scenario, widen_m: float) -> Scenario:
+    """``scenario`` with every step's safety distance (``[planner] safety_distance_m``) larger
+    by ``widen_m``."""
+    if widen_m == 0.0:
+        return scenario
+    steps = tuple(
+        dataclasses.replace(
+            s,
+            planner=dataclasses.replace(
+                s.planner, safety_distance_m=s.planner.safety_distance_m + widen_m
+            ),
+        )
+        for s in scenario.task.steps
+    )
+    return dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, steps=steps))
 
 
 def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -70,33 +89,48 @@ def run_inflight_benchmark(
     hz: float = 5.0,
     tasks: tuple[str, ...] = TASKS,
     progress: Callable[[str], None] | None = None,
+    widen_m: float = 0.0,
 ) -> dict[str, Any]:
-    """Plan each task once; fly it on seeds 0..seeds-1 in each preset, without replanning
-    and with it at ``hz``."""
+    """Plan each task once (its safety distances widened by ``widen_m``); fly it on seeds
+    0..seeds-1 in each preset, without replanning and with it at ``hz``."""
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
         raise ParameterError("--presets", unknown[0], f"presets of {', '.join(PRESETS)}")
     if seeds < 1 or not 0 < hz <= 50:
         raise ParameterError("--seeds/--replan-hz", (seeds, hz), "seeds >= 1, a rate in (0, 50]")
+    if not 0.0 <= widen_m <= 0.1:
+        raise ParameterError("--widen-margin", widen_m, "a distance in [0, 0.1] m")
     say = progress or (lambda _m: None)
     report: dict[str, Any] = {
         "benchmark": "inflight",
         "presets": list(presets),
         "seeds": list(range(seeds)),
         "replan_hz": hz,
+        "widen_margin_m": widen_m,
         "tasks": {},
+        "not_planned": {},
     }
     for task in tasks:
-        plan = plan_task(load_scenario(task))
-        report["tasks"][task] = _flights(task, plan, presets, seeds, hz, say)
+        scenario = widened(load_scenario(task), widen_m)
+        plan = plan_task(scenario)
+        if not plan.success:
+            failed = plan.failed_step
+            why = f"step '{failed.name}': {failed.error}" if failed else "no step planned"
+            report["not_planned"][task] = why
+            say(f"{task}: does not plan ({why})")
+            continue
+        report["tasks"][task] = _flights(scenario, plan, presets, seeds, hz, say)
     return report
 
 
 def format_inflight_benchmark(report: dict[str, Any]) -> str:
     """A table: one line per task and preset, without and with replanning."""
     n = len(report["seeds"])
+    widen = report.get("widen_margin_m", 0.0)
+    wider = f", safety distances {1000 * widen:g} mm wider" if widen else ""
     lines = [
-        f"in-flight replanning at {report['replan_hz']:g} Hz, seeds 0-{n - 1}: without | with",
+        f"in-flight replanning at {report['replan_hz']:g} Hz, seeds 0-{n - 1}{wider}: "
+        "without | with",
         f"{'task':<11}{'preset':<10}{'ok':>6}{'clear mm':>10}  {'fails':<48}|"
         f"{'ok':>6}{'clear mm':>10}  {'fails':<48}{'replans':>9}",
     ]
@@ -112,4 +146,6 @@ def format_inflight_benchmark(report: dict[str, Any]) -> str:
                 )
             used = e["on"]["replans_used"]
             lines.append(f"{task:<11}{preset:<10}{cells[0]}|{cells[1]}{used:>9}")
+    for task, why in report.get("not_planned", {}).items():
+        lines.append(f"{task:<11}does not plan: {why}")
     return "\n".join(lines)

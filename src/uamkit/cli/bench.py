@@ -139,6 +139,13 @@ def _inflight(which: argparse._SubParsersAction) -> None:
         "--replan-hz", type=float, default=5.0, help="the replanning rate (default 5 Hz)"
     )
     pi.add_argument("--tasks", default="drawer,cabinet,lightbulb", help="tasks, comma-separated")
+    pi.add_argument(
+        "--widen-margin",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="plan with every step's safety distance M metres wider (default 0)",
+    )
     pi.add_argument("--json", action="store_true", help="print the results as JSON")
     pi.set_defaults(func=run_inflight)
 
@@ -149,7 +156,9 @@ def run_inflight(args: argparse.Namespace) -> int:
 
     presets = tuple(p for p in args.presets.split(",") if p)
     tasks = tuple(t for t in args.tasks.split(",") if t)
-    report = run_inflight_benchmark(presets, args.seeds, args.replan_hz, tasks, _progress)
+    report = run_inflight_benchmark(
+        presets, args.seeds, args.replan_hz, tasks, _progress, args.widen_margin
+    )
     _show(args, report, format_inflight_benchmark)
     return 0
 
