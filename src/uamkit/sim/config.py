@@ -65,9 +65,10 @@ class ReplanSettings:
         group=REPLAN,
     )
     replan_margin_gain: float = setting(
-        1.0,
+        0.0,
         "a replan's clearance margin: the plan's and this times the largest tracking error of "
-        "the last second (no more than where the reference is then)",
+        "the last second (no more than where the reference is then; 0: the plan's: measured, "
+        "1 made carries deep in a cabinet unstable, see the campaigns)",
         low=0,
         high=10,
         group=REPLAN,

@@ -6,10 +6,11 @@ On a fixed period (``SimConfig.replan_hz``), and at once where the tracking erro
 from where the reference will be at the splice time ``t + replan_latency_s`` (when the new
 reference can be flown: the replan's latency), with the segment's own planning problem,
 warm-started from the trajectory being flown (:func:`uamkit.planning.solver.replan`,
-:func:`~uamkit.planning.solver.warm_seed`), and a clearance margin that grows with the
-largest tracking error of the last second (``replan_margin_gain`` times it, over the plan's
-safety distance; :func:`widened`): the rest of the motion keeps away from the obstacles by
-what the air is pushing the platform by. Where the segment's start or end is nearer an
+:func:`~uamkit.planning.solver.warm_seed`), and the plan's clearance margin, or (with
+``replan_margin_gain`` above 0, off by default) one that grows with the largest tracking error
+of the last second (that gain times it, over the plan's safety distance; :func:`widened`):
+the rest of the motion keeping away from the obstacles by what the air is pushing the platform
+by. Where the segment's start or end is nearer an
 obstacle than that (a grasp's approach ends at its handle), that pair keeps the distance the
 ends have. The new trajectory's end is held to the old one's (the next segment starts
 there), and the whole is verified by the independent verifier; one that does not verify, or
