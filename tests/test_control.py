@@ -462,3 +462,37 @@ def test_grasp_offset_is_carried_with_the_tcp_and_faded_after_the_release():
     far = refs2.p[k_c] + [2 * MAX_OFFSET_M, 0.0, 0.0]
     assert not np.any(comp2.closed(t_c, far, refs2.R[k_c], refs2.q[k_c, 6:]))
     np.testing.assert_array_equal(refs2.p, _turning_reference(platform).p)
+
+
+def test_the_arm_s_integral_is_held_while_the_gripper_holds_the_door(monkeypatch):
+    """Holding the door's handle closes the chain through the world: eq. (16)'s integral is
+    held from each grasp of the handle to its release (and advances again after), and the
+    door ends nearer its goal than with the integral advancing against the platform's
+    (a cabinet-family scene whose door stops short of its stop, in still air)."""
+    from pathlib import Path
+
+    from uamkit.control.arm import ArmController
+    from uamkit.pipeline import plan_task, simulate_plan
+    from uamkit.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).parent / "scenes" / "cabinet_door_short.toml")
+    planned = plan_task(scenario)
+    held: list[bool] = []
+    set_anchored = ArmController.set_anchored
+    monkeypatch.setattr(
+        ArmController,
+        "set_anchored",
+        lambda self, anchored: (held.append(anchored), set_anchored(self, anchored))[1],
+    )
+
+    def door_error() -> float:
+        summary = simulate_plan(planned.plan, scenario).summary
+        return next(c["value"] for c in summary["task_checks"] if c["kind"] == "joint")
+
+    door = door_error()
+    # the gripper's events: the handle (held), let go, the toy (not held), let go, the handle
+    # (held to the plan's end)
+    assert held == [True, False, False, False, True]
+    monkeypatch.setattr(ArmController, "set_anchored", lambda self, anchored: None)
+    advancing = door_error()
+    assert door < 0.6 * advancing, (door, advancing)

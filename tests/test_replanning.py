@@ -341,3 +341,23 @@ def test_an_articulation_replans_on_its_chain_from_a_waypoint(drawer):
     report = verify_problem(rest, seg.W)
     assert report.ok and report.max_chain_error < 3e-3
     assert rp.stats.margins[0] == pytest.approx(problem.options.safety_distance_m + 0.01)
+
+
+def test_uamkit_run_replans_what_it_has_just_planned(tmp_path, capsys):
+    """`uamkit run` flies the task plan it has just made, with each segment's planning problem:
+    a scenario's ``replan_hz`` replans (a saved plan, `uamkit simulate`, is flown as made)."""
+    import json
+
+    from uamkit.cli.main import main
+    from uamkit.scenario import scenario_path
+
+    text = scenario_path("drawer").read_text()
+    assert "[sim]" not in text
+    scenario = tmp_path / "drawer.toml"
+    scenario.write_text(text + "\n[sim]\nreplan_hz = 1.0\n")
+    assert main(["run", str(scenario), "--out", str(tmp_path / "run")]) == 0
+    replanning = json.loads((tmp_path / "run" / "summary.json").read_text())["sim"]["replanning"]
+    assert replanning["on"] and replanning["used"] > 0, replanning
+    assert main(["simulate", str(tmp_path / "run"), "--out", str(tmp_path / "again")]) == 0
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())["sim"]["replanning"]
+    assert not again["on"] and "saved plan" in again["why"], again

@@ -32,6 +32,7 @@ from uamkit.sim.disturbances import (
     RotorFault,
     Wind,
 )
+from uamkit.tasks.runner import TaskPlan
 from uamkit.typed_config import setting_flag
 
 FLAGS = ("allocator", "seed", "delay_s")  # the [sim] settings the command line overrides
@@ -143,10 +144,15 @@ def print_flight(flight: SimulatedFlight) -> None:
 
 
 def fly(
-    out: Path, scenario: Scenario, plan: Plan, summary: dict[str, Any], config: SimConfig
+    out: Path,
+    scenario: Scenario,
+    plan: Plan | TaskPlan,
+    summary: dict[str, Any],
+    config: SimConfig,
 ) -> int:
     """Fly ``plan``, write its results into ``out``, print the metrics; 0 if the task
-    succeeded physically."""
+    succeeded physically. A task plan just made holds each segment's planning problem, so that
+    its flight can replan (``replan_hz``); a saved plan is flown as made."""
     flight = simulate_plan(plan, scenario, config, progress=progress)
     print_flight(flight)
     full, report = write_flight_results(out, flight, summary, scenario)
@@ -175,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         print("every goal holds already: nothing to plan or fly")
         return 0
     print(f"planned {len(plan.steps)} steps in {plan.planning_time_s:.2f} s")
-    return fly(args.out, scenario, plan.plan, summary, config)
+    return fly(args.out, scenario, plan, summary, config)
 
 
 def simulate(args: argparse.Namespace) -> int:

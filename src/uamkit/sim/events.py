@@ -79,6 +79,8 @@ class Gripper:
     def __init__(self, world: SimWorld, spec: SceneSpec, plan: Plan):
         self.world, self.spec, self.plan = world, spec, plan
         self.carried: str | None = None
+        # holding an object anchored to the world (a door, a drawer): the chain closed through it
+        self.anchored = False
         self.capture: SocketCapture | None = None  # set when an object is let go into a seat
 
     def socket_capture(self, obj_name: str, seat: Seat) -> SocketCapture:
@@ -108,7 +110,10 @@ class Gripper:
             if self.spec.object(event.object).movable:
                 w.set_contacts(event.object, False)
                 self.carried = event.object
+            else:
+                self.anchored = eq is not None
             return
+        self.anchored = False
         for eq in w.welds.values():
             release_weld(w, eq)
         if self.carried is not None:

@@ -234,10 +234,12 @@ class Plant:
 
     def take(self, event: GripperEvent) -> pin.Inertia | None:
         """The gripper takes ``event`` at the welds; the arm's model carries what it then
-        holds, which is returned (None: nothing)."""
+        holds, which is returned (None: nothing), and its integral is held while what it holds
+        is anchored to the world (:meth:`~uamkit.control.arm.ArmController.set_anchored`)."""
         self.gripper.apply(event)
         payload = self.gripper.payload()
         self.arm.set_payload(payload)
+        self.arm.set_anchored(self.gripper.anchored)
         return payload
 
     def onboard(self, thrust: np.ndarray, angles: np.ndarray, noise: np.ndarray) -> None:
