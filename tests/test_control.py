@@ -464,35 +464,49 @@ def test_grasp_offset_is_carried_with_the_tcp_and_faded_after_the_release():
     np.testing.assert_array_equal(refs2.p, _turning_reference(platform).p)
 
 
-def test_the_arm_s_integral_is_held_while_the_gripper_holds_the_door(monkeypatch):
-    """Holding the door's handle closes the chain through the world: eq. (16)'s integral is
-    held from each grasp of the handle to its release (and advances again after), and the
-    door ends nearer its goal than with the integral advancing against the platform's
-    (a cabinet-family scene whose door stops short of its stop, in still air)."""
+def test_the_integrals_are_held_while_the_gripper_holds_the_door(monkeypatch):
+    """Holding the door's handle closes the chain through the world: the arm's integral (eq.
+    16) and the platform's (eq. 12) are held from each grasp of the handle to its release (and
+    advance again after), and the door ends its opening and its closing nearer the plan than
+    with them advancing (a cabinet-family scene whose door opens to -1.39 rad and closes short
+    of its stop, in still air)."""
     from pathlib import Path
 
+    import mujoco
+
     from uamkit.control.arm import ArmController
+    from uamkit.control.vehicle import FlightController
     from uamkit.pipeline import plan_task, simulate_plan
     from uamkit.scenario import load_scenario
 
     scenario = load_scenario(Path(__file__).parent / "scenes" / "cabinet_door_short.toml")
     planned = plan_task(scenario)
-    held: list[bool] = []
-    set_anchored = ArmController.set_anchored
-    monkeypatch.setattr(
-        ArmController,
-        "set_anchored",
-        lambda self, anchored: (held.append(anchored), set_anchored(self, anchored))[1],
-    )
+    opened = next(s for s in planned.plan.segments() if s.name.startswith("open the door"))
+    told: dict[str, list[bool]] = {"arm": [], "flight": []}
+    for name, cls in (("arm", ArmController), ("flight", FlightController)):
+        monkeypatch.setattr(
+            cls,
+            "set_anchored",
+            lambda self, on, f=cls.set_anchored, n=name: (told[n].append(on), f(self, on))[1],
+        )
 
-    def door_error() -> float:
-        summary = simulate_plan(planned.plan, scenario).summary
-        return next(c["value"] for c in summary["task_checks"] if c["kind"] == "joint")
+    def door_errors() -> tuple[float, float]:
+        """How far the door is from the plan after the opening, and the joint check's value."""
+        flight = simulate_plan(planned.plan, scenario)
+        r = flight.result
+        m = r.world.model
+        q = r.qpos[
+            :, m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "cabinet__door_joint")]
+        ]
+        k = min(int(r.segment_ends[1] / r.duration_s * (len(q) - 1)), len(q) - 1)
+        check = next(c["value"] for c in flight.summary["task_checks"] if c["kind"] == "joint")
+        return abs(float(q[k]) - float(opened.waypoints[-1][-1])), check
 
-    door = door_error()
+    held = door_errors()
     # the gripper's events: the handle (held), let go, the toy (not held), let go, the handle
     # (held to the plan's end)
-    assert held == [True, False, False, False, True]
-    monkeypatch.setattr(ArmController, "set_anchored", lambda self, anchored: None)
-    advancing = door_error()
-    assert door < 0.6 * advancing, (door, advancing)
+    assert told["arm"] == told["flight"] == [True, False, False, False, True]
+    for cls in (ArmController, FlightController):
+        monkeypatch.setattr(cls, "set_anchored", lambda self, on: None)
+    advancing = door_errors()
+    assert held[0] < 0.7 * advancing[0] and held[1] < 0.6 * advancing[1], (held, advancing)

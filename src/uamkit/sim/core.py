@@ -236,10 +236,13 @@ class ControlCore:
         measured: Measurement | None,
     ) -> np.ndarray | None:
         """The gripper took ``event`` at plan time ``t``: the flight controller carries
-        ``payload`` from now (None: nothing); at a closing with the platform ``measured``, the
-        grasp offset is carried with the TCP. Returns that offset (m, in the planned TCP
-        frame), or None."""
+        ``payload`` from now (None: nothing), and holds its integrals while what the gripper
+        closed on is not carried (a handle: the chain closed through the world,
+        :meth:`~uamkit.control.vehicle.FlightController.set_anchored`); at a closing with the
+        platform ``measured``, the grasp offset is carried with the TCP. Returns that offset
+        (m, in the planned TCP frame), or None."""
         self.flight.set_payload(payload)
+        self.flight.set_anchored(event.action == "close" and payload is None)
         if event.action != "close" or self.grasp is None or measured is None:
             return None
         return self.grasp.closed(t, measured.p, measured.R, measured.q_M(self.gripper.target))
