@@ -49,11 +49,6 @@ class ArmController:
         # the compiled step's
         self.kernel_gains = pack(ARM_GAINS, **dataclasses.asdict(k), integrating=1.0)
 
-    @property
-    def anchored(self) -> bool:
-        """Whether the integral of eq. (16) is held (the gripper holds the arm to the world)."""
-        return bool(self.kernel_gains[0]["integrating"] == 0.0)
-
     def set_anchored(self, anchored: bool) -> None:
         """The gripper holds (True) or lets go of (False) an object anchored to the world (a
         door, a drawer): the chain closes through the world. While it is closed, the integral
@@ -61,7 +56,7 @@ class ArmController:
         error, which the integral is for, but what the object and the platform's own
         controller impose on the closed chain; integrating it winds the integral up against
         the platform's (measured on a cabinet door in still air: the door 0.025 rad past its
-        planned opening and the closing 0.012 rad short, 0.0044 with the integral held)."""
+        planned opening and the closing 0.012 rad short; 0.0048 with the integral held)."""
         self.kernel_gains[0]["integrating"] = 0.0 if anchored else 1.0
 
     def set_payload(self, inertia: pin.Inertia | None) -> None:

@@ -146,12 +146,6 @@ class FlightController:
         self.observer[:] = 0.0
         self._observing = False
 
-    @property
-    def anchored(self) -> bool:
-        """Whether the integrals of eq. (12) are held (the gripper holds the platform to the
-        world)."""
-        return bool(self.kernel_gains[0]["integrating"] == 0.0)
-
     def set_anchored(self, anchored: bool) -> None:
         """The gripper holds (True) or lets go of (False) an object anchored to the world (a
         door's or a drawer's handle): the chain closes through the world. While it is closed,
