@@ -76,6 +76,12 @@ from uamkit.sim.reference import FlightSamples, Reference, flight_samples
 from uamkit.trajectory import SPEED, TimedPath, joint_kind, minimum_jerk
 
 MIN_REMAINING_S = 0.5  # a segment with less of its motion left than this is not replanned
+# nor one whose motion ends where the gripper closes or opens (an approach to a grasp, a
+# bulb's insertion before it is let go) with less than this left: a splice there puts its
+# transient into the grasp or the release (measured, the light bulb in the severe preset: the
+# insertion replanned 0.9 s before the release let the bulb go 18-23 mm off the socket's axis,
+# 2-6 mm without; with this, as without)
+MIN_BEFORE_GRIPPER_S = 1.2
 MIN_WAYPOINTS = 5  # the fewest waypoints of a replanned rest
 ERROR_WINDOW_S = 1.0  # the margin grows with the largest tracking error over the last this
 # a splice's reference samples are rewritten as the flight comes within REWRITE_AHEAD_S of
@@ -351,6 +357,9 @@ class _Segment:
             self.W = np.array(W, dtype=float) if self.articulated else self.X
             self.knots = np.asarray(path.knots, dtype=float)
         self.path: Path = path
+        # the gripper closes or opens as its motion ends (set by the Replanner, which knows the
+        # next segment): replans stop MIN_BEFORE_GRIPPER_S before
+        self.grips = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,6 +406,10 @@ class Replanner:
             _Segment(s, r, n, config.replan_articulations)
             for s, r in zip(reference.segments, solver.replannable, strict=True)
         ]
+        for seg, after in zip(self.segments, [*reference.segments[1:], None], strict=True):
+            seg.grips = any(e.at == "end" for e in seg.ref.events) or (
+                after is not None and any(e.at == "start" for e in after.events)
+            )
         self.reference, self.config, self.clock = reference, config, clock
         self.log = log
         self.joint_names = tuple(joint_names)[:n]
@@ -464,11 +477,13 @@ class Replanner:
     ) -> tuple[float, np.ndarray, float, float, int] | None:
         """Where segment ``seg``'s rest starts for a splice at ``t_s``: (the splice time, the
         state there, the path parameter there, the fractional waypoint, the rest's waypoints),
-        None where too little of its motion is left. A free segment starts where the
-        reference is at ``t_s``; an articulation at its first waypoint at or after it (a state
-        the plan verified on the chain: between waypoints the spline leaves the chain)."""
+        None where too little of its motion is left (:data:`MIN_REMAINING_S`, or
+        :data:`MIN_BEFORE_GRIPPER_S` where the gripper closes or opens as it ends). A free
+        segment starts where the reference is at ``t_s``; an articulation at its first
+        waypoint at or after it (a state the plan verified on the chain: between waypoints the
+        spline leaves the chain)."""
         ref, path = seg.ref, seg.ref.path
-        end = ref.t0 + ref.duration - MIN_REMAINING_S
+        end = ref.t0 + ref.duration - (MIN_BEFORE_GRIPPER_S if seg.grips else MIN_REMAINING_S)
         tau = t_s - ref.t0
         u_s = path.length * float(minimum_jerk(np.array(min(tau / path.duration, 1.0)))[0])
         at = float(np.interp(u_s, seg.knots, np.arange(len(seg.knots))))
