@@ -361,3 +361,24 @@ def test_uamkit_run_replans_what_it_has_just_planned(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "run"), "--out", str(tmp_path / "again")]) == 0
     again = json.loads((tmp_path / "again" / "summary.json").read_text())["sim"]["replanning"]
     assert not again["on"] and "saved plan" in again["why"], again
+
+
+def test_no_replan_is_spliced_just_before_the_gripper_closes_or_opens(drawer):
+    """A segment whose motion ends where the gripper acts (a closing at its end, an opening at
+    the start of the next) is not replanned within MIN_BEFORE_GRIPPER_S of that end, where
+    another segment still would be (down to MIN_REMAINING_S)."""
+    from uamkit.sim.replanning import MIN_BEFORE_GRIPPER_S
+
+    _, _, rp = _replanner(drawer)
+    segments = list(drawer.plan.segments())
+    for k, seg in enumerate(rp.segments):
+        after = segments[k + 1].events if k + 1 < len(segments) else ()
+        acts = any(e.at == "end" for e in segments[k].events) or any(e.at == "start" for e in after)
+        assert seg.grips == acts
+    gripping = [s for s in rp.segments if s.replans and s.grips]
+    assert gripping  # the approaches to the drawer's handle and to the toy
+    seg = gripping[0]
+    t_s = seg.ref.t0 + seg.ref.duration - 0.5 * (MIN_REMAINING_S + MIN_BEFORE_GRIPPER_S)
+    assert rp._rest(seg, t_s) is None
+    seg.grips = False
+    assert rp._rest(seg, t_s) is not None
