@@ -370,11 +370,9 @@ def test_no_replan_is_spliced_just_before_the_gripper_closes_or_opens(drawer):
     from uamkit.sim.replanning import MIN_BEFORE_GRIPPER_S
 
     _, _, rp = _replanner(drawer)
-    segments = list(drawer.plan.segments())
-    for k, seg in enumerate(rp.segments):
-        after = segments[k + 1].events if k + 1 < len(segments) else ()
-        acts = any(e.at == "end" for e in segments[k].events) or any(e.at == "start" for e in after)
-        assert seg.grips == acts
+    # the approaches close on what they reach; the drawer's opening and the toy's carry end
+    # where the next segment opens the gripper; the retreats and the closing end free
+    assert [s.grips for s in rp.segments] == [True, True, False, True, True, False, True, False]
     gripping = [s for s in rp.segments if s.replans and s.grips]
     assert gripping  # the approaches to the drawer's handle and to the toy
     seg = gripping[0]

@@ -339,10 +339,14 @@ class LocalSolver:
 class _Segment:
     """What the replanner keeps of one segment: whether it replans, the trajectory now flown
     (``W``: every joint of its chain, an articulated object's after the robot's; ``X``: the
-    robot's) and where on the path each of its waypoints lies, and the path itself."""
+    robot's) and where on the path each of its waypoints lies, the path itself, and whether
+    the gripper closes or opens as its motion ends (``grips``: replans stop
+    MIN_BEFORE_GRIPPER_S before)."""
 
-    def __init__(self, ref: Any, replans: bool, n_robot: int, articulations: bool):
-        self.ref = ref
+    def __init__(
+        self, ref: Any, replans: bool, n_robot: int, articulations: bool, grips: bool = False
+    ):
+        self.ref, self.grips = ref, grips
         path = ref.path
         W = ref.waypoints
         self.articulated = W is not None and W.shape[1] > n_robot
@@ -357,9 +361,6 @@ class _Segment:
             self.W = np.array(W, dtype=float) if self.articulated else self.X
             self.knots = np.asarray(path.knots, dtype=float)
         self.path: Path = path
-        # the gripper closes or opens as its motion ends (set by the Replanner, which knows the
-        # next segment): replans stop MIN_BEFORE_GRIPPER_S before
-        self.grips = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -402,14 +403,18 @@ class Replanner:
                 f"{len(reference.segments)} segments"
             )
         self.solver = solver
+        after = [*reference.segments[1:], None]  # the segment each one hands over to
         self.segments = [
-            _Segment(s, r, n, config.replan_articulations)
-            for s, r in zip(reference.segments, solver.replannable, strict=True)
-        ]
-        for seg, after in zip(self.segments, [*reference.segments[1:], None], strict=True):
-            seg.grips = any(e.at == "end" for e in seg.ref.events) or (
-                after is not None and any(e.at == "start" for e in after.events)
+            _Segment(
+                s,
+                r,
+                n,
+                config.replan_articulations,
+                any(e.at == "end" for e in s.events)
+                or (a is not None and any(e.at == "start" for e in a.events)),
             )
+            for s, r, a in zip(reference.segments, solver.replannable, after, strict=True)
+        ]
         self.reference, self.config, self.clock = reference, config, clock
         self.log = log
         self.joint_names = tuple(joint_names)[:n]
