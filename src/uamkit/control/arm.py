@@ -22,12 +22,16 @@ from uamkit.records import bundle, pack
 
 @dataclass(frozen=True)
 class ArmGains:
-    """K_M1 (1/s^2), K_M2 (1/s), K_M3 (1/s^3) of eq. (16), the same on every joint."""
+    """K_M1 (1/s^2), K_M2 (1/s), K_M3 (1/s^3) of eq. (16), the same on every joint; and K_M1,
+    K_M2 while the gripper holds the arm to the world (``*_closed``, see
+    :meth:`ArmController.set_anchored`)."""
 
     k_m1: float = 400.0
     k_m2: float = 40.0
     k_m3: float = 200.0
     integral_limit: float = 0.2
+    k_m1_closed: float = 3600.0
+    k_m2_closed: float = 120.0
 
 
 # eq. (16)'s gains as the compiled step takes them: ArmGains' fields, and whether the integral
@@ -56,8 +60,19 @@ class ArmController:
         error, which the integral is for, but what the object and the platform's own
         controller impose on the closed chain; integrating it winds the integral up against
         the platform's (measured on a cabinet door in still air: the door 0.025 rad past its
-        planned opening and the closing 0.012 rad short; 0.0048 with the integral held)."""
-        self.kernel_gains[0]["integrating"] = 0.0 if anchored else 1.0
+        planned opening and the closing 0.012 rad short; 0.0048 with the integral held).
+
+        Without the integral, what holds the arm to its reference against the chain's loads
+        (the object's friction and damping, the platform leaning on it) is K_M1 and K_M2
+        alone, through the arm's own inertia: on links of 40-45 g, K_M1 = 400 is a stiffness
+        near 1 N m/rad, which the chain bent by 30-50 mrad and the door stopped 0.0127 rad
+        short of its opening; so they are raised to ``k_m1_closed`` and ``k_m2_closed``
+        (the same damping ratio, 1) while it is closed: 5-8 mrad, the door 0.0067 rad short
+        (the documentation: control)."""
+        k, g = self.gains, self.kernel_gains[0]
+        g["integrating"] = 0.0 if anchored else 1.0
+        g["k_m1"] = k.k_m1_closed if anchored else k.k_m1
+        g["k_m2"] = k.k_m2_closed if anchored else k.k_m2
 
     def set_payload(self, inertia: pin.Inertia | None) -> None:
         """A carried object's inertia in the palm link's frame (None: nothing held): with it in
