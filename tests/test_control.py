@@ -468,13 +468,16 @@ def test_the_integrals_are_held_while_the_gripper_holds_the_door(monkeypatch):
     """Holding the door's handle closes the chain through the world: the arm's integral (eq.
     16) and the platform's (eq. 12) are held from each grasp of the handle to its release (and
     advance again after), and the door ends its opening and its closing nearer the plan than
-    with them advancing (a cabinet-family scene whose door opens to -1.39 rad and closes short
-    of its stop, in still air)."""
+    with them advancing, and its opening nearer with the arm's closed-chain gains than with
+    its free ones (a cabinet-family scene whose door opens to -1.39 rad and closes short of
+    its stop, in still air)."""
+    import functools
     from pathlib import Path
 
     import mujoco
 
-    from uamkit.control.arm import ArmController
+    from uamkit.control import arm as arm_module
+    from uamkit.control.arm import ArmController, ArmGains
     from uamkit.control.vehicle import FlightController
     from uamkit.pipeline import plan_task, simulate_plan
     from uamkit.scenario import load_scenario
@@ -506,7 +509,52 @@ def test_the_integrals_are_held_while_the_gripper_holds_the_door(monkeypatch):
     # the gripper's events: the handle (held), let go, the toy (not held), let go, the handle
     # (held to the plan's end)
     assert told["arm"] == told["flight"] == [True, False, False, False, True]
+    # held, with the arm as stiff as in free flight: the chain bends, the door stops shorter
+    free = ArmGains()
+    monkeypatch.setattr(
+        arm_module,
+        "ArmGains",
+        functools.partial(ArmGains, k_m1_closed=free.k_m1, k_m2_closed=free.k_m2),
+    )
+    soft = door_errors()
+    monkeypatch.setattr(arm_module, "ArmGains", ArmGains)
+    assert held[0] < 0.7 * soft[0], (held, soft)
     for cls in (ArmController, FlightController):
         monkeypatch.setattr(cls, "set_anchored", lambda self, on: None)
     advancing = door_errors()
     assert held[0] < 0.7 * advancing[0] and held[1] < 0.6 * advancing[1], (held, advancing)
+
+
+def test_the_arm_holds_its_integral_and_stiffens_while_anchored():
+    """Eq. (16) with the gripper holding the arm to the world: K_M1 and K_M2 become the
+    closed-chain gains and the integral stays where it was; let go, the free gains and the
+    integral advancing again."""
+    from uamkit.control.arm import ArmController, desired_acceleration_into
+
+    arm = ArmController(default_platform())
+    k = arm.gains
+    n = arm.n
+    q_r, qd_r, qdd_r = np.full(n, 0.02), np.full(n, 0.1), np.full(n, 0.5)
+    q, qd = np.zeros(n), np.zeros(n)
+
+    def step() -> tuple[np.ndarray, np.ndarray]:
+        before = arm.integral.copy()
+        qdd = np.empty(n)
+        desired_acceleration_into(
+            q_r, qd_r, qdd_r, q, qd, arm.integral, arm.kernel_gains, 0.01, qdd
+        )
+        return qdd, arm.integral - before
+
+    arm.integral[:] = 0.01
+    arm.set_anchored(True)
+    qdd, advanced = step()
+    assert not np.any(advanced)
+    np.testing.assert_allclose(
+        qdd, 0.5 + k.k_m1_closed * 0.02 + k.k_m2_closed * 0.1 + k.k_m3 * 0.01, rtol=1e-12
+    )
+    arm.set_anchored(False)
+    qdd, advanced = step()
+    np.testing.assert_allclose(advanced, 0.02 * 0.01, rtol=1e-12)
+    np.testing.assert_allclose(
+        qdd, 0.5 + k.k_m1 * 0.02 + k.k_m2 * 0.1 + k.k_m3 * (0.01 + 0.0002), rtol=1e-12
+    )

@@ -247,8 +247,13 @@ def test_presets_hold_what_they_say():
     assert mod.wind.turbulent
     severe = SimConfig.preset("severe")
     assert severe.faults.rotors and severe.wind.gusts
-    assert set(PRESETS) == {"ideal", "paper", "moderate", "severe"}
-    with pytest.raises(ParameterError, match="ideal, paper, moderate, severe"):
+    turbulent = SimConfig.preset("turbulent")  # moderate, with the specification's turbulence
+    assert turbulent.mismatch == mod.mismatch and turbulent.faults == mod.faults
+    assert turbulent.wind.mean_m_s == mod.wind.mean_m_s
+    sigma_u = turbulent.wind.dryden().sigma[0]
+    assert sigma_u == pytest.approx(3.05, abs=0.01) and mod.wind.dryden().sigma[0] < 1.1
+    assert set(PRESETS) == {"ideal", "paper", "moderate", "turbulent", "severe"}
+    with pytest.raises(ParameterError, match="ideal, paper, moderate, turbulent, severe"):
         SimConfig.preset("storm")
 
 

@@ -12,7 +12,7 @@
                                # (uamkit.planning.reach) is drawn again, counted per trial
 
     [conditions]               # the closed loop's conditions (mode "fly")
-    preset = "paper"           # the disturbance preset: ideal, paper, moderate, severe (uamkit.sim.disturbances)
+    preset = "paper"           # the disturbance preset: ideal, paper, moderate, turbulent, severe (uamkit.sim.disturbances)
     noise = true               # the world's noise, a seed of its own per trial; false: none
     delay_s = 0.02             # or { uniform = [0.01, 0.03] } (whole milliseconds) / { choice = [...] }
     allocator = "downwash"

@@ -232,8 +232,8 @@ def _allocation(which: argparse._SubParsersAction) -> None:
         "--world",  # the old name, kept for a release
         dest="preset",
         default="paper",
-        help="disturbance preset: ideal, paper (default: downwash on), moderate, severe "
-        "(--world: its old name)",
+        help="disturbance preset: ideal, paper (default: downwash on), moderate, turbulent, "
+        "severe (--world: its old name)",
     )
     pa.add_argument(
         "--allocators",

@@ -324,6 +324,16 @@ _NO_NOISE = {
     "command_angle_noise_rad": 0.0,
     "joint_noise_rad": 0.0,
 }
+_MODERATE_MISMATCH = Mismatch(
+    mass=0.10,
+    inertia=0.10,
+    com_offset_m=0.01,
+    thrust_coefficient=0.05,
+    torque_coefficient=0.10,
+    motor_time_constant=0.05,
+    arm_link_mass=0.05,
+)
+_MODERATE_FAULTS = Faults(mocap_dropout_rate=0.01, mocap_dropout_frames=2.0, delay_jitter_s=0.004)
 PRESETS: dict[str, dict[str, Any]] = {
     "ideal": {
         **_NO_NOISE,
@@ -333,19 +343,17 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "paper": {},
     "moderate": {
-        "mismatch": Mismatch(
-            mass=0.10,
-            inertia=0.10,
-            com_offset_m=0.01,
-            thrust_coefficient=0.05,
-            torque_coefficient=0.10,
-            motor_time_constant=0.05,
-            arm_link_mass=0.05,
-        ),
+        "mismatch": _MODERATE_MISMATCH,
         # W20 = 5 m/s: sigma_u 1.0 m/s, sigma_w 0.5 m/s at 2 m (rotorpy's Dryden level); the
-        # specification's "moderate" is a 15 m/s outdoor wind (sigma_u 3 m/s at 2 m)
+        # specification's "moderate" is a 15 m/s outdoor wind (sigma_u 3 m/s at 2 m: turbulent)
         "wind": Wind(mean_m_s=(2.0, 0.0, 0.0), turbulence_w20_m_s=5.0),
-        "faults": Faults(mocap_dropout_rate=0.01, mocap_dropout_frames=2.0, delay_jitter_s=0.004),
+        "faults": _MODERATE_FAULTS,
+    },
+    # moderate with the specification's own "moderate" turbulence around its 2 m/s wind
+    "turbulent": {
+        "mismatch": _MODERATE_MISMATCH,
+        "wind": Wind(mean_m_s=(2.0, 0.0, 0.0), turbulence="moderate"),
+        "faults": _MODERATE_FAULTS,
     },
     "severe": {
         "mismatch": Mismatch(
@@ -375,6 +383,8 @@ PRESET_DESCRIPTIONS = {
     "paper": "Table I's noise and 20 ms delay, downwash interaction and drag on (the default)",
     "moderate": "paper + mass/inertia +-10 %, CoM up to 1 cm, thrust +-5 %, 2 m/s wind with "
     "Dryden turbulence of W20 = 5 m/s (sigma_u 1 m/s), 1 % mocap dropouts, 4 ms delay jitter",
+    "turbulent": "moderate with the specification's moderate turbulence around its 2 m/s wind "
+    "(W20 = 30 kn: sigma_u 3 m/s, sigma_w 1.5 m/s at 2 m), an outdoor storm's gusts",
     "severe": "paper + mass/inertia +-20 %, CoM up to 2 cm, thrust +-10 %, 4 m/s wind with the "
     "specification's light turbulence (W20 = 15 kn, sigma_u 2 m/s) and a 3 m/s side gust at 8 s, "
     "one rotor at 70 % from 5 s, 3 % mocap dropouts of 5 frames, 10 ms delay jitter",
