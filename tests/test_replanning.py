@@ -197,7 +197,10 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monk
 
     assert main(["bench", "inflight", "--presets", "ideal", "--seeds", "1", "--tasks",
                  "lightbulb", "--json"]) == 0  # fmt: skip
-    report = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    # each flight's verdict on standard error as it comes (not only on a terminal)
+    assert "lightbulb ideal seed 0 replanning on: " in captured.err, captured.err
     entry = report["tasks"]["lightbulb"]["ideal"]
     for mode in ("off", "on"):
         assert entry[mode]["runs"] == 1 and entry[mode]["successes"] == 1

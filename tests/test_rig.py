@@ -471,7 +471,9 @@ def test_motion_capture_cut_mid_flight_lands_the_platform(tmp_path, drawer_plan)
     twin = _start_twin(drawer_plan, rig, tmp_path / "twin", "--cut-mocap-at", "4")
     fly = _fly(drawer_plan, rig, tmp_path / "fly")
     out, err = twin.communicate(timeout=60)
-    assert twin.returncode == 0, out + err
+    # the plan not flown to its end: the twin's task checks fail, and it says so
+    assert twin.returncode == 1 and "task check(s) failed" in err, out + err
+    assert "Traceback" not in err, err
     assert fly.returncode == 1 and "Traceback" not in fly.stderr, fly.stderr
     assert "watchdog" in fly.stderr and "motion capture lost" in fly.stderr
     events = json.loads((tmp_path / "fly" / "summary.json").read_text())["flight"]

@@ -18,8 +18,9 @@ from uamkit.peer.trajopt import COLLISION_EVALUATORS
 
 
 def _progress(msg: str) -> None:
-    if sys.stderr.isatty():
-        print(msg, file=sys.stderr, flush=True)
+    """A progress line on standard error (the report goes to standard output), on a terminal
+    or not: a benchmark run in the background says where it is in its log."""
+    print(msg, file=sys.stderr, flush=True)
 
 
 def _show(

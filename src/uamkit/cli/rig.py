@@ -140,7 +140,7 @@ def fly(args: argparse.Namespace) -> int:
 
 
 def twin(args: argparse.Namespace) -> int:
-    """Serve the twin until stopped; print its task checks."""
+    """Serve the twin until stopped; print its task checks (exit status 1 where one failed)."""
     from uamkit.pipeline import prepare_out
     from uamkit.rig.twin import Twin, run_twin
     from uamkit.sim.config import SimConfig
@@ -175,6 +175,11 @@ def twin(args: argparse.Namespace) -> int:
     print(
         f"twin: {summary['simulated_s']:.1f} s simulated, worst lag {1000 * summary['max_lag_s']:.1f} ms"
     )
+    if not summary["success"]:
+        failed = sum(not c["passed"] for c in summary["task_checks"])
+        why = f"{failed} task check(s) failed" if failed else "no task checks were made"
+        print(f"twin: {why} (see {args.out / 'twin_summary.json'})", file=sys.stderr)
+        return 1
     return 0
 
 
