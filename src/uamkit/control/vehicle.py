@@ -28,6 +28,7 @@ applied force lag the command, which the lag above does not model). Off with
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -57,6 +58,11 @@ class FlightGains:
     k_w2: float = 40.0
     k_w3: float = 40.0
     integral_limit: float = 0.5  # clamp of each integral (m s or rad s)
+    # K_w1 and K_w2 scaled down to tilted_attitude_scale as the body's tilt from upright goes
+    # from tilted_from_rad to tilted_full_rad (module docstring: tilted on its side)
+    tilted_attitude_scale: float = 0.7
+    tilted_from_rad: float = 0.873  # 50 deg
+    tilted_full_rad: float = 1.222  # 70 deg
     # the external-force observer (module docstring): bandwidth (0: off), the lag it assumes
     # from command to force (the 20 ms link delay and the motors), its clamp (share of weight)
     observer_bandwidth_rad_s: float = 3.0
@@ -333,13 +339,17 @@ def _feedback_linearization(
     # 60 deg (cos 0.5): its model of the applied force ignores the gimbals' slew, which in the
     # flips lags the command (the documentation: control and the closed loop)
     fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
+    # the attitude loop's proportional and rate gains, lowered on the body's side
+    c0, c1 = math.cos(k.tilted_from_rad), math.cos(k.tilted_full_rad)
+    side = min(max((c0 - R[2, 2]) / (c0 - c1), 0.0), 1.0)
+    s_w = 1.0 - (1.0 - k.tilted_attitude_scale) * side
     for i in range(3):
         e_p = p_r[i] - p[i]
         int_p[i] = min(max(int_p[i] + k.integrating * e_p * dt, -lim), lim)
         int_th[i] = min(max(int_th[i] + k.integrating * e_th[i] * dt, -lim), lim)
         u_v[i] = a_r[i] + k.k_v1 * (v_r[i] - v[i]) + k.k_v2 * e_p + k.k_v3 * int_p[i]
         u_v[i] -= fade * observer[i] / mass
-        u_w[i] = dw_r[i] + k.k_w1 * e_w[i] + k.k_w2 * e_th[i] + k.k_w3 * int_th[i]
+        u_w[i] = dw_r[i] + s_w * (k.k_w1 * e_w[i] + k.k_w2 * e_th[i]) + k.k_w3 * int_th[i]
     u_v[2] += g
     out = np.empty(6)
     out[:3] = mass * (R.T @ u_v)
