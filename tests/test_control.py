@@ -102,6 +102,44 @@ def test_a_held_payload_is_fed_forward_over_its_ramp():
     np.testing.assert_allclose(u[2], 1.21 * 9.81, atol=1e-9)
 
 
+def test_the_attitude_loop_is_softer_on_the_body_s_side():
+    """Eq. (12)'s K_w1 and K_w2 are scaled by 1 up to 50 degrees of tilt, down to 0.7 by 70 and
+    beyond, linearly in the cosine between: the torque a small attitude error asks for, at
+    rest, against the same body upright."""
+    import math
+
+    import pinocchio as pin
+
+    from uamkit.control.vehicle import FlightGains
+
+    platform = default_platform()
+    gains = FlightGains(observer_bandwidth_rad_s=0.0, k_w3=0.0)
+    q_M = platform.neutral_arm()
+    zero = np.zeros(3)
+    err = pin.exp3(np.array([0.0, 0.004, 0.0]))  # the reference 4 mrad off about y
+
+    def asked(tilt_deg: float) -> np.ndarray:
+        R = pin.exp3(np.array([math.radians(tilt_deg), 0.0, 0.0]))
+        torques = []
+        for R_r in (R, R @ err):
+            fc = FlightController(platform, gains)
+            ref = FlightReference(zero, zero, zero, R_r, zero, zero)
+            torques.append(fc.update(ref, zero, zero, R, zero, q_M, 0.01)[3:])
+        return torques[1] - torques[0]
+
+    upright = asked(0.0)
+    assert np.linalg.norm(upright) > 0
+    c50, c70 = math.cos(math.radians(50)), math.cos(math.radians(70))
+    for tilt, scale in (
+        (40.0, 1.0),
+        (50.0, 1.0),
+        (60.0, 1.0 - 0.3 * (c50 - math.cos(math.radians(60))) / (c50 - c70)),
+        (70.0, 0.7),
+        (95.0, 0.7),
+    ):
+        np.testing.assert_allclose(asked(tilt), scale * upright, rtol=1e-3, atol=1e-9)
+
+
 def _plan(column: int | None = None, value: float = 0.0, n: int = 20):
     q = np.zeros(10)
     q[2], q[9] = 1.0, 0.00975

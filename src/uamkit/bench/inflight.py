@@ -84,7 +84,7 @@ def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_inflight_benchmark(
-    presets: tuple[str, ...] = ("paper", "moderate", "severe"),
+    presets: tuple[str, ...] = ("paper", "moderate", "turbulent", "severe"),
     seeds: int = 12,
     hz: float = 5.0,
     tasks: tuple[str, ...] = TASKS,

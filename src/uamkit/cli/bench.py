@@ -132,8 +132,8 @@ def _inflight(which: argparse._SubParsersAction) -> None:
     )
     pi.add_argument(
         "--presets",
-        default="paper,moderate,severe",
-        help="disturbance presets, comma-separated (default paper,moderate,severe)",
+        default="paper,moderate,turbulent,severe",
+        help="disturbance presets, comma-separated (default paper,moderate,turbulent,severe)",
     )
     pi.add_argument("--seeds", type=int, default=12, help="seeds 0..N-1 (default 12)")
     pi.add_argument(

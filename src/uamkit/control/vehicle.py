@@ -23,6 +23,14 @@ platform (the Dryden spectrum of a 2 m/s wind has its corner below 1 rad/s). It 
 up to 30 degrees of tilt and is faded out by 60 (in the flips the gimbals' slew makes the
 applied force lag the command, which the lag above does not model). Off with
 ``observer_bandwidth_rad_s = 0``.
+
+Tilted on its side, the attitude loop has less margin: the quadcopters turn their gimbals
+through large angles for a small change of the body's torque, at their slew rate and behind the
+link's delay. K_w1 and K_w2 are scaled down to ``tilted_attitude_scale`` (0.7) as the body's
+tilt from upright goes from 50 to 70 degrees (linearly in its cosine; the integral's K_w3 is
+not): in the cabinet family's ``moderate`` campaign five flights were lost at the shelf, 70
+degrees over, in an oscillation of the gimbals' commands that grew over seconds until rotors
+saturated; with the scaling all five fly (the documentation: control).
 """
 
 from __future__ import annotations
@@ -59,7 +67,7 @@ class FlightGains:
     k_w3: float = 40.0
     integral_limit: float = 0.5  # clamp of each integral (m s or rad s)
     # K_w1 and K_w2 scaled down to tilted_attitude_scale as the body's tilt from upright goes
-    # from tilted_from_rad to tilted_full_rad (module docstring: tilted on its side)
+    # from tilted_from_rad to tilted_full_rad (the module docstring: tilted on its side)
     tilted_attitude_scale: float = 0.7
     tilted_from_rad: float = 0.873  # 50 deg
     tilted_full_rad: float = 1.222  # 70 deg
