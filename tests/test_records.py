@@ -3,6 +3,8 @@ kernels' compiled entry points compute what numba's dispatcher does."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -28,9 +30,7 @@ def test_a_bundle_has_every_field_or_is_refused():
 def test_a_kernel_reads_its_bundle_by_name(rng):
     """Eq. (16) with the gains as a bundle: each gain acts on its own term."""
     g = ArmGains(k_m1=2.0, k_m2=3.0, k_m3=5.0, integral_limit=10.0)
-    gains = pack(
-        ARM_GAINS, k_m1=g.k_m1, k_m2=g.k_m2, k_m3=g.k_m3, integral_limit=10.0, integrating=1.0
-    )
+    gains = pack(ARM_GAINS, **dataclasses.asdict(g), integrating=1.0)
     q_r, qd_r, qdd_r, q, qd = (rng.normal(size=3) for _ in range(5))
     integral, qdd = np.zeros(3), np.empty(3)
     desired_acceleration_into(q_r, qd_r, qdd_r, q, qd, integral, gains, 0.1, qdd)
