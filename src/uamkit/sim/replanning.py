@@ -80,7 +80,9 @@ MIN_REMAINING_S = 0.5  # a segment with less of its motion left than this is not
 # bulb's insertion before it is let go) with less than this left: a splice there puts its
 # transient into the grasp or the release (measured, the light bulb in the severe preset: the
 # insertion replanned 0.9 s before the release let the bulb go 18-23 mm off the socket's axis,
-# 2-6 mm without; with this, as without)
+# 2-6 mm without; with this, as without). It has a cost: in the moderate preset those late
+# replans brought the bulb back onto the axis, and its campaign holds 94 of 100 with this, 98
+# without (the documentation: campaigns)
 MIN_BEFORE_GRIPPER_S = 1.2
 MIN_WAYPOINTS = 5  # the fewest waypoints of a replanned rest
 ERROR_WINDOW_S = 1.0  # the margin grows with the largest tracking error over the last this
