@@ -356,10 +356,14 @@ def test_a_slower_motion_capture_is_a_staler_one():
     assert rmse[1] > 1.2 * rmse[0], rmse
 
 
-def _push_point_mass(gains, force, seconds=4.0, dt=0.01, target=(0.0, 0.0, 0.0)):
-    """The flight controller holding ``target`` from the origin while the body, a point mass,
-    is pushed by a constant world ``force``: (estimate after each tick, position error after
-    each tick)."""
+def _push_point_mass(
+    gains, force, seconds=4.0, dt=0.01, target=(0.0, 0.0, 0.0), R=None, turning=lambda t: 0.0
+):
+    """The flight controller holding ``target`` from the origin while the body, a point mass
+    at attitude ``R`` (upright by default), is pushed by a constant world ``force``, the
+    reference turning at ``turning(t)`` rad/s about the body's x (the body itself does not
+    turn: its translation alone is integrated): (estimate after each tick, position error
+    after each tick, the world force commanded each tick)."""
     from uamkit.control.vehicle import FlightGains
 
     platform = default_platform()
@@ -367,16 +371,20 @@ def _push_point_mass(gains, force, seconds=4.0, dt=0.01, target=(0.0, 0.0, 0.0))
     q_M = platform.neutral_arm()
     mass = fc.dynamics.mass_properties(q_M).mass_kg
     zero = np.zeros(3)
-    ref = FlightReference(np.array(target), zero, zero, np.eye(3), zero, zero)
-    p, v, estimates, errors = zero.copy(), zero.copy(), [], []
-    for _ in range(int(seconds / dt)):
-        u = fc.update(ref, p, v, np.eye(3), zero, q_M, dt)
+    R = np.eye(3) if R is None else R
+    p, v, estimates, errors, commanded = zero.copy(), zero.copy(), [], [], []
+    for k in range(int(seconds / dt)):
+        w_r = np.array([turning(k * dt), 0.0, 0.0])
+        ref = FlightReference(np.array(target), zero, zero, R, w_r, zero)
+        u = fc.update(ref, p, v, R, zero, q_M, dt)
         fc.commanded(u[:3])
-        v = v + dt * ((u[:3] + force) / mass - [0.0, 0.0, fc.g])
+        f = R @ u[:3]
+        v = v + dt * ((f + force) / mass - [0.0, 0.0, fc.g])
         p = p + dt * v
         estimates.append(fc.external_force)
         errors.append(np.linalg.norm(p - target))
-    return np.array(estimates), np.array(errors)
+        commanded.append(f)
+    return np.array(estimates), np.array(errors), np.array(commanded)
 
 
 def test_the_force_observer_finds_a_constant_push_at_its_bandwidth():
@@ -385,19 +393,45 @@ def test_the_force_observer_finds_a_constant_push_at_its_bandwidth():
     it, the position error left after 2 s is a fraction of the integral-only controller's."""
     force = np.array([1.5, -0.8, 0.6])  # N (wind on a 1.2 kg body)
     K = 3.0
-    est, err = _push_point_mass({"observer_bandwidth_rad_s": K, "observer_lag_s": 0.0}, force)
+    est, err, _ = _push_point_mass({"observer_bandwidth_rad_s": K, "observer_lag_s": 0.0}, force)
     share = est @ force / (force @ force)
     tick = int(np.argmax(share >= 1 - np.exp(-1)))
     assert abs(tick * 0.01 - 1 / K) <= 0.02
     np.testing.assert_allclose(est[int(6 / K / 0.01)], force, rtol=0.01, atol=0.02)
-    _, err_off = _push_point_mass({"observer_bandwidth_rad_s": 0.0}, force)
+    _, err_off, _ = _push_point_mass({"observer_bandwidth_rad_s": 0.0}, force)
     assert err[200:].max() < 0.25 * err_off[200:].max()
+
+
+def test_the_force_observer_acts_at_any_tilt_while_the_reference_is_still():
+    """Upside down (150 degrees of roll), the observer's estimate is faded out while the
+    reference turns (at 0.3 rad/s the force commanded is the observer-less controller's, to
+    the bit) and used in full where it is still (the error left after 2 s a fraction of the
+    observer-less one's); as the reference stops turning, the integral hands what it had
+    taken up to the estimate: the force commanded does not jump."""
+    import pinocchio as pin
+
+    force = np.array([1.5, -0.8, 0.6])
+    on = {"observer_lag_s": 0.0}
+    off = {"observer_bandwidth_rad_s": 0.0}
+    R = pin.exp3(np.array([np.radians(150.0), 0.0, 0.0]))
+    turn = {"R": R, "turning": lambda t: 0.3}
+    _, _, f_turning = _push_point_mass(on, force, **turn)
+    _, err_off, f_off = _push_point_mass(off, force, **turn)
+    np.testing.assert_array_equal(f_turning, f_off)
+    _, err_still, _ = _push_point_mass(on, force, R=R)
+    assert err_still[200:].max() < 0.25 * err_off[200:].max()
+    # turning for 3 s (the integral takes up the push), then still
+    est, err, f = _push_point_mass(on, force, seconds=5.0, R=R, turning=lambda t: 0.3 * (t < 3.0))
+    np.testing.assert_allclose(est[299], force, rtol=0.02, atol=0.02)  # a whole push to hand
+    steps = np.linalg.norm(np.diff(f, axis=0), axis=1)
+    assert steps[299] < 0.05 * np.linalg.norm(force), steps[295:305]
+    assert err[-1] < 0.5 * err[299]  # and the error still goes
 
 
 def test_the_force_observer_is_not_fooled_by_the_vehicle_s_own_acceleration():
     """No push, a 0.3 m step in the reference: the body accelerates under its own command, the
     model explains the motion and the estimate stays at zero while the step is flown."""
-    est, err = _push_point_mass(
+    est, err, _ = _push_point_mass(
         {"observer_lag_s": 0.0}, np.zeros(3), seconds=2.0, target=(0.3, 0.0, -0.2)
     )
     assert err[0] > 0.3 and err[-1] < 0.05  # it flew the step

@@ -144,6 +144,55 @@ def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
         np.testing.assert_array_equal(getattr(refs, key), value)
 
 
+def test_a_platform_measured_inside_its_clearance_replans_at_once(drawer):
+    """With the clearance trigger on and the period not due: on its reference the platform
+    keeps the plan's clearance and nothing replans, nor where a push leaves it within the
+    threshold; pushed in further, a replan begins at once, counted as the clearance's, with
+    the shortfall the verifier's own distances give (the safety distance less the closest
+    pair's) and the margin of the push; a solver that measures no clearance refuses it."""
+    config = dataclasses.replace(SETTINGS, replan_clearance_m=0.003)
+    _, refs, rp = _replanner(drawer, config=config)
+    j, t, row = _moment(rp, refs)
+    rp.next_t = np.inf  # the period never falls due
+    problem = rp.solver.problems[j]
+    q = refs.q[row].copy()
+    assert rp.solver.shortfall(j, q) == 0.0
+    assert not rp.tick(t, q[:3], refs, row, q) and rp.stats.requested == 0
+    pushes = [s * e * m for m in (0.01, 0.02, 0.03) for e in np.eye(3) for s in (1.0, -1.0)]
+    short = {tuple(d): rp.solver.shortfall(j, np.r_[q[:3] + d, q[3:]]) for d in pushes}
+    near = next(d for d in pushes if 0.0 < short[tuple(d)] < 0.003)
+    far = next(d for d in pushes if short[tuple(d)] > 0.005)
+    # inside the clearance, by less than the threshold
+    assert not rp.tick(t, q[:3] + near, refs, row, np.r_[q[:3] + near, q[3:]])
+    pushed = np.r_[q[:3] + far, q[3:]]
+    report = verify_problem(problem, np.stack([pushed, pushed]))  # coal's distances, apart
+    expected = problem.options.safety_distance_m - report.min_clearance_m
+    assert frozenset(report.min_clearance_pair.split(" / ")) not in problem.pair_safety
+    assert rp.solver.shortfall(j, pushed) == pytest.approx(expected, abs=1e-9)
+    assert rp.tick(t, pushed[:3], refs, row, pushed)
+    s = rp.stats
+    assert (s.requested, s.used, s.clearance_triggered, s.triggered) == (1, 1, 1, 0)
+    assert s.shortfall_m == [pytest.approx(expected, abs=1e-9)]
+    worst = max(float(np.linalg.norm(d)) for d in (near, far))  # the last second's
+    margin = problem.options.safety_distance_m + config.replan_margin_gain * worst
+    assert s.margins[0] == pytest.approx(margin)
+
+    class Blind:  # a solver with no clearance to measure (a rig's)
+        replannable, safety_m = rp.solver.replannable, rp.solver.safety_m
+
+        def submit(self, job): ...
+
+        def poll(self): ...
+
+        def busy(self):
+            return False
+
+    reference = Reference(drawer.plan, HOLD_S)
+    with pytest.raises(PlanningError, match="replan_clearance_m"):
+        Replanner(reference, Blind(), config, drawer.plan.robot_joints)
+    assert not Replanner(reference, Blind(), SETTINGS, drawer.plan.robot_joints).checks_clearance
+
+
 def test_a_late_replan_is_dropped(drawer):
     """On a clock where each reading is a second after the last, every replan takes longer
     than its latency: none is used, the reference flies on as it was."""
@@ -174,13 +223,15 @@ def test_a_flight_that_replans_is_the_same_under_a_seed_and_says_what_it_did(dra
 
 def test_replanning_settings_are_refused_outside_their_bounds():
     """A blend as long as the shortest rest a segment replans is refused (it would not end
-    inside the segment), as is a negative margin gain."""
+    inside the segment), as are a negative margin gain and a negative clearance trigger."""
     from uamkit.errors import ParameterError
 
     with pytest.raises(ParameterError, match="replan_blend_s"):
         SimConfig(replan_blend_s=MIN_REMAINING_S)
     with pytest.raises(ParameterError, match="replan_margin_gain"):
         SimConfig(replan_margin_gain=-1.0)
+    with pytest.raises(ParameterError, match="replan_clearance_m"):
+        SimConfig(replan_clearance_m=-0.001)
 
 
 def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monkeypatch):
@@ -205,6 +256,8 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monk
     for mode in ("off", "on"):
         assert entry[mode]["runs"] == 1 and entry[mode]["successes"] == 1
         assert {"clearance_m_median", "failures", "replans_used"} <= set(entry[mode])
+        assert entry[mode]["replans_by_clearance"] == 0  # the trigger off by default
+    assert report["clearance_trigger_m"] == 0.0
     assert entry["off"]["replans_used"] == 0 < entry["on"]["replans_used"]
     assert report["made_with"]["commit"] == 0  # read as it started
     assert main(["bench", "inflight", "--presets", "nowhere", "--seeds", "1"]) == 2
@@ -233,6 +286,8 @@ def test_bench_inflight_plans_with_wider_margins_or_says_where_not(capsys):
     assert report["not_planned"]["lightbulb"].startswith("step '")
     assert main(["bench", "inflight", "--widen-margin", "0.5"]) == 2
     assert "--widen-margin" in capsys.readouterr().err
+    assert main(["bench", "inflight", "--clearance-trigger", "-0.01"]) == 2
+    assert "--clearance-trigger" in capsys.readouterr().err
 
 
 def _job(rp: Replanner, refs, j: int, row: int, margin: float):

@@ -90,6 +90,7 @@ def test_a_rig_file_with_a_bad_field_is_refused_before_anything_connects(tmp_pat
         ("safety", "speed", 3, "safety.speed"),
         (None, "grasp_compensation", 1, "grasp_compensation"),
         (None, "replan_hz", -1.0, "replan_hz"),
+        (None, "replan_clearance_m", 0.005, "replan_clearance_m.*beside its loop"),
         (None, "time_scale", 0.0, "time_scale"),
         (None, "time_scale", 2.0, "time_scale"),
     ):

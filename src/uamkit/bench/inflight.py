@@ -2,7 +2,8 @@
 (:mod:`uamkit.sim.replanning`), in the same disturbance presets and on the same seeds, side by
 side: successes, the clearance each flight kept, what failed, and what the replanner did.
 ``widen_m`` plans each task with every step's safety distance widened by that much first (a
-task that then does not plan says at which step and why)."""
+task that then does not plan says at which step and why); ``clearance_m`` turns the
+replanner's clearance trigger on in the flights that replan (``replan_clearance_m``)."""
 
 from __future__ import annotations
 
@@ -30,7 +31,13 @@ def _failure(summary: dict[str, Any]) -> str:
 
 
 def _flights(
-    scenario: Scenario, plan: Any, presets: tuple[str, ...], seeds: int, hz: float, say: Callable
+    scenario: Scenario,
+    plan: Any,
+    presets: tuple[str, ...],
+    seeds: int,
+    hz: float,
+    say: Callable,
+    clearance_m: float = 0.0,
 ) -> dict[str, Any]:
     task = scenario.task.name
     out: dict[str, Any] = {}
@@ -39,7 +46,10 @@ def _flights(
         for seed in range(seeds):
             base = SimConfig.preset(preset, seed=seed, allocator=scenario.sim.allocator)
             for mode, rate in (("off", 0.0), ("on", hz)):
-                s = simulate_plan(plan, scenario, dataclasses.replace(base, replan_hz=rate))
+                cfg = dataclasses.replace(
+                    base, replan_hz=rate, replan_clearance_m=clearance_m if rate else 0.0
+                )
+                s = simulate_plan(plan, scenario, cfg)
                 rows[mode].append(s.summary)
                 verdict = "ok" if s.summary["success"] else _failure(s.summary)
                 say(f"{task} {preset} seed {seed} replanning {mode}: {verdict}")
@@ -68,6 +78,7 @@ def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
     clear = [r["clearance"]["min_m"] for r in rows]
     used = [r["replanning"].get("used", 0) for r in rows]
     rejected = [r["replanning"].get("rejected", 0) for r in rows]
+    by_clearance = [r["replanning"].get("clearance_triggered", 0) for r in rows]
     return {
         "successes": sum(bool(r["success"]) for r in rows),
         "runs": len(rows),
@@ -80,6 +91,7 @@ def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "failed_seeds": [i for i, r in enumerate(rows) if not r["success"]],
         "replans_used": int(np.sum(used)),
         "replans_rejected": int(np.sum(rejected)),
+        "replans_by_clearance": int(np.sum(by_clearance)),
     }
 
 
@@ -90,9 +102,11 @@ def run_inflight_benchmark(
     tasks: tuple[str, ...] = TASKS,
     progress: Callable[[str], None] | None = None,
     widen_m: float = 0.0,
+    clearance_m: float = 0.0,
 ) -> dict[str, Any]:
     """Plan each task once (its safety distances widened by ``widen_m``); fly it on seeds
-    0..seeds-1 in each preset, without replanning and with it at ``hz``."""
+    0..seeds-1 in each preset, without replanning and with it at ``hz`` (and the clearance
+    trigger at ``clearance_m``, 0: off)."""
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
         raise ParameterError("--presets", unknown[0], f"presets of {', '.join(PRESETS)}")
@@ -100,6 +114,8 @@ def run_inflight_benchmark(
         raise ParameterError("--seeds/--replan-hz", (seeds, hz), "seeds >= 1, a rate in (0, 50]")
     if not 0.0 <= widen_m <= 0.1:
         raise ParameterError("--widen-margin", widen_m, "a distance in [0, 0.1] m")
+    if not 0.0 <= clearance_m <= 0.1:
+        raise ParameterError("--clearance-trigger", clearance_m, "a distance in [0, 0.1] m")
     say = progress or (lambda _m: None)
     report: dict[str, Any] = {
         "benchmark": "inflight",
@@ -107,6 +123,7 @@ def run_inflight_benchmark(
         "seeds": list(range(seeds)),
         "replan_hz": hz,
         "widen_margin_m": widen_m,
+        "clearance_trigger_m": clearance_m,
         "tasks": {},
         "not_planned": {},
     }
@@ -119,7 +136,7 @@ def run_inflight_benchmark(
             report["not_planned"][task] = why
             say(f"{task}: does not plan ({why})")
             continue
-        report["tasks"][task] = _flights(scenario, plan, presets, seeds, hz, say)
+        report["tasks"][task] = _flights(scenario, plan, presets, seeds, hz, say, clearance_m)
     return report
 
 
@@ -128,6 +145,9 @@ def format_inflight_benchmark(report: dict[str, Any]) -> str:
     n = len(report["seeds"])
     widen = report.get("widen_margin_m", 0.0)
     wider = f", safety distances {1000 * widen:g} mm wider" if widen else ""
+    trigger = report.get("clearance_trigger_m", 0.0)
+    if trigger:
+        wider += f", the clearance trigger at {1000 * trigger:g} mm"
     lines = [
         f"in-flight replanning at {report['replan_hz']:g} Hz, seeds 0-{n - 1}{wider}: "
         "without | with",

@@ -147,6 +147,14 @@ def _inflight(which: argparse._SubParsersAction) -> None:
         metavar="M",
         help="plan with every step's safety distance M metres wider (default 0)",
     )
+    pi.add_argument(
+        "--clearance-trigger",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="the flights that replan also replan at once where measured more than M metres "
+        "inside the plan's clearance (replan_clearance_m; default 0: off)",
+    )
     pi.add_argument("--json", action="store_true", help="print the results as JSON")
     pi.set_defaults(func=run_inflight)
 
@@ -158,7 +166,13 @@ def run_inflight(args: argparse.Namespace) -> int:
     presets = tuple(p for p in args.presets.split(",") if p)
     tasks = tuple(t for t in args.tasks.split(",") if t)
     report = run_inflight_benchmark(
-        presets, args.seeds, args.replan_hz, tasks, _progress, args.widen_margin
+        presets,
+        args.seeds,
+        args.replan_hz,
+        tasks,
+        _progress,
+        args.widen_margin,
+        args.clearance_trigger,
     )
     _show(args, report, format_inflight_benchmark)
     return 0

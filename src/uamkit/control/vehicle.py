@@ -21,7 +21,11 @@ eq. (11) only cancels a constant force, slowly (its pole is at -0.54 rad/s); the
 cancels a gusting one within its bandwidth (default 3 rad/s), which is what wind is to a hovering
 platform (the Dryden spectrum of a 2 m/s wind has its corner below 1 rad/s). It acts in full
 up to 30 degrees of tilt and is faded out by 60 (in the flips the gimbals' slew makes the
-applied force lag the command, which the lag above does not model). Off with
+applied force lag the command, which the lag above does not model), and at any tilt where the
+reference is still (turning slower than ``observer_still_rad_s``, faded out by
+``observer_turning_rad_s``: a hold on the body's side or upside down, as the light bulb's
+insertion ends, is no flip). As its share changes, the position integral hands over what it
+had taken up of the same force, so that the force compensated does not jump. Off with
 ``observer_bandwidth_rad_s = 0``.
 
 Tilted on its side, the attitude loop has less margin: the quadcopters turn their gimbals
@@ -76,6 +80,11 @@ class FlightGains:
     observer_bandwidth_rad_s: float = 3.0
     observer_lag_s: float = 0.03
     observer_limit_weight: float = 0.4
+    # at any tilt, the observer is used in full while the reference turns slower than
+    # observer_still_rad_s, and faded out as it turns at up to observer_turning_rad_s (the
+    # module docstring: the observer)
+    observer_still_rad_s: float = 0.05
+    observer_turning_rad_s: float = 0.2
 
 
 # eq. (12)'s gains and the observer's settings as the compiled step takes them: FlightGains'
@@ -137,8 +146,9 @@ class FlightController:
         self.int_th = np.zeros(3)
         self.kernel_gains = pack(FLIGHT_GAINS, **dataclasses.asdict(self.gains), integrating=1.0)
         # the observer's state: [f_e (3), momentum integral (3), applied force (3, F_B),
-        # commanded force (3, F_B)] and whether it has started
-        self.observer = np.zeros(12)
+        # commanded force (3, F_B), the share of f_e compensated (the fade, one)] and whether it
+        # has started
+        self.observer = np.zeros(13)
         self._observing = False
         # what the gripper holds, as the model has it now, and its ramp (set_payload); the
         # platform's model with it (its mass and CoM are used while something is held)
@@ -345,8 +355,21 @@ def _feedback_linearization(
     u_w = np.empty(3)
     # the observer's estimate is used in full up to 30 deg of tilt (cos 0.866) and fades out by
     # 60 deg (cos 0.5): its model of the applied force ignores the gimbals' slew, which in the
-    # flips lags the command (the documentation: control and the closed loop)
+    # flips lags the command (the documentation: control and the closed loop); at any tilt it
+    # is used in full where the reference is (all but) still
     fade = min(max((R[2, 2] - 0.5) / (0.866 - 0.5), 0.0), 1.0)
+    turning = math.sqrt(w_r[0] * w_r[0] + w_r[1] * w_r[1] + w_r[2] * w_r[2])
+    still = (k.observer_turning_rad_s - turning) / (
+        k.observer_turning_rad_s - k.observer_still_rad_s
+    )
+    fade = max(fade, min(max(still, 0.0), 1.0))
+    if k.observer_bandwidth_rad_s > 0 and k.k_v3 > 0:
+        # a change of the estimate's share handed to (or from) the position integral, so that
+        # the force compensated does not jump: what the integral took up of the wind while the
+        # estimate was faded out would otherwise be compensated twice as it fades in
+        for i in range(3):
+            int_p[i] += (fade - observer[12]) * observer[i] / (mass * k.k_v3)
+        observer[12] = fade
     # the attitude loop's proportional and rate gains, lowered on the body's side
     c0, c1 = math.cos(k.tilted_from_rad), math.cos(k.tilted_full_rad)
     side = min(max((c0 - R[2, 2]) / (c0 - c1), 0.0), 1.0)

@@ -308,6 +308,14 @@ class RigConfig(ReplanSettings):
                 f"1 on a rig with real radios ({real[0]}): a real platform flies in real time",
                 self.source or None,
             )
+        if self.replan_clearance_m > 0:
+            raise ParameterError(
+                "replan_clearance_m",
+                self.replan_clearance_m,
+                "0 in a rig file: a rig's replans are solved in a process beside its loop, "
+                "and the loop has no collision model to measure the clearance with",
+                self.source or None,
+            )
 
 
 def parse_rig(raw: dict[str, Any], source: str, n_generators: int = 4) -> RigConfig:

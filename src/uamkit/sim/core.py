@@ -34,6 +34,7 @@ from uamkit.plan import GripperEvent
 from uamkit.sim.events import schedule
 from uamkit.sim.reference import FlightSamples, Reference
 from uamkit.sim.replanning import Replanner
+from uamkit.spatial import matrix_to_xyz_intrinsic
 
 NB = len(VIRTUAL_BASE_JOINTS)  # the planning joints: the virtual base, then q_M
 CLOSED_SHARE = 0.5  # the gripper is sent to this share of the smallest opening it grips
@@ -212,11 +213,17 @@ class ControlCore:
 
     def _replan(self, m: Measurement, t: float, row: int) -> None:
         """The replanner's tick on the measured position, in the plan's frame (less the grasp
-        compensation's shift of the reference); what it splices in is flown from its splice
-        time on (rows after this one)."""
+        compensation's shift of the reference), and for its clearance trigger the measured
+        configuration so shifted; what it splices in is flown from its splice time on (rows
+        after this one)."""
         refs = self.refs
         shift = refs.p[row] - refs.q[row, :3]
-        self.replanner.tick(t, m.p - shift, refs, row)  # type: ignore[union-attr]
+        replanner = self.replanner
+        assert replanner is not None
+        q = None
+        if replanner.checks_clearance:  # the robot's planning joints, measured
+            q = np.r_[m.p - shift, matrix_to_xyz_intrinsic(m.R), m.q_M(self.gripper.target)]
+        replanner.tick(t, m.p - shift, refs, row, q)
 
     def gripper_events(
         self, t: float, measurement: Measurement | None, carry: Carry

@@ -47,6 +47,18 @@ reference between waypoints is a spline, off the chain by millimetres), and is r
 the chain's closure as it was planned; its margin widens the robot's pairs only, since the
 pairs of the moved object against the world follow its joint, which no replan changes.
 
+A replan also begins at once where the platform is measured more than ``replan_clearance_m``
+inside the clearance its plan keeps (off by default): its estimated configuration (the body's
+pose in the plan's frame, the arm's joints) against the scene of the segment's planning
+problem, each pair's distance less the one the plan keeps it at
+(:meth:`LocalSolver.shortfall`); the clearance a gust is taking is answered without waiting
+for the period. It is checked while no replan is pending, on the segments that replan (an
+articulation's, whose object the loop does not measure, not). The replan is the period's: from
+where the reference will be, with the margin of ``replan_margin_gain`` (:func:`widened`: no
+pair asked for more than the rest's ends keep of it, the pairs the plan keeps nearer than its
+safety distance not widened); measured, that does not by itself give back the clearance a push
+takes (the documentation: control, replanning in flight).
+
 Where each replan is solved is apart from this policy (:class:`RestSolver`): the simulator
 solves it at once (:class:`LocalSolver`), a rig in a process beside its loop
 (:mod:`uamkit.rig.replan`).
@@ -103,6 +115,8 @@ class ReplanStats:
     rejected: int = 0  # did not verify (the reference flown on as it was)
     late: int = 0  # took longer than the latency allowed (dropped)
     triggered: int = 0  # of those begun, begun at once by the tracking error
+    clearance_triggered: int = 0  # of those begun, begun at once by the clearance measured
+    shortfall_m: list[float] = field(default_factory=list)  # each clearance trigger's shortfall
     compute_s: list[float] = field(default_factory=list)  # each replan's wall time
     iterations: list[int] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)  # why each rejected one was
@@ -116,6 +130,8 @@ class ReplanStats:
             "rejected": self.rejected,
             "late": self.late,
             "triggered": self.triggered,
+            "clearance_triggered": self.clearance_triggered,
+            "shortfall_m_max": float(np.max(self.shortfall_m)) if self.shortfall_m else 0.0,
             "compute_s_median": float(np.median(c)),
             "compute_s_max": float(np.max(c)),
             "iterations_median": float(np.median(self.iterations)) if self.iterations else 0.0,
@@ -323,6 +339,24 @@ class LocalSolver:
         self.replannable = [replannable(p, n_robot) for p in self.problems]
         self.safety_m = [0.0 if p is None else p.options.safety_distance_m for p in self.problems]
         self._answer: RestAnswer | None = None
+        self._collision: dict[int, tuple[CollisionModel, pin.Data]] = {}
+
+    def shortfall(self, segment: int, q: np.ndarray) -> float:
+        """How far (m) the robot at ``q`` (its chain's configuration in segment ``segment``'s
+        problem) is inside the clearance that problem keeps: the largest of each pair's
+        distance to keep less its distance (0 where every pair keeps its own)."""
+        if segment not in self._collision:
+            problem = self.problems[segment]
+            if problem is None:
+                raise PlanningError(f"replanning: segment {segment} has no planning problem")
+            model = CollisionModel(
+                problem.vkc, problem.options.safety_distance_m, problem.pair_safety
+            )
+            self._collision[segment] = (model, problem.vkc.model.createData())
+        model, data = self._collision[segment]
+        pin.framesForwardKinematics(model.model, data, np.asarray(q, dtype=float))
+        model.update(data)
+        return max((float(model.safety[n.pair]) - n.distance for n in model.near(0.0)), default=0.0)
 
     def submit(self, job: RestJob) -> None:
         problem = self.problems[job.segment]
@@ -374,6 +408,7 @@ class _Pending:
     t_s: float
     u_s: float
     began: float
+    trigger: str = "period"  # why it was begun: the period, the tracking error, the clearance
 
 
 class Replanner:
@@ -385,7 +420,8 @@ class Replanner:
     also times each one (slower than the latency: late; None: never late by the clock, so
     that a simulated run is the same on any machine). ``log`` is told each replan's outcome
     (plan time ``t_plan``, ``segment``, ``outcome``: used, rejected or late, ``margin_m``,
-    ``compute_s``, ``reason``): a flight's log says when the reference flew on as it was."""
+    ``compute_s``, ``reason``, ``trigger``: what began it): a flight's log says when the
+    reference flew on as it was."""
 
     def __init__(
         self,
@@ -405,6 +441,12 @@ class Replanner:
                 f"{len(reference.segments)} segments"
             )
         self.solver = solver
+        self._shortfall = getattr(solver, "shortfall", None)
+        if config.replan_clearance_m > 0 and self._shortfall is None:
+            raise PlanningError(
+                "replan_clearance_m: this replanner's solver measures no clearance (a rig's "
+                "replans are solved beside its loop); set it to 0"
+            )
         after = [*reference.segments[1:], None]  # the segment each one hands over to
         self.segments = [
             _Segment(
@@ -429,12 +471,20 @@ class Replanner:
         self.errors: collections.deque[tuple[float, float]] = collections.deque()
         self.stats = ReplanStats()
 
-    def tick(self, t: float, p_measured: np.ndarray, refs: FlightSamples, row: int) -> bool:
+    def tick(
+        self,
+        t: float,
+        p_measured: np.ndarray,
+        refs: FlightSamples,
+        row: int,
+        q_measured: np.ndarray | None = None,
+    ) -> bool:
         """At plan time ``t`` (row ``row`` of ``refs``) with the body measured at
-        ``p_measured`` (in the plan's frame: less the grasp compensation's shift): take the
-        answer of the replan pending, if it has come, and begin one if one is due (one at a
-        time: none begins before the last one's splice time); True when a new reference was
-        spliced into ``refs``."""
+        ``p_measured`` (in the plan's frame: less the grasp compensation's shift), and the
+        robot's planning joints so measured ``q_measured`` (for the clearance trigger; None:
+        not checked): take the answer of the replan pending, if it has come, and begin one if
+        one is due or triggered (one at a time: none begins before the last one's splice
+        time); True when a new reference was spliced into ``refs``."""
         error = float(np.linalg.norm(p_measured - refs.q[row, :3]))
         self.errors.append((t, error))
         while self.errors and self.errors[0][0] < t - ERROR_WINDOW_S:
@@ -447,18 +497,42 @@ class Replanner:
         threshold = self.config.replan_error_m
         triggered = threshold > 0 and error > threshold
         due = t >= self.next_t
-        if not (due or triggered):
+        short = 0.0
+        if not (due or triggered) and q_measured is not None:
+            short = self._clearance_shortfall(t, q_measured)
+        if not (due or triggered or short > 0):
             return spliced
         if due:
             self.next_t = t + self.period
-        if self._begin(t, triggered and not due):
+        trigger = "period" if due else "error" if triggered else "clearance"
+        if self._begin(t, trigger, short):
             spliced = self._collect(t, refs) or spliced
         return spliced
 
-    def _begin(self, t: float, triggered: bool) -> bool:
+    @property
+    def checks_clearance(self) -> bool:
+        """Whether :meth:`tick` wants the measured configuration (the clearance trigger is on)."""
+        return self.config.replan_clearance_m > 0
+
+    def _clearance_shortfall(self, t: float, q: np.ndarray) -> float:
+        """How far the robot measured at ``q`` is inside the clearance of the segment flown at
+        ``t``, where that is more than ``replan_clearance_m`` (else 0, as where the trigger is
+        off or the segment does not replan or is an articulation)."""
+        limit = self.config.replan_clearance_m
+        if limit <= 0 or self._shortfall is None:
+            return 0.0
+        j = int(self.reference.segment_index(t))
+        seg = self.segments[j]
+        if not seg.replans or seg.articulated:
+            return 0.0
+        short = float(self._shortfall(j, q))
+        return short if short > limit else 0.0
+
+    def _begin(self, t: float, trigger: str = "period", short: float = 0.0) -> bool:
         """Submit a replan of the rest of the segment flown at the splice time (``t`` plus the
         latency; for an articulation, its next waypoint), if that segment replans and has
-        enough of its motion left then."""
+        enough of its motion left then; ``trigger`` says why (the period, the tracking error,
+        the clearance: ``short`` inside it)."""
         c = self.config
         j = int(self.reference.segment_index(t + c.replan_latency_s))
         seg = self.segments[j]
@@ -467,7 +541,10 @@ class Replanner:
             return False
         t_s, x_s, u_s, at, m = rest
         self.stats.requested += 1
-        self.stats.triggered += int(triggered)
+        self.stats.triggered += int(trigger == "error")
+        if trigger == "clearance":
+            self.stats.clearance_triggered += 1
+            self.stats.shortfall_m.append(short)
         self.busy_until = t_s
         worst = max(e for _, e in self.errors)
         margin = self.solver.safety_m[j] + c.replan_margin_gain * worst
@@ -475,7 +552,7 @@ class Replanner:
         self.jobs += 1
         job = RestJob(self.jobs, j, x_s, seg.W, at, m, margin)
         began = self.clock() if self.clock is not None else 0.0
-        self.pending = _Pending(job, t_s, u_s, began)
+        self.pending = _Pending(job, t_s, u_s, began, trigger)
         self.solver.submit(job)
         return True
 
@@ -555,6 +632,7 @@ class Replanner:
                     "t_plan": t,
                     "segment": job.segment,
                     "outcome": outcome,
+                    "trigger": pending.trigger,
                     "margin_m": job.margin,
                     "compute_s": compute_s,
                     "reason": why,
