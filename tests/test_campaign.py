@@ -509,6 +509,31 @@ def test_a_campaign_states_what_it_ran_on_as_it_started(tmp_path, monkeypatch):
     assert json.loads((out / "campaign.json").read_text())["made_with"]["commit"] == 0
 
 
+def test_a_result_made_with_uncommitted_source_says_so(monkeypatch):
+    """The commit a result names carries ``+modified`` where git finds the package's source
+    changed since it (``git diff --quiet`` exits 1), the bare commit where not, none outside a
+    checkout; the words name it as they are."""
+    import subprocess
+
+    import uamkit.io as io
+
+    def git(changed: int, head: int = 0):
+        def run(args, **kwargs):
+            if "rev-parse" in args:
+                return subprocess.CompletedProcess(args, head, "abc1234\n", "")
+            return subprocess.CompletedProcess(args, changed, "", "")
+
+        return run
+
+    monkeypatch.setattr(io.subprocess, "run", git(1))
+    assert io.provenance()["commit"] == "abc1234+modified"
+    assert " at abc1234+modified, " in io.provenance_line()
+    monkeypatch.setattr(io.subprocess, "run", git(0))
+    assert io.provenance()["commit"] == "abc1234"
+    monkeypatch.setattr(io.subprocess, "run", git(0, head=128))
+    assert io.provenance()["commit"] is None
+
+
 def test_a_campaign_replans_in_flight_where_its_conditions_say_so():
     """`[conditions] replan_hz` (and the other replan_* settings) reach every trial's [sim], as
     the trial's failure file would hold it; without them a trial flies as [sim]'s defaults."""

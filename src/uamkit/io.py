@@ -48,7 +48,9 @@ def _cpu_model() -> str:
 
 
 def _commit() -> str | None:
-    """The checkout's commit where uamkit runs from one (an editable install), else None."""
+    """The checkout's commit where uamkit runs from one (an editable install), else None;
+    with ``+modified`` where the package's source differs from that commit (a result made
+    with changes not yet committed says so)."""
     here = Path(__file__).resolve().parent
     try:
         done = subprocess.run(
@@ -57,11 +59,17 @@ def _commit() -> str | None:
             text=True,
             timeout=10,
         )
+        if done.returncode != 0 or not done.stdout.strip():
+            return None
+        changed = subprocess.run(
+            ["git", "-C", str(here), "diff", "--quiet", "HEAD", "--", "."],
+            capture_output=True,
+            timeout=10,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return None
-    if done.returncode != 0:
-        return None
-    return done.stdout.strip() or None
+    commit = done.stdout.strip()
+    return f"{commit}+modified" if changed.returncode == 1 else commit
 
 
 def provenance() -> dict[str, Any]:
