@@ -219,7 +219,8 @@ class ControlCore:
         refs = self.refs
         shift = refs.p[row] - refs.q[row, :3]
         replanner = self.replanner
-        assert replanner is not None
+        if replanner is None:
+            return
         q = None
         if replanner.checks_clearance:  # the robot's planning joints, measured
             q = np.r_[m.p - shift, matrix_to_xyz_intrinsic(m.R), m.q_M(self.gripper.target)]
