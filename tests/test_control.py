@@ -407,9 +407,17 @@ def test_the_force_observer_acts_at_any_tilt_while_the_reference_is_still():
     reference turns (at 0.3 rad/s the force commanded is the observer-less controller's, to
     the bit) and used in full where it is still (the error left after 2 s a fraction of the
     observer-less one's); as the reference stops turning, the integral hands what it had
-    taken up to the estimate: the force commanded does not jump."""
+    taken up to the estimate: the force commanded does not jump. Fade bands of no width are
+    refused."""
     import pinocchio as pin
 
+    from uamkit.control.vehicle import FlightGains
+    from uamkit.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"observer_still_rad_s.*below observer_turning"):
+        FlightGains(observer_still_rad_s=0.2, observer_turning_rad_s=0.2)
+    with pytest.raises(ParameterError, match="tilted_from_rad"):
+        FlightGains(tilted_from_rad=1.3)
     force = np.array([1.5, -0.8, 0.6])
     on = {"observer_lag_s": 0.0}
     off = {"observer_bandwidth_rad_s": 0.0}

@@ -49,6 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from uamkit.dynamics.vehicle import VehicleDynamics
+from uamkit.errors import ParameterError
 from uamkit.models.platform import PlatformModel
 from uamkit.records import bundle, compiled, pack
 
@@ -85,6 +86,16 @@ class FlightGains:
     # module docstring: the observer)
     observer_still_rad_s: float = 0.05
     observer_turning_rad_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        # the two fades divide by the width of their band
+        for low, high in (
+            ("tilted_from_rad", "tilted_full_rad"),
+            ("observer_still_rad_s", "observer_turning_rad_s"),
+        ):
+            a, b = getattr(self, low), getattr(self, high)
+            if not a < b:
+                raise ParameterError(low, a, f"below {high} ({b})")
 
 
 # eq. (12)'s gains and the observer's settings as the compiled step takes them: FlightGains'

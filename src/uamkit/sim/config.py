@@ -61,8 +61,8 @@ class ReplanSettings:
     replan_clearance_m: float = setting(
         0.0,
         "a platform measured more than this inside the clearance its plan keeps (its estimated "
-        "configuration against the scene as planned) replans at once, the rest of the segment "
-        "kept that much wider (0: off; not in a rig: its replans are solved beside the loop)",
+        "configuration against the scene as planned) replans at once, as the period would "
+        "(0: off; not in a rig: its replans are solved beside the loop)",
         unit="m",
         low=0,
         group=REPLAN,
