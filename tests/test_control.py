@@ -357,13 +357,24 @@ def test_a_slower_motion_capture_is_a_staler_one():
 
 
 def _push_point_mass(
-    gains, force, seconds=4.0, dt=0.01, target=(0.0, 0.0, 0.0), R=None, turning=lambda t: 0.0
+    gains,
+    force,
+    seconds=4.0,
+    dt=0.01,
+    target=(0.0, 0.0, 0.0),
+    R=None,
+    turning=lambda t: 0.0,
+    lost=lambda k: False,
+    lost_fresh=False,
 ):
     """The flight controller holding ``target`` from the origin while the body, a point mass
     at attitude ``R`` (upright by default), is pushed by a constant world ``force``, the
     reference turning at ``turning(t)`` rad/s about the body's x (the body itself does not
     turn: its translation alone is integrated): (estimate after each tick, position error
-    after each tick, the world force commanded each tick)."""
+    after each tick, the world force commanded each tick). On the ticks ``k`` where
+    ``lost(k)``, the frame is lost: the controller is given the last one's prediction at its
+    velocity (as the simulator's link gives it), marked not fresh (``lost_fresh``: marked
+    fresh, as a measurement)."""
     from uamkit.control.vehicle import FlightGains
 
     platform = default_platform()
@@ -373,10 +384,13 @@ def _push_point_mass(
     zero = np.zeros(3)
     R = np.eye(3) if R is None else R
     p, v, estimates, errors, commanded = zero.copy(), zero.copy(), [], [], []
+    seen = (p, v)
     for k in range(int(seconds / dt)):
         w_r = np.array([turning(k * dt), 0.0, 0.0])
         ref = FlightReference(np.array(target), zero, zero, R, w_r, zero)
-        u = fc.update(ref, p, v, R, zero, q_M, dt)
+        fresh = not lost(k)
+        seen = (p, v) if fresh else (seen[0] + dt * seen[1], seen[1])
+        u = fc.update(ref, *seen[:2], R, zero, q_M, dt, fresh=fresh or lost_fresh)
         fc.commanded(u[:3])
         f = R @ u[:3]
         v = v + dt * ((f + force) / mass - [0.0, 0.0, fc.g])
@@ -444,6 +458,21 @@ def test_the_force_observer_is_not_fooled_by_the_vehicle_s_own_acceleration():
     )
     assert err[0] > 0.3 and err[-1] < 0.05  # it flew the step
     assert np.abs(est).max() < 1e-9
+
+
+def test_the_force_observer_does_not_read_a_lost_frame_as_a_push():
+    """No push, a 0.3 m step flown, 0.3 s of motion-capture frames lost as the body
+    accelerates (the remote PC given the last frame's prediction at its velocity): the
+    observer holds its estimate through the gap, and the next frame corrects the momentum for
+    the whole of it, so the estimate stays at zero. The same predictions taken as
+    measurements read the body's own acceleration as an external force."""
+    gap = lambda k: 5 <= k < 35  # noqa: E731
+    step = {"seconds": 2.0, "target": (0.3, 0.0, -0.2), "lost": gap}
+    est, err, _ = _push_point_mass({"observer_lag_s": 0.0}, np.zeros(3), **step)
+    assert err[0] > 0.3 and err[-1] < 0.05  # it flew the step
+    assert np.abs(est).max() < 1e-9
+    misread, _, _ = _push_point_mass({"observer_lag_s": 0.0}, np.zeros(3), lost_fresh=True, **step)
+    assert np.linalg.norm(misread, axis=1).max() > 1.0  # N, on a 1.2 kg body
 
 
 def test_motion_capture_samples_are_the_truth_with_its_noise(rng):

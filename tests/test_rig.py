@@ -219,6 +219,25 @@ def test_setpoints_give_back_the_gimbal_angles(rng):
         assert command_to_thrust(radios, thrust_to_command(radios, T)) == pytest.approx(T, abs=1e-3)
 
 
+def test_the_rig_says_which_poses_are_new_frames():
+    """The rig's estimator differences successive frames; a tick without a new frame (the
+    same sample again) is marked not fresh, its velocity kept, so that the force observer
+    does not read it as a measurement."""
+    from uamkit.rig.fly import Estimator
+    from uamkit.rig.links import Pose
+
+    e, R = Estimator(blend=1.0), np.eye(3)
+    first = Pose(1.0, np.zeros(3), R)
+    for pose, fresh, v in (
+        (first, True, 0.0),
+        (Pose(1.01, np.array([0.01, 0.0, 0.0]), R), True, 1.0),
+        (Pose(1.01, np.array([0.01, 0.0, 0.0]), R), False, 1.0),
+        (Pose(1.03, np.array([0.03, 0.0, 0.0]), R), True, 1.0),
+    ):
+        e.update(pose)
+        assert e.fresh is fresh and e.v[0] == pytest.approx(v)
+
+
 def test_servo_twin_answers_the_dynamixel_sdk(tmp_path):
     """Through the SDK on the pseudo-terminal: ping, torque on, goals written by sync write
     land in the control table, positions set there come back by sync read."""

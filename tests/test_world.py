@@ -194,11 +194,26 @@ def test_a_stopped_rotor_is_visible_in_the_rotor_log():
     assert np.all(after[:, [0, 2, 3]] > 1.0)  # the other generators still push
 
 
-def test_mocap_dropouts_are_drawn_and_counted():
-    """A dropout rate loses frames (counted in the result); the run still flies."""
+def test_mocap_dropouts_are_drawn_and_counted(monkeypatch):
+    """A dropout rate loses frames (counted in the result); the run still flies. The remote PC
+    is told which of its measurements are predictions (one a lost frame: motion capture and
+    control both at 100 Hz), each the last one moved on at its velocity."""
+    from uamkit.sim.core import ControlCore
+
+    seen = []
+    step = ControlCore.step
+    monkeypatch.setattr(ControlCore, "step", lambda c, m, *a: seen.append(m) or step(c, m, *a))
     r = _sim(faults=Faults(mocap_dropout_rate=0.1, mocap_dropout_frames=3.0)).run()
     assert r.stable and r.realized["mocap_frames_lost"] > 10
+    lost = [k for k, m in enumerate(seen) if not m.fresh]
+    assert 10 < len(lost) <= r.realized["mocap_frames_lost"]
+    for k in lost:
+        before, m = seen[k - 1], seen[k]
+        np.testing.assert_allclose(m.p, before.p + 0.01 * before.v, atol=1e-12)
+        np.testing.assert_array_equal(m.v, before.v)
+    seen.clear()
     assert _sim().run().realized["mocap_frames_lost"] == 0
+    assert seen and all(m.fresh for m in seen)
 
 
 def test_delay_jitter_keeps_the_newest_command():

@@ -25,8 +25,12 @@ applied force lag the command, which the lag above does not model), and at any t
 reference is still (turning slower than ``observer_still_rad_s``, faded out by
 ``observer_turning_rad_s``: a hold on the body's side or upside down, as the light bulb's
 insertion ends, is no flip). As its share changes, the position integral hands over what it
-had taken up of the same force, so that the force compensated does not jump. Off with
-``observer_bandwidth_rad_s = 0``.
+had taken up of the same force, so that the force compensated does not jump. A state that is
+not measured (``fresh`` False: a motion-capture frame lost, the pose predicted from the last
+one at its velocity) is not taken as a measurement: the momentum is predicted with the
+estimate held, and the next frame corrects it for the whole gap (a predicted velocity held
+while the body accelerates under its own command reads that command as a push from outside).
+Off with ``observer_bandwidth_rad_s = 0``.
 
 Tilted on its side, the attitude loop has less margin: the quadcopters turn their gimbals
 through large angles for a small change of the body's torque, at their slew rate and behind the
@@ -240,12 +244,16 @@ class FlightController:
         w: np.ndarray,
         q_M: np.ndarray,
         dt: float,
+        fresh: bool = True,
     ) -> np.ndarray:
-        """Desired body wrench u_d = [force (N); torque (N m)] in F_B."""
+        """Desired body wrench u_d = [force (N); torque (N m)] in F_B. ``fresh``: the state is
+        measured (False: predicted, no motion-capture frame since the last update; the
+        observer then predicts only, its estimate held, as a predicted velocity would read the
+        force commanded as one from outside)."""
         f = np.ascontiguousarray
         row = tuple(f(x, float) for x in (ref.p, ref.v, ref.a, ref.R, ref.w, ref.dw))
         return self._update(
-            row, f(p, float), f(v, float), f(R, float), f(w, float), f(q_M, float), dt
+            row, f(p, float), f(v, float), f(R, float), f(w, float), f(q_M, float), dt, fresh
         )
 
     def update_row(
@@ -258,11 +266,12 @@ class FlightController:
         w: np.ndarray,
         q_M: np.ndarray,
         dt: float,
+        fresh: bool = True,
     ) -> np.ndarray:
         """:meth:`update` on row ``k`` of a sampled reference, whose arrays and the state's are
         C-contiguous float64 already (the closed loop's form: no conversions)."""
         row = (refs.p[k], refs.v[k], refs.a[k], refs.R[k], refs.w[k], refs.dw[k])
-        return self._update(row, p, v, R, w, q_M, dt)
+        return self._update(row, p, v, R, w, q_M, dt, fresh)
 
     def _update(
         self,
@@ -273,6 +282,7 @@ class FlightController:
         w: np.ndarray,
         q_M: np.ndarray,
         dt: float,
+        fresh: bool,
     ) -> np.ndarray:
         self._ramp_payload(dt)
         mass, com, J = self.dynamics.mass_properties_tuple(q_M)
@@ -289,11 +299,13 @@ class FlightController:
         kept = (self.int_p, self.int_th, self.observer)
         state = (p, v, R, w)
         body = (float(mass), com, J, self.g)
-        return _FEEDBACK(ref, state, kept, self.kernel_gains, float(dt), body)
+        return _FEEDBACK(ref, state, kept, self.kernel_gains, float(dt), body, bool(fresh))
 
 
 @numba.njit(
-    numba.void(_F1, _F1, _F2, numba.float64, numba.float64, FLIGHT_GAINS_T, numba.float64),
+    numba.void(
+        _F1, _F1, _F2, numba.float64, numba.float64, FLIGHT_GAINS_T, numba.float64, numba.boolean
+    ),
     cache=True,
 )
 def _observe(
@@ -304,9 +316,12 @@ def _observe(
     g: float,
     gains: np.ndarray,
     dt: float,
+    fresh: bool,
 ) -> None:
     """One step of the external-force observer (module docstring) on ``obs`` = [f_e, the
-    momentum integral, the applied and the commanded body force]."""
+    momentum integral, the applied and the commanded body force]; with ``fresh`` False (the
+    velocity ``v`` a prediction, no motion-capture frame since the last step) the momentum is
+    predicted with the estimate held, and the next frame corrects it for the whole gap."""
     k = gains[0]
     K, lag = k.observer_bandwidth_rad_s, k.observer_lag_s
     lim = k.observer_limit_weight * mass * g
@@ -318,7 +333,8 @@ def _observe(
     for k in range(3):
         f_model = f_a[k] - (mass * g if k == 2 else 0.0)
         obs[3 + k] += (f_model + obs[k]) * dt
-        obs[k] = K * (mass * v[k] - obs[3 + k])
+        if fresh:
+            obs[k] = K * (mass * v[k] - obs[3 + k])
         norm += obs[k] * obs[k]
     norm = np.sqrt(norm)
     if norm > lim:  # clamped; the integral follows so that the estimate does not wind up
@@ -335,6 +351,7 @@ def _observe(
         FLIGHT_GAINS_T,
         numba.float64,
         numba.types.Tuple((numba.float64, _F1, _F2, numba.float64)),
+        numba.boolean,
     ),
     cache=True,
 )
@@ -345,19 +362,21 @@ def _feedback_linearization(
     gains: np.ndarray,
     dt: float,
     body: tuple,
+    fresh: bool,
 ) -> np.ndarray:
     """Eqs. (11)-(13) (see the module docstring) for the reference ``ref`` (p, v, a, R, w,
     dw) and the measured ``state`` (p, v, R, w) of a ``body`` (mass, CoM, inertia, gravity),
     less the observed external force ``observer[:3]`` (the observer stepped first, when on);
     advances the integrals ``kept`` (position, attitude, the observer) in place; ``gains``: a
-    FLIGHT_GAINS."""
+    FLIGHT_GAINS; ``fresh``: whether the state is measured (False: predicted from the last
+    motion-capture frame, one lost)."""
     p_r, v_r, a_r, R_r, w_r, dw_r = ref
     p, v, R, w = state
     int_p, int_th, observer = kept
     mass, com, J, g = body
     k = gains[0]
     if k.observer_bandwidth_rad_s > 0:
-        _observe(observer, v, R, mass, g, gains, dt)
+        _observe(observer, v, R, mass, g, gains, dt, fresh)
     lim = k.integral_limit
     E = R.T @ R_r  # R^T R_r
     e_th = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])

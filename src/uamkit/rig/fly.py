@@ -59,15 +59,19 @@ class Check:
 
 @dataclass
 class Estimator:
-    """Velocity and body rates from successive motion-capture frames (first-order filter)."""
+    """Velocity and body rates from successive motion-capture frames (first-order filter);
+    ``fresh``: whether the last update had a frame the one before did not (False: the same
+    frame again, none new since the last tick)."""
 
     blend: float = 0.5
     last: Pose | None = None
     v: np.ndarray = field(default_factory=lambda: np.zeros(3))
     w: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    fresh: bool = True
 
     def update(self, pose: Pose) -> None:
         prev = self.last
+        self.fresh = prev is None or pose.t > prev.t
         if prev is not None and pose.t > prev.t:
             dt = pose.t - prev.t
             v = (pose.p - prev.p) / dt
@@ -243,7 +247,12 @@ class RigFlight:
         q_present = present[0] if present else self.q_arm
         e, f = self.estimator, np.ascontiguousarray
         return Measurement(
-            f(pose.p, float), f(pose.R, float), f(e.v, float), f(e.w, float), f(q_present, float)
+            f(pose.p, float),
+            f(pose.R, float),
+            f(e.v, float),
+            f(e.w, float),
+            f(q_present, float),
+            fresh=e.fresh,
         )
 
     def _command(self, k: int, now: float, pose: Pose) -> None:

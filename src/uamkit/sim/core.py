@@ -109,7 +109,9 @@ class Measurement:
     rotation ``R`` (world), its velocity ``v`` (world) and body rates ``w`` (from motion
     capture, or filtered differences of its frames), and the arm's joints ``q_arm`` without the
     gripper (encoders); ``gripper_m`` is the gripper's measured half-opening where one is
-    measured (None: the gripper is taken at its target)."""
+    measured (None: the gripper is taken at its target); ``fresh`` is False where no
+    motion-capture frame has come since the last tick (the pose and twist predicted from the
+    last one: a frame lost), which the force observer does not take as a measurement."""
 
     p: np.ndarray
     R: np.ndarray
@@ -117,6 +119,7 @@ class Measurement:
     w: np.ndarray
     q_arm: np.ndarray
     gripper_m: float | None = None
+    fresh: bool = True
 
     def q_M(self, gripper_target: float) -> np.ndarray:
         """The arm's joints with the gripper (measured, else at ``gripper_target``)."""
@@ -194,12 +197,12 @@ class ControlCore:
         row: int | None = None
         if reference is None:
             row = self.row(t)
-            u = self.flight.update_row(self.refs, row, m.p, m.v, m.R, m.w, q_M, self.dt)
+            u = self.flight.update_row(self.refs, row, m.p, m.v, m.R, m.w, q_M, self.dt, m.fresh)
             refs = self.refs
             self._arm_hold = (refs.q[row, NB:], refs.qd[row, NB:], refs.qdd[row, NB:])
             arm = self._arm_hold
         else:
-            u = self.flight.update(reference, m.p, m.v, m.R, m.w, q_M, self.dt)
+            u = self.flight.update(reference, m.p, m.v, m.R, m.w, q_M, self.dt, m.fresh)
             q = self._arm_hold[0]
             arm = (q, np.zeros_like(q), np.zeros_like(q))
         t0 = time.perf_counter()

@@ -314,6 +314,7 @@ class _Links:
         self.dropout_rng = sim.stream(STREAM_DROPOUT)
         self.dropout_left, self.frames_lost = 0, 0
         self.sample: tuple[np.ndarray, ...] = ()  # the latest: p, R, v, w
+        self.predicted = False  # the latest is a prediction (its frame lost)
         self.downlink = Delay(
             cfg.delay_ticks,
             initial,
@@ -336,13 +337,15 @@ class _Links:
                 self.frames_lost += 1
                 p, R, v, om = self.sample
                 self.sample = (p + v * self.dt_mocap, R, v, om)
+                self.predicted = True
                 return
         self.sample = _MOCAP(d.xpos, d.xmat, d.qvel, h.base, h.free_v, n)
+        self.predicted = False
 
     def measurement(self, q_arm: np.ndarray, gripper_m: float | None = None) -> Measurement:
         """The latest sample with the arm's joints ``q_arm``, as the remote PC takes it."""
         p, R, v, om = self.sample
-        return Measurement(p, R, v, om, q_arm, gripper_m)
+        return Measurement(p, R, v, om, q_arm, gripper_m, fresh=not self.predicted)
 
     def send(self, tick: int, c: Commands) -> None:
         """The commands onto the downlink at ``tick``, with the link's noise."""
