@@ -14,7 +14,9 @@ from uamkit.errors import PlanningError
 from uamkit.pipeline import planning_problems, simulate_plan
 from uamkit.planning.solver import verify_problem
 from uamkit.scenario import load_scenario
+from uamkit.sim.clearance import flight_clearance
 from uamkit.sim.config import SimConfig
+from uamkit.sim.disturbances import Gust
 from uamkit.sim.reference import HOLD_S, Reference
 from uamkit.sim.replanning import (
     MIN_REMAINING_S,
@@ -219,6 +221,43 @@ def test_a_flight_that_replans_is_the_same_under_a_seed_and_says_what_it_did(dra
     assert s["used"] + s["rejected"] + s["late"] == s["requested"]
     saved = simulate_plan(drawer.plan, scenario, cfg).summary["replanning"]
     assert saved["on"] is False and "saved plan" in saved["why"]
+
+
+def test_a_gust_into_a_segment_is_answered_by_a_replan_that_gives_back_clearance(drawer):
+    """The drawer's approach to the toy passes over the table's edge, its fingers 25 mm above it
+    midway (the ends of the motion further off). A 3 m/s downward gust over that closest
+    approach, in still air otherwise: the fixed plan loses most of its clearance; replanned at
+    5 Hz with the margin of the tracking error (``replan_margin_gain`` 1), the rest of the
+    approach is widened as the gust pushes (the replans' margins above the plan's safety
+    distance by more than in the calm) and the flight gives back at least 40 % of what the
+    fixed plan lost, to the same pair."""
+    scenario = load_scenario("drawer")
+    calm = SimConfig.preset("ideal", seed=0, allocator=scenario.sim.allocator)
+    calm = dataclasses.replace(calm, wind=dataclasses.replace(calm.wind, drag=True))
+    problems = planning_problems(drawer)
+    j = next(k for k, s in enumerate(drawer.plan.segments()) if s.name.endswith("toy: approach"))
+
+    def fly(cfg):
+        run = simulate_plan(drawer, scenario, cfg)
+        r = run.result
+        rows = r.log.segment == j
+        return flight_clearance(r.world, r.log.t[rows], r.qpos[rows]), run.summary["replanning"]
+
+    kept, _ = fly(calm)
+    assert 0.02 < kept.min_m < 0.03 and kept.scene.startswith("table")
+    gust = Gust(kept.t_s - 1.0, 2.0, (0.0, 0.0, -3.0))  # its peak at the closest approach
+    gusty = dataclasses.replace(calm, wind=dataclasses.replace(calm.wind, gusts=(gust,)))
+    replanning = {"replan_hz": 5.0, "replan_margin_gain": 1.0}
+    fixed, _ = fly(gusty)
+    _, calm_replans = fly(dataclasses.replace(calm, **replanning))
+    answered, replans = fly(dataclasses.replace(gusty, **replanning))
+    lost = kept.min_m - fixed.min_m
+    assert lost > 0.01  # the gust takes a centimetre or more from the fixed plan
+    assert answered.min_m - fixed.min_m > 0.4 * lost, (kept.min_m, fixed.min_m, answered.min_m)
+    assert answered.robot == fixed.robot and answered.scene == fixed.scene
+    safety = problems[j].options.safety_distance_m
+    assert replans["used"] > 10
+    assert replans["margin_m_max"] > max(calm_replans["margin_m_max"], safety) + 0.005
 
 
 def test_replanning_settings_are_refused_outside_their_bounds():
