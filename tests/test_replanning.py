@@ -12,6 +12,7 @@ import pytest
 
 from uamkit.errors import PlanningError
 from uamkit.pipeline import planning_problems, simulate_plan
+from uamkit.planning.margins import widened
 from uamkit.planning.solver import verify_problem
 from uamkit.scenario import load_scenario
 from uamkit.sim.clearance import flight_clearance
@@ -23,7 +24,6 @@ from uamkit.sim.replanning import (
     REWRITE_AHEAD_S,
     REWRITE_CHUNK_S,
     Replanner,
-    widened,
 )
 
 DT = 0.01
@@ -306,7 +306,8 @@ def test_bench_inflight_flies_each_task_with_and_without_replanning(capsys, monk
 def test_bench_inflight_plans_with_wider_margins_or_says_where_not(capsys):
     """`--widen-margin M`: every step's safety distance M wider before planning (the scenario
     otherwise as it was); the light bulb does not plan 10 mm wider (its socket's approach), and
-    the report says at which step and why instead of flying; out of [0, 0.1] m exits 2."""
+    the report says at which step and why instead of flying; out of [0, 0.1] m exits 2, as do
+    `--clearance-trigger` and `--world-margin` (every step's world_margin_m) out of theirs."""
     import json
 
     from uamkit.bench.inflight import widened
@@ -327,6 +328,13 @@ def test_bench_inflight_plans_with_wider_margins_or_says_where_not(capsys):
     assert "--widen-margin" in capsys.readouterr().err
     assert main(["bench", "inflight", "--clearance-trigger", "-0.01"]) == 2
     assert "--clearance-trigger" in capsys.readouterr().err
+    # the world's margin: every step's world_margin_m set, its safety distance as it was
+    world = widened(scenario, 0.0, 0.01)
+    for a, b in zip(scenario.task.steps, world.task.steps, strict=True):
+        assert b.planner.world_margin_m == 0.01 and a.planner.world_margin_m == 0.0
+        assert b.planner.safety_distance_m == a.planner.safety_distance_m
+    assert main(["bench", "inflight", "--world-margin", "0.2"]) == 2
+    assert "--world-margin" in capsys.readouterr().err
 
 
 def _job(rp: Replanner, refs, j: int, row: int, margin: float):

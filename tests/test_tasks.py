@@ -1012,6 +1012,59 @@ def test_an_articulation_keeps_the_generators_wider_of_the_object_it_moves():
     assert report.ok
 
 
+def test_the_world_margin_widens_free_flights_where_their_ends_allow(monkeypatch):
+    """The drawer planned with ``world_margin_m`` = 10 mm: each free flight and carry is
+    re-optimized with every pair 10 mm wider where its ends allow and verified at those
+    distances; the approach to the toy, which passes 24 mm over the table's edge midway, keeps
+    10 mm more there. The ends stay where they were (what comes next plans from there, the same
+    as without the margin), the articulations are not touched. Where no wider motion is had,
+    the plan stands as made."""
+    from uamkit.errors import PlanningError
+    from uamkit.planning import margins
+    from uamkit.planning.solver import verify_problem
+
+    scenario = load_scenario("drawer")
+    steps = tuple(
+        dataclasses.replace(s, planner=dataclasses.replace(s.planner, world_margin_m=0.01))
+        for s in scenario.task.steps
+    )
+    wide_scenario = dataclasses.replace(
+        scenario, task=dataclasses.replace(scenario.task, steps=steps)
+    )
+    plain, wide = plan_task(scenario), plan_task(wide_scenario)
+    assert plain.success and wide.success
+    pairs = [
+        (a, b)
+        for sa, sb in zip(plain.steps, wide.steps, strict=True)
+        for a, b in zip(sa.segments, sb.segments, strict=True)
+    ]
+    widened = 0
+    for a, b in pairs:
+        np.testing.assert_allclose(b.waypoints[[0, -1]], a.waypoints[[0, -1]], atol=1e-9)
+        if a.problem.vkc.grasp is not None:  # an articulation
+            np.testing.assert_array_equal(b.waypoints, a.waypoints)
+            continue
+        if b.result.round == "widened":
+            widened += 1
+            assert b.problem.options.safety_distance_m == pytest.approx(0.03)
+            assert verify_problem(b.problem, b.waypoints).ok
+            assert verify_problem(a.problem, b.waypoints).ok  # and at the plain distances
+    assert widened >= 4
+    plain_toy, wide_toy = next((a, b) for a, b in pairs if a.name.endswith("toy: approach"))
+    assert 0.02 < plain_toy.result.min_clearance_m < 0.03
+    assert wide_toy.result.min_clearance_m > plain_toy.result.min_clearance_m + 0.009
+
+    def refuse(problem, warm):
+        raise PlanningError("refused")
+
+    monkeypatch.setattr(margins, "replan", refuse)
+    kept = plan_task(wide_scenario)
+    for st_a, st_k in zip(plain.steps, kept.steps, strict=True):
+        for a, k in zip(st_a.segments, st_k.segments, strict=True):
+            assert k.result.round != "widened"
+            np.testing.assert_array_equal(k.waypoints, a.waypoints)
+
+
 def test_a_new_action_is_one_module_and_one_registration(monkeypatch):
     """An action of one's own (here: rise by a height from where the body is, planned as a
     goto) is one step type, one reader, one check and one planning function in an Action, and

@@ -2,13 +2,16 @@
 (:mod:`uamkit.sim.replanning`), in the same disturbance presets and on the same seeds, side by
 side: successes, the clearance each flight kept, what failed, and what the replanner did.
 ``widen_m`` plans each task with every step's safety distance widened by that much first (a
-task that then does not plan says at which step and why); ``clearance_m`` turns the
+task that then does not plan says at which step and why); ``world_m`` plans it with the
+world's margin (``[planner] world_margin_m``: its free flights and carries that much wider
+where their ends allow, :func:`uamkit.planning.margins.widen_plan`); ``clearance_m`` turns the
 replanner's clearance trigger on in the flights that replan (``replan_clearance_m``)."""
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -57,21 +60,22 @@ def _flights(
     return out
 
 
-def widened(scenario: Scenario, widen_m: float) -> Scenario:
+def widened(scenario: Scenario, widen_m: float, world_m: float = 0.0) -> Scenario:
     """``scenario`` with every step's safety distance (``[planner] safety_distance_m``) larger
-    by ``widen_m``."""
-    if widen_m == 0.0:
+    by ``widen_m`` and its world margin (``world_margin_m``) at ``world_m`` (0: as it was)."""
+    if widen_m == 0.0 and world_m == 0.0:
         return scenario
-    steps = tuple(
-        dataclasses.replace(
-            s,
-            planner=dataclasses.replace(
-                s.planner, safety_distance_m=s.planner.safety_distance_m + widen_m
-            ),
+    steps = []
+    for s in scenario.task.steps:
+        planner = dataclasses.replace(
+            s.planner, safety_distance_m=s.planner.safety_distance_m + widen_m
         )
-        for s in scenario.task.steps
+        if world_m:
+            planner = dataclasses.replace(planner, world_margin_m=world_m)
+        steps.append(dataclasses.replace(s, planner=planner))
+    return dataclasses.replace(
+        scenario, task=dataclasses.replace(scenario.task, steps=tuple(steps))
     )
-    return dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, steps=steps))
 
 
 def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -95,27 +99,44 @@ def _entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class Margins:
+    """The margins the tasks are planned and flown with (m; 0: as the scenario has them):
+    every step's safety distance ``widen_m`` wider, its world margin (``world_margin_m``) at
+    ``world_m``, and the replanner's clearance trigger (``replan_clearance_m``) at
+    ``clearance_m`` in the flights that replan."""
+
+    widen_m: float = 0.0
+    world_m: float = 0.0
+    clearance_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for flag, value in (
+            ("--widen-margin", self.widen_m),
+            ("--world-margin", self.world_m),
+            ("--clearance-trigger", self.clearance_m),
+        ):
+            if not 0.0 <= value <= 0.1:
+                raise ParameterError(flag, value, "a distance in [0, 0.1] m")
+
+
 def run_inflight_benchmark(
     presets: tuple[str, ...] = ("paper", "moderate", "turbulent", "severe"),
     seeds: int = 12,
     hz: float = 5.0,
     tasks: tuple[str, ...] = TASKS,
     progress: Callable[[str], None] | None = None,
-    widen_m: float = 0.0,
-    clearance_m: float = 0.0,
+    margins: Margins = Margins(),
 ) -> dict[str, Any]:
-    """Plan each task once (its safety distances widened by ``widen_m``); fly it on seeds
-    0..seeds-1 in each preset, without replanning and with it at ``hz`` (and the clearance
-    trigger at ``clearance_m``, 0: off)."""
+    """Plan each task once (with the ``margins``' safety distance and world margin); fly it on
+    seeds 0..seeds-1 in each preset, without replanning and with it at ``hz`` (and the
+    clearance trigger of the ``margins``)."""
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
         raise ParameterError("--presets", unknown[0], f"presets of {', '.join(PRESETS)}")
     if seeds < 1 or not 0 < hz <= 50:
         raise ParameterError("--seeds/--replan-hz", (seeds, hz), "seeds >= 1, a rate in (0, 50]")
-    if not 0.0 <= widen_m <= 0.1:
-        raise ParameterError("--widen-margin", widen_m, "a distance in [0, 0.1] m")
-    if not 0.0 <= clearance_m <= 0.1:
-        raise ParameterError("--clearance-trigger", clearance_m, "a distance in [0, 0.1] m")
+    widen_m, world_m, clearance_m = margins.widen_m, margins.world_m, margins.clearance_m
     say = progress or (lambda _m: None)
     report: dict[str, Any] = {
         "benchmark": "inflight",
@@ -123,12 +144,13 @@ def run_inflight_benchmark(
         "seeds": list(range(seeds)),
         "replan_hz": hz,
         "widen_margin_m": widen_m,
+        "world_margin_m": world_m,
         "clearance_trigger_m": clearance_m,
         "tasks": {},
         "not_planned": {},
     }
     for task in tasks:
-        scenario = widened(load_scenario(task), widen_m)
+        scenario = widened(load_scenario(task), widen_m, world_m)
         plan = plan_task(scenario)
         if not plan.success:
             failed = plan.failed_step
@@ -145,6 +167,9 @@ def format_inflight_benchmark(report: dict[str, Any]) -> str:
     n = len(report["seeds"])
     widen = report.get("widen_margin_m", 0.0)
     wider = f", safety distances {1000 * widen:g} mm wider" if widen else ""
+    world = report.get("world_margin_m", 0.0)
+    if world:
+        wider += f", the world's margin {1000 * world:g} mm"
     trigger = report.get("clearance_trigger_m", 0.0)
     if trigger:
         wider += f", the clearance trigger at {1000 * trigger:g} mm"

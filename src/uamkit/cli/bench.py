@@ -148,6 +148,14 @@ def _inflight(which: argparse._SubParsersAction) -> None:
         help="plan with every step's safety distance M metres wider (default 0)",
     )
     pi.add_argument(
+        "--world-margin",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="plan every step with the world's margin M (world_margin_m: free flights and "
+        "carries M metres wider where their ends allow; default 0)",
+    )
+    pi.add_argument(
         "--clearance-trigger",
         type=float,
         default=0.0,
@@ -161,7 +169,7 @@ def _inflight(which: argparse._SubParsersAction) -> None:
 
 def run_inflight(args: argparse.Namespace) -> int:
     """Run the in-flight replanning benchmark (exit 0: it measures, it does not judge)."""
-    from uamkit.bench.inflight import format_inflight_benchmark, run_inflight_benchmark
+    from uamkit.bench.inflight import Margins, format_inflight_benchmark, run_inflight_benchmark
 
     presets = tuple(p for p in args.presets.split(",") if p)
     tasks = tuple(t for t in args.tasks.split(",") if t)
@@ -171,8 +179,7 @@ def run_inflight(args: argparse.Namespace) -> int:
         args.replan_hz,
         tasks,
         _progress,
-        args.widen_margin,
-        args.clearance_trigger,
+        Margins(args.widen_margin, args.world_margin, args.clearance_trigger),
     )
     _show(args, report, format_inflight_benchmark)
     return 0

@@ -260,18 +260,16 @@ class FlightController:
         self,
         refs: SampledFlightReference,
         k: int,
-        p: np.ndarray,
-        v: np.ndarray,
-        R: np.ndarray,
-        w: np.ndarray,
+        state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         q_M: np.ndarray,
         dt: float,
         fresh: bool = True,
     ) -> np.ndarray:
-        """:meth:`update` on row ``k`` of a sampled reference, whose arrays and the state's are
-        C-contiguous float64 already (the closed loop's form: no conversions)."""
+        """:meth:`update` on row ``k`` of a sampled reference from the ``state`` (p, v, R, w),
+        whose arrays are C-contiguous float64 already, as the reference's are (the closed
+        loop's form: no conversions)."""
         row = (refs.p[k], refs.v[k], refs.a[k], refs.R[k], refs.w[k], refs.dw[k])
-        return self._update(row, p, v, R, w, q_M, dt, fresh)
+        return self._update(row, *state, q_M, dt, fresh)
 
     def _update(
         self,

@@ -63,6 +63,16 @@ class PlannerOptions:
         high=0.1,
         group=PROBLEM,
     )
+    world_margin_m: float = setting(
+        0.0,
+        "a free flight or a carry, once planned, is re-optimized with every pair kept this much "
+        "farther than the safety distance where its start and end allow (the tracking error the "
+        "world is expected to push the platform by; kept where it verifies, 0: off)",
+        unit="m",
+        low=0,
+        high=0.1,
+        group=PROBLEM,
+    )
     planning_buffer_m: float = setting(
         0.005, "extra clearance the optimizer keeps at its samples", unit="m", low=0, group=PROBLEM
     )

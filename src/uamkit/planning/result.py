@@ -62,6 +62,7 @@ class Round(enum.StrEnum):
     REACH = "reach search"  # toward a goal state the reach search finds among thousands
     ELSEWHERE = "another end state"  # asked to end away from given states: the sampler's others
     WARM = "warm start"  # re-optimized from a trajectory planned before (replan)
+    WIDENED = "widened"  # the plan re-optimized with the world's margin where its ends allow
 
 
 @dataclass

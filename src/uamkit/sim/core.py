@@ -197,7 +197,8 @@ class ControlCore:
         row: int | None = None
         if reference is None:
             row = self.row(t)
-            u = self.flight.update_row(self.refs, row, m.p, m.v, m.R, m.w, q_M, self.dt, m.fresh)
+            state = (m.p, m.v, m.R, m.w)
+            u = self.flight.update_row(self.refs, row, state, q_M, self.dt, m.fresh)
             refs = self.refs
             self._arm_hold = (refs.q[row, NB:], refs.qd[row, NB:], refs.qdd[row, NB:])
             arm = self._arm_hold

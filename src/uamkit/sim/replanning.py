@@ -67,7 +67,6 @@ solves it at once (:class:`LocalSolver`), a rig in a process beside its loop
 from __future__ import annotations
 
 import collections
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -79,8 +78,8 @@ import pinocchio as pin
 from scipy.interpolate import CubicSpline
 
 from uamkit.errors import PlanningError
-from uamkit.models.scene import SEP
 from uamkit.planning.collision import CollisionModel
+from uamkit.planning.margins import widened
 from uamkit.planning.problem import TrajOptProblem
 from uamkit.planning.solver import replan, verify_problem, warm_seed
 from uamkit.sim.config import ReplanSettings
@@ -180,52 +179,6 @@ class SplicedPath:
         qd[old] = nd + w * ed + dw * e
         qdd[old] = ndd + w * edd + 2.0 * dw * ed + ddw * e
         return q, qd, qdd
-
-
-def widened(
-    problem: TrajOptProblem, margin: float, start: np.ndarray, end: np.ndarray, waypoints: int
-) -> TrajOptProblem:
-    """``problem`` from ``start`` to its goal at ``end`` in ``waypoints``, every pair kept
-    ``margin`` apart (where wider than the problem's own distances) except where the start or
-    the end is nearer: there, no nearer than the start and the end are (and never nearer than
-    the problem's own distance), so that both ends stay valid; in an articulation, the pairs
-    the robot's links are not in keep theirs (:func:`_chain_driven`)."""
-    base = problem.options.safety_distance_m
-    options = dataclasses.replace(problem.options, n_waypoints=waypoints)
-    if margin <= base:
-        return dataclasses.replace(problem, start=start, options=options)
-    model = CollisionModel(problem.vkc, margin, problem.pair_safety)
-    data = problem.vkc.model.createData()
-    caps: dict[frozenset[str], float] = {}
-    for x in (start, end):
-        pin.framesForwardKinematics(problem.vkc.model, data, np.asarray(x, dtype=float))
-        model.update(data)
-        for near in model.near(0.0):
-            links = frozenset(model.pair_links[near.pair])
-            floor = problem.pair_safety.get(links, base)
-            caps[links] = max(floor, min(caps.get(links, margin), near.distance))
-    options = dataclasses.replace(options, safety_distance_m=margin)
-    pairs = {**problem.pair_safety, **caps, **_chain_driven(problem, model)}
-    return dataclasses.replace(problem, start=start, options=options, pair_safety=pairs)
-
-
-def _chain_driven(problem: TrajOptProblem, model: CollisionModel) -> dict[frozenset[str], float]:
-    """In an articulation, the pairs with no link of the robot's (the moved object and what it
-    carries against the world) keep the distance they were planned with: the object's path is
-    its joint's, which the replan keeps, so no replan can widen them (asked to, it breaks the
-    chain); the tracking error moves the robot's links."""
-    if problem.vkc.grasp is None:
-        return {}
-    tree = problem.vkc.tree
-    # the robot's links: under the chain's first joint (the virtual base's), none an object's
-    below = tree.subtree_links(tree.joint(problem.vkc.joint_names[0]).child)
-    robot = {name for name in below if SEP not in name}
-    base = problem.options.safety_distance_m
-    return {
-        frozenset(links): problem.pair_safety.get(frozenset(links), base)
-        for links in model.pair_links
-        if links[0] not in robot and links[1] not in robot
-    }
 
 
 def path_time(path: TimedPath, u: float) -> float:

@@ -25,6 +25,7 @@ from uamkit.plan import (
 from uamkit.plan import Segment as PlanSegment
 from uamkit.planning.collision import CollisionModel
 from uamkit.planning.goals import Goal
+from uamkit.planning.margins import widen_plan
 from uamkit.planning.problem import PlannerOptions, TrajOptProblem
 from uamkit.planning.result import PlanResult
 from uamkit.planning.solver import plan
@@ -272,6 +273,11 @@ def plan_segment(
     )
     vkc = problem.vkc
     result = plan(problem, reach=ctx.reach, unreachable=ctx.unreachable if step_goal else None)
+    if ctx.options.world_margin_m > 0 and scene.grasp is None:
+        # a free flight or a carry: the world's margin where the motion's ends allow it
+        wider = widen_plan(problem, result, ctx.options.world_margin_m)
+        if wider is not None:
+            problem, result = wider
     X = result.trajectory
     n_robot = len(scene.joint_names)
     after = dataclasses.replace(scene, q=X[-1, :n_robot].copy())
