@@ -115,7 +115,7 @@ def test_a_replan_joins_the_reference_without_a_jump_and_keeps_its_end(drawer):
 def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
     """A replan the planner refuses, and one the independent verifier refuses (an arm joint
     far beyond its limit in the middle of it), leave the reference as it was, counted."""
-    import uamkit.sim.replanning as replanning
+    import uamkit.planning.margins as margins  # where the rest is re-optimized
 
     def refused(problem, warm):
         raise PlanningError("did not verify")
@@ -123,7 +123,7 @@ def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
     _, refs, rp = _replanner(drawer)
     _, t, row = _moment(rp, refs)
     before = _copy(refs)
-    monkeypatch.setattr(replanning, "replan", refused)
+    monkeypatch.setattr(margins, "replan", refused)
     assert not rp.tick(t, refs.q[row, :3], refs, row)
     assert rp.stats.rejected == 1 and rp.stats.used == 0
 
@@ -138,7 +138,7 @@ def test_a_replan_that_does_not_verify_is_not_used(drawer, monkeypatch):
         X[len(X) // 2, 6] = 10.0
         return Result(X)
 
-    monkeypatch.setattr(replanning, "replan", moved)
+    monkeypatch.setattr(margins, "replan", moved)
     rp.busy_until = rp.next_t = -1.0
     assert not rp.tick(t, refs.q[row, :3], refs, row)
     assert rp.stats.rejected == 2 and "its end held" in rp.stats.reasons[-1]

@@ -73,31 +73,49 @@ def chain_driven_pairs(
     }
 
 
+def reoptimized_wider(
+    problem: TrajOptProblem,
+    margin: float,
+    start: np.ndarray,
+    end: np.ndarray,
+    warm: np.ndarray,
+) -> tuple[TrajOptProblem, PlanResult, np.ndarray]:
+    """``problem`` from ``start`` re-optimized (:func:`~uamkit.planning.solver.replan`) from the
+    warm start ``warm`` (waypoints x joints) with the ``margin`` of :func:`widened`, its end
+    then held to ``end`` (what comes next starts there) and the whole verified again: the
+    wider problem, the optimizer's result and the verified waypoints. Raises
+    :class:`PlanningError` (its ``result`` the optimizer's, where there is one) where the
+    re-optimization or the motion with its end held does not verify."""
+    wide = widened(problem, margin, start, end, len(warm))
+    result = replan(wide, warm)
+    X = np.array(result.trajectory, dtype=float)
+    X += np.linspace(0.0, 1.0, len(X))[:, None] * (np.asarray(end, dtype=float) - X[-1])
+    report = verify_problem(wide, X)
+    if not report.ok:
+        raise PlanningError(
+            "its end held to the plan's: " + report.summary()[:180], problem=wide, result=result
+        )
+    return wide, dataclasses.replace(result, verification=report), X
+
+
 def widen_plan(
     problem: TrajOptProblem, result: PlanResult, margin_m: float
 ) -> tuple[TrajOptProblem, PlanResult] | None:
     """``result`` (a verified plan of ``problem``) re-optimized with every pair kept
-    ``margin_m`` farther than the problem's safety distance where its start and end allow
-    (:func:`widened`), warm-started from it, its end held to the plan's (what comes next starts
-    there); the wider problem and its verified plan, or None where the wider motion does not
-    verify (the plan as made stands)."""
+    ``margin_m`` farther than the problem's safety distance where its start and end allow,
+    warm-started from it, its end held to the plan's (:func:`reoptimized_wider`); the wider
+    problem and its verified plan, or None where the wider motion does not verify (the plan as
+    made stands)."""
     X = np.asarray(result.trajectory, dtype=float)
     margin = problem.options.safety_distance_m + margin_m
-    wide = widened(problem, margin, X[0], X[-1], len(X))
     try:
-        again = replan(wide, X)
+        wide, again, Y = reoptimized_wider(problem, margin, X[0], X[-1], X)
     except PlanningError:
-        return None
-    Y = np.array(again.trajectory, dtype=float)
-    Y += np.linspace(0.0, 1.0, len(Y))[:, None] * (X[-1] - Y[-1])
-    report = verify_problem(wide, Y)
-    if not report.ok:
         return None
     widened_result = dataclasses.replace(
         again,
         trajectory=Y,
-        verification=report,
-        min_clearance_m=report.min_clearance_m,
+        min_clearance_m=again.verification.min_clearance_m,
         solve_time_s=result.solve_time_s + again.solve_time_s,
         iterations=result.iterations + again.iterations,
         attempts=result.attempts + 1,

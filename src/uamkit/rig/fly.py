@@ -72,7 +72,7 @@ class Estimator:
     def update(self, pose: Pose) -> None:
         prev = self.last
         self.fresh = prev is None or pose.t > prev.t
-        if prev is not None and pose.t > prev.t:
+        if prev is not None and self.fresh:
             dt = pose.t - prev.t
             v = (pose.p - prev.p) / dt
             w = pin.log3(prev.R.T @ pose.R) / dt

@@ -8,9 +8,10 @@ reference can be flown: the replan's latency), with the segment's own planning p
 warm-started from the trajectory being flown (:func:`uamkit.planning.solver.replan`,
 :func:`~uamkit.planning.solver.warm_seed`), and the plan's clearance margin, or (with
 ``replan_margin_gain`` above 0, off by default) one that grows with the largest tracking error
-of the last second (that gain times it, over the plan's safety distance; :func:`widened`):
-the rest of the motion keeping away from the obstacles by what the air is pushing the platform
-by. Where the segment's start or end is nearer an
+of the last second (that gain times it, over the plan's safety distance;
+:func:`uamkit.planning.margins.widened`): the rest of the motion keeping away from the
+obstacles by what the air is pushing the platform by. Where the segment's start or end is
+nearer an
 obstacle than that (a grasp's approach ends at its handle), that pair keeps the distance the
 ends have. The new trajectory's end is held to the old one's (the next segment starts
 there), and the whole is verified by the independent verifier; one that does not verify, or
@@ -79,9 +80,9 @@ from scipy.interpolate import CubicSpline
 
 from uamkit.errors import PlanningError
 from uamkit.planning.collision import CollisionModel
-from uamkit.planning.margins import widened
+from uamkit.planning.margins import reoptimized_wider
 from uamkit.planning.problem import TrajOptProblem
-from uamkit.planning.solver import replan, verify_problem, warm_seed
+from uamkit.planning.solver import warm_seed
 from uamkit.sim.config import ReplanSettings
 from uamkit.sim.reference import FlightSamples, Reference, flight_samples
 from uamkit.trajectory import SPEED, TimedPath, joint_kind, minimum_jerk
@@ -239,17 +240,12 @@ def solve_rest(problem: TrajOptProblem, job: RestJob) -> RestAnswer:
     rest's end held to the old one's (the next segment starts there) and the whole verified by
     the independent verifier."""
     t0 = time.perf_counter()
-    rest = widened(problem, job.margin, job.start, job.X[-1], job.waypoints)
+    warm = warm_seed(job.X, job.start, job.at, job.waypoints)
     try:
-        result = replan(rest, warm_seed(job.X, job.start, job.at, job.waypoints))
+        _, result, X = reoptimized_wider(problem, job.margin, job.start, job.X[-1], warm)
     except PlanningError as exc:
-        return RestAnswer(job.id, None, 0, time.perf_counter() - t0, str(exc)[:200])
-    X = np.array(result.trajectory, dtype=float)
-    X += np.linspace(0.0, 1.0, job.waypoints)[:, None] * (job.X[-1] - X[-1])
-    report = verify_problem(rest, X)
-    if not report.ok:
-        why = "its end held to the plan's: " + report.summary()[:180]
-        return RestAnswer(job.id, None, result.iterations, time.perf_counter() - t0, why)
+        took = exc.result.iterations if exc.result is not None else 0
+        return RestAnswer(job.id, None, took, time.perf_counter() - t0, str(exc)[:200])
     return RestAnswer(job.id, X, result.iterations, time.perf_counter() - t0)
 
 
